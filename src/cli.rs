@@ -1,0 +1,339 @@
+//! The command line: `collide run|gen|check`, the course's `collide INPUT NUM_THREADS`, and a
+//! bare `collide` that runs the built-in default scene.
+
+use crate::engine::{EngineKind, OnCap, RunConfig};
+use crate::error::{Error, Result};
+use crate::format::{read_scene, read_trace, write_state, AtomicFile};
+use crate::scenegen::{self, GenParams};
+use crate::run;
+use crate::scene::Scene;
+use crate::team::Pinning;
+use crate::validate::{check_ids, Validator};
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+/// The built-in default scene: about 10 000 discs, density 0.9, 100 steps.
+pub const DEFAULT_PRESET: &str = "rush-10k-0.9";
+
+#[derive(Parser, Debug)]
+#[command(name = "collide", version, about = "Lock-free parallel simulator of elastic hard discs in a square box.",
+    after_help = "Also: `collide INPUT NUM_THREADS` (the course's form: prints the final state), and `collide` alone runs a built-in scene.")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Simulate a scene.
+    Run(RunArgs),
+    /// Generate a scene file.
+    Gen(GenArgs),
+    /// Validate a trace against its input, step by step.
+    Check {
+        /// The input scene.
+        input: PathBuf,
+        /// The trace (every step 1..S).
+        trace: PathBuf,
+    },
+}
+
+/// Options of `collide run`.
+#[derive(Args, Debug, Clone)]
+struct RunArgs {
+    /// Input scene file (or use --preset).
+    input: Option<PathBuf>,
+    /// Run a generated preset scene instead of a file (see `collide gen --list`).
+    #[arg(long, conflicts_with = "input")]
+    preset: Option<String>,
+    /// Worker threads (default: all available CPUs).
+    #[arg(long, short = 't')]
+    threads: Option<usize>,
+    /// Engine.
+    #[arg(long, value_enum, default_value_t = EngineKind::Pinned)]
+    engine: EngineKind,
+    /// Write the final state here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Write every step here.
+    #[arg(long)]
+    trace: Option<PathBuf>,
+    /// Validate every step in memory.
+    #[arg(long)]
+    check: bool,
+    /// Most resolution passes in one step.
+    #[arg(long, default_value_t = 1_000_000)]
+    max_passes: u64,
+    /// What reaching --max-passes (or a jam) does.
+    #[arg(long, value_enum, default_value_t = OnCap::Fail)]
+    on_cap: OnCap,
+    /// Declare a step jammed after this many collisions per overlapping pair or wall disc (0: never).
+    #[arg(long, default_value_t = 1000)]
+    stall_factor: u64,
+    /// Supercell side in cells (resolution granularity).
+    #[arg(long, default_value_t = 4)]
+    supercell: usize,
+    /// Detection cell side in radii (at least 2).
+    #[arg(long, default_value_t = 2.0)]
+    cell_size: f64,
+    /// Core pinning: compact, spread, none, or a list of CPU ids like 0,2,4.
+    #[arg(long, default_value = "compact")]
+    pin: Pinning,
+    /// Print which core each worker got.
+    #[arg(long)]
+    show_pinning: bool,
+    /// Approach tolerance of the pair rule (the model's is 1e-7).
+    #[arg(long, default_value_t = crate::model::APPROACH_TOL)]
+    tolerance: f64,
+    /// Print per-phase latency percentiles.
+    #[arg(long)]
+    stats: bool,
+    /// Write the statistics as JSON here (implies --stats).
+    #[arg(long)]
+    stats_json: Option<PathBuf>,
+    /// Print no summary.
+    #[arg(long, short = 'q')]
+    quiet: bool,
+}
+
+#[derive(Args, Debug)]
+struct GenArgs {
+    /// Start from a preset (see --list); other options override it.
+    #[arg(long)]
+    preset: Option<String>,
+    /// List the presets.
+    #[arg(long)]
+    list: bool,
+    /// Number of discs.
+    #[arg(long)]
+    n: Option<usize>,
+    /// Side of the square.
+    #[arg(long)]
+    l: Option<u64>,
+    /// Radius.
+    #[arg(long)]
+    r: Option<u64>,
+    /// Area fraction; sets L from N and r.
+    #[arg(long, conflicts_with = "l")]
+    density: Option<f64>,
+    /// Steps.
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Lowest velocity component.
+    #[arg(long, allow_negative_numbers = true)]
+    vmin: Option<f64>,
+    /// Highest velocity component.
+    #[arg(long, allow_negative_numbers = true)]
+    vmax: Option<f64>,
+    /// Random seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Output file (default: standard output).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+impl RunArgs {
+    fn defaults() -> Self {
+        #[derive(Parser)]
+        struct Only {
+            #[command(flatten)]
+            a: RunArgs,
+        }
+        Only::try_parse_from(["run"]).expect("the defaults parse").a
+    }
+
+    fn config(&self) -> Result<RunConfig> {
+        let threads = self.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+        if threads == 0 || threads > 1024 {
+            return Err(Error::Usage(format!("--threads must be between 1 and 1024, not {threads}")));
+        }
+        if self.supercell == 0 {
+            return Err(Error::Usage("--supercell must be at least 1".into()));
+        }
+        if !(self.cell_size >= 2.0 && self.cell_size.is_finite()) {
+            return Err(Error::Usage(format!("--cell-size must be at least 2 radii, not {}", self.cell_size)));
+        }
+        if self.max_passes == 0 || self.max_passes > 100_000_000 {
+            return Err(Error::Usage(format!("--max-passes must be between 1 and 100000000, not {}", self.max_passes)));
+        }
+        if !(self.tolerance >= 0.0 && self.tolerance.is_finite()) {
+            return Err(Error::Usage(format!("--tolerance must be a non-negative number, not {}", self.tolerance)));
+        }
+        Ok(RunConfig {
+            threads,
+            max_passes: self.max_passes,
+            stall_factor: self.stall_factor,
+            on_cap: self.on_cap,
+            tolerance: self.tolerance,
+            supercell: self.supercell,
+            cell_radii: self.cell_size,
+            pin: self.pin.clone(),
+            stats: self.stats || self.stats_json.is_some(),
+            show_pinning: self.show_pinning,
+        })
+    }
+}
+
+fn preset_params(name: &str) -> Result<GenParams> {
+    scenegen::preset(name).map(|p| p.params.clone()).ok_or_else(|| {
+        let names: Vec<&str> = scenegen::PRESETS.iter().map(|p| p.name).collect();
+        Error::Usage(format!("unknown preset '{name}'; the presets are: {}", names.join(", ")))
+    })
+}
+
+fn cmd_run(a: &RunArgs) -> Result<()> {
+    let cfg = a.config()?;
+    let mut scene: Scene = match (&a.input, &a.preset) {
+        (Some(p), _) => read_scene(p)?,
+        (None, Some(name)) => scenegen::generate(&preset_params(name)?),
+        (None, None) => return Err(Error::Usage("collide run needs an INPUT file or --preset NAME".into())),
+    };
+    let out = run::simulate(&mut scene, a.engine, &cfg, a.trace.as_deref(), a.check)?;
+    if let Some(path) = &a.out {
+        write_state(path, scene.steps, &scene)?;
+    }
+    if !a.quiet {
+        print!("{}", run::summary(&scene, a.engine, &cfg, &out));
+    }
+    if let Some(ph) = &out.stats.phases {
+        if !a.quiet {
+            print!("{}", ph.table());
+        }
+        if let Some(path) = &a.stats_json {
+            let mut f = AtomicFile::create(path)?;
+            let text = serde_json::to_string_pretty(&ph.to_json()).expect("statistics serialise");
+            f.write_all(text.as_bytes())?;
+            f.commit()?;
+        }
+    }
+    Ok(())
+}
+
+fn cmd_gen(a: &GenArgs) -> Result<()> {
+    if a.list {
+        for p in scenegen::PRESETS {
+            println!("{:<16} {}", p.name, p.about);
+        }
+        return Ok(());
+    }
+    let mut p = match &a.preset {
+        Some(name) => preset_params(name)?,
+        None => scenegen::preset("random-1k").expect("built-in preset").params.clone(),
+    };
+    if let Some(v) = a.n {
+        p.n = v;
+    }
+    if let Some(v) = a.r {
+        p.r = v;
+    }
+    if let Some(v) = a.l {
+        p.l = v;
+    }
+    if let Some(d) = a.density {
+        if !(d > 0.0 && d.is_finite()) {
+            return Err(Error::Usage(format!("--density must be positive, not {d}")));
+        }
+        p.l = scenegen::side_for_density(p.n, p.r, d);
+    }
+    if let Some(v) = a.steps {
+        p.steps = v;
+    }
+    if let Some(v) = a.vmin {
+        p.vmin = v;
+    }
+    if let Some(v) = a.vmax {
+        p.vmax = v;
+    }
+    if let Some(v) = a.seed {
+        p.seed = v;
+    }
+    if p.l == 0 || p.r == 0 {
+        return Err(Error::Usage("L and r must be positive".into()));
+    }
+    if !(p.vmin.is_finite() && p.vmax.is_finite() && p.vmin <= p.vmax) {
+        return Err(Error::Usage(format!("need finite --vmin <= --vmax, not {} and {}", p.vmin, p.vmax)));
+    }
+    let text = scenegen::scene_text(&scenegen::generate(&p));
+    match &a.out {
+        Some(path) => {
+            let mut f = AtomicFile::create(path)?;
+            f.write_all(text.as_bytes())?;
+            f.commit()
+        }
+        None => {
+            use std::io::Write;
+            std::io::stdout().write_all(text.as_bytes()).map_err(|e| Error::io(std::path::Path::new("<stdout>"), e))
+        }
+    }
+}
+
+fn cmd_check(input: &std::path::Path, trace: &std::path::Path) -> Result<()> {
+    let scene = read_scene(input)?;
+    let mut reader = read_trace(trace, &scene)?;
+    let mut v = Validator::new(&scene, 20);
+    while let Some(step) = reader.next_step()? {
+        v.record(check_ids(step.step, &step.counts));
+        v.check(step.step, &step.scene);
+    }
+    match v.report() {
+        None => {
+            println!("valid: {} steps of {} discs", v.steps, scene.n());
+            Ok(())
+        }
+        Some(r) => Err(Error::Invalid(r)),
+    }
+}
+
+/// The course's form: `collide INPUT NUM_THREADS`, printing the final state.
+fn cmd_course(input: &str, threads: &str) -> Result<()> {
+    let threads: usize = threads
+        .parse()
+        .map_err(|_| Error::Usage(format!("NUM_THREADS must be a positive integer, not '{threads}'")))?;
+    let mut a = RunArgs::defaults();
+    a.threads = Some(threads);
+    let cfg = a.config()?;
+    let mut scene = read_scene(std::path::Path::new(input))?;
+    run::simulate(&mut scene, EngineKind::Pinned, &cfg, None, false)?;
+    let mut buf = Vec::with_capacity(scene.n() * 64);
+    for i in 0..scene.n() {
+        crate::format::format_disc_line(&mut buf, scene.steps, i, scene.x[i], scene.y[i], scene.vx[i], scene.vy[i]);
+    }
+    use std::io::Write;
+    std::io::stdout().write_all(&buf).map_err(|e| Error::io(std::path::Path::new("<stdout>"), e))
+}
+
+/// Entry point; returns the process exit code.
+pub fn main() -> i32 {
+    let args: Vec<String> = std::env::args().collect();
+    let result = match args.len() {
+        1 => {
+            let mut a = RunArgs::defaults();
+            a.preset = Some(DEFAULT_PRESET.to_string());
+            a.check = true;
+            println!("collide: running the built-in scene '{DEFAULT_PRESET}' (see `collide --help`)");
+            cmd_run(&a)
+        }
+        3 if !args[1].starts_with('-') && !["run", "gen", "check", "help"].contains(&args[1].as_str()) => {
+            cmd_course(&args[1], &args[2])
+        }
+        _ => match Cli::try_parse() {
+            Ok(cli) => match &cli.cmd {
+                Command::Run(a) => cmd_run(a),
+                Command::Gen(a) => cmd_gen(a),
+                Command::Check { input, trace } => cmd_check(input, trace),
+            },
+            Err(e) => {
+                let _ = e.print();
+                return if e.use_stderr() { 2 } else { 0 };
+            }
+        },
+    };
+    match result {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("collide: error: {e}");
+            e.exit_code()
+        }
+    }
+}

@@ -1,0 +1,169 @@
+//! Detection: after the move, find every overlapping pair and every wall-overlapping disc once,
+//! and file them by *unit*: the pairs inside one supercell, or between a supercell and one of
+//! its four forward neighbours. A unit's pairs sit contiguously with their geometry computed
+//! once, since positions do not change while resolving.
+
+use crate::engine::world::World;
+use crate::grid::FORWARD;
+use crate::model::{self, PairGeom};
+
+/// Units per supercell: inside, then the four forward directions of [`FORWARD`].
+pub const UNITS: usize = 1 + FORWARD.len();
+
+/// An overlapping pair by sorted position, with its geometry.
+#[derive(Clone, Copy, Debug)]
+pub struct SPair {
+    /// Sorted position of the first disc (in the unit's own supercell).
+    pub a: u32,
+    /// Sorted position of the second disc.
+    pub b: u32,
+    /// Geometry from `a` to `b`.
+    pub g: PairGeom,
+}
+
+/// The candidates of one row of supercells: for supercell column `c`, unit `u` holds
+/// `pairs[unit_end[c*UNITS + u - 1]..unit_end[c*UNITS + u]]` and walls
+/// `walls[wall_end[c - 1]..wall_end[c]]`.
+#[derive(Clone, Debug, Default)]
+pub struct RowArena {
+    /// Pairs of all units of the row, unit after unit.
+    pub pairs: Vec<SPair>,
+    /// End offset of each unit in `pairs`.
+    pub unit_end: Vec<u32>,
+    /// Sorted positions of discs that overlap a wall, supercell after supercell.
+    pub walls: Vec<u32>,
+    /// End offset of each supercell's walls.
+    pub wall_end: Vec<u32>,
+    /// Stamp at which each unit was last found with nothing colliding (0: dirty).
+    pub clean: Vec<u32>,
+}
+
+impl RowArena {
+    /// An empty arena for a row of `sd` supercells.
+    pub fn new(sd: usize) -> Self {
+        RowArena {
+            unit_end: vec![0; sd * UNITS],
+            wall_end: vec![0; sd],
+            clean: vec![0; sd * UNITS],
+            ..RowArena::default()
+        }
+    }
+
+    /// Pairs of unit `u` of supercell column `c`.
+    #[inline]
+    pub fn unit(&self, c: usize, u: usize) -> std::ops::Range<usize> {
+        let i = c * UNITS + u;
+        let lo = if i == 0 { 0 } else { self.unit_end[i - 1] as usize };
+        lo..self.unit_end[i] as usize
+    }
+
+    /// Wall discs of supercell column `c`.
+    #[inline]
+    pub fn walls_of(&self, c: usize) -> std::ops::Range<usize> {
+        let lo = if c == 0 { 0 } else { self.wall_end[c - 1] as usize };
+        lo..self.wall_end[c] as usize
+    }
+}
+
+/// All eight neighbour offsets.
+const AROUND: [(isize, isize); 8] = [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)];
+
+/// Fill the arena of supercell row `row` and mark its supercells changed (stamp 1), so every
+/// unit is examined in the first pass. Returns the number of candidates (pairs + wall discs).
+///
+/// # Safety
+/// Detection phase, after gather: the calling worker owns row `row` of the arenas and of
+/// `changed`; the sorted arrays are read-only.
+pub unsafe fn detect_row(w: &World, row: usize) -> u64 {
+    let lay = w.lay;
+    let (k, sd, dim) = (lay.k, lay.sd, lay.grid.dim);
+    // SAFETY: the caller owns this row's arena in the detection phase.
+    let arena = unsafe { &mut w.rows.slice_mut(row..row + 1)[0] };
+    arena.pairs.clear();
+    arena.walls.clear();
+    arena.clean.fill(0);
+    let (r, l) = (w.r, w.l);
+    // SAFETY (all reads below): the sorted arrays and `start` are read-only in this phase.
+    let cell = |col: usize, crow: usize| unsafe { w.sorted_range(lay.key(col, crow)..lay.key(col, crow) + 1) };
+    let pos = |p: usize| unsafe { (w.sx.get(p), w.sy.get(p)) };
+    let try_pair = |pairs: &mut Vec<SPair>, a: usize, b: usize| {
+        let ((xa, ya), (xb, yb)) = (pos(a), pos(b));
+        let g = PairGeom::new(xa, ya, xb, yb);
+        if model::overlaps(g.d2, r) {
+            pairs.push(SPair { a: a as u32, b: b as u32, g });
+        }
+    };
+    for sc in 0..sd {
+        w.changed[row * sd + sc].store(1, std::sync::atomic::Ordering::Relaxed);
+        let cols = sc * k..((sc + 1) * k).min(dim);
+        let rows = row * k..((row + 1) * k).min(dim);
+        // Inside the supercell: walls, then pairs in a cell and with forward neighbours in it.
+        for crow in rows.clone() {
+            for col in cols.clone() {
+                for a in cell(col, crow) {
+                    let (x, y) = pos(a);
+                    if model::overlaps_wall(x, y, r, l) {
+                        arena.walls.push(a as u32);
+                    }
+                }
+            }
+        }
+        arena.wall_end[sc] = arena.walls.len() as u32;
+        for crow in rows.clone() {
+            for col in cols.clone() {
+                let here = cell(col, crow);
+                for a in here.clone() {
+                    for b in a + 1..here.end {
+                        try_pair(&mut arena.pairs, a, b);
+                    }
+                    for &(dc, dr) in &FORWARD {
+                        let Some((nc, nr)) = step(col, crow, dc, dr, dim) else { continue };
+                        if cols.contains(&nc) && rows.contains(&nr) {
+                            for b in cell(nc, nr) {
+                                try_pair(&mut arena.pairs, a, b);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        arena.unit_end[sc * UNITS] = arena.pairs.len() as u32;
+        // Towards each forward neighbour supercell: every cell pair straddling the border.
+        for (di, &(dc, dr)) in FORWARD.iter().enumerate() {
+            if let Some((tc, tr)) = step(sc, row, dc, dr, sd) {
+                // Only the cells on the border facing the neighbour can reach into it.
+                let edge = |r: &std::ops::Range<usize>, d: isize| match d {
+                    1 => r.end - 1..r.end,
+                    -1 => r.start..r.start + 1,
+                    _ => r.clone(),
+                };
+                for crow in edge(&rows, dr) {
+                    for col in edge(&cols, dc) {
+                        for &(oc, or) in &AROUND {
+                            let Some((nc, nr)) = step(col, crow, oc, or, dim) else { continue };
+                            if nc / k != tc || nr / k != tr {
+                                continue;
+                            }
+                            let there = cell(nc, nr);
+                            for a in cell(col, crow) {
+                                for b in there.clone() {
+                                    try_pair(&mut arena.pairs, a, b);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            arena.unit_end[sc * UNITS + 1 + di] = arena.pairs.len() as u32;
+        }
+    }
+    (arena.pairs.len() + arena.walls.len()) as u64
+}
+
+/// `(col + dc, row + dr)` if inside `0..dim` on both axes.
+#[inline]
+pub fn step(col: usize, row: usize, dc: isize, dr: isize, dim: usize) -> Option<(usize, usize)> {
+    let c = col.checked_add_signed(dc)?;
+    let r = row.checked_add_signed(dr)?;
+    (c < dim && r < dim).then_some((c, r))
+}

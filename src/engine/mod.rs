@@ -1,0 +1,293 @@
+//! Engines run a scene step by step. All of them share the model (`crate::model`), the pass
+//! governor below (when to stop resolving) and the observer interface (trace, validation).
+
+pub mod pinned;
+pub mod rayon;
+pub mod step;
+pub mod world;
+pub mod reference;
+
+use crate::error::Result;
+use crate::scene::Scene;
+use std::fmt;
+
+/// What to do when a step's resolution reaches the pass cap or stalls.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum OnCap {
+    /// Stop the run with a non-convergence error (non-zero exit).
+    Fail,
+    /// End the step with the collisions left and count them in the summary.
+    Continue,
+}
+
+/// Settings shared by every engine.
+#[derive(Clone, Debug)]
+pub struct RunConfig {
+    /// Worker threads (engines that are serial ignore it).
+    pub threads: usize,
+    /// Most passes in one step.
+    pub max_passes: u64,
+    /// A step is declared jammed once it has resolved more than this many collisions per
+    /// candidate (overlapping pair or wall disc); 0 never declares it (only the cap ends it).
+    /// A converging step resolves each candidate a handful of times, a jam forever.
+    pub stall_factor: u64,
+    /// What reaching the cap (or stalling) does.
+    pub on_cap: OnCap,
+    /// Approach tolerance of the pair rule.
+    pub tolerance: f64,
+    /// Supercell side, in cells.
+    pub supercell: usize,
+    /// Detection cell side, in disc radii (at least 2).
+    pub cell_radii: f64,
+    /// Core pinning for the worker team.
+    pub pin: crate::team::Pinning,
+    /// Record per-phase latency histograms.
+    pub stats: bool,
+    /// Print which core each worker got.
+    pub show_pinning: bool,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig {
+            threads: 1,
+            max_passes: 1_000_000,
+            stall_factor: 1_000,
+            on_cap: OnCap::Fail,
+            tolerance: crate::model::APPROACH_TOL,
+            supercell: 4,
+            cell_radii: 2.0,
+            pin: crate::team::Pinning::Compact,
+            stats: false,
+            show_pinning: false,
+        }
+    }
+}
+
+/// Why a step's resolution did not finish.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopReason {
+    /// Reached `max_passes`.
+    Cap,
+    /// More than `stall_factor` collisions per candidate: the scene is jammed.
+    Stall,
+}
+
+/// A step whose resolve loop did not end with nothing colliding.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NonConvergence {
+    /// The step (1-based).
+    pub step: u64,
+    /// Passes run in that step.
+    pub passes: u64,
+    /// Discs still in a collision (with a wall or in a colliding pair).
+    pub colliding_discs: usize,
+    /// Cap or stall.
+    pub reason: StopReason,
+    /// The settings that ended it.
+    pub max_passes: u64,
+    /// See `max_passes`.
+    pub stall_factor: u64,
+}
+
+impl fmt::Display for NonConvergence {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let why = match self.reason {
+            StopReason::Cap => format!("reached the cap of {} passes (--max-passes)", self.max_passes),
+            StopReason::Stall => format!(
+                "resolved more than {} collisions per overlapping pair or wall disc, so the scene \
+                 looks jammed (--stall-factor)",
+                self.stall_factor
+            ),
+        };
+        write!(
+            f,
+            "step {}: collision resolution did not converge: {} after {} passes; {} discs still collide. \
+             Use --on-cap continue to go on with collisions left.",
+            self.step, why, self.passes, self.colliding_discs
+        )
+    }
+}
+
+/// What happened in one step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepInfo {
+    /// The step (1-based).
+    pub step: u64,
+    /// Passes run (the last one resolved nothing, unless capped).
+    pub passes: u64,
+    /// Overlapping pairs found after the move.
+    pub pairs: u64,
+    /// Discs overlapping a wall after the move.
+    pub wall_discs: u64,
+    /// Collisions resolved in the whole step.
+    pub collisions: u64,
+    /// Discs left colliding when the step was cut off (`--on-cap continue`), else 0.
+    pub unresolved: u64,
+}
+
+/// Receives the state after every step (in id order). Used for traces and `--check`. `Send`
+/// because a driver may call it from one of its worker threads.
+pub trait StepObserver: Send {
+    /// Called after step `info.step` with the scene in id order.
+    fn after_step(&mut self, scene: &Scene, info: &StepInfo) -> Result<()>;
+}
+
+/// An observer that does nothing.
+pub struct NoObserver;
+
+impl StepObserver for NoObserver {
+    fn after_step(&mut self, _: &Scene, _: &StepInfo) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// A simulation engine.
+pub trait Engine {
+    /// Run `scene.steps` steps, updating `scene` in place, calling `obs` after each step.
+    fn run(&mut self, scene: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats>;
+}
+
+/// What an engine measured beyond the per-step infos.
+#[derive(Clone, Debug, Default)]
+pub struct RunStats {
+    /// Per-phase statistics, when `--stats` was asked for.
+    pub phases: Option<crate::stats::PhaseReport>,
+    /// Which core each worker was pinned to (None: not pinned).
+    pub pinned_to: Vec<Option<usize>>,
+}
+
+/// The engines that can be chosen with `--engine`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum EngineKind {
+    /// Single-threaded yardstick.
+    Reference,
+    /// The pinned worker team (default).
+    Pinned,
+    /// The same schedule on rayon.
+    Rayon,
+}
+
+/// Build an engine.
+pub fn make(kind: EngineKind, cfg: &RunConfig) -> Box<dyn Engine> {
+    match kind {
+        EngineKind::Reference => Box::new(reference::ReferenceEngine::new(cfg.clone())),
+        EngineKind::Pinned => Box::new(pinned::PinnedEngine::new(cfg.clone())),
+        EngineKind::Rayon => Box::new(rayon::RayonEngine::new(cfg.clone())),
+    }
+}
+
+/// Decides after each pass whether resolution goes on. Every engine uses it, so cap and stall
+/// mean the same thing everywhere.
+#[derive(Clone, Debug)]
+pub struct PassGovernor {
+    max_passes: u64,
+    stall_factor: u64,
+    stall_limit: u64,
+    passes: u64,
+    total: u64,
+}
+
+/// The governor's verdict after a pass.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    /// Run another pass.
+    Again,
+    /// The pass resolved nothing: the step is done.
+    Done,
+    /// Stop without converging.
+    Stop(StopReason),
+}
+
+impl PassGovernor {
+    /// A governor for one step with `candidates` overlapping pairs and wall discs.
+    pub fn new(cfg: &RunConfig, candidates: u64) -> Self {
+        PassGovernor {
+            max_passes: cfg.max_passes.max(1),
+            stall_factor: cfg.stall_factor,
+            stall_limit: cfg.stall_factor.saturating_mul(candidates.max(1)),
+            passes: 0,
+            total: 0,
+        }
+    }
+
+    /// Record a pass that resolved `collisions` collisions.
+    pub fn after_pass(&mut self, collisions: u64) -> Verdict {
+        self.passes += 1;
+        self.total += collisions;
+        if collisions == 0 {
+            return Verdict::Done;
+        }
+        if self.passes >= self.max_passes {
+            Verdict::Stop(StopReason::Cap)
+        } else if self.stall_factor > 0 && self.total > self.stall_limit {
+            Verdict::Stop(StopReason::Stall)
+        } else {
+            Verdict::Again
+        }
+    }
+
+    /// Passes so far.
+    pub fn passes(&self) -> u64 {
+        self.passes
+    }
+
+    /// Collisions resolved so far.
+    pub fn collisions(&self) -> u64 {
+        self.total
+    }
+
+    /// The non-convergence record for `step` with `colliding_discs` left.
+    pub fn failure(&self, step: u64, reason: StopReason, colliding_discs: usize) -> NonConvergence {
+        NonConvergence {
+            step,
+            passes: self.passes,
+            colliding_discs,
+            reason,
+            max_passes: self.max_passes,
+            stall_factor: self.stall_factor,
+        }
+    }
+}
+
+/// Count the discs that still collide (wall, or a pair in `pairs`), serially. Used only when a
+/// step is cut off, so it is not on the hot path.
+pub fn colliding_discs(scene: &Scene, pairs: impl Iterator<Item = (u32, u32)>, tol: f64) -> usize {
+    use crate::model;
+    let mut hit = vec![false; scene.n()];
+    for i in 0..scene.n() {
+        hit[i] = model::wall_collides(scene.x[i], scene.y[i], scene.vx[i], scene.vy[i], scene.r, scene.l);
+    }
+    for (a, b) in pairs {
+        let (a, b) = (a as usize, b as usize);
+        let g = model::PairGeom::new(scene.x[a], scene.y[a], scene.x[b], scene.y[b]);
+        if model::pair_collides(&g, scene.vx[a], scene.vy[a], scene.vx[b], scene.vy[b], tol) {
+            hit[a] = true;
+            hit[b] = true;
+        }
+    }
+    hit.iter().filter(|&&h| h).count()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn governor_stops_on_stall_and_cap() {
+        // 2 candidates, factor 10: stalls once more than 20 collisions were resolved.
+        let cfg = RunConfig { max_passes: 100, stall_factor: 10, ..RunConfig::default() };
+        let mut g = PassGovernor::new(&cfg, 2);
+        for _ in 0..4 {
+            assert_eq!(g.after_pass(5), Verdict::Again);
+        }
+        assert_eq!(g.after_pass(1), Verdict::Stop(StopReason::Stall));
+        let cfg = RunConfig { max_passes: 3, stall_factor: 0, ..RunConfig::default() };
+        let mut g = PassGovernor::new(&cfg, 2);
+        assert_eq!(g.after_pass(3), Verdict::Again);
+        assert_eq!(g.after_pass(2), Verdict::Again);
+        assert_eq!(g.after_pass(1), Verdict::Stop(StopReason::Cap));
+        let mut g = PassGovernor::new(&cfg, 2);
+        assert_eq!(g.after_pass(0), Verdict::Done);
+    }
+}

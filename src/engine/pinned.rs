@@ -1,0 +1,166 @@
+//! The pinned engine: a fixed team of workers, spawned once per run and pinned to cores, walks
+//! the phases of every step in lock step, separated by barriers. No locks anywhere: binning is
+//! an atomic counting sort, detection and resolution split supercell rows statically (per
+//! step, balanced by the work each row cost the step before), and a pass ends when the atomic
+//! pass counter shows nothing collided.
+//!
+//! Every worker runs the same control flow and takes the same decisions from the same shared
+//! counters, read after the same barrier, so no one has to broadcast them.
+
+use super::step::Lead;
+use super::world::{Buffers, Layout, World};
+use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
+use crate::binning;
+use crate::detect::detect_row;
+use crate::error::Result;
+use crate::resolve::supercell::Supercell;
+use crate::resolve::Strategy;
+use crate::scene::Scene;
+use crate::stats::{Clock, Phase, PhaseReport};
+use crate::team::{self, block, Barrier};
+use std::sync::atomic::Ordering::Relaxed;
+
+/// See the module documentation.
+pub struct PinnedEngine {
+    cfg: RunConfig,
+}
+
+impl PinnedEngine {
+    /// An engine with these settings.
+    pub fn new(cfg: RunConfig) -> Self {
+        PinnedEngine { cfg }
+    }
+}
+
+struct Ctx<'w, 'a> {
+    w: &'w World<'a>,
+    barrier: Barrier,
+    strategy: Supercell,
+    cfg: &'w RunConfig,
+    threads: usize,
+    steps: u64,
+}
+
+impl Engine for PinnedEngine {
+    fn run(&mut self, scene: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats> {
+        let threads = self.cfg.threads.max(1);
+        let lay = Layout::new(scene, &self.cfg);
+        let mut buf = Buffers::new(scene.n(), &lay, threads);
+        let steps = scene.steps;
+        let world = World::new(scene, &mut buf, &lay, self.cfg.tolerance);
+        let ctx = Ctx { w: &world, barrier: Barrier::new(threads), strategy: Supercell, cfg: &self.cfg, threads, steps };
+        let mut lead = Lead { obs, records: Vec::new(), error: None };
+        let (c0, rest, pinned) = team::run(threads, &self.cfg.pin, || worker(&ctx, 0, Some(&mut lead)), |w| worker(&ctx, w, None));
+        lead.result()?;
+        let mut clocks = vec![c0];
+        clocks.extend(rest);
+        let phases = self.cfg.stats.then(|| PhaseReport::merge(&clocks, std::mem::take(&mut lead.records)));
+        Ok(RunStats { phases, pinned_to: pinned })
+    }
+}
+
+fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
+    let Ctx { w, barrier, strategy, cfg, threads: t, steps } = ctx;
+    let (t, sd) = (*t, w.lay.sd);
+    let ids = block(w.n, t, wid);
+    let keys = block(w.lay.keys(), t, wid);
+    let mut clock = Clock::new(cfg.stats);
+    let sync = |clock: &mut Clock, phase: Phase| {
+        clock.arrive(phase);
+        barrier.wait();
+        clock.depart(phase);
+    };
+    let subs = strategy.subpasses();
+    let mut row_work = vec![0u64; sd];
+    for step in 1..=*steps {
+        clock.restart();
+        let cur = (step % 2) as usize;
+        if wid == 0 {
+            // Nobody reads these until after the move barrier; last step's values were read
+            // before the observe barrier.
+            for slot in &w.ctl.pass_hits {
+                slot.store(0, Relaxed);
+            }
+            w.ctl.candidates[cur].store(0, Relaxed);
+            w.ctl.examined.store(0, Relaxed);
+            w.ctl.energy.store(0.0, Relaxed);
+            w.ctl.max_speed.store(0.0, Relaxed);
+        }
+        binning::move_and_count(w, ids.clone());
+        sync(&mut clock, Phase::Move);
+        w.chunk_sum[wid].store(binning::count_sum(w, keys.clone()), Relaxed);
+        sync(&mut clock, Phase::Prefix);
+        let base: u64 = (0..wid).map(|j| w.chunk_sum[j].load(Relaxed)).sum();
+        binning::write_starts(w, keys.clone(), base, wid == t - 1);
+        sync(&mut clock, Phase::Prefix);
+        binning::scatter(w, ids.clone());
+        sync(&mut clock, Phase::Scatter);
+        binning::sort_and_gather(w, keys.clone());
+        sync(&mut clock, Phase::Gather);
+
+        // SAFETY: after the prefix phase, `start` is stable.
+        let bounds = unsafe { w.balance(step, t) };
+        let rows = bounds[wid]..bounds[wid + 1];
+        let mut cand = 0;
+        for row in rows.clone() {
+            // SAFETY: detection phase: `balance` gives every row to exactly one worker.
+            cand += unsafe { detect_row(w, row) };
+        }
+        w.ctl.candidates[cur].fetch_add(cand, Relaxed);
+        sync(&mut clock, Phase::Detect);
+
+        let mut gov = PassGovernor::new(cfg, w.ctl.candidates[cur].load(Relaxed));
+        let mut stop = None;
+        for pass in 0usize.. {
+            if wid == 0 {
+                // Slot (pass + 1) % 3 was last read after pass - 2, two barriers ago at least.
+                w.ctl.pass_hits[(pass + 1) % 3].store(0, Relaxed);
+            }
+            for sub in 0..subs {
+                let stamp = (pass * subs + sub + 2) as u32;
+                let mut hits = 0;
+                for row in rows.clone() {
+                    // SAFETY: resolve phase: this worker alone runs row `row`; the strategy
+                    // makes the units of one sub-pass disjoint across rows.
+                    let work = unsafe { strategy.run_row(w, row, sub, stamp) };
+                    hits += work.hits;
+                    row_work[row] += work.examined;
+                }
+                if hits > 0 {
+                    w.ctl.pass_hits[pass % 3].fetch_add(hits, Relaxed);
+                }
+                sync(&mut clock, Phase::Resolve);
+            }
+            match gov.after_pass(w.ctl.pass_hits[pass % 3].load(Relaxed)) {
+                Verdict::Again => {}
+                Verdict::Done => break,
+                Verdict::Stop(reason) => {
+                    stop = Some(reason);
+                    break;
+                }
+            }
+        }
+        let mut examined = 0;
+        for row in rows {
+            w.work[cur * sd + row].store(row_work[row], Relaxed);
+            examined += row_work[row];
+            row_work[row] = 0;
+        }
+        w.ctl.examined.fetch_add(examined, Relaxed);
+        let (e, vmax) = binning::write_back(w, keys.clone());
+        w.ctl.energy.fetch_add(e, Relaxed);
+        w.ctl.max_speed.fetch_max(vmax, Relaxed);
+        sync(&mut clock, Phase::WriteBack);
+        if let Some(lead) = lead.as_deref_mut() {
+            let examined = w.ctl.examined.load(Relaxed);
+            // SAFETY: observe phase: every other worker waits at the barrier below.
+            unsafe { lead.finish_step(w, cfg, step, &gov, stop, examined) };
+        }
+        sync(&mut clock, Phase::Observe);
+        clock.end_step();
+        if w.ctl.abort.load(Relaxed) {
+            break;
+        }
+    }
+    clock
+}

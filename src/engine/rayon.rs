@@ -1,0 +1,106 @@
+//! The rayon baseline: the same phases, kernels and schedule as the pinned engine, driven by
+//! rayon's fork-join parallel iterators instead of a pinned team and barriers. It gives the
+//! bit-identical result (the schedule, not the executor, fixes the order of resolution), so
+//! the benchmark compares executors alone.
+
+use super::step::Lead;
+use super::world::{Buffers, Layout, World};
+use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
+use crate::binning;
+use crate::detect::detect_row;
+use crate::error::{Error, Result};
+use crate::resolve::supercell::Supercell;
+use crate::resolve::{Strategy, SubpassWork};
+use crate::scene::Scene;
+use crate::stats::PhaseReport;
+use crate::team::block;
+use rayon::prelude::*;
+use std::sync::atomic::Ordering::Relaxed;
+
+/// See the module documentation.
+pub struct RayonEngine {
+    cfg: RunConfig,
+}
+
+impl RayonEngine {
+    /// An engine with these settings (pinning is rayon's business and is ignored).
+    pub fn new(cfg: RunConfig) -> Self {
+        RayonEngine { cfg }
+    }
+}
+
+impl Engine for RayonEngine {
+    fn run(&mut self, scene: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats> {
+        let cfg = &self.cfg;
+        let threads = cfg.threads.max(1);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| Error::Usage(format!("cannot start {threads} rayon threads: {e}")))?;
+        let lay = Layout::new(scene, cfg);
+        // Several chunks per thread let rayon balance; the chunking never changes the result.
+        let chunks = 4 * threads;
+        let mut buf = Buffers::new(scene.n(), &lay, chunks);
+        let steps = scene.steps;
+        let w = World::new(scene, &mut buf, &lay, cfg.tolerance);
+        let mut lead = Lead { obs, records: Vec::new(), error: None };
+        let strategy = Supercell;
+        let (n, nkeys, sd) = (w.n, lay.keys(), lay.sd);
+        pool.install(|| {
+            for step in 1..=steps {
+                (0..chunks).into_par_iter().for_each(|c| binning::move_and_count(&w, block(n, chunks, c)));
+                (0..chunks).into_par_iter().for_each(|c| {
+                    w.chunk_sum[c].store(binning::count_sum(&w, block(nkeys, chunks, c)), Relaxed);
+                });
+                let mut base = vec![0u64; chunks];
+                for c in 1..chunks {
+                    base[c] = base[c - 1] + w.chunk_sum[c - 1].load(Relaxed);
+                }
+                (0..chunks).into_par_iter().for_each(|c| binning::write_starts(&w, block(nkeys, chunks, c), base[c], c == chunks - 1));
+                (0..chunks).into_par_iter().for_each(|c| binning::scatter(&w, block(n, chunks, c)));
+                (0..chunks).into_par_iter().for_each(|c| binning::sort_and_gather(&w, block(nkeys, chunks, c)));
+                // SAFETY: detection phase: each row is detected by exactly one task.
+                let cand: u64 = (0..sd).into_par_iter().map(|row| unsafe { detect_row(&w, row) }).sum();
+                let mut gov = PassGovernor::new(cfg, cand);
+                let mut stop = None;
+                let mut examined = 0;
+                for pass in 0usize.. {
+                    let mut hits = 0;
+                    for sub in 0..strategy.subpasses() {
+                        let stamp = (pass * strategy.subpasses() + sub + 2) as u32;
+                        // SAFETY: resolve phase: each row is run by one task; the strategy
+                        // makes the units of one sub-pass disjoint across rows.
+                        let work = (0..sd)
+                            .into_par_iter()
+                            .map(|row| unsafe { strategy.run_row(&w, row, sub, stamp) })
+                            .reduce(SubpassWork::default, |a, b| SubpassWork { hits: a.hits + b.hits, examined: a.examined + b.examined });
+                        hits += work.hits;
+                        examined += work.examined;
+                    }
+                    match gov.after_pass(hits) {
+                        Verdict::Again => {}
+                        Verdict::Done => break,
+                        Verdict::Stop(reason) => {
+                            stop = Some(reason);
+                            break;
+                        }
+                    }
+                }
+                let (e, vmax) = (0..chunks)
+                    .into_par_iter()
+                    .map(|c| binning::write_back(&w, block(nkeys, chunks, c)))
+                    .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1.max(b.1)));
+                w.ctl.energy.store(e, Relaxed);
+                w.ctl.max_speed.store(vmax, Relaxed);
+                // SAFETY: no task is running; this thread is the only one touching the world.
+                unsafe { lead.finish_step(&w, cfg, step, &gov, stop, examined) };
+                if w.ctl.abort.load(Relaxed) {
+                    break;
+                }
+            }
+        });
+        lead.result()?;
+        let phases = cfg.stats.then(|| PhaseReport::merge(&[], std::mem::take(&mut lead.records)));
+        Ok(RunStats { phases, pinned_to: Vec::new() })
+    }
+}

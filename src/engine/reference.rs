@@ -1,0 +1,98 @@
+//! The reference engine: single-threaded, plainly correct, deliberately simple. It is the
+//! yardstick that speed targets are ratios against, so it is not optimised further.
+//!
+//! Each step: move; bin into a grid of cells at least 2r wide; collect the overlapping pairs and
+//! the wall-overlapping discs once; then full passes over all of them, in the order found, until
+//! a pass resolves nothing.
+
+use super::{colliding_discs, Engine, OnCap, PassGovernor, RunConfig, RunStats, StepInfo, StepObserver, Verdict};
+use crate::error::{Error, Result};
+use crate::grid::{Bins, Grid};
+use crate::model::{self, PairGeom};
+use crate::scene::Scene;
+
+/// See the module documentation.
+pub struct ReferenceEngine {
+    cfg: RunConfig,
+}
+
+impl ReferenceEngine {
+    /// A reference engine with these settings (threads, supercells and pinning are ignored).
+    pub fn new(cfg: RunConfig) -> Self {
+        ReferenceEngine { cfg }
+    }
+}
+
+impl Engine for ReferenceEngine {
+    fn run(&mut self, s: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats> {
+        let grid = Grid::new(s.l, 2.0 * s.r, s.n());
+        let mut bins = Bins::default();
+        let mut pairs: Vec<(u32, u32)> = Vec::new();
+        let mut walls: Vec<u32> = Vec::new();
+        let (r, l, tol) = (s.r, s.l, self.cfg.tolerance);
+        for step in 1..=s.steps {
+            for i in 0..s.n() {
+                s.x[i] += s.vx[i];
+                s.y[i] += s.vy[i];
+            }
+            bins.rebuild(&grid, &s.x, &s.y);
+            walls.clear();
+            for &i in &bins.order {
+                if model::overlaps_wall(s.x[i as usize], s.y[i as usize], r, l) {
+                    walls.push(i);
+                }
+            }
+            pairs.clear();
+            bins.for_each_candidate(&grid, |a, b| {
+                let g = PairGeom::new(s.x[a as usize], s.y[a as usize], s.x[b as usize], s.y[b as usize]);
+                if model::overlaps(g.d2, r) {
+                    pairs.push((a, b));
+                }
+            });
+            let mut gov = PassGovernor::new(&self.cfg, (pairs.len() + walls.len()) as u64);
+            let mut unresolved = 0;
+            loop {
+                let mut hits = 0u64;
+                for &i in &walls {
+                    let i = i as usize;
+                    let (mut vx, mut vy) = (s.vx[i], s.vy[i]);
+                    hits += model::resolve_wall(s.x[i], s.y[i], &mut vx, &mut vy, r, l) as u64;
+                    s.vx[i] = vx;
+                    s.vy[i] = vy;
+                }
+                for &(a, b) in &pairs {
+                    let (a, b) = (a as usize, b as usize);
+                    let g = PairGeom::new(s.x[a], s.y[a], s.x[b], s.y[b]);
+                    let (mut v1x, mut v1y, mut v2x, mut v2y) = (s.vx[a], s.vy[a], s.vx[b], s.vy[b]);
+                    hits += model::resolve_pair(&g, (&mut v1x, &mut v1y), (&mut v2x, &mut v2y), tol) as u64;
+                    s.vx[a] = v1x;
+                    s.vy[a] = v1y;
+                    s.vx[b] = v2x;
+                    s.vy[b] = v2y;
+                }
+                match gov.after_pass(hits) {
+                    Verdict::Again => {}
+                    Verdict::Done => break,
+                    Verdict::Stop(reason) => {
+                        let left = colliding_discs(s, pairs.iter().copied(), tol);
+                        if self.cfg.on_cap == OnCap::Fail {
+                            return Err(Error::NonConvergence(gov.failure(step, reason, left)));
+                        }
+                        unresolved = left as u64;
+                        break;
+                    }
+                }
+            }
+            let info = StepInfo {
+                step,
+                passes: gov.passes(),
+                pairs: pairs.len() as u64,
+                wall_discs: walls.len() as u64,
+                collisions: gov.collisions(),
+                unresolved,
+            };
+            obs.after_step(s, &info)?;
+        }
+        Ok(RunStats::default())
+    }
+}

@@ -1,0 +1,82 @@
+//! The end of a step, the same for every parallel driver: turn the counters into a
+//! [`StepInfo`], handle a step that did not converge, and call the observer.
+
+use super::world::World;
+use super::{colliding_discs, OnCap, PassGovernor, RunConfig, StepInfo, StepObserver, StopReason};
+use crate::error::{Error, Result};
+use crate::stats::StepRecord;
+use std::sync::atomic::Ordering::Relaxed;
+
+/// What the lead keeps across steps.
+pub struct Lead<'o> {
+    /// Receives every step.
+    pub obs: &'o mut dyn StepObserver,
+    /// Per-step records (only with `--stats`).
+    pub records: Vec<StepRecord>,
+    /// The error that stopped the run.
+    pub error: Option<Error>,
+}
+
+impl Lead<'_> {
+    /// Finish step `step`. Must run while no worker writes the scene or the arenas (after the
+    /// write-back barrier). Sets `w.ctl.abort` if the run must stop.
+    ///
+    /// # Safety
+    /// Observe phase, on one thread only, with every other worker waiting at a barrier.
+    pub unsafe fn finish_step(
+        &mut self,
+        w: &World,
+        cfg: &RunConfig,
+        step: u64,
+        gov: &PassGovernor,
+        stop: Option<StopReason>,
+        examined: u64,
+    ) {
+        // SAFETY: observe phase; see the function's contract.
+        let scene = unsafe { w.scene() };
+        // SAFETY: arenas are written only in detection, which is over for this step.
+        let rows = unsafe { w.rows.slice(0..w.rows.len()) };
+        let pairs: u64 = rows.iter().map(|a| a.pairs.len() as u64).sum();
+        let walls: u64 = rows.iter().map(|a| a.walls.len() as u64).sum();
+        let mut unresolved = 0;
+        if let Some(reason) = stop {
+            // SAFETY: `order` is fixed since the scatter phase.
+            let order = unsafe { w.order.slice(0..w.n) };
+            let ids = rows.iter().flat_map(|a| a.pairs.iter()).map(|p| (order[p.a as usize], order[p.b as usize]));
+            let left = colliding_discs(scene, ids, cfg.tolerance);
+            if cfg.on_cap == OnCap::Fail {
+                self.fail(w, Error::NonConvergence(gov.failure(step, reason, left)));
+                return;
+            }
+            unresolved = left as u64;
+        }
+        let info = StepInfo { step, passes: gov.passes(), pairs, wall_discs: walls, collisions: gov.collisions(), unresolved };
+        if cfg.stats {
+            self.records.push(StepRecord {
+                step,
+                passes: info.passes,
+                pairs,
+                collisions: info.collisions,
+                examined,
+                energy: w.ctl.energy.load(Relaxed),
+                max_speed: w.ctl.max_speed.load(Relaxed),
+            });
+        }
+        if let Err(e) = self.obs.after_step(scene, &info) {
+            self.fail(w, e);
+        }
+    }
+
+    fn fail(&mut self, w: &World, e: Error) {
+        self.error = Some(e);
+        w.ctl.abort.store(true, Relaxed);
+    }
+
+    /// The run's result.
+    pub fn result(&mut self) -> Result<()> {
+        match self.error.take() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+}

@@ -1,0 +1,308 @@
+//! The state a parallel run shares between workers: the scene arrays, the binning arrays, the
+//! per-row pair arenas and the flags of the resolve loop. Allocated once per run; every phase
+//! kernel (`binning`, `detect`, `resolve`) works on a [`World`] and a range it owns.
+
+use super::RunConfig;
+use crate::detect::RowArena;
+use crate::grid::Grid;
+use crate::scene::Scene;
+use crate::team::SharedSlice;
+use atomic_float::AtomicF64;
+use crossbeam::utils::CachePadded;
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64};
+
+/// Cells grouped into supercells of `k x k`. Cells are numbered supercell by supercell (a
+/// cell's *key*), so the discs of one supercell are contiguous once sorted by key: resolution
+/// then reads velocities from a compact block instead of all over memory.
+#[derive(Clone, Debug)]
+pub struct Layout {
+    /// The detection grid.
+    pub grid: Grid,
+    /// Supercell side in cells.
+    pub k: usize,
+    /// Supercells per side.
+    pub sd: usize,
+}
+
+impl Layout {
+    /// The layout for a scene and settings.
+    pub fn new(s: &Scene, cfg: &RunConfig) -> Self {
+        let reach = cfg.cell_radii.max(2.0) * s.r;
+        let grid = Grid::new(s.l, reach, s.n());
+        let k = cfg.supercell.clamp(1, grid.dim);
+        let sd = grid.dim.div_ceil(k);
+        Layout { grid, k, sd }
+    }
+
+    /// Number of keys (cells, padded to whole supercells).
+    pub fn keys(&self) -> usize {
+        self.sd * self.sd * self.k * self.k
+    }
+
+    /// Number of supercells.
+    pub fn supercells(&self) -> usize {
+        self.sd * self.sd
+    }
+
+    /// Key of the cell at `(col, row)`.
+    #[inline]
+    pub fn key(&self, col: usize, row: usize) -> usize {
+        let k = self.k;
+        (((row / k) * self.sd + col / k) * k + row % k) * k + col % k
+    }
+
+    /// Key of the cell holding a position.
+    #[inline]
+    pub fn key_of(&self, x: f64, y: f64) -> usize {
+        self.key(self.grid.coord(x), self.grid.coord(y))
+    }
+}
+
+/// Owned buffers behind a [`World`].
+pub struct Buffers {
+    pub(crate) key_of: Vec<u32>,
+    pub(crate) counts: Vec<AtomicU32>,
+    pub(crate) start: Vec<u32>,
+    pub(crate) order: Vec<u32>,
+    pub(crate) sx: Vec<f64>,
+    pub(crate) sy: Vec<f64>,
+    pub(crate) svx: Vec<f64>,
+    pub(crate) svy: Vec<f64>,
+    pub(crate) rows: Vec<RowArena>,
+    pub(crate) changed: Vec<AtomicU32>,
+    pub(crate) work: Vec<AtomicU64>,
+    pub(crate) chunk_sum: Vec<CachePadded<AtomicU64>>,
+}
+
+impl Buffers {
+    /// Buffers for `n` discs on `lay`, for `threads` workers.
+    pub fn new(n: usize, lay: &Layout, threads: usize) -> Self {
+        Buffers {
+            key_of: vec![0; n],
+            counts: (0..lay.keys()).map(|_| AtomicU32::new(0)).collect(),
+            start: vec![0; lay.keys() + 1],
+            order: vec![0; n],
+            sx: vec![0.0; n],
+            sy: vec![0.0; n],
+            svx: vec![0.0; n],
+            svy: vec![0.0; n],
+            rows: (0..lay.sd).map(|_| RowArena::new(lay.sd)).collect(),
+            changed: (0..lay.supercells()).map(|_| AtomicU32::new(0)).collect(),
+            work: (0..2 * lay.sd).map(|_| AtomicU64::new(0)).collect(),
+            chunk_sum: (0..threads.max(1)).map(|_| CachePadded::new(AtomicU64::new(0))).collect(),
+        }
+    }
+}
+
+/// Loop-control words shared by the team. Slots rotate (by pass mod 3, by step mod 2) so a
+/// counter is never reset while a slow worker may still read its last value.
+pub struct Control {
+    /// Collisions resolved in pass `p`, in slot `p % 3`.
+    pub pass_hits: [CachePadded<AtomicU64>; 3],
+    /// Candidates (pairs + wall discs) of step `s`, in slot `s % 2`.
+    pub candidates: [CachePadded<AtomicU64>; 2],
+    /// Candidates examined in the whole step (statistics).
+    pub examined: CachePadded<AtomicU64>,
+    /// Set by worker 0 when the run must stop (error in an observer, non-convergence).
+    pub abort: AtomicBool,
+    /// Sum of `vx^2 + vy^2` after the step (a diagnostic reduction, no lock).
+    pub energy: AtomicF64,
+    /// Largest speed after the step.
+    pub max_speed: AtomicF64,
+}
+
+impl Default for Control {
+    fn default() -> Self {
+        let z = || CachePadded::new(AtomicU64::new(0));
+        Control {
+            pass_hits: [z(), z(), z()],
+            candidates: [z(), z()],
+            examined: z(),
+            abort: AtomicBool::new(false),
+            energy: AtomicF64::new(0.0),
+            max_speed: AtomicF64::new(0.0),
+        }
+    }
+}
+
+/// Shared views of the scene and the buffers for one run.
+pub struct World<'a> {
+    /// Layout of cells and supercells.
+    pub lay: &'a Layout,
+    /// Radius.
+    pub r: f64,
+    /// Side of the box.
+    pub l: f64,
+    /// Approach tolerance.
+    pub tol: f64,
+    /// Number of discs.
+    pub n: usize,
+    scene: *const Scene,
+    /// Scene arrays, by id.
+    pub x: SharedSlice<'a, f64>,
+    /// See `x`.
+    pub y: SharedSlice<'a, f64>,
+    /// See `x`.
+    pub vx: SharedSlice<'a, f64>,
+    /// See `x`.
+    pub vy: SharedSlice<'a, f64>,
+    /// Key of each disc's cell, by id (written in the move phase).
+    pub key_of: SharedSlice<'a, u32>,
+    /// Per-key counts, then scatter cursors.
+    pub counts: &'a [AtomicU32],
+    /// Start of each key's discs in the sorted order (`keys + 1` entries).
+    pub start: SharedSlice<'a, u32>,
+    /// Disc ids sorted by key, by id within a key.
+    pub order: SharedSlice<'a, u32>,
+    /// Positions and velocities in sorted order (index = position in `order`).
+    pub sx: SharedSlice<'a, f64>,
+    /// See `sx`.
+    pub sy: SharedSlice<'a, f64>,
+    /// See `sx`.
+    pub svx: SharedSlice<'a, f64>,
+    /// See `sx`.
+    pub svy: SharedSlice<'a, f64>,
+    /// One pair arena per supercell row.
+    pub rows: SharedSlice<'a, RowArena>,
+    /// Stamp of the last sub-pass that changed a velocity in each supercell.
+    pub changed: &'a [AtomicU32],
+    /// Resolution work per supercell row, slot `step % 2`, for balancing the next step.
+    pub work: &'a [AtomicU64],
+    /// Per-worker partial sums of the prefix-sum phase.
+    pub chunk_sum: &'a [CachePadded<AtomicU64>],
+    /// Loop control.
+    pub ctl: Control,
+}
+
+// SAFETY: `scene` is only dereferenced in phases where no worker writes the scene (see
+// `World::scene`); everything else is atomics or `SharedSlice`, which are Sync.
+unsafe impl Sync for World<'_> {}
+
+impl<'a> World<'a> {
+    /// Views of `scene` and `buf`. The scene's vectors must not be resized while the world lives.
+    pub fn new(scene: &'a mut Scene, buf: &'a mut Buffers, lay: &'a Layout, tol: f64) -> Self {
+        let n = scene.n();
+        let (r, l) = (scene.r, scene.l);
+        let ptr: *const Scene = scene;
+        World {
+            lay,
+            r,
+            l,
+            tol,
+            n,
+            scene: ptr,
+            x: SharedSlice::new(&mut scene.x),
+            y: SharedSlice::new(&mut scene.y),
+            vx: SharedSlice::new(&mut scene.vx),
+            vy: SharedSlice::new(&mut scene.vy),
+            key_of: SharedSlice::new(&mut buf.key_of),
+            counts: &buf.counts,
+            start: SharedSlice::new(&mut buf.start),
+            order: SharedSlice::new(&mut buf.order),
+            sx: SharedSlice::new(&mut buf.sx),
+            sy: SharedSlice::new(&mut buf.sy),
+            svx: SharedSlice::new(&mut buf.svx),
+            svy: SharedSlice::new(&mut buf.svy),
+            rows: SharedSlice::new(&mut buf.rows),
+            changed: &buf.changed,
+            work: &buf.work,
+            chunk_sum: &buf.chunk_sum,
+            ctl: Control::default(),
+        }
+    }
+
+    /// The scene, in id order.
+    ///
+    /// # Safety
+    /// Only in a phase in which no worker writes the scene arrays (between the write-back
+    /// barrier and the barrier that starts the next move).
+    pub unsafe fn scene(&self) -> &Scene {
+        // SAFETY: the pointer came from a live `&mut Scene` borrowed for 'a; the caller
+        // guarantees no concurrent writes, and the SharedSlices hold no references.
+        unsafe { &*self.scene }
+    }
+
+    /// The range of sorted positions holding keys `keys`.
+    ///
+    /// # Safety
+    /// Only after the prefix-sum phase of this step (when `start` is written and stable).
+    #[inline]
+    pub unsafe fn sorted_range(&self, keys: std::ops::Range<usize>) -> std::ops::Range<usize> {
+        // SAFETY: `start` is written only in the prefix phase, before the caller's phase.
+        unsafe { self.start.get(keys.start) as usize..self.start.get(keys.end) as usize }
+    }
+
+    /// Split supercell rows into `parts` contiguous blocks of about equal expected work
+    /// (discs in the row plus the resolution work the row cost in the previous step). Every
+    /// worker computes the same split from the same data, so no one has to publish it.
+    ///
+    /// # Safety
+    /// Only after the prefix-sum phase of step `step` (reads `start`).
+    pub unsafe fn balance(&self, step: u64, parts: usize) -> Vec<usize> {
+        let lay = self.lay;
+        let prev = ((step + 1) % 2) as usize * lay.sd;
+        let kk = lay.k * lay.k;
+        let weight: Vec<u64> = (0..lay.sd)
+            .map(|row| {
+                // SAFETY: see the function's contract.
+                let discs = unsafe { self.sorted_range(row * lay.sd * kk..(row + 1) * lay.sd * kk) }.len() as u64;
+                discs + self.work[prev + row].load(std::sync::atomic::Ordering::Relaxed)
+            })
+            .collect();
+        split_by_weight(&weight, parts)
+    }
+}
+
+/// Boundaries `b[0] = 0 <= b[1] <= ... <= b[parts] = len` splitting `weight` into blocks of
+/// about equal sum.
+pub fn split_by_weight(weight: &[u64], parts: usize) -> Vec<usize> {
+    let total: u64 = weight.iter().sum::<u64>().max(1);
+    let mut bounds = vec![0usize; parts + 1];
+    let mut acc = 0u64;
+    let mut part = 1;
+    for (i, &w) in weight.iter().enumerate() {
+        acc += w;
+        while part < parts && acc * parts as u64 >= total * part as u64 {
+            bounds[part] = i + 1;
+            part += 1;
+        }
+    }
+    for b in bounds.iter_mut().skip(part) {
+        *b = weight.len();
+    }
+    bounds[parts] = weight.len();
+    bounds
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn split_balances_and_covers() {
+        assert_eq!(split_by_weight(&[1, 1, 1, 1], 2), vec![0, 2, 4]);
+        assert_eq!(split_by_weight(&[0, 0, 0, 10], 2), vec![0, 4, 4]);
+        assert_eq!(split_by_weight(&[5, 1, 1, 1, 1, 1], 2), vec![0, 1, 6]);
+        let b = split_by_weight(&[3; 7], 5);
+        assert_eq!((b[0], b[5]), (0, 7));
+        assert!(b.windows(2).all(|w| w[0] <= w[1]));
+        assert_eq!(split_by_weight(&[], 3), vec![0, 0, 0, 0]);
+    }
+
+    #[test]
+    fn keys_group_supercells() {
+        let s = Scene::new(100.0, 1.0, 0);
+        let cfg = RunConfig { supercell: 3, ..RunConfig::default() };
+        let lay = Layout::new(&s, &cfg);
+        let mut seen = vec![false; lay.keys()];
+        for row in 0..lay.grid.dim {
+            for col in 0..lay.grid.dim {
+                let k = lay.key(col, row);
+                assert!(!seen[k]);
+                seen[k] = true;
+                let sc = (row / 3) * lay.sd + col / 3;
+                assert_eq!(k / 9, sc);
+            }
+        }
+    }
+}

@@ -1,0 +1,78 @@
+//! Errors as values: every failure a user can cause carries a message that says what to fix.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// Everything that can stop a `collide` command.
+#[derive(Debug)]
+pub enum Error {
+    /// A file could not be read or written.
+    Io {
+        /// The file involved.
+        path: PathBuf,
+        /// What the operating system said.
+        source: std::io::Error,
+    },
+    /// A malformed input or trace file: which file, which line (1-based, 0 for "whole file").
+    Parse {
+        /// The file that was read.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What was wrong there.
+        msg: String,
+    },
+    /// The resolve loop did not finish a step.
+    NonConvergence(crate::engine::NonConvergence),
+    /// The validator found violations (with `--check` or `collide check`).
+    Invalid(String),
+    /// A bad combination of options or settings.
+    Usage(String),
+}
+
+impl Error {
+    /// An I/O error on `path`.
+    pub fn io(path: &Path, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    /// A parse error at `line` of `path`.
+    pub fn parse(path: &Path, line: usize, msg: impl Into<String>) -> Self {
+        Error::Parse {
+            path: path.to_path_buf(),
+            line,
+            msg: msg.into(),
+        }
+    }
+
+    /// The process exit code for this error: 2 for bad input or usage, 3 for a run that did not
+    /// converge, 4 for a failed validation, 1 for I/O.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Error::Io { .. } => 1,
+            Error::Parse { .. } | Error::Usage(_) => 2,
+            Error::NonConvergence(_) => 3,
+            Error::Invalid(_) => 4,
+        }
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::Io { path, source } => write!(f, "{}: {}", path.display(), source),
+            Error::Parse { path, line, msg } => write!(f, "{}:{}: {}", path.display(), line, msg),
+            Error::NonConvergence(nc) => write!(f, "{nc}"),
+            Error::Invalid(msg) => write!(f, "validation failed: {msg}"),
+            Error::Usage(msg) => write!(f, "{msg}"),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+/// Result with [`Error`].
+pub type Result<T> = std::result::Result<T, Error>;

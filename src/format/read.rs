@@ -1,0 +1,267 @@
+//! Readers for the course's input format and for traces. Every malformed file is an error that
+//! names the file, the line and what was wrong; nothing here panics on bad input.
+
+use crate::error::{Error, Result};
+use crate::scene::Scene;
+use std::path::Path;
+
+/// Read and parse an input scene.
+pub fn read_scene(path: &Path) -> Result<Scene> {
+    let text = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let text = String::from_utf8(text).map_err(|e| {
+        let line = 1 + e.as_bytes()[..e.utf8_error().valid_up_to()]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count();
+        Error::parse(path, line, "the file is not text (invalid UTF-8)")
+    })?;
+    parse_scene(path, &text)
+}
+
+fn header<'a>(
+    path: &Path,
+    lines: &mut impl Iterator<Item = (usize, &'a str)>,
+    what: &str,
+) -> Result<(usize, i64)> {
+    let Some((no, line)) = lines.next() else {
+        return Err(Error::parse(path, 0, format!("the file ends before the header line for {what}")));
+    };
+    let mut toks = line.split_ascii_whitespace();
+    let Some(tok) = toks.next() else {
+        return Err(Error::parse(path, no, format!("expected {what} (an integer), found an empty line")));
+    };
+    if toks.next().is_some() {
+        return Err(Error::parse(path, no, format!("expected only {what} (one integer) on this line, found {} values", line.split_ascii_whitespace().count())));
+    }
+    let v: i64 = tok
+        .parse()
+        .map_err(|_| Error::parse(path, no, format!("expected {what} (an integer), found '{tok}'")))?;
+    Ok((no, v))
+}
+
+fn decimal(path: &Path, no: usize, tok: &str, what: &str) -> Result<f64> {
+    let v: f64 = tok
+        .parse()
+        .map_err(|_| Error::parse(path, no, format!("{what}: '{tok}' is not a number")))?;
+    if !v.is_finite() {
+        return Err(Error::parse(path, no, format!("{what}: '{tok}' is not a finite number")));
+    }
+    Ok(v)
+}
+
+/// Parse an input scene from text; `path` is used in messages only.
+pub fn parse_scene(path: &Path, text: &str) -> Result<Scene> {
+    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
+    let (_, n) = header(path, &mut lines, "N, the number of discs")?;
+    let (l_no, l) = header(path, &mut lines, "L, the side of the square")?;
+    let (r_no, r) = header(path, &mut lines, "r, the radius")?;
+    let (s_no, s) = header(path, &mut lines, "S, the number of steps")?;
+    if n < 0 {
+        return Err(Error::parse(path, 1, format!("N must not be negative, found {n}")));
+    }
+    if l <= 0 {
+        return Err(Error::parse(path, l_no, format!("L must be positive, found {l}")));
+    }
+    if r <= 0 {
+        return Err(Error::parse(path, r_no, format!("r must be positive, found {r}")));
+    }
+    if s < 0 {
+        return Err(Error::parse(path, s_no, format!("S must not be negative, found {s}")));
+    }
+    if n > u32::MAX as i64 / 2 {
+        return Err(Error::parse(path, 1, format!("N = {n} is more discs than collide supports ({})", u32::MAX / 2)));
+    }
+    let n = n as usize;
+    let mut scene = Scene::new(l as f64, r as f64, s as u64);
+    scene.x = vec![f64::NAN; n];
+    scene.y = vec![f64::NAN; n];
+    scene.vx = vec![f64::NAN; n];
+    scene.vy = vec![f64::NAN; n];
+    let mut seen_at = vec![0usize; n];
+    let mut count = 0usize;
+    let mut last_no = s_no;
+    for (no, line) in lines.by_ref() {
+        last_no = no;
+        if line.trim().is_empty() {
+            continue;
+        }
+        if count == n {
+            return Err(Error::parse(path, no, format!("extra line: the header says N = {n} discs, but there is more after the last one")));
+        }
+        let mut toks = line.split_ascii_whitespace();
+        let mut f = [""; 5];
+        let mut k = 0;
+        for t in toks.by_ref() {
+            if k < 5 {
+                f[k] = t;
+            }
+            k += 1;
+        }
+        if k != 5 {
+            return Err(Error::parse(path, no, format!("expected 5 values 'id x y vx vy', found {k}")));
+        }
+        let id: i64 = f[0]
+            .parse()
+            .map_err(|_| Error::parse(path, no, format!("id: '{}' is not an integer", f[0])))?;
+        if id < 0 || id as u64 >= n as u64 {
+            return Err(Error::parse(path, no, format!("id {id} is out of range 0..{}", n.saturating_sub(1))));
+        }
+        let id = id as usize;
+        if seen_at[id] != 0 {
+            return Err(Error::parse(path, no, format!("id {id} appears twice (first on line {})", seen_at[id])));
+        }
+        seen_at[id] = no;
+        scene.x[id] = decimal(path, no, f[1], "x")?;
+        scene.y[id] = decimal(path, no, f[2], "y")?;
+        scene.vx[id] = decimal(path, no, f[3], "vx")?;
+        scene.vy[id] = decimal(path, no, f[4], "vy")?;
+        count += 1;
+    }
+    if count < n {
+        return Err(Error::parse(path, last_no, format!("missing lines: the header says N = {n} discs, but the file has only {count}")));
+    }
+    Ok(scene)
+}
+
+/// Reads a trace one step at a time, so a long trace of many discs never sits in memory whole.
+/// Missing or repeated ids are not parse errors: they are reported in [`TraceStep::counts`] for
+/// the validator to judge.
+pub struct TraceReader<'a> {
+    path: &'a Path,
+    input: &'a Scene,
+    lines: std::iter::Peekable<std::iter::Enumerate<std::io::Lines<std::io::BufReader<std::fs::File>>>>,
+    next_step: u64,
+    last_no: usize,
+}
+
+/// One step of a trace.
+pub struct TraceStep {
+    /// The step number.
+    pub step: u64,
+    /// The state, by id (NaN where an id was missing).
+    pub scene: Scene,
+    /// How often each id appeared.
+    pub counts: Vec<u32>,
+}
+
+/// Open a trace written for `input` (which gives N, L, r and S).
+pub fn read_trace<'a>(path: &'a Path, input: &'a Scene) -> Result<TraceReader<'a>> {
+    use std::io::BufRead;
+    let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    Ok(TraceReader {
+        path,
+        input,
+        lines: std::io::BufReader::with_capacity(1 << 20, f).lines().enumerate().peekable(),
+        next_step: 1,
+        last_no: 0,
+    })
+}
+
+impl TraceReader<'_> {
+    fn parse_line(&self, no: usize, line: &str) -> Result<(u64, usize, [f64; 4])> {
+        let path = self.path;
+        let f: Vec<&str> = line.split_ascii_whitespace().collect();
+        if f.len() != 6 {
+            return Err(Error::parse(path, no, format!("expected 6 values 'step id x y vx vy', found {}", f.len())));
+        }
+        let step: u64 = f[0]
+            .parse()
+            .map_err(|_| Error::parse(path, no, format!("step: '{}' is not a non-negative integer", f[0])))?;
+        let id: usize = f[1]
+            .parse()
+            .map_err(|_| Error::parse(path, no, format!("id: '{}' is not a non-negative integer", f[1])))?;
+        if id >= self.input.n() {
+            return Err(Error::parse(path, no, format!("id {id} is out of range 0..{}", self.input.n().saturating_sub(1))));
+        }
+        let v = [
+            decimal(path, no, f[2], "x")?,
+            decimal(path, no, f[3], "y")?,
+            decimal(path, no, f[4], "vx")?,
+            decimal(path, no, f[5], "vy")?,
+        ];
+        Ok((step, id, v))
+    }
+
+    /// The next step, or None after step S. Steps must come in order 1..S with none skipped.
+    pub fn next_step(&mut self) -> Result<Option<TraceStep>> {
+        let n = self.input.n();
+        let step = self.next_step;
+        let mut scene = Scene::new(self.input.l, self.input.r, self.input.steps);
+        scene.x = vec![f64::NAN; n];
+        scene.y = vec![f64::NAN; n];
+        scene.vx = vec![f64::NAN; n];
+        scene.vy = vec![f64::NAN; n];
+        let mut counts = vec![0u32; n];
+        let mut lines_seen = 0usize;
+        while let Some((i, line)) = self.lines.peek() {
+            let no = i + 1;
+            let line = match line {
+                Ok(l) => l.clone(),
+                Err(e) => return Err(Error::parse(self.path, no, format!("unreadable line: {e}"))),
+            };
+            if line.trim().is_empty() {
+                self.lines.next();
+                continue;
+            }
+            let (s, id, v) = self.parse_line(no, &line)?;
+            if s != step {
+                if lines_seen > 0 && s == step + 1 {
+                    break;
+                }
+                return Err(Error::parse(self.path, no, format!("expected step {step} here, found step {s}")));
+            }
+            self.last_no = no;
+            self.lines.next();
+            lines_seen += 1;
+            counts[id] += 1;
+            scene.x[id] = v[0];
+            scene.y[id] = v[1];
+            scene.vx[id] = v[2];
+            scene.vy[id] = v[3];
+        }
+        if lines_seen == 0 {
+            if step <= self.input.steps && n > 0 {
+                return Err(Error::parse(self.path, self.last_no, format!("the trace ends before step {step} of {}", self.input.steps)));
+            }
+            return Ok(None);
+        }
+        if step > self.input.steps {
+            return Err(Error::parse(self.path, self.last_no, format!("the trace goes on past the last step {}", self.input.steps)));
+        }
+        self.next_step += 1;
+        Ok(Some(TraceStep { step, scene, counts }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(t: &str) -> Result<Scene> {
+        parse_scene(Path::new("t.in"), t)
+    }
+
+    #[test]
+    fn parses_out_of_order_ids() {
+        let s = parse("2\n10\n1\n5\n1 1 2 3 4\n0 5 6 7 8\n").unwrap();
+        assert_eq!(s.x, vec![5.0, 1.0]);
+        assert_eq!(s.vy, vec![8.0, 4.0]);
+        assert_eq!(s.steps, 5);
+    }
+
+    #[test]
+    fn messages_name_line_and_problem() {
+        let e = parse("2\n10\n1\n5\n0 1 2 3 4\n0 5 6 7 8\n").unwrap_err().to_string();
+        assert_eq!(e, "t.in:6: id 0 appears twice (first on line 5)");
+        let e = parse("1\n10\n1\n5\n0 1 2 nan 4\n").unwrap_err().to_string();
+        assert!(e.starts_with("t.in:5: vx:"), "{e}");
+        let e = parse("1\n10\n0\n5\n").unwrap_err().to_string();
+        assert_eq!(e, "t.in:3: r must be positive, found 0");
+    }
+
+    #[test]
+    fn empty_scene_is_legal() {
+        let s = parse("0\n10\n1\n0\n").unwrap();
+        assert_eq!(s.n(), 0);
+    }
+}

@@ -1,0 +1,144 @@
+//! Writers for the final state and the trace, byte for byte like the course's printer
+//! (`printf("%d %d %.8f %.8f %.8f %.8f\n")` with a zero of either sign written `0.00000000`).
+//!
+//! Files are written under a temporary name beside the target and renamed only when complete,
+//! so a failed or interrupted run never leaves a truncated file under the name asked for.
+
+use crate::error::{Error, Result};
+use crate::scene::Scene;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+fn push_fixed8(out: &mut Vec<u8>, v: f64) {
+    let start = out.len();
+    // `{:.8}` rounds the exact binary value half-to-even, as glibc's printf does.
+    write!(out, "{v:.8}").expect("writing to a Vec cannot fail");
+    if &out[start..] == b"-0.00000000" {
+        out.remove(start);
+    }
+}
+
+/// Append one output line `step i x y vx vy` to `out`.
+pub fn format_disc_line(out: &mut Vec<u8>, step: u64, id: usize, x: f64, y: f64, vx: f64, vy: f64) {
+    write!(out, "{step} {id} ").expect("writing to a Vec cannot fail");
+    push_fixed8(out, x);
+    out.push(b' ');
+    push_fixed8(out, y);
+    out.push(b' ');
+    push_fixed8(out, vx);
+    out.push(b' ');
+    push_fixed8(out, vy);
+    out.push(b'\n');
+}
+
+fn append_state(buf: &mut Vec<u8>, step: u64, s: &Scene) {
+    for i in 0..s.n() {
+        format_disc_line(buf, step, i, s.x[i], s.y[i], s.vx[i], s.vy[i]);
+    }
+}
+
+/// A file written under a temporary name and renamed over the target by [`AtomicFile::commit`].
+/// Dropped without commit, it removes the temporary file.
+pub struct AtomicFile {
+    target: PathBuf,
+    tmp: PathBuf,
+    out: Option<BufWriter<File>>,
+}
+
+impl AtomicFile {
+    /// Create the temporary file beside `target`.
+    pub fn create(target: &Path) -> Result<Self> {
+        let name = target
+            .file_name()
+            .ok_or_else(|| Error::Usage(format!("{}: not a file name", target.display())))?;
+        let mut tmp_name = std::ffi::OsString::from(".");
+        tmp_name.push(name);
+        tmp_name.push(format!(".tmp{}", std::process::id()));
+        let tmp = target.with_file_name(tmp_name);
+        let f = File::create(&tmp).map_err(|e| Error::io(target, e))?;
+        Ok(AtomicFile {
+            target: target.to_path_buf(),
+            tmp,
+            out: Some(BufWriter::with_capacity(1 << 20, f)),
+        })
+    }
+
+    /// Append bytes.
+    pub fn write_all(&mut self, bytes: &[u8]) -> Result<()> {
+        let out = self.out.as_mut().expect("not yet committed");
+        out.write_all(bytes).map_err(|e| Error::io(&self.target, e))
+    }
+
+    /// Flush, sync and rename over the target.
+    pub fn commit(mut self) -> Result<()> {
+        let out = self.out.take().expect("committed once");
+        let f = out
+            .into_inner()
+            .map_err(|e| Error::io(&self.target, e.into_error()))?;
+        f.sync_all().map_err(|e| Error::io(&self.target, e))?;
+        drop(f);
+        std::fs::rename(&self.tmp, &self.target).map_err(|e| Error::io(&self.target, e))
+    }
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if self.out.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Write the final state (`step` = S) to `path`, atomically.
+pub fn write_state(path: &Path, step: u64, s: &Scene) -> Result<()> {
+    let mut f = AtomicFile::create(path)?;
+    let mut buf = Vec::with_capacity(s.n() * 64);
+    append_state(&mut buf, step, s);
+    f.write_all(&buf)?;
+    f.commit()
+}
+
+/// A trace being written, one step at a time; renamed into place by [`TraceWriter::finish`].
+pub struct TraceWriter {
+    file: AtomicFile,
+    buf: Vec<u8>,
+}
+
+impl TraceWriter {
+    /// Start a trace at `path`.
+    pub fn create(path: &Path) -> Result<Self> {
+        Ok(TraceWriter {
+            file: AtomicFile::create(path)?,
+            buf: Vec::new(),
+        })
+    }
+
+    /// Append the state after `step`.
+    pub fn step(&mut self, step: u64, s: &Scene) -> Result<()> {
+        self.buf.clear();
+        append_state(&mut self.buf, step, s);
+        self.file.write_all(&self.buf)
+    }
+
+    /// Complete the trace.
+    pub fn finish(self) -> Result<()> {
+        self.file.commit()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matches_printf() {
+        let mut b = Vec::new();
+        format_disc_line(&mut b, 100, 7, 12.5, 3.0, -0.25, -0.0);
+        assert_eq!(String::from_utf8(b).unwrap(), "100 7 12.50000000 3.00000000 -0.25000000 0.00000000\n");
+        let mut b = Vec::new();
+        format_disc_line(&mut b, 1, 0, -1e-12, 0.123456785, 1e15, 2.5e-9);
+        // 0.123456785 is stored below the half, so it rounds down like printf does.
+        assert_eq!(String::from_utf8(b).unwrap(), "1 0 0.00000000 0.12345678 1000000000000000.00000000 0.00000000\n");
+    }
+}

@@ -1,0 +1,5 @@
+//! The `collide` command. All logic lives in the library; see `collide --help`.
+
+fn main() {
+    std::process::exit(collide::cli::main());
+}

@@ -1,0 +1,114 @@
+//! Running a scene: pick the engine, attach the observers the user asked for (trace, in-memory
+//! validation), time the run and summarise it.
+
+use crate::engine::{self, EngineKind, RunConfig, RunStats, StepInfo, StepObserver};
+use crate::error::{Error, Result};
+use crate::format::TraceWriter;
+use crate::scene::Scene;
+use crate::validate::Validator;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// Observers of a run: trace, validator and the per-step record.
+struct RunObserver {
+    trace: Option<TraceWriter>,
+    validator: Option<Validator>,
+    infos: Vec<StepInfo>,
+}
+
+impl StepObserver for RunObserver {
+    fn after_step(&mut self, scene: &Scene, info: &StepInfo) -> Result<()> {
+        if let Some(t) = &mut self.trace {
+            t.step(info.step, scene)?;
+        }
+        if let Some(v) = &mut self.validator {
+            v.check(info.step, scene);
+        }
+        self.infos.push(*info);
+        Ok(())
+    }
+}
+
+/// What a run did.
+#[derive(Debug)]
+pub struct Outcome {
+    /// Per-step records.
+    pub steps: Vec<StepInfo>,
+    /// Wall time of the simulation (without reading input and writing the final state).
+    pub wall: Duration,
+    /// Engine statistics.
+    pub stats: RunStats,
+    /// Validation report: None if not checked, Some(None) if valid, Some(Some(text)) if not.
+    pub validation: Option<Option<String>>,
+}
+
+/// Run `scene` in place with `kind`. With `trace`, writes every step there (atomically, only if
+/// the run succeeds); with `check`, validates every step in memory.
+pub fn simulate(scene: &mut Scene, kind: EngineKind, cfg: &RunConfig, trace: Option<&Path>, check: bool) -> Result<Outcome> {
+    let mut obs = RunObserver {
+        trace: trace.map(TraceWriter::create).transpose()?,
+        validator: check.then(|| Validator::new(scene, 20)),
+        infos: Vec::with_capacity(scene.steps.min(1 << 20) as usize),
+    };
+    let t0 = Instant::now();
+    let stats = engine::make(kind, cfg).run(scene, &mut obs)?;
+    let wall = t0.elapsed();
+    let validation = obs.validator.as_ref().map(|v| v.report());
+    if let Some(Some(report)) = &validation {
+        return Err(Error::Invalid(report.clone()));
+    }
+    if let Some(t) = obs.trace.take() {
+        t.finish()?;
+    }
+    Ok(Outcome { steps: obs.infos, wall, stats, validation })
+}
+
+/// A short human summary of a run.
+pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) -> String {
+    let steps = o.steps.len().max(1) as f64;
+    let sum = |f: fn(&StepInfo) -> u64| o.steps.iter().map(f).sum::<u64>() as f64;
+    let max_passes = o.steps.iter().map(|s| s.passes).max().unwrap_or(0);
+    let secs = o.wall.as_secs_f64();
+    let threads = if kind == EngineKind::Reference { 1 } else { cfg.threads };
+    let mut s = format!(
+        "collide: {} discs, L {}, r {}, density {:.3}, {} steps; engine {:?}, {} thread(s)\n",
+        scene.n(),
+        scene.l,
+        scene.r,
+        scene.density(),
+        o.steps.len(),
+        kind,
+        threads
+    );
+    s.push_str(&format!(
+        "wall time {:.3} s, {:.1} steps/s\n",
+        secs,
+        if secs > 0.0 { o.steps.len() as f64 / secs } else { f64::INFINITY }
+    ));
+    s.push_str(&format!(
+        "per step: {:.1} passes (max {}), {:.0} overlapping pairs, {:.0} wall discs, {:.0} collisions resolved\n",
+        sum(|i| i.passes) / steps,
+        max_passes,
+        sum(|i| i.pairs) / steps,
+        sum(|i| i.wall_discs) / steps,
+        sum(|i| i.collisions) / steps
+    ));
+    let cut = o.steps.iter().filter(|i| i.unresolved > 0).count();
+    if cut > 0 {
+        s.push_str(&format!(
+            "WARNING: {} step(s) ended with collisions left (--on-cap continue), {} disc-collisions in all\n",
+            cut,
+            sum(|i| i.unresolved)
+        ));
+    }
+    s.push_str(match &o.validation {
+        None => "validation: not checked (add --check)\n",
+        Some(None) => "validation: every step valid\n",
+        Some(Some(_)) => "validation: FAILED\n",
+    });
+    if !o.stats.pinned_to.is_empty() && cfg.show_pinning {
+        let cores: Vec<String> = o.stats.pinned_to.iter().map(|c| c.map_or("-".into(), |c| c.to_string())).collect();
+        s.push_str(&format!("workers pinned to cores: {}\n", cores.join(" ")));
+    }
+    s
+}

@@ -1,0 +1,61 @@
+//! The scene: box, radius, step count and the discs, stored as structure-of-arrays.
+//!
+//! The id of a disc is its index in the arrays, so the arrays are always in id order outside an
+//! engine; engines may keep private copies in another order but hand back id order.
+
+/// A square box `[0, l] x [0, l]` with `n` discs of radius `r`, run for `steps` steps.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scene {
+    /// Side of the square.
+    pub l: f64,
+    /// Radius of every disc.
+    pub r: f64,
+    /// Number of steps to run.
+    pub steps: u64,
+    /// Positions and velocities, by id.
+    pub x: Vec<f64>,
+    /// See `x`.
+    pub y: Vec<f64>,
+    /// See `x`.
+    pub vx: Vec<f64>,
+    /// See `x`.
+    pub vy: Vec<f64>,
+}
+
+impl Scene {
+    /// An empty scene.
+    pub fn new(l: f64, r: f64, steps: u64) -> Self {
+        Scene {
+            l,
+            r,
+            steps,
+            x: Vec::new(),
+            y: Vec::new(),
+            vx: Vec::new(),
+            vy: Vec::new(),
+        }
+    }
+
+    /// Number of discs.
+    pub fn n(&self) -> usize {
+        self.x.len()
+    }
+
+    /// Append a disc; its id is the current count.
+    pub fn push(&mut self, x: f64, y: f64, vx: f64, vy: f64) {
+        self.x.push(x);
+        self.y.push(y);
+        self.vx.push(vx);
+        self.vy.push(vy);
+    }
+
+    /// Area fraction `N pi r^2 / L^2`.
+    pub fn density(&self) -> f64 {
+        self.n() as f64 * std::f64::consts::PI * self.r * self.r / (self.l * self.l)
+    }
+
+    /// Sum of `vx^2 + vy^2` over all discs (the model's energy, up to a constant).
+    pub fn energy(&self) -> f64 {
+        self.vx.iter().zip(&self.vy).map(|(a, b)| a * a + b * b).sum()
+    }
+}

@@ -1,0 +1,143 @@
+//! Scene generator: the course's recipes as presets, plus free parameters. The same parameters
+//! and seed give the same scene on every machine (a fixed SplitMix64 stream, no platform RNG).
+
+use crate::scene::Scene;
+
+/// Parameters of a generated scene.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GenParams {
+    /// Number of discs.
+    pub n: usize,
+    /// Side of the square.
+    pub l: u64,
+    /// Radius.
+    pub r: u64,
+    /// Steps.
+    pub steps: u64,
+    /// Each velocity component is uniform in `[vmin, vmax]`.
+    pub vmin: f64,
+    /// See `vmin`.
+    pub vmax: f64,
+    /// Seed of the random stream.
+    pub seed: u64,
+}
+
+/// A named recipe.
+pub struct Preset {
+    /// Name used on the command line.
+    pub name: &'static str,
+    /// What it is.
+    pub about: &'static str,
+    /// Its parameters (seed 1).
+    pub params: GenParams,
+}
+
+const fn p(n: usize, l: u64, r: u64, steps: u64, vmin: f64, vmax: f64) -> GenParams {
+    GenParams {
+        n,
+        l,
+        r,
+        steps,
+        vmin,
+        vmax,
+        seed: 1,
+    }
+}
+
+/// The course's recipes (MODEL.md, "The inputs in data/") and the study families.
+pub const PRESETS: &[Preset] = &[
+    Preset { name: "rush-10k-0.7", about: "10 000 discs rushing to the upper-right corner, density 0.70", params: p(10_000, 10_000, 47, 100, 2.0, 5.0) },
+    Preset { name: "rush-10k-0.8", about: "10 000 discs, corner rush, density 0.80", params: p(10_000, 10_000, 50, 100, 2.0, 5.0) },
+    Preset { name: "rush-10k-0.9", about: "10 000 discs, corner rush, density 0.88 (the standard/ recipe)", params: p(10_000, 10_000, 53, 100, 2.0, 5.0) },
+    Preset { name: "rush-100k-0.7", about: "100 000 discs, corner rush, L 20000, r 30, density 0.71", params: p(100_000, 20_000, 30, 100, 2.0, 5.0) },
+    Preset { name: "rush-100k-0.8", about: "100 000 discs, corner rush, L 20000, r 32, density 0.80", params: p(100_000, 20_000, 32, 100, 2.0, 5.0) },
+    Preset { name: "rush-100k-0.9", about: "100 000 discs, corner rush, L 20000, r 34, density 0.91", params: p(100_000, 20_000, 34, 100, 2.0, 5.0) },
+    Preset { name: "rush-1m-0.9", about: "1 000 000 discs, corner rush, L 63246, r 34, density 0.91", params: p(1_000_000, 63_246, 34, 100, 2.0, 5.0) },
+    Preset { name: "random-1k", about: "1000 discs of radius 1 with velocities in [-0.5, 0.5] (the small/ recipe)", params: p(1000, 186, 1, 100, -0.5, 0.5) },
+    Preset { name: "random-10k-0.5", about: "10 000 discs, velocities in [-5, 5], density 0.5", params: p(10_000, 10_000, 40, 100, -5.0, 5.0) },
+];
+
+/// Look up a preset by name.
+pub fn preset(name: &str) -> Option<&'static Preset> {
+    PRESETS.iter().find(|p| p.name == name)
+}
+
+/// The side `L` that gives `n` discs of radius `r` the area fraction `density`.
+pub fn side_for_density(n: usize, r: u64, density: f64) -> u64 {
+    ((n as f64 * std::f64::consts::PI * (r * r) as f64 / density).sqrt().round() as u64).max(1)
+}
+
+/// SplitMix64: tiny, fast, and fixed forever, so generated scenes never change.
+struct SplitMix(u64);
+
+impl SplitMix {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[0, 1)` with 53 random bits.
+    fn unit(&mut self) -> f64 {
+        (self.next() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+}
+
+/// Generate a scene: positions uniform in `[r, L - r]` (the whole square when it is narrower
+/// than a disc), velocity components uniform in `[vmin, vmax]`.
+pub fn generate(p: &GenParams) -> Scene {
+    let mut rng = SplitMix(p.seed ^ 0x636f_6c6c_6964_65);
+    let l = p.l as f64;
+    let r = p.r as f64;
+    let (lo, hi) = if 2.0 * r < l { (r, l - r) } else { (0.0, l) };
+    let mut s = Scene::new(l, r, p.steps);
+    for _ in 0..p.n {
+        let x = rng.range(lo, hi);
+        let y = rng.range(lo, hi);
+        let vx = rng.range(p.vmin, p.vmax);
+        let vy = rng.range(p.vmin, p.vmax);
+        s.push(x, y, vx, vy);
+    }
+    s
+}
+
+/// The input file text of a scene (decimals printed to round-trip exactly).
+pub fn scene_text(s: &Scene) -> String {
+    use std::fmt::Write;
+    let mut out = String::with_capacity(s.n() * 80 + 64);
+    writeln!(out, "{}\n{}\n{}\n{}", s.n(), s.l, s.r, s.steps).unwrap();
+    for i in 0..s.n() {
+        writeln!(out, "{} {:?} {:?} {:?} {:?}", i, s.x[i], s.y[i], s.vx[i], s.vy[i]).unwrap();
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn same_seed_same_scene() {
+        let a = generate(&preset("random-1k").unwrap().params);
+        let b = generate(&preset("random-1k").unwrap().params);
+        assert_eq!(a, b);
+        let mut q = preset("random-1k").unwrap().params.clone();
+        q.seed = 2;
+        assert_ne!(a, generate(&q));
+    }
+
+    #[test]
+    fn presets_have_the_stated_density() {
+        for pr in PRESETS {
+            let s = Scene::new(pr.params.l as f64, pr.params.r as f64, 0);
+            let d = pr.params.n as f64 * std::f64::consts::PI * s.r * s.r / (s.l * s.l);
+            assert!(d > 0.0 && d < 0.95, "{} has density {d}", pr.name);
+        }
+    }
+}

@@ -1,0 +1,222 @@
+//! Statistics: per-phase latency of every step in `hdrhistogram`s. Each worker records into its
+//! own [`Clock`] (no locks, no sharing while recording); the clocks are merged after the run.
+
+use hdrhistogram::Histogram;
+use serde_json::{json, Value};
+use std::time::Instant;
+
+/// The phases of a step, in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// Move discs and count them per cell.
+    Move = 0,
+    /// Prefix sum of the counts.
+    Prefix,
+    /// Scatter ids to their slots.
+    Scatter,
+    /// Sort inside cells and gather into cell order.
+    Gather,
+    /// Find overlapping pairs and wall discs.
+    Detect,
+    /// All resolution passes.
+    Resolve,
+    /// Write velocities back to id order.
+    WriteBack,
+    /// Trace, validation and per-step bookkeeping.
+    Observe,
+}
+
+/// Number of phases.
+pub const NPHASES: usize = 8;
+/// Phase names, indexed by `Phase as usize`.
+pub const PHASE_NAMES: [&str; NPHASES] = ["move", "prefix", "scatter", "gather", "detect", "resolve", "writeback", "observe"];
+
+fn hist() -> Histogram<u64> {
+    Histogram::new(3).expect("3 significant figures is a valid precision")
+}
+
+/// One worker's stopwatch. Inactive clocks cost one branch per call.
+pub struct Clock {
+    on: bool,
+    last: Instant,
+    busy: [u64; NPHASES],
+    wait: [u64; NPHASES],
+    /// Per-phase busy time per step (ns).
+    pub busy_hist: Vec<Histogram<u64>>,
+    /// Per-phase barrier wait per step (ns).
+    pub wait_hist: Vec<Histogram<u64>>,
+}
+
+impl Clock {
+    /// A clock that records only if `on`.
+    pub fn new(on: bool) -> Self {
+        Clock {
+            on,
+            last: Instant::now(),
+            busy: [0; NPHASES],
+            wait: [0; NPHASES],
+            busy_hist: if on { (0..NPHASES).map(|_| hist()).collect() } else { Vec::new() },
+            wait_hist: if on { (0..NPHASES).map(|_| hist()).collect() } else { Vec::new() },
+        }
+    }
+
+    /// Start timing now.
+    #[inline]
+    pub fn restart(&mut self) {
+        if self.on {
+            self.last = Instant::now();
+        }
+    }
+
+    /// The worker finished its share of `phase` and arrives at the barrier.
+    #[inline]
+    pub fn arrive(&mut self, phase: Phase) {
+        if self.on {
+            let now = Instant::now();
+            self.busy[phase as usize] += (now - self.last).as_nanos() as u64;
+            self.last = now;
+        }
+    }
+
+    /// The barrier after `phase` let the worker go.
+    #[inline]
+    pub fn depart(&mut self, phase: Phase) {
+        if self.on {
+            let now = Instant::now();
+            self.wait[phase as usize] += (now - self.last).as_nanos() as u64;
+            self.last = now;
+        }
+    }
+
+    /// Close the step: record its per-phase totals.
+    pub fn end_step(&mut self) {
+        if !self.on {
+            return;
+        }
+        for p in 0..NPHASES {
+            self.busy_hist[p].saturating_record(self.busy[p]);
+            self.wait_hist[p].saturating_record(self.wait[p]);
+        }
+        self.busy = [0; NPHASES];
+        self.wait = [0; NPHASES];
+    }
+}
+
+/// One step's counters, for the statistics report.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct StepRecord {
+    /// Step number.
+    pub step: u64,
+    /// Passes.
+    pub passes: u64,
+    /// Overlapping pairs.
+    pub pairs: u64,
+    /// Collisions resolved.
+    pub collisions: u64,
+    /// Candidates examined over all passes (a unit skipped as quiet is not examined).
+    pub examined: u64,
+    /// Energy after the step.
+    pub energy: f64,
+    /// Largest speed after the step.
+    pub max_speed: f64,
+}
+
+/// Merged statistics of a run.
+#[derive(Clone, Debug)]
+pub struct PhaseReport {
+    /// Workers that recorded.
+    pub workers: usize,
+    /// Per phase: busy time per step, all workers merged (ns).
+    pub busy: Vec<Histogram<u64>>,
+    /// Per phase: barrier wait per step, all workers merged (ns).
+    pub wait: Vec<Histogram<u64>>,
+    /// Per step counters.
+    pub steps: Vec<StepRecord>,
+}
+
+impl PhaseReport {
+    /// Merge the workers' clocks.
+    pub fn merge(clocks: &[Clock], steps: Vec<StepRecord>) -> Self {
+        let mut busy: Vec<Histogram<u64>> = (0..NPHASES).map(|_| hist()).collect();
+        let mut wait: Vec<Histogram<u64>> = (0..NPHASES).map(|_| hist()).collect();
+        for c in clocks.iter().filter(|c| c.on) {
+            for p in 0..NPHASES {
+                busy[p].add(&c.busy_hist[p]).expect("histograms of one precision merge");
+                wait[p].add(&c.wait_hist[p]).expect("histograms of one precision merge");
+            }
+        }
+        PhaseReport { workers: clocks.len(), busy, wait, steps }
+    }
+
+    fn summary(h: &Histogram<u64>) -> Value {
+        json!({
+            "count": h.len(),
+            "mean_us": h.mean() / 1e3,
+            "p50_us": h.value_at_quantile(0.5) as f64 / 1e3,
+            "p90_us": h.value_at_quantile(0.9) as f64 / 1e3,
+            "p99_us": h.value_at_quantile(0.99) as f64 / 1e3,
+            "max_us": h.max() as f64 / 1e3,
+        })
+    }
+
+    /// The report as JSON (for `--stats-json` and experiments).
+    pub fn to_json(&self) -> Value {
+        let mut phases = serde_json::Map::new();
+        for p in 0..NPHASES {
+            phases.insert(
+                PHASE_NAMES[p].to_string(),
+                json!({ "busy": Self::summary(&self.busy[p]), "barrier_wait": Self::summary(&self.wait[p]) }),
+            );
+        }
+        let mut passes = hist();
+        for s in &self.steps {
+            passes.saturating_record(s.passes);
+        }
+        json!({
+            "workers": self.workers,
+            "phases": phases,
+            "passes_per_step": {
+                "p50": passes.value_at_quantile(0.5), "p90": passes.value_at_quantile(0.9),
+                "p99": passes.value_at_quantile(0.99), "max": passes.max(),
+            },
+            "steps": self.steps,
+        })
+    }
+
+    /// A table of per-phase latencies (per step, per worker) for the terminal.
+    pub fn table(&self) -> String {
+        let us = |h: &Histogram<u64>, q: f64| h.value_at_quantile(q) as f64 / 1e3;
+        let mut s = format!(
+            "per-phase time per step and worker, microseconds ({} workers)\n{:<10} {:>10} {:>10} {:>10} {:>10}   {:>10} {:>10}\n",
+            self.workers, "phase", "p50", "p90", "p99", "max", "wait p50", "wait p99"
+        );
+        for p in 0..NPHASES {
+            let (b, w) = (&self.busy[p], &self.wait[p]);
+            if b.is_empty() {
+                continue;
+            }
+            s.push_str(&format!(
+                "{:<10} {:>10.1} {:>10.1} {:>10.1} {:>10.1}   {:>10.1} {:>10.1}\n",
+                PHASE_NAMES[p],
+                us(b, 0.5),
+                us(b, 0.9),
+                us(b, 0.99),
+                b.max() as f64 / 1e3,
+                us(w, 0.5),
+                us(w, 0.99)
+            ));
+        }
+        let mut passes = hist();
+        for st in &self.steps {
+            passes.saturating_record(st.passes);
+        }
+        s.push_str(&format!(
+            "passes per step: p50 {} p90 {} p99 {} max {}\n",
+            passes.value_at_quantile(0.5),
+            passes.value_at_quantile(0.9),
+            passes.value_at_quantile(0.99),
+            passes.max()
+        ));
+        s
+    }
+}

@@ -1,0 +1,58 @@
+//! The worker team: T threads spawned once per run, pinned to cores, walking the same phases
+//! separated by [`Barrier`]s.
+
+mod barrier;
+mod pin;
+mod shared;
+
+pub use barrier::Barrier;
+pub use pin::{plan, topology, CpuInfo, Pinning};
+pub use shared::SharedSlice;
+
+/// Run a team of `threads` workers placed as `pinning` says. Worker 0 is the calling thread
+/// and runs `lead` (which may borrow non-`Send` state such as an observer); workers
+/// `1..threads` run `work(index)`. Returns worker 0's result, the others' results in order, and
+/// the core each worker was pinned to (None where pinning was off or refused).
+pub fn run<R, L, W>(threads: usize, pinning: &Pinning, lead: L, work: W) -> (R, Vec<R>, Vec<Option<usize>>)
+where
+    R: Send,
+    L: FnOnce() -> R,
+    W: Fn(usize) -> R + Sync,
+{
+    let cores = plan(pinning, threads.max(1));
+    let pin_self = |w: usize| -> Option<usize> {
+        let id = cores[w]?;
+        core_affinity::set_for_current(core_affinity::CoreId { id }).then_some(id)
+    };
+    crossbeam::scope(|s| {
+        let handles: Vec<_> = (1..threads)
+            .map(|w| {
+                let (work, pin_self) = (&work, &pin_self);
+                s.builder()
+                    .name(format!("collide-worker-{w}"))
+                    .spawn(move |_| {
+                        let core = pin_self(w);
+                        (work(w), core)
+                    })
+                    .expect("spawning a worker thread")
+            })
+            .collect();
+        let core0 = pin_self(0);
+        let r0 = lead();
+        let mut rest = Vec::new();
+        let mut pinned = vec![core0];
+        for h in handles {
+            let (r, c) = h.join().expect("a worker thread panicked");
+            rest.push(r);
+            pinned.push(c);
+        }
+        (r0, rest, pinned)
+    })
+    .expect("a worker thread panicked")
+}
+
+/// The `k`-th of `parts` equal static blocks of `0..len`.
+#[inline]
+pub fn block(len: usize, parts: usize, k: usize) -> std::ops::Range<usize> {
+    (len * k / parts)..(len * (k + 1) / parts)
+}

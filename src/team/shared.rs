@@ -1,0 +1,87 @@
+//! A slice that several workers write through at once, each to parts it owns in the current
+//! phase. Ownership is a property of the schedule, not of the type: every use is `unsafe` and
+//! says in its `SAFETY:` comment which phase owns which indices.
+
+use std::marker::PhantomData;
+
+/// A raw view of a `&mut [T]` that can be shared between workers.
+pub struct SharedSlice<'a, T> {
+    ptr: *mut T,
+    len: usize,
+    _life: PhantomData<&'a mut [T]>,
+}
+
+// SAFETY: the view hands out access only through unsafe methods whose callers guarantee that no
+// two threads touch the same index in one phase; T itself must be sendable between threads.
+unsafe impl<T: Send> Send for SharedSlice<'_, T> {}
+// SAFETY: as above.
+unsafe impl<T: Send> Sync for SharedSlice<'_, T> {}
+
+impl<'a, T> SharedSlice<'a, T> {
+    /// View `s` for the lifetime of the borrow.
+    pub fn new(s: &'a mut [T]) -> Self {
+        SharedSlice {
+            ptr: s.as_mut_ptr(),
+            len: s.len(),
+            _life: PhantomData,
+        }
+    }
+
+    /// Length.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether empty.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Read element `i`.
+    ///
+    /// # Safety
+    /// No other thread writes `i` in this phase.
+    #[inline(always)]
+    pub unsafe fn get(&self, i: usize) -> T
+    where
+        T: Copy,
+    {
+        debug_assert!(i < self.len);
+        // SAFETY: in bounds (checked in debug builds); the caller rules out concurrent writes.
+        unsafe { *self.ptr.add(i) }
+    }
+
+    /// Write element `i`.
+    ///
+    /// # Safety
+    /// No other thread reads or writes `i` in this phase.
+    #[inline(always)]
+    pub unsafe fn set(&self, i: usize, v: T) {
+        debug_assert!(i < self.len);
+        // SAFETY: in bounds; the caller guarantees exclusive access to `i` in this phase.
+        unsafe { *self.ptr.add(i) = v }
+    }
+
+    /// A mutable sub-slice.
+    ///
+    /// # Safety
+    /// No other thread touches `range` while the returned slice lives.
+    #[inline]
+    #[allow(clippy::mut_from_ref)]
+    pub unsafe fn slice_mut(&self, range: std::ops::Range<usize>) -> &mut [T] {
+        assert!(range.start <= range.end && range.end <= self.len);
+        // SAFETY: bounds checked above; exclusivity is the caller's guarantee.
+        unsafe { std::slice::from_raw_parts_mut(self.ptr.add(range.start), range.end - range.start) }
+    }
+
+    /// A shared sub-slice.
+    ///
+    /// # Safety
+    /// No other thread writes `range` while the returned slice lives.
+    #[inline]
+    pub unsafe fn slice(&self, range: std::ops::Range<usize>) -> &[T] {
+        assert!(range.start <= range.end && range.end <= self.len);
+        // SAFETY: bounds checked above; the caller rules out concurrent writes.
+        unsafe { std::slice::from_raw_parts(self.ptr.add(range.start), range.end - range.start) }
+    }
+}
