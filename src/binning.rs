@@ -5,20 +5,23 @@
 //! cursors, then sort each key's few ids so the order no longer depends on which thread won
 //! which `fetch_add` (the results must not depend on the number of threads).
 
-use crate::engine::world::World;
+use crate::engine::world::{DiscSet, World};
 use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 
-/// Move discs `ids` by their velocity and count them into their cell's key.
-pub fn move_and_count(w: &World, ids: Range<usize>) {
+/// Move the discs at indices `ids` of `src` by their velocity and count them into their
+/// cell's key. `src` is in the previous step's cell order, so a block of indices covers a
+/// compact block of keys and the workers' `fetch_add`s rarely meet on one cache line.
+pub fn move_and_count(w: &World, src: &DiscSet, ids: Range<usize>) {
     for i in ids {
-        // SAFETY: move phase: each worker owns a disjoint block of ids; no one else reads or
-        // writes the scene arrays or `key_of` at these ids until the next barrier.
+        // SAFETY: move phase: each worker owns a disjoint block of indices of `src`; no one
+        // else reads or writes them, or `key_of` at them, until the next barrier.
         unsafe {
-            let x = w.x.get(i) + w.vx.get(i);
-            let y = w.y.get(i) + w.vy.get(i);
-            w.x.set(i, x);
-            w.y.set(i, y);
+            let [vx, vy] = src.v.get(i);
+            let x = src.x.get(i) + vx;
+            let y = src.y.get(i) + vy;
+            src.x.set(i, x);
+            src.y.set(i, y);
             let k = w.lay.key_of(x, y);
             w.key_of.set(i, k as u32);
             w.counts[k].fetch_add(1, Relaxed);
@@ -48,7 +51,7 @@ pub fn write_starts(w: &World, keys: Range<usize>, base: u64, last: bool) {
     }
 }
 
-/// Scatter discs `ids` to their slots in `order`.
+/// Scatter the source indices `ids` to their slots in `order`.
 pub fn scatter(w: &World, ids: Range<usize>) {
     for i in ids {
         // SAFETY: scatter phase: `key_of` is read-only now; `fetch_add` hands every disc a
@@ -61,14 +64,15 @@ pub fn scatter(w: &World, ids: Range<usize>) {
     }
 }
 
-/// Sort the ids inside each key of `keys`, gather positions and velocities into sorted order,
-/// and zero the counts for the next step.
-pub fn sort_and_gather(w: &World, keys: Range<usize>) {
+/// Sort the source indices inside each key of `keys` (undoing the arbitrary order of the
+/// `fetch_add`s), gather the discs from `src` into `dst` in sorted order, and zero the counts
+/// for the next step.
+pub fn sort_and_gather(w: &World, src: &DiscSet, dst: &DiscSet, keys: Range<usize>) {
     for k in keys.clone() {
         w.counts[k].store(0, Relaxed);
     }
-    // SAFETY: gather phase: the worker owning `keys` owns their sorted positions (`start` is
-    // fixed since the prefix phase); the scene arrays are only read in this phase.
+    // SAFETY: gather phase: the worker owning `keys` owns their sorted positions in `order`
+    // and `dst` (`start` is fixed since the prefix phase); `src` is only read in this phase.
     unsafe {
         for k in keys.clone() {
             let cell = w.sorted_range(k..k + 1);
@@ -78,26 +82,37 @@ pub fn sort_and_gather(w: &World, keys: Range<usize>) {
         }
         for p in w.sorted_range(keys) {
             let i = w.order.get(p) as usize;
-            w.sx.set(p, w.x.get(i));
-            w.sy.set(p, w.y.get(i));
-            w.svx.set(p, w.vx.get(i));
-            w.svy.set(p, w.vy.get(i));
+            dst.x.set(p, src.x.get(i));
+            dst.y.set(p, src.y.get(i));
+            dst.v.set(p, src.v.get(i));
+            dst.id.set(p, src.id.get(i));
         }
     }
 }
 
-/// Write resolved velocities of keys `keys` back to id order. Returns the block's energy and
-/// largest speed for the diagnostic reductions.
-pub fn write_back(w: &World, keys: Range<usize>) -> (f64, f64) {
-    let (mut e, mut vmax2) = (0.0f64, 0.0f64);
-    // SAFETY: write-back phase: the worker owning `keys` owns their sorted positions, and each
-    // id appears at exactly one sorted position, so no two workers write one id.
+/// Write the state of `dst` at sorted positions of `keys` to the scene, in id order.
+pub fn write_back(w: &World, dst: &DiscSet, keys: Range<usize>) {
+    // SAFETY: write-back phase: the worker owning `keys` reads their sorted positions, and
+    // each id appears at exactly one position, so no two workers write one id of the scene.
     unsafe {
         for p in w.sorted_range(keys) {
-            let i = w.order.get(p) as usize;
-            let (vx, vy) = (w.svx.get(p), w.svy.get(p));
+            let i = dst.id.get(p) as usize;
+            let [vx, vy] = dst.v.get(p);
+            w.x.set(i, dst.x.get(p));
+            w.y.set(i, dst.y.get(p));
             w.vx.set(i, vx);
             w.vy.set(i, vy);
+        }
+    }
+}
+
+/// Energy and largest speed of the discs at sorted positions of `keys` (diagnostics).
+pub fn velocity_sums(w: &World, dst: &DiscSet, keys: Range<usize>) -> (f64, f64) {
+    let (mut e, mut vmax2) = (0.0f64, 0.0f64);
+    // SAFETY: after resolution velocities are only read until the next step's move.
+    unsafe {
+        for p in w.sorted_range(keys) {
+            let [vx, vy] = dst.v.get(p);
             let s2 = vx * vx + vy * vy;
             e += s2;
             vmax2 = vmax2.max(s2);

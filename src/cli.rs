@@ -5,6 +5,7 @@ use crate::engine::{EngineKind, OnCap, RunConfig};
 use crate::error::{Error, Result};
 use crate::format::{read_scene, read_trace, write_state, AtomicFile};
 use crate::scenegen::{self, GenParams};
+use crate::resolve::Sweep;
 use crate::run;
 use crate::scene::Scene;
 use crate::team::Pinning;
@@ -76,6 +77,9 @@ struct RunArgs {
     /// Detection cell side in radii (at least 2).
     #[arg(long, default_value_t = 2.0)]
     cell_size: f64,
+    /// Sub-pass order from pass to pass (parallel engines).
+    #[arg(long, value_enum, default_value_t = Sweep::Forward)]
+    sweep: Sweep,
     /// Core pinning: compact, spread, none, or a list of CPU ids like 0,2,4.
     #[arg(long, default_value = "compact")]
     pin: Pinning,
@@ -168,6 +172,7 @@ impl RunArgs {
             tolerance: self.tolerance,
             supercell: self.supercell,
             cell_radii: self.cell_size,
+            sweep: self.sweep,
             pin: self.pin.clone(),
             stats: self.stats || self.stats_json.is_some(),
             show_pinning: self.show_pinning,

@@ -3,7 +3,7 @@
 //! its four forward neighbours. A unit's pairs sit contiguously with their geometry computed
 //! once, since positions do not change while resolving.
 
-use crate::engine::world::World;
+use crate::engine::world::{DiscSet, World};
 use crate::grid::FORWARD;
 use crate::model::{self, PairGeom};
 
@@ -36,6 +36,9 @@ pub struct RowArena {
     pub wall_end: Vec<u32>,
     /// Stamp at which each unit was last found with nothing colliding (0: dirty).
     pub clean: Vec<u32>,
+    /// Per sub-pass: stamp at which a scan of the whole row found nothing to resolve, so the
+    /// row can be passed over until a supercell it reaches changes (0: scan it).
+    pub row_clean: Vec<u32>,
 }
 
 impl RowArena {
@@ -45,6 +48,7 @@ impl RowArena {
             unit_end: vec![0; sd * UNITS],
             wall_end: vec![0; sd],
             clean: vec![0; sd * UNITS],
+            row_clean: vec![0; crate::resolve::supercell::SUBPASSES],
             ..RowArena::default()
         }
     }
@@ -71,21 +75,29 @@ const AROUND: [(isize, isize); 8] = [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0)
 /// Fill the arena of supercell row `row` and mark its supercells changed (stamp 1), so every
 /// unit is examined in the first pass. Returns the number of candidates (pairs + wall discs).
 ///
+/// Works in supercell-local cell coordinates: the key of local cell `(lc, lr)` of supercell
+/// `S` is `S k^2 + lr k + lc`, and the padding cells past the grid's edge are simply empty, so
+/// the loops need neither divisions nor bounds checks on cells.
+///
 /// # Safety
-/// Detection phase, after gather: the calling worker owns row `row` of the arenas and of
-/// `changed`; the sorted arrays are read-only.
-pub unsafe fn detect_row(w: &World, row: usize) -> u64 {
+/// Detection phase, after gather into `set`: the calling worker owns row `row` of the arenas
+/// and of `changed`; `set` is read-only.
+pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
     let lay = w.lay;
-    let (k, sd, dim) = (lay.k, lay.sd, lay.grid.dim);
+    let (k, sd) = (lay.k, lay.sd);
+    let kk = k * k;
     // SAFETY: the caller owns this row's arena in the detection phase.
     let arena = unsafe { &mut w.rows.slice_mut(row..row + 1)[0] };
     arena.pairs.clear();
     arena.walls.clear();
     arena.clean.fill(0);
+    arena.row_clean.fill(0);
+    w.row_changed[row].store(1, std::sync::atomic::Ordering::Relaxed);
     let (r, l) = (w.r, w.l);
+    let ki = k as isize;
     // SAFETY (all reads below): the sorted arrays and `start` are read-only in this phase.
-    let cell = |col: usize, crow: usize| unsafe { w.sorted_range(lay.key(col, crow)..lay.key(col, crow) + 1) };
-    let pos = |p: usize| unsafe { (w.sx.get(p), w.sy.get(p)) };
+    let cell = |key: usize| unsafe { w.sorted_range(key..key + 1) };
+    let pos = |p: usize| unsafe { (set.x.get(p), set.y.get(p)) };
     let try_pair = |pairs: &mut Vec<SPair>, a: usize, b: usize| {
         let ((xa, ya), (xb, yb)) = (pos(a), pos(b));
         let g = PairGeom::new(xa, ya, xb, yb);
@@ -94,33 +106,33 @@ pub unsafe fn detect_row(w: &World, row: usize) -> u64 {
         }
     };
     for sc in 0..sd {
-        w.changed[row * sd + sc].store(1, std::sync::atomic::Ordering::Relaxed);
-        let cols = sc * k..((sc + 1) * k).min(dim);
-        let rows = row * k..((row + 1) * k).min(dim);
-        // Inside the supercell: walls, then pairs in a cell and with forward neighbours in it.
-        for crow in rows.clone() {
-            for col in cols.clone() {
-                for a in cell(col, crow) {
-                    let (x, y) = pos(a);
-                    if model::overlaps_wall(x, y, r, l) {
-                        arena.walls.push(a as u32);
-                    }
-                }
+        let s = row * sd + sc;
+        w.changed[s].store(1, std::sync::atomic::Ordering::Relaxed);
+        let base = s * kk;
+        // SAFETY: as above.
+        let discs = unsafe { w.sorted_range(base..base + kk) };
+        for a in discs.clone() {
+            let (x, y) = pos(a);
+            if model::overlaps_wall(x, y, r, l) {
+                arena.walls.push(a as u32);
             }
         }
         arena.wall_end[sc] = arena.walls.len() as u32;
-        for crow in rows.clone() {
-            for col in cols.clone() {
-                let here = cell(col, crow);
-                for a in here.clone() {
-                    for b in a + 1..here.end {
-                        try_pair(&mut arena.pairs, a, b);
-                    }
-                    for &(dc, dr) in &FORWARD {
-                        let Some((nc, nr)) = step(col, crow, dc, dr, dim) else { continue };
-                        if cols.contains(&nc) && rows.contains(&nr) {
-                            for b in cell(nc, nr) {
-                                try_pair(&mut arena.pairs, a, b);
+        // Inside the supercell: pairs in a cell and with the forward neighbours inside it.
+        if !discs.is_empty() {
+            for lr in 0..ki {
+                for lc in 0..ki {
+                    let here = cell(base + (lr * ki + lc) as usize);
+                    for a in here.clone() {
+                        for b in a + 1..here.end {
+                            try_pair(&mut arena.pairs, a, b);
+                        }
+                        for &(dc, dr) in &FORWARD {
+                            let (nc, nr) = (lc + dc, lr + dr);
+                            if (0..ki).contains(&nc) && (0..ki).contains(&nr) {
+                                for b in cell(base + (nr * ki + nc) as usize) {
+                                    try_pair(&mut arena.pairs, a, b);
+                                }
                             }
                         }
                     }
@@ -130,22 +142,29 @@ pub unsafe fn detect_row(w: &World, row: usize) -> u64 {
         arena.unit_end[sc * UNITS] = arena.pairs.len() as u32;
         // Towards each forward neighbour supercell: every cell pair straddling the border.
         for (di, &(dc, dr)) in FORWARD.iter().enumerate() {
-            if let Some((tc, tr)) = step(sc, row, dc, dr, sd) {
+            let target = step(sc, row, dc, dr, sd);
+            if let (Some((tc, tr)), false) = (target, discs.is_empty()) {
+                let tbase = (tr * sd + tc) * kk;
                 // Only the cells on the border facing the neighbour can reach into it.
-                let edge = |r: &std::ops::Range<usize>, d: isize| match d {
-                    1 => r.end - 1..r.end,
-                    -1 => r.start..r.start + 1,
-                    _ => r.clone(),
+                let edge = |d: isize| match d {
+                    1 => ki - 1..ki,
+                    -1 => 0..1,
+                    _ => 0..ki,
                 };
-                for crow in edge(&rows, dr) {
-                    for col in edge(&cols, dc) {
+                for lr in edge(dr) {
+                    for lc in edge(dc) {
+                        let here = cell(base + (lr * ki + lc) as usize);
+                        if here.is_empty() {
+                            continue;
+                        }
                         for &(oc, or) in &AROUND {
-                            let Some((nc, nr)) = step(col, crow, oc, or, dim) else { continue };
-                            if nc / k != tc || nr / k != tr {
+                            let (nc, nr) = (lc + oc, lr + or);
+                            let side = |v: isize| if v < 0 { -1 } else if v >= ki { 1 } else { 0 };
+                            if (side(nc), side(nr)) != (dc, dr) {
                                 continue;
                             }
-                            let there = cell(nc, nr);
-                            for a in cell(col, crow) {
+                            let there = cell(tbase + ((nr - dr * ki) * ki + (nc - dc * ki)) as usize);
+                            for a in here.clone() {
                                 for b in there.clone() {
                                     try_pair(&mut arena.pairs, a, b);
                                 }

@@ -16,6 +16,9 @@ pub struct PairGeom {
     pub dy: f64,
     /// `dx*dx + dy*dy`.
     pub d2: f64,
+    /// `1 / d2` (0 for coincident centres, which can never collide), computed once per step so
+    /// that the many resolutions of a dense pile multiply instead of divide.
+    pub inv_d2: f64,
 }
 
 impl PairGeom {
@@ -24,10 +27,12 @@ impl PairGeom {
     pub fn new(x1: f64, y1: f64, x2: f64, y2: f64) -> Self {
         let dx = x2 - x1;
         let dy = y2 - y1;
+        let d2 = dx * dx + dy * dy;
         PairGeom {
             dx,
             dy,
-            d2: dx * dx + dy * dy,
+            d2,
+            inv_d2: if d2 > 0.0 { 1.0 / d2 } else { 0.0 },
         }
     }
 }
@@ -112,8 +117,8 @@ pub fn pair_collides(g: &PairGeom, vx1: f64, vy1: f64, vx2: f64, vy2: f64, tol: 
 pub fn resolve_pair(g: &PairGeom, v1: (&mut f64, &mut f64), v2: (&mut f64, &mut f64), tol: f64) -> bool {
     let dot = approach(g, *v1.0, *v1.1, *v2.0, *v2.1);
     if dot < -tol {
-        // dot < 0 here, so min(dot, 0) = dot; d2 > 0 because dot != 0 needs dx or dy != 0.
-        let s = dot.min(0.0) / g.d2;
+        // s = min(dot, 0) / d2; dot < 0 here, and d2 > 0 because dot != 0 needs dx or dy != 0.
+        let s = dot.min(0.0) * g.inv_d2;
         *v1.0 += s * g.dx;
         *v1.1 += s * g.dy;
         *v2.0 -= s * g.dx;

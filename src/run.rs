@@ -27,6 +27,10 @@ impl StepObserver for RunObserver {
         self.infos.push(*info);
         Ok(())
     }
+
+    fn needs_state(&self) -> bool {
+        self.trace.is_some() || self.validator.is_some()
+    }
 }
 
 /// What a run did.

@@ -94,8 +94,8 @@ impl Clock {
             return;
         }
         for p in 0..NPHASES {
-            self.busy_hist[p].saturating_record(self.busy[p]);
-            self.wait_hist[p].saturating_record(self.wait[p]);
+            self.busy_hist[p].record(self.busy[p]).expect("auto-resizing histograms take any u64");
+            self.wait_hist[p].record(self.wait[p]).expect("auto-resizing histograms take any u64");
         }
         self.busy = [0; NPHASES];
         self.wait = [0; NPHASES];
@@ -170,7 +170,7 @@ impl PhaseReport {
         }
         let mut passes = hist();
         for s in &self.steps {
-            passes.saturating_record(s.passes);
+            passes.record(s.passes).expect("auto-resizing histograms take any u64");
         }
         json!({
             "workers": self.workers,
@@ -208,7 +208,7 @@ impl PhaseReport {
         }
         let mut passes = hist();
         for st in &self.steps {
-            passes.saturating_record(st.passes);
+            passes.record(st.passes).expect("auto-resizing histograms take any u64");
         }
         s.push_str(&format!(
             "passes per step: p50 {} p90 {} p99 {} max {}\n",

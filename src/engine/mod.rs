@@ -39,6 +39,8 @@ pub struct RunConfig {
     pub supercell: usize,
     /// Detection cell side, in disc radii (at least 2).
     pub cell_radii: f64,
+    /// Sub-pass order from pass to pass.
+    pub sweep: crate::resolve::Sweep,
     /// Core pinning for the worker team.
     pub pin: crate::team::Pinning,
     /// Record per-phase latency histograms.
@@ -57,6 +59,7 @@ impl Default for RunConfig {
             tolerance: crate::model::APPROACH_TOL,
             supercell: 4,
             cell_radii: 2.0,
+            sweep: crate::resolve::Sweep::Forward,
             pin: crate::team::Pinning::Compact,
             stats: false,
             show_pinning: false,
@@ -129,8 +132,14 @@ pub struct StepInfo {
 /// Receives the state after every step (in id order). Used for traces and `--check`. `Send`
 /// because a driver may call it from one of its worker threads.
 pub trait StepObserver: Send {
-    /// Called after step `info.step` with the scene in id order.
+    /// Called after step `info.step` with the scene in id order (if [`Self::needs_state`]).
     fn after_step(&mut self, scene: &Scene, info: &StepInfo) -> Result<()>;
+
+    /// Whether `after_step` looks at the scene. If not, engines may leave the scene stale
+    /// between steps (it is complete after the last one) and save a write-back per step.
+    fn needs_state(&self) -> bool {
+        true
+    }
 }
 
 /// An observer that does nothing.
@@ -139,6 +148,10 @@ pub struct NoObserver;
 impl StepObserver for NoObserver {
     fn after_step(&mut self, _: &Scene, _: &StepInfo) -> Result<()> {
         Ok(())
+    }
+
+    fn needs_state(&self) -> bool {
+        false
     }
 }
 

@@ -39,6 +39,7 @@ struct Ctx<'w, 'a> {
     cfg: &'w RunConfig,
     threads: usize,
     steps: u64,
+    need_state: bool,
 }
 
 impl Engine for PinnedEngine {
@@ -48,7 +49,8 @@ impl Engine for PinnedEngine {
         let mut buf = Buffers::new(scene.n(), &lay, threads);
         let steps = scene.steps;
         let world = World::new(scene, &mut buf, &lay, self.cfg.tolerance);
-        let ctx = Ctx { w: &world, barrier: Barrier::new(threads), strategy: Supercell, cfg: &self.cfg, threads, steps };
+        let need_state = obs.needs_state();
+        let ctx = Ctx { w: &world, barrier: Barrier::new(threads), strategy: Supercell, cfg: &self.cfg, threads, steps, need_state };
         let mut lead = Lead { obs, records: Vec::new(), error: None };
         let (c0, rest, pinned) = team::run(threads, &self.cfg.pin, || worker(&ctx, 0, Some(&mut lead)), |w| worker(&ctx, w, None));
         lead.result()?;
@@ -60,7 +62,7 @@ impl Engine for PinnedEngine {
 }
 
 fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
-    let Ctx { w, barrier, strategy, cfg, threads: t, steps } = ctx;
+    let Ctx { w, barrier, strategy, cfg, threads: t, steps, need_state } = ctx;
     let (t, sd) = (*t, w.lay.sd);
     let ids = block(w.n, t, wid);
     let keys = block(w.lay.keys(), t, wid);
@@ -75,6 +77,7 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
     for step in 1..=*steps {
         clock.restart();
         let cur = (step % 2) as usize;
+        let (src, dst) = w.stage(step);
         if wid == 0 {
             // Nobody reads these until after the move barrier; last step's values were read
             // before the observe barrier.
@@ -86,7 +89,7 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
             w.ctl.energy.store(0.0, Relaxed);
             w.ctl.max_speed.store(0.0, Relaxed);
         }
-        binning::move_and_count(w, ids.clone());
+        binning::move_and_count(w, src, ids.clone());
         sync(&mut clock, Phase::Move);
         w.chunk_sum[wid].store(binning::count_sum(w, keys.clone()), Relaxed);
         sync(&mut clock, Phase::Prefix);
@@ -95,7 +98,7 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
         sync(&mut clock, Phase::Prefix);
         binning::scatter(w, ids.clone());
         sync(&mut clock, Phase::Scatter);
-        binning::sort_and_gather(w, keys.clone());
+        binning::sort_and_gather(w, src, dst, keys.clone());
         sync(&mut clock, Phase::Gather);
 
         // SAFETY: after the prefix phase, `start` is stable.
@@ -104,7 +107,7 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
         let mut cand = 0;
         for row in rows.clone() {
             // SAFETY: detection phase: `balance` gives every row to exactly one worker.
-            cand += unsafe { detect_row(w, row) };
+            cand += unsafe { detect_row(w, dst, row) };
         }
         w.ctl.candidates[cur].fetch_add(cand, Relaxed);
         sync(&mut clock, Phase::Detect);
@@ -116,13 +119,14 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
                 // Slot (pass + 1) % 3 was last read after pass - 2, two barriers ago at least.
                 w.ctl.pass_hits[(pass + 1) % 3].store(0, Relaxed);
             }
-            for sub in 0..subs {
-                let stamp = (pass * subs + sub + 2) as u32;
+            for i in 0..subs {
+                let stamp = (pass * subs + i + 2) as u32;
+                let (sub, backward) = cfg.sweep.order(pass, i, subs);
                 let mut hits = 0;
                 for row in rows.clone() {
                     // SAFETY: resolve phase: this worker alone runs row `row`; the strategy
                     // makes the units of one sub-pass disjoint across rows.
-                    let work = unsafe { strategy.run_row(w, row, sub, stamp) };
+                    let work = unsafe { strategy.run_row(w, dst, row, sub, stamp, backward) };
                     hits += work.hits;
                     row_work[row] += work.examined;
                 }
@@ -147,9 +151,15 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
             row_work[row] = 0;
         }
         w.ctl.examined.fetch_add(examined, Relaxed);
-        let (e, vmax) = binning::write_back(w, keys.clone());
-        w.ctl.energy.fetch_add(e, Relaxed);
-        w.ctl.max_speed.fetch_max(vmax, Relaxed);
+        // Every worker takes the same decision: `stop` comes from the shared pass counters.
+        if *need_state || step == *steps || stop.is_some() {
+            binning::write_back(w, dst, keys.clone());
+        }
+        if cfg.stats {
+            let (e, vmax) = binning::velocity_sums(w, dst, keys.clone());
+            w.ctl.energy.fetch_add(e, Relaxed);
+            w.ctl.max_speed.fetch_max(vmax, Relaxed);
+        }
         sync(&mut clock, Phase::WriteBack);
         if let Some(lead) = lead.as_deref_mut() {
             let examined = w.ctl.examined.load(Relaxed);

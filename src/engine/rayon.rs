@@ -43,12 +43,14 @@ impl Engine for RayonEngine {
         let mut buf = Buffers::new(scene.n(), &lay, chunks);
         let steps = scene.steps;
         let w = World::new(scene, &mut buf, &lay, cfg.tolerance);
+        let need_state = obs.needs_state();
         let mut lead = Lead { obs, records: Vec::new(), error: None };
         let strategy = Supercell;
         let (n, nkeys, sd) = (w.n, lay.keys(), lay.sd);
         pool.install(|| {
             for step in 1..=steps {
-                (0..chunks).into_par_iter().for_each(|c| binning::move_and_count(&w, block(n, chunks, c)));
+                let (src, dst) = w.stage(step);
+                (0..chunks).into_par_iter().for_each(|c| binning::move_and_count(&w, src, block(n, chunks, c)));
                 (0..chunks).into_par_iter().for_each(|c| {
                     w.chunk_sum[c].store(binning::count_sum(&w, block(nkeys, chunks, c)), Relaxed);
                 });
@@ -58,21 +60,23 @@ impl Engine for RayonEngine {
                 }
                 (0..chunks).into_par_iter().for_each(|c| binning::write_starts(&w, block(nkeys, chunks, c), base[c], c == chunks - 1));
                 (0..chunks).into_par_iter().for_each(|c| binning::scatter(&w, block(n, chunks, c)));
-                (0..chunks).into_par_iter().for_each(|c| binning::sort_and_gather(&w, block(nkeys, chunks, c)));
+                (0..chunks).into_par_iter().for_each(|c| binning::sort_and_gather(&w, src, dst, block(nkeys, chunks, c)));
                 // SAFETY: detection phase: each row is detected by exactly one task.
-                let cand: u64 = (0..sd).into_par_iter().map(|row| unsafe { detect_row(&w, row) }).sum();
+                let cand: u64 = (0..sd).into_par_iter().map(|row| unsafe { detect_row(&w, dst, row) }).sum();
                 let mut gov = PassGovernor::new(cfg, cand);
                 let mut stop = None;
                 let mut examined = 0;
                 for pass in 0usize.. {
                     let mut hits = 0;
-                    for sub in 0..strategy.subpasses() {
-                        let stamp = (pass * strategy.subpasses() + sub + 2) as u32;
+                    let subs = strategy.subpasses();
+                    for i in 0..subs {
+                        let stamp = (pass * subs + i + 2) as u32;
+                        let (sub, backward) = cfg.sweep.order(pass, i, subs);
                         // SAFETY: resolve phase: each row is run by one task; the strategy
                         // makes the units of one sub-pass disjoint across rows.
                         let work = (0..sd)
                             .into_par_iter()
-                            .map(|row| unsafe { strategy.run_row(&w, row, sub, stamp) })
+                            .map(|row| unsafe { strategy.run_row(&w, dst, row, sub, stamp, backward) })
                             .reduce(SubpassWork::default, |a, b| SubpassWork { hits: a.hits + b.hits, examined: a.examined + b.examined });
                         hits += work.hits;
                         examined += work.examined;
@@ -86,12 +90,17 @@ impl Engine for RayonEngine {
                         }
                     }
                 }
-                let (e, vmax) = (0..chunks)
-                    .into_par_iter()
-                    .map(|c| binning::write_back(&w, block(nkeys, chunks, c)))
-                    .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1.max(b.1)));
-                w.ctl.energy.store(e, Relaxed);
-                w.ctl.max_speed.store(vmax, Relaxed);
+                if need_state || step == steps || stop.is_some() {
+                    (0..chunks).into_par_iter().for_each(|c| binning::write_back(&w, dst, block(nkeys, chunks, c)));
+                }
+                if cfg.stats {
+                    let (e, vmax) = (0..chunks)
+                        .into_par_iter()
+                        .map(|c| binning::velocity_sums(&w, dst, block(nkeys, chunks, c)))
+                        .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1.max(b.1)));
+                    w.ctl.energy.store(e, Relaxed);
+                    w.ctl.max_speed.store(vmax, Relaxed);
+                }
                 // SAFETY: no task is running; this thread is the only one touching the world.
                 unsafe { lead.finish_step(&w, cfg, step, &gov, stop, examined) };
                 if w.ctl.abort.load(Relaxed) {

@@ -40,8 +40,8 @@ impl Lead<'_> {
         let walls: u64 = rows.iter().map(|a| a.walls.len() as u64).sum();
         let mut unresolved = 0;
         if let Some(reason) = stop {
-            // SAFETY: `order` is fixed since the scatter phase.
-            let order = unsafe { w.order.slice(0..w.n) };
+            // SAFETY: the sorted set is only read after resolution; the ids are its own.
+            let order = unsafe { w.stage(step).1.id.slice(0..w.n) };
             let ids = rows.iter().flat_map(|a| a.pairs.iter()).map(|p| (order[p.a as usize], order[p.b as usize]));
             let left = colliding_discs(scene, ids, cfg.tolerance);
             if cfg.on_cap == OnCap::Fail {

@@ -22,6 +22,11 @@ pub struct Layout {
     pub k: usize,
     /// Supercells per side.
     pub sd: usize,
+    /// Key contribution of a column: `(col / k) * k^2 + col % k` (a table, so the hot paths
+    /// need no integer division).
+    col_key: Vec<u32>,
+    /// Key contribution of a row: `(row / k) * sd * k^2 + (row % k) * k`.
+    row_key: Vec<u32>,
 }
 
 impl Layout {
@@ -31,7 +36,9 @@ impl Layout {
         let grid = Grid::new(s.l, reach, s.n());
         let k = cfg.supercell.clamp(1, grid.dim);
         let sd = grid.dim.div_ceil(k);
-        Layout { grid, k, sd }
+        let col_key = (0..grid.dim).map(|c| ((c / k) * k * k + c % k) as u32).collect();
+        let row_key = (0..grid.dim).map(|r| ((r / k) * sd * k * k + (r % k) * k) as u32).collect();
+        Layout { grid, k, sd, col_key, row_key }
     }
 
     /// Number of keys (cells, padded to whole supercells).
@@ -47,8 +54,7 @@ impl Layout {
     /// Key of the cell at `(col, row)`.
     #[inline]
     pub fn key(&self, col: usize, row: usize) -> usize {
-        let k = self.k;
-        (((row / k) * self.sd + col / k) * k + row % k) * k + col % k
+        (self.row_key[row] + self.col_key[col]) as usize
     }
 
     /// Key of the cell holding a position.
@@ -58,18 +64,49 @@ impl Layout {
     }
 }
 
+/// One copy of the discs in the engine's own order (cell order of some step).
+pub struct SetBuf {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    v: Vec<[f64; 2]>,
+    id: Vec<u32>,
+}
+
+impl SetBuf {
+    fn new(n: usize) -> Self {
+        SetBuf { x: vec![0.0; n], y: vec![0.0; n], v: vec![[0.0; 2]; n], id: vec![0; n] }
+    }
+}
+
+/// Shared view of a [`SetBuf`]. Velocities are interleaved: resolution reads and writes both
+/// components of a disc together, so one cache access serves both.
+pub struct DiscSet<'a> {
+    /// Positions.
+    pub x: SharedSlice<'a, f64>,
+    /// See `x`.
+    pub y: SharedSlice<'a, f64>,
+    /// Velocities `[vx, vy]`.
+    pub v: SharedSlice<'a, [f64; 2]>,
+    /// The id of the disc at each index.
+    pub id: SharedSlice<'a, u32>,
+}
+
+impl<'a> DiscSet<'a> {
+    fn new(b: &'a mut SetBuf) -> Self {
+        DiscSet { x: SharedSlice::new(&mut b.x), y: SharedSlice::new(&mut b.y), v: SharedSlice::new(&mut b.v), id: SharedSlice::new(&mut b.id) }
+    }
+}
+
 /// Owned buffers behind a [`World`].
 pub struct Buffers {
     pub(crate) key_of: Vec<u32>,
     pub(crate) counts: Vec<AtomicU32>,
     pub(crate) start: Vec<u32>,
     pub(crate) order: Vec<u32>,
-    pub(crate) sx: Vec<f64>,
-    pub(crate) sy: Vec<f64>,
-    pub(crate) svx: Vec<f64>,
-    pub(crate) svy: Vec<f64>,
+    pub(crate) sets: [SetBuf; 2],
     pub(crate) rows: Vec<RowArena>,
     pub(crate) changed: Vec<AtomicU32>,
+    pub(crate) row_changed: Vec<AtomicU32>,
     pub(crate) work: Vec<AtomicU64>,
     pub(crate) chunk_sum: Vec<CachePadded<AtomicU64>>,
 }
@@ -82,12 +119,10 @@ impl Buffers {
             counts: (0..lay.keys()).map(|_| AtomicU32::new(0)).collect(),
             start: vec![0; lay.keys() + 1],
             order: vec![0; n],
-            sx: vec![0.0; n],
-            sy: vec![0.0; n],
-            svx: vec![0.0; n],
-            svy: vec![0.0; n],
+            sets: [SetBuf::new(n), SetBuf::new(n)],
             rows: (0..lay.sd).map(|_| RowArena::new(lay.sd)).collect(),
             changed: (0..lay.supercells()).map(|_| AtomicU32::new(0)).collect(),
+            row_changed: (0..lay.sd).map(|_| AtomicU32::new(0)).collect(),
             work: (0..2 * lay.sd).map(|_| AtomicU64::new(0)).collect(),
             chunk_sum: (0..threads.max(1)).map(|_| CachePadded::new(AtomicU64::new(0))).collect(),
         }
@@ -137,6 +172,7 @@ pub struct World<'a> {
     pub tol: f64,
     /// Number of discs.
     pub n: usize,
+
     scene: *const Scene,
     /// Scene arrays, by id.
     pub x: SharedSlice<'a, f64>,
@@ -152,20 +188,20 @@ pub struct World<'a> {
     pub counts: &'a [AtomicU32],
     /// Start of each key's discs in the sorted order (`keys + 1` entries).
     pub start: SharedSlice<'a, u32>,
-    /// Disc ids sorted by key, by id within a key.
+    /// For each sorted position, the index of its disc in the source set (the previous
+    /// step's order), by key, ascending within a key.
     pub order: SharedSlice<'a, u32>,
-    /// Positions and velocities in sorted order (index = position in `order`).
-    pub sx: SharedSlice<'a, f64>,
-    /// See `sx`.
-    pub sy: SharedSlice<'a, f64>,
-    /// See `sx`.
-    pub svx: SharedSlice<'a, f64>,
-    /// See `sx`.
-    pub svy: SharedSlice<'a, f64>,
+    /// The discs in the engine's order. Step `s` moves `sets[(s + 1) % 2]` (the order of step
+    /// `s - 1`) and gathers it into `sets[s % 2]` (the order of step `s`), which detection and
+    /// resolution then use; the copies swap roles every step.
+    pub sets: [DiscSet<'a>; 2],
     /// One pair arena per supercell row.
     pub rows: SharedSlice<'a, RowArena>,
     /// Stamp of the last sub-pass that changed a velocity in each supercell.
     pub changed: &'a [AtomicU32],
+    /// Largest `changed` stamp in each supercell row (updated with `fetch_max`: units of two
+    /// rows may touch one row in the same sub-pass).
+    pub row_changed: &'a [AtomicU32],
     /// Resolution work per supercell row, slot `step % 2`, for balancing the next step.
     pub work: &'a [AtomicU64],
     /// Per-worker partial sums of the prefix-sum phase.
@@ -179,9 +215,17 @@ pub struct World<'a> {
 unsafe impl Sync for World<'_> {}
 
 impl<'a> World<'a> {
-    /// Views of `scene` and `buf`. The scene's vectors must not be resized while the world lives.
+    /// Views of `scene` and `buf`, with the scene copied into the source set of step 1. The
+    /// scene's vectors must not be resized while the world lives.
     pub fn new(scene: &'a mut Scene, buf: &'a mut Buffers, lay: &'a Layout, tol: f64) -> Self {
         let n = scene.n();
+        let first = &mut buf.sets[0];
+        first.x.copy_from_slice(&scene.x);
+        first.y.copy_from_slice(&scene.y);
+        for i in 0..n {
+            first.v[i] = [scene.vx[i], scene.vy[i]];
+            first.id[i] = i as u32;
+        }
         let (r, l) = (scene.r, scene.l);
         let ptr: *const Scene = scene;
         World {
@@ -199,16 +243,24 @@ impl<'a> World<'a> {
             counts: &buf.counts,
             start: SharedSlice::new(&mut buf.start),
             order: SharedSlice::new(&mut buf.order),
-            sx: SharedSlice::new(&mut buf.sx),
-            sy: SharedSlice::new(&mut buf.sy),
-            svx: SharedSlice::new(&mut buf.svx),
-            svy: SharedSlice::new(&mut buf.svy),
+            sets: {
+                let [a, b] = &mut buf.sets;
+                [DiscSet::new(a), DiscSet::new(b)]
+            },
             rows: SharedSlice::new(&mut buf.rows),
             changed: &buf.changed,
+            row_changed: &buf.row_changed,
             work: &buf.work,
             chunk_sum: &buf.chunk_sum,
             ctl: Control::default(),
         }
+    }
+
+    /// The set step `step` moves and gathers from, and the one it gathers into and resolves.
+    #[inline]
+    pub fn stage(&self, step: u64) -> (&DiscSet<'a>, &DiscSet<'a>) {
+        let d = (step % 2) as usize;
+        (&self.sets[1 - d], &self.sets[d])
     }
 
     /// The scene, in id order.

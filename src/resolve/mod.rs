@@ -3,7 +3,7 @@
 
 pub mod supercell;
 
-use crate::engine::world::World;
+use crate::engine::world::{DiscSet, World};
 
 /// What one worker did in one sub-pass.
 #[derive(Clone, Copy, Debug, Default)]
@@ -14,16 +14,42 @@ pub struct SubpassWork {
     pub examined: u64,
 }
 
+/// Order of the sub-passes (and of the work inside them) from pass to pass.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Sweep {
+    /// Every pass runs forward.
+    Forward,
+    /// Odd passes run backward (symmetric Gauss-Seidel): a push travelling against the
+    /// forward order crosses a pile in a few passes instead of one disc per pass.
+    Alternate,
+    /// Every pass runs backward (from the top-right corner).
+    Backward,
+}
+
+impl Sweep {
+    /// The `i`-th sub-pass to run in pass `pass` of `n`, and whether it runs backward.
+    #[inline]
+    pub fn order(self, pass: usize, i: usize, n: usize) -> (usize, bool) {
+        if self == Sweep::Backward || (self == Sweep::Alternate && pass % 2 == 1) {
+            (n - 1 - i, true)
+        } else {
+            (i, false)
+        }
+    }
+}
+
 /// A race-free schedule of sub-passes over supercell rows.
 pub trait Strategy: Sync {
     /// Sub-passes in one pass; each is followed by a barrier.
     fn subpasses(&self) -> usize;
 
-    /// Resolve sub-pass `sub` of the units filed under supercell row `row`, with `stamp`
-    /// identifying this sub-pass within the step (strictly increasing, starting at 2).
+    /// Resolve sub-pass `sub` of the units filed under supercell row `row` on the discs of
+    /// `set` (this step's sorted order), with `stamp`
+    /// identifying this sub-pass within the step (strictly increasing, starting at 2). With
+    /// `backward`, units and the candidates inside them are visited in reverse order.
     ///
     /// # Safety
     /// Resolve phase: the calling worker owns row `row` for this sub-pass, and every other row
     /// of the sub-pass is run by at most one worker.
-    unsafe fn run_row(&self, w: &World, row: usize, sub: usize, stamp: u32) -> SubpassWork;
+    unsafe fn run_row(&self, w: &World, set: &DiscSet, row: usize, sub: usize, stamp: u32, backward: bool) -> SubpassWork;
 }

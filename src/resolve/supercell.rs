@@ -14,7 +14,7 @@
 
 use super::{Strategy, SubpassWork};
 use crate::detect::UNITS;
-use crate::engine::world::World;
+use crate::engine::world::{DiscSet, World};
 use crate::grid::FORWARD;
 use crate::model;
 use std::sync::atomic::Ordering::Relaxed;
@@ -31,7 +31,7 @@ impl Strategy for Supercell {
         SUBPASSES
     }
 
-    unsafe fn run_row(&self, w: &World, row: usize, sub: usize, stamp: u32) -> SubpassWork {
+    unsafe fn run_row(&self, w: &World, set: &DiscSet, row: usize, sub: usize, stamp: u32, backward: bool) -> SubpassWork {
         let sd = w.lay.sd;
         // SAFETY: the caller owns this row's arena in this sub-pass.
         let arena = unsafe { &mut w.rows.slice_mut(row..row + 1)[0] };
@@ -47,8 +47,15 @@ impl Strategy for Supercell {
                 return work;
             }
         }
+        // The units of this row reach rows `row` and `row + dr`; if neither changed since the
+        // row was last found quiet in this sub-pass, there is nothing to look at.
+        let reach = w.row_changed[row].load(Relaxed).max(if dr > 0 && row + 1 < sd { w.row_changed[row + 1].load(Relaxed) } else { 0 });
+        if arena.row_clean[sub] >= reach {
+            return work;
+        }
         let (r, l, tol) = (w.r, w.l, w.tol);
-        for sc in 0..sd {
+        for i in 0..sd {
+            let sc = if backward { sd - 1 - i } else { i };
             if let (Some(p), true) = (parity, dc != 0) {
                 if sc % 2 != p {
                     continue;
@@ -71,40 +78,58 @@ impl Strategy for Supercell {
             // SAFETY: resolve phase, this sub-pass: the discs of supercells `s` and `t` belong
             // to this unit alone (see the module documentation), so no other worker reads or
             // writes their sorted velocities; positions are read-only while resolving.
-            unsafe {
-                for &a in &arena.walls[walls.clone()] {
-                    let a = a as usize;
-                    let (mut vx, mut vy) = (w.svx.get(a), w.svy.get(a));
-                    if model::resolve_wall(w.sx.get(a), w.sy.get(a), &mut vx, &mut vy, r, l) {
-                        w.svx.set(a, vx);
-                        w.svy.set(a, vy);
-                        hits += 1;
+            let wall = |a: &u32| {
+                let a = *a as usize;
+                // SAFETY: see below.
+                unsafe {
+                    let [mut vx, mut vy] = set.v.get(a);
+                    let hit = model::resolve_wall(set.x.get(a), set.y.get(a), &mut vx, &mut vy, r, l);
+                    if hit {
+                        set.v.set(a, [vx, vy]);
                     }
+                    hit as u64
                 }
-                for p in &arena.pairs[pairs.clone()] {
-                    let (a, b) = (p.a as usize, p.b as usize);
-                    let (mut ax, mut ay, mut bx, mut by) = (w.svx.get(a), w.svy.get(a), w.svx.get(b), w.svy.get(b));
-                    if model::resolve_pair(&p.g, (&mut ax, &mut ay), (&mut bx, &mut by), tol) {
-                        w.svx.set(a, ax);
-                        w.svy.set(a, ay);
-                        w.svx.set(b, bx);
-                        w.svy.set(b, by);
-                        hits += 1;
+            };
+            let pair = |p: &crate::detect::SPair| {
+                let (a, b) = (p.a as usize, p.b as usize);
+                // SAFETY: see below.
+                unsafe {
+                    let ([mut ax, mut ay], [mut bx, mut by]) = (set.v.get(a), set.v.get(b));
+                    let hit = model::resolve_pair(&p.g, (&mut ax, &mut ay), (&mut bx, &mut by), tol);
+                    if hit {
+                        set.v.set(a, [ax, ay]);
+                        set.v.set(b, [bx, by]);
                     }
+                    hit as u64
                 }
-            }
+            };
+            // SAFETY (the closures above): resolve phase, this sub-pass: the discs of
+            // supercells `s` and `t` belong to this unit alone (see the module documentation),
+            // so no other worker reads or writes their sorted velocities; positions are
+            // read-only while resolving.
+            let (walls, pairs) = (&arena.walls[walls.clone()], &arena.pairs[pairs.clone()]);
+            hits += if backward {
+                pairs.iter().rev().map(pair).sum::<u64>() + walls.iter().rev().map(wall).sum::<u64>()
+            } else {
+                walls.iter().map(wall).sum::<u64>() + pairs.iter().map(pair).sum::<u64>()
+            };
             work.examined += (pairs.len() + walls.len()) as u64;
             if hits > 0 {
                 // Only this unit touches `s` and `t` in this sub-pass, so these stores race
                 // with nothing; the barrier publishes them to the next sub-pass.
                 w.changed[s].store(stamp, Relaxed);
                 w.changed[t].store(stamp, Relaxed);
+                w.row_changed[row].fetch_max(stamp, Relaxed);
+                if t / sd != row {
+                    w.row_changed[t / sd].fetch_max(stamp, Relaxed);
+                }
                 arena.clean[ci] = 0;
                 work.hits += hits;
             } else {
                 arena.clean[ci] = stamp;
             }
         }
+        arena.row_clean[sub] = if work.hits == 0 { stamp } else { 0 };
         work
     }
 }
