@@ -3,13 +3,13 @@
 
 use crate::engine::{EngineKind, OnCap, RunConfig};
 use crate::error::{Error, Result};
-use crate::format::{read_scene, read_trace, write_state, AtomicFile};
-use crate::scenegen::{self, GenParams};
+use crate::format::{AtomicFile, read_scene, read_trace, write_state};
 use crate::resolve::Sweep;
 use crate::run;
 use crate::scene::Scene;
+use crate::scenegen::{self, GenParams};
 use crate::team::Pinning;
-use crate::validate::{check_ids, Validator};
+use crate::validate::{Validator, check_ids};
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 
@@ -17,8 +17,12 @@ use std::path::PathBuf;
 pub const DEFAULT_PRESET: &str = "rush-10k-0.9";
 
 #[derive(Parser, Debug)]
-#[command(name = "collide", version, about = "Lock-free parallel simulator of elastic hard discs in a square box.",
-    after_help = "Also: `collide INPUT NUM_THREADS` (the course's form: prints the final state), and `collide` alone runs a built-in scene.")]
+#[command(
+    name = "collide",
+    version,
+    about = "Lock-free parallel simulator of elastic hard discs in a square box.",
+    after_help = "Also: `collide INPUT NUM_THREADS` (the course's form: prints the final state), and `collide` alone runs a built-in scene."
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Command,
@@ -68,9 +72,12 @@ struct RunArgs {
     /// What reaching --max-passes (or a jam) does.
     #[arg(long, value_enum, default_value_t = OnCap::Fail)]
     on_cap: OnCap,
-    /// Declare a step jammed after this many collisions per overlapping pair or wall disc (0: never).
-    #[arg(long, default_value_t = 1000)]
+    /// Declare a step jammed after this many collisions per overlapping pair or wall disc...
+    #[arg(long, default_value_t = 10)]
     stall_factor: u64,
+    /// ...and this many passes without a new fewest collisions per pass (0: never jammed).
+    #[arg(long, default_value_t = 1000)]
+    stall_window: u64,
     /// Supercell side in cells (resolution granularity).
     #[arg(long, default_value_t = 4)]
     supercell: usize,
@@ -148,26 +155,42 @@ impl RunArgs {
     }
 
     fn config(&self) -> Result<RunConfig> {
-        let threads = self.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+        let threads = self.threads.unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        });
         if threads == 0 || threads > 1024 {
-            return Err(Error::Usage(format!("--threads must be between 1 and 1024, not {threads}")));
+            return Err(Error::Usage(format!(
+                "--threads must be between 1 and 1024, not {threads}"
+            )));
         }
         if self.supercell == 0 {
             return Err(Error::Usage("--supercell must be at least 1".into()));
         }
         if !(self.cell_size >= 2.0 && self.cell_size.is_finite()) {
-            return Err(Error::Usage(format!("--cell-size must be at least 2 radii, not {}", self.cell_size)));
+            return Err(Error::Usage(format!(
+                "--cell-size must be at least 2 radii, not {}",
+                self.cell_size
+            )));
         }
         if self.max_passes == 0 || self.max_passes > 100_000_000 {
-            return Err(Error::Usage(format!("--max-passes must be between 1 and 100000000, not {}", self.max_passes)));
+            return Err(Error::Usage(format!(
+                "--max-passes must be between 1 and 100000000, not {}",
+                self.max_passes
+            )));
         }
         if !(self.tolerance >= 0.0 && self.tolerance.is_finite()) {
-            return Err(Error::Usage(format!("--tolerance must be a non-negative number, not {}", self.tolerance)));
+            return Err(Error::Usage(format!(
+                "--tolerance must be a non-negative number, not {}",
+                self.tolerance
+            )));
         }
         Ok(RunConfig {
             threads,
             max_passes: self.max_passes,
             stall_factor: self.stall_factor,
+            stall_window: self.stall_window,
             on_cap: self.on_cap,
             tolerance: self.tolerance,
             supercell: self.supercell,
@@ -181,10 +204,15 @@ impl RunArgs {
 }
 
 fn preset_params(name: &str) -> Result<GenParams> {
-    scenegen::preset(name).map(|p| p.params.clone()).ok_or_else(|| {
-        let names: Vec<&str> = scenegen::PRESETS.iter().map(|p| p.name).collect();
-        Error::Usage(format!("unknown preset '{name}'; the presets are: {}", names.join(", ")))
-    })
+    scenegen::preset(name)
+        .map(|p| p.params.clone())
+        .ok_or_else(|| {
+            let names: Vec<&str> = scenegen::PRESETS.iter().map(|p| p.name).collect();
+            Error::Usage(format!(
+                "unknown preset '{name}'; the presets are: {}",
+                names.join(", ")
+            ))
+        })
 }
 
 fn cmd_run(a: &RunArgs) -> Result<()> {
@@ -192,7 +220,11 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     let mut scene: Scene = match (&a.input, &a.preset) {
         (Some(p), _) => read_scene(p)?,
         (None, Some(name)) => scenegen::generate(&preset_params(name)?),
-        (None, None) => return Err(Error::Usage("collide run needs an INPUT file or --preset NAME".into())),
+        (None, None) => {
+            return Err(Error::Usage(
+                "collide run needs an INPUT file or --preset NAME".into(),
+            ));
+        }
     };
     let out = run::simulate(&mut scene, a.engine, &cfg, a.trace.as_deref(), a.check)?;
     if let Some(path) = &a.out {
@@ -224,7 +256,10 @@ fn cmd_gen(a: &GenArgs) -> Result<()> {
     }
     let mut p = match &a.preset {
         Some(name) => preset_params(name)?,
-        None => scenegen::preset("random-1k").expect("built-in preset").params.clone(),
+        None => scenegen::preset("random-1k")
+            .expect("built-in preset")
+            .params
+            .clone(),
     };
     if let Some(v) = a.n {
         p.n = v;
@@ -257,7 +292,10 @@ fn cmd_gen(a: &GenArgs) -> Result<()> {
         return Err(Error::Usage("L and r must be positive".into()));
     }
     if !(p.vmin.is_finite() && p.vmax.is_finite() && p.vmin <= p.vmax) {
-        return Err(Error::Usage(format!("need finite --vmin <= --vmax, not {} and {}", p.vmin, p.vmax)));
+        return Err(Error::Usage(format!(
+            "need finite --vmin <= --vmax, not {} and {}",
+            p.vmin, p.vmax
+        )));
     }
     let text = scenegen::scene_text(&scenegen::generate(&p));
     match &a.out {
@@ -268,7 +306,9 @@ fn cmd_gen(a: &GenArgs) -> Result<()> {
         }
         None => {
             use std::io::Write;
-            std::io::stdout().write_all(text.as_bytes()).map_err(|e| Error::io(std::path::Path::new("<stdout>"), e))
+            std::io::stdout()
+                .write_all(text.as_bytes())
+                .map_err(|e| Error::io(std::path::Path::new("<stdout>"), e))
         }
     }
 }
@@ -292,9 +332,11 @@ fn cmd_check(input: &std::path::Path, trace: &std::path::Path) -> Result<()> {
 
 /// The course's form: `collide INPUT NUM_THREADS`, printing the final state.
 fn cmd_course(input: &str, threads: &str) -> Result<()> {
-    let threads: usize = threads
-        .parse()
-        .map_err(|_| Error::Usage(format!("NUM_THREADS must be a positive integer, not '{threads}'")))?;
+    let threads: usize = threads.parse().map_err(|_| {
+        Error::Usage(format!(
+            "NUM_THREADS must be a positive integer, not '{threads}'"
+        ))
+    })?;
     let mut a = RunArgs::defaults();
     a.threads = Some(threads);
     let cfg = a.config()?;
@@ -302,10 +344,20 @@ fn cmd_course(input: &str, threads: &str) -> Result<()> {
     run::simulate(&mut scene, EngineKind::Pinned, &cfg, None, false)?;
     let mut buf = Vec::with_capacity(scene.n() * 64);
     for i in 0..scene.n() {
-        crate::format::format_disc_line(&mut buf, scene.steps, i, scene.x[i], scene.y[i], scene.vx[i], scene.vy[i]);
+        crate::format::format_disc_line(
+            &mut buf,
+            scene.steps,
+            i,
+            scene.x[i],
+            scene.y[i],
+            scene.vx[i],
+            scene.vy[i],
+        );
     }
     use std::io::Write;
-    std::io::stdout().write_all(&buf).map_err(|e| Error::io(std::path::Path::new("<stdout>"), e))
+    std::io::stdout()
+        .write_all(&buf)
+        .map_err(|e| Error::io(std::path::Path::new("<stdout>"), e))
 }
 
 /// Entry point; returns the process exit code.
@@ -316,10 +368,14 @@ pub fn main() -> i32 {
             let mut a = RunArgs::defaults();
             a.preset = Some(DEFAULT_PRESET.to_string());
             a.check = true;
-            println!("collide: running the built-in scene '{DEFAULT_PRESET}' (see `collide --help`)");
+            println!(
+                "collide: running the built-in scene '{DEFAULT_PRESET}' (see `collide --help`)"
+            );
             cmd_run(&a)
         }
-        3 if !args[1].starts_with('-') && !["run", "gen", "check", "help"].contains(&args[1].as_str()) => {
+        3 if !args[1].starts_with('-')
+            && !["run", "gen", "check", "help"].contains(&args[1].as_str()) =>
+        {
             cmd_course(&args[1], &args[2])
         }
         _ => match Cli::try_parse() {

@@ -57,20 +57,37 @@ impl RowArena {
     #[inline]
     pub fn unit(&self, c: usize, u: usize) -> std::ops::Range<usize> {
         let i = c * UNITS + u;
-        let lo = if i == 0 { 0 } else { self.unit_end[i - 1] as usize };
+        let lo = if i == 0 {
+            0
+        } else {
+            self.unit_end[i - 1] as usize
+        };
         lo..self.unit_end[i] as usize
     }
 
     /// Wall discs of supercell column `c`.
     #[inline]
     pub fn walls_of(&self, c: usize) -> std::ops::Range<usize> {
-        let lo = if c == 0 { 0 } else { self.wall_end[c - 1] as usize };
+        let lo = if c == 0 {
+            0
+        } else {
+            self.wall_end[c - 1] as usize
+        };
         lo..self.wall_end[c] as usize
     }
 }
 
 /// All eight neighbour offsets.
-const AROUND: [(isize, isize); 8] = [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)];
+const AROUND: [(isize, isize); 8] = [
+    (-1, -1),
+    (0, -1),
+    (1, -1),
+    (-1, 0),
+    (1, 0),
+    (-1, 1),
+    (0, 1),
+    (1, 1),
+];
 
 /// Fill the arena of supercell row `row` and mark its supercells changed (stamp 1), so every
 /// unit is examined in the first pass. Returns the number of candidates (pairs + wall discs).
@@ -98,12 +115,29 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
     // SAFETY (all reads below): the sorted arrays and `start` are read-only in this phase.
     let cell = |key: usize| unsafe { w.sorted_range(key..key + 1) };
     let pos = |p: usize| unsafe { (set.x.get(p), set.y.get(p)) };
+    let contact = model::contact_d2(r);
+    // Inside a pile about half the candidates overlap, so a branch on the test mispredicts
+    // often: write every candidate and let the test decide whether the length covers it.
+    // `1/d2` is filled in afterwards for the pairs kept (see `finish_geometry`).
     let try_pair = |pairs: &mut Vec<SPair>, a: usize, b: usize| {
         let ((xa, ya), (xb, yb)) = (pos(a), pos(b));
-        let g = PairGeom::new(xa, ya, xb, yb);
-        if model::overlaps(g.d2, r) {
-            pairs.push(SPair { a: a as u32, b: b as u32, g });
-        }
+        let (dx, dy) = (xb - xa, yb - ya);
+        let d2 = dx * dx + dy * dy;
+        let g = PairGeom {
+            dx,
+            dy,
+            d2,
+            inv_d2: 0.0,
+        };
+        push_if(
+            pairs,
+            SPair {
+                a: a as u32,
+                b: b as u32,
+                g,
+            },
+            d2 <= contact,
+        );
     };
     for sc in 0..sd {
         let s = row * sd + sc;
@@ -159,11 +193,20 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
                         }
                         for &(oc, or) in &AROUND {
                             let (nc, nr) = (lc + oc, lr + or);
-                            let side = |v: isize| if v < 0 { -1 } else if v >= ki { 1 } else { 0 };
+                            let side = |v: isize| {
+                                if v < 0 {
+                                    -1
+                                } else if v >= ki {
+                                    1
+                                } else {
+                                    0
+                                }
+                            };
                             if (side(nc), side(nr)) != (dc, dr) {
                                 continue;
                             }
-                            let there = cell(tbase + ((nr - dr * ki) * ki + (nc - dc * ki)) as usize);
+                            let there =
+                                cell(tbase + ((nr - dr * ki) * ki + (nc - dc * ki)) as usize);
                             for a in here.clone() {
                                 for b in there.clone() {
                                     try_pair(&mut arena.pairs, a, b);
@@ -176,7 +219,25 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
             arena.unit_end[sc * UNITS + 1 + di] = arena.pairs.len() as u32;
         }
     }
+    for p in &mut arena.pairs {
+        p.g = PairGeom::new(0.0, 0.0, p.g.dx, p.g.dy);
+    }
     (arena.pairs.len() + arena.walls.len()) as u64
+}
+
+/// Append `p`, but count it only if `keep`.
+#[inline(always)]
+fn push_if(pairs: &mut Vec<SPair>, p: SPair, keep: bool) {
+    if pairs.len() == pairs.capacity() {
+        pairs.reserve(256);
+    }
+    let len = pairs.len();
+    // SAFETY: `len < capacity` (ensured above), so the slot is allocated; it is written before
+    // the length is extended over it, and `SPair` is `Copy` (nothing to drop or leak).
+    unsafe {
+        pairs.as_mut_ptr().add(len).write(p);
+        pairs.set_len(len + keep as usize);
+    }
 }
 
 /// `(col + dc, row + dr)` if inside `0..dim` on both axes.

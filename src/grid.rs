@@ -30,9 +30,17 @@ impl Grid {
         // two cells apart.
         let want = (l / (reach * (1.0 + 1e-9))).floor();
         let cap = (((MAX_CELLS_PER_DISC * n.max(16)) as f64).sqrt().floor()).max(1.0);
-        let dim = if want.is_finite() && want >= 1.0 { want.min(cap) as usize } else { 1 };
+        let dim = if want.is_finite() && want >= 1.0 {
+            want.min(cap) as usize
+        } else {
+            1
+        };
         let cell = l / dim as f64;
-        Grid { dim, cell, inv: 1.0 / cell }
+        Grid {
+            dim,
+            cell,
+            inv: 1.0 / cell,
+        }
     }
 
     /// Number of cells.
@@ -43,9 +51,14 @@ impl Grid {
     /// Column (or row) of a coordinate, clamped into the grid.
     #[inline]
     pub fn coord(&self, x: f64) -> usize {
-        let c = (x * self.inv).floor();
-        // NaN and negative values clamp to 0 (`as` saturates), large ones to the last cell.
-        (c.max(0.0) as usize).min(self.dim - 1)
+        let c = x * self.inv;
+        // Truncation is floor for c >= 0; negative values and NaN fail the test and clamp to 0,
+        // large ones saturate and clamp to the last cell. (No call to libm's floor.)
+        if c > 0.0 {
+            (c as usize).min(self.dim - 1)
+        } else {
+            0
+        }
     }
 
     /// Cell index of a position.
@@ -91,7 +104,11 @@ impl Bins {
         let nc = grid.cells();
         self.start.clear();
         self.start.resize(nc + 1, 0);
-        let cells: Vec<u32> = x.iter().zip(y).map(|(&x, &y)| grid.cell_of(x, y) as u32).collect();
+        let cells: Vec<u32> = x
+            .iter()
+            .zip(y)
+            .map(|(&x, &y)| grid.cell_of(x, y) as u32)
+            .collect();
         for &c in &cells {
             self.start[c as usize + 1] += 1;
         }

@@ -37,6 +37,15 @@ impl PairGeom {
     }
 }
 
+/// The geometry of two discs if they overlap. Tests before it divides: detection looks at
+/// many more candidates than it keeps.
+#[inline]
+pub fn overlap_geom(x1: f64, y1: f64, x2: f64, y2: f64, r: f64) -> Option<PairGeom> {
+    let (dx, dy) = (x2 - x1, y2 - y1);
+    let d2 = dx * dx + dy * dy;
+    overlaps(d2, r).then(|| PairGeom::new(x1, y1, x2, y2))
+}
+
 /// `(2r)^2`, the squared distance at or below which two discs overlap.
 #[inline]
 pub fn contact_d2(r: f64) -> f64 {
@@ -114,7 +123,12 @@ pub fn pair_collides(g: &PairGeom, vx1: f64, vy1: f64, vx2: f64, vy2: f64, tol: 
 /// The pair rule: if the pair collides, exchange the normal components of the velocities and
 /// return true. `tol` is the approach tolerance ([`APPROACH_TOL`] in the exact model).
 #[inline]
-pub fn resolve_pair(g: &PairGeom, v1: (&mut f64, &mut f64), v2: (&mut f64, &mut f64), tol: f64) -> bool {
+pub fn resolve_pair(
+    g: &PairGeom,
+    v1: (&mut f64, &mut f64),
+    v2: (&mut f64, &mut f64),
+    tol: f64,
+) -> bool {
     let dot = approach(g, *v1.0, *v1.1, *v2.0, *v2.1);
     if dot < -tol {
         // s = min(dot, 0) / d2; dot < 0 here, and d2 > 0 because dot != 0 needs dx or dy != 0.
@@ -137,17 +151,32 @@ mod tests {
     fn head_on_pair_exchanges_velocities() {
         let g = PairGeom::new(0.0, 0.0, 1.5, 0.0);
         let (mut a, mut b, mut c, mut d) = (1.0, 0.0, -1.0, 0.0);
-        assert!(resolve_pair(&g, (&mut a, &mut b), (&mut c, &mut d), APPROACH_TOL));
+        assert!(resolve_pair(
+            &g,
+            (&mut a, &mut b),
+            (&mut c, &mut d),
+            APPROACH_TOL
+        ));
         assert_eq!((a, b, c, d), (-1.0, 0.0, 1.0, 0.0));
         // Now separating: nothing more happens.
-        assert!(!resolve_pair(&g, (&mut a, &mut b), (&mut c, &mut d), APPROACH_TOL));
+        assert!(!resolve_pair(
+            &g,
+            (&mut a, &mut b),
+            (&mut c, &mut d),
+            APPROACH_TOL
+        ));
     }
 
     #[test]
     fn coincident_discs_never_produce_nan() {
         let g = PairGeom::new(3.0, 3.0, 3.0, 3.0);
         let (mut a, mut b, mut c, mut d) = (1.0, 2.0, -1.0, 5.0);
-        assert!(!resolve_pair(&g, (&mut a, &mut b), (&mut c, &mut d), APPROACH_TOL));
+        assert!(!resolve_pair(
+            &g,
+            (&mut a, &mut b),
+            (&mut c, &mut d),
+            APPROACH_TOL
+        ));
         assert!(a.is_finite() && d.is_finite());
     }
 

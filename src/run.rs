@@ -48,7 +48,13 @@ pub struct Outcome {
 
 /// Run `scene` in place with `kind`. With `trace`, writes every step there (atomically, only if
 /// the run succeeds); with `check`, validates every step in memory.
-pub fn simulate(scene: &mut Scene, kind: EngineKind, cfg: &RunConfig, trace: Option<&Path>, check: bool) -> Result<Outcome> {
+pub fn simulate(
+    scene: &mut Scene,
+    kind: EngineKind,
+    cfg: &RunConfig,
+    trace: Option<&Path>,
+    check: bool,
+) -> Result<Outcome> {
     let mut obs = RunObserver {
         trace: trace.map(TraceWriter::create).transpose()?,
         validator: check.then(|| Validator::new(scene, 20)),
@@ -64,7 +70,12 @@ pub fn simulate(scene: &mut Scene, kind: EngineKind, cfg: &RunConfig, trace: Opt
     if let Some(t) = obs.trace.take() {
         t.finish()?;
     }
-    Ok(Outcome { steps: obs.infos, wall, stats, validation })
+    Ok(Outcome {
+        steps: obs.infos,
+        wall,
+        stats,
+        validation,
+    })
 }
 
 /// A short human summary of a run.
@@ -73,7 +84,11 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
     let sum = |f: fn(&StepInfo) -> u64| o.steps.iter().map(f).sum::<u64>() as f64;
     let max_passes = o.steps.iter().map(|s| s.passes).max().unwrap_or(0);
     let secs = o.wall.as_secs_f64();
-    let threads = if kind == EngineKind::Reference { 1 } else { cfg.threads };
+    let threads = if kind == EngineKind::Reference {
+        1
+    } else {
+        cfg.threads
+    };
     let mut s = format!(
         "collide: {} discs, L {}, r {}, density {:.3}, {} steps; engine {:?}, {} thread(s)\n",
         scene.n(),
@@ -87,7 +102,11 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
     s.push_str(&format!(
         "wall time {:.3} s, {:.1} steps/s\n",
         secs,
-        if secs > 0.0 { o.steps.len() as f64 / secs } else { f64::INFINITY }
+        if secs > 0.0 {
+            o.steps.len() as f64 / secs
+        } else {
+            f64::INFINITY
+        }
     ));
     s.push_str(&format!(
         "per step: {:.1} passes (max {}), {:.0} overlapping pairs, {:.0} wall discs, {:.0} collisions resolved\n",
@@ -111,7 +130,12 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
         Some(Some(_)) => "validation: FAILED\n",
     });
     if !o.stats.pinned_to.is_empty() && cfg.show_pinning {
-        let cores: Vec<String> = o.stats.pinned_to.iter().map(|c| c.map_or("-".into(), |c| c.to_string())).collect();
+        let cores: Vec<String> = o
+            .stats
+            .pinned_to
+            .iter()
+            .map(|c| c.map_or("-".into(), |c| c.to_string()))
+            .collect();
         s.push_str(&format!("workers pinned to cores: {}\n", cores.join(" ")));
     }
     s

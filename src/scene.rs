@@ -56,6 +56,10 @@ impl Scene {
 
     /// Sum of `vx^2 + vy^2` over all discs (the model's energy, up to a constant).
     pub fn energy(&self) -> f64 {
-        self.vx.iter().zip(&self.vy).map(|(a, b)| a * a + b * b).sum()
+        self.vx
+            .iter()
+            .zip(&self.vy)
+            .map(|(a, b)| a * a + b * b)
+            .sum()
     }
 }

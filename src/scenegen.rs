@@ -46,15 +46,51 @@ const fn p(n: usize, l: u64, r: u64, steps: u64, vmin: f64, vmax: f64) -> GenPar
 
 /// The course's recipes (MODEL.md, "The inputs in data/") and the study families.
 pub const PRESETS: &[Preset] = &[
-    Preset { name: "rush-10k-0.7", about: "10 000 discs rushing to the upper-right corner, density 0.70", params: p(10_000, 10_000, 47, 100, 2.0, 5.0) },
-    Preset { name: "rush-10k-0.8", about: "10 000 discs, corner rush, density 0.80", params: p(10_000, 10_000, 50, 100, 2.0, 5.0) },
-    Preset { name: "rush-10k-0.9", about: "10 000 discs, corner rush, density 0.88 (the standard/ recipe)", params: p(10_000, 10_000, 53, 100, 2.0, 5.0) },
-    Preset { name: "rush-100k-0.7", about: "100 000 discs, corner rush, L 20000, r 30, density 0.71", params: p(100_000, 20_000, 30, 100, 2.0, 5.0) },
-    Preset { name: "rush-100k-0.8", about: "100 000 discs, corner rush, L 20000, r 32, density 0.80", params: p(100_000, 20_000, 32, 100, 2.0, 5.0) },
-    Preset { name: "rush-100k-0.9", about: "100 000 discs, corner rush, L 20000, r 34, density 0.91", params: p(100_000, 20_000, 34, 100, 2.0, 5.0) },
-    Preset { name: "rush-1m-0.9", about: "1 000 000 discs, corner rush, L 63246, r 34, density 0.91", params: p(1_000_000, 63_246, 34, 100, 2.0, 5.0) },
-    Preset { name: "random-1k", about: "1000 discs of radius 1 with velocities in [-0.5, 0.5] (the small/ recipe)", params: p(1000, 186, 1, 100, -0.5, 0.5) },
-    Preset { name: "random-10k-0.5", about: "10 000 discs, velocities in [-5, 5], density 0.5", params: p(10_000, 10_000, 40, 100, -5.0, 5.0) },
+    Preset {
+        name: "rush-10k-0.7",
+        about: "10 000 discs rushing to the upper-right corner, density 0.70",
+        params: p(10_000, 10_000, 47, 100, 2.0, 5.0),
+    },
+    Preset {
+        name: "rush-10k-0.8",
+        about: "10 000 discs, corner rush, density 0.80",
+        params: p(10_000, 10_000, 50, 100, 2.0, 5.0),
+    },
+    Preset {
+        name: "rush-10k-0.9",
+        about: "10 000 discs, corner rush, density 0.88 (the standard/ recipe)",
+        params: p(10_000, 10_000, 53, 100, 2.0, 5.0),
+    },
+    Preset {
+        name: "rush-100k-0.7",
+        about: "100 000 discs, corner rush, L 20000, r 30, density 0.71",
+        params: p(100_000, 20_000, 30, 100, 2.0, 5.0),
+    },
+    Preset {
+        name: "rush-100k-0.8",
+        about: "100 000 discs, corner rush, L 20000, r 32, density 0.80",
+        params: p(100_000, 20_000, 32, 100, 2.0, 5.0),
+    },
+    Preset {
+        name: "rush-100k-0.9",
+        about: "100 000 discs, corner rush, L 20000, r 34, density 0.91",
+        params: p(100_000, 20_000, 34, 100, 2.0, 5.0),
+    },
+    Preset {
+        name: "rush-1m-0.9",
+        about: "1 000 000 discs, corner rush, L 63246, r 34, density 0.91",
+        params: p(1_000_000, 63_246, 34, 100, 2.0, 5.0),
+    },
+    Preset {
+        name: "random-1k",
+        about: "1000 discs of radius 1 with velocities in [-0.5, 0.5] (the small/ recipe)",
+        params: p(1000, 186, 1, 100, -0.5, 0.5),
+    },
+    Preset {
+        name: "random-10k-0.5",
+        about: "10 000 discs, velocities in [-5, 5], density 0.5",
+        params: p(10_000, 10_000, 40, 100, -5.0, 5.0),
+    },
 ];
 
 /// Look up a preset by name.
@@ -64,7 +100,10 @@ pub fn preset(name: &str) -> Option<&'static Preset> {
 
 /// The side `L` that gives `n` discs of radius `r` the area fraction `density`.
 pub fn side_for_density(n: usize, r: u64, density: f64) -> u64 {
-    ((n as f64 * std::f64::consts::PI * (r * r) as f64 / density).sqrt().round() as u64).max(1)
+    ((n as f64 * std::f64::consts::PI * (r * r) as f64 / density)
+        .sqrt()
+        .round() as u64)
+        .max(1)
 }
 
 /// SplitMix64: tiny, fast, and fixed forever, so generated scenes never change.
@@ -92,7 +131,7 @@ impl SplitMix {
 /// Generate a scene: positions uniform in `[r, L - r]` (the whole square when it is narrower
 /// than a disc), velocity components uniform in `[vmin, vmax]`.
 pub fn generate(p: &GenParams) -> Scene {
-    let mut rng = SplitMix(p.seed ^ 0x636f_6c6c_6964_65);
+    let mut rng = SplitMix(p.seed ^ 0x0063_6f6c_6c69_6465);
     let l = p.l as f64;
     let r = p.r as f64;
     let (lo, hi) = if 2.0 * r < l { (r, l - r) } else { (0.0, l) };
@@ -113,7 +152,12 @@ pub fn scene_text(s: &Scene) -> String {
     let mut out = String::with_capacity(s.n() * 80 + 64);
     writeln!(out, "{}\n{}\n{}\n{}", s.n(), s.l, s.r, s.steps).unwrap();
     for i in 0..s.n() {
-        writeln!(out, "{} {:?} {:?} {:?} {:?}", i, s.x[i], s.y[i], s.vx[i], s.vy[i]).unwrap();
+        writeln!(
+            out,
+            "{} {:?} {:?} {:?} {:?}",
+            i, s.x[i], s.y[i], s.vx[i], s.vy[i]
+        )
+        .unwrap();
     }
     out
 }

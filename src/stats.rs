@@ -2,7 +2,7 @@
 //! own [`Clock`] (no locks, no sharing while recording); the clocks are merged after the run.
 
 use hdrhistogram::Histogram;
-use serde_json::{json, Value};
+use serde_json::{Value, json};
 use std::time::Instant;
 
 /// The phases of a step, in order.
@@ -29,7 +29,16 @@ pub enum Phase {
 /// Number of phases.
 pub const NPHASES: usize = 8;
 /// Phase names, indexed by `Phase as usize`.
-pub const PHASE_NAMES: [&str; NPHASES] = ["move", "prefix", "scatter", "gather", "detect", "resolve", "writeback", "observe"];
+pub const PHASE_NAMES: [&str; NPHASES] = [
+    "move",
+    "prefix",
+    "scatter",
+    "gather",
+    "detect",
+    "resolve",
+    "writeback",
+    "observe",
+];
 
 fn hist() -> Histogram<u64> {
     Histogram::new(3).expect("3 significant figures is a valid precision")
@@ -55,8 +64,16 @@ impl Clock {
             last: Instant::now(),
             busy: [0; NPHASES],
             wait: [0; NPHASES],
-            busy_hist: if on { (0..NPHASES).map(|_| hist()).collect() } else { Vec::new() },
-            wait_hist: if on { (0..NPHASES).map(|_| hist()).collect() } else { Vec::new() },
+            busy_hist: if on {
+                (0..NPHASES).map(|_| hist()).collect()
+            } else {
+                Vec::new()
+            },
+            wait_hist: if on {
+                (0..NPHASES).map(|_| hist()).collect()
+            } else {
+                Vec::new()
+            },
         }
     }
 
@@ -94,8 +111,12 @@ impl Clock {
             return;
         }
         for p in 0..NPHASES {
-            self.busy_hist[p].record(self.busy[p]).expect("auto-resizing histograms take any u64");
-            self.wait_hist[p].record(self.wait[p]).expect("auto-resizing histograms take any u64");
+            self.busy_hist[p]
+                .record(self.busy[p])
+                .expect("auto-resizing histograms take any u64");
+            self.wait_hist[p]
+                .record(self.wait[p])
+                .expect("auto-resizing histograms take any u64");
         }
         self.busy = [0; NPHASES];
         self.wait = [0; NPHASES];
@@ -141,11 +162,20 @@ impl PhaseReport {
         let mut wait: Vec<Histogram<u64>> = (0..NPHASES).map(|_| hist()).collect();
         for c in clocks.iter().filter(|c| c.on) {
             for p in 0..NPHASES {
-                busy[p].add(&c.busy_hist[p]).expect("histograms of one precision merge");
-                wait[p].add(&c.wait_hist[p]).expect("histograms of one precision merge");
+                busy[p]
+                    .add(&c.busy_hist[p])
+                    .expect("histograms of one precision merge");
+                wait[p]
+                    .add(&c.wait_hist[p])
+                    .expect("histograms of one precision merge");
             }
         }
-        PhaseReport { workers: clocks.len(), busy, wait, steps }
+        PhaseReport {
+            workers: clocks.len(),
+            busy,
+            wait,
+            steps,
+        }
     }
 
     fn summary(h: &Histogram<u64>) -> Value {
@@ -162,15 +192,17 @@ impl PhaseReport {
     /// The report as JSON (for `--stats-json` and experiments).
     pub fn to_json(&self) -> Value {
         let mut phases = serde_json::Map::new();
-        for p in 0..NPHASES {
+        for (p, name) in PHASE_NAMES.iter().enumerate() {
             phases.insert(
-                PHASE_NAMES[p].to_string(),
+                name.to_string(),
                 json!({ "busy": Self::summary(&self.busy[p]), "barrier_wait": Self::summary(&self.wait[p]) }),
             );
         }
         let mut passes = hist();
         for s in &self.steps {
-            passes.record(s.passes).expect("auto-resizing histograms take any u64");
+            passes
+                .record(s.passes)
+                .expect("auto-resizing histograms take any u64");
         }
         json!({
             "workers": self.workers,
@@ -190,14 +222,14 @@ impl PhaseReport {
             "per-phase time per step and worker, microseconds ({} workers)\n{:<10} {:>10} {:>10} {:>10} {:>10}   {:>10} {:>10}\n",
             self.workers, "phase", "p50", "p90", "p99", "max", "wait p50", "wait p99"
         );
-        for p in 0..NPHASES {
+        for (p, name) in PHASE_NAMES.iter().enumerate() {
             let (b, w) = (&self.busy[p], &self.wait[p]);
             if b.is_empty() {
                 continue;
             }
             s.push_str(&format!(
                 "{:<10} {:>10.1} {:>10.1} {:>10.1} {:>10.1}   {:>10.1} {:>10.1}\n",
-                PHASE_NAMES[p],
+                name,
                 us(b, 0.5),
                 us(b, 0.9),
                 us(b, 0.99),
@@ -208,7 +240,9 @@ impl PhaseReport {
         }
         let mut passes = hist();
         for st in &self.steps {
-            passes.record(st.passes).expect("auto-resizing histograms take any u64");
+            passes
+                .record(st.passes)
+                .expect("auto-resizing histograms take any u64");
         }
         s.push_str(&format!(
             "passes per step: p50 {} p90 {} p99 {} max {}\n",

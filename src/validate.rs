@@ -49,7 +49,11 @@ pub struct Violation {
 
 impl fmt::Display for Violation {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "step {}: {:?} rule broken by disc(s) {:?}: {}", self.step, self.rule, self.ids, self.detail)
+        write!(
+            f,
+            "step {}: {:?} rule broken by disc(s) {:?}: {}",
+            self.step, self.rule, self.ids, self.detail
+        )
     }
 }
 
@@ -72,7 +76,11 @@ pub fn check_ids(step: u64, counts: &[u32]) -> Vec<Violation> {
             step,
             rule: Rule::Ids,
             ids: vec![id],
-            detail: if c == 0 { "id missing".into() } else { format!("id appears {c} times") },
+            detail: if c == 0 {
+                "id missing".into()
+            } else {
+                format!("id appears {c} times")
+            },
         })
         .collect()
 }
@@ -84,7 +92,12 @@ pub fn check_step(step: u64, before: &Scene, now: &Scene) -> Vec<Violation> {
     let (r, l) = (now.r, now.l);
     let mut out = Vec::new();
     if before.n() != n {
-        out.push(Violation { step, rule: Rule::Ids, ids: vec![], detail: format!("{} discs, expected {}", n, before.n()) });
+        out.push(Violation {
+            step,
+            rule: Rule::Ids,
+            ids: vec![],
+            detail: format!("{} discs, expected {}", n, before.n()),
+        });
         return out;
     }
     for i in 0..n {
@@ -102,7 +115,12 @@ pub fn check_step(step: u64, before: &Scene, now: &Scene) -> Vec<Violation> {
         let (x, y, vx, vy) = (now.x[i], now.y[i], now.vx[i], now.vy[i]);
         let into = |p: f64, v: f64| (p - r <= -TOL && v < -TOL) || (p + r >= l + TOL && v > TOL);
         if into(x, vx) || into(y, vy) {
-            out.push(Violation { step, rule: Rule::Wall, ids: vec![i], detail: format!("at ({x}, {y}) moving ({vx}, {vy}) into a wall") });
+            out.push(Violation {
+                step,
+                rule: Rule::Wall,
+                ids: vec![i],
+                detail: format!("at ({x}, {y}) moving ({vx}, {vy}) into a wall"),
+            });
         }
     }
     // Pairs and groups: one grid pass over all nearly touching pairs.
@@ -156,14 +174,22 @@ pub fn check_step(step: u64, before: &Scene, now: &Scene) -> Vec<Violation> {
         }
         let s = sums[g];
         if exceeds(s[0], s[1]) {
-            out.push(Violation { step, rule: Rule::Energy, ids: members[g].clone(), detail: format!("group energy {} was {}", s[0], s[1]) });
+            out.push(Violation {
+                step,
+                rule: Rule::Energy,
+                ids: members[g].clone(),
+                detail: format!("group energy {} was {}", s[0], s[1]),
+            });
         }
         if !walled[g] && (exceeds(s[2], s[3]) || exceeds(s[4], s[5])) {
             out.push(Violation {
                 step,
                 rule: Rule::Momentum,
                 ids: members[g].clone(),
-                detail: format!("group momentum ({}, {}) was ({}, {})", s[2], s[4], s[3], s[5]),
+                detail: format!(
+                    "group momentum ({}, {}) was ({}, {})",
+                    s[2], s[4], s[3], s[5]
+                ),
             });
         }
     }
@@ -185,7 +211,13 @@ pub struct Validator {
 impl Validator {
     /// Start from the input scene; keep at most `keep` violations for the report.
     pub fn new(initial: &Scene, keep: usize) -> Self {
-        Validator { prev: initial.clone(), found: Vec::new(), total: 0, steps: 0, keep }
+        Validator {
+            prev: initial.clone(),
+            found: Vec::new(),
+            total: 0,
+            steps: 0,
+            keep,
+        }
     }
 
     /// Check the state after `step`; returns the number of violations in this step.
@@ -209,7 +241,10 @@ impl Validator {
         if self.total == 0 {
             return None;
         }
-        let mut s = format!("{} violation(s) in {} step(s) checked; the first:", self.total, self.steps);
+        let mut s = format!(
+            "{} violation(s) in {} step(s) checked; the first:",
+            self.total, self.steps
+        );
         for v in &self.found {
             s.push_str("\n  ");
             s.push_str(&v.to_string());

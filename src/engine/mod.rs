@@ -3,9 +3,9 @@
 
 pub mod pinned;
 pub mod rayon;
+pub mod reference;
 pub mod step;
 pub mod world;
-pub mod reference;
 
 use crate::error::Result;
 use crate::scene::Scene;
@@ -28,9 +28,14 @@ pub struct RunConfig {
     /// Most passes in one step.
     pub max_passes: u64,
     /// A step is declared jammed once it has resolved more than this many collisions per
-    /// candidate (overlapping pair or wall disc); 0 never declares it (only the cap ends it).
-    /// A converging step resolves each candidate a handful of times, a jam forever.
+    /// candidate (overlapping pair or wall disc) *and* no pass in the last `stall_window`
+    /// passes resolved fewer collisions than the fewest before. A converging step's count per
+    /// pass keeps falling; a jam's hovers forever. A long chain (one collision per pass for
+    /// thousands of passes) resolves each pair about once, so the factor spares it. 0 in
+    /// either disables the test (only the cap ends a step).
     pub stall_factor: u64,
+    /// See `stall_factor`.
+    pub stall_window: u64,
     /// What reaching the cap (or stalling) does.
     pub on_cap: OnCap,
     /// Approach tolerance of the pair rule.
@@ -54,7 +59,8 @@ impl Default for RunConfig {
         RunConfig {
             threads: 1,
             max_passes: 1_000_000,
-            stall_factor: 1_000,
+            stall_factor: 10,
+            stall_window: 1_000,
             on_cap: OnCap::Fail,
             tolerance: crate::model::APPROACH_TOL,
             supercell: 4,
@@ -72,7 +78,7 @@ impl Default for RunConfig {
 pub enum StopReason {
     /// Reached `max_passes`.
     Cap,
-    /// More than `stall_factor` collisions per candidate: the scene is jammed.
+    /// No progress in `stall_window` passes after `stall_factor` collisions per candidate.
     Stall,
 }
 
@@ -91,16 +97,22 @@ pub struct NonConvergence {
     pub max_passes: u64,
     /// See `max_passes`.
     pub stall_factor: u64,
+    /// See `max_passes`.
+    pub stall_window: u64,
 }
 
 impl fmt::Display for NonConvergence {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let why = match self.reason {
-            StopReason::Cap => format!("reached the cap of {} passes (--max-passes)", self.max_passes),
+            StopReason::Cap => format!(
+                "reached the cap of {} passes (--max-passes)",
+                self.max_passes
+            ),
             StopReason::Stall => format!(
-                "resolved more than {} collisions per overlapping pair or wall disc, so the scene \
-                 looks jammed (--stall-factor)",
-                self.stall_factor
+                "the scene looks jammed: more than {} collisions per overlapping pair or wall disc, \
+                 and no pass in the last {} resolved fewer than the fewest before \
+                 (--stall-factor, --stall-window)",
+                self.stall_factor, self.stall_window
             ),
         };
         write!(
@@ -196,9 +208,12 @@ pub fn make(kind: EngineKind, cfg: &RunConfig) -> Box<dyn Engine> {
 pub struct PassGovernor {
     max_passes: u64,
     stall_factor: u64,
+    stall_window: u64,
     stall_limit: u64,
     passes: u64,
     total: u64,
+    fewest: u64,
+    fewest_at: u64,
 }
 
 /// The governor's verdict after a pass.
@@ -218,9 +233,12 @@ impl PassGovernor {
         PassGovernor {
             max_passes: cfg.max_passes.max(1),
             stall_factor: cfg.stall_factor,
+            stall_window: cfg.stall_window,
             stall_limit: cfg.stall_factor.saturating_mul(candidates.max(1)),
             passes: 0,
             total: 0,
+            fewest: u64::MAX,
+            fewest_at: 0,
         }
     }
 
@@ -231,9 +249,17 @@ impl PassGovernor {
         if collisions == 0 {
             return Verdict::Done;
         }
+        if collisions < self.fewest {
+            self.fewest = collisions;
+            self.fewest_at = self.passes;
+        }
+        let stalled = self.stall_factor > 0
+            && self.stall_window > 0
+            && self.total > self.stall_limit
+            && self.passes - self.fewest_at >= self.stall_window;
         if self.passes >= self.max_passes {
             Verdict::Stop(StopReason::Cap)
-        } else if self.stall_factor > 0 && self.total > self.stall_limit {
+        } else if stalled {
             Verdict::Stop(StopReason::Stall)
         } else {
             Verdict::Again
@@ -259,6 +285,7 @@ impl PassGovernor {
             reason,
             max_passes: self.max_passes,
             stall_factor: self.stall_factor,
+            stall_window: self.stall_window,
         }
     }
 }
@@ -267,10 +294,18 @@ impl PassGovernor {
 /// step is cut off, so it is not on the hot path.
 pub fn colliding_discs(scene: &Scene, pairs: impl Iterator<Item = (u32, u32)>, tol: f64) -> usize {
     use crate::model;
-    let mut hit = vec![false; scene.n()];
-    for i in 0..scene.n() {
-        hit[i] = model::wall_collides(scene.x[i], scene.y[i], scene.vx[i], scene.vy[i], scene.r, scene.l);
-    }
+    let mut hit: Vec<bool> = (0..scene.n())
+        .map(|i| {
+            model::wall_collides(
+                scene.x[i],
+                scene.y[i],
+                scene.vx[i],
+                scene.vy[i],
+                scene.r,
+                scene.l,
+            )
+        })
+        .collect();
     for (a, b) in pairs {
         let (a, b) = (a as usize, b as usize);
         let g = model::PairGeom::new(scene.x[a], scene.y[a], scene.x[b], scene.y[b]);
@@ -288,14 +323,32 @@ mod tests {
 
     #[test]
     fn governor_stops_on_stall_and_cap() {
-        // 2 candidates, factor 10: stalls once more than 20 collisions were resolved.
-        let cfg = RunConfig { max_passes: 100, stall_factor: 10, ..RunConfig::default() };
+        // 2 candidates, factor 10, window 3: stalls once more than 20 collisions were resolved
+        // and 3 passes went by without a new fewest.
+        let cfg = RunConfig {
+            max_passes: 100,
+            stall_factor: 10,
+            stall_window: 3,
+            ..RunConfig::default()
+        };
         let mut g = PassGovernor::new(&cfg, 2);
-        for _ in 0..4 {
+        for _ in 0..3 {
             assert_eq!(g.after_pass(5), Verdict::Again);
         }
-        assert_eq!(g.after_pass(1), Verdict::Stop(StopReason::Stall));
-        let cfg = RunConfig { max_passes: 3, stall_factor: 0, ..RunConfig::default() };
+        assert_eq!(g.after_pass(4), Verdict::Again); // new fewest
+        assert_eq!(g.after_pass(5), Verdict::Again);
+        assert_eq!(g.after_pass(5), Verdict::Again);
+        assert_eq!(g.after_pass(5), Verdict::Stop(StopReason::Stall));
+        // A chain resolving one collision per pass for ever never has 10 per candidate.
+        let mut g = PassGovernor::new(&cfg, 1000);
+        for _ in 0..99 {
+            assert_eq!(g.after_pass(1), Verdict::Again);
+        }
+        let cfg = RunConfig {
+            max_passes: 3,
+            stall_factor: 0,
+            ..RunConfig::default()
+        };
         let mut g = PassGovernor::new(&cfg, 2);
         assert_eq!(g.after_pass(3), Verdict::Again);
         assert_eq!(g.after_pass(2), Verdict::Again);

@@ -13,11 +13,11 @@ use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
 use crate::binning;
 use crate::detect::detect_row;
 use crate::error::Result;
-use crate::resolve::supercell::Supercell;
 use crate::resolve::Strategy;
+use crate::resolve::supercell::Supercell;
 use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport};
-use crate::team::{self, block, Barrier};
+use crate::team::{self, Barrier, block};
 use std::sync::atomic::Ordering::Relaxed;
 
 /// See the module documentation.
@@ -50,19 +50,50 @@ impl Engine for PinnedEngine {
         let steps = scene.steps;
         let world = World::new(scene, &mut buf, &lay, self.cfg.tolerance);
         let need_state = obs.needs_state();
-        let ctx = Ctx { w: &world, barrier: Barrier::new(threads), strategy: Supercell, cfg: &self.cfg, threads, steps, need_state };
-        let mut lead = Lead { obs, records: Vec::new(), error: None };
-        let (c0, rest, pinned) = team::run(threads, &self.cfg.pin, || worker(&ctx, 0, Some(&mut lead)), |w| worker(&ctx, w, None));
+        let ctx = Ctx {
+            w: &world,
+            barrier: Barrier::new(threads),
+            strategy: Supercell,
+            cfg: &self.cfg,
+            threads,
+            steps,
+            need_state,
+        };
+        let mut lead = Lead {
+            obs,
+            records: Vec::new(),
+            error: None,
+        };
+        let (c0, rest, pinned) = team::run(
+            threads,
+            &self.cfg.pin,
+            || worker(&ctx, 0, Some(&mut lead)),
+            |w| worker(&ctx, w, None),
+        );
         lead.result()?;
         let mut clocks = vec![c0];
         clocks.extend(rest);
-        let phases = self.cfg.stats.then(|| PhaseReport::merge(&clocks, std::mem::take(&mut lead.records)));
-        Ok(RunStats { phases, pinned_to: pinned })
+        let phases = self
+            .cfg
+            .stats
+            .then(|| PhaseReport::merge(&clocks, std::mem::take(&mut lead.records)));
+        Ok(RunStats {
+            phases,
+            pinned_to: pinned,
+        })
     }
 }
 
 fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
-    let Ctx { w, barrier, strategy, cfg, threads: t, steps, need_state } = ctx;
+    let Ctx {
+        w,
+        barrier,
+        strategy,
+        cfg,
+        threads: t,
+        steps,
+        need_state,
+    } = ctx;
     let (t, sd) = (*t, w.lay.sd);
     let ids = block(w.n, t, wid);
     let keys = block(w.lay.keys(), t, wid);

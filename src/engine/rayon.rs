@@ -44,13 +44,19 @@ impl Engine for RayonEngine {
         let steps = scene.steps;
         let w = World::new(scene, &mut buf, &lay, cfg.tolerance);
         let need_state = obs.needs_state();
-        let mut lead = Lead { obs, records: Vec::new(), error: None };
+        let mut lead = Lead {
+            obs,
+            records: Vec::new(),
+            error: None,
+        };
         let strategy = Supercell;
         let (n, nkeys, sd) = (w.n, lay.keys(), lay.sd);
         pool.install(|| {
             for step in 1..=steps {
                 let (src, dst) = w.stage(step);
-                (0..chunks).into_par_iter().for_each(|c| binning::move_and_count(&w, src, block(n, chunks, c)));
+                (0..chunks)
+                    .into_par_iter()
+                    .for_each(|c| binning::move_and_count(&w, src, block(n, chunks, c)));
                 (0..chunks).into_par_iter().for_each(|c| {
                     w.chunk_sum[c].store(binning::count_sum(&w, block(nkeys, chunks, c)), Relaxed);
                 });
@@ -58,11 +64,20 @@ impl Engine for RayonEngine {
                 for c in 1..chunks {
                     base[c] = base[c - 1] + w.chunk_sum[c - 1].load(Relaxed);
                 }
-                (0..chunks).into_par_iter().for_each(|c| binning::write_starts(&w, block(nkeys, chunks, c), base[c], c == chunks - 1));
-                (0..chunks).into_par_iter().for_each(|c| binning::scatter(&w, block(n, chunks, c)));
-                (0..chunks).into_par_iter().for_each(|c| binning::sort_and_gather(&w, src, dst, block(nkeys, chunks, c)));
+                (0..chunks).into_par_iter().for_each(|c| {
+                    binning::write_starts(&w, block(nkeys, chunks, c), base[c], c == chunks - 1)
+                });
+                (0..chunks)
+                    .into_par_iter()
+                    .for_each(|c| binning::scatter(&w, block(n, chunks, c)));
+                (0..chunks)
+                    .into_par_iter()
+                    .for_each(|c| binning::sort_and_gather(&w, src, dst, block(nkeys, chunks, c)));
                 // SAFETY: detection phase: each row is detected by exactly one task.
-                let cand: u64 = (0..sd).into_par_iter().map(|row| unsafe { detect_row(&w, dst, row) }).sum();
+                let cand: u64 = (0..sd)
+                    .into_par_iter()
+                    .map(|row| unsafe { detect_row(&w, dst, row) })
+                    .sum();
                 let mut gov = PassGovernor::new(cfg, cand);
                 let mut stop = None;
                 let mut examined = 0;
@@ -76,8 +91,13 @@ impl Engine for RayonEngine {
                         // makes the units of one sub-pass disjoint across rows.
                         let work = (0..sd)
                             .into_par_iter()
-                            .map(|row| unsafe { strategy.run_row(&w, dst, row, sub, stamp, backward) })
-                            .reduce(SubpassWork::default, |a, b| SubpassWork { hits: a.hits + b.hits, examined: a.examined + b.examined });
+                            .map(|row| unsafe {
+                                strategy.run_row(&w, dst, row, sub, stamp, backward)
+                            })
+                            .reduce(SubpassWork::default, |a, b| SubpassWork {
+                                hits: a.hits + b.hits,
+                                examined: a.examined + b.examined,
+                            });
                         hits += work.hits;
                         examined += work.examined;
                     }
@@ -91,7 +111,9 @@ impl Engine for RayonEngine {
                     }
                 }
                 if need_state || step == steps || stop.is_some() {
-                    (0..chunks).into_par_iter().for_each(|c| binning::write_back(&w, dst, block(nkeys, chunks, c)));
+                    (0..chunks)
+                        .into_par_iter()
+                        .for_each(|c| binning::write_back(&w, dst, block(nkeys, chunks, c)));
                 }
                 if cfg.stats {
                     let (e, vmax) = (0..chunks)
@@ -109,7 +131,12 @@ impl Engine for RayonEngine {
             }
         });
         lead.result()?;
-        let phases = cfg.stats.then(|| PhaseReport::merge(&[], std::mem::take(&mut lead.records)));
-        Ok(RunStats { phases, pinned_to: Vec::new() })
+        let phases = cfg
+            .stats
+            .then(|| PhaseReport::merge(&[], std::mem::take(&mut lead.records)));
+        Ok(RunStats {
+            phases,
+            pinned_to: Vec::new(),
+        })
     }
 }

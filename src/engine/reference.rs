@@ -5,7 +5,10 @@
 //! the wall-overlapping discs once; then full passes over all of them, in the order found, until
 //! a pass resolves nothing.
 
-use super::{colliding_discs, Engine, OnCap, PassGovernor, RunConfig, RunStats, StepInfo, StepObserver, Verdict};
+use super::{
+    Engine, OnCap, PassGovernor, RunConfig, RunStats, StepInfo, StepObserver, Verdict,
+    colliding_discs,
+};
 use crate::error::{Error, Result};
 use crate::grid::{Bins, Grid};
 use crate::model::{self, PairGeom};
@@ -44,8 +47,15 @@ impl Engine for ReferenceEngine {
             }
             pairs.clear();
             bins.for_each_candidate(&grid, |a, b| {
-                let g = PairGeom::new(s.x[a as usize], s.y[a as usize], s.x[b as usize], s.y[b as usize]);
-                if model::overlaps(g.d2, r) {
+                if model::overlap_geom(
+                    s.x[a as usize],
+                    s.y[a as usize],
+                    s.x[b as usize],
+                    s.y[b as usize],
+                    r,
+                )
+                .is_some()
+                {
                     pairs.push((a, b));
                 }
             });
@@ -64,7 +74,8 @@ impl Engine for ReferenceEngine {
                     let (a, b) = (a as usize, b as usize);
                     let g = PairGeom::new(s.x[a], s.y[a], s.x[b], s.y[b]);
                     let (mut v1x, mut v1y, mut v2x, mut v2y) = (s.vx[a], s.vy[a], s.vx[b], s.vy[b]);
-                    hits += model::resolve_pair(&g, (&mut v1x, &mut v1y), (&mut v2x, &mut v2y), tol) as u64;
+                    hits += model::resolve_pair(&g, (&mut v1x, &mut v1y), (&mut v2x, &mut v2y), tol)
+                        as u64;
                     s.vx[a] = v1x;
                     s.vy[a] = v1y;
                     s.vx[b] = v2x;

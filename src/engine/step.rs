@@ -2,7 +2,7 @@
 //! [`StepInfo`], handle a step that did not converge, and call the observer.
 
 use super::world::World;
-use super::{colliding_discs, OnCap, PassGovernor, RunConfig, StepInfo, StepObserver, StopReason};
+use super::{OnCap, PassGovernor, RunConfig, StepInfo, StepObserver, StopReason, colliding_discs};
 use crate::error::{Error, Result};
 use crate::stats::StepRecord;
 use std::sync::atomic::Ordering::Relaxed;
@@ -42,7 +42,10 @@ impl Lead<'_> {
         if let Some(reason) = stop {
             // SAFETY: the sorted set is only read after resolution; the ids are its own.
             let order = unsafe { w.stage(step).1.id.slice(0..w.n) };
-            let ids = rows.iter().flat_map(|a| a.pairs.iter()).map(|p| (order[p.a as usize], order[p.b as usize]));
+            let ids = rows
+                .iter()
+                .flat_map(|a| a.pairs.iter())
+                .map(|p| (order[p.a as usize], order[p.b as usize]));
             let left = colliding_discs(scene, ids, cfg.tolerance);
             if cfg.on_cap == OnCap::Fail {
                 self.fail(w, Error::NonConvergence(gov.failure(step, reason, left)));
@@ -50,7 +53,14 @@ impl Lead<'_> {
             }
             unresolved = left as u64;
         }
-        let info = StepInfo { step, passes: gov.passes(), pairs, wall_discs: walls, collisions: gov.collisions(), unresolved };
+        let info = StepInfo {
+            step,
+            passes: gov.passes(),
+            pairs,
+            wall_discs: walls,
+            collisions: gov.collisions(),
+            unresolved,
+        };
         if cfg.stats {
             self.records.push(StepRecord {
                 step,

@@ -36,9 +36,19 @@ impl Layout {
         let grid = Grid::new(s.l, reach, s.n());
         let k = cfg.supercell.clamp(1, grid.dim);
         let sd = grid.dim.div_ceil(k);
-        let col_key = (0..grid.dim).map(|c| ((c / k) * k * k + c % k) as u32).collect();
-        let row_key = (0..grid.dim).map(|r| ((r / k) * sd * k * k + (r % k) * k) as u32).collect();
-        Layout { grid, k, sd, col_key, row_key }
+        let col_key = (0..grid.dim)
+            .map(|c| ((c / k) * k * k + c % k) as u32)
+            .collect();
+        let row_key = (0..grid.dim)
+            .map(|r| ((r / k) * sd * k * k + (r % k) * k) as u32)
+            .collect();
+        Layout {
+            grid,
+            k,
+            sd,
+            col_key,
+            row_key,
+        }
     }
 
     /// Number of keys (cells, padded to whole supercells).
@@ -74,7 +84,12 @@ pub struct SetBuf {
 
 impl SetBuf {
     fn new(n: usize) -> Self {
-        SetBuf { x: vec![0.0; n], y: vec![0.0; n], v: vec![[0.0; 2]; n], id: vec![0; n] }
+        SetBuf {
+            x: vec![0.0; n],
+            y: vec![0.0; n],
+            v: vec![[0.0; 2]; n],
+            id: vec![0; n],
+        }
     }
 }
 
@@ -93,7 +108,12 @@ pub struct DiscSet<'a> {
 
 impl<'a> DiscSet<'a> {
     fn new(b: &'a mut SetBuf) -> Self {
-        DiscSet { x: SharedSlice::new(&mut b.x), y: SharedSlice::new(&mut b.y), v: SharedSlice::new(&mut b.v), id: SharedSlice::new(&mut b.id) }
+        DiscSet {
+            x: SharedSlice::new(&mut b.x),
+            y: SharedSlice::new(&mut b.y),
+            v: SharedSlice::new(&mut b.v),
+            id: SharedSlice::new(&mut b.id),
+        }
     }
 }
 
@@ -124,7 +144,9 @@ impl Buffers {
             changed: (0..lay.supercells()).map(|_| AtomicU32::new(0)).collect(),
             row_changed: (0..lay.sd).map(|_| AtomicU32::new(0)).collect(),
             work: (0..2 * lay.sd).map(|_| AtomicU64::new(0)).collect(),
-            chunk_sum: (0..threads.max(1)).map(|_| CachePadded::new(AtomicU64::new(0))).collect(),
+            chunk_sum: (0..threads.max(1))
+                .map(|_| CachePadded::new(AtomicU64::new(0)))
+                .collect(),
         }
     }
 }
@@ -297,7 +319,8 @@ impl<'a> World<'a> {
         let weight: Vec<u64> = (0..lay.sd)
             .map(|row| {
                 // SAFETY: see the function's contract.
-                let discs = unsafe { self.sorted_range(row * lay.sd * kk..(row + 1) * lay.sd * kk) }.len() as u64;
+                let discs = unsafe { self.sorted_range(row * lay.sd * kk..(row + 1) * lay.sd * kk) }
+                    .len() as u64;
                 discs + self.work[prev + row].load(std::sync::atomic::Ordering::Relaxed)
             })
             .collect();
@@ -344,7 +367,10 @@ mod tests {
     #[test]
     fn keys_group_supercells() {
         let s = Scene::new(100.0, 1.0, 0);
-        let cfg = RunConfig { supercell: 3, ..RunConfig::default() };
+        let cfg = RunConfig {
+            supercell: 3,
+            ..RunConfig::default()
+        };
         let lay = Layout::new(&s, &cfg);
         let mut seen = vec![false; lay.keys()];
         for row in 0..lay.grid.dim {

@@ -3,5 +3,5 @@
 mod read;
 mod write;
 
-pub use read::{parse_scene, read_scene, read_trace, TraceReader, TraceStep};
-pub use write::{format_disc_line, write_state, AtomicFile, TraceWriter};
+pub use read::{TraceReader, TraceStep, parse_scene, read_scene, read_trace};
+pub use write::{AtomicFile, TraceWriter, format_disc_line, write_state};

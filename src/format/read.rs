@@ -24,18 +24,37 @@ fn header<'a>(
     what: &str,
 ) -> Result<(usize, i64)> {
     let Some((no, line)) = lines.next() else {
-        return Err(Error::parse(path, 0, format!("the file ends before the header line for {what}")));
+        return Err(Error::parse(
+            path,
+            0,
+            format!("the file ends before the header line for {what}"),
+        ));
     };
     let mut toks = line.split_ascii_whitespace();
     let Some(tok) = toks.next() else {
-        return Err(Error::parse(path, no, format!("expected {what} (an integer), found an empty line")));
+        return Err(Error::parse(
+            path,
+            no,
+            format!("expected {what} (an integer), found an empty line"),
+        ));
     };
     if toks.next().is_some() {
-        return Err(Error::parse(path, no, format!("expected only {what} (one integer) on this line, found {} values", line.split_ascii_whitespace().count())));
+        return Err(Error::parse(
+            path,
+            no,
+            format!(
+                "expected only {what} (one integer) on this line, found {} values",
+                line.split_ascii_whitespace().count()
+            ),
+        ));
     }
-    let v: i64 = tok
-        .parse()
-        .map_err(|_| Error::parse(path, no, format!("expected {what} (an integer), found '{tok}'")))?;
+    let v: i64 = tok.parse().map_err(|_| {
+        Error::parse(
+            path,
+            no,
+            format!("expected {what} (an integer), found '{tok}'"),
+        )
+    })?;
     Ok((no, v))
 }
 
@@ -44,7 +63,11 @@ fn decimal(path: &Path, no: usize, tok: &str, what: &str) -> Result<f64> {
         .parse()
         .map_err(|_| Error::parse(path, no, format!("{what}: '{tok}' is not a number")))?;
     if !v.is_finite() {
-        return Err(Error::parse(path, no, format!("{what}: '{tok}' is not a finite number")));
+        return Err(Error::parse(
+            path,
+            no,
+            format!("{what}: '{tok}' is not a finite number"),
+        ));
     }
     Ok(v)
 }
@@ -57,19 +80,42 @@ pub fn parse_scene(path: &Path, text: &str) -> Result<Scene> {
     let (r_no, r) = header(path, &mut lines, "r, the radius")?;
     let (s_no, s) = header(path, &mut lines, "S, the number of steps")?;
     if n < 0 {
-        return Err(Error::parse(path, 1, format!("N must not be negative, found {n}")));
+        return Err(Error::parse(
+            path,
+            1,
+            format!("N must not be negative, found {n}"),
+        ));
     }
     if l <= 0 {
-        return Err(Error::parse(path, l_no, format!("L must be positive, found {l}")));
+        return Err(Error::parse(
+            path,
+            l_no,
+            format!("L must be positive, found {l}"),
+        ));
     }
     if r <= 0 {
-        return Err(Error::parse(path, r_no, format!("r must be positive, found {r}")));
+        return Err(Error::parse(
+            path,
+            r_no,
+            format!("r must be positive, found {r}"),
+        ));
     }
     if s < 0 {
-        return Err(Error::parse(path, s_no, format!("S must not be negative, found {s}")));
+        return Err(Error::parse(
+            path,
+            s_no,
+            format!("S must not be negative, found {s}"),
+        ));
     }
     if n > u32::MAX as i64 / 2 {
-        return Err(Error::parse(path, 1, format!("N = {n} is more discs than collide supports ({})", u32::MAX / 2)));
+        return Err(Error::parse(
+            path,
+            1,
+            format!(
+                "N = {n} is more discs than collide supports ({})",
+                u32::MAX / 2
+            ),
+        ));
     }
     let n = n as usize;
     let mut scene = Scene::new(l as f64, r as f64, s as u64);
@@ -86,7 +132,13 @@ pub fn parse_scene(path: &Path, text: &str) -> Result<Scene> {
             continue;
         }
         if count == n {
-            return Err(Error::parse(path, no, format!("extra line: the header says N = {n} discs, but there is more after the last one")));
+            return Err(Error::parse(
+                path,
+                no,
+                format!(
+                    "extra line: the header says N = {n} discs, but there is more after the last one"
+                ),
+            ));
         }
         let mut toks = line.split_ascii_whitespace();
         let mut f = [""; 5];
@@ -98,17 +150,29 @@ pub fn parse_scene(path: &Path, text: &str) -> Result<Scene> {
             k += 1;
         }
         if k != 5 {
-            return Err(Error::parse(path, no, format!("expected 5 values 'id x y vx vy', found {k}")));
+            return Err(Error::parse(
+                path,
+                no,
+                format!("expected 5 values 'id x y vx vy', found {k}"),
+            ));
         }
         let id: i64 = f[0]
             .parse()
             .map_err(|_| Error::parse(path, no, format!("id: '{}' is not an integer", f[0])))?;
         if id < 0 || id as u64 >= n as u64 {
-            return Err(Error::parse(path, no, format!("id {id} is out of range 0..{}", n.saturating_sub(1))));
+            return Err(Error::parse(
+                path,
+                no,
+                format!("id {id} is out of range 0..{}", n.saturating_sub(1)),
+            ));
         }
         let id = id as usize;
         if seen_at[id] != 0 {
-            return Err(Error::parse(path, no, format!("id {id} appears twice (first on line {})", seen_at[id])));
+            return Err(Error::parse(
+                path,
+                no,
+                format!("id {id} appears twice (first on line {})", seen_at[id]),
+            ));
         }
         seen_at[id] = no;
         scene.x[id] = decimal(path, no, f[1], "x")?;
@@ -118,7 +182,11 @@ pub fn parse_scene(path: &Path, text: &str) -> Result<Scene> {
         count += 1;
     }
     if count < n {
-        return Err(Error::parse(path, last_no, format!("missing lines: the header says N = {n} discs, but the file has only {count}")));
+        return Err(Error::parse(
+            path,
+            last_no,
+            format!("missing lines: the header says N = {n} discs, but the file has only {count}"),
+        ));
     }
     Ok(scene)
 }
@@ -129,7 +197,9 @@ pub fn parse_scene(path: &Path, text: &str) -> Result<Scene> {
 pub struct TraceReader<'a> {
     path: &'a Path,
     input: &'a Scene,
-    lines: std::iter::Peekable<std::iter::Enumerate<std::io::Lines<std::io::BufReader<std::fs::File>>>>,
+    lines: std::iter::Peekable<
+        std::iter::Enumerate<std::io::Lines<std::io::BufReader<std::fs::File>>>,
+    >,
     next_step: u64,
     last_no: usize,
 }
@@ -151,7 +221,10 @@ pub fn read_trace<'a>(path: &'a Path, input: &'a Scene) -> Result<TraceReader<'a
     Ok(TraceReader {
         path,
         input,
-        lines: std::io::BufReader::with_capacity(1 << 20, f).lines().enumerate().peekable(),
+        lines: std::io::BufReader::with_capacity(1 << 20, f)
+            .lines()
+            .enumerate()
+            .peekable(),
         next_step: 1,
         last_no: 0,
     })
@@ -162,16 +235,35 @@ impl TraceReader<'_> {
         let path = self.path;
         let f: Vec<&str> = line.split_ascii_whitespace().collect();
         if f.len() != 6 {
-            return Err(Error::parse(path, no, format!("expected 6 values 'step id x y vx vy', found {}", f.len())));
+            return Err(Error::parse(
+                path,
+                no,
+                format!("expected 6 values 'step id x y vx vy', found {}", f.len()),
+            ));
         }
-        let step: u64 = f[0]
-            .parse()
-            .map_err(|_| Error::parse(path, no, format!("step: '{}' is not a non-negative integer", f[0])))?;
-        let id: usize = f[1]
-            .parse()
-            .map_err(|_| Error::parse(path, no, format!("id: '{}' is not a non-negative integer", f[1])))?;
+        let step: u64 = f[0].parse().map_err(|_| {
+            Error::parse(
+                path,
+                no,
+                format!("step: '{}' is not a non-negative integer", f[0]),
+            )
+        })?;
+        let id: usize = f[1].parse().map_err(|_| {
+            Error::parse(
+                path,
+                no,
+                format!("id: '{}' is not a non-negative integer", f[1]),
+            )
+        })?;
         if id >= self.input.n() {
-            return Err(Error::parse(path, no, format!("id {id} is out of range 0..{}", self.input.n().saturating_sub(1))));
+            return Err(Error::parse(
+                path,
+                no,
+                format!(
+                    "id {id} is out of range 0..{}",
+                    self.input.n().saturating_sub(1)
+                ),
+            ));
         }
         let v = [
             decimal(path, no, f[2], "x")?,
@@ -208,7 +300,11 @@ impl TraceReader<'_> {
                 if lines_seen > 0 && s == step + 1 {
                     break;
                 }
-                return Err(Error::parse(self.path, no, format!("expected step {step} here, found step {s}")));
+                return Err(Error::parse(
+                    self.path,
+                    no,
+                    format!("expected step {step} here, found step {s}"),
+                ));
             }
             self.last_no = no;
             self.lines.next();
@@ -221,15 +317,27 @@ impl TraceReader<'_> {
         }
         if lines_seen == 0 {
             if step <= self.input.steps && n > 0 {
-                return Err(Error::parse(self.path, self.last_no, format!("the trace ends before step {step} of {}", self.input.steps)));
+                return Err(Error::parse(
+                    self.path,
+                    self.last_no,
+                    format!("the trace ends before step {step} of {}", self.input.steps),
+                ));
             }
             return Ok(None);
         }
         if step > self.input.steps {
-            return Err(Error::parse(self.path, self.last_no, format!("the trace goes on past the last step {}", self.input.steps)));
+            return Err(Error::parse(
+                self.path,
+                self.last_no,
+                format!("the trace goes on past the last step {}", self.input.steps),
+            ));
         }
         self.next_step += 1;
-        Ok(Some(TraceStep { step, scene, counts }))
+        Ok(Some(TraceStep {
+            step,
+            scene,
+            counts,
+        }))
     }
 }
 
@@ -251,7 +359,9 @@ mod tests {
 
     #[test]
     fn messages_name_line_and_problem() {
-        let e = parse("2\n10\n1\n5\n0 1 2 3 4\n0 5 6 7 8\n").unwrap_err().to_string();
+        let e = parse("2\n10\n1\n5\n0 1 2 3 4\n0 5 6 7 8\n")
+            .unwrap_err()
+            .to_string();
         assert_eq!(e, "t.in:6: id 0 appears twice (first on line 5)");
         let e = parse("1\n10\n1\n5\n0 1 2 nan 4\n").unwrap_err().to_string();
         assert!(e.starts_with("t.in:5: vx:"), "{e}");

@@ -135,10 +135,16 @@ mod tests {
     fn matches_printf() {
         let mut b = Vec::new();
         format_disc_line(&mut b, 100, 7, 12.5, 3.0, -0.25, -0.0);
-        assert_eq!(String::from_utf8(b).unwrap(), "100 7 12.50000000 3.00000000 -0.25000000 0.00000000\n");
+        assert_eq!(
+            String::from_utf8(b).unwrap(),
+            "100 7 12.50000000 3.00000000 -0.25000000 0.00000000\n"
+        );
         let mut b = Vec::new();
         format_disc_line(&mut b, 1, 0, -1e-12, 0.123456785, 1e15, 2.5e-9);
         // 0.123456785 is stored below the half, so it rounds down like printf does.
-        assert_eq!(String::from_utf8(b).unwrap(), "1 0 0.00000000 0.12345678 1000000000000000.00000000 0.00000000\n");
+        assert_eq!(
+            String::from_utf8(b).unwrap(),
+            "1 0 0.00000000 0.12345678 1000000000000000.00000000 0.00000000\n"
+        );
     }
 }

@@ -51,5 +51,13 @@ pub trait Strategy: Sync {
     /// # Safety
     /// Resolve phase: the calling worker owns row `row` for this sub-pass, and every other row
     /// of the sub-pass is run by at most one worker.
-    unsafe fn run_row(&self, w: &World, set: &DiscSet, row: usize, sub: usize, stamp: u32, backward: bool) -> SubpassWork;
+    unsafe fn run_row(
+        &self,
+        w: &World,
+        set: &DiscSet,
+        row: usize,
+        sub: usize,
+        stamp: u32,
+        backward: bool,
+    ) -> SubpassWork;
 }

@@ -31,7 +31,15 @@ impl Strategy for Supercell {
         SUBPASSES
     }
 
-    unsafe fn run_row(&self, w: &World, set: &DiscSet, row: usize, sub: usize, stamp: u32, backward: bool) -> SubpassWork {
+    unsafe fn run_row(
+        &self,
+        w: &World,
+        set: &DiscSet,
+        row: usize,
+        sub: usize,
+        stamp: u32,
+        backward: bool,
+    ) -> SubpassWork {
         let sd = w.lay.sd;
         // SAFETY: the caller owns this row's arena in this sub-pass.
         let arena = unsafe { &mut w.rows.slice_mut(row..row + 1)[0] };
@@ -42,24 +50,30 @@ impl Strategy for Supercell {
             let (dc, dr) = FORWARD[(sub - 1) / 2];
             (1 + (sub - 1) / 2, dc, dr, Some((sub - 1) % 2))
         };
-        if let (Some(p), 0) = (parity, dc) {
-            if row % 2 != p {
-                return work;
-            }
+        if let (Some(p), 0) = (parity, dc)
+            && row % 2 != p
+        {
+            return work;
         }
         // The units of this row reach rows `row` and `row + dr`; if neither changed since the
         // row was last found quiet in this sub-pass, there is nothing to look at.
-        let reach = w.row_changed[row].load(Relaxed).max(if dr > 0 && row + 1 < sd { w.row_changed[row + 1].load(Relaxed) } else { 0 });
+        let reach = w.row_changed[row]
+            .load(Relaxed)
+            .max(if dr > 0 && row + 1 < sd {
+                w.row_changed[row + 1].load(Relaxed)
+            } else {
+                0
+            });
         if arena.row_clean[sub] >= reach {
             return work;
         }
         let (r, l, tol) = (w.r, w.l, w.tol);
         for i in 0..sd {
             let sc = if backward { sd - 1 - i } else { i };
-            if let (Some(p), true) = (parity, dc != 0) {
-                if sc % 2 != p {
-                    continue;
-                }
+            if let (Some(p), true) = (parity, dc != 0)
+                && sc % 2 != p
+            {
+                continue;
             }
             let pairs = arena.unit(sc, unit);
             let walls = if unit == 0 { arena.walls_of(sc) } else { 0..0 };
@@ -83,7 +97,8 @@ impl Strategy for Supercell {
                 // SAFETY: see below.
                 unsafe {
                     let [mut vx, mut vy] = set.v.get(a);
-                    let hit = model::resolve_wall(set.x.get(a), set.y.get(a), &mut vx, &mut vy, r, l);
+                    let hit =
+                        model::resolve_wall(set.x.get(a), set.y.get(a), &mut vx, &mut vy, r, l);
                     if hit {
                         set.v.set(a, [vx, vy]);
                     }
@@ -95,7 +110,8 @@ impl Strategy for Supercell {
                 // SAFETY: see below.
                 unsafe {
                     let ([mut ax, mut ay], [mut bx, mut by]) = (set.v.get(a), set.v.get(b));
-                    let hit = model::resolve_pair(&p.g, (&mut ax, &mut ay), (&mut bx, &mut by), tol);
+                    let hit =
+                        model::resolve_pair(&p.g, (&mut ax, &mut ay), (&mut bx, &mut by), tol);
                     if hit {
                         set.v.set(a, [ax, ay]);
                         set.v.set(b, [bx, by]);
@@ -109,7 +125,8 @@ impl Strategy for Supercell {
             // read-only while resolving.
             let (walls, pairs) = (&arena.walls[walls.clone()], &arena.pairs[pairs.clone()]);
             hits += if backward {
-                pairs.iter().rev().map(pair).sum::<u64>() + walls.iter().rev().map(wall).sum::<u64>()
+                pairs.iter().rev().map(pair).sum::<u64>()
+                    + walls.iter().rev().map(wall).sum::<u64>()
             } else {
                 walls.iter().map(wall).sum::<u64>() + pairs.iter().map(pair).sum::<u64>()
             };

@@ -22,7 +22,9 @@ impl Barrier {
     pub fn new(n: usize) -> Self {
         // With more threads than cores a waiter usually holds a core a late arriver needs, so
         // it should give it up quickly.
-        let cores = std::thread::available_parallelism().map(|c| c.get()).unwrap_or(1);
+        let cores = std::thread::available_parallelism()
+            .map(|c| c.get())
+            .unwrap_or(1);
         Barrier {
             arrived: CachePadded::new(AtomicUsize::new(0)),
             generation: CachePadded::new(AtomicU32::new(0)),
@@ -42,7 +44,8 @@ impl Barrier {
             // Nobody touches `arrived` again until they see the new generation, and the
             // Release store below publishes this reset with it.
             self.arrived.store(0, Ordering::Relaxed);
-            self.generation.store(epoch.wrapping_add(1), Ordering::SeqCst);
+            self.generation
+                .store(epoch.wrapping_add(1), Ordering::SeqCst);
             if self.sleepers.load(Ordering::SeqCst) > 0 {
                 atomic_wait::wake_all(&*self.generation);
             }

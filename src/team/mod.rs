@@ -6,14 +6,19 @@ mod pin;
 mod shared;
 
 pub use barrier::Barrier;
-pub use pin::{plan, topology, CpuInfo, Pinning};
+pub use pin::{CpuInfo, Pinning, plan, topology};
 pub use shared::SharedSlice;
 
 /// Run a team of `threads` workers placed as `pinning` says. Worker 0 is the calling thread
 /// and runs `lead` (which may borrow non-`Send` state such as an observer); workers
 /// `1..threads` run `work(index)`. Returns worker 0's result, the others' results in order, and
 /// the core each worker was pinned to (None where pinning was off or refused).
-pub fn run<R, L, W>(threads: usize, pinning: &Pinning, lead: L, work: W) -> (R, Vec<R>, Vec<Option<usize>>)
+pub fn run<R, L, W>(
+    threads: usize,
+    pinning: &Pinning,
+    lead: L,
+    work: W,
+) -> (R, Vec<R>, Vec<Option<usize>>)
 where
     R: Send,
     L: FnOnce() -> R,

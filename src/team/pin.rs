@@ -25,10 +25,13 @@ impl FromStr for Pinning {
             "spread" => Ok(Pinning::Spread),
             "none" => Ok(Pinning::None),
             list => {
-                let ids: Result<Vec<usize>, _> = list.split(',').map(|t| t.trim().parse::<usize>()).collect();
+                let ids: Result<Vec<usize>, _> =
+                    list.split(',').map(|t| t.trim().parse::<usize>()).collect();
                 match ids {
                     Ok(v) if !v.is_empty() => Ok(Pinning::List(v)),
-                    _ => Err(format!("'{s}' is not compact, spread, none or a list of CPU ids like 0,2,4")),
+                    _ => Err(format!(
+                        "'{s}' is not compact, spread, none or a list of CPU ids like 0,2,4"
+                    )),
                 }
             }
         }
@@ -121,7 +124,13 @@ mod tests {
 
     fn i7() -> Vec<CpuInfo> {
         // 4 cores, 2 hardware threads each: Linux numbers siblings cpu k and k + 4.
-        (0..8).map(|cpu| CpuInfo { package: 0, core: cpu % 4, cpu }).collect()
+        (0..8)
+            .map(|cpu| CpuInfo {
+                package: 0,
+                core: cpu % 4,
+                cpu,
+            })
+            .collect()
     }
 
     #[test]
@@ -136,7 +145,10 @@ mod tests {
 
     #[test]
     fn parses_lists() {
-        assert_eq!("0,2, 3".parse::<Pinning>().unwrap(), Pinning::List(vec![0, 2, 3]));
+        assert_eq!(
+            "0,2, 3".parse::<Pinning>().unwrap(),
+            Pinning::List(vec![0, 2, 3])
+        );
         assert!("fast".parse::<Pinning>().is_err());
     }
 }

@@ -71,7 +71,9 @@ impl<'a, T> SharedSlice<'a, T> {
     pub unsafe fn slice_mut(&self, range: std::ops::Range<usize>) -> &mut [T] {
         assert!(range.start <= range.end && range.end <= self.len);
         // SAFETY: bounds checked above; exclusivity is the caller's guarantee.
-        unsafe { std::slice::from_raw_parts_mut(self.ptr.add(range.start), range.end - range.start) }
+        unsafe {
+            std::slice::from_raw_parts_mut(self.ptr.add(range.start), range.end - range.start)
+        }
     }
 
     /// A shared sub-slice.

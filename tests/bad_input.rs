@@ -1,0 +1,201 @@
+//! Every malformed input is an error that names the file, the line and the problem, exits
+//! non-zero without a panic, and leaves no output file behind.
+
+mod common;
+use common::*;
+
+/// (name, file text, expected line, a phrase the message must contain)
+const CASES: &[(&str, &str, usize, &str)] = &[
+    (
+        "missing-lines",
+        "3\n10\n1\n5\n0 1 1 0 0\n1 3 3 0 0\n",
+        6,
+        "missing lines",
+    ),
+    (
+        "extra-line",
+        "1\n10\n1\n5\n0 1 1 0 0\n0 3 3 0 0\n",
+        6,
+        "extra line",
+    ),
+    (
+        "short-row",
+        "1\n10\n1\n5\n0 1 1 0\n",
+        5,
+        "expected 5 values",
+    ),
+    (
+        "long-row",
+        "1\n10\n1\n5\n0 1 1 0 0 7\n",
+        5,
+        "expected 5 values",
+    ),
+    (
+        "not-a-number",
+        "1\n10\n1\n5\n0 1 abc 0 0\n",
+        5,
+        "'abc' is not a number",
+    ),
+    (
+        "infinite",
+        "1\n10\n1\n5\n0 1 1 inf 0\n",
+        5,
+        "not a finite number",
+    ),
+    (
+        "nan",
+        "1\n10\n1\n5\n0 1 1 0 NaN\n",
+        5,
+        "not a finite number",
+    ),
+    (
+        "zero-side",
+        "1\n0\n1\n5\n0 1 1 0 0\n",
+        2,
+        "L must be positive",
+    ),
+    (
+        "negative-side",
+        "1\n-10\n1\n5\n0 1 1 0 0\n",
+        2,
+        "L must be positive",
+    ),
+    (
+        "zero-radius",
+        "1\n10\n0\n5\n0 1 1 0 0\n",
+        3,
+        "r must be positive",
+    ),
+    ("negative-n", "-1\n10\n1\n5\n", 1, "N must not be negative"),
+    (
+        "negative-steps",
+        "1\n10\n1\n-5\n0 1 1 0 0\n",
+        4,
+        "S must not be negative",
+    ),
+    ("decimal-n", "1.5\n10\n1\n5\n0 1 1 0 0\n", 1, "expected N"),
+    (
+        "id-out-of-range",
+        "2\n10\n1\n5\n0 1 1 0 0\n2 3 3 0 0\n",
+        6,
+        "id 2 is out of range",
+    ),
+    (
+        "negative-id",
+        "2\n10\n1\n5\n0 1 1 0 0\n-1 3 3 0 0\n",
+        6,
+        "id -1 is out of range",
+    ),
+    (
+        "repeated-id",
+        "2\n10\n1\n5\n1 1 1 0 0\n1 3 3 0 0\n",
+        6,
+        "id 1 appears twice",
+    ),
+    (
+        "truncated-header",
+        "2\n10\n",
+        0,
+        "ends before the header line for r",
+    ),
+    ("two-values-header", "2 3\n10\n1\n5\n", 1, "expected only N"),
+];
+
+#[test]
+fn malformed_inputs_name_file_line_and_problem() {
+    let dir = tmpdir("bad");
+    for &(name, text, line, phrase) in CASES {
+        let input = dir.join(format!("{name}.in"));
+        std::fs::write(&input, text).unwrap();
+        let out = dir.join(format!("{name}.out"));
+        let o = collide(&[
+            "run",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "-q",
+        ]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{name}: exit code; stderr: {err}");
+        let want = format!("{}:{}: ", input.display(), line);
+        assert!(
+            err.contains(&want),
+            "{name}: message must name file and line ({want}): {err}"
+        );
+        assert!(
+            err.contains(phrase),
+            "{name}: message must say '{phrase}': {err}"
+        );
+        assert!(!err.contains("panicked"), "{name}: panicked: {err}");
+        assert!(!out.exists(), "{name}: no output may be left behind");
+        // The course's form reports the same way.
+        let o = collide(&[input.to_str().unwrap(), "2"]);
+        assert_eq!(o.status.code(), Some(2), "{name}: course form exit code");
+        assert!(stderr(&o).contains(&want));
+    }
+    assert!(
+        std::fs::read_dir(&dir).unwrap().all(|e| !e
+            .unwrap()
+            .file_name()
+            .to_string_lossy()
+            .contains(".tmp"))
+    );
+}
+
+#[test]
+fn unreadable_file_is_an_io_error() {
+    let o = collide(&["run", "/nonexistent/scene.in", "-q"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("/nonexistent/scene.in"));
+    let dir = tmpdir("binary");
+    let p = dir.join("bin.in");
+    std::fs::write(&p, [0xff, 0xfe, 0x00, 0x31]).unwrap();
+    let o = collide(&["run", p.to_str().unwrap(), "-q"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("not text"));
+}
+
+#[test]
+fn empty_runs_are_legal() {
+    let dir = tmpdir("empty");
+    for (name, text, lines) in [
+        ("n0", "0\n10\n1\n5\n", 0),
+        ("s0", "1\n10\n1\n0\n0 5 5 1 1\n", 1),
+    ] {
+        let input = dir.join(format!("{name}.in"));
+        std::fs::write(&input, text).unwrap();
+        let out = dir.join(format!("{name}.out"));
+        let o = collide(&[
+            "run",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--check",
+            "-q",
+        ]);
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        let text = std::fs::read_to_string(&out).unwrap();
+        assert_eq!(text.lines().count(), lines, "{name}");
+    }
+    let text = std::fs::read_to_string(dir.join("s0.out")).unwrap();
+    assert_eq!(text, "0 0 5.00000000 5.00000000 1.00000000 1.00000000\n");
+}
+
+#[test]
+fn bad_options_are_usage_errors() {
+    let input = data("correctness/corner.in");
+    let p = input.to_str().unwrap();
+    for args in [
+        vec!["run", p, "--threads", "0"],
+        vec!["run", p, "--supercell", "0"],
+        vec!["run", p, "--cell-size", "1"],
+        vec!["run", p, "--pin", "fast"],
+        vec!["run", p, "--engine", "gpu"],
+        vec![p, "zero"],
+        vec!["gen", "--preset", "nope"],
+    ] {
+        let o = collide(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(!stderr(&o).contains("panicked"));
+    }
+}

@@ -1,0 +1,93 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use collide::engine::{EngineKind, RunConfig};
+use collide::format::read_scene;
+use collide::scene::Scene;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The course's public inputs.
+pub fn data(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data")
+        .join(rel)
+}
+
+/// Every `.in` file of a data folder.
+pub fn inputs(dir: &str) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(data(dir))
+        .unwrap_or_else(|e| panic!("the shared inputs must be at ../shared/data/{dir}: {e}"))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "in"))
+        .collect();
+    v.sort();
+    assert!(!v.is_empty(), "no inputs in {dir}");
+    v
+}
+
+/// A fresh, empty temporary directory for one test.
+pub fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("collide-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Run the `collide` binary.
+pub fn collide(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_collide"))
+        .args(args)
+        .output()
+        .expect("the collide binary runs")
+}
+
+/// Standard error as text.
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Load an input.
+pub fn load(p: &Path) -> Scene {
+    read_scene(p).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Settings for `threads` workers, pinning off (tests share the machine).
+pub fn cfg(threads: usize) -> RunConfig {
+    RunConfig {
+        threads,
+        pin: collide::team::Pinning::None,
+        ..RunConfig::default()
+    }
+}
+
+/// Run a scene with validation of every step; panics with the validator's report on failure.
+pub fn run_checked(s: &Scene, kind: EngineKind, cfg: &RunConfig) -> Scene {
+    let mut s = s.clone();
+    collide::run::simulate(&mut s, kind, cfg, None, true)
+        .unwrap_or_else(|e| panic!("{kind:?} x{}: {e}", cfg.threads));
+    s
+}
+
+/// Run a scene without validation.
+pub fn run(s: &Scene, kind: EngineKind, cfg: &RunConfig) -> Scene {
+    let mut s = s.clone();
+    collide::run::simulate(&mut s, kind, cfg, None, false)
+        .unwrap_or_else(|e| panic!("{kind:?} x{}: {e}", cfg.threads));
+    s
+}
+
+/// Bit-for-bit equality of two states, with the first difference in the message.
+pub fn assert_same(a: &Scene, b: &Scene, what: &str) {
+    assert_eq!(a.n(), b.n());
+    for i in 0..a.n() {
+        let (p, q) = (
+            [a.x[i], a.y[i], a.vx[i], a.vy[i]],
+            [b.x[i], b.y[i], b.vx[i], b.vy[i]],
+        );
+        assert!(
+            p.iter().zip(&q).all(|(u, v)| u.to_bits() == v.to_bits()),
+            "{what}: disc {i} differs: {p:?} vs {q:?}"
+        );
+    }
+}

@@ -1,0 +1,95 @@
+//! Results do not depend on the number of threads, the pinning or the executor: the final state
+//! is bit-for-bit the same for T = 1, 2, 3, 5, 8 (more threads than cores here), for every
+//! pinning mode, and for the rayon baseline.
+
+mod common;
+use collide::engine::{EngineKind, RunConfig};
+use collide::resolve::Sweep;
+use collide::scenegen::{GenParams, generate};
+use collide::team::Pinning;
+use common::*;
+
+/// A dense corner rush, small enough for a test: 4000 discs, density 0.9, 40 steps.
+fn dense() -> collide::scene::Scene {
+    let p = GenParams {
+        n: 4000,
+        l: 2830,
+        r: 24,
+        steps: 40,
+        vmin: 2.0,
+        vmax: 5.0,
+        seed: 3,
+    };
+    let s = generate(&p);
+    assert!(s.density() > 0.85, "density {}", s.density());
+    s
+}
+
+#[test]
+fn pinned_is_bit_identical_across_thread_counts() {
+    for s in [dense(), load(&data("small/random70.in"))] {
+        let base = run(&s, EngineKind::Pinned, &cfg(1));
+        for t in [2, 3, 5, 8] {
+            assert_same(
+                &base,
+                &run(&s, EngineKind::Pinned, &cfg(t)),
+                &format!("T = {t}"),
+            );
+        }
+        for pin in [Pinning::Compact, Pinning::Spread, Pinning::List(vec![0])] {
+            let c = RunConfig {
+                pin: pin.clone(),
+                ..cfg(3)
+            };
+            assert_same(
+                &base,
+                &run(&s, EngineKind::Pinned, &c),
+                &format!("pin {pin}"),
+            );
+        }
+    }
+}
+
+#[test]
+fn rayon_baseline_gives_the_pinned_result() {
+    let s = dense();
+    let base = run(&s, EngineKind::Pinned, &cfg(2));
+    for t in [1, 3, 5] {
+        assert_same(
+            &base,
+            &run(&s, EngineKind::Rayon, &cfg(t)),
+            &format!("rayon T = {t}"),
+        );
+    }
+}
+
+#[test]
+fn every_setting_is_thread_count_independent_and_valid() {
+    let s = dense();
+    for (k, cell, sweep) in [
+        (1, 2.0, Sweep::Forward),
+        (3, 3.0, Sweep::Alternate),
+        (8, 2.0, Sweep::Backward),
+    ] {
+        let c = |t| RunConfig {
+            supercell: k,
+            cell_radii: cell,
+            sweep,
+            ..cfg(t)
+        };
+        let base = run_checked(&s, EngineKind::Pinned, &c(1));
+        assert_same(
+            &base,
+            &run(&s, EngineKind::Pinned, &c(3)),
+            &format!("K {k} cell {cell} {sweep:?}"),
+        );
+    }
+}
+
+#[test]
+fn dense_scene_validates_with_every_engine() {
+    let s = dense();
+    for kind in [EngineKind::Reference, EngineKind::Pinned, EngineKind::Rayon] {
+        run_checked(&s, kind, &cfg(3));
+    }
+}

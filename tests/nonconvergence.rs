@@ -1,0 +1,93 @@
+//! Scenes whose resolution never ends are noticed and reported, never hung on.
+
+mod common;
+use collide::engine::{EngineKind, OnCap, RunConfig, StopReason};
+use collide::error::Error;
+use collide::scenegen::{GenParams, generate};
+use common::*;
+use std::time::{Duration, Instant};
+
+/// 1000 discs of radius 2 in a 10 x 10 box: far beyond the packing limit.
+fn stacked() -> collide::scene::Scene {
+    generate(&GenParams {
+        n: 1000,
+        l: 10,
+        r: 2,
+        steps: 10,
+        vmin: -0.5,
+        vmax: 0.5,
+        seed: 1,
+    })
+}
+
+#[test]
+fn jammed_box_ends_quickly_with_a_clear_report() {
+    for kind in [EngineKind::Reference, EngineKind::Pinned, EngineKind::Rayon] {
+        let mut s = stacked();
+        let t0 = Instant::now();
+        let err = collide::run::simulate(&mut s, kind, &cfg(2), None, false).unwrap_err();
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "{kind:?} took {:?}",
+            t0.elapsed()
+        );
+        match &err {
+            Error::NonConvergence(nc) => {
+                assert_eq!(nc.step, 1);
+                assert_eq!(nc.reason, StopReason::Stall);
+                assert!(nc.colliding_discs > 0);
+            }
+            e => panic!("{kind:?}: expected non-convergence, got {e}"),
+        }
+        let msg = err.to_string();
+        assert!(
+            msg.contains("step 1") && msg.contains("discs still collide"),
+            "{msg}"
+        );
+        assert_eq!(err.exit_code(), 3);
+    }
+}
+
+#[test]
+fn command_line_reports_the_jam_and_exits_non_zero() {
+    let dir = tmpdir("jam");
+    let input = dir.join("stacked.in");
+    let o = collide(&[
+        "gen",
+        "--n",
+        "1000",
+        "--l",
+        "10",
+        "--r",
+        "2",
+        "--steps",
+        "10",
+        "--out",
+        input.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    let o = collide(&["run", input.to_str().unwrap(), "-t", "2"]);
+    assert_eq!(o.status.code(), Some(3));
+    assert!(stderr(&o).contains("did not converge"), "{}", stderr(&o));
+}
+
+#[test]
+fn on_cap_continue_finishes_and_counts_what_is_left() {
+    for kind in [EngineKind::Reference, EngineKind::Pinned] {
+        let mut s = stacked();
+        s.steps = 3;
+        let c = RunConfig {
+            max_passes: 20,
+            on_cap: OnCap::Continue,
+            ..cfg(2)
+        };
+        let out = collide::run::simulate(&mut s, kind, &c, None, false).unwrap();
+        assert_eq!(out.steps.len(), 3);
+        assert!(
+            out.steps.iter().all(|i| i.passes == 20 && i.unresolved > 0),
+            "{kind:?}: {:?}",
+            out.steps
+        );
+        assert!(s.x.iter().chain(&s.vx).all(|v| v.is_finite()));
+    }
+}

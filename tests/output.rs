@@ -1,0 +1,149 @@
+//! Output and trace files: the exact format, a round trip through the reader, and the check
+//! command agreeing with the in-memory validator.
+
+mod common;
+use collide::format::{parse_scene, read_trace};
+use common::*;
+use std::path::Path;
+
+#[test]
+fn final_state_round_trips() {
+    let dir = tmpdir("roundtrip");
+    let input = data("small/random10.in");
+    let out = dir.join("final.out");
+    let o = collide(&[
+        "run",
+        input.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+        "-t",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let scene = load(&input);
+    assert_eq!(text.lines().count(), scene.n());
+    // Each line: step id x y vx vy with exactly 8 decimals; re-read as an input it is the state.
+    let mut as_input = format!("{}\n{}\n{}\n0\n", scene.n(), scene.l, scene.r);
+    for (i, line) in text.lines().enumerate() {
+        let f: Vec<&str> = line.split(' ').collect();
+        assert_eq!(f.len(), 6, "{line}");
+        assert_eq!(f[0], scene.steps.to_string());
+        assert_eq!(f[1], i.to_string());
+        for v in &f[2..] {
+            let (_, dec) = v.split_once('.').expect("fixed notation");
+            assert_eq!(dec.len(), 8, "{line}");
+            assert_ne!(*v, "-0.00000000", "negative zero must print as 0.00000000");
+        }
+        as_input.push_str(&f[1..].join(" "));
+        as_input.push('\n');
+    }
+    let back = parse_scene(Path::new("re-read"), &as_input).unwrap();
+    let mut ran = scene.clone();
+    collide::run::simulate(
+        &mut ran,
+        collide::engine::EngineKind::Pinned,
+        &cfg(2),
+        None,
+        false,
+    )
+    .unwrap();
+    for i in 0..scene.n() {
+        assert!((back.x[i] - ran.x[i]).abs() <= 5e-9 && (back.vy[i] - ran.vy[i]).abs() <= 5e-9);
+    }
+}
+
+#[test]
+fn trace_holds_every_step_and_checks_valid() {
+    let dir = tmpdir("trace");
+    let input = data("small/random20.in");
+    let trace = dir.join("t.trace");
+    let o = collide(&[
+        "run",
+        input.to_str().unwrap(),
+        "--trace",
+        trace.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let scene = load(&input);
+    let mut r = read_trace(&trace, &scene).unwrap();
+    let mut steps = 0;
+    while let Some(st) = r.next_step().unwrap() {
+        steps += 1;
+        assert_eq!(st.step, steps);
+        assert!(st.counts.iter().all(|&c| c == 1));
+    }
+    assert_eq!(steps, scene.steps);
+    let o = collide(&["check", input.to_str().unwrap(), trace.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("valid: 100 steps"));
+}
+
+#[test]
+fn failed_run_leaves_no_output() {
+    let dir = tmpdir("failed");
+    let input = dir.join("jam.in");
+    // A disc wider than the box overlaps both walls; moving right it collides with the right
+    // wall, but the rule reflects off the left one first (vx = |vx|), so it collides forever.
+    std::fs::write(&input, "1\n10\n6\n5\n0 5 5 0.1 0\n").unwrap();
+    let out = dir.join("jam.out");
+    let tr = dir.join("jam.trace");
+    let o = collide(&[
+        "run",
+        input.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--trace",
+        tr.to_str().unwrap(),
+        "--max-passes",
+        "50",
+    ]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    assert!(!out.exists() && !tr.exists());
+    assert_eq!(
+        std::fs::read_dir(&dir).unwrap().count(),
+        1,
+        "only the input is left"
+    );
+}
+
+#[test]
+fn course_form_prints_the_final_state() {
+    let input = data("correctness/corner.in");
+    let o = collide(&[input.to_str().unwrap(), "3"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stdout),
+        "25 0 7.00000000 7.00000000 1.00000000 1.00000000\n"
+    );
+}
+
+#[test]
+fn generator_is_reproducible() {
+    let dir = tmpdir("gen");
+    let (a, b) = (dir.join("a.in"), dir.join("b.in"));
+    for p in [&a, &b] {
+        let o = collide(&[
+            "gen",
+            "--n",
+            "500",
+            "--r",
+            "2",
+            "--density",
+            "0.5",
+            "--steps",
+            "10",
+            "--seed",
+            "7",
+            "--out",
+            p.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    let s = load(&a);
+    assert_eq!((s.n(), s.r, s.steps), (500, 2.0, 10));
+    assert!((s.density() - 0.5).abs() < 0.01);
+}
