@@ -10,10 +10,10 @@ test:
 	$(CARGO) test --release
 
 bench: build
-	bash experiments/bench.sh
+	python3 experiments/bench.py --out notes/results/bench-latest.md
 
 experiments-quick: build
-	bash experiments/quick.sh
+	python3 experiments/bench.py --quick --reps 3 --out notes/results/quick/bench.md
 
 fmt:
 	$(CARGO) fmt --all

@@ -4,7 +4,7 @@
 use crate::engine::{EngineKind, OnCap, RunConfig};
 use crate::error::{Error, Result};
 use crate::format::{AtomicFile, read_scene, read_trace, write_state};
-use crate::resolve::Sweep;
+use crate::resolve::{RowSchedule, Sweep};
 use crate::run;
 use crate::scene::Scene;
 use crate::scenegen::{self, GenParams};
@@ -79,7 +79,7 @@ struct RunArgs {
     #[arg(long, default_value_t = 1000)]
     stall_window: u64,
     /// Supercell side in cells (resolution granularity).
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 8)]
     supercell: usize,
     /// Detection cell side in radii (at least 2).
     #[arg(long, default_value_t = 2.0)]
@@ -87,6 +87,12 @@ struct RunArgs {
     /// Sub-pass order from pass to pass (parallel engines).
     #[arg(long, value_enum, default_value_t = Sweep::Forward)]
     sweep: Sweep,
+    /// How supercell rows are shared among workers in a sub-pass (pinned engine).
+    #[arg(long, value_enum, default_value_t = RowSchedule::Cyclic)]
+    rows: RowSchedule,
+    /// Rows per chunk of the cyclic row schedule.
+    #[arg(long, default_value_t = 4)]
+    row_chunk: usize,
     /// Core pinning: compact, spread, none, or a list of CPU ids like 0,2,4.
     #[arg(long, default_value = "compact")]
     pin: Pinning,
@@ -196,6 +202,8 @@ impl RunArgs {
             supercell: self.supercell,
             cell_radii: self.cell_size,
             sweep: self.sweep,
+            rows: self.rows,
+            row_chunk: self.row_chunk,
             pin: self.pin.clone(),
             stats: self.stats || self.stats_json.is_some(),
             show_pinning: self.show_pinning,

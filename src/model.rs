@@ -122,25 +122,22 @@ pub fn pair_collides(g: &PairGeom, vx1: f64, vy1: f64, vx2: f64, vy2: f64, tol: 
 
 /// The pair rule: if the pair collides, exchange the normal components of the velocities and
 /// return true. `tol` is the approach tolerance ([`APPROACH_TOL`] in the exact model).
+///
+/// Branch-free: about half the pairs examined in a dense pile collide, so a branch on the test
+/// mispredicts often. A pair that does not collide gets `s = 0`, which leaves its velocities
+/// equal (a zero's sign may flip, `-0.0 + 0.0 = 0.0`, which nothing in the model can see).
 #[inline]
-pub fn resolve_pair(
-    g: &PairGeom,
-    v1: (&mut f64, &mut f64),
-    v2: (&mut f64, &mut f64),
-    tol: f64,
-) -> bool {
+pub fn resolve_pair(g: &PairGeom, v1: (&mut f64, &mut f64), v2: (&mut f64, &mut f64), tol: f64) -> bool {
     let dot = approach(g, *v1.0, *v1.1, *v2.0, *v2.1);
-    if dot < -tol {
-        // s = min(dot, 0) / d2; dot < 0 here, and d2 > 0 because dot != 0 needs dx or dy != 0.
-        let s = dot.min(0.0) * g.inv_d2;
-        *v1.0 += s * g.dx;
-        *v1.1 += s * g.dy;
-        *v2.0 -= s * g.dx;
-        *v2.1 -= s * g.dy;
-        true
-    } else {
-        false
-    }
+    let hit = dot < -tol;
+    // s = min(dot, 0) / d2; dot < 0 when it collides, and d2 > 0 because dot != 0 needs dx or
+    // dy != 0.
+    let s = if hit { dot.min(0.0) * g.inv_d2 } else { 0.0 };
+    *v1.0 += s * g.dx;
+    *v1.1 += s * g.dy;
+    *v2.0 -= s * g.dx;
+    *v2.1 -= s * g.dy;
+    hit
 }
 
 #[cfg(test)]

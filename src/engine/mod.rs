@@ -44,6 +44,10 @@ pub struct RunConfig {
     pub supercell: usize,
     /// Detection cell side, in disc radii (at least 2).
     pub cell_radii: f64,
+    /// Split of supercell rows among workers in each sub-pass.
+    pub rows: crate::resolve::RowSchedule,
+    /// Rows per chunk of the cyclic row schedule.
+    pub row_chunk: usize,
     /// Sub-pass order from pass to pass.
     pub sweep: crate::resolve::Sweep,
     /// Core pinning for the worker team.
@@ -63,9 +67,11 @@ impl Default for RunConfig {
             stall_window: 1_000,
             on_cap: OnCap::Fail,
             tolerance: crate::model::APPROACH_TOL,
-            supercell: 4,
+            supercell: 8,
             cell_radii: 2.0,
             sweep: crate::resolve::Sweep::Forward,
+            rows: crate::resolve::RowSchedule::Cyclic,
+            row_chunk: 4,
             pin: crate::team::Pinning::Compact,
             stats: false,
             show_pinning: false,

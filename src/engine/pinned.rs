@@ -13,7 +13,7 @@ use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
 use crate::binning;
 use crate::detect::detect_row;
 use crate::error::Result;
-use crate::resolve::Strategy;
+use crate::resolve::{RowSchedule, Strategy};
 use crate::resolve::supercell::Supercell;
 use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport};
@@ -117,6 +117,12 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
             }
             w.ctl.candidates[cur].store(0, Relaxed);
             w.ctl.examined.store(0, Relaxed);
+            for slot in &w.ctl.next_row {
+                slot.store(0, Relaxed);
+            }
+            for row in 0..sd {
+                w.work[cur * sd + row].store(0, Relaxed);
+            }
             w.ctl.energy.store(0.0, Relaxed);
             w.ctl.max_speed.store(0.0, Relaxed);
         }
@@ -134,9 +140,9 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
 
         // SAFETY: after the prefix phase, `start` is stable.
         let bounds = unsafe { w.balance(step, t) };
-        let rows = bounds[wid]..bounds[wid + 1];
+        let block_rows = bounds[wid]..bounds[wid + 1];
         let mut cand = 0;
-        for row in rows.clone() {
+        for row in block_rows.clone() {
             // SAFETY: detection phase: `balance` gives every row to exactly one worker.
             cand += unsafe { detect_row(w, dst, row) };
         }
@@ -151,15 +157,39 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
                 w.ctl.pass_hits[(pass + 1) % 3].store(0, Relaxed);
             }
             for i in 0..subs {
-                let stamp = (pass * subs + i + 2) as u32;
+                let seq = pass * subs + i;
+                let stamp = (seq + 2) as u32;
                 let (sub, backward) = cfg.sweep.order(pass, i, subs);
                 let mut hits = 0;
-                for row in rows.clone() {
-                    // SAFETY: resolve phase: this worker alone runs row `row`; the strategy
-                    // makes the units of one sub-pass disjoint across rows.
+                let mut run = |row: usize| {
+                    // SAFETY: resolve phase: the row schedule hands row `row` of this sub-pass
+                    // to this worker alone; the strategy makes the units of one sub-pass
+                    // disjoint across rows.
                     let work = unsafe { strategy.run_row(w, dst, row, sub, stamp, backward) };
                     hits += work.hits;
                     row_work[row] += work.examined;
+                };
+                match cfg.rows {
+                    RowSchedule::Block => block_rows.clone().for_each(&mut run),
+                    RowSchedule::Cyclic => {
+                        let c = cfg.row_chunk.max(1);
+                        (wid * c..sd).step_by(t * c).flat_map(|r0| r0..(r0 + c).min(sd)).for_each(&mut run)
+                    }
+                    RowSchedule::Dynamic => {
+                        if wid == 0 {
+                            // Slot (seq + 1) % 3 was last used in sub-pass seq - 2, which every
+                            // worker left two barriers ago.
+                            w.ctl.next_row[(seq + 1) % 3].store(0, Relaxed);
+                        }
+                        let next = &w.ctl.next_row[seq % 3];
+                        loop {
+                            let row = next.fetch_add(1, Relaxed);
+                            if row >= sd {
+                                break;
+                            }
+                            run(row);
+                        }
+                    }
                 }
                 if hits > 0 {
                     w.ctl.pass_hits[pass % 3].fetch_add(hits, Relaxed);
@@ -176,10 +206,12 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
             }
         }
         let mut examined = 0;
-        for row in rows {
-            w.work[cur * sd + row].store(row_work[row], Relaxed);
-            examined += row_work[row];
-            row_work[row] = 0;
+        for (row, work) in row_work.iter_mut().enumerate() {
+            if *work > 0 {
+                w.work[cur * sd + row].fetch_add(*work, Relaxed);
+                examined += *work;
+                *work = 0;
+            }
         }
         w.ctl.examined.fetch_add(examined, Relaxed);
         // Every worker takes the same decision: `stop` comes from the shared pass counters.

@@ -158,6 +158,8 @@ pub struct Control {
     pub pass_hits: [CachePadded<AtomicU64>; 3],
     /// Candidates (pairs + wall discs) of step `s`, in slot `s % 2`.
     pub candidates: [CachePadded<AtomicU64>; 2],
+    /// Next row to take in sub-pass `q`, in slot `q % 3` (dynamic row schedule).
+    pub next_row: [CachePadded<std::sync::atomic::AtomicUsize>; 3],
     /// Candidates examined in the whole step (statistics).
     pub examined: CachePadded<AtomicU64>,
     /// Set by worker 0 when the run must stop (error in an observer, non-convergence).
@@ -175,6 +177,7 @@ impl Default for Control {
             pass_hits: [z(), z(), z()],
             candidates: [z(), z()],
             examined: z(),
+            next_row: [0, 1, 2].map(|_| CachePadded::new(std::sync::atomic::AtomicUsize::new(0))),
             abort: AtomicBool::new(false),
             energy: AtomicF64::new(0.0),
             max_speed: AtomicF64::new(0.0),

@@ -38,6 +38,19 @@ impl Sweep {
     }
 }
 
+/// How the supercell rows of a sub-pass are shared among the workers. Any split is race-free
+/// (the strategy makes units of one sub-pass disjoint) and gives the same result; they differ
+/// in balance only.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum RowSchedule {
+    /// One contiguous block per worker, balanced by the work each row cost the step before.
+    Block,
+    /// Row `r` belongs to worker `r mod T`: a busy front a few rows high is shared by all.
+    Cyclic,
+    /// Workers take the next row from an atomic counter (self-scheduling, no static owner).
+    Dynamic,
+}
+
 /// A race-free schedule of sub-passes over supercell rows.
 pub trait Strategy: Sync {
     /// Sub-passes in one pass; each is followed by a barrier.

@@ -17,6 +17,7 @@ use crate::detect::UNITS;
 use crate::engine::world::{DiscSet, World};
 use crate::grid::FORWARD;
 use crate::model;
+use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 
 /// See the module documentation.
@@ -67,7 +68,8 @@ impl Strategy for Supercell {
         if arena.row_clean[sub] >= reach {
             return work;
         }
-        let (r, l, tol) = (w.r, w.l, w.tol);
+        let mut jobs: [Job; BATCH] = std::array::from_fn(|_| Job::default());
+        let mut n = 0;
         for i in 0..sd {
             let sc = if backward { sd - 1 - i } else { i };
             if let (Some(p), true) = (parity, dc != 0)
@@ -88,65 +90,187 @@ impl Strategy for Supercell {
             if arena.clean[ci] >= last_change {
                 continue;
             }
-            let mut hits = 0u64;
-            // SAFETY: resolve phase, this sub-pass: the discs of supercells `s` and `t` belong
-            // to this unit alone (see the module documentation), so no other worker reads or
-            // writes their sorted velocities; positions are read-only while resolving.
-            let wall = |a: &u32| {
-                let a = *a as usize;
-                // SAFETY: see below.
-                unsafe {
-                    let [mut vx, mut vy] = set.v.get(a);
-                    let hit =
-                        model::resolve_wall(set.x.get(a), set.y.get(a), &mut vx, &mut vy, r, l);
-                    if hit {
-                        set.v.set(a, [vx, vy]);
-                    }
-                    hit as u64
-                }
-            };
-            let pair = |p: &crate::detect::SPair| {
-                let (a, b) = (p.a as usize, p.b as usize);
-                // SAFETY: see below.
-                unsafe {
-                    let ([mut ax, mut ay], [mut bx, mut by]) = (set.v.get(a), set.v.get(b));
-                    let hit =
-                        model::resolve_pair(&p.g, (&mut ax, &mut ay), (&mut bx, &mut by), tol);
-                    if hit {
-                        set.v.set(a, [ax, ay]);
-                        set.v.set(b, [bx, by]);
-                    }
-                    hit as u64
-                }
-            };
-            // SAFETY (the closures above): resolve phase, this sub-pass: the discs of
-            // supercells `s` and `t` belong to this unit alone (see the module documentation),
-            // so no other worker reads or writes their sorted velocities; positions are
-            // read-only while resolving.
-            let (walls, pairs) = (&arena.walls[walls.clone()], &arena.pairs[pairs.clone()]);
-            hits += if backward {
-                pairs.iter().rev().map(pair).sum::<u64>()
-                    + walls.iter().rev().map(wall).sum::<u64>()
-            } else {
-                walls.iter().map(wall).sum::<u64>() + pairs.iter().map(pair).sum::<u64>()
-            };
-            work.examined += (pairs.len() + walls.len()) as u64;
-            if hits > 0 {
-                // Only this unit touches `s` and `t` in this sub-pass, so these stores race
-                // with nothing; the barrier publishes them to the next sub-pass.
-                w.changed[s].store(stamp, Relaxed);
-                w.changed[t].store(stamp, Relaxed);
-                w.row_changed[row].fetch_max(stamp, Relaxed);
-                if t / sd != row {
-                    w.row_changed[t / sd].fetch_max(stamp, Relaxed);
-                }
-                arena.clean[ci] = 0;
-                work.hits += hits;
-            } else {
-                arena.clean[ci] = stamp;
+            jobs[n] = Job { ci, s, t, pairs, walls, hits: 0 };
+            n += 1;
+            if n == BATCH {
+                // SAFETY: the caller's contract, passed on.
+                unsafe { flush(w, set, arena, &mut jobs[..n], row, stamp, backward, &mut work) };
+                n = 0;
             }
         }
+        // SAFETY: the caller's contract, passed on.
+        unsafe { flush(w, set, arena, &mut jobs[..n], row, stamp, backward, &mut work) };
         arena.row_clean[sub] = if work.hits == 0 { stamp } else { 0 };
         work
+    }
+}
+
+/// Units collected before they are resolved together.
+const BATCH: usize = 32;
+
+/// A dirty unit waiting to be resolved.
+#[derive(Clone, Debug, Default)]
+struct Job {
+    /// Index of the unit in the row's `clean` table.
+    ci: usize,
+    /// Its two supercells (equal for the inside unit).
+    s: usize,
+    t: usize,
+    pairs: Range<usize>,
+    walls: Range<usize>,
+    hits: u64,
+}
+
+/// One stream of work: the pairs of some jobs, one job after another, in the sweep's order.
+struct Stream<'j> {
+    jobs: &'j mut [Job],
+    k: usize,
+    pos: usize,
+    backward: bool,
+}
+
+impl<'j> Stream<'j> {
+    fn new(jobs: &'j mut [Job], backward: bool) -> Self {
+        let mut s = Stream { jobs, k: 0, pos: 0, backward };
+        s.enter();
+        s
+    }
+
+    /// Position on the first pair of job `k` (skipping jobs without pairs).
+    fn enter(&mut self) {
+        while let Some(j) = self.jobs.get(self.k) {
+            if !j.pairs.is_empty() {
+                self.pos = if self.backward { j.pairs.end - 1 } else { j.pairs.start };
+                return;
+            }
+            self.k += 1;
+        }
+    }
+
+    /// The next pair and the job it belongs to, or None at the end.
+    #[inline(always)]
+    fn next(&mut self) -> Option<(usize, &mut Job)> {
+        let k = self.k;
+        let j = self.jobs.get_mut(k)?;
+        let p = self.pos;
+        let done = if self.backward { p == j.pairs.start } else { p + 1 == j.pairs.end };
+        if done {
+            self.k += 1;
+            self.enter();
+        } else if self.backward {
+            self.pos -= 1;
+        } else {
+            self.pos += 1;
+        }
+        Some((p, &mut self.jobs[k]))
+    }
+}
+
+/// Resolve a batch of dirty units of one row and one sub-pass, then update their stamps.
+///
+/// Units of one sub-pass share no disc, so the order *between* units cannot change the result;
+/// only the order *inside* each unit matters. The batch is therefore split into two streams of
+/// about equal length, and the streams advance one pair each in turn. Each pair's update waits
+/// on the velocities the pair before it stored (Gauss-Seidel), so one stream alone leaves the
+/// core idle most of the time; two independent chains keep it busy. The result is bit-for-bit
+/// that of resolving the units one after another.
+///
+/// # Safety
+/// As [`Strategy::run_row`]: the caller owns this row for the sub-pass.
+#[allow(clippy::too_many_arguments)]
+unsafe fn flush(
+    w: &World,
+    set: &DiscSet,
+    arena: &mut crate::detect::RowArena,
+    jobs: &mut [Job],
+    row: usize,
+    stamp: u32,
+    backward: bool,
+    work: &mut SubpassWork,
+) {
+    if jobs.is_empty() {
+        return;
+    }
+    let (r, l, tol) = (w.r, w.l, w.tol);
+    let sd = w.lay.sd;
+    // SAFETY (every access to `set` below): resolve phase, this sub-pass: the discs of a job's
+    // supercells `s` and `t` belong to that job alone (see the module documentation), so no
+    // other worker, and no other job, reads or writes their velocities; positions are
+    // read-only while resolving.
+    let wall = |a: u32| unsafe {
+        let a = a as usize;
+        let [mut vx, mut vy] = set.v.get(a);
+        let hit = model::resolve_wall(set.x.get(a), set.y.get(a), &mut vx, &mut vy, r, l);
+        if hit {
+            set.v.set(a, [vx, vy]);
+        }
+        hit as u64
+    };
+    let pairs = &arena.pairs;
+    let pair = |i: usize| unsafe {
+        let p = pairs.get_unchecked(i);
+        let (a, b) = (p.a as usize, p.b as usize);
+        let ([mut ax, mut ay], [mut bx, mut by]) = (set.v.get(a), set.v.get(b));
+        let hit = model::resolve_pair(&p.g, (&mut ax, &mut ay), (&mut bx, &mut by), tol);
+        // Stored either way: a branch here would mispredict as often as the test itself.
+        set.v.set(a, [ax, ay]);
+        set.v.set(b, [bx, by]);
+        hit as u64
+    };
+    // Walls come first in a forward unit and last in a backward one.
+    let walls = |jobs: &mut [Job]| {
+        for j in jobs.iter_mut() {
+            let ws = &arena.walls[j.walls.clone()];
+            j.hits += if backward { ws.iter().rev().map(|&a| wall(a)).sum::<u64>() } else { ws.iter().map(|&a| wall(a)).sum::<u64>() };
+        }
+    };
+    if !backward {
+        walls(jobs);
+    }
+    {
+        // Split in order at the half-way point of the pairs.
+        let total: usize = jobs.iter().map(|j| j.pairs.len()).sum();
+        let mut acc = 0;
+        let half = jobs
+            .iter()
+            .position(|j| {
+                let past = 2 * acc >= total;
+                acc += j.pairs.len();
+                past
+            })
+            .unwrap_or(jobs.len());
+        let (one, two) = jobs.split_at_mut(half);
+        let (mut x, mut y) = (Stream::new(one, backward), Stream::new(two, backward));
+        loop {
+            match (x.next(), y.next()) {
+                (Some((i, jx)), Some((k, jy))) => {
+                    jx.hits += pair(i);
+                    jy.hits += pair(k);
+                }
+                (Some((i, jx)), None) => jx.hits += pair(i),
+                (None, Some((k, jy))) => jy.hits += pair(k),
+                (None, None) => break,
+            }
+        }
+    }
+    if backward {
+        walls(jobs);
+    }
+    for j in jobs.iter() {
+        work.examined += (j.pairs.len() + j.walls.len()) as u64;
+        if j.hits > 0 {
+            // Only this job touches `s` and `t` in this sub-pass, so these stores race with
+            // nothing; the barrier publishes them to the next sub-pass.
+            w.changed[j.s].store(stamp, Relaxed);
+            w.changed[j.t].store(stamp, Relaxed);
+            w.row_changed[row].fetch_max(stamp, Relaxed);
+            if j.t / sd != row {
+                w.row_changed[j.t / sd].fetch_max(stamp, Relaxed);
+            }
+            arena.clean[j.ci] = 0;
+            work.hits += j.hits;
+        } else {
+            arena.clean[j.ci] = stamp;
+        }
     }
 }
