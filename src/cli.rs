@@ -93,6 +93,9 @@ struct RunArgs {
     /// Rows per chunk of the cyclic row schedule.
     #[arg(long, default_value_t = 4)]
     row_chunk: usize,
+    /// Most overlapping pairs in one step (default: 64 per disc + 4000000).
+    #[arg(long)]
+    max_pairs: Option<u64>,
     /// Core pinning: compact, spread, none, or a list of CPU ids like 0,2,4.
     #[arg(long, default_value = "compact")]
     pin: Pinning,
@@ -204,6 +207,7 @@ impl RunArgs {
             sweep: self.sweep,
             rows: self.rows,
             row_chunk: self.row_chunk,
+            max_pairs: self.max_pairs,
             pin: self.pin.clone(),
             stats: self.stats || self.stats_json.is_some(),
             show_pinning: self.show_pinning,

@@ -6,6 +6,7 @@
 use crate::engine::world::{DiscSet, World};
 use crate::grid::FORWARD;
 use crate::model::{self, PairGeom};
+use std::sync::atomic::Ordering::Relaxed;
 
 /// Units per supercell: inside, then the four forward directions of [`FORWARD`].
 pub const UNITS: usize = 1 + FORWARD.len();
@@ -91,6 +92,7 @@ const AROUND: [(isize, isize); 8] = [
 
 /// Fill the arena of supercell row `row` and mark its supercells changed (stamp 1), so every
 /// unit is examined in the first pass. Returns the number of candidates (pairs + wall discs).
+/// Stops early, setting `ctl.too_dense`, once the step's pairs exceed the budget.
 ///
 /// Works in supercell-local cell coordinates: the key of local cell `(lc, lr)` of supercell
 /// `S` is `S k^2 + lr k + lc`, and the padding cells past the grid's edge are simply empty, so
@@ -109,7 +111,7 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
     arena.walls.clear();
     arena.clean.fill(0);
     arena.row_clean.fill(0);
-    w.row_changed[row].store(1, std::sync::atomic::Ordering::Relaxed);
+    w.row_changed[row].store(1, Relaxed);
     let (r, l) = (w.r, w.l);
     let ki = k as isize;
     // SAFETY (all reads below): the sorted arrays and `start` are read-only in this phase.
@@ -141,8 +143,9 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
         );
     };
     for sc in 0..sd {
+        let before = arena.pairs.len();
         let s = row * sd + sc;
-        w.changed[s].store(1, std::sync::atomic::Ordering::Relaxed);
+        w.changed[s].store(1, Relaxed);
         let base = s * kk;
         // SAFETY: as above.
         let discs = unsafe { w.sorted_range(base..base + kk) };
@@ -159,7 +162,9 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
         // of the row above: two tight loops per disc instead of five cell look-ups.
         if !discs.is_empty() {
             // SAFETY: as above.
-            let at = |lc: isize, lr: isize| unsafe { w.start.get(base + (lr * ki + lc) as usize) as usize };
+            let at = |lc: isize, lr: isize| unsafe {
+                w.start.get(base + (lr * ki + lc) as usize) as usize
+            };
             for lr in 0..ki {
                 for lc in 0..ki {
                     let here = cell(base + (lr * ki + lc) as usize);
@@ -167,13 +172,22 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
                         continue;
                     }
                     let right_end = at((lc + 1).min(ki - 1) + 1, lr);
-                    let above = if lr + 1 < ki { at((lc - 1).max(0), lr + 1)..at((lc + 1).min(ki - 1) + 1, lr + 1) } else { 0..0 };
+                    let above = if lr + 1 < ki {
+                        at((lc - 1).max(0), lr + 1)..at((lc + 1).min(ki - 1) + 1, lr + 1)
+                    } else {
+                        0..0
+                    };
                     for a in here {
                         for b in a + 1..right_end {
                             try_pair(&mut arena.pairs, a, b);
                         }
                         for b in above.clone() {
                             try_pair(&mut arena.pairs, a, b);
+                        }
+                        // One crowded cell alone can hold N^2/2 pairs: check as they grow.
+                        if arena.pairs.len() as u64 > w.max_pairs {
+                            w.ctl.too_dense.store(true, Relaxed);
+                            return 0;
                         }
                     }
                 }
@@ -223,6 +237,11 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
                 }
             }
             arena.unit_end[sc * UNITS + 1 + di] = arena.pairs.len() as u32;
+        }
+        let added = (arena.pairs.len() - before) as u64;
+        if w.ctl.pairs_total.fetch_add(added, Relaxed) + added > w.max_pairs {
+            w.ctl.too_dense.store(true, Relaxed);
+            return 0;
         }
     }
     for p in &mut arena.pairs {

@@ -24,6 +24,8 @@ pub enum Error {
     },
     /// The resolve loop did not finish a step.
     NonConvergence(crate::engine::NonConvergence),
+    /// A step had more overlapping pairs than the budget allows.
+    TooDense(String),
     /// The validator found violations (with `--check` or `collide check`).
     Invalid(String),
     /// A bad combination of options or settings.
@@ -49,12 +51,12 @@ impl Error {
     }
 
     /// The process exit code for this error: 2 for bad input or usage, 3 for a run that did not
-    /// converge, 4 for a failed validation, 1 for I/O.
+    /// converge (or was too dense to hold), 4 for a failed validation, 1 for I/O.
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Io { .. } => 1,
             Error::Parse { .. } | Error::Usage(_) => 2,
-            Error::NonConvergence(_) => 3,
+            Error::NonConvergence(_) | Error::TooDense(_) => 3,
             Error::Invalid(_) => 4,
         }
     }
@@ -66,6 +68,7 @@ impl fmt::Display for Error {
             Error::Io { path, source } => write!(f, "{}: {}", path.display(), source),
             Error::Parse { path, line, msg } => write!(f, "{}:{}: {}", path.display(), line, msg),
             Error::NonConvergence(nc) => write!(f, "{nc}"),
+            Error::TooDense(msg) => write!(f, "{msg}"),
             Error::Invalid(msg) => write!(f, "validation failed: {msg}"),
             Error::Usage(msg) => write!(f, "{msg}"),
         }

@@ -127,7 +127,12 @@ pub fn pair_collides(g: &PairGeom, vx1: f64, vy1: f64, vx2: f64, vy2: f64, tol: 
 /// mispredicts often. A pair that does not collide gets `s = 0`, which leaves its velocities
 /// equal (a zero's sign may flip, `-0.0 + 0.0 = 0.0`, which nothing in the model can see).
 #[inline]
-pub fn resolve_pair(g: &PairGeom, v1: (&mut f64, &mut f64), v2: (&mut f64, &mut f64), tol: f64) -> bool {
+pub fn resolve_pair(
+    g: &PairGeom,
+    v1: (&mut f64, &mut f64),
+    v2: (&mut f64, &mut f64),
+    tol: f64,
+) -> bool {
     let dot = approach(g, *v1.0, *v1.1, *v2.0, *v2.1);
     let hit = dot < -tol;
     // s = min(dot, 0) / d2; dot < 0 when it collides, and d2 > 0 because dot != 0 needs dx or

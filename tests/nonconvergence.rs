@@ -91,3 +91,34 @@ fn on_cap_continue_finishes_and_counts_what_is_left() {
         assert!(s.x.iter().chain(&s.vx).all(|v| v.is_finite()));
     }
 }
+
+#[test]
+fn discs_on_one_spot_beyond_the_pair_budget_are_refused_not_swallowed() {
+    // 20 000 discs on one point would need 2e8 pairs; the budget (64 per disc + 4 000 000) stops
+    // detection early with a message, in every engine, without taking the memory.
+    let mut s = collide::scene::Scene::new(100.0, 1.0, 3);
+    for i in 0..20_000 {
+        s.push(50.0, 50.0, 1e-3 * (i % 7) as f64, -1e-3 * (i % 5) as f64);
+    }
+    for kind in [EngineKind::Reference, EngineKind::Pinned, EngineKind::Rayon] {
+        let mut sc = s.clone();
+        let err = collide::run::simulate(&mut sc, kind, &cfg(3), None, false).unwrap_err();
+        assert!(matches!(err, Error::TooDense(_)), "{kind:?}: {err}");
+        assert!(
+            err.to_string()
+                .contains("more than 5280000 overlapping pairs"),
+            "{err}"
+        );
+        assert_eq!(err.exit_code(), 3);
+    }
+    // With a budget large enough it runs, and stays valid.
+    let mut small = collide::scene::Scene::new(100.0, 1.0, 3);
+    for i in 0..300 {
+        small.push(50.0, 50.0, 1e-3 * (i % 7) as f64, -1e-3 * (i % 5) as f64);
+    }
+    let c = RunConfig {
+        max_pairs: Some(50_000),
+        ..cfg(2)
+    };
+    collide::run::simulate(&mut small, EngineKind::Pinned, &c, None, true).unwrap();
+}

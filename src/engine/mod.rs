@@ -46,6 +46,10 @@ pub struct RunConfig {
     pub cell_radii: f64,
     /// Split of supercell rows among workers in each sub-pass.
     pub rows: crate::resolve::RowSchedule,
+    /// Most overlapping pairs a step may hold (None: 64 per disc + 4 000 000). A scene packed far
+    /// beyond any packing limit (many discs on one spot) has N^2/2 of them; this stops it with
+    /// a message before it takes all memory.
+    pub max_pairs: Option<u64>,
     /// Rows per chunk of the cyclic row schedule.
     pub row_chunk: usize,
     /// Sub-pass order from pass to pass.
@@ -72,11 +76,27 @@ impl Default for RunConfig {
             sweep: crate::resolve::Sweep::Forward,
             rows: crate::resolve::RowSchedule::Cyclic,
             row_chunk: 4,
+            max_pairs: None,
             pin: crate::team::Pinning::Compact,
             stats: false,
             show_pinning: false,
         }
     }
+}
+
+impl RunConfig {
+    /// The pair budget for `n` discs.
+    pub fn pair_limit(&self, n: usize) -> u64 {
+        self.max_pairs.unwrap_or(64 * n as u64 + 4_000_000)
+    }
+}
+
+/// The error for a step whose overlapping pairs exceed the budget.
+pub fn too_dense(step: u64, limit: u64) -> crate::error::Error {
+    crate::error::Error::TooDense(format!(
+        "step {step}: more than {limit} overlapping pairs (--max-pairs): the discs are packed far \
+         beyond any packing limit (many on one spot?), and holding every pair would exhaust memory"
+    ))
 }
 
 /// Why a step's resolution did not finish.

@@ -13,8 +13,8 @@ use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
 use crate::binning;
 use crate::detect::detect_row;
 use crate::error::Result;
-use crate::resolve::{RowSchedule, Strategy};
 use crate::resolve::supercell::Supercell;
+use crate::resolve::{RowSchedule, Strategy};
 use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport};
 use crate::team::{self, Barrier, block};
@@ -48,7 +48,8 @@ impl Engine for PinnedEngine {
         let lay = Layout::new(scene, &self.cfg);
         let mut buf = Buffers::new(scene.n(), &lay, threads);
         let steps = scene.steps;
-        let world = World::new(scene, &mut buf, &lay, self.cfg.tolerance);
+        let max_pairs = self.cfg.pair_limit(scene.n());
+        let world = World::new(scene, &mut buf, &lay, self.cfg.tolerance, max_pairs);
         let need_state = obs.needs_state();
         let ctx = Ctx {
             w: &world,
@@ -117,6 +118,7 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
             }
             w.ctl.candidates[cur].store(0, Relaxed);
             w.ctl.examined.store(0, Relaxed);
+            w.ctl.pairs_total.store(0, Relaxed);
             for slot in &w.ctl.next_row {
                 slot.store(0, Relaxed);
             }
@@ -148,6 +150,13 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
         }
         w.ctl.candidates[cur].fetch_add(cand, Relaxed);
         sync(&mut clock, Phase::Detect);
+        if w.ctl.too_dense.load(Relaxed) {
+            // Every worker sees the flag after the same barrier and leaves; no one waits again.
+            if let Some(lead) = lead.as_deref_mut() {
+                lead.error = Some(super::too_dense(step, w.max_pairs));
+            }
+            break;
+        }
 
         let mut gov = PassGovernor::new(cfg, w.ctl.candidates[cur].load(Relaxed));
         let mut stop = None;
@@ -173,7 +182,10 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
                     RowSchedule::Block => block_rows.clone().for_each(&mut run),
                     RowSchedule::Cyclic => {
                         let c = cfg.row_chunk.max(1);
-                        (wid * c..sd).step_by(t * c).flat_map(|r0| r0..(r0 + c).min(sd)).for_each(&mut run)
+                        (wid * c..sd)
+                            .step_by(t * c)
+                            .flat_map(|r0| r0..(r0 + c).min(sd))
+                            .for_each(&mut run)
                     }
                     RowSchedule::Dynamic => {
                         if wid == 0 {

@@ -42,7 +42,13 @@ impl Engine for RayonEngine {
         let chunks = 4 * threads;
         let mut buf = Buffers::new(scene.n(), &lay, chunks);
         let steps = scene.steps;
-        let w = World::new(scene, &mut buf, &lay, cfg.tolerance);
+        let w = World::new(
+            scene,
+            &mut buf,
+            &lay,
+            cfg.tolerance,
+            cfg.pair_limit(scene.n()),
+        );
         let need_state = obs.needs_state();
         let mut lead = Lead {
             obs,
@@ -78,6 +84,11 @@ impl Engine for RayonEngine {
                     .into_par_iter()
                     .map(|row| unsafe { detect_row(&w, dst, row) })
                     .sum();
+                if w.ctl.too_dense.load(Relaxed) {
+                    lead.error = Some(super::too_dense(step, w.max_pairs));
+                    break;
+                }
+                w.ctl.pairs_total.store(0, Relaxed);
                 let mut gov = PassGovernor::new(cfg, cand);
                 let mut stop = None;
                 let mut examined = 0;

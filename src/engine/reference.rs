@@ -33,6 +33,7 @@ impl Engine for ReferenceEngine {
         let mut pairs: Vec<(u32, u32)> = Vec::new();
         let mut walls: Vec<u32> = Vec::new();
         let (r, l, tol) = (s.r, s.l, self.cfg.tolerance);
+        let limit = self.cfg.pair_limit(s.n());
         for step in 1..=s.steps {
             for i in 0..s.n() {
                 s.x[i] += s.vx[i];
@@ -46,6 +47,7 @@ impl Engine for ReferenceEngine {
                 }
             }
             pairs.clear();
+            let mut over = false;
             bins.for_each_candidate(&grid, |a, b| {
                 if model::overlap_geom(
                     s.x[a as usize],
@@ -56,9 +58,16 @@ impl Engine for ReferenceEngine {
                 )
                 .is_some()
                 {
-                    pairs.push((a, b));
+                    if pairs.len() as u64 >= limit {
+                        over = true;
+                    } else {
+                        pairs.push((a, b));
+                    }
                 }
             });
+            if over {
+                return Err(super::too_dense(step, limit));
+            }
             let mut gov = PassGovernor::new(&self.cfg, (pairs.len() + walls.len()) as u64);
             let mut unresolved = 0;
             loop {

@@ -160,6 +160,10 @@ pub struct Control {
     pub candidates: [CachePadded<AtomicU64>; 2],
     /// Next row to take in sub-pass `q`, in slot `q % 3` (dynamic row schedule).
     pub next_row: [CachePadded<std::sync::atomic::AtomicUsize>; 3],
+    /// Overlapping pairs found so far in this step, against the budget.
+    pub pairs_total: CachePadded<AtomicU64>,
+    /// Set in detection when the pair budget was exceeded.
+    pub too_dense: AtomicBool,
     /// Candidates examined in the whole step (statistics).
     pub examined: CachePadded<AtomicU64>,
     /// Set by worker 0 when the run must stop (error in an observer, non-convergence).
@@ -177,6 +181,8 @@ impl Default for Control {
             pass_hits: [z(), z(), z()],
             candidates: [z(), z()],
             examined: z(),
+            pairs_total: z(),
+            too_dense: AtomicBool::new(false),
             next_row: [0, 1, 2].map(|_| CachePadded::new(std::sync::atomic::AtomicUsize::new(0))),
             abort: AtomicBool::new(false),
             energy: AtomicF64::new(0.0),
@@ -197,6 +203,8 @@ pub struct World<'a> {
     pub tol: f64,
     /// Number of discs.
     pub n: usize,
+    /// Pair budget of a step.
+    pub max_pairs: u64,
 
     scene: *const Scene,
     /// Scene arrays, by id.
@@ -242,7 +250,13 @@ unsafe impl Sync for World<'_> {}
 impl<'a> World<'a> {
     /// Views of `scene` and `buf`, with the scene copied into the source set of step 1. The
     /// scene's vectors must not be resized while the world lives.
-    pub fn new(scene: &'a mut Scene, buf: &'a mut Buffers, lay: &'a Layout, tol: f64) -> Self {
+    pub fn new(
+        scene: &'a mut Scene,
+        buf: &'a mut Buffers,
+        lay: &'a Layout,
+        tol: f64,
+        max_pairs: u64,
+    ) -> Self {
         let n = scene.n();
         let first = &mut buf.sets[0];
         first.x.copy_from_slice(&scene.x);
@@ -259,6 +273,7 @@ impl<'a> World<'a> {
             l,
             tol,
             n,
+            max_pairs,
             scene: ptr,
             x: SharedSlice::new(&mut scene.x),
             y: SharedSlice::new(&mut scene.y),

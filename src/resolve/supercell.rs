@@ -90,16 +90,45 @@ impl Strategy for Supercell {
             if arena.clean[ci] >= last_change {
                 continue;
             }
-            jobs[n] = Job { ci, s, t, pairs, walls, hits: 0 };
+            jobs[n] = Job {
+                ci,
+                s,
+                t,
+                pairs,
+                walls,
+                hits: 0,
+            };
             n += 1;
             if n == BATCH {
                 // SAFETY: the caller's contract, passed on.
-                unsafe { flush(w, set, arena, &mut jobs[..n], row, stamp, backward, &mut work) };
+                unsafe {
+                    flush(
+                        w,
+                        set,
+                        arena,
+                        &mut jobs[..n],
+                        row,
+                        stamp,
+                        backward,
+                        &mut work,
+                    )
+                };
                 n = 0;
             }
         }
         // SAFETY: the caller's contract, passed on.
-        unsafe { flush(w, set, arena, &mut jobs[..n], row, stamp, backward, &mut work) };
+        unsafe {
+            flush(
+                w,
+                set,
+                arena,
+                &mut jobs[..n],
+                row,
+                stamp,
+                backward,
+                &mut work,
+            )
+        };
         arena.row_clean[sub] = if work.hits == 0 { stamp } else { 0 };
         work
     }
@@ -131,7 +160,12 @@ struct Stream<'j> {
 
 impl<'j> Stream<'j> {
     fn new(jobs: &'j mut [Job], backward: bool) -> Self {
-        let mut s = Stream { jobs, k: 0, pos: 0, backward };
+        let mut s = Stream {
+            jobs,
+            k: 0,
+            pos: 0,
+            backward,
+        };
         s.enter();
         s
     }
@@ -140,7 +174,11 @@ impl<'j> Stream<'j> {
     fn enter(&mut self) {
         while let Some(j) = self.jobs.get(self.k) {
             if !j.pairs.is_empty() {
-                self.pos = if self.backward { j.pairs.end - 1 } else { j.pairs.start };
+                self.pos = if self.backward {
+                    j.pairs.end - 1
+                } else {
+                    j.pairs.start
+                };
                 return;
             }
             self.k += 1;
@@ -153,7 +191,11 @@ impl<'j> Stream<'j> {
         let k = self.k;
         let j = self.jobs.get_mut(k)?;
         let p = self.pos;
-        let done = if self.backward { p == j.pairs.start } else { p + 1 == j.pairs.end };
+        let done = if self.backward {
+            p == j.pairs.start
+        } else {
+            p + 1 == j.pairs.end
+        };
         if done {
             self.k += 1;
             self.enter();
@@ -221,7 +263,11 @@ unsafe fn flush(
     let walls = |jobs: &mut [Job]| {
         for j in jobs.iter_mut() {
             let ws = &arena.walls[j.walls.clone()];
-            j.hits += if backward { ws.iter().rev().map(|&a| wall(a)).sum::<u64>() } else { ws.iter().map(|&a| wall(a)).sum::<u64>() };
+            j.hits += if backward {
+                ws.iter().rev().map(|&a| wall(a)).sum::<u64>()
+            } else {
+                ws.iter().map(|&a| wall(a)).sum::<u64>()
+            };
         }
     };
     if !backward {

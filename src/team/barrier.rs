@@ -30,7 +30,14 @@ impl Barrier {
             generation: CachePadded::new(AtomicU32::new(0)),
             sleepers: CachePadded::new(AtomicU32::new(0)),
             n: n.max(1),
-            yields: if n > cores { 4 } else { std::env::var("COLLIDE_YIELDS").ok().and_then(|v| v.parse().ok()).unwrap_or(64) },
+            yields: if n > cores {
+                4
+            } else {
+                std::env::var("COLLIDE_YIELDS")
+                    .ok()
+                    .and_then(|v| v.parse().ok())
+                    .unwrap_or(64)
+            },
         }
     }
 
