@@ -126,12 +126,8 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
         let ((xa, ya), (xb, yb)) = (pos(a), pos(b));
         let (dx, dy) = (xb - xa, yb - ya);
         let d2 = dx * dx + dy * dy;
-        let g = PairGeom {
-            dx,
-            dy,
-            d2,
-            inv_d2: 0.0,
-        };
+        // `inv_d2` holds d2 until the pairs are kept; see the end of the function.
+        let g = PairGeom { dx, dy, inv_d2: d2 };
         push_if(
             pairs,
             SPair {
@@ -245,7 +241,7 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
         }
     }
     for p in &mut arena.pairs {
-        p.g = PairGeom::new(0.0, 0.0, p.g.dx, p.g.dy);
+        p.g.inv_d2 = model::inv_d2(p.g.inv_d2);
     }
     (arena.pairs.len() + arena.walls.len()) as u64
 }

@@ -14,9 +14,7 @@ pub struct PairGeom {
     pub dx: f64,
     /// `y2 - y1`.
     pub dy: f64,
-    /// `dx*dx + dy*dy`.
-    pub d2: f64,
-    /// `1 / d2` (0 for coincident centres, which can never collide), computed once per step so
+    /// `1 / (dx*dx + dy*dy)` (0 for coincident centres, which can never collide), computed once per step so
     /// that the many resolutions of a dense pile multiply instead of divide.
     pub inv_d2: f64,
 }
@@ -31,10 +29,15 @@ impl PairGeom {
         PairGeom {
             dx,
             dy,
-            d2,
-            inv_d2: if d2 > 0.0 { 1.0 / d2 } else { 0.0 },
+            inv_d2: inv_d2(d2),
         }
     }
+}
+
+/// `1 / d2`, or 0 for coincident centres (whose approach speed is 0, so they never collide).
+#[inline]
+pub fn inv_d2(d2: f64) -> f64 {
+    if d2 > 0.0 { 1.0 / d2 } else { 0.0 }
 }
 
 /// The geometry of two discs if they overlap. Tests before it divides: detection looks at
