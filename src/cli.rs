@@ -4,7 +4,7 @@
 use crate::engine::{EngineKind, OnCap, RunConfig};
 use crate::error::{Error, Result};
 use crate::format::{AtomicFile, read_scene, read_trace, write_state};
-use crate::resolve::{RowSchedule, Sweep};
+use crate::resolve::{RowSchedule, StrategyKind, Sweep};
 use crate::run;
 use crate::scene::Scene;
 use crate::scenegen::{self, GenParams};
@@ -78,7 +78,10 @@ struct RunArgs {
     /// ...and this many passes without a new fewest collisions per pass (0: never jammed).
     #[arg(long, default_value_t = 1000)]
     stall_window: u64,
-    /// Supercell side in cells (resolution granularity).
+    /// Resolution strategy: cell, supercell or rows (parallel engines).
+    #[arg(long, value_enum, default_value_t = StrategyKind::Supercell)]
+    strategy: StrategyKind,
+    /// Supercell side in cells (resolution granularity; for rows, rows per group).
     #[arg(long, default_value_t = 8)]
     supercell: usize,
     /// Detection cell side in radii (at least 2).
@@ -202,6 +205,7 @@ impl RunArgs {
             stall_window: self.stall_window,
             on_cap: self.on_cap,
             tolerance: self.tolerance,
+            strategy: self.strategy,
             supercell: self.supercell,
             cell_radii: self.cell_size,
             sweep: self.sweep,

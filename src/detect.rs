@@ -95,7 +95,7 @@ const AROUND: [(isize, isize); 8] = [
 /// Stops early, setting `ctl.too_dense`, once the step's pairs exceed the budget.
 ///
 /// Works in supercell-local cell coordinates: the key of local cell `(lc, lr)` of supercell
-/// `S` is `S k^2 + lr k + lc`, and the padding cells past the grid's edge are simply empty, so
+/// `S` is `S kx ky + lr kx + lc`, and the padding cells past the grid's edge are simply empty, so
 /// the loops need neither divisions nor bounds checks on cells.
 ///
 /// # Safety
@@ -103,8 +103,8 @@ const AROUND: [(isize, isize); 8] = [
 /// and of `changed`; `set` is read-only.
 pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
     let lay = w.lay;
-    let (k, sd) = (lay.k, lay.sd);
-    let kk = k * k;
+    let (kx, ky, sdx, sdy) = (lay.kx, lay.ky, lay.sdx, lay.sdy);
+    let kk = lay.group();
     // SAFETY: the caller owns this row's arena in the detection phase.
     let arena = unsafe { &mut w.rows.slice_mut(row..row + 1)[0] };
     arena.pairs.clear();
@@ -113,7 +113,7 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
     arena.row_clean.fill(0);
     w.row_changed[row].store(1, Relaxed);
     let (r, l) = (w.r, w.l);
-    let ki = k as isize;
+    let (kxi, kyi) = (kx as isize, ky as isize);
     // SAFETY (all reads below): the sorted arrays and `start` are read-only in this phase.
     let cell = |key: usize| unsafe { w.sorted_range(key..key + 1) };
     let pos = |p: usize| unsafe { (set.x.get(p), set.y.get(p)) };
@@ -138,9 +138,9 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
             d2 <= contact,
         );
     };
-    for sc in 0..sd {
+    for sc in 0..sdx {
         let before = arena.pairs.len();
-        let s = row * sd + sc;
+        let s = row * sdx + sc;
         w.changed[s].store(1, Relaxed);
         let base = s * kk;
         // SAFETY: as above.
@@ -159,17 +159,17 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
         if !discs.is_empty() {
             // SAFETY: as above.
             let at = |lc: isize, lr: isize| unsafe {
-                w.start.get(base + (lr * ki + lc) as usize) as usize
+                w.start.get(base + (lr * kxi + lc) as usize) as usize
             };
-            for lr in 0..ki {
-                for lc in 0..ki {
-                    let here = cell(base + (lr * ki + lc) as usize);
+            for lr in 0..kyi {
+                for lc in 0..kxi {
+                    let here = cell(base + (lr * kxi + lc) as usize);
                     if here.is_empty() {
                         continue;
                     }
-                    let right_end = at((lc + 1).min(ki - 1) + 1, lr);
-                    let above = if lr + 1 < ki {
-                        at((lc - 1).max(0), lr + 1)..at((lc + 1).min(ki - 1) + 1, lr + 1)
+                    let right_end = at((lc + 1).min(kxi - 1) + 1, lr);
+                    let above = if lr + 1 < kyi {
+                        at((lc - 1).max(0), lr + 1)..at((lc + 1).min(kxi - 1) + 1, lr + 1)
                     } else {
                         0..0
                     };
@@ -192,37 +192,37 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
         arena.unit_end[sc * UNITS] = arena.pairs.len() as u32;
         // Towards each forward neighbour supercell: every cell pair straddling the border.
         for (di, &(dc, dr)) in FORWARD.iter().enumerate() {
-            let target = step(sc, row, dc, dr, sd);
+            let target = step2(sc, row, dc, dr, sdx, sdy);
             if let (Some((tc, tr)), false) = (target, discs.is_empty()) {
-                let tbase = (tr * sd + tc) * kk;
+                let tbase = (tr * sdx + tc) * kk;
                 // Only the cells on the border facing the neighbour can reach into it.
-                let edge = |d: isize| match d {
-                    1 => ki - 1..ki,
+                let edge = |d: isize, k: isize| match d {
+                    1 => k - 1..k,
                     -1 => 0..1,
-                    _ => 0..ki,
+                    _ => 0..k,
                 };
-                for lr in edge(dr) {
-                    for lc in edge(dc) {
-                        let here = cell(base + (lr * ki + lc) as usize);
+                for lr in edge(dr, kyi) {
+                    for lc in edge(dc, kxi) {
+                        let here = cell(base + (lr * kxi + lc) as usize);
                         if here.is_empty() {
                             continue;
                         }
                         for &(oc, or) in &AROUND {
                             let (nc, nr) = (lc + oc, lr + or);
-                            let side = |v: isize| {
+                            let side = |v: isize, k: isize| {
                                 if v < 0 {
                                     -1
-                                } else if v >= ki {
+                                } else if v >= k {
                                     1
                                 } else {
                                     0
                                 }
                             };
-                            if (side(nc), side(nr)) != (dc, dr) {
+                            if (side(nc, kxi), side(nr, kyi)) != (dc, dr) {
                                 continue;
                             }
                             let there =
-                                cell(tbase + ((nr - dr * ki) * ki + (nc - dc * ki)) as usize);
+                                cell(tbase + ((nr - dr * kyi) * kxi + (nc - dc * kxi)) as usize);
                             for a in here.clone() {
                                 for b in there.clone() {
                                     try_pair(&mut arena.pairs, a, b);
@@ -261,10 +261,17 @@ fn push_if(pairs: &mut Vec<SPair>, p: SPair, keep: bool) {
     }
 }
 
-/// `(col + dc, row + dr)` if inside `0..dim` on both axes.
+/// `(col + dc, row + dr)` if inside `0..cols` and `0..rows`.
 #[inline]
-pub fn step(col: usize, row: usize, dc: isize, dr: isize, dim: usize) -> Option<(usize, usize)> {
+pub fn step2(
+    col: usize,
+    row: usize,
+    dc: isize,
+    dr: isize,
+    cols: usize,
+    rows: usize,
+) -> Option<(usize, usize)> {
     let c = col.checked_add_signed(dc)?;
     let r = row.checked_add_signed(dr)?;
-    (c < dim && r < dim).then_some((c, r))
+    (c < cols && r < rows).then_some((c, r))
 }

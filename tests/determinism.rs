@@ -4,7 +4,7 @@
 
 mod common;
 use collide::engine::{EngineKind, RunConfig};
-use collide::resolve::Sweep;
+use collide::resolve::{RowSchedule, StrategyKind, Sweep};
 use collide::scenegen::{GenParams, generate};
 use collide::team::Pinning;
 use common::*;
@@ -91,5 +91,58 @@ fn dense_scene_validates_with_every_engine() {
     let s = dense();
     for kind in [EngineKind::Reference, EngineKind::Pinned, EngineKind::Rayon] {
         run_checked(&s, kind, &cfg(3));
+    }
+}
+
+#[test]
+fn every_strategy_is_valid_and_thread_count_independent() {
+    let s = dense();
+    for (strategy, k) in [
+        (StrategyKind::Cell, 1),
+        (StrategyKind::Supercell, 5),
+        (StrategyKind::Rows, 3),
+    ] {
+        let c = |t| RunConfig {
+            strategy,
+            supercell: k,
+            ..cfg(t)
+        };
+        let base = run_checked(&s, EngineKind::Pinned, &c(1));
+        for t in [2, 3, 5] {
+            assert_same(
+                &base,
+                &run(&s, EngineKind::Pinned, &c(t)),
+                &format!("{strategy:?} T = {t}"),
+            );
+        }
+        assert_same(
+            &base,
+            &run(&s, EngineKind::Rayon, &c(3)),
+            &format!("{strategy:?} rayon"),
+        );
+    }
+}
+
+#[test]
+fn every_row_schedule_gives_the_same_result() {
+    let s = dense();
+    let base = run(&s, EngineKind::Pinned, &cfg(1));
+    for rows in [
+        RowSchedule::Block,
+        RowSchedule::Cyclic,
+        RowSchedule::Dynamic,
+    ] {
+        for (t, chunk) in [(2, 1), (3, 4), (5, 2)] {
+            let c = RunConfig {
+                rows,
+                row_chunk: chunk,
+                ..cfg(t)
+            };
+            assert_same(
+                &base,
+                &run(&s, EngineKind::Pinned, &c),
+                &format!("{rows:?} chunk {chunk} T = {t}"),
+            );
+        }
     }
 }

@@ -40,7 +40,9 @@ pub struct RunConfig {
     pub on_cap: OnCap,
     /// Approach tolerance of the pair rule.
     pub tolerance: f64,
-    /// Supercell side, in cells.
+    /// Resolution strategy.
+    pub strategy: crate::resolve::StrategyKind,
+    /// Supercell side, in cells (for `rows`: rows per group).
     pub supercell: usize,
     /// Detection cell side, in disc radii (at least 2).
     pub cell_radii: f64,
@@ -71,6 +73,7 @@ impl Default for RunConfig {
             stall_window: 1_000,
             on_cap: OnCap::Fail,
             tolerance: crate::model::APPROACH_TOL,
+            strategy: crate::resolve::StrategyKind::Supercell,
             supercell: 8,
             cell_radii: 2.0,
             sweep: crate::resolve::Sweep::Forward,

@@ -95,7 +95,7 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
         steps,
         need_state,
     } = ctx;
-    let (t, sd) = (*t, w.lay.sd);
+    let (t, sd) = (*t, w.lay.sdy);
     let ids = block(w.n, t, wid);
     let keys = block(w.lay.keys(), t, wid);
     let mut clock = Clock::new(cfg.stats);

@@ -56,7 +56,7 @@ impl Engine for RayonEngine {
             error: None,
         };
         let strategy = Supercell;
-        let (n, nkeys, sd) = (w.n, lay.keys(), lay.sd);
+        let (n, nkeys, sd) = (w.n, lay.keys(), lay.sdy);
         pool.install(|| {
             for step in 1..=steps {
                 let (src, dst) = w.stage(step);

@@ -11,21 +11,27 @@ use atomic_float::AtomicF64;
 use crossbeam::utils::CachePadded;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64};
 
-/// Cells grouped into supercells of `k x k`. Cells are numbered supercell by supercell (a
-/// cell's *key*), so the discs of one supercell are contiguous once sorted by key: resolution
-/// then reads velocities from a compact block instead of all over memory.
+/// Cells grouped into rectangular supercells of `kx x ky` cells, `sdx` of them across and `sdy`
+/// down. Cells are numbered supercell by supercell (a cell's *key*), so the discs of one
+/// supercell are contiguous once sorted by key: resolution then reads velocities from a
+/// compact block instead of all over memory. The strategies `cell` (1 x 1), `supercell`
+/// (K x K) and `rows` (the grid's width x K) are this one layout with different shapes.
 #[derive(Clone, Debug)]
 pub struct Layout {
     /// The detection grid.
     pub grid: Grid,
-    /// Supercell side in cells.
-    pub k: usize,
-    /// Supercells per side.
-    pub sd: usize,
-    /// Key contribution of a column: `(col / k) * k^2 + col % k` (a table, so the hot paths
-    /// need no integer division).
+    /// Supercell width in cells.
+    pub kx: usize,
+    /// Supercell height in cells.
+    pub ky: usize,
+    /// Supercells across.
+    pub sdx: usize,
+    /// Supercells down (rows of supercells).
+    pub sdy: usize,
+    /// Key contribution of a column: `(col / kx) * kx ky + col % kx` (a table, so the hot
+    /// paths need no integer division).
     col_key: Vec<u32>,
-    /// Key contribution of a row: `(row / k) * sd * k^2 + (row % k) * k`.
+    /// Key contribution of a row: `(row / ky) * sdx kx ky + (row % ky) * kx`.
     row_key: Vec<u32>,
 }
 
@@ -34,31 +40,44 @@ impl Layout {
     pub fn new(s: &Scene, cfg: &RunConfig) -> Self {
         let reach = cfg.cell_radii.max(2.0) * s.r;
         let grid = Grid::new(s.l, reach, s.n());
-        let k = cfg.supercell.clamp(1, grid.dim);
-        let sd = grid.dim.div_ceil(k);
+        let (kx, ky) = cfg.strategy.group(cfg.supercell, grid.dim);
+        Self::with_groups(grid, kx, ky)
+    }
+
+    /// A layout of `kx x ky` supercells on `grid` (clamped to the grid).
+    pub fn with_groups(grid: Grid, kx: usize, ky: usize) -> Self {
+        let (kx, ky) = (kx.clamp(1, grid.dim), ky.clamp(1, grid.dim));
+        let (sdx, sdy) = (grid.dim.div_ceil(kx), grid.dim.div_ceil(ky));
         let col_key = (0..grid.dim)
-            .map(|c| ((c / k) * k * k + c % k) as u32)
+            .map(|c| ((c / kx) * kx * ky + c % kx) as u32)
             .collect();
         let row_key = (0..grid.dim)
-            .map(|r| ((r / k) * sd * k * k + (r % k) * k) as u32)
+            .map(|r| ((r / ky) * sdx * kx * ky + (r % ky) * kx) as u32)
             .collect();
         Layout {
             grid,
-            k,
-            sd,
+            kx,
+            ky,
+            sdx,
+            sdy,
             col_key,
             row_key,
         }
     }
 
+    /// Cells in one supercell.
+    pub fn group(&self) -> usize {
+        self.kx * self.ky
+    }
+
     /// Number of keys (cells, padded to whole supercells).
     pub fn keys(&self) -> usize {
-        self.sd * self.sd * self.k * self.k
+        self.supercells() * self.group()
     }
 
     /// Number of supercells.
     pub fn supercells(&self) -> usize {
-        self.sd * self.sd
+        self.sdx * self.sdy
     }
 
     /// Key of the cell at `(col, row)`.
@@ -140,10 +159,10 @@ impl Buffers {
             start: vec![0; lay.keys() + 1],
             order: vec![0; n],
             sets: [SetBuf::new(n), SetBuf::new(n)],
-            rows: (0..lay.sd).map(|_| RowArena::new(lay.sd)).collect(),
+            rows: (0..lay.sdy).map(|_| RowArena::new(lay.sdx)).collect(),
             changed: (0..lay.supercells()).map(|_| AtomicU32::new(0)).collect(),
-            row_changed: (0..lay.sd).map(|_| AtomicU32::new(0)).collect(),
-            work: (0..2 * lay.sd).map(|_| AtomicU64::new(0)).collect(),
+            row_changed: (0..lay.sdy).map(|_| AtomicU32::new(0)).collect(),
+            work: (0..2 * lay.sdy).map(|_| AtomicU64::new(0)).collect(),
             chunk_sum: (0..threads.max(1))
                 .map(|_| CachePadded::new(AtomicU64::new(0)))
                 .collect(),
@@ -332,13 +351,13 @@ impl<'a> World<'a> {
     /// Only after the prefix-sum phase of step `step` (reads `start`).
     pub unsafe fn balance(&self, step: u64, parts: usize) -> Vec<usize> {
         let lay = self.lay;
-        let prev = ((step + 1) % 2) as usize * lay.sd;
-        let kk = lay.k * lay.k;
-        let weight: Vec<u64> = (0..lay.sd)
+        let prev = ((step + 1) % 2) as usize * lay.sdy;
+        let per_row = lay.group() * lay.sdx;
+        let weight: Vec<u64> = (0..lay.sdy)
             .map(|row| {
                 // SAFETY: see the function's contract.
-                let discs = unsafe { self.sorted_range(row * lay.sd * kk..(row + 1) * lay.sd * kk) }
-                    .len() as u64;
+                let discs =
+                    unsafe { self.sorted_range(row * per_row..(row + 1) * per_row) }.len() as u64;
                 discs + self.work[prev + row].load(std::sync::atomic::Ordering::Relaxed)
             })
             .collect();
@@ -396,8 +415,24 @@ mod tests {
                 let k = lay.key(col, row);
                 assert!(!seen[k]);
                 seen[k] = true;
-                let sc = (row / 3) * lay.sd + col / 3;
+                let sc = (row / 3) * lay.sdx + col / 3;
                 assert_eq!(k / 9, sc);
+            }
+        }
+    }
+
+    #[test]
+    fn row_groups_span_the_grid() {
+        let grid = Grid::new(100.0, 2.0, 1000);
+        let lay = Layout::with_groups(grid.clone(), grid.dim, 2);
+        assert_eq!((lay.sdx, lay.sdy), (1, grid.dim.div_ceil(2)));
+        let mut seen = vec![false; lay.keys()];
+        for row in 0..grid.dim {
+            for col in 0..grid.dim {
+                let k = lay.key(col, row);
+                assert!(!seen[k]);
+                seen[k] = true;
+                assert_eq!(k / lay.group(), row / 2);
             }
         }
     }

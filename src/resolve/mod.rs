@@ -14,6 +14,28 @@ pub struct SubpassWork {
     pub examined: u64,
 }
 
+/// The resolution strategies that can be chosen with `--strategy`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum StrategyKind {
+    /// Directional passes over single cells (the seed's "grid" synchronisation).
+    Cell,
+    /// The same over K x K supercells (`--supercell K`; the seed's winner).
+    Supercell,
+    /// The same over groups of K whole rows of cells (the seed's row synchronisation).
+    Rows,
+}
+
+impl StrategyKind {
+    /// The group shape `(kx, ky)` in cells for supercell side `k` on a grid `dim` cells wide.
+    pub fn group(self, k: usize, dim: usize) -> (usize, usize) {
+        match self {
+            StrategyKind::Cell => (1, 1),
+            StrategyKind::Supercell => (k, k),
+            StrategyKind::Rows => (dim, k),
+        }
+    }
+}
+
 /// Order of the sub-passes (and of the work inside them) from pass to pass.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Sweep {

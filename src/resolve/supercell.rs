@@ -41,7 +41,7 @@ impl Strategy for Supercell {
         stamp: u32,
         backward: bool,
     ) -> SubpassWork {
-        let sd = w.lay.sd;
+        let (sdx, sdy) = (w.lay.sdx, w.lay.sdy);
         // SAFETY: the caller owns this row's arena in this sub-pass.
         let arena = unsafe { &mut w.rows.slice_mut(row..row + 1)[0] };
         let mut work = SubpassWork::default();
@@ -60,7 +60,7 @@ impl Strategy for Supercell {
         // row was last found quiet in this sub-pass, there is nothing to look at.
         let reach = w.row_changed[row]
             .load(Relaxed)
-            .max(if dr > 0 && row + 1 < sd {
+            .max(if dr > 0 && row + 1 < sdy {
                 w.row_changed[row + 1].load(Relaxed)
             } else {
                 0
@@ -70,8 +70,8 @@ impl Strategy for Supercell {
         }
         let mut jobs: [Job; BATCH] = std::array::from_fn(|_| Job::default());
         let mut n = 0;
-        for i in 0..sd {
-            let sc = if backward { sd - 1 - i } else { i };
+        for i in 0..sdx {
+            let sc = if backward { sdx - 1 - i } else { i };
             if let (Some(p), true) = (parity, dc != 0)
                 && sc % 2 != p
             {
@@ -82,9 +82,9 @@ impl Strategy for Supercell {
             if pairs.is_empty() && walls.is_empty() {
                 continue;
             }
-            let s = row * sd + sc;
+            let s = row * sdx + sc;
             // A unit with pairs towards `d` has a neighbour there, so `t` is inside the grid.
-            let t = ((row as isize + dr) as usize) * sd + (sc as isize + dc) as usize;
+            let t = ((row as isize + dr) as usize) * sdx + (sc as isize + dc) as usize;
             let ci = sc * UNITS + unit;
             let last_change = w.changed[s].load(Relaxed).max(w.changed[t].load(Relaxed));
             if arena.clean[ci] >= last_change {
@@ -234,7 +234,7 @@ unsafe fn flush(
         return;
     }
     let (r, l, tol) = (w.r, w.l, w.tol);
-    let sd = w.lay.sd;
+    let sdx = w.lay.sdx;
     // SAFETY (every access to `set` below): resolve phase, this sub-pass: the discs of a job's
     // supercells `s` and `t` belong to that job alone (see the module documentation), so no
     // other worker, and no other job, reads or writes their velocities; positions are
@@ -310,8 +310,8 @@ unsafe fn flush(
             w.changed[j.s].store(stamp, Relaxed);
             w.changed[j.t].store(stamp, Relaxed);
             w.row_changed[row].fetch_max(stamp, Relaxed);
-            if j.t / sd != row {
-                w.row_changed[j.t / sd].fetch_max(stamp, Relaxed);
+            if j.t / sdx != row {
+                w.row_changed[j.t / sdx].fetch_max(stamp, Relaxed);
             }
             arena.clean[j.ci] = 0;
             work.hits += j.hits;
