@@ -116,6 +116,22 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
         sum(|i| i.wall_discs) / steps,
         sum(|i| i.collisions) / steps
     ));
+    if o.steps.iter().any(|i| i.largest_group > 0) {
+        let share = |i: &StepInfo| {
+            if i.pairs > 0 {
+                i.largest_group as f64 / i.pairs as f64
+            } else {
+                0.0
+            }
+        };
+        let mean = o.steps.iter().map(share).sum::<f64>() / steps;
+        let max = o.steps.iter().map(share).fold(0.0, f64::max);
+        s.push_str(&format!(
+            "largest component: {:.1}% of the step's pairs on average, {:.1}% at most (resolved by one thread)\n",
+            100.0 * mean,
+            100.0 * max
+        ));
+    }
     let cut = o.steps.iter().filter(|i| i.unresolved > 0).count();
     if cut > 0 {
         s.push_str(&format!(

@@ -18,6 +18,8 @@ pub enum Phase {
     Gather,
     /// Find overlapping pairs and wall discs.
     Detect,
+    /// Strategy preparation after detection (components, colouring).
+    Prepare,
     /// All resolution passes.
     Resolve,
     /// Write velocities back to id order.
@@ -27,7 +29,7 @@ pub enum Phase {
 }
 
 /// Number of phases.
-pub const NPHASES: usize = 8;
+pub const NPHASES: usize = 9;
 /// Phase names, indexed by `Phase as usize`.
 pub const PHASE_NAMES: [&str; NPHASES] = [
     "move",
@@ -35,6 +37,7 @@ pub const PHASE_NAMES: [&str; NPHASES] = [
     "scatter",
     "gather",
     "detect",
+    "prepare",
     "resolve",
     "writeback",
     "observe",

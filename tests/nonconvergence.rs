@@ -122,3 +122,23 @@ fn discs_on_one_spot_beyond_the_pair_budget_are_refused_not_swallowed() {
     };
     collide::run::simulate(&mut small, EngineKind::Pinned, &c, None, true).unwrap();
 }
+
+#[test]
+fn every_strategy_reports_the_jam() {
+    use collide::resolve::StrategyKind;
+    for strategy in [
+        StrategyKind::Cell,
+        StrategyKind::Rows,
+        StrategyKind::Components,
+        StrategyKind::GraphColor,
+    ] {
+        let mut s = stacked();
+        s.steps = 2;
+        let c = RunConfig { strategy, ..cfg(2) };
+        let err = collide::run::simulate(&mut s, EngineKind::Pinned, &c, None, false).unwrap_err();
+        assert!(
+            matches!(err, Error::NonConvergence(_)),
+            "{strategy:?}: {err}"
+        );
+    }
+}

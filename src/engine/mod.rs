@@ -168,6 +168,8 @@ pub struct StepInfo {
     pub collisions: u64,
     /// Discs left colliding when the step was cut off (`--on-cap continue`), else 0.
     pub unresolved: u64,
+    /// Pairs in the largest group resolved by one thread (components strategy), else 0.
+    pub largest_group: u64,
 }
 
 /// Receives the state after every step (in id order). Used for traces and `--check`. `Send`

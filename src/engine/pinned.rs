@@ -7,14 +7,13 @@
 //! Every worker runs the same control flow and takes the same decisions from the same shared
 //! counters, read after the same barrier, so no one has to broadcast them.
 
-use super::step::Lead;
+use super::step::{Lead, StepEnd};
 use super::world::{Buffers, Layout, World};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
 use crate::binning;
 use crate::detect::detect_row;
 use crate::error::Result;
-use crate::resolve::supercell::Supercell;
-use crate::resolve::{RowSchedule, Strategy};
+use crate::resolve::{Distribution, RowSchedule, Strategy};
 use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport};
 use crate::team::{self, Barrier, block};
@@ -35,7 +34,7 @@ impl PinnedEngine {
 struct Ctx<'w, 'a> {
     w: &'w World<'a>,
     barrier: Barrier,
-    strategy: Supercell,
+    strategy: &'w dyn Strategy,
     cfg: &'w RunConfig,
     threads: usize,
     steps: u64,
@@ -49,12 +48,14 @@ impl Engine for PinnedEngine {
         let mut buf = Buffers::new(scene.n(), &lay, threads);
         let steps = scene.steps;
         let max_pairs = self.cfg.pair_limit(scene.n());
+        let scene_n = scene.n();
         let world = World::new(scene, &mut buf, &lay, self.cfg.tolerance, max_pairs);
         let need_state = obs.needs_state();
+        let strategy = crate::resolve::make(&self.cfg, scene_n);
         let ctx = Ctx {
             w: &world,
             barrier: Barrier::new(threads),
-            strategy: Supercell,
+            strategy: &*strategy,
             cfg: &self.cfg,
             threads,
             steps,
@@ -104,8 +105,8 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
         barrier.wait();
         clock.depart(phase);
     };
-    let subs = strategy.subpasses();
     let mut row_work = vec![0u64; sd];
+    let mut other_work = 0u64;
     for step in 1..=*steps {
         clock.restart();
         let cur = (step % 2) as usize;
@@ -148,6 +149,8 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
             // SAFETY: detection phase: `balance` gives every row to exactly one worker.
             cand += unsafe { detect_row(w, dst, row) };
         }
+        // SAFETY: detection phase: this worker owns `block_rows`.
+        unsafe { strategy.after_detect(w, dst, block_rows.clone()) };
         w.ctl.candidates[cur].fetch_add(cand, Relaxed);
         sync(&mut clock, Phase::Detect);
         if w.ctl.too_dense.load(Relaxed) {
@@ -157,7 +160,15 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
             }
             break;
         }
+        if strategy.has_prepare() {
+            if wid == 0 {
+                // SAFETY: only worker 0 runs it; the others wait at the barrier below.
+                unsafe { strategy.prepare(w, dst) };
+            }
+            sync(&mut clock, Phase::Prepare);
+        }
 
+        let subs = strategy.subpasses();
         let mut gov = PassGovernor::new(cfg, w.ctl.candidates[cur].load(Relaxed));
         let mut stop = None;
         for pass in 0usize.. {
@@ -170,45 +181,61 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
                 let stamp = (seq + 2) as u32;
                 let (sub, backward) = cfg.sweep.order(pass, i, subs);
                 let mut hits = 0;
-                let mut run = |row: usize| {
-                    // SAFETY: resolve phase: the row schedule hands row `row` of this sub-pass
-                    // to this worker alone; the strategy makes the units of one sub-pass
-                    // disjoint across rows.
-                    let work = unsafe { strategy.run_row(w, dst, row, sub, stamp, backward) };
+                let tasks = strategy.tasks(w, sub);
+                let dist = strategy.distribution();
+                let mut run = |task: usize| {
+                    // SAFETY: resolve phase: the distribution below hands task `task` of this
+                    // sub-pass to this worker alone; the strategy makes the tasks of one
+                    // sub-pass disjoint.
+                    let work = unsafe { strategy.run_task(w, dst, sub, task, stamp, backward) };
                     hits += work.hits;
-                    row_work[row] += work.examined;
+                    if dist == Distribution::Rows {
+                        row_work[task] += work.examined;
+                    } else {
+                        other_work += work.examined;
+                    }
                 };
-                match cfg.rows {
-                    RowSchedule::Block => block_rows.clone().for_each(&mut run),
-                    RowSchedule::Cyclic => {
+                let dynamic = |run: &mut dyn FnMut(usize)| {
+                    if wid == 0 {
+                        // Slot (seq + 1) % 3 was last used in sub-pass seq - 2, which every
+                        // worker left two barriers ago.
+                        w.ctl.next_row[(seq + 1) % 3].store(0, Relaxed);
+                    }
+                    let next = &w.ctl.next_row[seq % 3];
+                    loop {
+                        let task = next.fetch_add(1, Relaxed);
+                        if task >= tasks {
+                            break;
+                        }
+                        run(task);
+                    }
+                };
+                match (dist, cfg.rows) {
+                    (Distribution::Rows, RowSchedule::Block) => {
+                        block_rows.clone().for_each(&mut run)
+                    }
+                    (Distribution::Rows, RowSchedule::Cyclic) => {
                         let c = cfg.row_chunk.max(1);
-                        (wid * c..sd)
+                        (wid * c..tasks)
                             .step_by(t * c)
-                            .flat_map(|r0| r0..(r0 + c).min(sd))
+                            .flat_map(|r0| r0..(r0 + c).min(tasks))
                             .for_each(&mut run)
                     }
-                    RowSchedule::Dynamic => {
-                        if wid == 0 {
-                            // Slot (seq + 1) % 3 was last used in sub-pass seq - 2, which every
-                            // worker left two barriers ago.
-                            w.ctl.next_row[(seq + 1) % 3].store(0, Relaxed);
-                        }
-                        let next = &w.ctl.next_row[seq % 3];
-                        loop {
-                            let row = next.fetch_add(1, Relaxed);
-                            if row >= sd {
-                                break;
-                            }
-                            run(row);
-                        }
+                    (Distribution::Rows, RowSchedule::Dynamic) | (Distribution::Dynamic, _) => {
+                        dynamic(&mut run)
                     }
+                    (Distribution::Cyclic, _) => (wid..tasks).step_by(t).for_each(&mut run),
                 }
                 if hits > 0 {
                     w.ctl.pass_hits[pass % 3].fetch_add(hits, Relaxed);
                 }
                 sync(&mut clock, Phase::Resolve);
             }
-            match gov.after_pass(w.ctl.pass_hits[pass % 3].load(Relaxed)) {
+            let verdict = match strategy.stopped() {
+                Some(reason) => Verdict::Stop(reason),
+                None => gov.after_pass(w.ctl.pass_hits[pass % 3].load(Relaxed)),
+            };
+            match verdict {
                 Verdict::Again => {}
                 Verdict::Done => break,
                 Verdict::Stop(reason) => {
@@ -217,7 +244,8 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
                 }
             }
         }
-        let mut examined = 0;
+        let mut examined = other_work;
+        other_work = 0;
         for (row, work) in row_work.iter_mut().enumerate() {
             if *work > 0 {
                 w.work[cur * sd + row].fetch_add(*work, Relaxed);
@@ -239,7 +267,19 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
         if let Some(lead) = lead.as_deref_mut() {
             let examined = w.ctl.examined.load(Relaxed);
             // SAFETY: observe phase: every other worker waits at the barrier below.
-            unsafe { lead.finish_step(w, cfg, step, &gov, stop, examined) };
+            unsafe {
+                lead.finish_step(
+                    w,
+                    cfg,
+                    step,
+                    StepEnd {
+                        gov: &gov,
+                        stop,
+                        examined,
+                        note: strategy.note(),
+                    },
+                )
+            };
         }
         sync(&mut clock, Phase::Observe);
         clock.end_step();

@@ -3,14 +3,13 @@
 //! bit-identical result (the schedule, not the executor, fixes the order of resolution), so
 //! the benchmark compares executors alone.
 
-use super::step::Lead;
+use super::step::{Lead, StepEnd};
 use super::world::{Buffers, Layout, World};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
 use crate::binning;
 use crate::detect::detect_row;
 use crate::error::{Error, Result};
-use crate::resolve::supercell::Supercell;
-use crate::resolve::{Strategy, SubpassWork};
+use crate::resolve::SubpassWork;
 use crate::scene::Scene;
 use crate::stats::PhaseReport;
 use crate::team::block;
@@ -50,12 +49,14 @@ impl Engine for RayonEngine {
             cfg.pair_limit(scene.n()),
         );
         let need_state = obs.needs_state();
+        let n_discs = w.n;
         let mut lead = Lead {
             obs,
             records: Vec::new(),
             error: None,
         };
-        let strategy = Supercell;
+        let strategy = crate::resolve::make(cfg, n_discs);
+        let strategy = &*strategy;
         let (n, nkeys, sd) = (w.n, lay.keys(), lay.sdy);
         pool.install(|| {
             for step in 1..=steps {
@@ -82,13 +83,21 @@ impl Engine for RayonEngine {
                 // SAFETY: detection phase: each row is detected by exactly one task.
                 let cand: u64 = (0..sd)
                     .into_par_iter()
-                    .map(|row| unsafe { detect_row(&w, dst, row) })
+                    .map(|row| unsafe {
+                        let c = detect_row(&w, dst, row);
+                        strategy.after_detect(&w, dst, row..row + 1);
+                        c
+                    })
                     .sum();
                 if w.ctl.too_dense.load(Relaxed) {
                     lead.error = Some(super::too_dense(step, w.max_pairs));
                     break;
                 }
                 w.ctl.pairs_total.store(0, Relaxed);
+                if strategy.has_prepare() {
+                    // SAFETY: no task is running; this thread alone touches the world.
+                    unsafe { strategy.prepare(&w, dst) };
+                }
                 let mut gov = PassGovernor::new(cfg, cand);
                 let mut stop = None;
                 let mut examined = 0;
@@ -100,10 +109,10 @@ impl Engine for RayonEngine {
                         let (sub, backward) = cfg.sweep.order(pass, i, subs);
                         // SAFETY: resolve phase: each row is run by one task; the strategy
                         // makes the units of one sub-pass disjoint across rows.
-                        let work = (0..sd)
+                        let work = (0..strategy.tasks(&w, sub))
                             .into_par_iter()
-                            .map(|row| unsafe {
-                                strategy.run_row(&w, dst, row, sub, stamp, backward)
+                            .map(|task| unsafe {
+                                strategy.run_task(&w, dst, sub, task, stamp, backward)
                             })
                             .reduce(SubpassWork::default, |a, b| SubpassWork {
                                 hits: a.hits + b.hits,
@@ -112,7 +121,11 @@ impl Engine for RayonEngine {
                         hits += work.hits;
                         examined += work.examined;
                     }
-                    match gov.after_pass(hits) {
+                    let verdict = match strategy.stopped() {
+                        Some(reason) => Verdict::Stop(reason),
+                        None => gov.after_pass(hits),
+                    };
+                    match verdict {
                         Verdict::Again => {}
                         Verdict::Done => break,
                         Verdict::Stop(reason) => {
@@ -135,7 +148,19 @@ impl Engine for RayonEngine {
                     w.ctl.max_speed.store(vmax, Relaxed);
                 }
                 // SAFETY: no task is running; this thread is the only one touching the world.
-                unsafe { lead.finish_step(&w, cfg, step, &gov, stop, examined) };
+                unsafe {
+                    lead.finish_step(
+                        &w,
+                        cfg,
+                        step,
+                        StepEnd {
+                            gov: &gov,
+                            stop,
+                            examined,
+                            note: strategy.note(),
+                        },
+                    )
+                };
                 if w.ctl.abort.load(Relaxed) {
                     break;
                 }

@@ -110,6 +110,7 @@ impl Engine for ReferenceEngine {
                 wall_discs: walls.len() as u64,
                 collisions: gov.collisions(),
                 unresolved,
+                largest_group: 0,
             };
             obs.after_step(s, &info)?;
         }

@@ -7,6 +7,18 @@ use crate::error::{Error, Result};
 use crate::stats::StepRecord;
 use std::sync::atomic::Ordering::Relaxed;
 
+/// How a step's resolution ended, as every worker saw it.
+pub struct StepEnd<'g> {
+    /// The step's governor (passes, collisions).
+    pub gov: &'g PassGovernor,
+    /// Why it stopped early, if it did.
+    pub stop: Option<StopReason>,
+    /// Candidates examined in all passes.
+    pub examined: u64,
+    /// The strategy's report.
+    pub note: crate::resolve::StepNote,
+}
+
 /// What the lead keeps across steps.
 pub struct Lead<'o> {
     /// Receives every step.
@@ -23,15 +35,13 @@ impl Lead<'_> {
     ///
     /// # Safety
     /// Observe phase, on one thread only, with every other worker waiting at a barrier.
-    pub unsafe fn finish_step(
-        &mut self,
-        w: &World,
-        cfg: &RunConfig,
-        step: u64,
-        gov: &PassGovernor,
-        stop: Option<StopReason>,
-        examined: u64,
-    ) {
+    pub unsafe fn finish_step(&mut self, w: &World, cfg: &RunConfig, step: u64, end: StepEnd) {
+        let StepEnd {
+            gov,
+            stop,
+            examined,
+            note,
+        } = end;
         // SAFETY: observe phase; see the function's contract.
         let scene = unsafe { w.scene() };
         // SAFETY: arenas are written only in detection, which is over for this step.
@@ -60,6 +70,7 @@ impl Lead<'_> {
             wall_discs: walls,
             collisions: gov.collisions(),
             unresolved,
+            largest_group: note.largest_group,
         };
         if cfg.stats {
             self.records.push(StepRecord {

@@ -1,6 +1,8 @@
 //! Resolution strategies: how the passes of a step are split into sub-passes whose pieces share
 //! no disc, so that workers can resolve them at the same time without locks.
 
+pub mod color;
+pub mod components;
 pub mod supercell;
 
 use crate::engine::world::{DiscSet, World};
@@ -23,6 +25,11 @@ pub enum StrategyKind {
     Supercell,
     /// The same over groups of K whole rows of cells (the seed's row synchronisation).
     Rows,
+    /// Connected components of the overlap graph (union-find on atomics), each resolved to the
+    /// end by one thread (the seed's BFS variant).
+    Components,
+    /// Pairs coloured so that no two of a colour share a disc, resolved colour by colour.
+    GraphColor,
 }
 
 impl StrategyKind {
@@ -32,6 +39,8 @@ impl StrategyKind {
             StrategyKind::Cell => (1, 1),
             StrategyKind::Supercell => (k, k),
             StrategyKind::Rows => (dim, k),
+            // Detection still files pairs by supercell; these strategies regroup them.
+            StrategyKind::Components | StrategyKind::GraphColor => (k, k),
         }
     }
 }
@@ -73,26 +82,97 @@ pub enum RowSchedule {
     Dynamic,
 }
 
-/// A race-free schedule of sub-passes over supercell rows.
-pub trait Strategy: Sync {
-    /// Sub-passes in one pass; each is followed by a barrier.
-    fn subpasses(&self) -> usize;
+/// The strategy for `cfg` and `n` discs.
+pub fn make(cfg: &crate::engine::RunConfig, n: usize) -> Box<dyn Strategy> {
+    match cfg.strategy {
+        StrategyKind::Cell | StrategyKind::Supercell | StrategyKind::Rows => {
+            Box::new(supercell::Supercell)
+        }
+        StrategyKind::Components => Box::new(components::Components::new(cfg, n)),
+        StrategyKind::GraphColor => Box::new(color::GraphColor::new(cfg, n)),
+    }
+}
 
-    /// Resolve sub-pass `sub` of the units filed under supercell row `row` on the discs of
-    /// `set` (this step's sorted order), with `stamp`
-    /// identifying this sub-pass within the step (strictly increasing, starting at 2). With
-    /// `backward`, units and the candidates inside them are visited in reverse order.
+/// How the tasks of a sub-pass are handed to workers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Distribution {
+    /// Tasks are supercell rows: use the configured [`RowSchedule`].
+    Rows,
+    /// Workers take the next task from an atomic counter (tasks of very unequal size).
+    Dynamic,
+    /// Task `i` belongs to worker `i mod T` (many tasks of equal size).
+    Cyclic,
+}
+
+/// What a strategy reports about a step, beyond the counters.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepNote {
+    /// Pairs in the largest independent group the strategy resolves serially (components:
+    /// the largest connected component), or 0.
+    pub largest_group: u64,
+    /// Sub-passes in one pass this step (varies for graph colouring).
+    pub subpasses: u64,
+}
+
+/// A race-free schedule of the resolution of a step: a pass is a fixed sequence of sub-passes,
+/// separated by barriers; a sub-pass is a set of tasks that share no disc, so workers run them
+/// at the same time without locks, and the order of tasks inside a sub-pass cannot change the
+/// result. Every strategy is therefore deterministic for any number of threads.
+pub trait Strategy: Sync {
+    /// Work for the worker that detected supercell rows `rows`, right after detecting them
+    /// (before the detection barrier).
     ///
     /// # Safety
-    /// Resolve phase: the calling worker owns row `row` for this sub-pass, and every other row
-    /// of the sub-pass is run by at most one worker.
-    unsafe fn run_row(
+    /// Detection phase: the calling worker owns `rows` of the arenas.
+    unsafe fn after_detect(&self, _w: &World, _set: &DiscSet, _rows: std::ops::Range<usize>) {}
+
+    /// Work for one thread after the detection barrier, before the first pass (followed by a
+    /// barrier when [`Self::has_prepare`]).
+    ///
+    /// # Safety
+    /// Only one thread runs it, while the others wait at a barrier.
+    unsafe fn prepare(&self, _w: &World, _set: &DiscSet) {}
+
+    /// Whether [`Self::prepare`] does anything (so drivers can skip its barrier).
+    fn has_prepare(&self) -> bool {
+        false
+    }
+
+    /// Sub-passes in one pass; each is followed by a barrier. Fixed for a step once prepared.
+    fn subpasses(&self) -> usize;
+
+    /// Tasks in sub-pass `sub`.
+    fn tasks(&self, w: &World, sub: usize) -> usize;
+
+    /// How the tasks are handed out.
+    fn distribution(&self) -> Distribution;
+
+    /// Run task `task` of sub-pass `sub` on the discs of `set` (this step's sorted order), with
+    /// `stamp` identifying this sub-pass within the step (strictly increasing, starting at 2).
+    /// With `backward`, the work inside the task is visited in reverse order.
+    ///
+    /// # Safety
+    /// Resolve phase: the calling worker alone runs `task` in this sub-pass.
+    unsafe fn run_task(
         &self,
         w: &World,
         set: &DiscSet,
-        row: usize,
         sub: usize,
+        task: usize,
         stamp: u32,
         backward: bool,
     ) -> SubpassWork;
+
+    /// A stop the strategy decided inside a task (a component that did not converge).
+    fn stopped(&self) -> Option<crate::engine::StopReason> {
+        None
+    }
+
+    /// What to report about this step.
+    fn note(&self) -> StepNote {
+        StepNote {
+            largest_group: 0,
+            subpasses: self.subpasses() as u64,
+        }
+    }
 }

@@ -12,7 +12,7 @@
 //! examining it again could only find the same nothing. Dense scenes need hundreds of passes,
 //! almost all of them touching a small active front, so this is most of the speed.
 
-use super::{Strategy, SubpassWork};
+use super::{Distribution, Strategy, SubpassWork};
 use crate::detect::UNITS;
 use crate::engine::world::{DiscSet, World};
 use crate::grid::FORWARD;
@@ -32,6 +32,34 @@ impl Strategy for Supercell {
         SUBPASSES
     }
 
+    fn tasks(&self, w: &World, _sub: usize) -> usize {
+        w.lay.sdy
+    }
+
+    fn distribution(&self) -> Distribution {
+        Distribution::Rows
+    }
+
+    unsafe fn run_task(
+        &self,
+        w: &World,
+        set: &DiscSet,
+        sub: usize,
+        task: usize,
+        stamp: u32,
+        backward: bool,
+    ) -> SubpassWork {
+        // SAFETY: tasks are supercell rows; the caller's contract is `run_row`'s.
+        unsafe { self.run_row(w, set, task, sub, stamp, backward) }
+    }
+}
+
+impl Supercell {
+    /// Resolve sub-pass `sub` of the units filed under supercell row `row`.
+    ///
+    /// # Safety
+    /// Resolve phase: the calling worker owns row `row` for this sub-pass, and every other row
+    /// of the sub-pass is run by at most one worker.
     unsafe fn run_row(
         &self,
         w: &World,
