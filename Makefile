@@ -13,7 +13,7 @@ bench: build
 	python3 experiments/bench.py --out notes/results/bench-latest.md
 
 experiments-quick: build
-	python3 experiments/bench.py --quick --reps 3 --out notes/results/quick/bench.md
+	./target/release/collide sweep experiments/quick.toml --out notes/results/quick --plot
 
 fmt:
 	$(CARGO) fmt --all

@@ -34,6 +34,30 @@ enum Command {
     Run(RunArgs),
     /// Generate a scene file.
     Gen(GenArgs),
+    /// Run a study (experiments/*.toml): every configuration, warm-up, repetitions; CSV out.
+    Sweep {
+        /// The study definition.
+        study: PathBuf,
+        /// Output folder (CSV, per-run statistics, inputs).
+        #[arg(long)]
+        out: PathBuf,
+        /// Also draw the charts into OUT.
+        #[arg(long)]
+        plot: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Draw the charts of a sweep (its summary.csv) as PNG files.
+    Plot {
+        /// A sweep's summary.csv.
+        summary: PathBuf,
+        /// Output folder (default: beside the CSV).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Render a run as PNG snapshots and an animated GIF.
+    Render(crate::render::RenderArgs),
     /// Validate a trace against its input, step by step.
     Check {
         /// The input scene.
@@ -249,16 +273,20 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     if !a.quiet {
         print!("{}", run::summary(&scene, a.engine, &cfg, &out));
     }
-    if let Some(ph) = &out.stats.phases {
-        if !a.quiet {
-            print!("{}", ph.table());
-        }
-        if let Some(path) = &a.stats_json {
-            let mut f = AtomicFile::create(path)?;
-            let text = serde_json::to_string_pretty(&ph.to_json()).expect("statistics serialise");
-            f.write_all(text.as_bytes())?;
-            f.commit()?;
-        }
+    if let (Some(ph), false) = (&out.stats.phases, a.quiet) {
+        print!("{}", ph.table());
+    }
+    if let Some(path) = &a.stats_json {
+        let mut doc = out
+            .stats
+            .phases
+            .as_ref()
+            .map_or_else(|| serde_json::json!({}), |ph| ph.to_json());
+        doc["summary"] = run::summary_json(&scene, a.engine, &cfg, &out);
+        let mut f = AtomicFile::create(path)?;
+        let text = serde_json::to_string_pretty(&doc).expect("statistics serialise");
+        f.write_all(text.as_bytes())?;
+        f.commit()?;
     }
     Ok(())
 }
@@ -346,6 +374,37 @@ fn cmd_check(input: &std::path::Path, trace: &std::path::Path) -> Result<()> {
     }
 }
 
+fn cmd_sweep(
+    study: &std::path::Path,
+    out: &std::path::Path,
+    plot: bool,
+    quiet: bool,
+) -> Result<()> {
+    let s = crate::experiment::study::Study::load(study)?;
+    let t0 = std::time::Instant::now();
+    let summary = crate::experiment::sweep::sweep(study, &s, out, !quiet && !cfg!(test))?;
+    println!(
+        "sweep '{}': {} in {:.1} s",
+        s.name,
+        summary.display(),
+        t0.elapsed().as_secs_f64()
+    );
+    if plot {
+        cmd_plot(&summary, Some(out))?;
+    }
+    Ok(())
+}
+
+fn cmd_plot(summary: &std::path::Path, out: Option<&std::path::Path>) -> Result<()> {
+    let out = out.unwrap_or_else(|| summary.parent().unwrap_or(std::path::Path::new(".")));
+    let (files, fits) = crate::experiment::plot::plot_summary(summary, out)?;
+    for f in &files {
+        println!("wrote {}", f.display());
+    }
+    print!("{fits}");
+    Ok(())
+}
+
 /// The course's form: `collide INPUT NUM_THREADS`, printing the final state.
 fn cmd_course(input: &str, threads: &str) -> Result<()> {
     let threads: usize = threads.parse().map_err(|_| {
@@ -390,7 +449,8 @@ pub fn main() -> i32 {
             cmd_run(&a)
         }
         3 if !args[1].starts_with('-')
-            && !["run", "gen", "check", "help"].contains(&args[1].as_str()) =>
+            && !["run", "gen", "check", "help", "sweep", "plot", "render"]
+                .contains(&args[1].as_str()) =>
         {
             cmd_course(&args[1], &args[2])
         }
@@ -399,6 +459,14 @@ pub fn main() -> i32 {
                 Command::Run(a) => cmd_run(a),
                 Command::Gen(a) => cmd_gen(a),
                 Command::Check { input, trace } => cmd_check(input, trace),
+                Command::Sweep {
+                    study,
+                    out,
+                    plot,
+                    quiet,
+                } => cmd_sweep(study, out, *plot, *quiet),
+                Command::Plot { summary, out } => cmd_plot(summary, out.as_deref()),
+                Command::Render(a) => crate::render::render(a),
             },
             Err(e) => {
                 let _ = e.print();

@@ -156,3 +156,42 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
     }
     s
 }
+
+/// A machine-readable summary of a run (for `--stats-json` and the sweep tool).
+pub fn summary_json(
+    scene: &Scene,
+    kind: EngineKind,
+    cfg: &RunConfig,
+    o: &Outcome,
+) -> serde_json::Value {
+    let steps = o.steps.len().max(1) as f64;
+    let mean = |f: fn(&StepInfo) -> u64| o.steps.iter().map(f).sum::<u64>() as f64 / steps;
+    let share = |i: &StepInfo| {
+        if i.pairs > 0 {
+            i.largest_group as f64 / i.pairs as f64
+        } else {
+            0.0
+        }
+    };
+    serde_json::json!({
+        "wall_s": o.wall.as_secs_f64(),
+        "n": scene.n(),
+        "l": scene.l,
+        "r": scene.r,
+        "density": scene.density(),
+        "steps": o.steps.len(),
+        "engine": format!("{kind:?}").to_lowercase(),
+        "strategy": format!("{:?}", cfg.strategy).to_lowercase(),
+        "threads": if kind == EngineKind::Reference { 1 } else { cfg.threads },
+        "pin": cfg.pin.to_string(),
+        "pinned_to": o.stats.pinned_to,
+        "supercell": cfg.supercell,
+        "cell_radii": cfg.cell_radii,
+        "passes_mean": mean(|i| i.passes),
+        "passes_max": o.steps.iter().map(|i| i.passes).max().unwrap_or(0),
+        "pairs_mean": mean(|i| i.pairs),
+        "collisions_mean": mean(|i| i.collisions),
+        "largest_share_mean": o.steps.iter().map(share).sum::<f64>() / steps,
+        "unresolved_steps": o.steps.iter().filter(|i| i.unresolved > 0).count(),
+    })
+}

@@ -145,6 +145,11 @@ pub struct StepRecord {
     pub max_speed: f64,
 }
 
+/// Quantiles sampled for latency curves.
+const CURVE: [f64; 12] = [
+    0.0, 0.1, 0.25, 0.5, 0.75, 0.9, 0.95, 0.99, 0.995, 0.999, 0.9999, 1.0,
+];
+
 /// Merged statistics of a run.
 #[derive(Clone, Debug)]
 pub struct PhaseReport {
@@ -189,6 +194,8 @@ impl PhaseReport {
             "p90_us": h.value_at_quantile(0.9) as f64 / 1e3,
             "p99_us": h.value_at_quantile(0.99) as f64 / 1e3,
             "max_us": h.max() as f64 / 1e3,
+            // The latency curve: (percentile, microseconds), for percentile plots.
+            "curve": CURVE.iter().map(|&q| [100.0 * q, h.value_at_quantile(q) as f64 / 1e3]).collect::<Vec<_>>(),
         })
     }
 

@@ -66,6 +66,35 @@ fn find(parent: &mut [u32], mut i: u32) -> u32 {
     i
 }
 
+/// Group the discs by "nearly touching" (`dist^2 <= 4r^2 + 1e-7`, connected components): the
+/// group of disc `i` is `find(groups, i)`, the smallest id in it. Used by the conservation rule
+/// and by `collide render`.
+pub fn touching_groups(s: &Scene) -> Vec<u32> {
+    let n = s.n();
+    let near = 4.0 * s.r * s.r + D2_TOL;
+    let grid = Grid::new(s.l, near.sqrt(), n);
+    let bins = Bins::build(&grid, &s.x, &s.y);
+    let mut parent: Vec<u32> = (0..n as u32).collect();
+    bins.for_each_candidate(&grid, |a, b| {
+        let (dx, dy) = (
+            s.x[b as usize] - s.x[a as usize],
+            s.y[b as usize] - s.y[a as usize],
+        );
+        if dx * dx + dy * dy <= near {
+            let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+            if ra != rb {
+                parent[ra.max(rb) as usize] = ra.min(rb);
+            }
+        }
+    });
+    parent
+}
+
+/// The group of disc `i` in a union-find array from [`touching_groups`].
+pub fn group_of(groups: &mut [u32], i: usize) -> u32 {
+    find(groups, i as u32)
+}
+
 /// Check the ids of one step given how often each id appeared (`counts[id]`).
 pub fn check_ids(step: u64, counts: &[u32]) -> Vec<Violation> {
     counts
@@ -123,22 +152,14 @@ pub fn check_step(step: u64, before: &Scene, now: &Scene) -> Vec<Violation> {
             });
         }
     }
-    // Pairs and groups: one grid pass over all nearly touching pairs.
-    let near = 4.0 * r * r + D2_TOL;
-    let grid = Grid::new(l, near.sqrt(), n);
-    let bins = Bins::build(&grid, &now.x, &now.y);
-    let mut parent: Vec<u32> = (0..n as u32).collect();
+    // Definite pair collisions.
     let definite = 4.0 * r * r - D2_TOL;
+    let grid = Grid::new(l, 2.0 * r, n);
+    let bins = Bins::build(&grid, &now.x, &now.y);
     bins.for_each_candidate(&grid, |a, b| {
         let (a, b) = (a as usize, b as usize);
         let (dx, dy) = (now.x[b] - now.x[a], now.y[b] - now.y[a]);
         let d2 = dx * dx + dy * dy;
-        if d2 <= near {
-            let (ra, rb) = (find(&mut parent, a as u32), find(&mut parent, b as u32));
-            if ra != rb {
-                parent[ra.max(rb) as usize] = ra.min(rb);
-            }
-        }
         let dot = (now.vx[b] - now.vx[a]) * dx + (now.vy[b] - now.vy[a]) * dy;
         if d2 <= definite && dot < -TOL {
             out.push(Violation {
@@ -149,6 +170,7 @@ pub fn check_step(step: u64, before: &Scene, now: &Scene) -> Vec<Violation> {
             });
         }
     });
+    let mut parent = touching_groups(now);
     // Per group: [energy now, energy before, px now, px before, py now, py before].
     let mut sums = vec![[0.0f64; 6]; n];
     let mut walled = vec![false; n];

@@ -172,9 +172,9 @@ pub struct StepInfo {
     pub largest_group: u64,
 }
 
-/// Receives the state after every step (in id order). Used for traces and `--check`. `Send`
-/// because a driver may call it from one of its worker threads.
-pub trait StepObserver: Send {
+/// Receives the state after every step (in id order), always on the thread that called
+/// [`Engine::run`]. Used for traces, `--check` and rendering.
+pub trait StepObserver {
     /// Called after step `info.step` with the scene in id order (if [`Self::needs_state`]).
     fn after_step(&mut self, scene: &Scene, info: &StepInfo) -> Result<()>;
 

@@ -58,8 +58,9 @@ impl Engine for RayonEngine {
         let strategy = crate::resolve::make(cfg, n_discs);
         let strategy = &*strategy;
         let (n, nkeys, sd) = (w.n, lay.keys(), lay.sdy);
-        pool.install(|| {
-            for step in 1..=steps {
+        for step in 1..=steps {
+            // One fork-join region per step; the observer runs outside it, on this thread.
+            let outcome = pool.install(|| {
                 let (src, dst) = w.stage(step);
                 (0..chunks)
                     .into_par_iter()
@@ -90,8 +91,7 @@ impl Engine for RayonEngine {
                     })
                     .sum();
                 if w.ctl.too_dense.load(Relaxed) {
-                    lead.error = Some(super::too_dense(step, w.max_pairs));
-                    break;
+                    return None;
                 }
                 w.ctl.pairs_total.store(0, Relaxed);
                 if strategy.has_prepare() {
@@ -147,25 +147,30 @@ impl Engine for RayonEngine {
                     w.ctl.energy.store(e, Relaxed);
                     w.ctl.max_speed.store(vmax, Relaxed);
                 }
-                // SAFETY: no task is running; this thread is the only one touching the world.
-                unsafe {
-                    lead.finish_step(
-                        &w,
-                        cfg,
-                        step,
-                        StepEnd {
-                            gov: &gov,
-                            stop,
-                            examined,
-                            note: strategy.note(),
-                        },
-                    )
-                };
-                if w.ctl.abort.load(Relaxed) {
-                    break;
-                }
+                Some((gov, stop, examined))
+            });
+            let Some((gov, stop, examined)) = outcome else {
+                lead.error = Some(super::too_dense(step, w.max_pairs));
+                break;
+            };
+            // SAFETY: no task is running; this thread is the only one touching the world.
+            unsafe {
+                lead.finish_step(
+                    &w,
+                    cfg,
+                    step,
+                    StepEnd {
+                        gov: &gov,
+                        stop,
+                        examined,
+                        note: strategy.note(),
+                    },
+                )
+            };
+            if w.ctl.abort.load(Relaxed) {
+                break;
             }
-        });
+        }
         lead.result()?;
         let phases = cfg
             .stats

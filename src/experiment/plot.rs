@@ -1,0 +1,553 @@
+//! Charts drawn from a sweep's `summary.csv` (and the per-configuration statistics beside it),
+//! rendered to PNG by `plotters` with an embedded font, so they look the same everywhere.
+
+use super::fit::Fit;
+use crate::error::{Error, Result};
+use plotters::prelude::*;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// One row of `summary.csv`, by column name.
+pub type Row = BTreeMap<String, String>;
+
+/// Read a CSV written by the sweep (no quoting: the sweep writes no commas inside fields).
+pub fn read_csv(path: &Path) -> Result<Vec<Row>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines
+        .next()
+        .ok_or_else(|| Error::parse(path, 1, "empty CSV"))?
+        .split(',')
+        .collect();
+    let mut rows = Vec::new();
+    for (i, l) in lines.enumerate() {
+        let f: Vec<&str> = l.split(',').collect();
+        if f.len() != head.len() {
+            return Err(Error::parse(
+                path,
+                i + 2,
+                format!("{} fields, the header has {}", f.len(), head.len()),
+            ));
+        }
+        rows.push(
+            head.iter()
+                .zip(f)
+                .map(|(h, v)| (h.to_string(), v.to_string()))
+                .collect(),
+        );
+    }
+    Ok(rows)
+}
+
+fn f(r: &Row, k: &str) -> f64 {
+    r.get(k).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN)
+}
+
+fn plot_err(e: impl std::fmt::Display) -> Error {
+    Error::Usage(format!("drawing a chart failed: {e}"))
+}
+
+/// Make the embedded font available to every chart and picture.
+pub fn line_chart_font() {
+    font();
+}
+
+fn font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let bytes: &'static [u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+        // The font is part of the binary, so this cannot fail at run time in practice.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, bytes);
+    });
+}
+
+/// A tick label with as many digits as its size needs.
+fn tick(v: f64) -> String {
+    let a = v.abs();
+    if a >= 1000.0 || a == 0.0 {
+        format!("{v:.0}")
+    } else if a >= 10.0 {
+        format!("{v:.1}")
+    } else if a >= 0.1 {
+        format!("{v:.2}")
+    } else {
+        format!("{v:.2e}")
+    }
+}
+
+/// A series: a label and its points.
+pub type Series = (String, Vec<(f64, f64)>);
+
+/// A line chart of `series`, optionally with the line `y = x` (ideal speed-up) and log axes.
+#[allow(clippy::too_many_arguments)]
+pub fn line_chart(
+    path: &Path,
+    title: &str,
+    xdesc: &str,
+    ydesc: &str,
+    series: &[Series],
+    ideal: bool,
+    logx: bool,
+    logy: bool,
+) -> Result<()> {
+    font();
+    let pts = series
+        .iter()
+        .flat_map(|s| s.1.iter())
+        .filter(|p| p.0.is_finite() && p.1.is_finite());
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for &(x, y) in pts {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if !x0.is_finite() {
+        return Ok(());
+    }
+    if ideal {
+        y0 = y0.min(1.0);
+        y1 = y1.max(x1);
+    }
+    if !logy {
+        y0 = y0.min(0.0);
+    }
+    let pad = |a: f64, b: f64| {
+        if b > a {
+            (b - a) * 0.05
+        } else {
+            a.abs().max(1.0) * 0.1
+        }
+    };
+    let (px, py) = (pad(x0, x1), pad(y0, y1));
+    let root = BitMapBackend::new(path, (960, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err)?;
+    let mut b = ChartBuilder::on(&root);
+    b.caption(title, ("sans-serif", 22))
+        .margin(16)
+        .x_label_area_size(48)
+        .y_label_area_size(72);
+    macro_rules! draw {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .x_desc(xdesc)
+                .y_desc(ydesc)
+                .x_label_formatter(&|v| tick(*v))
+                .y_label_formatter(&|v| tick(*v))
+                .label_style(("sans-serif", 14))
+                .draw()
+                .map_err(plot_err)?;
+            if ideal {
+                chart
+                    .draw_series(LineSeries::new(
+                        [(x0, x0), (x1, x1)],
+                        BLACK.mix(0.5).stroke_width(1),
+                    ))
+                    .map_err(plot_err)?
+                    .label("ideal")
+                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.5)));
+            }
+            for (i, (name, p)) in series.iter().enumerate() {
+                let c = Palette99::pick(i).to_rgba();
+                chart
+                    .draw_series(LineSeries::new(p.iter().copied(), c.stroke_width(2)))
+                    .map_err(plot_err)?
+                    .label(name.as_str())
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                    });
+                chart
+                    .draw_series(p.iter().map(|&q| Circle::new(q, 3, c.filled())))
+                    .map_err(plot_err)?;
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 13))
+                .position(SeriesLabelPosition::UpperLeft)
+                .draw()
+                .map_err(plot_err)?;
+        }};
+    }
+    let (xa, xb) = if logx {
+        (x0 / 1.2, x1 * 1.2)
+    } else {
+        (x0 - px, x1 + px)
+    };
+    let (ya, yb) = if logy {
+        (y0 / 1.3, y1 * 1.3)
+    } else {
+        (y0, y1 + py)
+    };
+    match (logx, logy) {
+        (false, false) => draw!(b.build_cartesian_2d(xa..xb, ya..yb).map_err(plot_err)?),
+        (true, false) => draw!(
+            b.build_cartesian_2d((xa..xb).log_scale(), ya..yb)
+                .map_err(plot_err)?
+        ),
+        (false, true) => draw!(
+            b.build_cartesian_2d(xa..xb, (ya..yb).log_scale())
+                .map_err(plot_err)?
+        ),
+        (true, true) => draw!(
+            b.build_cartesian_2d((xa..xb).log_scale(), (ya..yb).log_scale())
+                .map_err(plot_err)?
+        ),
+    }
+    root.present().map_err(plot_err)
+}
+
+/// A horizontal stacked bar chart: for each bar a label and its segments (name, value).
+pub fn stacked_bars(
+    path: &Path,
+    title: &str,
+    xdesc: &str,
+    bars: &[(String, Vec<(String, f64)>)],
+) -> Result<()> {
+    font();
+    if bars.is_empty() {
+        return Ok(());
+    }
+    let total = bars
+        .iter()
+        .map(|b| b.1.iter().map(|s| s.1.max(0.0)).sum::<f64>())
+        .fold(0.0, f64::max)
+        .max(1e-9);
+    let names: Vec<String> = bars[0].1.iter().map(|s| s.0.clone()).collect();
+    let h = 120 + 34 * bars.len() as u32;
+    let root = BitMapBackend::new(path, (960, h.max(300))).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err)?;
+    let n = bars.len();
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(16)
+        .x_label_area_size(44)
+        .y_label_area_size(300)
+        .build_cartesian_2d(0.0..total * 1.05, (0..n).into_segmented())
+        .map_err(plot_err)?;
+    let labels: Vec<String> = bars.iter().map(|b| b.0.clone()).collect();
+    chart
+        .configure_mesh()
+        .x_desc(xdesc)
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| match v {
+            SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => {
+                labels.get(*i).cloned().unwrap_or_default()
+            }
+            SegmentValue::Last => String::new(),
+        })
+        .label_style(("sans-serif", 13))
+        .disable_y_mesh()
+        .draw()
+        .map_err(plot_err)?;
+    for (k, name) in names.iter().enumerate() {
+        let c = Palette99::pick(k).to_rgba();
+        let rects: Vec<Rectangle<(f64, SegmentValue<usize>)>> = bars
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let start: f64 = b.1[..k].iter().map(|s| s.1.max(0.0)).sum();
+                let end = start + b.1[k].1.max(0.0);
+                Rectangle::new(
+                    [
+                        (start, SegmentValue::Exact(i)),
+                        (end, SegmentValue::Exact(i + 1)),
+                    ],
+                    c.filled(),
+                )
+            })
+            .collect();
+        chart
+            .draw_series(rects)
+            .map_err(plot_err)?
+            .label(name.as_str())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], c.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(plot_err)?;
+    root.present().map_err(plot_err)
+}
+
+/// Which settings vary across a summary, so labels name only those.
+struct Varies {
+    pin: bool,
+    cell: bool,
+    supercell: bool,
+}
+
+impl Varies {
+    fn of(rows: &[Row]) -> Self {
+        let many = |k: &str| {
+            let mut v: Vec<&str> = rows
+                .iter()
+                .filter(|r| r["engine"] != "reference")
+                .map(|r| r[k].as_str())
+                .collect();
+            v.sort();
+            v.dedup();
+            v.len() > 1
+        };
+        Varies {
+            pin: many("pin"),
+            cell: many("cell_radii"),
+            supercell: many("supercell"),
+        }
+    }
+
+    fn key(&self, r: &Row) -> String {
+        let mut k = format!("{} {}", r["engine"], r["strategy"]);
+        if r["engine"] != "reference" {
+            if self.pin {
+                k.push_str(&format!(" pin {}", r["pin"]));
+            }
+            if self.cell {
+                k.push_str(&format!(" cell {}r", r["cell_radii"]));
+            }
+            if self.supercell {
+                k.push_str(&format!(" K {}", r["supercell"]));
+            }
+        }
+        k
+    }
+}
+
+/// Draw every chart a sweep's summary supports into `out`; returns the files written and the
+/// text of the Amdahl / Karp-Flatt fits.
+pub fn plot_summary(summary: &Path, out: &Path) -> Result<(Vec<PathBuf>, String)> {
+    let rows = read_csv(summary)?;
+    let varies = Varies::of(&rows);
+    let series_key = |r: &Row| varies.key(r);
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let dir = summary.parent().unwrap_or(Path::new("."));
+    let mut written = Vec::new();
+    let mut fits = String::new();
+    let mut inputs: Vec<String> = rows.iter().map(|r| r["input"].clone()).collect();
+    inputs.dedup();
+    inputs.sort();
+    inputs.dedup();
+    let hw: usize = rows
+        .first()
+        .and_then(|r| r["hw_threads"].parse().ok())
+        .unwrap_or(1);
+    for input in &inputs {
+        let mine: Vec<&Row> = rows
+            .iter()
+            .filter(|r| &r["input"] == input && r["engine"] != "reference")
+            .collect();
+        let mut by: BTreeMap<String, Vec<&Row>> = BTreeMap::new();
+        for r in &mine {
+            by.entry(series_key(r)).or_default().push(r);
+        }
+        let series = |y: &dyn Fn(&Row) -> f64| -> Vec<Series> {
+            by.iter()
+                .map(|(k, v)| {
+                    (
+                        k.clone(),
+                        v.iter().map(|r| (f(r, "threads"), y(r))).collect(),
+                    )
+                })
+                .collect()
+        };
+        let many_threads = by.values().any(|v| v.len() > 1);
+        if many_threads {
+            let p = out.join(format!("time_vs_threads_{input}.png"));
+            line_chart(
+                &p,
+                &format!("{input}: time against threads"),
+                "threads",
+                "wall time, s (median)",
+                &series(&|r| f(r, "wall_median_s")),
+                false,
+                false,
+                false,
+            )?;
+            written.push(p);
+            let p = out.join(format!("speedup_{input}.png"));
+            line_chart(
+                &p,
+                &format!("{input}: speed-up against threads"),
+                "threads",
+                "speed-up over 1 thread",
+                &series(&|r| f(r, "speedup")),
+                true,
+                false,
+                false,
+            )?;
+            written.push(p);
+            let p = out.join(format!("efficiency_{input}.png"));
+            line_chart(
+                &p,
+                &format!("{input}: parallel efficiency"),
+                "threads",
+                "speed-up / threads",
+                &series(&|r| f(r, "efficiency")),
+                false,
+                false,
+                false,
+            )?;
+            written.push(p);
+            for (k, v) in &by {
+                let pts: Vec<(usize, f64)> = v
+                    .iter()
+                    .filter(|r| f(r, "threads") as usize <= hw)
+                    .map(|r| (f(r, "threads") as usize, f(r, "speedup")))
+                    .collect();
+                if let Some(fit) = Fit::new(&pts) {
+                    fits.push_str(&format!(
+                        "{input} / {k}: Amdahl serial fraction {:.3} (fitted on 1..{hw} threads measured here); Karp-Flatt e(p): {}; \
+                         PREDICTED (Amdahl, not measured) speed-up on 8 / 16 / 20 cores: {:.2} / {:.2} / {:.2}\n",
+                        fit.serial,
+                        fit.karp_flatt.iter().map(|(p, e)| format!("e({p}) = {e:.3}")).collect::<Vec<_>>().join(", "),
+                        fit.predict(8),
+                        fit.predict(16),
+                        fit.predict(20)
+                    ));
+                }
+            }
+            // Latency percentile curves of the resolve phase, one per thread count.
+            let mut curves: Vec<Series> = Vec::new();
+            for r in mine.iter().filter(|r| r["engine"] == "pinned") {
+                let Ok(text) = std::fs::read_to_string(dir.join("runs").join(&r["json"])) else {
+                    continue;
+                };
+                let Ok(doc) = serde_json::from_str::<serde_json::Value>(&text) else {
+                    continue;
+                };
+                let Some(curve) = doc["phases"]["resolve"]["busy"]["curve"].as_array() else {
+                    continue;
+                };
+                // x: "nines" of the percentile, so the tail is readable.
+                let pts = curve
+                    .iter()
+                    .filter_map(|q| Some((q[0].as_f64()?, q[1].as_f64()?)))
+                    .filter(|(p, us)| *p < 100.0 && *us > 0.0)
+                    .map(|(p, us)| (-(1.0 - p / 100.0).log10(), us / 1e3))
+                    .collect();
+                curves.push((format!("{} T={}", series_key(r), r["threads"]), pts));
+            }
+            if !curves.is_empty() {
+                let p = out.join(format!("latency_{input}.png"));
+                line_chart(
+                    &p,
+                    &format!(
+                        "{input}: resolve time per step and worker, percentiles (x = nines: 1 = p90, 2 = p99)"
+                    ),
+                    "nines",
+                    "ms",
+                    &curves,
+                    false,
+                    false,
+                    true,
+                )?;
+                written.push(p);
+            }
+        }
+        // Per-phase breakdown, every configuration of this input.
+        let phases = [
+            "move",
+            "prefix",
+            "scatter",
+            "gather",
+            "detect",
+            "prepare",
+            "resolve",
+            "writeback",
+        ];
+        let bars: Vec<(String, Vec<(String, f64)>)> = mine
+            .iter()
+            .filter(|r| r["engine"] == "pinned")
+            .map(|r| {
+                (
+                    format!("{} T={}", series_key(r), r["threads"]),
+                    phases
+                        .iter()
+                        .map(|p| (p.to_string(), f(r, &format!("{p}_p50_us")) / 1e3))
+                        .collect(),
+                )
+            })
+            .collect();
+        if !bars.is_empty() {
+            let p = out.join(format!("phases_{input}.png"));
+            stacked_bars(
+                &p,
+                &format!("{input}: per-phase time per step (p50 of one worker)"),
+                "ms per step",
+                &bars,
+            )?;
+            written.push(p);
+        }
+    }
+    // Strategy and engine comparison: median time at the largest thread count measured.
+    let tmax = rows
+        .iter()
+        .map(|r| f(r, "threads") as usize)
+        .max()
+        .unwrap_or(1);
+    let cmp: Vec<(String, Vec<(String, f64)>)> = rows
+        .iter()
+        .filter(|r| f(r, "threads") as usize == tmax || r["engine"] == "reference")
+        .map(|r| {
+            (
+                format!("{}: {} T={}", r["input"], series_key(r), r["threads"]),
+                vec![("wall time".to_string(), f(r, "wall_median_s"))],
+            )
+        })
+        .collect();
+    if cmp.len() > 1 {
+        let p = out.join("comparison.png");
+        stacked_bars(&p, "median wall time by input and configuration", "s", &cmp)?;
+        written.push(p);
+    }
+    // Time against N and density, at the largest thread count.
+    let mut size: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
+    for r in rows
+        .iter()
+        .filter(|r| f(r, "threads") as usize == tmax && r["engine"] == "pinned")
+    {
+        size.entry(format!("{} density {:.1}", series_key(r), f(r, "density")))
+            .or_default()
+            .push((f(r, "n"), f(r, "wall_median_s")));
+    }
+    let size: Vec<Series> = size
+        .into_iter()
+        .map(|(k, mut v)| {
+            v.sort_by(|a, b| a.0.total_cmp(&b.0));
+            (k, v)
+        })
+        .filter(|s| s.1.len() > 1)
+        .collect();
+    if !size.is_empty() {
+        let p = out.join("time_vs_n.png");
+        line_chart(
+            &p,
+            &format!("time against N, by density ({tmax} threads)"),
+            "discs",
+            "wall time, s",
+            &size,
+            false,
+            true,
+            true,
+        )?;
+        written.push(p);
+    }
+    if !fits.is_empty() {
+        let p = out.join("fit.txt");
+        std::fs::write(&p, &fits).map_err(|e| Error::io(&p, e))?;
+        written.push(p);
+    }
+    Ok((written, fits))
+}

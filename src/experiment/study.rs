@@ -1,0 +1,152 @@
+//! A study: which inputs, engines, strategies, thread counts, pinnings, cell and supercell sizes
+//! to run, how often. Written in TOML under `experiments/`.
+
+use crate::error::{Error, Result};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// Thread counts: a list, or `"auto"` for 1, 2, 3, ... up to twice the hardware threads (so
+/// that oversubscription shows).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(untagged)]
+pub enum Threads {
+    /// Explicit counts.
+    List(Vec<usize>),
+    /// `"auto"`.
+    Auto(String),
+}
+
+/// A study definition.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Study {
+    /// Name (used in file names and CSV rows).
+    pub name: String,
+    /// What it shows.
+    #[serde(default)]
+    pub description: String,
+    /// Inputs: `preset:NAME` (generated), `data:REL` (under `$COLLIDE_DATA`, by default the
+    /// course's `shared/data` beside the checkout), or a path relative to the study file.
+    pub inputs: Vec<String>,
+    /// Override the number of steps of every input.
+    pub steps: Option<u64>,
+    /// Engines (`reference` runs once, at 1 thread).
+    #[serde(default = "default_engines")]
+    pub engines: Vec<String>,
+    /// Strategies (ignored by the reference engine).
+    #[serde(default = "default_strategies")]
+    pub strategies: Vec<String>,
+    /// Thread counts.
+    #[serde(default = "default_threads")]
+    pub threads: Threads,
+    /// Pinning modes.
+    #[serde(default = "default_pins")]
+    pub pins: Vec<String>,
+    /// Detection cell sizes, in radii (default: the engine's).
+    #[serde(default)]
+    pub cell_sizes: Vec<f64>,
+    /// Supercell sides (default: the engine's).
+    #[serde(default)]
+    pub supercells: Vec<usize>,
+    /// Measured repetitions per configuration (at least 3 for a median worth the name).
+    #[serde(default = "default_reps")]
+    pub reps: usize,
+    /// Unmeasured warm-up runs per configuration.
+    #[serde(default = "default_warmup")]
+    pub warmup: usize,
+    /// Extra arguments for `collide run`.
+    #[serde(default)]
+    pub args: Vec<String>,
+}
+
+fn default_engines() -> Vec<String> {
+    vec!["pinned".into()]
+}
+fn default_strategies() -> Vec<String> {
+    vec!["supercell".into()]
+}
+fn default_threads() -> Threads {
+    Threads::Auto("auto".into())
+}
+fn default_pins() -> Vec<String> {
+    vec!["compact".into()]
+}
+fn default_reps() -> usize {
+    3
+}
+fn default_warmup() -> usize {
+    1
+}
+
+impl Study {
+    /// Read a study file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let s: Study = toml::from_str(&text).map_err(|e| {
+            let line = e
+                .span()
+                .map_or(0, |sp| 1 + text[..sp.start].matches('\n').count());
+            Error::parse(path, line, e.message().to_string())
+        })?;
+        if s.reps == 0 {
+            return Err(Error::parse(path, 0, "reps must be at least 1"));
+        }
+        if let Threads::Auto(a) = &s.threads
+            && a != "auto"
+        {
+            return Err(Error::parse(
+                path,
+                0,
+                format!("threads must be a list or \"auto\", not \"{a}\""),
+            ));
+        }
+        Ok(s)
+    }
+
+    /// The thread counts on a machine with `hw` hardware threads.
+    pub fn thread_counts(&self, hw: usize) -> Vec<usize> {
+        match &self.threads {
+            Threads::List(v) => v.clone(),
+            Threads::Auto(_) => {
+                let top = 2 * hw.max(1);
+                let mut v: Vec<usize> = (1..=hw.min(8)).collect();
+                let mut t = hw.min(8);
+                while t < top {
+                    t = (t * 3 / 2).max(t + 1).min(top);
+                    v.push(t);
+                }
+                v.dedup();
+                v
+            }
+        }
+    }
+
+    /// Where an input lives (`preset:` inputs have no file until the sweep writes one).
+    pub fn resolve_input(&self, study_file: &Path, input: &str) -> InputSpec {
+        if let Some(name) = input.strip_prefix("preset:") {
+            InputSpec::Preset(name.to_string())
+        } else if let Some(rel) = input.strip_prefix("data:") {
+            // $COLLIDE_DATA, or the course's folder beside the checkout holding `experiments/`.
+            let base = std::env::var_os("COLLIDE_DATA")
+                .map(PathBuf::from)
+                .unwrap_or_else(|| {
+                    study_file
+                        .parent()
+                        .unwrap_or(Path::new("."))
+                        .join("../../shared/data")
+                });
+            InputSpec::File(base.join(rel))
+        } else {
+            InputSpec::File(study_file.parent().unwrap_or(Path::new(".")).join(input))
+        }
+    }
+}
+
+/// An input of a study.
+#[derive(Clone, Debug)]
+pub enum InputSpec {
+    /// A generator preset.
+    Preset(String),
+    /// A scene file.
+    File(PathBuf),
+}

@@ -1,0 +1,375 @@
+//! The sweep: run every configuration of a study as a separate `collide run` process (so each
+//! run has a fresh address space and its own pinning), after a warm-up, several times, and
+//! write one CSV row per run plus a summary with median, min and max.
+
+use super::study::{InputSpec, Study};
+use crate::error::{Error, Result};
+use crate::format::{AtomicFile, read_scene};
+use crate::scenegen;
+use crate::team::topology;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// What the machine is, for every row.
+#[derive(Clone, Debug)]
+pub struct Machine {
+    /// CPU model name.
+    pub cpu: String,
+    /// Physical cores.
+    pub cores: usize,
+    /// Hardware threads.
+    pub threads: usize,
+    /// Short git commit of the checkout (or "unknown").
+    pub commit: String,
+}
+
+impl Machine {
+    /// Read it off this machine.
+    pub fn probe() -> Self {
+        let cpu = std::fs::read_to_string("/proc/cpuinfo")
+            .ok()
+            .and_then(|t| {
+                t.lines()
+                    .find(|l| l.starts_with("model name"))
+                    .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+            })
+            .unwrap_or_else(|| "unknown".into());
+        let topo = topology();
+        let mut cores: Vec<(usize, usize)> = topo.iter().map(|c| (c.package, c.core)).collect();
+        cores.sort();
+        cores.dedup();
+        let commit = Command::new("git")
+            .args(["rev-parse", "--short", "HEAD"])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+            .unwrap_or_else(|| "unknown".into());
+        Machine {
+            cpu: cpu.replace(',', " "),
+            cores: cores.len().max(1),
+            threads: topo.len().max(1),
+            commit,
+        }
+    }
+}
+
+/// One configuration of a study.
+#[derive(Clone, Debug)]
+struct Config {
+    input: String,
+    path: PathBuf,
+    engine: String,
+    strategy: String,
+    threads: usize,
+    pin: String,
+    cell: Option<f64>,
+    supercell: Option<usize>,
+}
+
+impl Config {
+    fn key(&self) -> String {
+        format!(
+            "{}-{}-{}-t{}-{}-c{}-k{}",
+            self.input,
+            self.engine,
+            self.strategy,
+            self.threads,
+            self.pin.replace(',', "+"),
+            self.cell.map_or("d".into(), |c| c.to_string()),
+            self.supercell.map_or("d".into(), |k| k.to_string())
+        )
+    }
+}
+
+/// Columns of `runs.csv` before the per-phase ones.
+const HEAD: &str = "study,commit,cpu,cores,hw_threads,input,n,density,steps,engine,strategy,threads,pin,pinned_to,supercell,cell_radii,rep,wall_s,passes_mean,pairs_mean,collisions_mean,largest_share_mean";
+
+fn prepare_inputs(study: &Study, file: &Path, out: &Path) -> Result<Vec<(String, PathBuf)>> {
+    let dir = out.join("inputs");
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    let mut v = Vec::new();
+    for input in &study.inputs {
+        let (name, mut scene) = match study.resolve_input(file, input) {
+            InputSpec::Preset(p) => {
+                let pr = scenegen::preset(&p).ok_or_else(|| {
+                    Error::Usage(format!("{}: unknown preset '{p}'", file.display()))
+                })?;
+                (p.clone(), scenegen::generate(&pr.params))
+            }
+            InputSpec::File(path) => {
+                let stem = path
+                    .file_stem()
+                    .map_or("input".into(), |s| s.to_string_lossy().into_owned());
+                (stem, read_scene(&path)?)
+            }
+        };
+        if let Some(s) = study.steps {
+            scene.steps = s;
+        }
+        let path = dir.join(format!("{name}.in"));
+        let mut f = AtomicFile::create(&path)?;
+        f.write_all(scenegen::scene_text(&scene).as_bytes())?;
+        f.commit()?;
+        v.push((name, path));
+    }
+    Ok(v)
+}
+
+fn configs(study: &Study, inputs: &[(String, PathBuf)], hw: usize) -> Vec<Config> {
+    let cells: Vec<Option<f64>> = if study.cell_sizes.is_empty() {
+        vec![None]
+    } else {
+        study.cell_sizes.iter().map(|&c| Some(c)).collect()
+    };
+    let supers: Vec<Option<usize>> = if study.supercells.is_empty() {
+        vec![None]
+    } else {
+        study.supercells.iter().map(|&k| Some(k)).collect()
+    };
+    let mut v = Vec::new();
+    for (input, path) in inputs {
+        for engine in &study.engines {
+            let reference = engine == "reference";
+            let strategies = if reference {
+                vec!["supercell".to_string()]
+            } else {
+                study.strategies.clone()
+            };
+            let threads = if reference {
+                vec![1]
+            } else {
+                study.thread_counts(hw)
+            };
+            let pins = if reference {
+                vec!["none".to_string()]
+            } else {
+                study.pins.clone()
+            };
+            for strategy in &strategies {
+                for &t in &threads {
+                    for pin in &pins {
+                        for &cell in &cells {
+                            for &supercell in &supers {
+                                v.push(Config {
+                                    input: input.clone(),
+                                    path: path.clone(),
+                                    engine: engine.clone(),
+                                    strategy: strategy.clone(),
+                                    threads: t,
+                                    pin: pin.clone(),
+                                    cell,
+                                    supercell,
+                                });
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    v
+}
+
+fn run_once(exe: &Path, c: &Config, extra: &[String], json: &Path) -> Result<Value> {
+    let mut cmd = Command::new(exe);
+    cmd.arg("run").arg(&c.path).args([
+        "--engine",
+        &c.engine,
+        "--strategy",
+        &c.strategy,
+        "--pin",
+        &c.pin,
+        "-q",
+    ]);
+    cmd.args(["--threads", &c.threads.to_string(), "--stats-json"])
+        .arg(json);
+    if let Some(cell) = c.cell {
+        cmd.args(["--cell-size", &cell.to_string()]);
+    }
+    if let Some(k) = c.supercell {
+        cmd.args(["--supercell", &k.to_string()]);
+    }
+    cmd.args(extra);
+    let out = cmd.output().map_err(|e| Error::io(exe, e))?;
+    if !out.status.success() {
+        return Err(Error::Usage(format!(
+            "run {} failed: {}",
+            c.key(),
+            String::from_utf8_lossy(&out.stderr).trim()
+        )));
+    }
+    let text = std::fs::read_to_string(json).map_err(|e| Error::io(json, e))?;
+    serde_json::from_str(&text).map_err(|e| Error::parse(json, e.line(), e.to_string()))
+}
+
+fn num(v: &Value, path: &[&str]) -> f64 {
+    let mut v = v;
+    for p in path {
+        v = &v[*p];
+    }
+    v.as_f64().unwrap_or(f64::NAN)
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n == 0 {
+        f64::NAN
+    } else if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+/// Run `study` (read from `file`), writing `runs.csv`, `summary.csv` and the median run's
+/// statistics per configuration (`runs/*.json`) into `out`. Returns the summary path.
+pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<PathBuf> {
+    let exe = std::env::current_exe().map_err(|e| Error::io(Path::new("collide"), e))?;
+    std::fs::create_dir_all(out.join("runs")).map_err(|e| Error::io(out, e))?;
+    let m = Machine::probe();
+    let inputs = prepare_inputs(study, file, out)?;
+    let cfgs = configs(study, &inputs, m.threads);
+    let total = (cfgs.len() * (study.reps + study.warmup)) as u64;
+    let bar = if progress {
+        ProgressBar::new(total)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} runs, {elapsed} spent, about {eta} left  {msg}",
+        )
+        .expect("a valid template")
+        .progress_chars("=> "),
+    );
+    let phases = crate::stats::PHASE_NAMES;
+    let mut head = HEAD.to_string();
+    for p in phases {
+        head.push_str(&format!(",{p}_p50_us"));
+    }
+    head.push_str(",resolve_wait_p50_us\n");
+    let mut runs = head.clone();
+    let mut summary = String::from(
+        "study,commit,cpu,cores,hw_threads,input,n,density,steps,engine,strategy,threads,pin,supercell,cell_radii,reps,wall_median_s,wall_min_s,wall_max_s,speedup,efficiency,passes_mean,largest_share_mean",
+    );
+    for p in phases {
+        summary.push_str(&format!(",{p}_p50_us"));
+    }
+    summary.push_str(",json\n");
+    let mut one_thread: BTreeMap<String, f64> = BTreeMap::new();
+    let tmp = out.join("runs").join("current.json");
+    for c in &cfgs {
+        bar.set_message(c.key());
+        for _ in 0..study.warmup {
+            run_once(&exe, c, &study.args, &tmp)?;
+            bar.inc(1);
+        }
+        let mut docs = Vec::new();
+        for rep in 0..study.reps {
+            let d = run_once(&exe, c, &study.args, &tmp)?;
+            let s = &d["summary"];
+            let pinned = s["pinned_to"]
+                .as_array()
+                .map(|v| {
+                    v.iter()
+                        .map(|x| x.as_u64().map_or("-".into(), |c| c.to_string()))
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                })
+                .unwrap_or_default();
+            runs.push_str(&format!(
+                "{},{},{},{},{},{},{},{:.4},{},{},{},{},{},{},{},{},{},{:.6},{:.2},{:.1},{:.1},{:.4}",
+                study.name, m.commit, m.cpu, m.cores, m.threads, c.input, s["n"], num(s, &["density"]), s["steps"], c.engine, c.strategy, c.threads,
+                c.pin.replace(',', " "), pinned, s["supercell"], s["cell_radii"], rep, num(s, &["wall_s"]), num(s, &["passes_mean"]),
+                num(s, &["pairs_mean"]), num(s, &["collisions_mean"]), num(s, &["largest_share_mean"])
+            ));
+            for p in phases {
+                runs.push_str(&format!(
+                    ",{:.1}",
+                    num(&d, &["phases", p, "busy", "p50_us"])
+                ));
+            }
+            runs.push_str(&format!(
+                ",{:.1}\n",
+                num(&d, &["phases", "resolve", "barrier_wait", "p50_us"])
+            ));
+            docs.push(d);
+            bar.inc(1);
+        }
+        let mut walls: Vec<f64> = docs
+            .iter()
+            .map(|d| num(&d["summary"], &["wall_s"]))
+            .collect();
+        let (lo, hi) = walls
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &w| (a.min(w), b.max(w)));
+        let med = median(&mut walls);
+        // Keep the run closest to the median for latency curves.
+        let pick = docs
+            .iter()
+            .min_by(|a, b| {
+                (num(&a["summary"], &["wall_s"]) - med)
+                    .abs()
+                    .total_cmp(&(num(&b["summary"], &["wall_s"]) - med).abs())
+            })
+            .expect("reps >= 1");
+        let json_name = format!("{}.json", c.key());
+        std::fs::write(
+            out.join("runs").join(&json_name),
+            serde_json::to_string_pretty(pick).expect("serialises"),
+        )
+        .map_err(|e| Error::io(out, e))?;
+        let base_key = Config {
+            threads: 1,
+            ..c.clone()
+        }
+        .key();
+        if c.threads == 1 {
+            one_thread.insert(base_key.clone(), med);
+        }
+        let t1 = one_thread.get(&base_key).copied().unwrap_or(f64::NAN);
+        let s = &pick["summary"];
+        summary.push_str(&format!(
+            "{},{},{},{},{},{},{},{:.4},{},{},{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.4},{:.4},{:.2},{:.4}",
+            study.name, m.commit, m.cpu, m.cores, m.threads, c.input, s["n"], num(s, &["density"]), s["steps"], c.engine, c.strategy, c.threads,
+            c.pin.replace(',', " "), s["supercell"], s["cell_radii"], study.reps, med, lo, hi, t1 / med, t1 / med / c.threads as f64,
+            num(s, &["passes_mean"]), num(s, &["largest_share_mean"])
+        ));
+        for p in phases {
+            summary.push_str(&format!(
+                ",{:.1}",
+                num(pick, &["phases", p, "busy", "p50_us"])
+            ));
+        }
+        summary.push_str(&format!(",{json_name}\n"));
+    }
+    bar.finish_and_clear();
+    let _ = std::fs::remove_file(&tmp);
+    let write = |name: &str, text: &str| -> Result<PathBuf> {
+        let p = out.join(name);
+        let mut f = AtomicFile::create(&p)?;
+        f.write_all(text.as_bytes())?;
+        f.commit()?;
+        Ok(p)
+    };
+    write("runs.csv", &runs)?;
+    write(
+        "machine.txt",
+        &format!(
+            "cpu: {}\nphysical cores: {}\nhardware threads: {}\ncommit: {}\nstudy: {} ({})\n",
+            m.cpu,
+            m.cores,
+            m.threads,
+            m.commit,
+            study.name,
+            file.display()
+        ),
+    )?;
+    write("summary.csv", &summary)
+}
