@@ -56,6 +56,32 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Draw a line chart of two columns of any CSV, one line per value of a third.
+    Chart {
+        /// The CSV (comma-separated, a header row, no quoting).
+        csv: PathBuf,
+        /// Column for x.
+        #[arg(long)]
+        x: String,
+        /// Column for y.
+        #[arg(long)]
+        y: String,
+        /// Column whose values name the lines.
+        #[arg(long)]
+        series: Option<String>,
+        /// Chart title.
+        #[arg(long, default_value = "")]
+        title: String,
+        /// Output PNG.
+        #[arg(long)]
+        out: PathBuf,
+        /// Logarithmic x axis.
+        #[arg(long)]
+        logx: bool,
+        /// Logarithmic y axis.
+        #[arg(long)]
+        logy: bool,
+    },
     /// Render a run as PNG snapshots and an animated GIF.
     Render(crate::render::RenderArgs),
     /// Validate a trace against its input, step by step.
@@ -108,6 +134,9 @@ struct RunArgs {
     /// Supercell side in cells (resolution granularity; for rows, rows per group).
     #[arg(long, default_value_t = 8)]
     supercell: usize,
+    /// Supercell width in cells (default: 3 x --supercell; equal to it for square supercells).
+    #[arg(long)]
+    group_width: Option<usize>,
     /// Detection cell side in radii (at least 2).
     #[arg(long, default_value_t = 2.0)]
     cell_size: f64,
@@ -135,6 +164,13 @@ struct RunArgs {
     /// Print per-phase latency percentiles.
     #[arg(long)]
     stats: bool,
+    /// Measure accuracy after every step: discs still colliding, deepest overlap, drift.
+    #[arg(long)]
+    accuracy: bool,
+    /// Moves per step, each of v/k, with resolution after each (approaches true hard-disc
+    /// dynamics; 1 is the exact model).
+    #[arg(long, default_value_t = 1)]
+    substeps: u64,
     /// Write the statistics as JSON here (implies --stats).
     #[arg(long)]
     stats_json: Option<PathBuf>,
@@ -201,7 +237,7 @@ impl RunArgs {
                 "--threads must be between 1 and 1024, not {threads}"
             )));
         }
-        if self.supercell == 0 {
+        if self.supercell == 0 || self.group_width == Some(0) {
             return Err(Error::Usage("--supercell must be at least 1".into()));
         }
         if !(self.cell_size >= 2.0 && self.cell_size.is_finite()) {
@@ -214,6 +250,12 @@ impl RunArgs {
             return Err(Error::Usage(format!(
                 "--max-passes must be between 1 and 100000000, not {}",
                 self.max_passes
+            )));
+        }
+        if self.substeps == 0 || self.substeps > 4096 {
+            return Err(Error::Usage(format!(
+                "--substeps must be between 1 and 4096, not {}",
+                self.substeps
             )));
         }
         if !(self.tolerance >= 0.0 && self.tolerance.is_finite()) {
@@ -231,6 +273,7 @@ impl RunArgs {
             tolerance: self.tolerance,
             strategy: self.strategy,
             supercell: self.supercell,
+            group_width: self.group_width,
             cell_radii: self.cell_size,
             sweep: self.sweep,
             rows: self.rows,
@@ -238,21 +281,21 @@ impl RunArgs {
             max_pairs: self.max_pairs,
             pin: self.pin.clone(),
             stats: self.stats || self.stats_json.is_some(),
+            accuracy: self.accuracy,
+            substeps: self.substeps,
             show_pinning: self.show_pinning,
         })
     }
 }
 
 fn preset_params(name: &str) -> Result<GenParams> {
-    scenegen::preset(name)
-        .map(|p| p.params.clone())
-        .ok_or_else(|| {
-            let names: Vec<&str> = scenegen::PRESETS.iter().map(|p| p.name).collect();
-            Error::Usage(format!(
-                "unknown preset '{name}'; the presets are: {}",
-                names.join(", ")
-            ))
-        })
+    scenegen::lookup(name).ok_or_else(|| {
+        let names: Vec<&str> = scenegen::PRESETS.iter().map(|p| p.name).collect();
+        Error::Usage(format!(
+            "unknown preset '{name}'; the presets are: {}",
+            names.join(", ")
+        ))
+    })
 }
 
 fn cmd_run(a: &RunArgs) -> Result<()> {
@@ -266,6 +309,9 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
             ));
         }
     };
+    if let Some(w) = crate::accuracy::precision_warning(&scene) {
+        eprintln!("collide: {w}");
+    }
     let out = run::simulate(&mut scene, a.engine, &cfg, a.trace.as_deref(), a.check)?;
     if let Some(path) = &a.out {
         write_state(path, scene.steps, &scene)?;
@@ -296,6 +342,12 @@ fn cmd_gen(a: &GenArgs) -> Result<()> {
         for p in scenegen::PRESETS {
             println!("{:<16} {}", p.name, p.about);
         }
+        println!(
+            "rush-N-D         family: corner rush (velocities in [2, 5]), N 10k, 100k or 1m, density D (e.g. rush-1m-0.8)"
+        );
+        println!(
+            "random-N-D       family: velocities in [-5, 5], N 10k, 100k or 1m, density D (e.g. random-100k-0.7)"
+        );
         return Ok(());
     }
     let mut p = match &a.preset {
@@ -405,6 +457,43 @@ fn cmd_plot(summary: &std::path::Path, out: Option<&std::path::Path>) -> Result<
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
+fn cmd_chart(
+    csv: &std::path::Path,
+    x: &str,
+    y: &str,
+    series: Option<&str>,
+    title: &str,
+    out: &std::path::Path,
+    logx: bool,
+    logy: bool,
+) -> Result<()> {
+    use crate::experiment::plot::{line_chart, read_csv};
+    let rows = read_csv(csv)?;
+    for c in [Some(x), Some(y), series].into_iter().flatten() {
+        if rows.first().is_some_and(|r| !r.contains_key(c)) {
+            return Err(Error::Usage(format!("{}: no column '{c}'", csv.display())));
+        }
+    }
+    let mut by: std::collections::BTreeMap<String, Vec<(f64, f64)>> = Default::default();
+    for r in &rows {
+        let v = |c: &str| r[c].parse::<f64>().unwrap_or(f64::NAN);
+        by.entry(series.map_or(String::new(), |s| r[s].clone()))
+            .or_default()
+            .push((v(x), v(y)));
+    }
+    let series: Vec<(String, Vec<(f64, f64)>)> = by
+        .into_iter()
+        .map(|(k, mut v)| {
+            v.sort_by(|a, b| a.0.total_cmp(&b.0));
+            (k, v)
+        })
+        .collect();
+    line_chart(out, title, x, y, &series, false, logx, logy)?;
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
 /// The course's form: `collide INPUT NUM_THREADS`, printing the final state.
 fn cmd_course(input: &str, threads: &str) -> Result<()> {
     let threads: usize = threads.parse().map_err(|_| {
@@ -449,8 +538,10 @@ pub fn main() -> i32 {
             cmd_run(&a)
         }
         3 if !args[1].starts_with('-')
-            && !["run", "gen", "check", "help", "sweep", "plot", "render"]
-                .contains(&args[1].as_str()) =>
+            && ![
+                "run", "gen", "check", "help", "sweep", "plot", "render", "chart",
+            ]
+            .contains(&args[1].as_str()) =>
         {
             cmd_course(&args[1], &args[2])
         }
@@ -467,6 +558,16 @@ pub fn main() -> i32 {
                 } => cmd_sweep(study, out, *plot, *quiet),
                 Command::Plot { summary, out } => cmd_plot(summary, out.as_deref()),
                 Command::Render(a) => crate::render::render(a),
+                Command::Chart {
+                    csv,
+                    x,
+                    y,
+                    series,
+                    title,
+                    out,
+                    logx,
+                    logy,
+                } => cmd_chart(csv, x, y, series.as_deref(), title, out, *logx, *logy),
             },
             Err(e) => {
                 let _ = e.print();

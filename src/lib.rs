@@ -7,6 +7,7 @@
 
 #![warn(missing_docs)]
 
+pub mod accuracy;
 pub mod binning;
 pub mod cli;
 pub mod detect;

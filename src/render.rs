@@ -154,9 +154,9 @@ pub fn render(a: &RenderArgs) -> Result<()> {
     let mut scene = match (&a.input, &a.preset) {
         (Some(p), _) => read_scene(p)?,
         (None, Some(name)) => {
-            let p = crate::scenegen::preset(name)
+            let p = crate::scenegen::lookup(name)
                 .ok_or_else(|| Error::Usage(format!("unknown preset '{name}'")))?;
-            crate::scenegen::generate(&p.params)
+            crate::scenegen::generate(&p)
         }
         _ => {
             return Err(Error::Usage(

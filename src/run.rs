@@ -1,6 +1,7 @@
 //! Running a scene: pick the engine, attach the observers the user asked for (trace, in-memory
 //! validation), time the run and summarise it.
 
+use crate::accuracy::{self, Accuracy};
 use crate::engine::{self, EngineKind, RunConfig, RunStats, StepInfo, StepObserver};
 use crate::error::{Error, Result};
 use crate::format::TraceWriter;
@@ -14,6 +15,15 @@ struct RunObserver {
     trace: Option<TraceWriter>,
     validator: Option<Validator>,
     infos: Vec<StepInfo>,
+    accuracy: Option<AccuracyLog>,
+}
+
+/// Initial energy and momentum, the run's tolerance, and one record per step.
+struct AccuracyLog {
+    e0: f64,
+    p0: (f64, f64),
+    tol: f64,
+    steps: Vec<Accuracy>,
 }
 
 impl StepObserver for RunObserver {
@@ -24,12 +34,56 @@ impl StepObserver for RunObserver {
         if let Some(v) = &mut self.validator {
             v.check(info.step, scene);
         }
+        if let Some(a) = &mut self.accuracy {
+            a.steps.push(accuracy::measure(scene, a.e0, a.p0, a.tol));
+        }
         self.infos.push(*info);
         Ok(())
     }
 
     fn needs_state(&self) -> bool {
-        self.trace.is_some() || self.validator.is_some()
+        self.trace.is_some() || self.validator.is_some() || self.accuracy.is_some()
+    }
+}
+
+/// Sub-stepping (`--substeps k`): k moves of `v / k` with resolution after each. The rules are
+/// unchanged when every velocity and the approach tolerance are divided by k, so this runs the
+/// engine on `k S` steps of the scaled scene and reports every k-th, scaled back.
+struct Substeps<'o> {
+    k: u64,
+    inner: &'o mut dyn StepObserver,
+    acc: StepInfo,
+    view: Scene,
+}
+
+impl StepObserver for Substeps<'_> {
+    fn after_step(&mut self, scene: &Scene, info: &StepInfo) -> Result<()> {
+        let a = &mut self.acc;
+        a.passes += info.passes;
+        a.collisions += info.collisions;
+        a.unresolved = a.unresolved.max(info.unresolved);
+        a.largest_group = a.largest_group.max(info.largest_group);
+        (a.pairs, a.wall_discs) = (info.pairs, info.wall_discs);
+        if !info.step.is_multiple_of(self.k) {
+            return Ok(());
+        }
+        let mut out = std::mem::take(&mut self.acc);
+        out.step = info.step / self.k;
+        if self.inner.needs_state() {
+            self.view.clone_from(scene);
+            let k = self.k as f64;
+            self.view
+                .vx
+                .iter_mut()
+                .chain(self.view.vy.iter_mut())
+                .for_each(|v| *v *= k);
+            self.view.steps /= self.k;
+        }
+        self.inner.after_step(&self.view, &out)
+    }
+
+    fn needs_state(&self) -> bool {
+        self.inner.needs_state()
     }
 }
 
@@ -44,6 +98,8 @@ pub struct Outcome {
     pub stats: RunStats,
     /// Validation report: None if not checked, Some(None) if valid, Some(Some(text)) if not.
     pub validation: Option<Option<String>>,
+    /// Per-step accuracy (with `--accuracy`), else empty.
+    pub accuracy: Vec<Accuracy>,
 }
 
 /// Run `scene` in place with `kind`. With `trace`, writes every step there (atomically, only if
@@ -55,13 +111,56 @@ pub fn simulate(
     trace: Option<&Path>,
     check: bool,
 ) -> Result<Outcome> {
+    let k = cfg.substeps.max(1);
+    if k > 1 && check {
+        return Err(Error::Usage(
+            "--check validates the exact model; with --substeps positions move between resolutions, so it does not apply \
+             (use --accuracy to measure)"
+                .into(),
+        ));
+    }
+    let p0 = (scene.vx.iter().sum(), scene.vy.iter().sum());
     let mut obs = RunObserver {
         trace: trace.map(TraceWriter::create).transpose()?,
         validator: check.then(|| Validator::new(scene, 20)),
         infos: Vec::with_capacity(scene.steps.min(1 << 20) as usize),
+        accuracy: cfg.accuracy.then(|| AccuracyLog {
+            e0: scene.energy(),
+            p0,
+            tol: cfg.tolerance,
+            steps: Vec::new(),
+        }),
     };
     let t0 = Instant::now();
-    let stats = engine::make(kind, cfg).run(scene, &mut obs)?;
+    let stats = if k == 1 {
+        engine::make(kind, cfg).run(scene, &mut obs)?
+    } else {
+        let kf = k as f64;
+        scene
+            .vx
+            .iter_mut()
+            .chain(scene.vy.iter_mut())
+            .for_each(|v| *v /= kf);
+        scene.steps *= k;
+        let sub = RunConfig {
+            tolerance: cfg.tolerance / kf,
+            ..cfg.clone()
+        };
+        let mut wrap = Substeps {
+            k,
+            inner: &mut obs,
+            acc: StepInfo::default(),
+            view: Scene::new(scene.l, scene.r, scene.steps),
+        };
+        let r = engine::make(kind, &sub).run(scene, &mut wrap);
+        scene
+            .vx
+            .iter_mut()
+            .chain(scene.vy.iter_mut())
+            .for_each(|v| *v *= kf);
+        scene.steps /= k;
+        r?
+    };
     let wall = t0.elapsed();
     let validation = obs.validator.as_ref().map(|v| v.report());
     if let Some(Some(report)) = &validation {
@@ -71,6 +170,7 @@ pub fn simulate(
         t.finish()?;
     }
     Ok(Outcome {
+        accuracy: obs.accuracy.map(|a| a.steps).unwrap_or_default(),
         steps: obs.infos,
         wall,
         stats,
@@ -140,6 +240,19 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             sum(|i| i.unresolved)
         ));
     }
+    if let Some(last) = o.accuracy.last() {
+        let worst = |f: fn(&Accuracy) -> f64| o.accuracy.iter().map(f).fold(0.0, f64::max);
+        s.push_str(&format!(
+            "accuracy: at most {} discs colliding (definite test), {} (tight test); deepest overlap {:.3e}; \
+             energy drift {:+.3e} at the end ({:.3e} at worst); momentum change {:.3e}\n",
+            worst(|a| a.colliding_definite as f64),
+            worst(|a| a.colliding_tight as f64),
+            worst(|a| a.deepest_overlap),
+            last.energy_drift,
+            worst(|a| a.energy_drift.abs()),
+            last.momentum_drift
+        ));
+    }
     s.push_str(match &o.validation {
         None => "validation: not checked (add --check)\n",
         Some(None) => "validation: every step valid\n",
@@ -193,5 +306,17 @@ pub fn summary_json(
         "collisions_mean": mean(|i| i.collisions),
         "largest_share_mean": o.steps.iter().map(share).sum::<f64>() / steps,
         "unresolved_steps": o.steps.iter().filter(|i| i.unresolved > 0).count(),
+        "substeps": cfg.substeps.max(1),
+        "tolerance": cfg.tolerance,
+        "max_passes": cfg.max_passes,
+        "accuracy": (!o.accuracy.is_empty()).then(|| serde_json::json!({
+            "colliding_definite_max": o.accuracy.iter().map(|a| a.colliding_definite).max(),
+            "colliding_tight_max": o.accuracy.iter().map(|a| a.colliding_tight).max(),
+            "deepest_overlap_max": o.accuracy.iter().map(|a| a.deepest_overlap).fold(0.0, f64::max),
+            "energy_drift_final": o.accuracy.last().map(|a| a.energy_drift),
+            "energy_drift_max_abs": o.accuracy.iter().map(|a| a.energy_drift.abs()).fold(0.0, f64::max),
+            "momentum_drift_final": o.accuracy.last().map(|a| a.momentum_drift),
+            "per_step": o.accuracy,
+        })),
     })
 }

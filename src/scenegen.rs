@@ -98,6 +98,50 @@ pub fn preset(name: &str) -> Option<&'static Preset> {
     PRESETS.iter().find(|p| p.name == name)
 }
 
+/// The study families of MODEL.md and issue 5: `rush-N-D` (the corner rush, velocities in
+/// [2, 5]) and `random-N-D` (velocities in [-5, 5]) for N in 10k, 100k, 1m and a density D
+/// (e.g. 0.7). The side follows the course's scenes (10 000 for 10k, 20 000 for 100k, and the
+/// same area per disc for 1m); the integer radius comes from the density.
+pub fn family(name: &str) -> Option<GenParams> {
+    let mut parts = name.splitn(3, '-');
+    let (recipe, size, density) = (parts.next()?, parts.next()?, parts.next()?);
+    let (vmin, vmax) = match recipe {
+        "rush" => (2.0, 5.0),
+        "random" => (-5.0, 5.0),
+        _ => return None,
+    };
+    let (n, l) = match size {
+        "10k" => (10_000, 10_000),
+        "100k" => (100_000, 20_000),
+        "1m" => (1_000_000, 63_246),
+        _ => return None,
+    };
+    let d: f64 = density
+        .parse()
+        .ok()
+        .filter(|d: &f64| *d > 0.0 && *d < 1.0)?;
+    let r = ((d * (l * l) as f64 / (n as f64 * std::f64::consts::PI))
+        .sqrt()
+        .round() as u64)
+        .max(1);
+    Some(GenParams {
+        n,
+        l,
+        r,
+        steps: 100,
+        vmin,
+        vmax,
+        seed: 1,
+    })
+}
+
+/// A named preset or a member of a family.
+pub fn lookup(name: &str) -> Option<GenParams> {
+    preset(name)
+        .map(|p| p.params.clone())
+        .or_else(|| family(name))
+}
+
 /// The side `L` that gives `n` discs of radius `r` the area fraction `density`.
 pub fn side_for_density(n: usize, r: u64, density: f64) -> u64 {
     ((n as f64 * std::f64::consts::PI * (r * r) as f64 / density)
@@ -174,6 +218,23 @@ mod tests {
         let mut q = preset("random-1k").unwrap().params.clone();
         q.seed = 2;
         assert_ne!(a, generate(&q));
+    }
+
+    #[test]
+    fn families_hit_their_density() {
+        for size in ["10k", "100k", "1m"] {
+            for d in [0.7, 0.8, 0.9] {
+                for recipe in ["rush", "random"] {
+                    let p = family(&format!("{recipe}-{size}-{d}")).unwrap();
+                    let got =
+                        p.n as f64 * std::f64::consts::PI * (p.r * p.r) as f64 / (p.l * p.l) as f64;
+                    assert!((got - d).abs() < 0.04, "{recipe}-{size}-{d}: {got}");
+                }
+            }
+        }
+        // The named 100k presets are the course's (r 30 and 34).
+        assert_eq!(lookup("rush-100k-0.9").unwrap().r, 34);
+        assert!(family("rush-5k-0.9").is_none() && family("rush-10k-1.5").is_none());
     }
 
     #[test]

@@ -44,6 +44,8 @@ pub struct RunConfig {
     pub strategy: crate::resolve::StrategyKind,
     /// Supercell side, in cells (for `rows`: rows per group).
     pub supercell: usize,
+    /// Supercell width in cells, for rectangular supercells (None: square).
+    pub group_width: Option<usize>,
     /// Detection cell side, in disc radii (at least 2).
     pub cell_radii: f64,
     /// Split of supercell rows among workers in each sub-pass.
@@ -60,6 +62,10 @@ pub struct RunConfig {
     pub pin: crate::team::Pinning,
     /// Record per-phase latency histograms.
     pub stats: bool,
+    /// Measure accuracy after every step (`crate::accuracy`).
+    pub accuracy: bool,
+    /// Moves per step, each of `v / k`, with resolution after each (1: the exact model).
+    pub substeps: u64,
     /// Print which core each worker got.
     pub show_pinning: bool,
 }
@@ -75,6 +81,7 @@ impl Default for RunConfig {
             tolerance: crate::model::APPROACH_TOL,
             strategy: crate::resolve::StrategyKind::Supercell,
             supercell: 8,
+            group_width: None,
             cell_radii: 2.0,
             sweep: crate::resolve::Sweep::Forward,
             rows: crate::resolve::RowSchedule::Cyclic,
@@ -82,6 +89,8 @@ impl Default for RunConfig {
             max_pairs: None,
             pin: crate::team::Pinning::Compact,
             stats: false,
+            accuracy: false,
+            substeps: 1,
             show_pinning: false,
         }
     }

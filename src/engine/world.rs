@@ -40,7 +40,7 @@ impl Layout {
     pub fn new(s: &Scene, cfg: &RunConfig) -> Self {
         let reach = cfg.cell_radii.max(2.0) * s.r;
         let grid = Grid::new(s.l, reach, s.n());
-        let (kx, ky) = cfg.strategy.group(cfg.supercell, grid.dim);
+        let (kx, ky) = cfg.strategy.group(cfg.supercell, cfg.group_width, grid.dim);
         Self::with_groups(grid, kx, ky)
     }
 
@@ -406,6 +406,7 @@ mod tests {
         let s = Scene::new(100.0, 1.0, 0);
         let cfg = RunConfig {
             supercell: 3,
+            group_width: Some(3),
             ..RunConfig::default()
         };
         let lay = Layout::new(&s, &cfg);

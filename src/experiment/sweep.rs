@@ -96,10 +96,10 @@ fn prepare_inputs(study: &Study, file: &Path, out: &Path) -> Result<Vec<(String,
     for input in &study.inputs {
         let (name, mut scene) = match study.resolve_input(file, input) {
             InputSpec::Preset(p) => {
-                let pr = scenegen::preset(&p).ok_or_else(|| {
+                let params = scenegen::lookup(&p).ok_or_else(|| {
                     Error::Usage(format!("{}: unknown preset '{p}'", file.display()))
                 })?;
-                (p.clone(), scenegen::generate(&pr.params))
+                (p.clone(), scenegen::generate(&params))
             }
             InputSpec::File(path) => {
                 let stem = path

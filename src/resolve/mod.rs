@@ -21,7 +21,8 @@ pub struct SubpassWork {
 pub enum StrategyKind {
     /// Directional passes over single cells (the seed's "grid" synchronisation).
     Cell,
-    /// The same over K x K supercells (`--supercell K`; the seed's winner).
+    /// The same over supercells of K rows by 3K columns of cells (`--supercell K`,
+    /// `--group-width W` for another width, W = K for square ones; the seed's winner).
     Supercell,
     /// The same over groups of K whole rows of cells (the seed's row synchronisation).
     Rows,
@@ -33,11 +34,14 @@ pub enum StrategyKind {
 }
 
 impl StrategyKind {
-    /// The group shape `(kx, ky)` in cells for supercell side `k` on a grid `dim` cells wide.
-    pub fn group(self, k: usize, dim: usize) -> (usize, usize) {
+    /// The group shape `(kx, ky)` in cells for supercell side `k` (and width `width`, when
+    /// given, for rectangular supercells) on a grid `dim` cells wide.
+    pub fn group(self, k: usize, width: Option<usize>, dim: usize) -> (usize, usize) {
         match self {
             StrategyKind::Cell => (1, 1),
-            StrategyKind::Supercell => (k, k),
+            // 3K x K by default: measured 10-15% faster than K x K on rush-100k-0.7 and equal on
+            // rush-100k-0.9 (notes/experiments.md, "Supercell shape").
+            StrategyKind::Supercell => (width.unwrap_or(3 * k), k),
             StrategyKind::Rows => (dim, k),
             // Detection still files pairs by supercell; these strategies regroup them.
             StrategyKind::Components | StrategyKind::GraphColor => (k, k),

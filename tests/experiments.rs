@@ -1,0 +1,130 @@
+//! The experiment tooling end to end: a tiny sweep writes its CSV rows and charts, `render`
+//! writes real PNG and GIF files, and a bad study file is a clear error.
+
+mod common;
+use common::*;
+
+fn is_png(p: &std::path::Path) -> bool {
+    std::fs::read(p)
+        .map(|b| b.starts_with(b"\x89PNG\r\n\x1a\n") && b.len() > 1000)
+        .unwrap_or(false)
+}
+
+#[test]
+fn a_tiny_sweep_writes_rows_charts_and_a_fit() {
+    let dir = tmpdir("sweep");
+    let input = data("small/random10.in");
+    let study = dir.join("tiny.toml");
+    std::fs::write(
+        &study,
+        format!(
+            "name = \"tiny\"\ninputs = [\"{}\", \"preset:random-1k\"]\nsteps = 5\nengines = [\"reference\", \"pinned\", \"rayon\"]\nthreads = [1, 2, 3]\nreps = 2\nwarmup = 0\n",
+            input.display()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let o = collide(&[
+        "sweep",
+        study.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--plot",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Per input: reference once, pinned and rayon at 3 thread counts: 7 configurations.
+    let runs = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    assert_eq!(runs.lines().count(), 1 + 2 * 7 * 2, "{runs}");
+    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert_eq!(summary.lines().count(), 1 + 2 * 7);
+    let head: Vec<&str> = summary.lines().next().unwrap().split(',').collect();
+    for col in [
+        "cpu",
+        "hw_threads",
+        "commit",
+        "wall_median_s",
+        "wall_min_s",
+        "wall_max_s",
+        "speedup",
+        "efficiency",
+        "resolve_p50_us",
+    ] {
+        assert!(head.contains(&col), "summary lacks {col}");
+    }
+    let row: Vec<&str> = summary.lines().nth(2).unwrap().split(',').collect();
+    let at = |c: &str| row[head.iter().position(|h| *h == c).unwrap()];
+    let (med, lo, hi): (f64, f64, f64) = (
+        at("wall_median_s").parse().unwrap(),
+        at("wall_min_s").parse().unwrap(),
+        at("wall_max_s").parse().unwrap(),
+    );
+    assert!(lo <= med && med <= hi && lo > 0.0);
+    for name in [
+        "speedup_random10.png",
+        "time_vs_threads_random10.png",
+        "phases_random10.png",
+        "latency_random-1k.png",
+        "comparison.png",
+    ] {
+        assert!(is_png(&out.join(name)), "{name} is not a PNG");
+    }
+    let fit = std::fs::read_to_string(out.join("fit.txt")).unwrap();
+    assert!(
+        fit.contains("Amdahl serial fraction") && fit.contains("PREDICTED"),
+        "{fit}"
+    );
+}
+
+#[test]
+fn render_writes_frames_and_a_gif() {
+    let dir = tmpdir("render");
+    let input = data("correctness/cradle.in");
+    let o = collide(&[
+        "render",
+        input.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--frames",
+        "2",
+        "--steps",
+        "10",
+        "--size",
+        "128",
+        "--color",
+        "component",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let gif = std::fs::read(dir.join("run.gif")).unwrap();
+    assert!(gif.starts_with(b"GIF89a"));
+    let pngs = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "png")
+        })
+        .count();
+    assert_eq!(pngs, 3, "frames at steps 1, 5 and 10");
+}
+
+#[test]
+fn a_bad_study_names_the_file_and_line() {
+    let dir = tmpdir("badstudy");
+    let study = dir.join("bad.toml");
+    std::fs::write(&study, "name = \"bad\"\ninputs = []\nthreadz = [1]\n").unwrap();
+    let o = collide(&[
+        "sweep",
+        study.to_str().unwrap(),
+        "--out",
+        dir.join("o").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert!(
+        err.contains("bad.toml:3:") && err.contains("threadz"),
+        "{err}"
+    );
+}
