@@ -8,7 +8,7 @@ Accuracy: discs still colliding after a step under the validator's definite test
 tight 1e-7 test (worst step), the deepest overlap, the energy drift, and for sub-stepping the
 RMS distance of the final positions from the k = 64 run.
 
-Usage: experiments/pareto.py [--preset rush-10k-0.9] [--steps 50] [--reps 3] [--out DIR]
+Usage: experiments/pareto.py [--preset rush-100k-0.9] [--steps 30] [--reps 3] [--out DIR]
 """
 import argparse, json, math, os, statistics, subprocess, tempfile
 
@@ -17,13 +17,16 @@ BIN = os.environ.get("COLLIDE_BIN", os.path.join(ROOT, "target", "release", "col
 
 
 def run(scene, extra, reps, tmp):
-    walls, doc = [], None
-    for _ in range(reps + 1):  # the first is a warm-up
-        js = os.path.join(tmp, "s.json")
-        subprocess.run([BIN, "run", scene, "-q", "-t", "2", "--accuracy", "--stats-json", js, "--out", os.path.join(tmp, "o.out")] + extra, check=True)
-        doc = json.load(open(js))
-        walls.append(doc["summary"]["wall_s"])
-    return statistics.median(walls[1:]), doc["summary"], os.path.join(tmp, "o.out")
+    """Median time of `reps` runs after a warm-up, without --accuracy (measuring accuracy costs
+    time of its own), then one run with --accuracy for the metrics."""
+    walls = []
+    js = os.path.join(tmp, "s.json")
+    for _ in range(reps + 1):
+        subprocess.run([BIN, "run", scene, "-q", "-t", "2", "--stats-json", js] + extra, check=True)
+        walls.append(json.load(open(js))["summary"]["wall_s"])
+    out = os.path.join(tmp, "o.out")
+    subprocess.run([BIN, "run", scene, "-q", "-t", "2", "--accuracy", "--stats-json", js, "--out", out] + extra, check=True)
+    return statistics.median(walls[1:]), json.load(open(js))["summary"], out
 
 
 def positions(path):
@@ -32,8 +35,8 @@ def positions(path):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--preset", default="rush-10k-0.9")
-    ap.add_argument("--steps", type=int, default=50)
+    ap.add_argument("--preset", default="rush-100k-0.9")
+    ap.add_argument("--steps", type=int, default=30)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--out", default=os.path.join(ROOT, "notes", "results", "pareto"))
     a = ap.parse_args()
@@ -43,7 +46,9 @@ def main():
     subprocess.run([BIN, "gen", "--preset", a.preset, "--steps", str(a.steps), "--out", scene], check=True)
     rows = []
     ref_pos = None
-    _, _, ref_out = run(scene, ["--substeps", "64"], 1, tmp)
+    out = os.path.join(tmp, "ref.out")
+    subprocess.run([BIN, "run", scene, "-q", "-t", "2", "--substeps", "64", "--out", out], check=True)
+    ref_out = out
     ref_pos = positions(ref_out)
     settings = [("tolerance", v, ["--tolerance", str(v)]) for v in [1e-7, 1e-6, 1e-5, 1e-4]]
     settings += [("max-passes", v, ["--max-passes", str(v), "--on-cap", "continue"]) for v in [2, 5, 10, 20, 50, 100, 1000000]]

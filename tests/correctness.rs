@@ -179,3 +179,46 @@ fn empty_and_single_disc_scenes() {
         );
     }
 }
+
+#[test]
+fn every_strategy_validates_every_shared_input() {
+    use collide::resolve::StrategyKind;
+    let strategies = [
+        StrategyKind::Cell,
+        StrategyKind::Supercell,
+        StrategyKind::Rows,
+        StrategyKind::Components,
+        StrategyKind::GraphColor,
+    ];
+    let mut inputs = inputs("correctness");
+    inputs.extend(common::inputs("small"));
+    for p in &inputs {
+        let s = load(p);
+        for strategy in strategies {
+            let base = run_checked(
+                &s,
+                EngineKind::Pinned,
+                &collide::engine::RunConfig { strategy, ..cfg(1) },
+            );
+            for t in [2, 3] {
+                let c = collide::engine::RunConfig { strategy, ..cfg(t) };
+                assert_same(
+                    &base,
+                    &run_checked(&s, EngineKind::Pinned, &c),
+                    &format!("{strategy:?} T = {t} on {}", p.display()),
+                );
+            }
+        }
+    }
+    // The 10k standard inputs, every strategy at 3 threads.
+    for p in common::inputs("standard") {
+        let s = load(&p);
+        for strategy in strategies {
+            run_checked(
+                &s,
+                EngineKind::Pinned,
+                &collide::engine::RunConfig { strategy, ..cfg(3) },
+            );
+        }
+    }
+}

@@ -114,6 +114,9 @@ pub fn line_chart(
         y0 = y0.min(1.0);
         y1 = y1.max(x1);
     }
+    // A log axis over less than a decade has no labelled ticks; such data reads better linear.
+    let logx = logx && x0 > 0.0 && x1 / x0 >= 10.0;
+    let logy = logy && y0 > 0.0 && y1 / y0 >= 10.0;
     if !logy {
         y0 = y0.min(0.0);
     }
