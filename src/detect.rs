@@ -22,6 +22,19 @@ pub struct SPair {
     pub g: PairGeom,
 }
 
+impl SPair {
+    /// A placeholder for buffers that are filled right after they are sized.
+    pub const EMPTY: SPair = SPair {
+        a: 0,
+        b: 0,
+        g: PairGeom {
+            dx: 0.0,
+            dy: 0.0,
+            inv_d2: 0.0,
+        },
+    };
+}
+
 /// The candidates of one row of supercells: for supercell column `c`, unit `u` holds
 /// `pairs[unit_end[c*UNITS + u - 1]..unit_end[c*UNITS + u]]` and walls
 /// `walls[wall_end[c - 1]..wall_end[c]]`.

@@ -460,16 +460,12 @@ pub fn plot_summary(summary: &Path, out: &Path) -> Result<(Vec<PathBuf>, String)
             }
         }
         // Per-phase breakdown, every configuration of this input.
-        let phases = [
-            "move",
-            "prefix",
-            "scatter",
-            "gather",
-            "detect",
-            "prepare",
-            "resolve",
-            "writeback",
-        ];
+        // Every phase but the observer's bookkeeping.
+        let phases: Vec<&str> = crate::stats::PHASE_NAMES
+            .iter()
+            .copied()
+            .filter(|p| *p != "observe")
+            .collect();
         let bars: Vec<(String, Vec<(String, f64)>)> = mine
             .iter()
             .filter(|r| r["engine"] == "pinned")

@@ -140,17 +140,8 @@ impl Strategy for GraphColor {
             plan.start[c + 1] += plan.start[c];
         }
         let mut next: Vec<u32> = plan.start[..colors].to_vec();
-        let placeholder = SPair {
-            a: 0,
-            b: 0,
-            g: model::PairGeom {
-                dx: 0.0,
-                dy: 0.0,
-                inv_d2: 0.0,
-            },
-        };
         plan.pairs.clear();
-        plan.pairs.resize(all.len(), placeholder);
+        plan.pairs.resize(all.len(), SPair::EMPTY);
         for (i, p) in all.iter().enumerate() {
             let c = dense[plan.color[i] as usize];
             plan.pairs[next[c] as usize] = *p;

@@ -152,17 +152,8 @@ impl Strategy for Components {
         }
         plan.pair_start.push(ps);
         plan.wall_start.push(ws);
-        let placeholder = SPair {
-            a: 0,
-            b: 0,
-            g: model::PairGeom {
-                dx: 0.0,
-                dy: 0.0,
-                inv_d2: 0.0,
-            },
-        };
         plan.pairs.clear();
-        plan.pairs.resize(ps as usize, placeholder);
+        plan.pairs.resize(ps as usize, SPair::EMPTY);
         plan.walls.clear();
         plan.walls.resize(ws as usize, 0);
         let mut next_p: Vec<u32> = plan.pair_start[..nc].to_vec();
