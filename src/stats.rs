@@ -234,7 +234,7 @@ impl PhaseReport {
         );
         for (p, name) in PHASE_NAMES.iter().enumerate() {
             let (b, w) = (&self.busy[p], &self.wait[p]);
-            if b.is_empty() {
+            if b.is_empty() || b.max() == 0 {
                 continue;
             }
             s.push_str(&format!(
