@@ -526,6 +526,12 @@ fn cmd_course(input: &str, threads: &str) -> Result<()> {
 
 /// Entry point; returns the process exit code.
 pub fn main() -> i32 {
+    // An interrupted run leaves no temporary output behind (exit 130, as shells expect).
+    let _ = ctrlc::set_handler(|| {
+        crate::format::remove_pending();
+        eprintln!("collide: interrupted; no output written");
+        std::process::exit(130);
+    });
     let args: Vec<String> = std::env::args().collect();
     let result = match args.len() {
         1 => {

@@ -147,3 +147,42 @@ fn generator_is_reproducible() {
     assert_eq!((s.n(), s.r, s.steps), (500, 2.0, 10));
     assert!((s.density() - 0.5).abs() < 0.01);
 }
+
+#[test]
+fn an_interrupted_run_leaves_nothing_behind() {
+    let dir = tmpdir("interrupt");
+    let (trace, out) = (dir.join("t.trace"), dir.join("o.out"));
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_collide"))
+        .args([
+            "run",
+            "--preset",
+            "rush-100k-0.9",
+            "-q",
+            "--trace",
+            trace.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Long enough for the trace to have started, far short of the run's seconds.
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let killed = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}

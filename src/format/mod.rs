@@ -4,4 +4,4 @@ mod read;
 mod write;
 
 pub use read::{TraceReader, TraceStep, parse_scene, read_scene, read_trace};
-pub use write::{AtomicFile, TraceWriter, format_disc_line, write_state};
+pub use write::{AtomicFile, TraceWriter, format_disc_line, remove_pending, write_state};

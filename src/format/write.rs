@@ -38,8 +38,25 @@ fn append_state(buf: &mut Vec<u8>, step: u64, s: &Scene) {
     }
 }
 
+/// Temporary files not yet committed, so an interrupt (Ctrl-C) can remove them. Touched only
+/// when a file is created, committed or dropped: never on the simulation's hot path.
+static PENDING: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+fn pending() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    // A panic while holding this lock leaves a list that is still usable.
+    PENDING.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Remove every temporary file not yet committed (called on interrupt).
+pub fn remove_pending() {
+    for p in pending().drain(..) {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
 /// A file written under a temporary name and renamed over the target by [`AtomicFile::commit`].
-/// Dropped without commit, it removes the temporary file.
+/// Dropped without commit, or interrupted (see [`remove_pending`]), it removes the temporary
+/// file.
 pub struct AtomicFile {
     target: PathBuf,
     tmp: PathBuf,
@@ -57,6 +74,7 @@ impl AtomicFile {
         tmp_name.push(format!(".tmp{}", std::process::id()));
         let tmp = target.with_file_name(tmp_name);
         let f = File::create(&tmp).map_err(|e| Error::io(target, e))?;
+        pending().push(tmp.clone());
         Ok(AtomicFile {
             target: target.to_path_buf(),
             tmp,
@@ -78,7 +96,12 @@ impl AtomicFile {
             .map_err(|e| Error::io(&self.target, e.into_error()))?;
         f.sync_all().map_err(|e| Error::io(&self.target, e))?;
         drop(f);
-        std::fs::rename(&self.tmp, &self.target).map_err(|e| Error::io(&self.target, e))
+        let done = std::fs::rename(&self.tmp, &self.target).map_err(|e| Error::io(&self.target, e));
+        if done.is_err() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+        pending().retain(|p| p != &self.tmp);
+        done
     }
 }
 
@@ -86,6 +109,7 @@ impl Drop for AtomicFile {
     fn drop(&mut self) {
         if self.out.take().is_some() {
             let _ = std::fs::remove_file(&self.tmp);
+            pending().retain(|p| p != &self.tmp);
         }
     }
 }
