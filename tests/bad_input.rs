@@ -165,7 +165,7 @@ fn empty_runs_are_legal() {
         let input = dir.join(format!("{name}.in"));
         std::fs::write(&input, text).unwrap();
         let out = dir.join(format!("{name}.out"));
-        let o = collide(&[
+        collide_ok(&[
             "run",
             input.to_str().unwrap(),
             "--out",
@@ -173,7 +173,6 @@ fn empty_runs_are_legal() {
             "--check",
             "-q",
         ]);
-        assert!(o.status.success(), "{name}: {}", stderr(&o));
         let text = std::fs::read_to_string(&out).unwrap();
         assert_eq!(text.lines().count(), lines, "{name}");
     }

@@ -24,7 +24,7 @@ fn a_tiny_sweep_writes_rows_charts_and_a_fit() {
     )
     .unwrap();
     let out = dir.join("out");
-    let o = collide(&[
+    collide_ok(&[
         "sweep",
         study.to_str().unwrap(),
         "--out",
@@ -32,7 +32,6 @@ fn a_tiny_sweep_writes_rows_charts_and_a_fit() {
         "--plot",
         "--quiet",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
     // Per input: reference once, pinned and rayon at 3 thread counts: 7 configurations.
     let runs = std::fs::read_to_string(out.join("runs.csv")).unwrap();
     assert_eq!(runs.lines().count(), 1 + 2 * 7 * 2, "{runs}");
@@ -80,7 +79,7 @@ fn a_tiny_sweep_writes_rows_charts_and_a_fit() {
 fn render_writes_frames_and_a_gif() {
     let dir = tmpdir("render");
     let input = data("correctness/cradle.in");
-    let o = collide(&[
+    collide_ok(&[
         "render",
         input.to_str().unwrap(),
         "--out",
@@ -94,7 +93,6 @@ fn render_writes_frames_and_a_gif() {
         "--color",
         "component",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
     let gif = std::fs::read(dir.join("run.gif")).unwrap();
     assert!(gif.starts_with(b"GIF89a"));
     let pngs = std::fs::read_dir(&dir)

@@ -119,8 +119,7 @@ fn coordinates_near_1e15_run_and_warn() {
     let dir = tmpdir("e15");
     let p = dir.join("e15.in");
     std::fs::write(&p, collide::scenegen::scene_text(&s)).unwrap();
-    let o = collide(&["run", p.to_str().unwrap(), "-q"]);
-    assert!(o.status.success());
+    let o = collide_ok(&["run", p.to_str().unwrap(), "-q"]);
     assert!(stderr(&o).contains("doubles are"), "{}", stderr(&o));
 }
 

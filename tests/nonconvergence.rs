@@ -52,7 +52,7 @@ fn jammed_box_ends_quickly_with_a_clear_report() {
 fn command_line_reports_the_jam_and_exits_non_zero() {
     let dir = tmpdir("jam");
     let input = dir.join("stacked.in");
-    let o = collide(&[
+    collide_ok(&[
         "gen",
         "--n",
         "1000",
@@ -65,7 +65,6 @@ fn command_line_reports_the_jam_and_exits_non_zero() {
         "--out",
         input.to_str().unwrap(),
     ]);
-    assert!(o.status.success());
     let o = collide(&["run", input.to_str().unwrap(), "-t", "2"]);
     assert_eq!(o.status.code(), Some(3));
     assert!(stderr(&o).contains("did not converge"), "{}", stderr(&o));

@@ -11,7 +11,7 @@ fn final_state_round_trips() {
     let dir = tmpdir("roundtrip");
     let input = data("small/random10.in");
     let out = dir.join("final.out");
-    let o = collide(&[
+    collide_ok(&[
         "run",
         input.to_str().unwrap(),
         "--out",
@@ -20,7 +20,6 @@ fn final_state_round_trips() {
         "-t",
         "2",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
     let text = std::fs::read_to_string(&out).unwrap();
     let scene = load(&input);
     assert_eq!(text.lines().count(), scene.n());
@@ -59,14 +58,13 @@ fn trace_holds_every_step_and_checks_valid() {
     let dir = tmpdir("trace");
     let input = data("small/random20.in");
     let trace = dir.join("t.trace");
-    let o = collide(&[
+    collide_ok(&[
         "run",
         input.to_str().unwrap(),
         "--trace",
         trace.to_str().unwrap(),
         "-q",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
     let scene = load(&input);
     let mut r = read_trace(&trace, &scene).unwrap();
     let mut steps = 0;
@@ -76,8 +74,7 @@ fn trace_holds_every_step_and_checks_valid() {
         assert!(st.counts.iter().all(|&c| c == 1));
     }
     assert_eq!(steps, scene.steps);
-    let o = collide(&["check", input.to_str().unwrap(), trace.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let o = collide_ok(&["check", input.to_str().unwrap(), trace.to_str().unwrap()]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("valid: 100 steps"));
 }
 
@@ -112,8 +109,7 @@ fn failed_run_leaves_no_output() {
 #[test]
 fn course_form_prints_the_final_state() {
     let input = data("correctness/corner.in");
-    let o = collide(&[input.to_str().unwrap(), "3"]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let o = collide_ok(&[input.to_str().unwrap(), "3"]);
     assert_eq!(
         String::from_utf8_lossy(&o.stdout),
         "25 0 7.00000000 7.00000000 1.00000000 1.00000000\n"
@@ -125,7 +121,7 @@ fn generator_is_reproducible() {
     let dir = tmpdir("gen");
     let (a, b) = (dir.join("a.in"), dir.join("b.in"));
     for p in [&a, &b] {
-        let o = collide(&[
+        collide_ok(&[
             "gen",
             "--n",
             "500",
@@ -140,7 +136,6 @@ fn generator_is_reproducible() {
             "--out",
             p.to_str().unwrap(),
         ]);
-        assert!(o.status.success(), "{}", stderr(&o));
     }
     assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
     let s = load(&a);

@@ -112,14 +112,13 @@ fn check_command_reports_planted_faults_in_a_trace() {
     let dir = tmpdir("faults");
     let input = data("correctness/cradle.in");
     let trace = dir.join("good.trace");
-    let o = collide(&[
+    collide_ok(&[
         "run",
         input.to_str().unwrap(),
         "--trace",
         trace.to_str().unwrap(),
         "-q",
     ]);
-    assert!(o.status.success());
     let good = std::fs::read_to_string(&trace).unwrap();
     let lines: Vec<&str> = good.lines().collect();
     // Step 500, disc 2: line index (500 - 1) * 4 + 2.

@@ -97,6 +97,12 @@ impl Supercell {
             return work;
         }
         let mut jobs: [Job; BATCH] = std::array::from_fn(|_| Job::default());
+        // SAFETY: the caller's contract (this row, this sub-pass), passed on to each batch.
+        let run = |arena: &mut crate::detect::RowArena,
+                   jobs: &mut [Job],
+                   work: &mut SubpassWork| unsafe {
+            flush(w, set, arena, jobs, row, stamp, backward, work)
+        };
         let mut n = 0;
         for i in 0..sdx {
             let sc = if backward { sdx - 1 - i } else { i };
@@ -128,35 +134,11 @@ impl Supercell {
             };
             n += 1;
             if n == BATCH {
-                // SAFETY: the caller's contract, passed on.
-                unsafe {
-                    flush(
-                        w,
-                        set,
-                        arena,
-                        &mut jobs[..n],
-                        row,
-                        stamp,
-                        backward,
-                        &mut work,
-                    )
-                };
+                run(arena, &mut jobs[..n], &mut work);
                 n = 0;
             }
         }
-        // SAFETY: the caller's contract, passed on.
-        unsafe {
-            flush(
-                w,
-                set,
-                arena,
-                &mut jobs[..n],
-                row,
-                stamp,
-                backward,
-                &mut work,
-            )
-        };
+        run(arena, &mut jobs[..n], &mut work);
         arena.row_clean[sub] = if work.hits == 0 { stamp } else { 0 };
         work
     }

@@ -42,6 +42,18 @@ pub fn collide(args: &[&str]) -> Output {
         .expect("the collide binary runs")
 }
 
+/// Run the `collide` binary and insist that it succeeds (the message shows its stderr).
+pub fn collide_ok(args: &[&str]) -> Output {
+    let o = collide(args);
+    assert!(
+        o.status.success(),
+        "collide {}: {}",
+        args.join(" "),
+        stderr(&o)
+    );
+    o
+}
+
 /// Standard error as text.
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
