@@ -2,10 +2,9 @@
 //! conserved quantities drifted. Computed on one thread from the state in id order (only with
 //! `--stats`), so they cost nothing otherwise.
 
-use crate::grid::{Bins, Grid};
 use crate::model;
 use crate::scene::Scene;
-use crate::validate::{D2_TOL, TOL};
+use crate::validate::{definite_pair, definite_wall, for_each_near_pair};
 
 /// Accuracy of one state.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
@@ -27,26 +26,21 @@ pub struct Accuracy {
 pub fn measure(s: &Scene, e0: f64, p0: (f64, f64), tol: f64) -> Accuracy {
     let n = s.n();
     let (r, l) = (s.r, s.l);
-    let mut definite = vec![false; n];
-    let mut tight = vec![false; n];
-    for i in 0..n {
-        let into = |p: f64, v: f64| (p - r <= -TOL && v < -TOL) || (p + r >= l + TOL && v > TOL);
-        definite[i] = into(s.x[i], s.vx[i]) || into(s.y[i], s.vy[i]);
-        tight[i] = model::wall_collides(s.x[i], s.y[i], s.vx[i], s.vy[i], r, l);
-    }
-    let grid = Grid::new(l, 2.0 * r, n);
-    let bins = Bins::build(&grid, &s.x, &s.y);
+    let mut definite: Vec<bool> = (0..n)
+        .map(|i| definite_wall(s.x[i], s.y[i], s.vx[i], s.vy[i], r, l))
+        .collect();
+    let mut tight: Vec<bool> = (0..n)
+        .map(|i| model::wall_collides(s.x[i], s.y[i], s.vx[i], s.vy[i], r, l))
+        .collect();
     let mut deepest = 0.0f64;
-    bins.for_each_candidate(&grid, |a, b| {
-        let (a, b) = (a as usize, b as usize);
-        let g = model::PairGeom::new(s.x[a], s.y[a], s.x[b], s.y[b]);
-        let d2 = g.dx * g.dx + g.dy * g.dy;
+    for_each_near_pair(s, |a, b, d2| {
         if !model::overlaps(d2, r) {
             return;
         }
         deepest = deepest.max(2.0 * r - d2.sqrt());
+        let g = model::PairGeom::new(s.x[a], s.y[a], s.x[b], s.y[b]);
         let dot = model::approach(&g, s.vx[a], s.vy[a], s.vx[b], s.vy[b]);
-        if d2 <= 4.0 * r * r - D2_TOL && dot < -TOL {
+        if definite_pair(d2, dot, r) {
             definite[a] = true;
             definite[b] = true;
         }

@@ -150,7 +150,7 @@ impl StepObserver for Frames<'_> {
 
 /// Run `collide render`.
 pub fn render(a: &RenderArgs) -> Result<()> {
-    crate::experiment::plot::line_chart_font();
+    crate::experiment::plot::font();
     let mut scene = match (&a.input, &a.preset) {
         (Some(p), _) => read_scene(p)?,
         (None, Some(name)) => {

@@ -72,11 +72,7 @@ impl StepObserver for Substeps<'_> {
         if self.inner.needs_state() {
             self.view.clone_from(scene);
             let k = self.k as f64;
-            self.view
-                .vx
-                .iter_mut()
-                .chain(self.view.vy.iter_mut())
-                .for_each(|v| *v *= k);
+            self.view.map_velocities(|v| v * k);
             self.view.steps /= self.k;
         }
         self.inner.after_step(&self.view, &out)
@@ -136,11 +132,7 @@ pub fn simulate(
         engine::make(kind, cfg).run(scene, &mut obs)?
     } else {
         let kf = k as f64;
-        scene
-            .vx
-            .iter_mut()
-            .chain(scene.vy.iter_mut())
-            .for_each(|v| *v /= kf);
+        scene.map_velocities(|v| v / kf);
         scene.steps *= k;
         let sub = RunConfig {
             tolerance: cfg.tolerance / kf,
@@ -153,11 +145,7 @@ pub fn simulate(
             view: Scene::new(scene.l, scene.r, scene.steps),
         };
         let r = engine::make(kind, &sub).run(scene, &mut wrap);
-        scene
-            .vx
-            .iter_mut()
-            .chain(scene.vy.iter_mut())
-            .for_each(|v| *v *= kf);
+        scene.map_velocities(|v| v * kf);
         scene.steps /= k;
         r?
     };

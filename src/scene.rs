@@ -54,6 +54,14 @@ impl Scene {
         self.n() as f64 * std::f64::consts::PI * self.r * self.r / (self.l * self.l)
     }
 
+    /// Apply `f` to every velocity component.
+    pub fn map_velocities(&mut self, f: impl Fn(f64) -> f64) {
+        self.vx
+            .iter_mut()
+            .chain(self.vy.iter_mut())
+            .for_each(|v| *v = f(*v));
+    }
+
     /// Sum of `vx^2 + vy^2` over all discs (the model's energy, up to a constant).
     pub fn energy(&self) -> f64 {
         self.vx

@@ -199,6 +199,16 @@ impl PhaseReport {
         })
     }
 
+    /// Passes per step, as a histogram.
+    fn passes(&self) -> Histogram<u64> {
+        let mut h = hist();
+        for s in &self.steps {
+            h.record(s.passes)
+                .expect("auto-resizing histograms take any u64");
+        }
+        h
+    }
+
     /// The report as JSON (for `--stats-json` and experiments).
     pub fn to_json(&self) -> Value {
         let mut phases = serde_json::Map::new();
@@ -208,12 +218,7 @@ impl PhaseReport {
                 json!({ "busy": Self::summary(&self.busy[p]), "barrier_wait": Self::summary(&self.wait[p]) }),
             );
         }
-        let mut passes = hist();
-        for s in &self.steps {
-            passes
-                .record(s.passes)
-                .expect("auto-resizing histograms take any u64");
-        }
+        let passes = self.passes();
         json!({
             "workers": self.workers,
             "phases": phases,
@@ -248,12 +253,7 @@ impl PhaseReport {
                 us(w, 0.99)
             ));
         }
-        let mut passes = hist();
-        for st in &self.steps {
-            passes
-                .record(st.passes)
-                .expect("auto-resizing histograms take any u64");
-        }
+        let passes = self.passes();
         s.push_str(&format!(
             "passes per step: p50 {} p90 {} p99 {} max {}\n",
             passes.value_at_quantile(0.5),

@@ -17,6 +17,18 @@ pub fn exceeds(new: f64, old: f64) -> bool {
     !(d <= TOL || d / old.abs() <= TOL)
 }
 
+/// The validator's definite wall collision: past a wall by more than the tolerance and moving
+/// further out faster than it.
+pub fn definite_wall(x: f64, y: f64, vx: f64, vy: f64, r: f64, l: f64) -> bool {
+    let into = |p: f64, v: f64| (p - r <= -TOL && v < -TOL) || (p + r >= l + TOL && v > TOL);
+    into(x, vx) || into(y, vy)
+}
+
+/// The validator's definite pair collision, for centres `d2` apart approaching at `dot`.
+pub fn definite_pair(d2: f64, dot: f64, r: f64) -> bool {
+    d2 <= 4.0 * r * r - D2_TOL && dot < -TOL
+}
+
 /// Which rule a violation broke.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Rule {
@@ -70,24 +82,34 @@ fn find(parent: &mut [u32], mut i: u32) -> u32 {
 /// group of disc `i` is `find(groups, i)`, the smallest id in it. Used by the conservation rule
 /// and by `collide render`.
 pub fn touching_groups(s: &Scene) -> Vec<u32> {
-    let n = s.n();
+    let mut parent: Vec<u32> = (0..s.n() as u32).collect();
+    for_each_near_pair(s, |a, b, _| join(&mut parent, a, b));
+    parent
+}
+
+/// Merge the groups of `a` and `b`, the smaller id becoming the root.
+fn join(parent: &mut [u32], a: usize, b: usize) {
+    let (ra, rb) = (find(parent, a as u32), find(parent, b as u32));
+    if ra != rb {
+        parent[ra.max(rb) as usize] = ra.min(rb);
+    }
+}
+
+/// Call `f(a, b, d2)` once for every pair of discs nearly touching (`d2 <= 4r^2 + 1e-7`), with
+/// one grid over the state. Every test of the model on pairs (overlap, definite collision,
+/// grouping) is about a subset of these pairs, so one pass serves them all.
+pub fn for_each_near_pair(s: &Scene, mut f: impl FnMut(usize, usize, f64)) {
     let near = 4.0 * s.r * s.r + D2_TOL;
-    let grid = Grid::new(s.l, near.sqrt(), n);
+    let grid = Grid::new(s.l, near.sqrt(), s.n());
     let bins = Bins::build(&grid, &s.x, &s.y);
-    let mut parent: Vec<u32> = (0..n as u32).collect();
     bins.for_each_candidate(&grid, |a, b| {
-        let (dx, dy) = (
-            s.x[b as usize] - s.x[a as usize],
-            s.y[b as usize] - s.y[a as usize],
-        );
-        if dx * dx + dy * dy <= near {
-            let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
-            if ra != rb {
-                parent[ra.max(rb) as usize] = ra.min(rb);
-            }
+        let (a, b) = (a as usize, b as usize);
+        let (dx, dy) = (s.x[b] - s.x[a], s.y[b] - s.y[a]);
+        let d2 = dx * dx + dy * dy;
+        if d2 <= near {
+            f(a, b, d2);
         }
     });
-    parent
 }
 
 /// The group of disc `i` in a union-find array from [`touching_groups`].
@@ -142,8 +164,7 @@ pub fn check_step(step: u64, before: &Scene, now: &Scene) -> Vec<Violation> {
     }
     for i in 0..n {
         let (x, y, vx, vy) = (now.x[i], now.y[i], now.vx[i], now.vy[i]);
-        let into = |p: f64, v: f64| (p - r <= -TOL && v < -TOL) || (p + r >= l + TOL && v > TOL);
-        if into(x, vx) || into(y, vy) {
+        if definite_wall(x, y, vx, vy, r, l) {
             out.push(Violation {
                 step,
                 rule: Rule::Wall,
@@ -152,16 +173,13 @@ pub fn check_step(step: u64, before: &Scene, now: &Scene) -> Vec<Violation> {
             });
         }
     }
-    // Definite pair collisions.
-    let definite = 4.0 * r * r - D2_TOL;
-    let grid = Grid::new(l, 2.0 * r, n);
-    let bins = Bins::build(&grid, &now.x, &now.y);
-    bins.for_each_candidate(&grid, |a, b| {
-        let (a, b) = (a as usize, b as usize);
+    // Definite pair collisions and the groups, in one pass over the nearly touching pairs.
+    let mut parent: Vec<u32> = (0..n as u32).collect();
+    for_each_near_pair(now, |a, b, d2| {
+        join(&mut parent, a, b);
         let (dx, dy) = (now.x[b] - now.x[a], now.y[b] - now.y[a]);
-        let d2 = dx * dx + dy * dy;
         let dot = (now.vx[b] - now.vx[a]) * dx + (now.vy[b] - now.vy[a]) * dy;
-        if d2 <= definite && dot < -TOL {
+        if definite_pair(d2, dot, r) {
             out.push(Violation {
                 step,
                 rule: Rule::Pair,
@@ -170,7 +188,6 @@ pub fn check_step(step: u64, before: &Scene, now: &Scene) -> Vec<Violation> {
             });
         }
     });
-    let mut parent = touching_groups(now);
     // Per group: [energy now, energy before, px now, px before, py now, py before].
     let mut sums = vec![[0.0f64; 6]; n];
     let mut walled = vec![false; n];

@@ -48,11 +48,7 @@ fn plot_err(e: impl std::fmt::Display) -> Error {
 }
 
 /// Make the embedded font available to every chart and picture.
-pub fn line_chart_font() {
-    font();
-}
-
-fn font() {
+pub fn font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         let bytes: &'static [u8] = include_bytes!("../../assets/DejaVuSans.ttf");
