@@ -3,6 +3,7 @@
 //! `--stats`), so they cost nothing otherwise.
 
 use crate::model;
+use crate::real::Precision;
 use crate::scene::Scene;
 use crate::validate::{definite_pair, definite_wall, for_each_near_pair};
 
@@ -11,7 +12,8 @@ use crate::validate::{definite_pair, definite_wall, for_each_near_pair};
 pub struct Accuracy {
     /// Discs in a collision by the validator's definite test (tolerances 1e-4).
     pub colliding_definite: u64,
-    /// Discs in a collision by the model's own test (approach below -tolerance, walls exact).
+    /// Discs in a collision by the model's own test (approach below -1e-7, walls exact), whatever
+    /// tolerance the run resolved with.
     pub colliding_tight: u64,
     /// Deepest overlap, `2r - distance`, over all pairs (0 if none overlap).
     pub deepest_overlap: f64,
@@ -59,23 +61,70 @@ pub fn measure(s: &Scene, e0: f64, p0: (f64, f64), tol: f64) -> Accuracy {
     }
 }
 
-/// The f64 spacing at the largest coordinate of a scene, against its radius: above 1e-3 the
-/// positions can no longer be held to the validator's tolerance relative to a disc.
-pub fn precision_warning(s: &Scene) -> Option<String> {
+/// What the engine's floating-point type can hold of a scene, decided before the run.
+///
+/// The coordinates' spacing is compared with the radius: above 1e-3 of it, positions and
+/// overlaps are only that precise. In f64 that is a warning (near 1e15 for r = 1; there is no
+/// wider type to offer). In f32 it is a refusal (near 8e3 for r = 1, 2e5 for r = 30), because
+/// f64 holds the scene.
+///
+/// For f32 it also bounds the rounding of the two quantities the validator tests with fixed
+/// margins: a squared distance near contact (about `3/2 eps 4r^2`, against the validator's
+/// overlap margin of 1e-7) and an approach speed (about `2 eps (2r)(2 vmax)`, against its margin
+/// of 1e-4). Above them, the validator (which reads the state in f64) can find a definite
+/// collision that the f32 engine could not see, so the run warns with both figures.
+///
+/// Returns the warnings, or the refusal.
+pub fn precision_check(s: &Scene, p: Precision) -> std::result::Result<Vec<String>, String> {
     let top =
         s.x.iter()
             .chain(&s.y)
             .map(|v| v.abs())
             .fold(s.l.abs(), f64::max);
-    let spacing = f64::EPSILON * top;
-    (spacing > 1e-3 * s.r).then(|| {
-        format!(
-            "warning: coordinates reach {top:e}, where doubles are {spacing:e} apart ({:.1e} of the radius {}): \
-             positions and overlaps are only that precise",
-            spacing / s.r,
-            s.r
-        )
-    })
+    let eps = match p {
+        Precision::F64 => f64::EPSILON,
+        Precision::F32 => f32::EPSILON as f64,
+    };
+    let name = p.name();
+    let spacing = eps * top;
+    // f32 also overflows to infinity beyond 3.4e38; treat that as no spacing at all.
+    let fine = spacing <= 1e-3 * s.r && (p == Precision::F64 || top <= f32::MAX as f64);
+    let coarse = !fine;
+    let what = format!(
+        "coordinates reach {top:e}, where {name} values are {spacing:e} apart ({:.1e} of the radius {})",
+        spacing / s.r,
+        s.r
+    );
+    if coarse && p == Precision::F32 {
+        return Err(format!(
+            "--precision f32 cannot hold this scene: {what}; positions and overlaps would be no \
+             more precise than that. Run it in f64 (the default)"
+        ));
+    }
+    let mut warnings = Vec::new();
+    if coarse {
+        warnings.push(format!(
+            "warning: {what}: positions and overlaps are only that precise"
+        ));
+    }
+    if p == Precision::F32 {
+        let vmax =
+            s.vx.iter()
+                .zip(&s.vy)
+                .map(|(a, b)| a.hypot(*b))
+                .fold(0.0, f64::max);
+        let d2_err = 1.5 * eps * 4.0 * s.r * s.r;
+        let dot_err = 2.0 * eps * (2.0 * s.r) * (2.0 * vmax);
+        if d2_err > 1e-7 || dot_err > 1e-4 {
+            warnings.push(format!(
+                "warning: --precision f32 rounds squared distances near contact by up to {d2_err:.1e} \
+                 (the validator's overlap margin is 1e-7) and approach speeds by up to {dot_err:.1e} \
+                 (its margin is 1e-4), so the validator, reading the state in f64, may find collisions \
+                 the engine could not see; --accuracy counts them"
+            ));
+        }
+    }
+    Ok(warnings)
 }
 
 #[cfg(test)]
@@ -95,12 +144,29 @@ mod tests {
     }
 
     #[test]
-    fn warns_near_1e15_only() {
+    fn f64_warns_near_1e15_only() {
         let mut s = Scene::new(1e15, 1.0, 1);
         s.push(1e15 - 10.0, 5.0, 0.0, 0.0);
-        assert!(precision_warning(&s).is_some());
+        assert_eq!(precision_check(&s, Precision::F64).unwrap().len(), 1);
         let mut s = Scene::new(1e9, 1.0, 1);
         s.push(5e8, 5.0, 0.0, 0.0);
-        assert!(precision_warning(&s).is_none());
+        assert!(precision_check(&s, Precision::F64).unwrap().is_empty());
+    }
+
+    #[test]
+    fn f32_refuses_a_huge_box_and_warns_on_a_course_scene() {
+        let mut s = Scene::new(1e9, 1.0, 1);
+        s.push(5e8, 5.0, 0.0, 0.0);
+        let e = precision_check(&s, Precision::F32).unwrap_err();
+        assert!(e.contains("cannot hold") && e.contains("f64"), "{e}");
+        let mut s = Scene::new(20000.0, 34.0, 1);
+        s.push(10.0, 19990.0, 5.0, 5.0);
+        let w = precision_check(&s, Precision::F32).unwrap();
+        assert_eq!(w.len(), 1);
+        assert!(w[0].contains("1e-4"), "{}", w[0]);
+        // A tiny slow scene is within both margins.
+        let mut s = Scene::new(10.0, 0.1, 1);
+        s.push(5.0, 5.0, 0.01, 0.0);
+        assert!(precision_check(&s, Precision::F32).unwrap().is_empty());
     }
 }

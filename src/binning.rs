@@ -6,16 +6,22 @@
 //! which `fetch_add` (the results must not depend on the number of threads).
 
 use crate::engine::world::{DiscSet, World};
+use crate::real::Real;
 use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 
 /// Move the discs at indices `ids` of `src` by their velocity and count them into their
 /// cell's key. `src` is in the previous step's cell order, so a block of indices covers a
 /// compact block of keys and the workers' `fetch_add`s rarely meet on one cache line.
-pub fn move_and_count(w: &World, src: &DiscSet, ids: Range<usize>) {
+///
+/// Sets `ctl.moved[step % 2]` if a disc left the cell it had in the previous order (always
+/// before the first sort, when there is no previous order).
+pub fn move_and_count<R: Real>(w: &World<R>, src: &DiscSet<R>, ids: Range<usize>, step: u64) {
+    let mut left = step == 1;
     for i in ids {
         // SAFETY: move phase: each worker owns a disjoint block of indices of `src`; no one
-        // else reads or writes them, or `key_of` at them, until the next barrier.
+        // else reads or writes them, or `key_of` at them, until the next barrier. `cell_key`
+        // is written only in the gather phase.
         unsafe {
             let [vx, vy] = src.v.get(i);
             let x = src.x.get(i) + vx;
@@ -24,19 +30,43 @@ pub fn move_and_count(w: &World, src: &DiscSet, ids: Range<usize>) {
             src.y.set(i, y);
             let k = w.lay.key_of(x, y);
             w.key_of.set(i, k as u32);
+            left |= w.cell_key.get(i) != k as u32;
             w.counts[k].fetch_add(1, Relaxed);
         }
+    }
+    if left {
+        w.ctl.moved[(step % 2) as usize].store(true, Relaxed);
+    }
+}
+
+/// Whether step `step` must sort: some disc changed cell, or the shortcut is off. Read after
+/// the move barrier, so every worker gets the same answer.
+pub fn must_sort<R: Real>(w: &World<R>, step: u64) -> bool {
+    !w.shortcuts.reuse_bins || w.ctl.moved[(step % 2) as usize].load(Relaxed)
+}
+
+/// Reset the flag of step `step + 1`. Call after the move barrier of step `step`: the flag's
+/// slot was last read after the move barrier of step `step - 1`, which everyone has passed.
+pub fn reset_moved<R: Real>(w: &World<R>, step: u64) {
+    w.ctl.moved[((step + 1) % 2) as usize].store(false, Relaxed);
+}
+
+/// In a step that reuses the binning: zero the counts of `keys` that the move added, for the
+/// next step (the sort would have done it).
+pub fn clear_counts<R: Real>(w: &World<R>, keys: Range<usize>) {
+    for k in keys {
+        w.counts[k].store(0, Relaxed);
     }
 }
 
 /// First half of the prefix sum: the total count of keys `keys`.
-pub fn count_sum(w: &World, keys: Range<usize>) -> u64 {
+pub fn count_sum<R: Real>(w: &World<R>, keys: Range<usize>) -> u64 {
     w.counts[keys].iter().map(|c| c.load(Relaxed) as u64).sum()
 }
 
 /// Second half: write `start` for `keys`, beginning at `base`, and turn the counts into scatter
 /// cursors. The worker owning the last block also writes the final `start[keys]`.
-pub fn write_starts(w: &World, keys: Range<usize>, base: u64, last: bool) {
+pub fn write_starts<R: Real>(w: &World<R>, keys: Range<usize>, base: u64, last: bool) {
     let mut acc = base as u32;
     for k in keys.clone() {
         let c = w.counts[k].load(Relaxed);
@@ -52,7 +82,7 @@ pub fn write_starts(w: &World, keys: Range<usize>, base: u64, last: bool) {
 }
 
 /// Scatter the source indices `ids` to their slots in `order`.
-pub fn scatter(w: &World, ids: Range<usize>) {
+pub fn scatter<R: Real>(w: &World<R>, ids: Range<usize>) {
     for i in ids {
         // SAFETY: scatter phase: `key_of` is read-only now; `fetch_add` hands every disc a
         // distinct slot of `order`, so no two workers write the same slot.
@@ -67,17 +97,27 @@ pub fn scatter(w: &World, ids: Range<usize>) {
 /// Sort the source indices inside each key of `keys` (undoing the arbitrary order of the
 /// `fetch_add`s), gather the discs from `src` into `dst` in sorted order, and zero the counts
 /// for the next step.
-pub fn sort_and_gather(w: &World, src: &DiscSet, dst: &DiscSet, keys: Range<usize>) {
+pub fn sort_and_gather<R: Real>(
+    w: &World<R>,
+    src: &DiscSet<R>,
+    dst: &DiscSet<R>,
+    keys: Range<usize>,
+) {
     for k in keys.clone() {
         w.counts[k].store(0, Relaxed);
     }
-    // SAFETY: gather phase: the worker owning `keys` owns their sorted positions in `order`
-    // and `dst` (`start` is fixed since the prefix phase); `src` is only read in this phase.
+    // SAFETY: gather phase: the worker owning `keys` owns their sorted positions in `order`,
+    // `cell_key` and `dst` (`start` is fixed since the prefix phase); `src` is only read in this phase.
     unsafe {
         for k in keys.clone() {
             let cell = w.sorted_range(k..k + 1);
             if cell.len() > 1 {
                 w.order.slice_mut(cell).sort_unstable();
+            }
+        }
+        for k in keys.clone() {
+            for p in w.sorted_range(k..k + 1) {
+                w.cell_key.set(p, k as u32);
             }
         }
         for p in w.sorted_range(keys) {
@@ -91,28 +131,29 @@ pub fn sort_and_gather(w: &World, src: &DiscSet, dst: &DiscSet, keys: Range<usiz
 }
 
 /// Write the state of `dst` at sorted positions of `keys` to the scene, in id order.
-pub fn write_back(w: &World, dst: &DiscSet, keys: Range<usize>) {
+pub fn write_back<R: Real>(w: &World<R>, dst: &DiscSet<R>, keys: Range<usize>) {
     // SAFETY: write-back phase: the worker owning `keys` reads their sorted positions, and
     // each id appears at exactly one position, so no two workers write one id of the scene.
     unsafe {
         for p in w.sorted_range(keys) {
             let i = dst.id.get(p) as usize;
             let [vx, vy] = dst.v.get(p);
-            w.x.set(i, dst.x.get(p));
-            w.y.set(i, dst.y.get(p));
-            w.vx.set(i, vx);
-            w.vy.set(i, vy);
+            w.x.set(i, dst.x.get(p).to_f64());
+            w.y.set(i, dst.y.get(p).to_f64());
+            w.vx.set(i, vx.to_f64());
+            w.vy.set(i, vy.to_f64());
         }
     }
 }
 
 /// Energy and largest speed of the discs at sorted positions of `keys` (diagnostics).
-pub fn velocity_sums(w: &World, dst: &DiscSet, keys: Range<usize>) -> (f64, f64) {
+pub fn velocity_sums<R: Real>(w: &World<R>, dst: &DiscSet<R>, keys: Range<usize>) -> (f64, f64) {
     let (mut e, mut vmax2) = (0.0f64, 0.0f64);
     // SAFETY: after resolution velocities are only read until the next step's move.
     unsafe {
         for p in w.sorted_range(keys) {
             let [vx, vy] = dst.v.get(p);
+            let (vx, vy) = (vx.to_f64(), vy.to_f64());
             let s2 = vx * vx + vy * vy;
             e += s2;
             vmax2 = vmax2.max(s2);

@@ -1,9 +1,10 @@
 //! The command line: `collide run|gen|check`, the course's `collide INPUT NUM_THREADS`, and a
 //! bare `collide` that runs the built-in default scene.
 
-use crate::engine::{EngineKind, OnCap, RunConfig};
+use crate::engine::{EngineKind, OnCap, RunConfig, Shortcut, Shortcuts};
 use crate::error::{Error, Result};
 use crate::format::{AtomicFile, read_scene, read_trace, write_state};
+use crate::real::Precision;
 use crate::resolve::{RowSchedule, StrategyKind, Sweep};
 use crate::run;
 use crate::scene::Scene;
@@ -158,6 +159,13 @@ struct RunArgs {
     /// Print which core each worker got.
     #[arg(long)]
     show_pinning: bool,
+    /// Switch shortcuts off, to measure what they save: edge-walls, sized-grid, reuse-bins,
+    /// skip-quiet (comma-separated; parallel engines).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    no_shortcut: Vec<Shortcut>,
+    /// Floating-point type the engine stores and computes in (pinned and rayon engines).
+    #[arg(long, value_enum, default_value_t = Precision::F64)]
+    precision: Precision,
     /// Approach tolerance of the pair rule (the model's is 1e-7).
     #[arg(long, default_value_t = crate::model::APPROACH_TOL)]
     tolerance: f64,
@@ -264,6 +272,11 @@ impl RunArgs {
                 self.tolerance
             )));
         }
+        if self.precision != Precision::F64 && self.engine == EngineKind::Reference {
+            return Err(Error::Usage(
+                "--precision f32 runs the pinned and rayon engines; the reference engine is the f64 yardstick".into(),
+            ));
+        }
         Ok(RunConfig {
             threads,
             max_passes: self.max_passes,
@@ -284,6 +297,8 @@ impl RunArgs {
             accuracy: self.accuracy,
             substeps: self.substeps,
             show_pinning: self.show_pinning,
+            precision: self.precision,
+            shortcuts: Shortcuts::without(&self.no_shortcut),
         })
     }
 }
@@ -309,8 +324,18 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
             ));
         }
     };
-    if let Some(w) = crate::accuracy::precision_warning(&scene) {
+    for w in crate::accuracy::precision_check(&scene, cfg.precision).map_err(Error::Usage)? {
         eprintln!("collide: {w}");
+    }
+    if cfg.precision == Precision::F32 {
+        let tol = crate::real::engine_tolerance::<f32>(cfg.tolerance, &scene);
+        if tol > cfg.tolerance {
+            eprintln!(
+                "collide: f32: approach tolerance raised from {:e} to {tol:.2e} (f32 spacing x radius x largest speed), \
+                 below which rounding keeps pairs colliding for ever",
+                cfg.tolerance
+            );
+        }
     }
     let out = run::simulate(&mut scene, a.engine, &cfg, a.trace.as_deref(), a.check)?;
     if let Some(path) = &a.out {

@@ -6,6 +6,7 @@
 use crate::engine::world::{DiscSet, World};
 use crate::grid::FORWARD;
 use crate::model::{self, PairGeom};
+use crate::real::Real;
 use std::sync::atomic::Ordering::Relaxed;
 
 /// Units per supercell: inside, then the four forward directions of [`FORWARD`].
@@ -13,24 +14,24 @@ pub const UNITS: usize = 1 + FORWARD.len();
 
 /// An overlapping pair by sorted position, with its geometry.
 #[derive(Clone, Copy, Debug)]
-pub struct SPair {
+pub struct SPair<R = f64> {
     /// Sorted position of the first disc (in the unit's own supercell).
     pub a: u32,
     /// Sorted position of the second disc.
     pub b: u32,
     /// Geometry from `a` to `b`.
-    pub g: PairGeom,
+    pub g: PairGeom<R>,
 }
 
-impl SPair {
+impl<R: Real> SPair<R> {
     /// A placeholder for buffers that are filled right after they are sized.
-    pub const EMPTY: SPair = SPair {
+    pub const EMPTY: SPair<R> = SPair {
         a: 0,
         b: 0,
         g: PairGeom {
-            dx: 0.0,
-            dy: 0.0,
-            inv_d2: 0.0,
+            dx: R::ZERO,
+            dy: R::ZERO,
+            inv_d2: R::ZERO,
         },
     };
 }
@@ -39,9 +40,9 @@ impl SPair {
 /// `pairs[unit_end[c*UNITS + u - 1]..unit_end[c*UNITS + u]]` and walls
 /// `walls[wall_end[c - 1]..wall_end[c]]`.
 #[derive(Clone, Debug, Default)]
-pub struct RowArena {
+pub struct RowArena<R = f64> {
     /// Pairs of all units of the row, unit after unit.
-    pub pairs: Vec<SPair>,
+    pub pairs: Vec<SPair<R>>,
     /// End offset of each unit in `pairs`.
     pub unit_end: Vec<u32>,
     /// Sorted positions of discs that overlap a wall, supercell after supercell.
@@ -55,7 +56,7 @@ pub struct RowArena {
     pub row_clean: Vec<u32>,
 }
 
-impl RowArena {
+impl<R: Real> RowArena<R> {
     /// An empty arena for a row of `sd` supercells.
     pub fn new(sd: usize) -> Self {
         RowArena {
@@ -114,7 +115,7 @@ const AROUND: [(isize, isize); 8] = [
 /// # Safety
 /// Detection phase, after gather into `set`: the calling worker owns row `row` of the arenas
 /// and of `changed`; `set` is read-only.
-pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
+pub unsafe fn detect_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
     let lay = w.lay;
     let (kx, ky, sdx, sdy) = (lay.kx, lay.ky, lay.sdx, lay.sdy);
     let kk = lay.group();
@@ -130,17 +131,28 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
     // SAFETY (all reads below): the sorted arrays and `start` are read-only in this phase.
     let cell = |key: usize| unsafe { w.sorted_range(key..key + 1) };
     let pos = |p: usize| unsafe { (set.x.get(p), set.y.get(p)) };
-    let contact = model::contact_d2(r);
+    let contact = model::contact_d2(r.to_f64());
     // 10-30% of candidates overlap, often enough for a branch on the test to mispredict
     // costly: write every candidate and let the test decide whether the length covers it
     // (measured: 2.6 ms against 3.3 ms per step on rush-100k-0.7). `1/d2` is filled in
     // afterwards, for the pairs kept only.
-    let try_pair = |pairs: &mut Vec<SPair>, a: usize, b: usize| {
+    //
+    // The contact test is in f64 whatever `R` is (for f64 the conversions are no-ops). The
+    // difference of two stored values is exact in f64, so in f32 the test decides exactly as
+    // the validator does on the same state; its overlap margins are 1e-7 on a squared distance
+    // of 4r^2, far inside f32 rounding (8e-4 for r = 34), and a pair resolved across a margin
+    // breaks its conservation rule (measured: 8 violations on rush-100k-0.9 with the test in
+    // f32).
+    let try_pair = |pairs: &mut Vec<SPair<R>>, a: usize, b: usize| {
         let ((xa, ya), (xb, yb)) = (pos(a), pos(b));
-        let (dx, dy) = (xb - xa, yb - ya);
+        let (dx, dy) = (xb.to_f64() - xa.to_f64(), yb.to_f64() - ya.to_f64());
         let d2 = dx * dx + dy * dy;
         // `inv_d2` holds d2 until the pairs are kept; see the end of the function.
-        let g = PairGeom { dx, dy, inv_d2: d2 };
+        let g = PairGeom {
+            dx: R::from_f64(dx),
+            dy: R::from_f64(dy),
+            inv_d2: R::from_f64(d2),
+        };
         push_if(
             pairs,
             SPair {
@@ -158,10 +170,15 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
         let base = s * kk;
         // SAFETY: as above.
         let discs = unsafe { w.sorted_range(base..base + kk) };
-        for a in discs.clone() {
-            let (x, y) = pos(a);
-            if model::overlaps_wall(x, y, r, l) {
-                arena.walls.push(a as u32);
+        // Cells are at least 2r wide and discs outside the box are binned into its edge cells,
+        // so only a supercell on the edge can hold a disc that overlaps a wall.
+        let on_edge = row == 0 || row + 1 == sdy || sc == 0 || sc + 1 == sdx;
+        if on_edge || !w.shortcuts.edge_walls {
+            for a in discs.clone() {
+                let (x, y) = pos(a);
+                if model::overlaps_wall(x, y, r, l) {
+                    arena.walls.push(a as u32);
+                }
             }
         }
         arena.wall_end[sc] = arena.walls.len() as u32;
@@ -261,7 +278,7 @@ pub unsafe fn detect_row(w: &World, set: &DiscSet, row: usize) -> u64 {
 
 /// Append `p`, but count it only if `keep`.
 #[inline(always)]
-fn push_if(pairs: &mut Vec<SPair>, p: SPair, keep: bool) {
+fn push_if<R: Real>(pairs: &mut Vec<SPair<R>>, p: SPair<R>, keep: bool) {
     if pairs.len() == pairs.capacity() {
         pairs.reserve(256);
     }

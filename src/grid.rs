@@ -26,10 +26,25 @@ impl Grid {
     /// A grid over `[0, l]` whose cells are at least `reach` wide (and at least `l / dim_cap`
     /// wide, where `dim_cap^2` is about `4 n`).
     pub fn new(l: f64, reach: f64, n: usize) -> Self {
-        // The margin keeps rounding in `x / cell` from putting two discs exactly `reach` apart
-        // two cells apart.
-        let want = (l / (reach * (1.0 + 1e-9))).floor();
         let cap = (((MAX_CELLS_PER_DISC * n.max(16)) as f64).sqrt().floor()).max(1.0);
+        Self::capped(l, reach, cap)
+    }
+
+    /// A grid over `[0, l]` whose cells are as small as `reach` allows, whatever the number of
+    /// discs (the `sized_grid` shortcut switched off), or None beyond 2^26 cells (half a GB of
+    /// counts and offsets).
+    pub fn uncapped(l: f64, reach: f64) -> Option<Self> {
+        (Self::want(l, reach) <= (1 << 13) as f64).then(|| Self::capped(l, reach, f64::INFINITY))
+    }
+
+    /// Cells per side that `reach` allows. The margin keeps rounding in `x / cell` from putting
+    /// two discs exactly `reach` apart two cells apart.
+    fn want(l: f64, reach: f64) -> f64 {
+        (l / (reach * (1.0 + 1e-9))).floor()
+    }
+
+    fn capped(l: f64, reach: f64, cap: f64) -> Self {
+        let want = Self::want(l, reach);
         let dim = if want.is_finite() && want >= 1.0 {
             want.min(cap) as usize
         } else {

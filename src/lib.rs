@@ -29,6 +29,7 @@ pub mod experiment;
 pub mod format;
 pub mod grid;
 pub mod model;
+pub mod real;
 pub mod render;
 pub mod resolve;
 pub mod run;

@@ -2,6 +2,10 @@
 //!
 //! Every engine (reference, pinned, rayon) and the validator call these functions; no engine
 //! carries its own copy of a formula, so a change to the model is a change to this file alone.
+//! The rules are generic over the engine's [`Real`] type, so `--precision f32` runs these same
+//! functions in single precision.
+
+use crate::real::Real;
 
 /// A pair "moves closer" only when its approach speed `dot` is below `-APPROACH_TOL`.
 pub const APPROACH_TOL: f64 = 1e-7;
@@ -9,20 +13,20 @@ pub const APPROACH_TOL: f64 = 1e-7;
 /// Geometry of an overlapping pair, fixed for a whole step because positions do not change while
 /// resolving. `dx, dy` point from the first disc to the second.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct PairGeom {
+pub struct PairGeom<R = f64> {
     /// `x2 - x1`.
-    pub dx: f64,
+    pub dx: R,
     /// `y2 - y1`.
-    pub dy: f64,
+    pub dy: R,
     /// `1 / (dx*dx + dy*dy)` (0 for coincident centres, which can never collide), computed once per step so
     /// that the many resolutions of a dense pile multiply instead of divide.
-    pub inv_d2: f64,
+    pub inv_d2: R,
 }
 
-impl PairGeom {
+impl<R: Real> PairGeom<R> {
     /// Geometry from the two centres.
     #[inline]
-    pub fn new(x1: f64, y1: f64, x2: f64, y2: f64) -> Self {
+    pub fn new(x1: R, y1: R, x2: R, y2: R) -> Self {
         let dx = x2 - x1;
         let dy = y2 - y1;
         let d2 = dx * dx + dy * dy;
@@ -36,14 +40,14 @@ impl PairGeom {
 
 /// `1 / d2`, or 0 for coincident centres (whose approach speed is 0, so they never collide).
 #[inline]
-pub fn inv_d2(d2: f64) -> f64 {
-    if d2 > 0.0 { 1.0 / d2 } else { 0.0 }
+pub fn inv_d2<R: Real>(d2: R) -> R {
+    if d2 > R::ZERO { R::ONE / d2 } else { R::ZERO }
 }
 
 /// The geometry of two discs if they overlap. Tests before it divides: detection looks at
 /// many more candidates than it keeps.
 #[inline]
-pub fn overlap_geom(x1: f64, y1: f64, x2: f64, y2: f64, r: f64) -> Option<PairGeom> {
+pub fn overlap_geom<R: Real>(x1: R, y1: R, x2: R, y2: R, r: R) -> Option<PairGeom<R>> {
     let (dx, dy) = (x2 - x1, y2 - y1);
     let d2 = dx * dx + dy * dy;
     overlaps(d2, r).then(|| PairGeom::new(x1, y1, x2, y2))
@@ -51,26 +55,26 @@ pub fn overlap_geom(x1: f64, y1: f64, x2: f64, y2: f64, r: f64) -> Option<PairGe
 
 /// `(2r)^2`, the squared distance at or below which two discs overlap.
 #[inline]
-pub fn contact_d2(r: f64) -> f64 {
-    let d = 2.0 * r;
+pub fn contact_d2<R: Real>(r: R) -> R {
+    let d = R::TWO * r;
     d * d
 }
 
 /// Whether two discs whose centres are `d2` apart (squared) overlap.
 #[inline]
-pub fn overlaps(d2: f64, r: f64) -> bool {
+pub fn overlaps<R: Real>(d2: R, r: R) -> bool {
     d2 <= contact_d2(r)
 }
 
 /// Whether a disc at `x` (one axis) overlaps either wall of the box `[0, l]`.
 #[inline]
-pub fn overlaps_wall_axis(x: f64, r: f64, l: f64) -> bool {
-    x - r <= 0.0 || x + r >= l
+pub fn overlaps_wall_axis<R: Real>(x: R, r: R, l: R) -> bool {
+    x - r <= R::ZERO || x + r >= l
 }
 
 /// Whether a disc at `(x, y)` overlaps any wall.
 #[inline]
-pub fn overlaps_wall(x: f64, y: f64, r: f64, l: f64) -> bool {
+pub fn overlaps_wall<R: Real>(x: R, y: R, r: R, l: R) -> bool {
     overlaps_wall_axis(x, r, l) || overlaps_wall_axis(y, r, l)
 }
 
@@ -80,10 +84,10 @@ pub fn overlaps_wall(x: f64, y: f64, r: f64, l: f64) -> bool {
 /// The left/bottom wall takes precedence, exactly as MODEL.md orders the cases; a disc wider
 /// than the box therefore never stops colliding, which the resolve loop must detect.
 #[inline]
-pub fn wall_axis(x: f64, v: f64, r: f64, l: f64) -> Option<f64> {
-    let low = x - r <= 0.0;
+pub fn wall_axis<R: Real>(x: R, v: R, r: R, l: R) -> Option<R> {
+    let low = x - r <= R::ZERO;
     let high = x + r >= l;
-    if (low && v < 0.0) || (high && v > 0.0) {
+    if (low && v < R::ZERO) || (high && v > R::ZERO) {
         Some(if low { v.abs() } else { -v.abs() })
     } else {
         None
@@ -92,7 +96,7 @@ pub fn wall_axis(x: f64, v: f64, r: f64, l: f64) -> Option<f64> {
 
 /// The wall rule on both axes. Returns true if the disc collided (and its velocity changed).
 #[inline]
-pub fn resolve_wall(x: f64, y: f64, vx: &mut f64, vy: &mut f64, r: f64, l: f64) -> bool {
+pub fn resolve_wall<R: Real>(x: R, y: R, vx: &mut R, vy: &mut R, r: R, l: R) -> bool {
     let mut hit = false;
     if let Some(v) = wall_axis(x, *vx, r, l) {
         *vx = v;
@@ -107,19 +111,19 @@ pub fn resolve_wall(x: f64, y: f64, vx: &mut f64, vy: &mut f64, r: f64, l: f64) 
 
 /// Whether a disc collides with a wall, without changing it.
 #[inline]
-pub fn wall_collides(x: f64, y: f64, vx: f64, vy: f64, r: f64, l: f64) -> bool {
+pub fn wall_collides<R: Real>(x: R, y: R, vx: R, vy: R, r: R, l: R) -> bool {
     wall_axis(x, vx, r, l).is_some() || wall_axis(y, vy, r, l).is_some()
 }
 
 /// Approach speed of an overlapping pair: negative when the discs move closer.
 #[inline]
-pub fn approach(g: &PairGeom, vx1: f64, vy1: f64, vx2: f64, vy2: f64) -> f64 {
+pub fn approach<R: Real>(g: &PairGeom<R>, vx1: R, vy1: R, vx2: R, vy2: R) -> R {
     (vx2 - vx1) * g.dx + (vy2 - vy1) * g.dy
 }
 
 /// Whether an overlapping pair collides (moves closer than the model's tolerance).
 #[inline]
-pub fn pair_collides(g: &PairGeom, vx1: f64, vy1: f64, vx2: f64, vy2: f64, tol: f64) -> bool {
+pub fn pair_collides<R: Real>(g: &PairGeom<R>, vx1: R, vy1: R, vx2: R, vy2: R, tol: R) -> bool {
     approach(g, vx1, vy1, vx2, vy2) < -tol
 }
 
@@ -130,21 +134,27 @@ pub fn pair_collides(g: &PairGeom, vx1: f64, vy1: f64, vx2: f64, vy2: f64, tol: 
 /// mispredicts often. A pair that does not collide gets `s = 0`, which leaves its velocities
 /// equal (a zero's sign may flip, `-0.0 + 0.0 = 0.0`, which nothing in the model can see).
 #[inline]
-pub fn resolve_pair(
-    g: &PairGeom,
-    v1: (&mut f64, &mut f64),
-    v2: (&mut f64, &mut f64),
-    tol: f64,
+pub fn resolve_pair<R: Real>(
+    g: &PairGeom<R>,
+    v1: (&mut R, &mut R),
+    v2: (&mut R, &mut R),
+    tol: R,
 ) -> bool {
     let dot = approach(g, *v1.0, *v1.1, *v2.0, *v2.1);
     let hit = dot < -tol;
     // s = min(dot, 0) / d2; dot < 0 when it collides, and d2 > 0 because dot != 0 needs dx or
     // dy != 0.
-    let s = if hit { dot.min(0.0) * g.inv_d2 } else { 0.0 };
-    *v1.0 += s * g.dx;
-    *v1.1 += s * g.dy;
-    *v2.0 -= s * g.dx;
-    *v2.1 -= s * g.dy;
+    let s = if hit {
+        dot.min(R::ZERO) * g.inv_d2
+    } else {
+        R::ZERO
+    };
+    let (a0, a1) = (*v1.0 + s * g.dx, *v1.1 + s * g.dy);
+    let (b0, b1) = (*v2.0 - s * g.dx, *v2.1 - s * g.dy);
+    // Compiled out in f64; see `Real::NOOP_IS_QUIET`.
+    let hit =
+        hit && (!R::NOOP_IS_QUIET || a0 != *v1.0 || a1 != *v1.1 || b0 != *v2.0 || b1 != *v2.1);
+    (*v1.0, *v1.1, *v2.0, *v2.1) = (a0, a1, b0, b1);
     hit
 }
 

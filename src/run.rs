@@ -63,6 +63,7 @@ impl StepObserver for Substeps<'_> {
         a.collisions += info.collisions;
         a.unresolved = a.unresolved.max(info.unresolved);
         a.largest_group = a.largest_group.max(info.largest_group);
+        a.rebinned |= info.rebinned;
         (a.pairs, a.wall_discs) = (info.pairs, info.wall_discs);
         if !info.step.is_multiple_of(self.k) {
             return Ok(());
@@ -123,7 +124,8 @@ pub fn simulate(
         accuracy: cfg.accuracy.then(|| AccuracyLog {
             e0: scene.energy(),
             p0,
-            tol: cfg.tolerance,
+            // The model's tight test, whatever tolerance the run resolves with.
+            tol: crate::model::APPROACH_TOL,
             steps: Vec::new(),
         }),
     };
@@ -178,14 +180,15 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
         cfg.threads
     };
     let mut s = format!(
-        "collide: {} discs, L {}, r {}, density {:.3}, {} steps; engine {:?}, {} thread(s)\n",
+        "collide: {} discs, L {}, r {}, density {:.3}, {} steps; engine {:?}, {} thread(s), {}\n",
         scene.n(),
         scene.l,
         scene.r,
         scene.density(),
         o.steps.len(),
         kind,
-        threads
+        threads,
+        cfg.precision.name()
     );
     s.push_str(&format!(
         "wall time {:.3} s, {:.1} steps/s\n",
@@ -204,6 +207,13 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
         sum(|i| i.wall_discs) / steps,
         sum(|i| i.collisions) / steps
     ));
+    let reused = o.steps.iter().filter(|i| !i.rebinned).count();
+    if reused > 0 {
+        s.push_str(&format!(
+            "binning reused in {reused} of {} steps (no disc changed cell)\n",
+            o.steps.len()
+        ));
+    }
     if o.steps.iter().any(|i| i.largest_group > 0) {
         let share = |i: &StepInfo| {
             if i.pairs > 0 {
@@ -293,9 +303,11 @@ pub fn summary_json(
         "pairs_mean": mean(|i| i.pairs),
         "collisions_mean": mean(|i| i.collisions),
         "largest_share_mean": o.steps.iter().map(share).sum::<f64>() / steps,
+        "reused_bins_steps": o.steps.iter().filter(|i| !i.rebinned).count(),
         "unresolved_steps": o.steps.iter().filter(|i| i.unresolved > 0).count(),
         "substeps": cfg.substeps.max(1),
         "tolerance": cfg.tolerance,
+        "precision": cfg.precision.name(),
         "max_passes": cfg.max_passes,
         "accuracy": (!o.accuracy.is_empty()).then(|| serde_json::json!({
             "colliding_definite_max": o.accuracy.iter().map(|a| a.colliding_definite).max(),

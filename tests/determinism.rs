@@ -5,25 +5,8 @@
 mod common;
 use collide::engine::{EngineKind, RunConfig};
 use collide::resolve::{RowSchedule, StrategyKind, Sweep};
-use collide::scenegen::{GenParams, generate};
 use collide::team::Pinning;
 use common::*;
-
-/// A dense corner rush, small enough for a test: 4000 discs, density 0.9, 40 steps.
-fn dense() -> collide::scene::Scene {
-    let p = GenParams {
-        n: 4000,
-        l: 2830,
-        r: 24,
-        steps: 40,
-        vmin: 2.0,
-        vmax: 5.0,
-        seed: 3,
-    };
-    let s = generate(&p);
-    assert!(s.density() > 0.85, "density {}", s.density());
-    s
-}
 
 #[test]
 fn pinned_is_bit_identical_across_thread_counts() {

@@ -87,7 +87,7 @@ fn huge_sparse_box_stays_small() {
         s.push(1e8 * i as f64 + 0.5, 1e8 * i as f64 + 0.5, 1.0, -1.0);
     }
     s.push(1.5, 1.5, 0.0, 0.0);
-    let lay = collide::engine::world::Layout::new(&s, &cfg(2));
+    let lay = collide::engine::world::Layout::new(&s, &cfg(2)).unwrap();
     assert!(lay.keys() <= 256, "{} keys for 11 discs", lay.keys());
     all_valid(&s);
 }
@@ -114,13 +114,14 @@ fn coordinates_near_1e15_run_and_warn() {
         3,
         &[[1e15 - 10.0, 5.0, 1.0, 0.0], [1e15 - 8.0, 5.0, -1.0, 0.0]],
     );
-    assert!(collide::accuracy::precision_warning(&s).is_some());
+    let warnings = collide::accuracy::precision_check(&s, collide::real::Precision::F64).unwrap();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
     all_valid(&s);
     let dir = tmpdir("e15");
     let p = dir.join("e15.in");
     std::fs::write(&p, collide::scenegen::scene_text(&s)).unwrap();
     let o = collide_ok(&["run", p.to_str().unwrap(), "-q"]);
-    assert!(stderr(&o).contains("doubles are"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("f64 values are"), "{}", stderr(&o));
 }
 
 #[test]

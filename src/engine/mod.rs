@@ -68,6 +68,71 @@ pub struct RunConfig {
     pub substeps: u64,
     /// Print which core each worker got.
     pub show_pinning: bool,
+    /// Floating-point type the engine stores and computes in.
+    pub precision: crate::real::Precision,
+    /// Work the parallel engines skip because the scene cannot need it.
+    pub shortcuts: Shortcuts,
+}
+
+/// Work the parallel engines derive from the scene instead of always doing it. Each is on by
+/// default and can be switched off (`--no-shortcut`) to measure what it saves; all but
+/// `sized_grid` leave the result bit-for-bit the same (`tests/shortcuts.rs`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shortcuts {
+    /// Test only the discs of supercells on the box's edge against the walls. Cells are at
+    /// least 2r wide and outside discs are binned into edge cells, so no other disc can
+    /// overlap a wall.
+    pub edge_walls: bool,
+    /// Size the grid from N as well as r: at most about 4N cells, so a huge sparse box costs
+    /// memory in N, not in (L / r)^2. Off, cells are as small as the radius allows; that
+    /// changes the supercells and so the order of resolution (the result stays valid).
+    pub sized_grid: bool,
+    /// Skip the counting sort in a step in which no disc changed cell: the sort would be the
+    /// identity, so the previous step's order, counts and offsets serve as they are.
+    pub reuse_bins: bool,
+    /// Resolve only where something can collide: skip a unit (or a whole row of units) whose
+    /// supercells have not changed since it was last found quiet.
+    pub skip_quiet: bool,
+}
+
+impl Default for Shortcuts {
+    fn default() -> Self {
+        Shortcuts {
+            edge_walls: true,
+            sized_grid: true,
+            reuse_bins: true,
+            skip_quiet: true,
+        }
+    }
+}
+
+/// One shortcut, as named on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Shortcut {
+    /// Wall tests only on the box's edge ([`Shortcuts::edge_walls`]).
+    EdgeWalls,
+    /// Grid sized from N and r ([`Shortcuts::sized_grid`]).
+    SizedGrid,
+    /// Binning reused when no disc changed cell ([`Shortcuts::reuse_bins`]).
+    ReuseBins,
+    /// Resolution only where something changed ([`Shortcuts::skip_quiet`]).
+    SkipQuiet,
+}
+
+impl Shortcuts {
+    /// All on except `off`.
+    pub fn without(off: &[Shortcut]) -> Self {
+        let mut s = Shortcuts::default();
+        for o in off {
+            match o {
+                Shortcut::EdgeWalls => s.edge_walls = false,
+                Shortcut::SizedGrid => s.sized_grid = false,
+                Shortcut::ReuseBins => s.reuse_bins = false,
+                Shortcut::SkipQuiet => s.skip_quiet = false,
+            }
+        }
+        s
+    }
 }
 
 impl Default for RunConfig {
@@ -92,6 +157,8 @@ impl Default for RunConfig {
             accuracy: false,
             substeps: 1,
             show_pinning: false,
+            precision: crate::real::Precision::F64,
+            shortcuts: Shortcuts::default(),
         }
     }
 }
@@ -179,6 +246,9 @@ pub struct StepInfo {
     pub unresolved: u64,
     /// Pairs in the largest group resolved by one thread (components strategy), else 0.
     pub largest_group: u64,
+    /// Whether the discs were sorted into cells this step (false: the previous step's binning
+    /// was reused because no disc changed cell; the reference engine always sorts).
+    pub rebinned: bool,
 }
 
 /// Receives the state after every step (in id order), always on the thread that called

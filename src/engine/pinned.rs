@@ -8,11 +8,12 @@
 //! counters, read after the same barrier, so no one has to broadcast them.
 
 use super::step::{Lead, StepEnd};
-use super::world::{Buffers, Layout, World};
+use super::world::{Buffers, Layout, Order, World};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
 use crate::binning;
 use crate::detect::detect_row;
 use crate::error::Result;
+use crate::real::{Precision, Real};
 use crate::resolve::{Distribution, RowSchedule, Strategy};
 use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport};
@@ -31,10 +32,10 @@ impl PinnedEngine {
     }
 }
 
-struct Ctx<'w, 'a> {
-    w: &'w World<'a>,
+struct Ctx<'w, 'a, R: Real> {
+    w: &'w World<'a, R>,
     barrier: Barrier,
-    strategy: &'w dyn Strategy,
+    strategy: &'w dyn Strategy<R>,
     cfg: &'w RunConfig,
     threads: usize,
     steps: u64,
@@ -43,15 +44,26 @@ struct Ctx<'w, 'a> {
 
 impl Engine for PinnedEngine {
     fn run(&mut self, scene: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats> {
+        match self.cfg.precision {
+            Precision::F64 => self.run_in::<f64>(scene, obs),
+            Precision::F32 => self.run_in::<f32>(scene, obs),
+        }
+    }
+}
+
+impl PinnedEngine {
+    /// The run, storing and computing in `R`.
+    fn run_in<R: Real>(&self, scene: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats> {
         let threads = self.cfg.threads.max(1);
-        let lay = Layout::new(scene, &self.cfg);
-        let mut buf = Buffers::new(scene.n(), &lay, threads);
+        let lay = Layout::new(scene, &self.cfg)?;
+        let mut buf = Buffers::<R>::new(scene.n(), &lay, threads);
         let steps = scene.steps;
         let max_pairs = self.cfg.pair_limit(scene.n());
         let scene_n = scene.n();
-        let world = World::new(scene, &mut buf, &lay, self.cfg.tolerance, max_pairs);
+        let tol = crate::real::engine_tolerance::<R>(self.cfg.tolerance, scene);
+        let world = World::new(scene, &mut buf, &lay, tol, max_pairs, self.cfg.shortcuts);
         let need_state = obs.needs_state();
-        let strategy = crate::resolve::make(&self.cfg, scene_n);
+        let strategy = crate::resolve::make::<R>(&self.cfg, scene_n);
         let ctx = Ctx {
             w: &world,
             barrier: Barrier::new(threads),
@@ -86,7 +98,7 @@ impl Engine for PinnedEngine {
     }
 }
 
-fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
+fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
     let Ctx {
         w,
         barrier,
@@ -107,10 +119,11 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
     };
     let mut row_work = vec![0u64; sd];
     let mut other_work = 0u64;
+    let mut order = Order::default();
     for step in 1..=*steps {
         clock.restart();
         let cur = (step % 2) as usize;
-        let (src, dst) = w.stage(step);
+        let src = w.set(order.moved());
         if wid == 0 {
             // Nobody reads these until after the move barrier; last step's values were read
             // before the observe barrier.
@@ -129,17 +142,29 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
             w.ctl.energy.store(0.0, Relaxed);
             w.ctl.max_speed.store(0.0, Relaxed);
         }
-        binning::move_and_count(w, src, ids.clone());
+        binning::move_and_count(w, src, ids.clone(), step);
         sync(&mut clock, Phase::Move);
-        w.chunk_sum[wid].store(binning::count_sum(w, keys.clone()), Relaxed);
-        sync(&mut clock, Phase::Prefix);
-        let base: u64 = (0..wid).map(|j| w.chunk_sum[j].load(Relaxed)).sum();
-        binning::write_starts(w, keys.clone(), base, wid == t - 1);
-        sync(&mut clock, Phase::Prefix);
-        binning::scatter(w, ids.clone());
-        sync(&mut clock, Phase::Scatter);
-        binning::sort_and_gather(w, src, dst, keys.clone());
-        sync(&mut clock, Phase::Gather);
+        let sorted = binning::must_sort(w, step);
+        if wid == 0 {
+            binning::reset_moved(w, step);
+        }
+        let dst = w.set(order.resolved(sorted));
+        if sorted {
+            w.chunk_sum[wid].store(binning::count_sum(w, keys.clone()), Relaxed);
+            sync(&mut clock, Phase::Prefix);
+            let base: u64 = (0..wid).map(|j| w.chunk_sum[j].load(Relaxed)).sum();
+            binning::write_starts(w, keys.clone(), base, wid == t - 1);
+            sync(&mut clock, Phase::Prefix);
+            binning::scatter(w, ids.clone());
+            sync(&mut clock, Phase::Scatter);
+            binning::sort_and_gather(w, src, dst, keys.clone());
+            sync(&mut clock, Phase::Gather);
+        } else {
+            // No disc changed cell: the sort would be the identity. The counts are zeroed
+            // before the detection barrier, long before the next move adds to them.
+            binning::clear_counts(w, keys.clone());
+        }
+        order.advance(sorted);
 
         // SAFETY: after the prefix phase, `start` is stable.
         let bounds = unsafe { w.balance(step, t) };
@@ -277,6 +302,8 @@ fn worker(ctx: &Ctx, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
                         stop,
                         examined,
                         note: strategy.note(),
+                        set: order.moved(),
+                        sorted,
                     },
                 )
             };

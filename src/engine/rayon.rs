@@ -4,11 +4,12 @@
 //! the benchmark compares executors alone.
 
 use super::step::{Lead, StepEnd};
-use super::world::{Buffers, Layout, World};
+use super::world::{Buffers, Layout, Order, World};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
 use crate::binning;
 use crate::detect::detect_row;
 use crate::error::{Error, Result};
+use crate::real::{Precision, Real};
 use crate::resolve::SubpassWork;
 use crate::scene::Scene;
 use crate::stats::PhaseReport;
@@ -30,23 +31,35 @@ impl RayonEngine {
 
 impl Engine for RayonEngine {
     fn run(&mut self, scene: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats> {
+        match self.cfg.precision {
+            Precision::F64 => self.run_in::<f64>(scene, obs),
+            Precision::F32 => self.run_in::<f32>(scene, obs),
+        }
+    }
+}
+
+impl RayonEngine {
+    /// The run, storing and computing in `R`.
+    fn run_in<R: Real>(&self, scene: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats> {
         let cfg = &self.cfg;
         let threads = cfg.threads.max(1);
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .map_err(|e| Error::Usage(format!("cannot start {threads} rayon threads: {e}")))?;
-        let lay = Layout::new(scene, cfg);
+        let lay = Layout::new(scene, cfg)?;
         // Several chunks per thread let rayon balance; the chunking never changes the result.
         let chunks = 4 * threads;
-        let mut buf = Buffers::new(scene.n(), &lay, chunks);
+        let mut buf = Buffers::<R>::new(scene.n(), &lay, chunks);
         let steps = scene.steps;
+        let tol = crate::real::engine_tolerance::<R>(cfg.tolerance, scene);
         let w = World::new(
             scene,
             &mut buf,
             &lay,
-            cfg.tolerance,
+            tol,
             cfg.pair_limit(scene.n()),
+            cfg.shortcuts,
         );
         let need_state = obs.needs_state();
         let n_discs = w.n;
@@ -55,32 +68,44 @@ impl Engine for RayonEngine {
             records: Vec::new(),
             error: None,
         };
-        let strategy = crate::resolve::make(cfg, n_discs);
+        let strategy = crate::resolve::make::<R>(cfg, n_discs);
         let strategy = &*strategy;
         let (n, nkeys, sd) = (w.n, lay.keys(), lay.sdy);
+        let mut order = Order::default();
         for step in 1..=steps {
             // One fork-join region per step; the observer runs outside it, on this thread.
             let outcome = pool.install(|| {
-                let (src, dst) = w.stage(step);
+                let src = w.set(order.moved());
                 (0..chunks)
                     .into_par_iter()
-                    .for_each(|c| binning::move_and_count(&w, src, block(n, chunks, c)));
-                (0..chunks).into_par_iter().for_each(|c| {
-                    w.chunk_sum[c].store(binning::count_sum(&w, block(nkeys, chunks, c)), Relaxed);
-                });
-                let mut base = vec![0u64; chunks];
-                for c in 1..chunks {
-                    base[c] = base[c - 1] + w.chunk_sum[c - 1].load(Relaxed);
+                    .for_each(|c| binning::move_and_count(&w, src, block(n, chunks, c), step));
+                let sorted = binning::must_sort(&w, step);
+                binning::reset_moved(&w, step);
+                let dst = w.set(order.resolved(sorted));
+                if sorted {
+                    (0..chunks).into_par_iter().for_each(|c| {
+                        w.chunk_sum[c]
+                            .store(binning::count_sum(&w, block(nkeys, chunks, c)), Relaxed);
+                    });
+                    let mut base = vec![0u64; chunks];
+                    for c in 1..chunks {
+                        base[c] = base[c - 1] + w.chunk_sum[c - 1].load(Relaxed);
+                    }
+                    (0..chunks).into_par_iter().for_each(|c| {
+                        binning::write_starts(&w, block(nkeys, chunks, c), base[c], c == chunks - 1)
+                    });
+                    (0..chunks)
+                        .into_par_iter()
+                        .for_each(|c| binning::scatter(&w, block(n, chunks, c)));
+                    (0..chunks).into_par_iter().for_each(|c| {
+                        binning::sort_and_gather(&w, src, dst, block(nkeys, chunks, c))
+                    });
+                } else {
+                    (0..chunks)
+                        .into_par_iter()
+                        .for_each(|c| binning::clear_counts(&w, block(nkeys, chunks, c)));
                 }
-                (0..chunks).into_par_iter().for_each(|c| {
-                    binning::write_starts(&w, block(nkeys, chunks, c), base[c], c == chunks - 1)
-                });
-                (0..chunks)
-                    .into_par_iter()
-                    .for_each(|c| binning::scatter(&w, block(n, chunks, c)));
-                (0..chunks)
-                    .into_par_iter()
-                    .for_each(|c| binning::sort_and_gather(&w, src, dst, block(nkeys, chunks, c)));
+                order.advance(sorted);
                 // SAFETY: detection phase: each row is detected by exactly one task.
                 let cand: u64 = (0..sd)
                     .into_par_iter()
@@ -147,9 +172,9 @@ impl Engine for RayonEngine {
                     w.ctl.energy.store(e, Relaxed);
                     w.ctl.max_speed.store(vmax, Relaxed);
                 }
-                Some((gov, stop, examined))
+                Some((gov, stop, examined, sorted))
             });
-            let Some((gov, stop, examined)) = outcome else {
+            let Some((gov, stop, examined, sorted)) = outcome else {
                 lead.error = Some(super::too_dense(step, w.max_pairs));
                 break;
             };
@@ -164,6 +189,8 @@ impl Engine for RayonEngine {
                         stop,
                         examined,
                         note: strategy.note(),
+                        set: order.moved(),
+                        sorted,
                     },
                 )
             };

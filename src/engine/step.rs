@@ -4,6 +4,7 @@
 use super::world::World;
 use super::{OnCap, PassGovernor, RunConfig, StepInfo, StepObserver, StopReason, colliding_discs};
 use crate::error::{Error, Result};
+use crate::real::Real;
 use crate::stats::StepRecord;
 use std::sync::atomic::Ordering::Relaxed;
 
@@ -17,6 +18,10 @@ pub struct StepEnd<'g> {
     pub examined: u64,
     /// The strategy's report.
     pub note: crate::resolve::StepNote,
+    /// The disc set holding this step's order.
+    pub set: usize,
+    /// Whether the step sorted the discs (false: it reused the previous step's binning).
+    pub sorted: bool,
 }
 
 /// What the lead keeps across steps.
@@ -35,12 +40,20 @@ impl Lead<'_> {
     ///
     /// # Safety
     /// Observe phase, on one thread only, with every other worker waiting at a barrier.
-    pub unsafe fn finish_step(&mut self, w: &World, cfg: &RunConfig, step: u64, end: StepEnd) {
+    pub unsafe fn finish_step<R: Real>(
+        &mut self,
+        w: &World<R>,
+        cfg: &RunConfig,
+        step: u64,
+        end: StepEnd,
+    ) {
         let StepEnd {
             gov,
             stop,
             examined,
             note,
+            set,
+            sorted,
         } = end;
         // SAFETY: observe phase; see the function's contract.
         let scene = unsafe { w.scene() };
@@ -51,12 +64,12 @@ impl Lead<'_> {
         let mut unresolved = 0;
         if let Some(reason) = stop {
             // SAFETY: the sorted set is only read after resolution; the ids are its own.
-            let order = unsafe { w.stage(step).1.id.slice(0..w.n) };
+            let order = unsafe { w.set(set).id.slice(0..w.n) };
             let ids = rows
                 .iter()
                 .flat_map(|a| a.pairs.iter())
                 .map(|p| (order[p.a as usize], order[p.b as usize]));
-            let left = colliding_discs(scene, ids, cfg.tolerance);
+            let left = colliding_discs(scene, ids, w.tol.to_f64());
             if cfg.on_cap == OnCap::Fail {
                 self.fail(w, Error::NonConvergence(gov.failure(step, reason, left)));
                 return;
@@ -71,6 +84,7 @@ impl Lead<'_> {
             collisions: gov.collisions(),
             unresolved,
             largest_group: note.largest_group,
+            rebinned: sorted,
         };
         if cfg.stats {
             self.records.push(StepRecord {
@@ -88,7 +102,7 @@ impl Lead<'_> {
         }
     }
 
-    fn fail(&mut self, w: &World, e: Error) {
+    fn fail<R: Real>(&mut self, w: &World<R>, e: Error) {
         self.error = Some(e);
         w.ctl.abort.store(true, Relaxed);
     }

@@ -2,9 +2,10 @@
 //! per-row pair arenas and the flags of the resolve loop. Allocated once per run; every phase
 //! kernel (`binning`, `detect`, `resolve`) works on a [`World`] and a range it owns.
 
-use super::RunConfig;
+use super::{RunConfig, Shortcuts};
 use crate::detect::RowArena;
 use crate::grid::Grid;
+use crate::real::Real;
 use crate::scene::Scene;
 use crate::team::SharedSlice;
 use atomic_float::AtomicF64;
@@ -37,11 +38,20 @@ pub struct Layout {
 
 impl Layout {
     /// The layout for a scene and settings.
-    pub fn new(s: &Scene, cfg: &RunConfig) -> Self {
+    pub fn new(s: &Scene, cfg: &RunConfig) -> crate::error::Result<Self> {
         let reach = cfg.cell_radii.max(2.0) * s.r;
-        let grid = Grid::new(s.l, reach, s.n());
+        let grid = if cfg.shortcuts.sized_grid {
+            Grid::new(s.l, reach, s.n())
+        } else {
+            Grid::uncapped(s.l, reach).ok_or_else(|| {
+                crate::error::Error::Usage(format!(
+                    "--no-shortcut sized-grid: a box of side {} with cells {reach} wide needs more than 2^26 cells",
+                    s.l
+                ))
+            })?
+        };
         let (kx, ky) = cfg.strategy.group(cfg.supercell, cfg.group_width, grid.dim);
-        Self::with_groups(grid, kx, ky)
+        Ok(Self::with_groups(grid, kx, ky))
     }
 
     /// A layout of `kx x ky` supercells on `grid` (clamped to the grid).
@@ -88,25 +98,25 @@ impl Layout {
 
     /// Key of the cell holding a position.
     #[inline]
-    pub fn key_of(&self, x: f64, y: f64) -> usize {
-        self.key(self.grid.coord(x), self.grid.coord(y))
+    pub fn key_of<R: Real>(&self, x: R, y: R) -> usize {
+        self.key(self.grid.coord(x.to_f64()), self.grid.coord(y.to_f64()))
     }
 }
 
 /// One copy of the discs in the engine's own order (cell order of some step).
-pub struct SetBuf {
-    x: Vec<f64>,
-    y: Vec<f64>,
-    v: Vec<[f64; 2]>,
+pub struct SetBuf<R> {
+    x: Vec<R>,
+    y: Vec<R>,
+    v: Vec<[R; 2]>,
     id: Vec<u32>,
 }
 
-impl SetBuf {
+impl<R: Real> SetBuf<R> {
     fn new(n: usize) -> Self {
         SetBuf {
-            x: vec![0.0; n],
-            y: vec![0.0; n],
-            v: vec![[0.0; 2]; n],
+            x: vec![R::ZERO; n],
+            y: vec![R::ZERO; n],
+            v: vec![[R::ZERO; 2]; n],
             id: vec![0; n],
         }
     }
@@ -114,19 +124,19 @@ impl SetBuf {
 
 /// Shared view of a [`SetBuf`]. Velocities are interleaved: resolution reads and writes both
 /// components of a disc together, so one cache access serves both.
-pub struct DiscSet<'a> {
+pub struct DiscSet<'a, R = f64> {
     /// Positions.
-    pub x: SharedSlice<'a, f64>,
+    pub x: SharedSlice<'a, R>,
     /// See `x`.
-    pub y: SharedSlice<'a, f64>,
+    pub y: SharedSlice<'a, R>,
     /// Velocities `[vx, vy]`.
-    pub v: SharedSlice<'a, [f64; 2]>,
+    pub v: SharedSlice<'a, [R; 2]>,
     /// The id of the disc at each index.
     pub id: SharedSlice<'a, u32>,
 }
 
-impl<'a> DiscSet<'a> {
-    fn new(b: &'a mut SetBuf) -> Self {
+impl<'a, R: Real> DiscSet<'a, R> {
+    fn new(b: &'a mut SetBuf<R>) -> Self {
         DiscSet {
             x: SharedSlice::new(&mut b.x),
             y: SharedSlice::new(&mut b.y),
@@ -137,24 +147,26 @@ impl<'a> DiscSet<'a> {
 }
 
 /// Owned buffers behind a [`World`].
-pub struct Buffers {
+pub struct Buffers<R = f64> {
     pub(crate) key_of: Vec<u32>,
+    pub(crate) cell_key: Vec<u32>,
     pub(crate) counts: Vec<AtomicU32>,
     pub(crate) start: Vec<u32>,
     pub(crate) order: Vec<u32>,
-    pub(crate) sets: [SetBuf; 2],
-    pub(crate) rows: Vec<RowArena>,
+    pub(crate) sets: [SetBuf<R>; 2],
+    pub(crate) rows: Vec<RowArena<R>>,
     pub(crate) changed: Vec<AtomicU32>,
     pub(crate) row_changed: Vec<AtomicU32>,
     pub(crate) work: Vec<AtomicU64>,
     pub(crate) chunk_sum: Vec<CachePadded<AtomicU64>>,
 }
 
-impl Buffers {
+impl<R: Real> Buffers<R> {
     /// Buffers for `n` discs on `lay`, for `threads` workers.
     pub fn new(n: usize, lay: &Layout, threads: usize) -> Self {
         Buffers {
             key_of: vec![0; n],
+            cell_key: vec![0; n],
             counts: (0..lay.keys()).map(|_| AtomicU32::new(0)).collect(),
             start: vec![0; lay.keys() + 1],
             order: vec![0; n],
@@ -185,6 +197,8 @@ pub struct Control {
     pub too_dense: AtomicBool,
     /// Candidates examined in the whole step (statistics).
     pub examined: CachePadded<AtomicU64>,
+    /// Set in the move phase of step `s` (slot `s % 2`) when some disc changed cell.
+    pub moved: [AtomicBool; 2],
     /// Set by worker 0 when the run must stop (error in an observer, non-convergence).
     pub abort: AtomicBool,
     /// Sum of `vx^2 + vy^2` after the step (a diagnostic reduction, no lock).
@@ -204,6 +218,7 @@ impl Default for Control {
             too_dense: AtomicBool::new(false),
             next_row: [0, 1, 2].map(|_| CachePadded::new(std::sync::atomic::AtomicUsize::new(0))),
             abort: AtomicBool::new(false),
+            moved: [AtomicBool::new(false), AtomicBool::new(false)],
             energy: AtomicF64::new(0.0),
             max_speed: AtomicF64::new(0.0),
         }
@@ -211,19 +226,21 @@ impl Default for Control {
 }
 
 /// Shared views of the scene and the buffers for one run.
-pub struct World<'a> {
+pub struct World<'a, R = f64> {
     /// Layout of cells and supercells.
     pub lay: &'a Layout,
     /// Radius.
-    pub r: f64,
+    pub r: R,
     /// Side of the box.
-    pub l: f64,
+    pub l: R,
     /// Approach tolerance.
-    pub tol: f64,
+    pub tol: R,
     /// Number of discs.
     pub n: usize,
     /// Pair budget of a step.
     pub max_pairs: u64,
+    /// The shortcuts in force.
+    pub shortcuts: Shortcuts,
 
     scene: *const Scene,
     /// Scene arrays, by id.
@@ -234,8 +251,11 @@ pub struct World<'a> {
     pub vx: SharedSlice<'a, f64>,
     /// See `x`.
     pub vy: SharedSlice<'a, f64>,
-    /// Key of each disc's cell, by id (written in the move phase).
+    /// Key of each disc's cell, by index in the set being moved (written in the move phase).
     pub key_of: SharedSlice<'a, u32>,
+    /// Key of the cell of each sorted position of the current order (written in the gather
+    /// phase), so the move can tell whether a disc left its cell.
+    pub cell_key: SharedSlice<'a, u32>,
     /// Per-key counts, then scatter cursors.
     pub counts: &'a [AtomicU32],
     /// Start of each key's discs in the sorted order (`keys + 1` entries).
@@ -243,12 +263,11 @@ pub struct World<'a> {
     /// For each sorted position, the index of its disc in the source set (the previous
     /// step's order), by key, ascending within a key.
     pub order: SharedSlice<'a, u32>,
-    /// The discs in the engine's order. Step `s` moves `sets[(s + 1) % 2]` (the order of step
-    /// `s - 1`) and gathers it into `sets[s % 2]` (the order of step `s`), which detection and
-    /// resolution then use; the copies swap roles every step.
-    pub sets: [DiscSet<'a>; 2],
+    /// The discs in the engine's order: two copies that swap roles each time a step sorts
+    /// (see [`Order`]).
+    pub sets: [DiscSet<'a, R>; 2],
     /// One pair arena per supercell row.
-    pub rows: SharedSlice<'a, RowArena>,
+    pub rows: SharedSlice<'a, RowArena<R>>,
     /// Stamp of the last sub-pass that changed a velocity in each supercell.
     pub changed: &'a [AtomicU32],
     /// Largest `changed` stamp in each supercell row (updated with `fetch_max`: units of two
@@ -264,27 +283,29 @@ pub struct World<'a> {
 
 // SAFETY: `scene` is only dereferenced in phases where no worker writes the scene (see
 // `World::scene`); everything else is atomics or `SharedSlice`, which are Sync.
-unsafe impl Sync for World<'_> {}
+unsafe impl<R: Real> Sync for World<'_, R> {}
 
-impl<'a> World<'a> {
-    /// Views of `scene` and `buf`, with the scene copied into the source set of step 1. The
-    /// scene's vectors must not be resized while the world lives.
+impl<'a, R: Real> World<'a, R> {
+    /// Views of `scene` and `buf`, with the scene copied (rounded to `R`) into the source set
+    /// of step 1. The scene's vectors must not be resized while the world lives.
     pub fn new(
         scene: &'a mut Scene,
-        buf: &'a mut Buffers,
+        buf: &'a mut Buffers<R>,
         lay: &'a Layout,
         tol: f64,
         max_pairs: u64,
+        shortcuts: Shortcuts,
     ) -> Self {
         let n = scene.n();
         let first = &mut buf.sets[0];
-        first.x.copy_from_slice(&scene.x);
-        first.y.copy_from_slice(&scene.y);
         for i in 0..n {
-            first.v[i] = [scene.vx[i], scene.vy[i]];
+            first.x[i] = R::from_f64(scene.x[i]);
+            first.y[i] = R::from_f64(scene.y[i]);
+            first.v[i] = [R::from_f64(scene.vx[i]), R::from_f64(scene.vy[i])];
             first.id[i] = i as u32;
         }
-        let (r, l) = (scene.r, scene.l);
+        let (r, l) = (R::from_f64(scene.r), R::from_f64(scene.l));
+        let tol = R::from_f64(tol);
         let ptr: *const Scene = scene;
         World {
             lay,
@@ -293,12 +314,14 @@ impl<'a> World<'a> {
             tol,
             n,
             max_pairs,
+            shortcuts,
             scene: ptr,
             x: SharedSlice::new(&mut scene.x),
             y: SharedSlice::new(&mut scene.y),
             vx: SharedSlice::new(&mut scene.vx),
             vy: SharedSlice::new(&mut scene.vy),
             key_of: SharedSlice::new(&mut buf.key_of),
+            cell_key: SharedSlice::new(&mut buf.cell_key),
             counts: &buf.counts,
             start: SharedSlice::new(&mut buf.start),
             order: SharedSlice::new(&mut buf.order),
@@ -315,11 +338,12 @@ impl<'a> World<'a> {
         }
     }
 
-    /// The set step `step` moves and gathers from, and the one it gathers into and resolves.
+    /// Disc set `i` (0 or 1). Set 0 holds the scene before step 1. A step moves the set
+    /// holding the current order and, if it sorts, gathers it into the other one, which then
+    /// holds the current order; see [`Order`].
     #[inline]
-    pub fn stage(&self, step: u64) -> (&DiscSet<'a>, &DiscSet<'a>) {
-        let d = (step % 2) as usize;
-        (&self.sets[1 - d], &self.sets[d])
+    pub fn set(&self, i: usize) -> &DiscSet<'a, R> {
+        &self.sets[i]
     }
 
     /// The scene, in id order.
@@ -362,6 +386,30 @@ impl<'a> World<'a> {
             })
             .collect();
         split_by_weight(&weight, parts)
+    }
+}
+
+/// Which disc set holds the current order, as every worker (or the rayon driver) tracks it
+/// itself: every one takes the same decisions from the same shared flags, so they agree.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Order {
+    cur: usize,
+}
+
+impl Order {
+    /// The set the step moves (the current order).
+    pub fn moved(self) -> usize {
+        self.cur
+    }
+
+    /// The set detection and resolution use: the other set if the step sorted, else the same.
+    pub fn resolved(self, sorted: bool) -> usize {
+        if sorted { 1 - self.cur } else { self.cur }
+    }
+
+    /// After a step that sorted (or not).
+    pub fn advance(&mut self, sorted: bool) {
+        self.cur = self.resolved(sorted);
     }
 }
 
@@ -409,7 +457,7 @@ mod tests {
             group_width: Some(3),
             ..RunConfig::default()
         };
-        let lay = Layout::new(&s, &cfg);
+        let lay = Layout::new(&s, &cfg).unwrap();
         let mut seen = vec![false; lay.keys()];
         for row in 0..lay.grid.dim {
             for col in 0..lay.grid.dim {

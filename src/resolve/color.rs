@@ -13,6 +13,7 @@ use super::{Distribution, StepNote, Strategy, SubpassWork};
 use crate::detect::SPair;
 use crate::engine::world::{DiscSet, World};
 use crate::model;
+use crate::real::Real;
 use std::cell::UnsafeCell;
 use std::sync::atomic::AtomicPtr;
 use std::sync::atomic::Ordering::Relaxed;
@@ -21,19 +22,18 @@ use std::sync::atomic::Ordering::Relaxed;
 const CHUNK: usize = 1024;
 
 /// See the module documentation.
-pub struct GraphColor {
-    plan: UnsafeCell<Plan>,
+pub struct GraphColor<R> {
+    plan: UnsafeCell<Plan<R>>,
     /// `plan.clean` and `plan.changed`, taken once per step in `prepare` so that workers write
     /// elements through raw pointers and never form references to the vectors.
     clean: AtomicPtr<u32>,
     changed: AtomicPtr<u32>,
 }
 
-#[derive(Default)]
-struct Plan {
+struct Plan<R> {
     /// Colour `c` holds `pairs[start[c]..start[c + 1]]`.
     start: Vec<u32>,
-    pairs: Vec<SPair>,
+    pairs: Vec<SPair<R>>,
     walls: Vec<u32>,
     /// Per pair, then per wall disc: stamp when last found quiet (0: examine).
     clean: Vec<u32>,
@@ -46,23 +46,27 @@ struct Plan {
 // SAFETY: `plan` is written only in `prepare` (one thread, the others at a barrier); in the
 // resolve phase its vectors are read, and `clean`/`changed` are written element-wise through
 // raw pointers by the one task that owns the element in that sub-pass (see `run_task`).
-unsafe impl Sync for GraphColor {}
+unsafe impl<R: Real> Sync for GraphColor<R> {}
 
-impl GraphColor {
+impl<R: Real> GraphColor<R> {
     /// For `n` discs.
     pub fn new(_cfg: &crate::engine::RunConfig, n: usize) -> Self {
         GraphColor {
             plan: UnsafeCell::new(Plan {
+                start: Vec::new(),
+                pairs: Vec::new(),
+                walls: Vec::new(),
+                clean: Vec::new(),
                 changed: vec![0; n],
                 used: vec![0; n],
-                ..Plan::default()
+                color: Vec::new(),
             }),
             clean: AtomicPtr::new(std::ptr::null_mut()),
             changed: AtomicPtr::new(std::ptr::null_mut()),
         }
     }
 
-    fn plan(&self) -> &Plan {
+    fn plan(&self) -> &Plan<R> {
         // SAFETY: only read outside `prepare`; `clean` and `changed` are never read through it.
         unsafe { &*self.plan.get() }
     }
@@ -72,17 +76,17 @@ impl GraphColor {
     }
 }
 
-impl Strategy for GraphColor {
+impl<R: Real> Strategy<R> for GraphColor<R> {
     fn has_prepare(&self) -> bool {
         true
     }
 
-    unsafe fn prepare(&self, w: &World, _set: &DiscSet) {
+    unsafe fn prepare(&self, w: &World<R>, _set: &DiscSet<R>) {
         // SAFETY: one thread, everyone else at a barrier (the function's contract).
         let plan = unsafe { &mut *self.plan.get() };
         // SAFETY: as above; the arenas are read-only after detection.
         let rows = unsafe { w.rows.slice(0..w.rows.len()) };
-        let all: Vec<SPair> = rows.iter().flat_map(|a| a.pairs.iter().copied()).collect();
+        let all: Vec<SPair<R>> = rows.iter().flat_map(|a| a.pairs.iter().copied()).collect();
         plan.walls.clear();
         plan.walls
             .extend(rows.iter().flat_map(|a| a.walls.iter().copied()));
@@ -158,7 +162,7 @@ impl Strategy for GraphColor {
         1 + self.colors()
     }
 
-    fn tasks(&self, _w: &World, sub: usize) -> usize {
+    fn tasks(&self, _w: &World<R>, sub: usize) -> usize {
         let p = self.plan();
         let len = if sub == 0 {
             p.walls.len()
@@ -174,8 +178,8 @@ impl Strategy for GraphColor {
 
     unsafe fn run_task(
         &self,
-        w: &World,
-        set: &DiscSet,
+        w: &World<R>,
+        set: &DiscSet<R>,
         sub: usize,
         task: usize,
         stamp: u32,
@@ -184,6 +188,7 @@ impl Strategy for GraphColor {
         let p = self.plan();
         let (clean, changed) = (self.clean.load(Relaxed), self.changed.load(Relaxed));
         let (r, l, tol) = (w.r, w.l, w.tol);
+        let skip = w.shortcuts.skip_quiet;
         let mut work = SubpassWork::default();
         // SAFETY (every access below): resolve phase. In the wall sub-pass each wall disc is in
         // one task only; in a colour's sub-pass no two pairs share a disc. So the velocities,
@@ -197,7 +202,7 @@ impl Strategy for GraphColor {
                 for k in lo..hi {
                     let a = p.walls[k] as usize;
                     let slot = clean.add(p.pairs.len() + k);
-                    if *slot >= *changed.add(a) {
+                    if skip && *slot >= *changed.add(a) {
                         continue;
                     }
                     work.examined += 1;
@@ -218,7 +223,7 @@ impl Strategy for GraphColor {
                     let q = &p.pairs[k];
                     let (a, b) = (q.a as usize, q.b as usize);
                     let slot = clean.add(k);
-                    if *slot >= (*changed.add(a)).max(*changed.add(b)) {
+                    if skip && *slot >= (*changed.add(a)).max(*changed.add(b)) {
                         continue;
                     }
                     work.examined += 1;

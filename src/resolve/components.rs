@@ -15,26 +15,26 @@ use crate::detect::SPair;
 use crate::engine::world::{DiscSet, World};
 use crate::engine::{PassGovernor, RunConfig, StopReason, Verdict};
 use crate::model;
+use crate::real::Real;
 use std::cell::UnsafeCell;
 use std::sync::atomic::Ordering::{AcqRel, Acquire, Relaxed};
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU32};
 
 /// See the module documentation.
-pub struct Components {
+pub struct Components<R> {
     cfg: RunConfig,
     /// Union-find parents by sorted position; the identity between steps.
     parent: Vec<AtomicU32>,
-    plan: UnsafeCell<Plan>,
+    plan: UnsafeCell<Plan<R>>,
     /// 0, or 1 + the `StopReason` of a component that did not converge (1 cap, 2 stall).
     failed: AtomicU8,
 }
 
-#[derive(Default)]
-struct Plan {
+struct Plan<R> {
     /// Component indices, most pairs first (so the dynamic hand-out starts with the longest).
     order: Vec<u32>,
     pair_start: Vec<u32>,
-    pairs: Vec<SPair>,
+    pairs: Vec<SPair<R>>,
     wall_start: Vec<u32>,
     walls: Vec<u32>,
     done: Vec<AtomicBool>,
@@ -45,17 +45,23 @@ struct Plan {
 
 // SAFETY: `plan` is written only in `prepare`, by one thread while every other waits at a
 // barrier, and only read (plus its atomics) in the resolve phase; `parent` is atomics.
-unsafe impl Sync for Components {}
+unsafe impl<R: Real> Sync for Components<R> {}
 
-impl Components {
+impl<R: Real> Components<R> {
     /// For `n` discs.
     pub fn new(cfg: &RunConfig, n: usize) -> Self {
         Components {
             cfg: cfg.clone(),
             parent: (0..n as u32).map(AtomicU32::new).collect(),
             plan: UnsafeCell::new(Plan {
+                order: Vec::new(),
+                pair_start: Vec::new(),
+                pairs: Vec::new(),
+                wall_start: Vec::new(),
+                walls: Vec::new(),
+                done: Vec::new(),
+                largest: 0,
                 comp_of: vec![u32::MAX; n],
-                ..Plan::default()
             }),
             failed: AtomicU8::new(0),
         }
@@ -93,14 +99,14 @@ impl Components {
         }
     }
 
-    fn plan(&self) -> &Plan {
+    fn plan(&self) -> &Plan<R> {
         // SAFETY: read-only outside `prepare` (see the Sync impl).
         unsafe { &*self.plan.get() }
     }
 }
 
-impl Strategy for Components {
-    unsafe fn after_detect(&self, w: &World, _set: &DiscSet, rows: std::ops::Range<usize>) {
+impl<R: Real> Strategy<R> for Components<R> {
+    unsafe fn after_detect(&self, w: &World<R>, _set: &DiscSet<R>, rows: std::ops::Range<usize>) {
         for row in rows {
             // SAFETY: detection phase: this worker owns these rows of the arenas.
             let arena = unsafe { &w.rows.slice(row..row + 1)[0] };
@@ -114,7 +120,7 @@ impl Strategy for Components {
         true
     }
 
-    unsafe fn prepare(&self, w: &World, _set: &DiscSet) {
+    unsafe fn prepare(&self, w: &World<R>, _set: &DiscSet<R>) {
         // SAFETY: one thread, everyone else at a barrier (the function's contract).
         let plan = unsafe { &mut *self.plan.get() };
         // SAFETY: as above; the arenas are read-only after detection.
@@ -122,7 +128,7 @@ impl Strategy for Components {
         self.failed.store(0, Relaxed);
         // Number components by first appearance in detection order (deterministic).
         let mut counts: Vec<(u32, u32)> = Vec::new(); // (pairs, walls) per component
-        let id = |plan: &mut Plan, counts: &mut Vec<(u32, u32)>, disc: u32| -> usize {
+        let id = |plan: &mut Plan<R>, counts: &mut Vec<(u32, u32)>, disc: u32| -> usize {
             let root = self.find(disc) as usize;
             if plan.comp_of[root] == u32::MAX {
                 plan.comp_of[root] = counts.len() as u32;
@@ -187,7 +193,7 @@ impl Strategy for Components {
         1
     }
 
-    fn tasks(&self, _w: &World, _sub: usize) -> usize {
+    fn tasks(&self, _w: &World<R>, _sub: usize) -> usize {
         self.plan().order.len()
     }
 
@@ -197,8 +203,8 @@ impl Strategy for Components {
 
     unsafe fn run_task(
         &self,
-        w: &World,
-        set: &DiscSet,
+        w: &World<R>,
+        set: &DiscSet<R>,
         _sub: usize,
         task: usize,
         _stamp: u32,

@@ -6,6 +6,7 @@ pub mod components;
 pub mod supercell;
 
 use crate::engine::world::{DiscSet, World};
+use crate::real::Real;
 
 /// What one worker did in one sub-pass.
 #[derive(Clone, Copy, Debug, Default)]
@@ -87,7 +88,7 @@ pub enum RowSchedule {
 }
 
 /// The strategy for `cfg` and `n` discs.
-pub fn make(cfg: &crate::engine::RunConfig, n: usize) -> Box<dyn Strategy> {
+pub fn make<R: Real>(cfg: &crate::engine::RunConfig, n: usize) -> Box<dyn Strategy<R>> {
     match cfg.strategy {
         StrategyKind::Cell | StrategyKind::Supercell | StrategyKind::Rows => {
             Box::new(supercell::Supercell)
@@ -122,20 +123,21 @@ pub struct StepNote {
 /// separated by barriers; a sub-pass is a set of tasks that share no disc, so workers run them
 /// at the same time without locks, and the order of tasks inside a sub-pass cannot change the
 /// result. Every strategy is therefore deterministic for any number of threads.
-pub trait Strategy: Sync {
+pub trait Strategy<R: Real>: Sync {
     /// Work for the worker that detected supercell rows `rows`, right after detecting them
     /// (before the detection barrier).
     ///
     /// # Safety
     /// Detection phase: the calling worker owns `rows` of the arenas.
-    unsafe fn after_detect(&self, _w: &World, _set: &DiscSet, _rows: std::ops::Range<usize>) {}
+    unsafe fn after_detect(&self, _w: &World<R>, _set: &DiscSet<R>, _rows: std::ops::Range<usize>) {
+    }
 
     /// Work for one thread after the detection barrier, before the first pass (followed by a
     /// barrier when [`Self::has_prepare`]).
     ///
     /// # Safety
     /// Only one thread runs it, while the others wait at a barrier.
-    unsafe fn prepare(&self, _w: &World, _set: &DiscSet) {}
+    unsafe fn prepare(&self, _w: &World<R>, _set: &DiscSet<R>) {}
 
     /// Whether [`Self::prepare`] does anything (so drivers can skip its barrier).
     fn has_prepare(&self) -> bool {
@@ -146,7 +148,7 @@ pub trait Strategy: Sync {
     fn subpasses(&self) -> usize;
 
     /// Tasks in sub-pass `sub`.
-    fn tasks(&self, w: &World, sub: usize) -> usize;
+    fn tasks(&self, w: &World<R>, sub: usize) -> usize;
 
     /// How the tasks are handed out.
     fn distribution(&self) -> Distribution;
@@ -159,8 +161,8 @@ pub trait Strategy: Sync {
     /// Resolve phase: the calling worker alone runs `task` in this sub-pass.
     unsafe fn run_task(
         &self,
-        w: &World,
-        set: &DiscSet,
+        w: &World<R>,
+        set: &DiscSet<R>,
         sub: usize,
         task: usize,
         stamp: u32,

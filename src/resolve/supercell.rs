@@ -17,6 +17,7 @@ use crate::detect::UNITS;
 use crate::engine::world::{DiscSet, World};
 use crate::grid::FORWARD;
 use crate::model;
+use crate::real::Real;
 use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 
@@ -27,12 +28,12 @@ pub struct Supercell;
 /// Sub-passes per pass: inside, then the four forward directions in two parities.
 pub const SUBPASSES: usize = 1 + 2 * FORWARD.len();
 
-impl Strategy for Supercell {
+impl<R: Real> Strategy<R> for Supercell {
     fn subpasses(&self) -> usize {
         SUBPASSES
     }
 
-    fn tasks(&self, w: &World, _sub: usize) -> usize {
+    fn tasks(&self, w: &World<R>, _sub: usize) -> usize {
         w.lay.sdy
     }
 
@@ -42,8 +43,8 @@ impl Strategy for Supercell {
 
     unsafe fn run_task(
         &self,
-        w: &World,
-        set: &DiscSet,
+        w: &World<R>,
+        set: &DiscSet<R>,
         sub: usize,
         task: usize,
         stamp: u32,
@@ -60,10 +61,10 @@ impl Supercell {
     /// # Safety
     /// Resolve phase: the calling worker owns row `row` for this sub-pass, and every other row
     /// of the sub-pass is run by at most one worker.
-    unsafe fn run_row(
+    unsafe fn run_row<R: Real>(
         &self,
-        w: &World,
-        set: &DiscSet,
+        w: &World<R>,
+        set: &DiscSet<R>,
         row: usize,
         sub: usize,
         stamp: u32,
@@ -93,12 +94,13 @@ impl Supercell {
             } else {
                 0
             });
-        if arena.row_clean[sub] >= reach {
+        let skip = w.shortcuts.skip_quiet;
+        if skip && arena.row_clean[sub] >= reach {
             return work;
         }
         let mut jobs: [Job; BATCH] = std::array::from_fn(|_| Job::default());
         // SAFETY: the caller's contract (this row, this sub-pass), passed on to each batch.
-        let run = |arena: &mut crate::detect::RowArena,
+        let run = |arena: &mut crate::detect::RowArena<R>,
                    jobs: &mut [Job],
                    work: &mut SubpassWork| unsafe {
             flush(w, set, arena, jobs, row, stamp, backward, work)
@@ -121,7 +123,7 @@ impl Supercell {
             let t = ((row as isize + dr) as usize) * sdx + (sc as isize + dc) as usize;
             let ci = sc * UNITS + unit;
             let last_change = w.changed[s].load(Relaxed).max(w.changed[t].load(Relaxed));
-            if arena.clean[ci] >= last_change {
+            if skip && arena.clean[ci] >= last_change {
                 continue;
             }
             jobs[n] = Job {
@@ -230,10 +232,10 @@ impl<'j> Stream<'j> {
 /// # Safety
 /// As [`Strategy::run_row`]: the caller owns this row for the sub-pass.
 #[allow(clippy::too_many_arguments)]
-unsafe fn flush(
-    w: &World,
-    set: &DiscSet,
-    arena: &mut crate::detect::RowArena,
+unsafe fn flush<R: Real>(
+    w: &World<R>,
+    set: &DiscSet<R>,
+    arena: &mut crate::detect::RowArena<R>,
     jobs: &mut [Job],
     row: usize,
     stamp: u32,

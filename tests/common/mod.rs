@@ -4,6 +4,7 @@
 use collide::engine::{EngineKind, RunConfig};
 use collide::format::read_scene;
 use collide::scene::Scene;
+use collide::scenegen::{GenParams, generate};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -102,4 +103,20 @@ pub fn assert_same(a: &Scene, b: &Scene, what: &str) {
             "{what}: disc {i} differs: {p:?} vs {q:?}"
         );
     }
+}
+
+/// A dense corner rush, small enough for a test: 4000 discs, density 0.9, 40 steps.
+pub fn dense() -> Scene {
+    let p = GenParams {
+        n: 4000,
+        l: 2830,
+        r: 24,
+        steps: 40,
+        vmin: 2.0,
+        vmax: 5.0,
+        seed: 3,
+    };
+    let s = generate(&p);
+    assert!(s.density() > 0.85, "density {}", s.density());
+    s
 }

@@ -1,0 +1,153 @@
+//! The floating-point type the engines store and compute in (`--precision f64|f32`).
+//!
+//! Every kernel of the parallel engines (move, binning, detection, every resolution strategy)
+//! and the collision rules in [`crate::model`] are written once, generic over [`Real`], and
+//! compiled for both types; single precision is not a copy of the engine. The scene, the file
+//! formats and the validator stay in f64: the engine converts at its edges (once when it starts,
+//! and when it writes the state back in id order).
+
+use std::fmt::Debug;
+use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub, SubAssign};
+
+/// A floating-point type an engine can run in.
+pub trait Real:
+    Copy
+    + Send
+    + Sync
+    + Default
+    + PartialOrd
+    + Debug
+    + 'static
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+    + SubAssign
+{
+    /// 0.
+    const ZERO: Self;
+    /// 1.
+    const ONE: Self;
+    /// 2.
+    const TWO: Self;
+    /// The spacing of values at 1 (machine epsilon), as an f64.
+    const EPSILON: f64;
+    /// The name used on the command line.
+    const NAME: &'static str;
+    /// Whether a collision whose resolution leaves every velocity unchanged counts as quiet.
+    /// In f32 a pair can approach at `-1e-7` while the correction `s (dx, dy)` is below half
+    /// the spacing of its velocities: the rule then changes nothing, and counting it as a
+    /// collision would keep the pass loop going for ever (measured: rush-100k-0.9 jammed at
+    /// step 56). f64 keeps the model's rule to the letter.
+    const NOOP_IS_QUIET: bool;
+    /// The nearest value of this type.
+    fn from_f64(v: f64) -> Self;
+    /// The exact f64 value.
+    fn to_f64(self) -> f64;
+    /// Absolute value.
+    fn abs(self) -> Self;
+    /// The smaller of two values.
+    fn min(self, other: Self) -> Self;
+    /// The larger of two values.
+    fn max(self, other: Self) -> Self;
+}
+
+macro_rules! real {
+    ($t:ty, $name:literal, $noop:literal) => {
+        impl Real for $t {
+            const ZERO: Self = 0.0;
+            const ONE: Self = 1.0;
+            const TWO: Self = 2.0;
+            const EPSILON: f64 = <$t>::EPSILON as f64;
+            const NAME: &'static str = $name;
+            const NOOP_IS_QUIET: bool = $noop;
+            #[inline(always)]
+            fn from_f64(v: f64) -> Self {
+                v as $t
+            }
+            #[inline(always)]
+            fn to_f64(self) -> f64 {
+                self as f64
+            }
+            #[inline(always)]
+            fn abs(self) -> Self {
+                <$t>::abs(self)
+            }
+            #[inline(always)]
+            fn min(self, other: Self) -> Self {
+                <$t>::min(self, other)
+            }
+            #[inline(always)]
+            fn max(self, other: Self) -> Self {
+                <$t>::max(self, other)
+            }
+        }
+    };
+}
+
+real!(f64, "f64", false);
+real!(f32, "f32", true);
+
+/// The precision chosen with `--precision`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Precision {
+    /// Double precision: the exact model (default).
+    #[default]
+    F64,
+    /// Single precision storage and arithmetic: half the memory traffic, coarser results.
+    F32,
+}
+
+impl Precision {
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F64 => f64::NAME,
+            Precision::F32 => f32::NAME,
+        }
+    }
+}
+
+/// The approach tolerance an engine in `R` uses for a scene, given the asked-for `tol`.
+///
+/// In f32 a velocity is only held to about `eps |v|`, so an approach speed `dot = dv . d` is
+/// only settled to about `eps |v| r` (measured on rush-100k-0.9: at the model's 1e-7 the pass
+/// loop never settles and the jam detector ends the run at step 80; from 1e-6 up it converges).
+/// The floor `eps * r * vmax` (vmax: the scene's largest initial speed) is 2.9e-5 there. f64
+/// keeps the asked-for tolerance: the exact model.
+pub fn engine_tolerance<R: Real>(tol: f64, scene: &crate::scene::Scene) -> f64 {
+    if !R::NOOP_IS_QUIET {
+        return tol;
+    }
+    let vmax = scene
+        .vx
+        .iter()
+        .zip(&scene.vy)
+        .map(|(a, b)| a.hypot(*b))
+        .fold(0.0, f64::max);
+    let floor = R::EPSILON * scene.r * vmax;
+    if floor.is_finite() {
+        tol.max(floor)
+    } else {
+        tol
+    }
+}
+
+/// Spacing of `T` values near `x` (the size of one step of the last bit), as an f64.
+pub fn spacing<T: Real>(x: f64) -> f64 {
+    x.abs() * T::EPSILON
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn conversions_round_to_nearest() {
+        assert_eq!(f32::from_f64(0.1).to_f64(), 0.1f32 as f64);
+        assert_eq!(f64::from_f64(0.1), 0.1);
+        assert!(spacing::<f32>(20000.0) > 1e-3 && spacing::<f64>(20000.0) < 1e-11);
+    }
+}
