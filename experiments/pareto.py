@@ -3,7 +3,8 @@
 setting, a CSV and Pareto charts drawn by `collide chart`.
 
 Knobs: the approach tolerance (the model's 1e-7 up to the validator's 1e-4), a cap on passes
-per step with `--on-cap continue`, and sub-stepping (k moves of v/k, measured against k = 64).
+per step with `--on-cap continue`, sub-stepping (k moves of v/k, measured against k = 64), and
+the precision (f64, f32; f32 also with 4 sub-steps).
 Accuracy: discs still colliding after a step under the validator's definite test and under the
 tight 1e-7 test (worst step), the deepest overlap, the energy drift, and for sub-stepping the
 RMS distance of the final positions from the k = 64 run.
@@ -53,6 +54,8 @@ def main():
     settings = [("tolerance", v, ["--tolerance", str(v)]) for v in [1e-7, 1e-6, 1e-5, 1e-4]]
     settings += [("max-passes", v, ["--max-passes", str(v), "--on-cap", "continue"]) for v in [2, 5, 10, 20, 50, 100, 1000000]]
     settings += [("substeps", v, ["--substeps", str(v)]) for v in [1, 2, 4, 8, 16]]
+    settings += [("precision", v, ["--precision", v]) for v in ["f64", "f32"]]
+    settings += [("f32+substeps", v, ["--precision", "f32", "--substeps", str(v)]) for v in [4]]
     for knob, value, extra in settings:
         wall, s, out = run(scene, extra, a.reps, tmp)
         acc = s["accuracy"]
