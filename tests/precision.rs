@@ -4,6 +4,7 @@
 mod common;
 use collide::engine::{EngineKind, RunConfig};
 use collide::real::Precision;
+use collide::resolve::StrategyKind;
 use common::*;
 
 fn f32_cfg(threads: usize) -> RunConfig {
@@ -24,7 +25,20 @@ fn f32_validates_on_the_shared_inputs() {
             run_checked(&s, kind, &f32_cfg(2));
         }
     }
-    run_checked(&dense(), EngineKind::Pinned, &f32_cfg(3));
+    let d = dense();
+    for strategy in [
+        StrategyKind::Cell,
+        StrategyKind::Supercell,
+        StrategyKind::Rows,
+        StrategyKind::Components,
+        StrategyKind::GraphColor,
+    ] {
+        let c = RunConfig {
+            strategy,
+            ..f32_cfg(3)
+        };
+        run_checked(&d, EngineKind::Pinned, &c);
+    }
 }
 
 #[test]
