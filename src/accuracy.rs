@@ -81,12 +81,9 @@ pub fn precision_check(s: &Scene, p: Precision) -> std::result::Result<Vec<Strin
             .chain(&s.y)
             .map(|v| v.abs())
             .fold(s.l.abs(), f64::max);
-    let eps = match p {
-        Precision::F64 => f64::EPSILON,
-        Precision::F32 => f32::EPSILON as f64,
-    };
+    let eps = p.spacing(1.0);
     let name = p.name();
-    let spacing = eps * top;
+    let spacing = p.spacing(top);
     // f32 also overflows to infinity beyond 3.4e38; treat that as no spacing at all.
     let fine = spacing <= 1e-3 * s.r && (p == Precision::F64 || top <= f32::MAX as f64);
     let coarse = !fine;
@@ -108,11 +105,7 @@ pub fn precision_check(s: &Scene, p: Precision) -> std::result::Result<Vec<Strin
         ));
     }
     if p == Precision::F32 {
-        let vmax =
-            s.vx.iter()
-                .zip(&s.vy)
-                .map(|(a, b)| a.hypot(*b))
-                .fold(0.0, f64::max);
+        let vmax = s.max_speed();
         let d2_err = 1.5 * eps * 4.0 * s.r * s.r;
         let dot_err = 2.0 * eps * (2.0 * s.r) * (2.0 * vmax);
         if d2_err > 1e-7 || dot_err > 1e-4 {

@@ -108,6 +108,14 @@ impl Precision {
             Precision::F32 => f32::NAME,
         }
     }
+
+    /// Spacing of values of this precision near `x`.
+    pub fn spacing(self, x: f64) -> f64 {
+        match self {
+            Precision::F64 => spacing::<f64>(x),
+            Precision::F32 => spacing::<f32>(x),
+        }
+    }
 }
 
 /// The approach tolerance an engine in `R` uses for a scene, given the asked-for `tol`.
@@ -121,13 +129,7 @@ pub fn engine_tolerance<R: Real>(tol: f64, scene: &crate::scene::Scene) -> f64 {
     if !R::NOOP_IS_QUIET {
         return tol;
     }
-    let vmax = scene
-        .vx
-        .iter()
-        .zip(&scene.vy)
-        .map(|(a, b)| a.hypot(*b))
-        .fold(0.0, f64::max);
-    let floor = R::EPSILON * scene.r * vmax;
+    let floor = R::EPSILON * scene.r * scene.max_speed();
     if floor.is_finite() {
         tol.max(floor)
     } else {

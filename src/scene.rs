@@ -70,4 +70,13 @@ impl Scene {
             .map(|(a, b)| a * a + b * b)
             .sum()
     }
+
+    /// The largest speed `|v|` of any disc (0 for no discs).
+    pub fn max_speed(&self) -> f64 {
+        self.vx
+            .iter()
+            .zip(&self.vy)
+            .map(|(a, b)| a.hypot(*b))
+            .fold(0.0, f64::max)
+    }
 }
