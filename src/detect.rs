@@ -54,6 +54,9 @@ pub struct RowArena<R = f64> {
     /// Per sub-pass: stamp at which a scan of the whole row found nothing to resolve, so the
     /// row can be passed over until a supercell it reaches changes (0: scan it).
     pub row_clean: Vec<u32>,
+    /// Per sub-pass: whether few of the pairs the row examined last time collided, so the
+    /// next time it resolves them with the jumping coding (see `model::resolve_pair_as`).
+    pub sparse: Vec<bool>,
 }
 
 impl<R: Real> RowArena<R> {
@@ -64,6 +67,7 @@ impl<R: Real> RowArena<R> {
             wall_end: vec![0; sd],
             clean: vec![0; sd * UNITS],
             row_clean: vec![0; crate::resolve::supercell::SUBPASSES],
+            sparse: vec![false; crate::resolve::supercell::SUBPASSES],
             ..RowArena::default()
         }
     }
@@ -125,6 +129,7 @@ pub unsafe fn detect_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) ->
     arena.walls.clear();
     arena.clean.fill(0);
     arena.row_clean.fill(0);
+    arena.sparse.fill(false);
     w.row_changed[row].store(1, Relaxed);
     let (r, l) = (w.r, w.l);
     let (kxi, kyi) = (kx as isize, ky as isize);

@@ -52,10 +52,43 @@ pub trait Real:
     fn min(self, other: Self) -> Self;
     /// The larger of two values.
     fn max(self, other: Self) -> Self;
+    /// `self * m` if `self < bound`, else +0.0, with a compare mask rather than a jump.
+    ///
+    /// About half the pairs examined in a dense pile collide, so a jump on the test mispredicts
+    /// about as often as it is taken. Written as an `if`, or even as an integer bit mask,
+    /// LLVM turns the select back into a jump; the SSE compare-and-mask keeps it branch-free,
+    /// and made the dense 100k scene's resolution 1.4x faster (`notes/design.md`).
+    fn mul_if_below(self, m: Self, bound: Self) -> Self;
+}
+
+#[cfg(target_arch = "x86_64")]
+macro_rules! select_below {
+    (f64, $x:expr, $m:expr, $b:expr) => {{
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is part of the x86_64 baseline.
+        unsafe {
+            let mask = _mm_cmplt_sd(_mm_set_sd($x), _mm_set_sd($b));
+            _mm_cvtsd_f64(_mm_and_pd(mask, _mm_set_sd($x * $m)))
+        }
+    }};
+    (f32, $x:expr, $m:expr, $b:expr) => {{
+        use std::arch::x86_64::*;
+        // SAFETY: SSE is part of the x86_64 baseline.
+        unsafe {
+            let mask = _mm_cmplt_ss(_mm_set_ss($x), _mm_set_ss($b));
+            _mm_cvtss_f32(_mm_and_ps(mask, _mm_set_ss($x * $m)))
+        }
+    }};
+}
+#[cfg(not(target_arch = "x86_64"))]
+macro_rules! select_below {
+    ($t:ty, $x:expr, $m:expr, $b:expr) => {
+        if $x < $b { $x * $m } else { 0.0 }
+    };
 }
 
 macro_rules! real {
-    ($t:ty, $name:literal, $noop:literal) => {
+    ($t:tt, $name:literal, $noop:literal) => {
         impl Real for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
@@ -82,6 +115,10 @@ macro_rules! real {
             #[inline(always)]
             fn max(self, other: Self) -> Self {
                 <$t>::max(self, other)
+            }
+            #[inline(always)]
+            fn mul_if_below(self, m: Self, bound: Self) -> Self {
+                select_below!($t, self, m, bound)
             }
         }
     };
@@ -151,5 +188,33 @@ mod tests {
         assert_eq!(f32::from_f64(0.1).to_f64(), 0.1f32 as f64);
         assert_eq!(f64::from_f64(0.1), 0.1);
         assert!(spacing::<f32>(20000.0) > 1e-3 && spacing::<f64>(20000.0) < 1e-11);
+    }
+
+    /// The masked select is exactly `if x < b { x * m } else { 0 }`, including its edges.
+    fn select_matches_the_if<R: Real + std::fmt::Debug>() {
+        let v = |x: f64| R::from_f64(x);
+        for (x, m, b) in [
+            (-2.0, 0.25, -1e-7),
+            (-1e-7, 3.0, -1e-7),
+            (0.0, 3.0, -1e-7),
+            (5.0, 3.0, -1e-7),
+            (-3.0, 0.0, 0.0),
+            (f64::NAN, 1.0, 0.0),
+            (-1e300, 1e-300, 0.0),
+        ] {
+            let (x, m, b) = (v(x), v(m), v(b));
+            let want = if x < b { x * m } else { R::ZERO };
+            assert_eq!(
+                x.mul_if_below(m, b).to_f64().to_bits(),
+                want.to_f64().to_bits(),
+                "{x:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn masked_select_is_the_plain_select() {
+        select_matches_the_if::<f64>();
+        select_matches_the_if::<f32>();
     }
 }

@@ -83,8 +83,14 @@ impl Engine for ReferenceEngine {
                     let (a, b) = (a as usize, b as usize);
                     let g = PairGeom::new(s.x[a], s.y[a], s.x[b], s.y[b]);
                     let (mut v1x, mut v1y, mut v2x, mut v2y) = (s.vx[a], s.vy[a], s.vx[b], s.vy[b]);
-                    hits += model::resolve_pair(&g, (&mut v1x, &mut v1y), (&mut v2x, &mut v2y), tol)
-                        as u64;
+                    // The plain coding with a jump: the yardstick stays the straightforward
+                    // program (and on its random order the mask gains nothing, measured).
+                    hits += model::resolve_pair_as::<f64, false>(
+                        &g,
+                        (&mut v1x, &mut v1y),
+                        (&mut v2x, &mut v2y),
+                        tol,
+                    ) as u64;
                     s.vx[a] = v1x;
                     s.vy[a] = v1y;
                     s.vx[b] = v2x;

@@ -103,7 +103,7 @@ impl Supercell {
         let run = |arena: &mut crate::detect::RowArena<R>,
                    jobs: &mut [Job],
                    work: &mut SubpassWork| unsafe {
-            flush(w, set, arena, jobs, row, stamp, backward, work)
+            flush(w, set, arena, jobs, row, sub, stamp, backward, work)
         };
         let mut n = 0;
         for i in 0..sdx {
@@ -142,9 +142,16 @@ impl Supercell {
         }
         run(arena, &mut jobs[..n], &mut work);
         arena.row_clean[sub] = if work.hits == 0 { stamp } else { 0 };
+        // The coding only changes speed, never bits, so any rule is deterministic; this one
+        // follows the row's own last hit rate.
+        arena.sparse[sub] = work.hits * SPARSE_BELOW < work.examined;
         work
     }
 }
+
+/// A row whose last run collided on fewer than one examined pair in this many resolves its
+/// pairs with a jump instead of a mask (measured in `notes/design.md`, "Pair rule coding").
+const SPARSE_BELOW: u64 = 6;
 
 /// Units collected before they are resolved together.
 const BATCH: usize = 32;
@@ -162,72 +169,12 @@ struct Job {
     hits: u64,
 }
 
-/// One stream of work: the pairs of some jobs, one job after another, in the sweep's order.
-struct Stream<'j> {
-    jobs: &'j mut [Job],
-    k: usize,
-    pos: usize,
-    backward: bool,
-}
-
-impl<'j> Stream<'j> {
-    fn new(jobs: &'j mut [Job], backward: bool) -> Self {
-        let mut s = Stream {
-            jobs,
-            k: 0,
-            pos: 0,
-            backward,
-        };
-        s.enter();
-        s
-    }
-
-    /// Position on the first pair of job `k` (skipping jobs without pairs).
-    fn enter(&mut self) {
-        while let Some(j) = self.jobs.get(self.k) {
-            if !j.pairs.is_empty() {
-                self.pos = if self.backward {
-                    j.pairs.end - 1
-                } else {
-                    j.pairs.start
-                };
-                return;
-            }
-            self.k += 1;
-        }
-    }
-
-    /// The next pair and the job it belongs to, or None at the end.
-    #[inline(always)]
-    fn next(&mut self) -> Option<(usize, &mut Job)> {
-        let k = self.k;
-        let j = self.jobs.get_mut(k)?;
-        let p = self.pos;
-        let done = if self.backward {
-            p == j.pairs.start
-        } else {
-            p + 1 == j.pairs.end
-        };
-        if done {
-            self.k += 1;
-            self.enter();
-        } else if self.backward {
-            self.pos -= 1;
-        } else {
-            self.pos += 1;
-        }
-        Some((p, &mut self.jobs[k]))
-    }
-}
-
 /// Resolve a batch of dirty units of one row and one sub-pass, then update their stamps.
 ///
-/// Units of one sub-pass share no disc, so the order *between* units cannot change the result;
-/// only the order *inside* each unit matters. The batch is therefore split into two streams of
-/// about equal length, and the streams advance one pair each in turn. Each pair's update waits
-/// on the velocities the pair before it stored (Gauss-Seidel), so one stream alone leaves the
-/// core idle most of the time; two independent chains keep it busy. The result is bit-for-bit
-/// that of resolving the units one after another.
+/// Each unit's pairs run in a plain loop over their contiguous geometry. (Two interleaved
+/// streams of units, meant to overlap the Gauss-Seidel dependency chains, gained nothing: the
+/// core's out-of-order window already overlaps pairs that share no disc, and the stream
+/// bookkeeping cost a third more instructions per pair; see `notes/design.md`.)
 ///
 /// # Safety
 /// As [`Strategy::run_row`]: the caller owns this row for the sub-pass.
@@ -238,6 +185,7 @@ unsafe fn flush<R: Real>(
     arena: &mut crate::detect::RowArena<R>,
     jobs: &mut [Job],
     row: usize,
+    sub: usize,
     stamp: u32,
     backward: bool,
     work: &mut SubpassWork,
@@ -261,16 +209,7 @@ unsafe fn flush<R: Real>(
         hit as u64
     };
     let pairs = &arena.pairs;
-    let pair = |i: usize| unsafe {
-        let p = pairs.get_unchecked(i);
-        let (a, b) = (p.a as usize, p.b as usize);
-        let ([mut ax, mut ay], [mut bx, mut by]) = (set.v.get(a), set.v.get(b));
-        let hit = model::resolve_pair(&p.g, (&mut ax, &mut ay), (&mut bx, &mut by), tol);
-        // Stored either way: a branch here would mispredict as often as the test itself.
-        set.v.set(a, [ax, ay]);
-        set.v.set(b, [bx, by]);
-        hit as u64
-    };
+    let sparse = arena.sparse[sub];
     // Walls come first in a forward unit and last in a backward one.
     let walls = |jobs: &mut [Job]| {
         for j in jobs.iter_mut() {
@@ -285,31 +224,17 @@ unsafe fn flush<R: Real>(
     if !backward {
         walls(jobs);
     }
-    {
-        // Split in order at the half-way point of the pairs.
-        let total: usize = jobs.iter().map(|j| j.pairs.len()).sum();
-        let mut acc = 0;
-        let half = jobs
-            .iter()
-            .position(|j| {
-                let past = 2 * acc >= total;
-                acc += j.pairs.len();
-                past
-            })
-            .unwrap_or(jobs.len());
-        let (one, two) = jobs.split_at_mut(half);
-        let (mut x, mut y) = (Stream::new(one, backward), Stream::new(two, backward));
-        loop {
-            match (x.next(), y.next()) {
-                (Some((i, jx)), Some((k, jy))) => {
-                    jx.hits += pair(i);
-                    jy.hits += pair(k);
-                }
-                (Some((i, jx)), None) => jx.hits += pair(i),
-                (None, Some((k, jy))) => jy.hits += pair(k),
-                (None, None) => break,
+    for j in jobs.iter_mut() {
+        let ps = &pairs[j.pairs.clone()];
+        // SAFETY: as for `set` above: these pairs' discs belong to this job alone.
+        j.hits += unsafe {
+            match (sparse, backward) {
+                (false, false) => sweep::<R, true>(set, ps.iter(), tol),
+                (false, true) => sweep::<R, true>(set, ps.iter().rev(), tol),
+                (true, false) => sweep::<R, false>(set, ps.iter(), tol),
+                (true, true) => sweep::<R, false>(set, ps.iter().rev(), tol),
             }
-        }
+        };
     }
     if backward {
         walls(jobs);
@@ -331,4 +256,34 @@ unsafe fn flush<R: Real>(
             arena.clean[j.ci] = stamp;
         }
     }
+}
+
+/// Resolve `pairs` in order with the chosen coding of the pair rule; the number that collided.
+///
+/// # Safety
+/// Resolve phase: no other thread touches the velocities of these pairs' discs.
+#[inline(always)]
+unsafe fn sweep<'p, R: Real, const MASKED: bool>(
+    set: &DiscSet<R>,
+    pairs: impl Iterator<Item = &'p crate::detect::SPair<R>>,
+    tol: R,
+) -> u64 {
+    let mut hits = 0;
+    for p in pairs {
+        let (a, b) = (p.a as usize, p.b as usize);
+        // SAFETY: the caller's contract.
+        unsafe {
+            let ([mut ax, mut ay], [mut bx, mut by]) = (set.v.get(a), set.v.get(b));
+            hits += model::resolve_pair_as::<R, MASKED>(
+                &p.g,
+                (&mut ax, &mut ay),
+                (&mut bx, &mut by),
+                tol,
+            ) as u64;
+            // Stored either way, so that both codings write the same bits.
+            set.v.set(a, [ax, ay]);
+            set.v.set(b, [bx, by]);
+        }
+    }
+    hits
 }
