@@ -7,15 +7,15 @@
 //! fits on the cores spins for a time budget (500 µs at most, about ten wake-ups) before it
 //! gives up the core: a short wait never pays the wake-up, a long one pays it at most once.
 //!
-//! The budget adapts. Each wait that runs out of spin and sleeps halves the budget of the waits
+//! The budget adapts. Each wait that runs out of spin halves the budget of the waits
 //! after it (down to 1/1024), each wait that the spin ends restores a step. On an idle machine
 //! waits end inside the spin and the budget stays whole. On a loaded one (other programs, tests
 //! run in parallel) a waiter's partner is often descheduled, waits run long, and the team soon
 //! stops burning the cores that partner needs. Yielding inside the spin would be the obvious
 //! alternative, but on this machine a yield every 20 µs made the dense scene 13% slower even
-//! idle. A team with more threads than cores skips the spin altogether. The last arriver flips
-//! the generation and wakes sleepers only if there are any, so the common case costs no system
-//! call.
+//! idle. A team with more threads than cores skips the spin and yields instead. The last
+//! arriver flips the generation and wakes sleepers only if there are any, so the common case
+//! costs no system call.
 
 use crossbeam::utils::{Backoff, CachePadded};
 use std::sync::atomic::{AtomicU32, AtomicUsize, Ordering};
@@ -57,10 +57,14 @@ impl Barrier {
                 .and_then(|v| v.parse().ok())
                 .unwrap_or(DEFAULT_SPIN_US)
         };
+        // With more threads than cores a yield hands the core straight to a late arriver,
+        // without a futex round trip or a halted vCPU; 1000 yields (about 0.2 ms when nothing
+        // else is runnable) made 3 threads on 2 cores 2.6x faster and 8 threads 1.5x faster
+        // than 4 yields (`notes/design.md`, "Barrier").
         Self::with_policy(
             n,
             Duration::from_micros(spin_us),
-            if oversubscribed { 4 } else { 64 },
+            if oversubscribed { 1000 } else { 64 },
         )
     }
 
