@@ -149,6 +149,7 @@ impl<'a, R: Real> DiscSet<'a, R> {
 /// Owned buffers behind a [`World`].
 pub struct Buffers<R = f64> {
     pub(crate) key_of: Vec<u32>,
+    pub(crate) rank: Vec<u32>,
     pub(crate) cell_key: Vec<u32>,
     pub(crate) counts: Vec<AtomicU32>,
     pub(crate) start: Vec<u32>,
@@ -166,6 +167,7 @@ impl<R: Real> Buffers<R> {
     pub fn new(n: usize, lay: &Layout, threads: usize) -> Self {
         Buffers {
             key_of: vec![0; n],
+            rank: vec![0; n],
             cell_key: vec![0; n],
             counts: (0..lay.keys()).map(|_| AtomicU32::new(0)).collect(),
             start: vec![0; lay.keys() + 1],
@@ -253,10 +255,13 @@ pub struct World<'a, R = f64> {
     pub vy: SharedSlice<'a, f64>,
     /// Key of each disc's cell, by index in the set being moved (written in the move phase).
     pub key_of: SharedSlice<'a, u32>,
+    /// Each disc's arrival number at its key's count (the value its `fetch_add` returned), by
+    /// index in the set being moved: its slot inside the key, before the key is sorted.
+    pub rank: SharedSlice<'a, u32>,
     /// Key of the cell of each sorted position of the current order (written in the gather
     /// phase), so the move can tell whether a disc left its cell.
     pub cell_key: SharedSlice<'a, u32>,
-    /// Per-key counts, then scatter cursors.
+    /// Per-key counts (zeroed again in the prefix phase).
     pub counts: &'a [AtomicU32],
     /// Start of each key's discs in the sorted order (`keys + 1` entries).
     pub start: SharedSlice<'a, u32>,
@@ -321,6 +326,7 @@ impl<'a, R: Real> World<'a, R> {
             vx: SharedSlice::new(&mut scene.vx),
             vy: SharedSlice::new(&mut scene.vy),
             key_of: SharedSlice::new(&mut buf.key_of),
+            rank: SharedSlice::new(&mut buf.rank),
             cell_key: SharedSlice::new(&mut buf.cell_key),
             counts: &buf.counts,
             start: SharedSlice::new(&mut buf.start),
