@@ -106,6 +106,9 @@ fn every_strategy_is_valid_and_thread_count_independent() {
     }
 }
 
+/// Also checks the barrier-free fusion of task-local sub-passes: static schedules (block,
+/// cyclic) run a row's inside and +x sub-passes back to back, the self-scheduled one keeps a
+/// barrier after each sub-pass.
 #[test]
 fn every_row_schedule_gives_the_same_result() {
     let s = dense();

@@ -194,6 +194,11 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
         }
 
         let subs = strategy.subpasses();
+        // Whether a worker gets the same tasks in every sub-pass (not so when self-scheduled).
+        let static_tasks = match (strategy.distribution(), cfg.rows) {
+            (Distribution::Rows, RowSchedule::Dynamic) | (Distribution::Dynamic, _) => false,
+            (Distribution::Rows, _) | (Distribution::Cyclic, _) => true,
+        };
         let mut gov = PassGovernor::new(cfg, w.ctl.candidates[cur].load(Relaxed));
         let mut stop = None;
         for pass in 0usize.. {
@@ -254,7 +259,13 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
                 if hits > 0 {
                     w.ctl.pass_hits[pass % 3].fetch_add(hits, Relaxed);
                 }
-                sync(&mut clock, Phase::Resolve);
+                // Every worker takes the same decision from the same settings.
+                let fuse = i + 1 < subs
+                    && static_tasks
+                    && strategy.task_local(sub, cfg.sweep.order(pass, i + 1, subs).0);
+                if !fuse {
+                    sync(&mut clock, Phase::Resolve);
+                }
             }
             let verdict = match strategy.stopped() {
                 Some(reason) => Verdict::Stop(reason),

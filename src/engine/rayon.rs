@@ -129,15 +129,44 @@ impl RayonEngine {
                 for pass in 0usize.. {
                     let mut hits = 0;
                     let subs = strategy.subpasses();
-                    for i in 0..subs {
-                        let stamp = (pass * subs + i + 2) as u32;
-                        let (sub, backward) = cfg.sweep.order(pass, i, subs);
+                    let mut i = 0;
+                    while i < subs {
+                        // The pinned engine's schedule: task-local sub-passes run back to back
+                        // inside one task, with no join between them.
+                        let mut group = vec![(pass * subs + i + 2, cfg.sweep.order(pass, i, subs))];
+                        while i + group.len() < subs
+                            && strategy.task_local(
+                                group[group.len() - 1].1.0,
+                                cfg.sweep.order(pass, i + group.len(), subs).0,
+                            )
+                        {
+                            let k = i + group.len();
+                            group.push((pass * subs + k + 2, cfg.sweep.order(pass, k, subs)));
+                        }
+                        i += group.len();
+                        let sub0 = group[0].1.0;
                         // SAFETY: resolve phase: each row is run by one task; the strategy
-                        // makes the units of one sub-pass disjoint across rows.
-                        let work = (0..strategy.tasks(&w, sub))
+                        // makes the units of one sub-pass disjoint across rows, and those of a
+                        // task-local group disjoint across tasks.
+                        let work = (0..strategy.tasks(&w, sub0))
                             .into_par_iter()
-                            .map(|task| unsafe {
-                                strategy.run_task(&w, dst, sub, task, stamp, backward)
+                            .map(|task| {
+                                let mut sum = SubpassWork::default();
+                                for &(stamp, (sub, backward)) in &group {
+                                    let one = unsafe {
+                                        strategy.run_task(
+                                            &w,
+                                            dst,
+                                            sub,
+                                            task,
+                                            stamp as u32,
+                                            backward,
+                                        )
+                                    };
+                                    sum.hits += one.hits;
+                                    sum.examined += one.examined;
+                                }
+                                sum
                             })
                             .reduce(SubpassWork::default, |a, b| SubpassWork {
                                 hits: a.hits + b.hits,

@@ -153,6 +153,15 @@ pub trait Strategy<R: Real>: Sync {
     /// How the tasks are handed out.
     fn distribution(&self) -> Distribution;
 
+    /// Whether sub-passes `a` and `b` are task-local to each other: they have the same tasks,
+    /// and task `k` of either touches only discs that no other task of either touches. A
+    /// worker that runs task `k` of `a` and then of `b` needs no barrier in between, as long
+    /// as the same worker gets task `k` in both (a static distribution), and the result is
+    /// bit-for-bit that of the barrier. Default: no.
+    fn task_local(&self, _a: usize, _b: usize) -> bool {
+        false
+    }
+
     /// Run task `task` of sub-pass `sub` on the discs of `set` (this step's sorted order), with
     /// `stamp` identifying this sub-pass within the step (strictly increasing, starting at 2).
     /// With `backward`, the work inside the task is visited in reverse order.

@@ -28,6 +28,13 @@ pub struct Supercell;
 /// Sub-passes per pass: inside, then the four forward directions in two parities.
 pub const SUBPASSES: usize = 1 + 2 * FORWARD.len();
 
+/// Sub-passes `0..ROW_LOCAL` (inside, then +x in both parities) stay within a supercell row.
+const ROW_LOCAL: usize = 3;
+const _: () = assert!(
+    FORWARD[0].0 == 1 && FORWARD[0].1 == 0,
+    "FORWARD[0] must be +x"
+);
+
 impl<R: Real> Strategy<R> for Supercell {
     fn subpasses(&self) -> usize {
         SUBPASSES
@@ -39,6 +46,12 @@ impl<R: Real> Strategy<R> for Supercell {
 
     fn distribution(&self) -> Distribution {
         Distribution::Rows
+    }
+
+    /// The inside sub-pass and the two of direction +x touch only supercells of the task's own
+    /// row, so a row's owner runs the three back to back: 7 barriers per pass instead of 9.
+    fn task_local(&self, a: usize, b: usize) -> bool {
+        a < ROW_LOCAL && b < ROW_LOCAL
     }
 
     unsafe fn run_task(
