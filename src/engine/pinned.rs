@@ -118,6 +118,17 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
         clock.depart(phase);
     };
     let mut row_work = vec![0u64; sd];
+    // Under the cyclic row schedule a worker gathers and detects the rows it resolves (as
+    // chunks `r0..r1`), so each row's discs and pairs are written where they are used.
+    let local_rows: Option<Vec<(usize, usize)>> = (strategy.distribution() == Distribution::Rows
+        && cfg.rows == RowSchedule::Cyclic)
+        .then(|| {
+            let c = cfg.row_chunk.max(1);
+            (wid * c..sd)
+                .step_by(t * c)
+                .map(|r0| (r0, (r0 + c).min(sd)))
+                .collect()
+        });
     let mut other_work = 0u64;
     let mut order = Order::default();
     for step in 1..=*steps {
@@ -157,7 +168,16 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
             sync(&mut clock, Phase::Prefix);
             binning::scatter(w, ids.clone());
             sync(&mut clock, Phase::Scatter);
-            binning::sort_and_gather(w, src, dst, keys.clone());
+            if let Some(rows) = &local_rows {
+                // The keys of a supercell row are contiguous, so gather by the rows this
+                // worker detects and resolves: their discs land in its own cache.
+                let per_row = w.lay.group() * w.lay.sdx;
+                for &(r0, r1) in rows {
+                    binning::sort_and_gather(w, src, dst, r0 * per_row..r1 * per_row);
+                }
+            } else {
+                binning::sort_and_gather(w, src, dst, keys.clone());
+            }
             sync(&mut clock, Phase::Gather);
         } else {
             // No disc changed cell: the sort would be the identity. The counts are zeroed
@@ -170,12 +190,19 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
         let bounds = unsafe { w.balance(step, t) };
         let block_rows = bounds[wid]..bounds[wid + 1];
         let mut cand = 0;
-        for row in block_rows.clone() {
-            // SAFETY: detection phase: `balance` gives every row to exactly one worker.
-            cand += unsafe { detect_row(w, dst, row) };
+        let detect_rows = match &local_rows {
+            Some(rows) => rows.clone(),
+            None => vec![(block_rows.start, block_rows.end)],
+        };
+        for &(r0, r1) in &detect_rows {
+            for row in r0..r1 {
+                // SAFETY: detection phase: `balance` (or the cyclic schedule) gives every row
+                // to exactly one worker.
+                cand += unsafe { detect_row(w, dst, row) };
+            }
+            // SAFETY: detection phase: this worker owns rows `r0..r1`.
+            unsafe { strategy.after_detect(w, dst, r0..r1) };
         }
-        // SAFETY: detection phase: this worker owns `block_rows`.
-        unsafe { strategy.after_detect(w, dst, block_rows.clone()) };
         w.ctl.candidates[cur].fetch_add(cand, Relaxed);
         sync(&mut clock, Phase::Detect);
         if w.ctl.too_dense.load(Relaxed) {
