@@ -129,6 +129,7 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
                 .map(|r0| (r0, (r0 + c).min(sd)))
                 .collect()
         });
+    let per_row = w.lay.group() * w.lay.sdx;
     let mut other_work = 0u64;
     let mut order = Order::default();
     for step in 1..=*steps {
@@ -171,7 +172,6 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
             if let Some(rows) = &local_rows {
                 // The keys of a supercell row are contiguous, so gather by the rows this
                 // worker detects and resolves: their discs land in its own cache.
-                let per_row = w.lay.group() * w.lay.sdx;
                 for &(r0, r1) in rows {
                     binning::sort_and_gather(w, src, dst, r0 * per_row..r1 * per_row);
                 }
@@ -271,13 +271,11 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
                     (Distribution::Rows, RowSchedule::Block) => {
                         block_rows.clone().for_each(&mut run)
                     }
-                    (Distribution::Rows, RowSchedule::Cyclic) => {
-                        let c = cfg.row_chunk.max(1);
-                        (wid * c..tasks)
-                            .step_by(t * c)
-                            .flat_map(|r0| r0..(r0 + c).min(tasks))
-                            .for_each(&mut run)
-                    }
+                    (Distribution::Rows, RowSchedule::Cyclic) => local_rows
+                        .iter()
+                        .flatten()
+                        .flat_map(|&(r0, r1)| r0..r1.min(tasks))
+                        .for_each(&mut run),
                     (Distribution::Rows, RowSchedule::Dynamic) | (Distribution::Dynamic, _) => {
                         dynamic(&mut run)
                     }
