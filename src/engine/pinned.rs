@@ -14,7 +14,7 @@ use crate::binning;
 use crate::detect::detect_row;
 use crate::error::Result;
 use crate::real::{Precision, Real};
-use crate::resolve::{Distribution, RowSchedule, Strategy};
+use crate::resolve::{Distribution, RowSchedule, Strategy, runs_on, subpass_stamp};
 use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport};
 use crate::team::{self, Barrier, block};
@@ -190,11 +190,9 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
         let bounds = unsafe { w.balance(step, t) };
         let block_rows = bounds[wid]..bounds[wid + 1];
         let mut cand = 0;
-        let detect_rows = match &local_rows {
-            Some(rows) => rows.clone(),
-            None => vec![(block_rows.start, block_rows.end)],
-        };
-        for &(r0, r1) in &detect_rows {
+        let block = [(block_rows.start, block_rows.end)];
+        let detect_rows: &[(usize, usize)] = local_rows.as_deref().unwrap_or(&block);
+        for &(r0, r1) in detect_rows {
             for row in r0..r1 {
                 // SAFETY: detection phase: `balance` (or the cyclic schedule) gives every row
                 // to exactly one worker.
@@ -235,7 +233,7 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
             }
             for i in 0..subs {
                 let seq = pass * subs + i;
-                let stamp = (seq + 2) as u32;
+                let stamp = subpass_stamp(pass, i, subs);
                 let (sub, backward) = cfg.sweep.order(pass, i, subs);
                 let mut hits = 0;
                 let tasks = strategy.tasks(w, sub);
@@ -285,9 +283,7 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
                     w.ctl.pass_hits[pass % 3].fetch_add(hits, Relaxed);
                 }
                 // Every worker takes the same decision from the same settings.
-                let fuse = i + 1 < subs
-                    && static_tasks
-                    && strategy.task_local(sub, cfg.sweep.order(pass, i + 1, subs).0);
+                let fuse = static_tasks && runs_on(*strategy, cfg.sweep, pass, i, subs);
                 if !fuse {
                     sync(&mut clock, Phase::Resolve);
                 }

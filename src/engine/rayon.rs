@@ -10,7 +10,7 @@ use crate::binning;
 use crate::detect::detect_row;
 use crate::error::{Error, Result};
 use crate::real::{Precision, Real};
-use crate::resolve::SubpassWork;
+use crate::resolve::{SubpassWork, runs_on, subpass_stamp};
 use crate::scene::Scene;
 use crate::stats::PhaseReport;
 use crate::team::block;
@@ -131,49 +131,33 @@ impl RayonEngine {
                     let subs = strategy.subpasses();
                     let mut i = 0;
                     while i < subs {
-                        // The pinned engine's schedule: task-local sub-passes run back to back
+                        // The pinned engine's schedule: sub-passes `i..j` run back to back
                         // inside one task, with no join between them.
-                        let mut group = vec![(pass * subs + i + 2, cfg.sweep.order(pass, i, subs))];
-                        while i + group.len() < subs
-                            && strategy.task_local(
-                                group[group.len() - 1].1.0,
-                                cfg.sweep.order(pass, i + group.len(), subs).0,
-                            )
-                        {
-                            let k = i + group.len();
-                            group.push((pass * subs + k + 2, cfg.sweep.order(pass, k, subs)));
+                        let mut j = i + 1;
+                        while runs_on(strategy, cfg.sweep, pass, j - 1, subs) {
+                            j += 1;
                         }
-                        i += group.len();
-                        let sub0 = group[0].1.0;
+                        let tasks = strategy.tasks(&w, cfg.sweep.order(pass, i, subs).0);
                         // SAFETY: resolve phase: each row is run by one task; the strategy
                         // makes the units of one sub-pass disjoint across rows, and those of a
                         // task-local group disjoint across tasks.
-                        let work = (0..strategy.tasks(&w, sub0))
+                        let work = (0..tasks)
                             .into_par_iter()
                             .map(|task| {
-                                let mut sum = SubpassWork::default();
-                                for &(stamp, (sub, backward)) in &group {
-                                    let one = unsafe {
-                                        strategy.run_task(
-                                            &w,
-                                            dst,
-                                            sub,
-                                            task,
-                                            stamp as u32,
-                                            backward,
-                                        )
-                                    };
-                                    sum.hits += one.hits;
-                                    sum.examined += one.examined;
-                                }
-                                sum
+                                (i..j)
+                                    .map(|k| {
+                                        let (sub, backward) = cfg.sweep.order(pass, k, subs);
+                                        let stamp = subpass_stamp(pass, k, subs);
+                                        unsafe {
+                                            strategy.run_task(&w, dst, sub, task, stamp, backward)
+                                        }
+                                    })
+                                    .fold(SubpassWork::default(), |a, b| a + b)
                             })
-                            .reduce(SubpassWork::default, |a, b| SubpassWork {
-                                hits: a.hits + b.hits,
-                                examined: a.examined + b.examined,
-                            });
+                            .reduce(SubpassWork::default, |a, b| a + b);
                         hits += work.hits;
                         examined += work.examined;
+                        i = j;
                     }
                     let verdict = match strategy.stopped() {
                         Some(reason) => Verdict::Stop(reason),

@@ -17,6 +17,41 @@ pub struct SubpassWork {
     pub examined: u64,
 }
 
+impl std::ops::Add for SubpassWork {
+    type Output = Self;
+    fn add(self, o: Self) -> Self {
+        SubpassWork {
+            hits: self.hits + o.hits,
+            examined: self.examined + o.examined,
+        }
+    }
+}
+
+/// The stamp of the `i`-th sub-pass of pass `pass` (of `subs` per pass): strictly increasing
+/// within a step, starting at 2 (0 and 1 mean "never clean" and "detected").
+#[inline]
+pub fn subpass_stamp(pass: usize, i: usize, subs: usize) -> u32 {
+    (pass * subs + i + 2) as u32
+}
+
+/// Whether the `i`-th sub-pass of pass `pass` (in `sweep` order) runs straight on into the next
+/// without a barrier, because the two are [task-local](Strategy::task_local). Both engines cut
+/// a pass into barrier-separated groups with this, so they run the same schedule. (The pinned
+/// engine also needs a static distribution of tasks for it.)
+pub fn runs_on<R: Real>(
+    strategy: &dyn Strategy<R>,
+    sweep: Sweep,
+    pass: usize,
+    i: usize,
+    subs: usize,
+) -> bool {
+    i + 1 < subs
+        && strategy.task_local(
+            sweep.order(pass, i, subs).0,
+            sweep.order(pass, i + 1, subs).0,
+        )
+}
+
 /// The resolution strategies that can be chosen with `--strategy`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum StrategyKind {
