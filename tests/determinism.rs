@@ -107,8 +107,9 @@ fn every_strategy_is_valid_and_thread_count_independent() {
 }
 
 /// Also checks the barrier-free fusion of task-local sub-passes: static schedules (block,
-/// cyclic) run a row's inside and +x sub-passes back to back, the self-scheduled one keeps a
-/// barrier after each sub-pass.
+/// cyclic, steal) run a row's inside and +x sub-passes back to back, the self-scheduled one
+/// keeps a barrier after each sub-pass. Under steal, rows of gathering and detection go to
+/// whoever claims them first; with 8 threads on a small machine that is often not the owner.
 #[test]
 fn every_row_schedule_gives_the_same_result() {
     let s = dense();
@@ -117,8 +118,9 @@ fn every_row_schedule_gives_the_same_result() {
         RowSchedule::Block,
         RowSchedule::Cyclic,
         RowSchedule::Dynamic,
+        RowSchedule::Steal,
     ] {
-        for (t, chunk) in [(2, 1), (3, 4), (5, 2)] {
+        for (t, chunk) in [(2, 1), (3, 4), (5, 2), (8, 1)] {
             let c = RunConfig {
                 rows,
                 row_chunk: chunk,

@@ -149,7 +149,7 @@ impl Default for RunConfig {
             group_width: None,
             cell_radii: 2.0,
             sweep: crate::resolve::Sweep::Forward,
-            rows: crate::resolve::RowSchedule::Cyclic,
+            rows: crate::resolve::RowSchedule::Steal,
             row_chunk: 4,
             max_pairs: None,
             pin: crate::team::Pinning::Compact,

@@ -8,7 +8,7 @@
 //! counters, read after the same barrier, so no one has to broadcast them.
 
 use super::step::{Lead, StepEnd};
-use super::world::{Buffers, Layout, Order, World};
+use super::world::{Buffers, Layout, Order, RowPhase, World, claim_tag};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
 use crate::binning;
 use crate::detect::detect_row;
@@ -118,17 +118,32 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
         clock.depart(phase);
     };
     let mut row_work = vec![0u64; sd];
-    // Under the cyclic row schedule a worker gathers and detects the rows it resolves (as
+    // Under the cyclic row schedules a worker gathers and detects the rows it resolves (as
     // chunks `r0..r1`), so each row's discs and pairs are written where they are used.
-    let local_rows: Option<Vec<(usize, usize)>> = (strategy.distribution() == Distribution::Rows
-        && cfg.rows == RowSchedule::Cyclic)
-        .then(|| {
+    let by_rows = strategy.distribution() == Distribution::Rows;
+    let claims = by_rows && cfg.rows == RowSchedule::Steal;
+    let local_rows: Option<Vec<(usize, usize)>> =
+        (by_rows && matches!(cfg.rows, RowSchedule::Cyclic | RowSchedule::Steal)).then(|| {
             let c = cfg.row_chunk.max(1);
             (wid * c..sd)
                 .step_by(t * c)
                 .map(|r0| (r0, (r0 + c).min(sd)))
                 .collect()
         });
+    // Visit this worker's rows `own` and then, when claiming, every row nobody has claimed
+    // under `tag` yet, from the far end (where the other owners get to last).
+    let own_then_unclaimed = |own: &[(usize, usize)], tag: u64, f: &mut dyn FnMut(usize)| {
+        let own = own.iter().flat_map(|&(r0, r1)| r0..r1);
+        if claims {
+            for row in own.chain((0..sd).rev()) {
+                if w.claim_row(row, tag) {
+                    f(row);
+                }
+            }
+        } else {
+            own.for_each(f);
+        }
+    };
     let per_row = w.lay.group() * w.lay.sdx;
     let mut other_work = 0u64;
     let mut order = Order::default();
@@ -172,9 +187,9 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
             if let Some(rows) = &local_rows {
                 // The keys of a supercell row are contiguous, so gather by the rows this
                 // worker detects and resolves: their discs land in its own cache.
-                for &(r0, r1) in rows {
-                    binning::sort_and_gather(w, src, dst, r0 * per_row..r1 * per_row);
-                }
+                own_then_unclaimed(rows, claim_tag(step, RowPhase::Gather), &mut |row| {
+                    binning::sort_and_gather(w, src, dst, row * per_row..(row + 1) * per_row)
+                });
             } else {
                 binning::sort_and_gather(w, src, dst, keys.clone());
             }
@@ -192,15 +207,13 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
         let mut cand = 0;
         let block = [(block_rows.start, block_rows.end)];
         let detect_rows: &[(usize, usize)] = local_rows.as_deref().unwrap_or(&block);
-        for &(r0, r1) in detect_rows {
-            for row in r0..r1 {
-                // SAFETY: detection phase: `balance` (or the cyclic schedule) gives every row
-                // to exactly one worker.
-                cand += unsafe { detect_row(w, dst, row) };
-            }
-            // SAFETY: detection phase: this worker owns rows `r0..r1`.
-            unsafe { strategy.after_detect(w, dst, r0..r1) };
-        }
+        own_then_unclaimed(detect_rows, claim_tag(step, RowPhase::Detect), &mut |row| {
+            // SAFETY: detection phase: `balance`, the cyclic schedule or the claim gives every
+            // row to exactly one worker.
+            cand += unsafe { detect_row(w, dst, row) };
+            // SAFETY: detection phase: as above, this worker owns row `row`.
+            unsafe { strategy.after_detect(w, dst, row..row + 1) };
+        });
         w.ctl.candidates[cur].fetch_add(cand, Relaxed);
         sync(&mut clock, Phase::Detect);
         if w.ctl.too_dense.load(Relaxed) {
@@ -269,7 +282,7 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
                     (Distribution::Rows, RowSchedule::Block) => {
                         block_rows.clone().for_each(&mut run)
                     }
-                    (Distribution::Rows, RowSchedule::Cyclic) => local_rows
+                    (Distribution::Rows, RowSchedule::Cyclic | RowSchedule::Steal) => local_rows
                         .iter()
                         .flatten()
                         .flat_map(|&(r0, r1)| r0..r1.min(tasks))

@@ -159,6 +159,7 @@ pub struct Buffers<R = f64> {
     pub(crate) changed: Vec<AtomicU32>,
     pub(crate) row_changed: Vec<AtomicU32>,
     pub(crate) work: Vec<AtomicU64>,
+    pub(crate) claimed: Vec<AtomicU64>,
     pub(crate) chunk_sum: Vec<CachePadded<AtomicU64>>,
 }
 
@@ -177,6 +178,7 @@ impl<R: Real> Buffers<R> {
             changed: (0..lay.supercells()).map(|_| AtomicU32::new(0)).collect(),
             row_changed: (0..lay.sdy).map(|_| AtomicU32::new(0)).collect(),
             work: (0..2 * lay.sdy).map(|_| AtomicU64::new(0)).collect(),
+            claimed: (0..lay.sdy).map(|_| AtomicU64::new(0)).collect(),
             chunk_sum: (0..threads.max(1))
                 .map(|_| CachePadded::new(AtomicU64::new(0)))
                 .collect(),
@@ -225,6 +227,22 @@ impl Default for Control {
             max_speed: AtomicF64::new(0.0),
         }
     }
+}
+
+/// Where in a step rows are claimed (see [`World::claim_row`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RowPhase {
+    /// Sorting and gathering a row's discs into the new order.
+    Gather = 0,
+    /// Finding a row's overlapping pairs.
+    Detect = 1,
+}
+
+/// The claim tag of `phase` in step `step` (from 1): distinct for every phase of every step,
+/// and never 0 (the value of a row never claimed).
+#[inline]
+pub fn claim_tag(step: u64, phase: RowPhase) -> u64 {
+    2 * step + phase as u64
 }
 
 /// Shared views of the scene and the buffers for one run.
@@ -280,6 +298,8 @@ pub struct World<'a, R = f64> {
     pub row_changed: &'a [AtomicU32],
     /// Resolution work per supercell row, slot `step % 2`, for balancing the next step.
     pub work: &'a [AtomicU64],
+    /// The last tag each supercell row was claimed with ([`World::claim_row`]).
+    pub claimed: &'a [AtomicU64],
     /// Per-worker partial sums of the prefix-sum phase.
     pub chunk_sum: &'a [CachePadded<AtomicU64>],
     /// Loop control.
@@ -339,6 +359,7 @@ impl<'a, R: Real> World<'a, R> {
             changed: &buf.changed,
             row_changed: &buf.row_changed,
             work: &buf.work,
+            claimed: &buf.claimed,
             chunk_sum: &buf.chunk_sum,
             ctl: Control::default(),
         }
@@ -371,6 +392,16 @@ impl<'a, R: Real> World<'a, R> {
     pub unsafe fn sorted_range(&self, keys: std::ops::Range<usize>) -> std::ops::Range<usize> {
         // SAFETY: `start` is written only in the prefix phase, before the caller's phase.
         unsafe { self.start.get(keys.start) as usize..self.start.get(keys.end) as usize }
+    }
+
+    /// Claim supercell row `row` under `tag` (see [`claim_tag`] and [`crate::team::claim`]):
+    /// true for exactly one caller per row and tag. A worker takes its own rows first and then
+    /// the rows nobody has reached yet, so a worker slowed down (by a busier stretch of the
+    /// scene, or by the host taking its CPU) is helped instead of waited for. What a row's
+    /// gather or detection writes does not depend on who does it.
+    #[inline]
+    pub fn claim_row(&self, row: usize, tag: u64) -> bool {
+        crate::team::claim(&self.claimed[row], tag)
     }
 
     /// Split supercell rows into `parts` contiguous blocks of about equal expected work

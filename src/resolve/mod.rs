@@ -120,6 +120,12 @@ pub enum RowSchedule {
     Cyclic,
     /// Workers take the next row from an atomic counter (self-scheduling, no static owner).
     Dynamic,
+    /// Cyclic, but in gathering and detection a worker that has done its own rows takes,
+    /// from the far end, the rows their owners have not started. A worker held up (a busier
+    /// stretch of the scene, the host taking its CPU) is helped instead of waited for; rows
+    /// are claimed with one atomic swap each. Resolution stays cyclic: claiming there was
+    /// measured no faster (notes/design.md).
+    Steal,
 }
 
 /// The strategy for `cfg` and `n` discs.

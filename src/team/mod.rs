@@ -2,10 +2,12 @@
 //! separated by [`Barrier`]s.
 
 mod barrier;
+mod claim;
 mod pin;
 mod shared;
 
 pub use barrier::Barrier;
+pub use claim::claim;
 pub use pin::{CpuInfo, Pinning, plan, topology};
 pub use shared::SharedSlice;
 
