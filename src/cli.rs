@@ -5,7 +5,7 @@ use crate::engine::{EngineKind, OnCap, RunConfig, Shortcut, Shortcuts};
 use crate::error::{Error, Result};
 use crate::format::{AtomicFile, read_scene, read_trace, write_state};
 use crate::real::Precision;
-use crate::resolve::{RowSchedule, StrategyKind, Sweep};
+use crate::resolve::{RowSchedule, StrategyKind, SubpassSync, Sweep};
 use crate::run;
 use crate::scene::Scene;
 use crate::scenegen::{self, GenParams};
@@ -150,6 +150,10 @@ struct RunArgs {
     /// Rows per chunk of the cyclic row schedule.
     #[arg(long, default_value_t = 4)]
     row_chunk: usize,
+    /// How sub-passes are kept apart (pinned engine): a barrier after each, or each row
+    /// waiting for its neighbouring rows only.
+    #[arg(long, value_enum, default_value_t = SubpassSync::Neighbours)]
+    subpass_sync: SubpassSync,
     /// Most overlapping pairs in one step (default: 64 per disc + 4000000).
     #[arg(long)]
     max_pairs: Option<u64>,
@@ -291,6 +295,7 @@ impl RunArgs {
             sweep: self.sweep,
             rows: self.rows,
             row_chunk: self.row_chunk,
+            subpass_sync: self.subpass_sync,
             max_pairs: self.max_pairs,
             pin: self.pin.clone(),
             stats: self.stats || self.stats_json.is_some(),

@@ -55,7 +55,7 @@ pub struct Clock {
     wait: [u64; NPHASES],
     /// Per-phase busy time per step (ns).
     pub busy_hist: Vec<Histogram<u64>>,
-    /// Per-phase barrier wait per step (ns).
+    /// Per-phase wait per step (ns): at barriers, and in resolve also for neighbouring rows.
     pub wait_hist: Vec<Histogram<u64>>,
 }
 
@@ -157,7 +157,7 @@ pub struct PhaseReport {
     pub workers: usize,
     /// Per phase: busy time per step, all workers merged (ns).
     pub busy: Vec<Histogram<u64>>,
-    /// Per phase: barrier wait per step, all workers merged (ns).
+    /// Per phase: wait per step (barriers, and neighbouring rows), all workers merged (ns).
     pub wait: Vec<Histogram<u64>>,
     /// Per step counters.
     pub steps: Vec<StepRecord>,

@@ -4,7 +4,7 @@
 
 mod common;
 use collide::engine::{EngineKind, RunConfig};
-use collide::resolve::{RowSchedule, StrategyKind, Sweep};
+use collide::resolve::{RowSchedule, StrategyKind, SubpassSync, Sweep};
 use collide::team::Pinning;
 use common::*;
 
@@ -106,31 +106,36 @@ fn every_strategy_is_valid_and_thread_count_independent() {
     }
 }
 
-/// Also checks the barrier-free fusion of task-local sub-passes: static schedules (block,
-/// cyclic, steal) run a row's inside and +x sub-passes back to back, the self-scheduled one
-/// keeps a barrier after each sub-pass. Under steal, rows of gathering and detection go to
-/// whoever claims them first; with 8 threads on a small machine that is often not the owner.
+/// Also checks the ways sub-passes are kept apart. Under barrier sync, static schedules
+/// (block, cyclic, steal) run a row's inside and +x sub-passes back to back, and the
+/// self-scheduled one keeps a barrier after each sub-pass. Under neighbour sync (the default)
+/// a row waits only for the rows next to it, with one barrier per pass. Under steal, rows of
+/// gathering and detection go to whoever claims them first; with 8 threads on a small machine
+/// that is often not the owner.
 #[test]
 fn every_row_schedule_gives_the_same_result() {
     let s = dense();
     let base = run(&s, EngineKind::Pinned, &cfg(1));
-    for rows in [
-        RowSchedule::Block,
-        RowSchedule::Cyclic,
-        RowSchedule::Dynamic,
-        RowSchedule::Steal,
-    ] {
-        for (t, chunk) in [(2, 1), (3, 4), (5, 2), (8, 1)] {
-            let c = RunConfig {
-                rows,
-                row_chunk: chunk,
-                ..cfg(t)
-            };
-            assert_same(
-                &base,
-                &run(&s, EngineKind::Pinned, &c),
-                &format!("{rows:?} chunk {chunk} T = {t}"),
-            );
+    for sync in [SubpassSync::Barrier, SubpassSync::Neighbours] {
+        for rows in [
+            RowSchedule::Block,
+            RowSchedule::Cyclic,
+            RowSchedule::Dynamic,
+            RowSchedule::Steal,
+        ] {
+            for (t, chunk) in [(2, 1), (3, 4), (5, 2), (8, 1)] {
+                let c = RunConfig {
+                    rows,
+                    row_chunk: chunk,
+                    subpass_sync: sync,
+                    ..cfg(t)
+                };
+                assert_same(
+                    &base,
+                    &run(&s, EngineKind::Pinned, &c),
+                    &format!("{sync:?} {rows:?} chunk {chunk} T = {t}"),
+                );
+            }
         }
     }
 }

@@ -56,6 +56,8 @@ pub struct RunConfig {
     pub max_pairs: Option<u64>,
     /// Rows per chunk of the cyclic row schedule.
     pub row_chunk: usize,
+    /// How the pinned engine orders the sub-passes of a pass.
+    pub subpass_sync: crate::resolve::SubpassSync,
     /// Sub-pass order from pass to pass.
     pub sweep: crate::resolve::Sweep,
     /// Core pinning for the worker team.
@@ -151,6 +153,7 @@ impl Default for RunConfig {
             sweep: crate::resolve::Sweep::Forward,
             rows: crate::resolve::RowSchedule::Steal,
             row_chunk: 4,
+            subpass_sync: crate::resolve::SubpassSync::Neighbours,
             max_pairs: None,
             pin: crate::team::Pinning::Compact,
             stats: false,

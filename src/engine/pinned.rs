@@ -14,10 +14,10 @@ use crate::binning;
 use crate::detect::detect_row;
 use crate::error::Result;
 use crate::real::{Precision, Real};
-use crate::resolve::{Distribution, RowSchedule, Strategy, runs_on, subpass_stamp};
+use crate::resolve::{Distribution, RowSchedule, Strategy, SubpassSync, runs_on, subpass_stamp};
 use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport};
-use crate::team::{self, Barrier, block};
+use crate::team::{self, Barrier, Progress, block};
 use std::sync::atomic::Ordering::Relaxed;
 
 /// See the module documentation.
@@ -35,6 +35,8 @@ impl PinnedEngine {
 struct Ctx<'w, 'a, R: Real> {
     w: &'w World<'a, R>,
     barrier: Barrier,
+    /// Sub-passes finished per supercell row, run-wide (`SubpassSync::Neighbours`).
+    progress: Progress,
     strategy: &'w dyn Strategy<R>,
     cfg: &'w RunConfig,
     threads: usize,
@@ -67,6 +69,7 @@ impl PinnedEngine {
         let ctx = Ctx {
             w: &world,
             barrier: Barrier::new(threads),
+            progress: Progress::new(lay.sdy, threads),
             strategy: &*strategy,
             cfg: &self.cfg,
             threads,
@@ -102,6 +105,7 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
     let Ctx {
         w,
         barrier,
+        progress,
         strategy,
         cfg,
         threads: t,
@@ -146,6 +150,9 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
     };
     let per_row = w.lay.group() * w.lay.sdx;
     let mut other_work = 0u64;
+    // Sub-passes run so far in the run, alike in every worker: the base of the values in
+    // `progress`, which therefore never need resetting.
+    let mut sub_base = 0u64;
     let mut order = Order::default();
     for step in 1..=*steps {
         clock.restart();
@@ -237,9 +244,18 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
             (Distribution::Rows, RowSchedule::Dynamic) | (Distribution::Dynamic, _) => false,
             (Distribution::Rows, _) | (Distribution::Cyclic, _) => true,
         };
+        // Under neighbour sync, how far up each sub-pass's tasks reach (see `row_reach`).
+        let flow: Option<Vec<usize>> = (cfg.subpass_sync == SubpassSync::Neighbours
+            && static_tasks
+            && strategy.distribution() == Distribution::Rows)
+            .then(|| (0..subs).map(|sub| strategy.row_reach(sub)).collect())
+            .flatten();
         let mut gov = PassGovernor::new(cfg, w.ctl.candidates[cur].load(Relaxed));
         let mut stop = None;
         for pass in 0usize.. {
+            // The last sub-pass of this pass (by index in the pass) whose tasks reached a row
+            // up. The barrier that ends a pass orders it against the next.
+            let mut last_wide: Option<usize> = None;
             if wid == 0 {
                 // Slot (pass + 1) % 3 was last read after pass - 2, two barriers ago at least.
                 w.ctl.pass_hits[(pass + 1) % 3].store(0, Relaxed);
@@ -278,29 +294,75 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
                         run(task);
                     }
                 };
-                match (dist, cfg.rows) {
-                    (Distribution::Rows, RowSchedule::Block) => {
-                        block_rows.clone().for_each(&mut run)
+                if let Some(reach) = &flow {
+                    // Task k touches rows k and k + reach. It conflicts with row k - 1's task
+                    // of an earlier sub-pass only if that one reached up into row k, and with
+                    // row k + 1's of any earlier sub-pass if it reaches up itself. Rows two
+                    // apart share nothing. So it waits for those two rows only, for exactly
+                    // the earlier tasks it conflicts with; the order of conflicting tasks is
+                    // the barriers' order, and with it the bits.
+                    let wide = reach[sub] > 0;
+                    let done = sub_base + i as u64 + 1;
+                    let below = last_wide.map(|q| sub_base + q as u64 + 1);
+                    let above = wide.then_some(done - 1);
+                    let mut each = |task: usize| {
+                        let deps = [
+                            task.checked_sub(1).zip(below),
+                            above.filter(|_| task + 1 < tasks).map(|v| (task + 1, v)),
+                        ];
+                        let deps = deps.iter().flatten();
+                        if deps.clone().any(|&(j, v)| !progress.reached(j, v)) {
+                            clock.arrive(Phase::Resolve);
+                            deps.for_each(|&(j, v)| {
+                                progress.wait_for(j, v);
+                            });
+                            clock.depart(Phase::Resolve);
+                        }
+                        run(task);
+                        progress.publish(task, done);
+                    };
+                    match cfg.rows {
+                        RowSchedule::Block => block_rows.clone().for_each(&mut each),
+                        _ => local_rows
+                            .iter()
+                            .flatten()
+                            .flat_map(|&(r0, r1)| r0..r1.min(tasks))
+                            .for_each(&mut each),
                     }
-                    (Distribution::Rows, RowSchedule::Cyclic | RowSchedule::Steal) => local_rows
-                        .iter()
-                        .flatten()
-                        .flat_map(|&(r0, r1)| r0..r1.min(tasks))
-                        .for_each(&mut run),
-                    (Distribution::Rows, RowSchedule::Dynamic) | (Distribution::Dynamic, _) => {
-                        dynamic(&mut run)
+                    if wide {
+                        last_wide = Some(i);
                     }
-                    (Distribution::Cyclic, _) => (wid..tasks).step_by(t).for_each(&mut run),
+                } else {
+                    match (dist, cfg.rows) {
+                        (Distribution::Rows, RowSchedule::Block) => {
+                            block_rows.clone().for_each(&mut run)
+                        }
+                        (Distribution::Rows, RowSchedule::Cyclic | RowSchedule::Steal) => {
+                            local_rows
+                                .iter()
+                                .flatten()
+                                .flat_map(|&(r0, r1)| r0..r1.min(tasks))
+                                .for_each(&mut run)
+                        }
+                        (Distribution::Rows, RowSchedule::Dynamic) | (Distribution::Dynamic, _) => {
+                            dynamic(&mut run)
+                        }
+                        (Distribution::Cyclic, _) => (wid..tasks).step_by(t).for_each(&mut run),
+                    }
                 }
                 if hits > 0 {
                     w.ctl.pass_hits[pass % 3].fetch_add(hits, Relaxed);
                 }
                 // Every worker takes the same decision from the same settings.
                 let fuse = static_tasks && runs_on(*strategy, cfg.sweep, pass, i, subs);
-                if !fuse {
+                if flow.is_none() && !fuse {
                     sync(&mut clock, Phase::Resolve);
                 }
             }
+            if flow.is_some() {
+                sync(&mut clock, Phase::Resolve);
+            }
+            sub_base += subs as u64;
             let verdict = match strategy.stopped() {
                 Some(reason) => Verdict::Stop(reason),
                 None => gov.after_pass(w.ctl.pass_hits[pass % 3].load(Relaxed)),

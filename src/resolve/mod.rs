@@ -128,6 +128,21 @@ pub enum RowSchedule {
     Steal,
 }
 
+/// How the sub-passes of a pass are kept apart in the pinned engine.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SubpassSync {
+    /// A barrier after every sub-pass (after every fused group): everyone waits for the
+    /// slowest worker seven times a pass.
+    Barrier,
+    /// Each supercell row publishes how many sub-passes it has finished, and a row's task
+    /// waits only for the neighbouring rows its units share discs with (see
+    /// [`Strategy::row_reach`]); one barrier per pass, for the pass's collision count. Same
+    /// bits as the barriers: every task still runs after every earlier task it conflicts with.
+    /// Falls back to barriers for strategies that are not by rows and for the dynamic row
+    /// schedule.
+    Neighbours,
+}
+
 /// The strategy for `cfg` and `n` discs.
 pub fn make<R: Real>(cfg: &crate::engine::RunConfig, n: usize) -> Box<dyn Strategy<R>> {
     match cfg.strategy {
@@ -201,6 +216,15 @@ pub trait Strategy<R: Real>: Sync {
     /// bit-for-bit that of the barrier. Default: no.
     fn task_local(&self, _a: usize, _b: usize) -> bool {
         false
+    }
+
+    /// For strategies whose tasks are supercell rows ([`Distribution::Rows`]): how many rows
+    /// above its own a task of sub-pass `sub` touches, 0 or 1. Task `k` then touches rows `k`
+    /// and `k + reach` only, so it conflicts with no task more than one row away, and a driver
+    /// may order a pass by each row's progress instead of a barrier after every sub-pass (see
+    /// `engine::pinned`). None (the default): keep the barriers.
+    fn row_reach(&self, _sub: usize) -> Option<usize> {
+        None
     }
 
     /// Run task `task` of sub-pass `sub` on the discs of `set` (this step's sorted order), with

@@ -54,6 +54,16 @@ impl<R: Real> Strategy<R> for Supercell {
         a < ROW_LOCAL && b < ROW_LOCAL
     }
 
+    /// A row's units reach the row above in the three sub-passes of each direction with
+    /// `dr = 1`, and stay inside the row otherwise.
+    fn row_reach(&self, sub: usize) -> Option<usize> {
+        Some(if sub == 0 {
+            0
+        } else {
+            FORWARD[(sub - 1) / 2].1 as usize
+        })
+    }
+
     unsafe fn run_task(
         &self,
         w: &World<R>,

@@ -4,11 +4,13 @@
 mod barrier;
 mod claim;
 mod pin;
+mod progress;
 mod shared;
 
 pub use barrier::Barrier;
 pub use claim::claim;
 pub use pin::{CpuInfo, Pinning, plan, topology};
+pub use progress::Progress;
 pub use shared::SharedSlice;
 
 /// Run a team of `threads` workers placed as `pinning` says. Worker 0 is the calling thread
