@@ -238,6 +238,15 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
             sync(&mut clock, Phase::Prepare);
         }
 
+        // This worker's rows under the static row schedules, `tasks` of them in all.
+        let own_rows = |tasks: usize, f: &mut dyn FnMut(usize)| match cfg.rows {
+            RowSchedule::Block => block_rows.clone().for_each(f),
+            _ => local_rows
+                .iter()
+                .flatten()
+                .flat_map(|&(r0, r1)| r0..r1.min(tasks))
+                .for_each(f),
+        };
         let subs = strategy.subpasses();
         // Whether a worker gets the same tasks in every sub-pass (not so when self-scheduled).
         let static_tasks = match (strategy.distribution(), cfg.rows) {
@@ -321,29 +330,16 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
                         run(task);
                         progress.publish(task, done);
                     };
-                    match cfg.rows {
-                        RowSchedule::Block => block_rows.clone().for_each(&mut each),
-                        _ => local_rows
-                            .iter()
-                            .flatten()
-                            .flat_map(|&(r0, r1)| r0..r1.min(tasks))
-                            .for_each(&mut each),
-                    }
+                    own_rows(tasks, &mut each);
                     if wide {
                         last_wide = Some(i);
                     }
                 } else {
                     match (dist, cfg.rows) {
-                        (Distribution::Rows, RowSchedule::Block) => {
-                            block_rows.clone().for_each(&mut run)
-                        }
-                        (Distribution::Rows, RowSchedule::Cyclic | RowSchedule::Steal) => {
-                            local_rows
-                                .iter()
-                                .flatten()
-                                .flat_map(|&(r0, r1)| r0..r1.min(tasks))
-                                .for_each(&mut run)
-                        }
+                        (
+                            Distribution::Rows,
+                            RowSchedule::Block | RowSchedule::Cyclic | RowSchedule::Steal,
+                        ) => own_rows(tasks, &mut run),
                         (Distribution::Rows, RowSchedule::Dynamic) | (Distribution::Dynamic, _) => {
                             dynamic(&mut run)
                         }
