@@ -186,6 +186,10 @@ struct RunArgs {
     /// Write the statistics as JSON here (implies --stats).
     #[arg(long)]
     stats_json: Option<PathBuf>,
+    /// Write what every resolve task examined as CSV here (pinned engine): step, pass,
+    /// sub-pass, row, candidates, collisions. Input for `experiments/schedsim.py`.
+    #[arg(long)]
+    task_log: Option<PathBuf>,
     /// Print no summary.
     #[arg(long, short = 'q')]
     quiet: bool,
@@ -296,6 +300,7 @@ impl RunArgs {
             rows: self.rows,
             row_chunk: self.row_chunk,
             subpass_sync: self.subpass_sync,
+            task_log: self.task_log.is_some(),
             max_pairs: self.max_pairs,
             pin: self.pin.clone(),
             stats: self.stats || self.stats_json.is_some(),
@@ -320,6 +325,11 @@ fn preset_params(name: &str) -> Result<GenParams> {
 
 fn cmd_run(a: &RunArgs) -> Result<()> {
     let cfg = a.config()?;
+    if a.task_log.is_some() && a.engine != EngineKind::Pinned {
+        return Err(Error::Usage(
+            "--task-log records the pinned engine's tasks; use it with --engine pinned".into(),
+        ));
+    }
     let mut scene: Scene = match (&a.input, &a.preset) {
         (Some(p), _) => read_scene(p)?,
         (None, Some(name)) => scenegen::generate(&preset_params(name)?),
@@ -351,6 +361,20 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     }
     if let (Some(ph), false) = (&out.stats.phases, a.quiet) {
         print!("{}", ph.table());
+    }
+    if let Some(path) = &a.task_log {
+        let mut f = AtomicFile::create(path)?;
+        let mut text = String::from("step,pass,index,sub,row,examined,hits\n");
+        for t in &out.stats.tasks {
+            use std::fmt::Write as _;
+            let _ = writeln!(
+                text,
+                "{},{},{},{},{},{},{}",
+                t.step, t.pass, t.index, t.sub, t.row, t.examined, t.hits
+            );
+        }
+        f.write_all(text.as_bytes())?;
+        f.commit()?;
     }
     if let Some(path) = &a.stats_json {
         let mut doc = out

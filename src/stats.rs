@@ -47,6 +47,27 @@ fn hist() -> Histogram<u64> {
     Histogram::new(3).expect("3 significant figures is a valid precision")
 }
 
+/// What one resolve task (a supercell row in one sub-pass) examined: the raw material of
+/// schedule studies that do not depend on the machine's noise (`--task-log`,
+/// `experiments/schedsim.py`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub struct TaskRecord {
+    /// Step, from 1.
+    pub step: u64,
+    /// Pass within the step, from 0.
+    pub pass: u32,
+    /// Position of the sub-pass within the pass (the run order).
+    pub index: u32,
+    /// The strategy's sub-pass number (differs from `index` in backward passes).
+    pub sub: u32,
+    /// The task: a supercell row.
+    pub row: u32,
+    /// Candidates (pairs and wall discs) examined.
+    pub examined: u64,
+    /// Collisions resolved.
+    pub hits: u64,
+}
+
 /// One worker's stopwatch. Inactive clocks cost one branch per call.
 pub struct Clock {
     on: bool,
@@ -57,6 +78,8 @@ pub struct Clock {
     pub busy_hist: Vec<Histogram<u64>>,
     /// Per-phase wait per step (ns): at barriers, and in resolve also for neighbouring rows.
     pub wait_hist: Vec<Histogram<u64>>,
+    /// Resolve tasks this worker ran, when the run logs them.
+    pub tasks: Vec<TaskRecord>,
 }
 
 impl Clock {
@@ -77,6 +100,7 @@ impl Clock {
             } else {
                 Vec::new()
             },
+            tasks: Vec::new(),
         }
     }
 

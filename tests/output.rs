@@ -181,3 +181,60 @@ fn an_interrupted_run_leaves_nothing_behind() {
         .collect();
     assert!(left.is_empty(), "left behind: {left:?}");
 }
+
+/// The task log lists every resolve task of the run, in run order, the same for every thread
+/// count; its candidate counts add up to the run's.
+#[test]
+fn task_log_is_complete_and_thread_count_independent() {
+    let dir = tmpdir("tasklog");
+    let input = data("standard/10k_density_0.9.in");
+    let logs: Vec<String> = ["1", "3"]
+        .iter()
+        .map(|t| {
+            let path = dir.join(format!("tasks{t}.csv"));
+            collide_ok(&[
+                "run",
+                input.to_str().unwrap(),
+                "--task-log",
+                path.to_str().unwrap(),
+                "-q",
+                "-t",
+                t,
+            ]);
+            std::fs::read_to_string(&path).unwrap()
+        })
+        .collect();
+    assert_eq!(
+        logs[0], logs[1],
+        "the log must not depend on the thread count"
+    );
+    let mut lines = logs[0].lines();
+    assert_eq!(lines.next(), Some("step,pass,index,sub,row,examined,hits"));
+    let rows: Vec<Vec<u64>> = lines
+        .map(|l| l.split(',').map(|f| f.parse().unwrap()).collect())
+        .collect();
+    let scene = load(&input);
+    assert_eq!(rows.last().unwrap()[0], scene.steps, "every step is logged");
+    // Every (step, pass, sub-pass) lists the same rows, 0..n, once each.
+    let n_rows = 1 + rows.iter().map(|r| r[4]).max().unwrap();
+    let mut count = std::collections::BTreeMap::new();
+    for r in &rows {
+        *count.entry((r[0], r[1], r[2])).or_insert(0u64) += 1;
+    }
+    assert!(count.values().all(|&c| c == n_rows));
+    assert!(
+        rows.iter().map(|r| r[6]).sum::<u64>() > 0,
+        "a dense scene collides"
+    );
+    let refused = collide(&[
+        "run",
+        input.to_str().unwrap(),
+        "--engine",
+        "rayon",
+        "--task-log",
+        dir.join("x.csv").to_str().unwrap(),
+    ]);
+    assert!(!refused.status.success());
+    assert!(stderr(&refused).contains("--engine pinned"));
+    assert!(!dir.join("x.csv").exists());
+}

@@ -58,6 +58,9 @@ pub struct RunConfig {
     pub row_chunk: usize,
     /// How the pinned engine orders the sub-passes of a pass.
     pub subpass_sync: crate::resolve::SubpassSync,
+    /// Log what every resolve task examined (pinned engine; `RunStats::tasks`). The log is the
+    /// same for every thread count, like the result.
+    pub task_log: bool,
     /// Sub-pass order from pass to pass.
     pub sweep: crate::resolve::Sweep,
     /// Core pinning for the worker team.
@@ -154,6 +157,7 @@ impl Default for RunConfig {
             rows: crate::resolve::RowSchedule::Steal,
             row_chunk: 4,
             subpass_sync: crate::resolve::SubpassSync::Neighbours,
+            task_log: false,
             max_pairs: None,
             pin: crate::team::Pinning::Compact,
             stats: false,
@@ -293,6 +297,9 @@ pub struct RunStats {
     pub phases: Option<crate::stats::PhaseReport>,
     /// Which core each worker was pinned to (None: not pinned).
     pub pinned_to: Vec<Option<usize>>,
+    /// Every resolve task of the run in run order (step, pass, sub-pass, row), when
+    /// `RunConfig::task_log` asked for it (pinned engine, row strategies).
+    pub tasks: Vec<crate::stats::TaskRecord>,
 }
 
 /// The engines that can be chosen with `--engine`.

@@ -16,7 +16,7 @@ use crate::error::Result;
 use crate::real::{Precision, Real};
 use crate::resolve::{Distribution, RowSchedule, Strategy, SubpassSync, runs_on, subpass_stamp};
 use crate::scene::Scene;
-use crate::stats::{Clock, Phase, PhaseReport};
+use crate::stats::{Clock, Phase, PhaseReport, TaskRecord};
 use crate::team::{self, Barrier, Progress, block};
 use std::sync::atomic::Ordering::Relaxed;
 
@@ -90,6 +90,11 @@ impl PinnedEngine {
         lead.result()?;
         let mut clocks = vec![c0];
         clocks.extend(rest);
+        let mut tasks: Vec<_> = clocks
+            .iter_mut()
+            .flat_map(|c| std::mem::take(&mut c.tasks))
+            .collect();
+        tasks.sort_unstable();
         let phases = self
             .cfg
             .stats
@@ -97,6 +102,7 @@ impl PinnedEngine {
         Ok(RunStats {
             phases,
             pinned_to: pinned,
+            tasks,
         })
     }
 }
@@ -122,6 +128,7 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
         clock.depart(phase);
     };
     let mut row_work = vec![0u64; sd];
+    let mut task_log: Vec<TaskRecord> = Vec::new();
     // Under the cyclic row schedules a worker gathers and detects the rows it resolves (as
     // chunks `r0..r1`), so each row's discs and pairs are written where they are used.
     let by_rows = strategy.distribution() == Distribution::Rows;
@@ -281,6 +288,17 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
                     // sub-pass to this worker alone; the strategy makes the tasks of one
                     // sub-pass disjoint.
                     let work = unsafe { strategy.run_task(w, dst, sub, task, stamp, backward) };
+                    if cfg.task_log {
+                        task_log.push(TaskRecord {
+                            step,
+                            pass: pass as u32,
+                            index: i as u32,
+                            sub: sub as u32,
+                            row: task as u32,
+                            examined: work.examined,
+                            hits: work.hits,
+                        });
+                    }
                     hits += work.hits;
                     if dist == Distribution::Rows {
                         row_work[task] += work.examined;
@@ -417,5 +435,6 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
             break;
         }
     }
+    clock.tasks = task_log;
     clock
 }

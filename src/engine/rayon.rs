@@ -218,6 +218,7 @@ impl RayonEngine {
         Ok(RunStats {
             phases,
             pinned_to: Vec::new(),
+            tasks: Vec::new(),
         })
     }
 }

@@ -1,0 +1,117 @@
+#!/usr/bin/env python3
+"""Replay a run's resolve tasks (`collide run ... --task-log LOG.csv`) under several schedules
+and a simple cost model, to compare synchronisation and row schedules without the host's
+noise: the task list is the same for every thread count and every machine, so the comparison
+is exact for the model, whatever the machine is doing.
+
+Model: a task (one supercell row in one sub-pass) costs TASK_NS plus PAIR_NS per examined
+candidate. A barrier costs BARRIER_NS after the last arrival. Under neighbour sync a task whose
+dependency is another worker's row pays CHECK_NS (a cache miss on that row's counter), and
+waits until that row has finished what it depends on (see `engine::pinned`). Rows belong to
+workers in cyclic chunks of CHUNK rows. Supercell sub-passes 0-2 (inside, +x) stay in their
+row; the others reach one row up.
+
+Usage: experiments/schedsim.py LOG.csv [--threads 2 3 4] [--chunk 4] [--task-ns 100]
+         [--pair-ns 4] [--barrier-ns 1000] [--check-ns 150] [--steps N]
+"""
+import argparse, collections, csv
+
+
+def reach(sub):
+    return 0 if sub < 3 else 1
+
+
+def load(path, steps):
+    """{(step, pass): [(index, sub, [(row, examined)])]} in run order."""
+    passes = collections.OrderedDict()
+    with open(path) as f:
+        for r in csv.DictReader(f):
+            step = int(r["step"])
+            if steps and step > steps:
+                break
+            key = (step, int(r["pass"]))
+            subs = passes.setdefault(key, collections.OrderedDict())
+            idx = int(r["index"])
+            if idx not in subs:
+                subs[idx] = (int(r["sub"]), {})
+            subs[idx][1][int(r["row"])] = int(r["examined"])
+    return passes
+
+
+def owners(rows, t, chunk):
+    return {r: (r // chunk) % t for r in range(rows)}
+
+
+def sim_barrier(subs, rows, own, t, cost, bar):
+    """Barrier after every group of consecutive row-local sub-passes, as the pinned engine."""
+    total, group = 0.0, [0.0] * t
+    items = list(subs.values())
+    for j, (sub, tasks) in enumerate(items):
+        for r, ex in tasks.items():
+            group[own[r]] += cost(ex)
+        fused = j + 1 < len(items) and reach(sub) == 0 and reach(items[j + 1][0]) == 0
+        if not fused:
+            total += max(group) + bar
+            group = [0.0] * t
+    return total
+
+
+def sim_neighbours(subs, rows, own, t, cost, bar, check):
+    """One barrier per pass; a row's task waits for the neighbouring rows it depends on."""
+    clock = [0.0] * t
+    order = [[r for r in range(rows) if own[r] == w] for w in range(t)]
+    finish = {}  # (row, index) -> time
+    last_wide = None
+    for idx, (sub, tasks) in subs.items():
+        wide = reach(sub) > 0
+        for w in range(t):
+            now = clock[w]
+            for r in order[w]:
+                deps = []
+                if last_wide is not None and r > 0:
+                    deps.append((r - 1, last_wide))
+                if wide and r + 1 < rows and idx > 0:
+                    deps.append((r + 1, idx - 1))
+                for (j, q) in deps:
+                    if own[j] != w:
+                        now = max(now, finish.get((j, q), 0.0)) + check
+                now += cost(tasks.get(r, 0))
+                finish[(r, idx)] = now
+            clock[w] = now
+        if wide:
+            last_wide = idx
+    return max(clock) + bar
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("log")
+    ap.add_argument("--threads", type=int, nargs="+", default=[2, 3, 4])
+    ap.add_argument("--chunk", type=int, nargs="+", default=[4])
+    ap.add_argument("--task-ns", type=float, default=100)
+    ap.add_argument("--pair-ns", type=float, default=4)
+    ap.add_argument("--barrier-ns", type=float, default=1000)
+    ap.add_argument("--check-ns", type=float, default=150)
+    ap.add_argument("--steps", type=int, default=0, help="only the first N steps")
+    a = ap.parse_args()
+    passes = load(a.log, a.steps)
+    rows = 1 + max(r for subs in passes.values() for _, ts in subs.values() for r in ts)
+    cost = lambda ex: a.task_ns + a.pair_ns * ex
+    serial = sum(cost(ex) for subs in passes.values() for _, ts in subs.values() for ex in ts.values())
+    print(f"{len(passes)} passes, {rows} rows; serial resolve {serial / 1e6:.1f} ms "
+          f"(task {a.task_ns} ns + {a.pair_ns} ns/candidate; barrier {a.barrier_ns} ns, check {a.check_ns} ns)\n")
+    print("| threads | chunk | schedule | simulated ms | x serial | share of ideal |")
+    print("|---|---|---|---|---|---|")
+    for t in a.threads:
+        for chunk in a.chunk:
+            own = owners(rows, t, chunk)
+            for name, f in [
+                ("barrier", lambda s: sim_barrier(s, rows, own, t, cost, a.barrier_ns)),
+                ("neighbours", lambda s: sim_neighbours(s, rows, own, t, cost, a.barrier_ns, a.check_ns)),
+            ]:
+                total = sum(f(subs) for subs in passes.values())
+                print(f"| {t} | {chunk} | {name} | {total / 1e6:.2f} | {serial / total:.2f} | {serial / t / total:.1%} |")
+
+
+if __name__ == "__main__":
+    main()
