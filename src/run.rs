@@ -214,6 +214,13 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             o.steps.len()
         ));
     }
+    let helped = sum(|i| i.helped);
+    if helped > 0.0 {
+        s.push_str(&format!(
+            "rows helped: {:.1} per step (gathered or detected by a worker other than the owner)\n",
+            helped / steps
+        ));
+    }
     if o.steps.iter().any(|i| i.largest_group > 0) {
         let share = |i: &StepInfo| {
             if i.pairs > 0 {
@@ -304,6 +311,7 @@ pub fn summary_json(
         "collisions_mean": mean(|i| i.collisions),
         "largest_share_mean": o.steps.iter().map(share).sum::<f64>() / steps,
         "reused_bins_steps": o.steps.iter().filter(|i| !i.rebinned).count(),
+        "helped_rows_mean": mean(|i| i.helped),
         "unresolved_steps": o.steps.iter().filter(|i| i.unresolved > 0).count(),
         "substeps": cfg.substeps.max(1),
         "tolerance": cfg.tolerance,

@@ -238,3 +238,31 @@ fn task_log_is_complete_and_thread_count_independent() {
     assert!(stderr(&refused).contains("--engine pinned"));
     assert!(!dir.join("x.csv").exists());
 }
+
+/// Rows are counted as helped only when a worker wins a row that is not its own: never with
+/// one worker, never without claims.
+#[test]
+fn helped_rows_are_counted_only_when_claimed_from_another_owner() {
+    let dir = tmpdir("helped");
+    let input = data("standard/10k_density_0.9.in");
+    let helped = |args: &[&str]| -> f64 {
+        let json = dir.join("s.json");
+        let mut all = vec![
+            "run",
+            input.to_str().unwrap(),
+            "-q",
+            "--stats-json",
+            json.to_str().unwrap(),
+        ];
+        all.extend_from_slice(args);
+        collide_ok(&all);
+        let doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        doc["summary"]["helped_rows_mean"].as_f64().unwrap()
+    };
+    assert_eq!(helped(&["-t", "1"]), 0.0);
+    assert_eq!(helped(&["-t", "8", "--rows", "cyclic"]), 0.0);
+    let stolen = helped(&["-t", "8"]);
+    // Two phases (gathering, detection) of at most all 12 supercell rows of this input.
+    assert!((0.0..=2.0 * 12.0).contains(&stolen), "{stolen}");
+}

@@ -253,6 +253,10 @@ pub struct StepInfo {
     pub unresolved: u64,
     /// Pairs in the largest group resolved by one thread (components strategy), else 0.
     pub largest_group: u64,
+    /// Rows gathered or detected by a worker other than their owner, which claimed them
+    /// because it had finished its own (`--rows steal`); 0 elsewhere. Unlike everything else
+    /// here it depends on timing, not only on the scene.
+    pub helped: u64,
     /// Whether the discs were sorted into cells this step (false: the previous step's binning
     /// was reused because no disc changed cell; the reference engine always sorts).
     pub rebinned: bool,

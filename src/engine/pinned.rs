@@ -146,10 +146,17 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
     let own_then_unclaimed = |own: &[(usize, usize)], tag: u64, f: &mut dyn FnMut(usize)| {
         let own = own.iter().flat_map(|&(r0, r1)| r0..r1);
         if claims {
-            for row in own.chain((0..sd).rev()) {
+            // A worker's own rows are its to claim first, so what it wins afterwards is help.
+            own.filter(|&row| w.claim_row(row, tag)).for_each(&mut *f);
+            let mut helped = 0;
+            for row in (0..sd).rev() {
                 if w.claim_row(row, tag) {
                     f(row);
+                    helped += 1;
                 }
+            }
+            if helped > 0 {
+                w.ctl.helped.fetch_add(helped, Relaxed);
             }
         } else {
             own.for_each(f);
@@ -173,6 +180,7 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
             }
             w.ctl.candidates[cur].store(0, Relaxed);
             w.ctl.examined.store(0, Relaxed);
+            w.ctl.helped.store(0, Relaxed);
             w.ctl.pairs_total.store(0, Relaxed);
             for slot in &w.ctl.next_row {
                 slot.store(0, Relaxed);

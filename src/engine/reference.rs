@@ -117,6 +117,7 @@ impl Engine for ReferenceEngine {
                 collisions: gov.collisions(),
                 unresolved,
                 largest_group: 0,
+                helped: 0,
                 rebinned: true,
             };
             obs.after_step(s, &info)?;

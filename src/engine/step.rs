@@ -84,6 +84,7 @@ impl Lead<'_> {
             collisions: gov.collisions(),
             unresolved,
             largest_group: note.largest_group,
+            helped: w.ctl.helped.load(Relaxed),
             rebinned: sorted,
         };
         if cfg.stats {

@@ -201,6 +201,8 @@ pub struct Control {
     pub too_dense: AtomicBool,
     /// Candidates examined in the whole step (statistics).
     pub examined: CachePadded<AtomicU64>,
+    /// Rows gathered or detected this step by a worker other than their owner (claimed).
+    pub helped: CachePadded<AtomicU64>,
     /// Set in the move phase of step `s` (slot `s % 2`) when some disc changed cell.
     pub moved: [AtomicBool; 2],
     /// Set by worker 0 when the run must stop (error in an observer, non-convergence).
@@ -218,6 +220,7 @@ impl Default for Control {
             pass_hits: [z(), z(), z()],
             candidates: [z(), z()],
             examined: z(),
+            helped: z(),
             pairs_total: z(),
             too_dense: AtomicBool::new(false),
             next_row: [0, 1, 2].map(|_| CachePadded::new(std::sync::atomic::AtomicUsize::new(0))),
