@@ -39,7 +39,20 @@ def load(path, steps):
 
 
 def owners(rows, t, chunk):
+    """Cyclic chunks: chunk c of `chunk` rows belongs to worker c mod t."""
     return {r: (r // chunk) % t for r in range(rows)}
+
+
+def dealt(rows, t, chunk, weight):
+    """Chunks dealt by weight (the previous step's work), heaviest first to the least loaded."""
+    chunks = [list(range(c, min(c + chunk, rows))) for c in range(0, rows, chunk)]
+    load, own = [0.0] * t, {}
+    for ch in sorted(chunks, key=lambda ch: -sum(weight.get(r, 0.0) for r in ch)):
+        w = min(range(t), key=lambda k: load[k])
+        load[w] += sum(weight.get(r, 0.0) for r in ch)
+        for r in ch:
+            own[r] = w
+    return own
 
 
 def sim_barrier(subs, rows, own, t, cost, bar):
@@ -102,14 +115,26 @@ def main():
           f"(task {a.task_ns} ns + {a.pair_ns} ns/candidate; barrier {a.barrier_ns} ns, check {a.check_ns} ns)\n")
     print("| threads | chunk | schedule | simulated ms | x serial | share of ideal |")
     print("|---|---|---|---|---|---|")
+    # Each step's work per row, for dealing the next step's chunks.
+    step_work = collections.defaultdict(lambda: collections.defaultdict(float))
+    for (step, _), subs in passes.items():
+        for _, ts in subs.values():
+            for r, ex in ts.items():
+                step_work[step][r] += cost(ex)
     for t in a.threads:
         for chunk in a.chunk:
-            own = owners(rows, t, chunk)
+            cyc = owners(rows, t, chunk)
+            by_work = {}  # step -> owners dealt by the step before's work
+            for step in {k[0] for k in passes}:
+                prev = step_work.get(step - 1)
+                by_work[step] = dealt(rows, t, chunk, prev) if prev else cyc
             for name, f in [
-                ("barrier", lambda s: sim_barrier(s, rows, own, t, cost, a.barrier_ns)),
-                ("neighbours", lambda s: sim_neighbours(s, rows, own, t, cost, a.barrier_ns, a.check_ns)),
+                ("barrier", lambda k, s: sim_barrier(s, rows, cyc, t, cost, a.barrier_ns)),
+                ("neighbours", lambda k, s: sim_neighbours(s, rows, cyc, t, cost, a.barrier_ns, a.check_ns)),
+                ("neighbours, chunks dealt by last step's work",
+                 lambda k, s: sim_neighbours(s, rows, by_work[k[0]], t, cost, a.barrier_ns, a.check_ns)),
             ]:
-                total = sum(f(subs) for subs in passes.values())
+                total = sum(f(k, subs) for k, subs in passes.items())
                 print(f"| {t} | {chunk} | {name} | {total / 1e6:.2f} | {serial / total:.2f} | {serial / t / total:.1%} |")
 
 
