@@ -348,9 +348,7 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
                         let deps = deps.iter().flatten();
                         if deps.clone().any(|&(j, v)| !progress.reached(j, v)) {
                             clock.arrive(Phase::Resolve);
-                            deps.for_each(|&(j, v)| {
-                                progress.wait_for(j, v);
-                            });
+                            deps.for_each(|&(j, v)| progress.wait_for(j, v));
                             clock.depart(Phase::Resolve);
                         }
                         run(task);

@@ -45,10 +45,7 @@ impl Barrier {
     /// A barrier for `n` threads, with the wait policy chosen for `n` against the machine's
     /// cores. `COLLIDE_SPIN_US` overrides the spin budget (for the barrier experiment).
     pub fn new(n: usize) -> Self {
-        let cores = std::thread::available_parallelism()
-            .map(|c| c.get())
-            .unwrap_or(1);
-        let oversubscribed = n > cores;
+        let oversubscribed = super::oversubscribed(n);
         let spin_us = if oversubscribed {
             0
         } else {

@@ -60,6 +60,13 @@ where
     .expect("a worker thread panicked")
 }
 
+/// Whether a team of `threads` has more threads than the machine has cores, so that a waiter
+/// may hold the core the thread it waits for needs (the barrier and the progress waits then
+/// give their core up at once instead of spinning).
+pub fn oversubscribed(threads: usize) -> bool {
+    threads > std::thread::available_parallelism().map_or(1, |c| c.get())
+}
+
 /// The `k`-th of `parts` equal static blocks of `0..len`.
 #[inline]
 pub fn block(len: usize, parts: usize, k: usize) -> std::ops::Range<usize> {

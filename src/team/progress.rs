@@ -22,14 +22,11 @@ pub struct Progress {
 impl Progress {
     /// Counters for `items` items, all at 0, for a team of `threads`.
     pub fn new(items: usize, threads: usize) -> Self {
-        let cores = std::thread::available_parallelism()
-            .map(|c| c.get())
-            .unwrap_or(1);
         Progress {
             slots: (0..items)
                 .map(|_| CachePadded::new(AtomicU64::new(0)))
                 .collect(),
-            oversubscribed: threads > cores,
+            oversubscribed: super::oversubscribed(threads),
         }
     }
 
@@ -46,10 +43,10 @@ impl Progress {
         self.slots[item].load(Acquire) >= value
     }
 
-    /// Wait until `item` has reached `value`: spin, then yield. Returns whether it had to wait.
-    pub fn wait_for(&self, item: usize, value: u64) -> bool {
+    /// Wait until `item` has reached `value`: spin, then yield.
+    pub fn wait_for(&self, item: usize, value: u64) {
         if self.reached(item, value) {
-            return false;
+            return;
         }
         let start = Instant::now();
         let mut spinning = !self.oversubscribed;
@@ -66,7 +63,6 @@ impl Progress {
                 std::thread::yield_now();
             }
         }
-        true
     }
 }
 
