@@ -8,7 +8,8 @@ Model: a task (one supercell row in one sub-pass) costs TASK_NS plus PAIR_NS per
 candidate. A barrier costs BARRIER_NS after the last arrival. Under neighbour sync a task whose
 dependency is another worker's row pays CHECK_NS (a cache miss on that row's counter), and
 waits until that row has finished what it depends on (see `engine::pinned`). Rows belong to
-workers in cyclic chunks of CHUNK rows. Supercell sub-passes 0-2 (inside, +x) stay in their
+workers in cyclic chunks of CHUNK rows, or (rebalanced) in one block per worker per pass, split
+by the work of the pass before (pass 0: its candidates). Supercell sub-passes 0-2 (inside, +x) stay in their
 row; the others reach one row up.
 
 Usage: experiments/schedsim.py LOG.csv [--threads 2 3 4] [--chunk 4] [--task-ns 100]
@@ -53,6 +54,21 @@ def dealt(rows, t, chunk, weight):
         for r in ch:
             own[r] = w
     return own
+
+
+def rebalanced(rows, t, weight, floor):
+    """One contiguous block of rows per worker, split by `weight` (+ `floor` a row), as the
+    pinned engine's `--rows rebalance` (engine::world::split_by_weight)."""
+    w = [weight.get(r, 0.0) + floor for r in range(rows)]
+    total, acc, part, bounds = max(sum(w), 1e-9), 0.0, 1, [0] * (t + 1)
+    for i, x in enumerate(w):
+        acc += x
+        while part < t and acc * t >= total * part:
+            bounds[part] = i + 1
+            part += 1
+    for k in range(part, t + 1):
+        bounds[k] = rows
+    return {r: k for k in range(t) for r in range(bounds[k], bounds[k + 1])}
 
 
 def sim_barrier(subs, rows, own, t, cost, bar):
@@ -121,7 +137,22 @@ def main():
         for _, ts in subs.values():
             for r, ex in ts.items():
                 step_work[step][r] += cost(ex)
+    # Each pass's cost per row: pass p is split by pass p - 1's (pass 0 by its own candidates,
+    # which detection counts; a candidate costs PAIR_NS, so weigh a row's floor the same way).
+    pass_work = {k: collections.defaultdict(float) for k in passes}
+    for k, subs in passes.items():
+        for _, ts in subs.values():
+            for r, ex in ts.items():
+                pass_work[k][r] += cost(ex)
+    nsubs = max(len(subs) for subs in passes.values())
+    floor = nsubs * a.task_ns
     for t in a.threads:
+        reb = {}
+        for (step, p), subs in passes.items():
+            weight = pass_work[(step, p - 1)] if p > 0 else {r: cost(ex) - a.task_ns for r, ex in subs[0][1].items()}
+            reb[(step, p)] = rebalanced(rows, t, weight, floor)
+        total = sum(sim_neighbours(subs, rows, reb[k], t, cost, a.barrier_ns, a.check_ns) for k, subs in passes.items())
+        print(f"| {t} | - | neighbours, rebalanced blocks per pass | {total / 1e6:.2f} | {serial / total:.2f} | {serial / t / total:.1%} |")
         for chunk in a.chunk:
             cyc = owners(rows, t, chunk)
             by_work = {}  # step -> owners dealt by the step before's work

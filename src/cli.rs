@@ -145,7 +145,7 @@ struct RunArgs {
     #[arg(long, value_enum, default_value_t = Sweep::Forward)]
     sweep: Sweep,
     /// How supercell rows are shared among workers in a sub-pass (pinned engine).
-    #[arg(long, value_enum, default_value_t = RowSchedule::Steal)]
+    #[arg(long, value_enum, default_value_t = RowSchedule::Rebalance)]
     rows: RowSchedule,
     /// Rows per chunk of the cyclic row schedule.
     #[arg(long, default_value_t = 4)]

@@ -107,11 +107,12 @@ fn every_strategy_is_valid_and_thread_count_independent() {
 }
 
 /// Also checks the ways sub-passes are kept apart. Under barrier sync, static schedules
-/// (block, cyclic, steal) run a row's inside and +x sub-passes back to back, and the
+/// (block, cyclic, steal, rebalance) run a row's inside and +x sub-passes back to back, and the
 /// self-scheduled one keeps a barrier after each sub-pass. Under neighbour sync (the default)
 /// a row waits only for the rows next to it, with one barrier per pass. Under steal, rows of
 /// gathering and detection go to whoever claims them first; with 8 threads on a small machine
-/// that is often not the owner.
+/// that is often not the owner. Under rebalance, every pass splits the rows anew by the work
+/// of the pass before, so rows change hands between passes.
 #[test]
 fn every_row_schedule_gives_the_same_result() {
     let s = dense();
@@ -122,6 +123,7 @@ fn every_row_schedule_gives_the_same_result() {
             RowSchedule::Cyclic,
             RowSchedule::Dynamic,
             RowSchedule::Steal,
+            RowSchedule::Rebalance,
         ] {
             for (t, chunk) in [(2, 1), (3, 4), (5, 2), (8, 1)] {
                 let c = RunConfig {

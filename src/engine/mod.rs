@@ -154,7 +154,7 @@ impl Default for RunConfig {
             group_width: None,
             cell_radii: 2.0,
             sweep: crate::resolve::Sweep::Forward,
-            rows: crate::resolve::RowSchedule::Steal,
+            rows: crate::resolve::RowSchedule::Rebalance,
             row_chunk: 4,
             subpass_sync: crate::resolve::SubpassSync::Neighbours,
             task_log: false,

@@ -8,7 +8,7 @@
 //! counters, read after the same barrier, so no one has to broadcast them.
 
 use super::step::{Lead, StepEnd};
-use super::world::{Buffers, Layout, Order, RowPhase, World, claim_tag};
+use super::world::{Buffers, Layout, Order, RowPhase, World, claim_tag, split_by_weight};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
 use crate::binning;
 use crate::detect::detect_row;
@@ -19,6 +19,10 @@ use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport, TaskRecord};
 use crate::team::{self, Barrier, Progress, block};
 use std::sync::atomic::Ordering::Relaxed;
+
+/// What visiting a supercell row in one sub-pass costs, in candidates examined (the rebalanced
+/// row schedule's floor): about 100 ns a task against 4 ns a candidate (experiments/schedsim.py).
+const ROW_FLOOR: u64 = 25;
 
 /// See the module documentation.
 pub struct PinnedEngine {
@@ -128,19 +132,29 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
         clock.depart(phase);
     };
     let mut row_work = vec![0u64; sd];
+    // Under `RowSchedule::Rebalance`, the work of each row in the current pass.
+    let mut pass_row_work = vec![0u64; sd];
+    // What a row costs beyond its candidates (visiting its supercells in every sub-pass), in
+    // candidates examined: a row with nothing to do still takes a share of a pass.
+    let row_floor = ROW_FLOOR * strategy.subpasses() as u64;
     let mut task_log: Vec<TaskRecord> = Vec::new();
     // Under the cyclic row schedules a worker gathers and detects the rows it resolves (as
     // chunks `r0..r1`), so each row's discs and pairs are written where they are used.
     let by_rows = strategy.distribution() == Distribution::Rows;
-    let claims = by_rows && cfg.rows == RowSchedule::Steal;
-    let local_rows: Option<Vec<(usize, usize)>> =
-        (by_rows && matches!(cfg.rows, RowSchedule::Cyclic | RowSchedule::Steal)).then(|| {
-            let c = cfg.row_chunk.max(1);
-            (wid * c..sd)
-                .step_by(t * c)
-                .map(|r0| (r0, (r0 + c).min(sd)))
-                .collect()
-        });
+    let claims = by_rows && matches!(cfg.rows, RowSchedule::Steal | RowSchedule::Rebalance);
+    let rebalance = by_rows && cfg.rows == RowSchedule::Rebalance;
+    let local_rows: Option<Vec<(usize, usize)>> = (by_rows
+        && matches!(
+            cfg.rows,
+            RowSchedule::Cyclic | RowSchedule::Steal | RowSchedule::Rebalance
+        ))
+    .then(|| {
+        let c = cfg.row_chunk.max(1);
+        (wid * c..sd)
+            .step_by(t * c)
+            .map(|r0| (r0, (r0 + c).min(sd)))
+            .collect()
+    });
     // Visit this worker's rows `own` and then, when claiming, every row nobody has claimed
     // under `tag` yet, from the far end (where the other owners get to last).
     let own_then_unclaimed = |own: &[(usize, usize)], tag: u64, f: &mut dyn FnMut(usize)| {
@@ -232,7 +246,12 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
         own_then_unclaimed(detect_rows, claim_tag(step, RowPhase::Detect), &mut |row| {
             // SAFETY: detection phase: `balance`, the cyclic schedule or the claim gives every
             // row to exactly one worker.
-            cand += unsafe { detect_row(w, dst, row) };
+            let found = unsafe { detect_row(w, dst, row) };
+            cand += found;
+            if rebalance {
+                // Pass 0 examines every candidate of the row once.
+                w.pass_work[row].store(found + row_floor, Relaxed);
+            }
             // SAFETY: detection phase: as above, this worker owns row `row`.
             unsafe { strategy.after_detect(w, dst, row..row + 1) };
         });
@@ -254,8 +273,11 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
         }
 
         // This worker's rows under the static row schedules, `tasks` of them in all.
-        let own_rows = |tasks: usize, f: &mut dyn FnMut(usize)| match cfg.rows {
+        let own_rows = |pass_block: &std::ops::Range<usize>,
+                        tasks: usize,
+                        f: &mut dyn FnMut(usize)| match cfg.rows {
             RowSchedule::Block => block_rows.clone().for_each(f),
+            RowSchedule::Rebalance => pass_block.clone().take_while(|&r| r < tasks).for_each(f),
             _ => local_rows
                 .iter()
                 .flatten()
@@ -280,6 +302,17 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
             // The last sub-pass of this pass (by index in the pass) whose tasks reached a row
             // up. The barrier that ends a pass orders it against the next.
             let mut last_wide: Option<usize> = None;
+            let pass_block = if rebalance {
+                let slot = (pass % 2) * sd;
+                let weight: Vec<u64> = w.pass_work[slot..slot + sd]
+                    .iter()
+                    .map(|a| a.load(Relaxed))
+                    .collect();
+                let bounds = split_by_weight(&weight, t);
+                bounds[wid]..bounds[wid + 1]
+            } else {
+                0..0
+            };
             if wid == 0 {
                 // Slot (pass + 1) % 3 was last read after pass - 2, two barriers ago at least.
                 w.ctl.pass_hits[(pass + 1) % 3].store(0, Relaxed);
@@ -310,6 +343,7 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
                     hits += work.hits;
                     if dist == Distribution::Rows {
                         row_work[task] += work.examined;
+                        pass_row_work[task] += work.examined;
                     } else {
                         other_work += work.examined;
                     }
@@ -354,7 +388,7 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
                         run(task);
                         progress.publish(task, done);
                     };
-                    own_rows(tasks, &mut each);
+                    own_rows(&pass_block, tasks, &mut each);
                     if wide {
                         last_wide = Some(i);
                     }
@@ -362,8 +396,11 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
                     match (dist, cfg.rows) {
                         (
                             Distribution::Rows,
-                            RowSchedule::Block | RowSchedule::Cyclic | RowSchedule::Steal,
-                        ) => own_rows(tasks, &mut run),
+                            RowSchedule::Block
+                            | RowSchedule::Cyclic
+                            | RowSchedule::Steal
+                            | RowSchedule::Rebalance,
+                        ) => own_rows(&pass_block, tasks, &mut run),
                         (Distribution::Rows, RowSchedule::Dynamic) | (Distribution::Dynamic, _) => {
                             dynamic(&mut run)
                         }
@@ -372,6 +409,16 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
                 }
                 if hits > 0 {
                     w.ctl.pass_hits[pass % 3].fetch_add(hits, Relaxed);
+                }
+                if rebalance && i + 1 == subs {
+                    // Slot (pass + 1) % 2 was last read at the start of pass - 1, before the
+                    // barrier that ended it; it is read again after the barrier ending this
+                    // pass (below, or the last sub-pass's). Every row has one owner per pass.
+                    let slot = ((pass + 1) % 2) * sd;
+                    for row in pass_block.clone() {
+                        let work = std::mem::take(&mut pass_row_work[row]);
+                        w.pass_work[slot + row].store(work + row_floor, Relaxed);
+                    }
                 }
                 // Every worker takes the same decision from the same settings.
                 let fuse = static_tasks && runs_on(*strategy, cfg.sweep, pass, i, subs);

@@ -159,6 +159,7 @@ pub struct Buffers<R = f64> {
     pub(crate) changed: Vec<AtomicU32>,
     pub(crate) row_changed: Vec<AtomicU32>,
     pub(crate) work: Vec<AtomicU64>,
+    pub(crate) pass_work: Vec<AtomicU64>,
     pub(crate) claimed: Vec<AtomicU64>,
     pub(crate) chunk_sum: Vec<CachePadded<AtomicU64>>,
 }
@@ -178,6 +179,7 @@ impl<R: Real> Buffers<R> {
             changed: (0..lay.supercells()).map(|_| AtomicU32::new(0)).collect(),
             row_changed: (0..lay.sdy).map(|_| AtomicU32::new(0)).collect(),
             work: (0..2 * lay.sdy).map(|_| AtomicU64::new(0)).collect(),
+            pass_work: (0..2 * lay.sdy).map(|_| AtomicU64::new(0)).collect(),
             claimed: (0..lay.sdy).map(|_| AtomicU64::new(0)).collect(),
             chunk_sum: (0..threads.max(1))
                 .map(|_| CachePadded::new(AtomicU64::new(0)))
@@ -301,6 +303,10 @@ pub struct World<'a, R = f64> {
     pub row_changed: &'a [AtomicU32],
     /// Resolution work per supercell row, slot `step % 2`, for balancing the next step.
     pub work: &'a [AtomicU64],
+    /// The weight of each supercell row for splitting pass `p` of a step (the rebalanced row
+    /// schedule), slot `p % 2`: written during the pass before (pass 0: in detection), read
+    /// after the barrier that ends it.
+    pub pass_work: &'a [AtomicU64],
     /// The last tag each supercell row was claimed with ([`World::claim_row`]).
     pub claimed: &'a [AtomicU64],
     /// Per-worker partial sums of the prefix-sum phase.
@@ -362,6 +368,7 @@ impl<'a, R: Real> World<'a, R> {
             changed: &buf.changed,
             row_changed: &buf.row_changed,
             work: &buf.work,
+            pass_work: &buf.pass_work,
             claimed: &buf.claimed,
             chunk_sum: &buf.chunk_sum,
             ctl: Control::default(),

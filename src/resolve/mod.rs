@@ -126,6 +126,13 @@ pub enum RowSchedule {
     /// are claimed with one atomic swap each. Resolution stays cyclic: claiming there was
     /// measured no faster (notes/design.md).
     Steal,
+    /// As `steal` in gathering and detection. In resolution every pass is split anew into one
+    /// contiguous block of rows per worker, balanced by the work each row cost in the pass
+    /// before (pass 0: by the row's overlapping pairs and wall discs, known from detection).
+    /// The work of a step moves between rows from pass to pass as its collisions settle, so
+    /// a static share leaves one worker waiting in most passes; one block each keeps the
+    /// waits across workers to T - 1 row boundaries.
+    Rebalance,
 }
 
 /// How the sub-passes of a pass are kept apart in the pinned engine.
