@@ -3,8 +3,10 @@
 (so drifting host load hits every setting alike), medians, minima and maxima of the engine's
 own `wall time` (the simulation alone). The tool behind the A/B tables in notes/design.md.
 
-Usage: experiments/ab.py (--preset NAME | --scene FILE) [--reps 15] "ARGS" "ARGS" ...
+Usage: experiments/ab.py (--preset NAME | --scene FILE) [--reps 15] [--bin BIN ...] "ARGS" ...
   e.g. experiments/ab.py --preset rush-100k-0.7 --reps 40 "-t 2 --rows steal" "-t 2 --rows cyclic"
+With --bin given more than once, every setting runs with each binary in turn (an older commit built elsewhere
+against this one, say), all in the same interleaved loop.
 """
 import argparse, os, re, shlex, statistics, subprocess, sys, tempfile
 
@@ -18,21 +20,25 @@ def main():
     src.add_argument("--preset", help="a `collide gen --list` preset")
     src.add_argument("--scene", help="a scene file")
     ap.add_argument("--reps", type=int, default=15)
+    ap.add_argument("--bin", action="append", dest="bins", help="a collide binary (repeat to compare)")
     ap.add_argument("settings", nargs="+", help="extra `collide run` arguments, one string each")
     a = ap.parse_args()
+    a.bins = a.bins or [BIN]
     path = a.scene
     if a.preset:
         path = os.path.join(tempfile.mkdtemp(prefix="collide-ab-"), a.preset + ".in")
-        subprocess.run([BIN, "gen", "--preset", a.preset, "--out", path], check=True)
-    walls = {s: [] for s in a.settings}
+        subprocess.run([a.bins[0], "gen", "--preset", a.preset, "--out", path], check=True)
+    runs = [(b, s) for s in a.settings for b in a.bins]
+    name = lambda b, s: f"{b} {s}" if len(a.bins) > 1 else s
+    walls = {name(b, s): [] for b, s in runs}
     for _ in range(a.reps):
-        for s in a.settings:
-            cmd = [BIN, "run", path] + shlex.split(s)
+        for b, s in runs:
+            cmd = [b, "run", path] + shlex.split(s)
             p = subprocess.run(cmd, capture_output=True, text=True)
             m = re.search(r"wall time ([0-9.]+) s", p.stdout)
             if p.returncode != 0 or not m:
                 sys.exit(f"ab: {' '.join(cmd)} failed:\n{p.stderr}")
-            walls[s].append(float(m.group(1)))
+            walls[name(b, s)].append(float(m.group(1)))
     print(f"| setting | median s | min s | max s | runs |\n|---|---|---|---|---|")
     for s, w in walls.items():
         print(f"| `{s}` | {statistics.median(w):.3f} | {min(w):.3f} | {max(w):.3f} | {len(w)} |")
