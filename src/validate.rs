@@ -12,6 +12,11 @@ pub const D2_TOL: f64 = 1e-7;
 
 /// `|new - old| > 1e-4 && |new - old| / |old| > 1e-4`.
 pub fn exceeds(new: f64, old: f64) -> bool {
+    // Equal values never exceed, even infinite ones: a scene with velocities near 1e300 has an
+    // energy that overflows to inf in every step, and inf - inf would read as NaN below.
+    if new == old {
+        return false;
+    }
     let d = (new - old).abs();
     // NaN must count as a violation, so test for "not within" rather than "beyond".
     !(d <= TOL || d / old.abs() <= TOL)
@@ -303,5 +308,8 @@ mod tests {
         assert!(!exceeds(1e6 + 1.0, 1e6)); // relative 1e-6
         assert!(!exceeds(0.00005, 0.0));
         assert!(exceeds(f64::NAN, 0.0));
+        assert!(exceeds(f64::NAN, f64::NAN));
+        assert!(!exceeds(f64::INFINITY, f64::INFINITY));
+        assert!(exceeds(f64::INFINITY, 1.0));
     }
 }
