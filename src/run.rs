@@ -271,6 +271,22 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             .map(|c| c.map_or("-".into(), |c| c.to_string()))
             .collect();
         s.push_str(&format!("workers pinned to cores: {}\n", cores.join(" ")));
+        let p = &o.stats.pinned_to;
+        if kind == EngineKind::Pinned && !crate::team::Shares::from_cores(p).is_equal() {
+            let of_core: Vec<String> = p
+                .iter()
+                .map(
+                    |c| match p.iter().filter(|o| c.is_some() && *o == c).count() {
+                        0 | 1 => "1".into(),
+                        k => format!("1/{k}"),
+                    },
+                )
+                .collect();
+            s.push_str(&format!(
+                "share of a core per worker (the static splits follow it): {}\n",
+                of_core.join(" ")
+            ));
+        }
     }
     s
 }

@@ -19,16 +19,25 @@ fn pinned_is_bit_identical_across_thread_counts() {
                 &format!("T = {t}"),
             );
         }
-        for pin in [Pinning::Compact, Pinning::Spread, Pinning::List(vec![0])] {
-            let c = RunConfig {
-                pin: pin.clone(),
-                ..cfg(3)
-            };
-            assert_same(
-                &base,
-                &run(&s, EngineKind::Pinned, &c),
-                &format!("pin {pin}"),
-            );
+        // `0,1,0`: two workers share core 0, so the static splits follow unequal shares of
+        // the cores (`team::Shares`) on any machine, and must not change the bits.
+        for pin in [
+            Pinning::Compact,
+            Pinning::Spread,
+            Pinning::List(vec![0]),
+            Pinning::List(vec![0, 1, 0]),
+        ] {
+            for t in [3, 5] {
+                let c = RunConfig {
+                    pin: pin.clone(),
+                    ..cfg(t)
+                };
+                assert_same(
+                    &base,
+                    &run(&s, EngineKind::Pinned, &c),
+                    &format!("pin {pin}, T = {t}"),
+                );
+            }
         }
     }
 }

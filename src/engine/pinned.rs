@@ -8,7 +8,7 @@
 //! counters, read after the same barrier, so no one has to broadcast them.
 
 use super::step::{Lead, StepEnd};
-use super::world::{Buffers, Layout, Order, RowPhase, World, claim_tag, split_by_weight};
+use super::world::{Buffers, Layout, Order, RowPhase, World, claim_tag};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
 use crate::binning;
 use crate::detect::detect_row;
@@ -17,12 +17,16 @@ use crate::real::{Precision, Real};
 use crate::resolve::{Distribution, RowSchedule, Strategy, SubpassSync, runs_on, subpass_stamp};
 use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport, TaskRecord};
-use crate::team::{self, Barrier, Progress, block};
+use crate::team::{self, Barrier, Progress, Shares};
+use std::sync::atomic::AtomicUsize;
 use std::sync::atomic::Ordering::Relaxed;
 
 /// What visiting a supercell row in one sub-pass costs, in candidates examined (the rebalanced
 /// row schedule's floor): about 100 ns a task against 4 ns a candidate (experiments/schedsim.py).
 const ROW_FLOOR: u64 = 25;
+
+/// `Ctx::cores` of a worker that is not pinned.
+const NO_CORE: usize = usize::MAX;
 
 /// See the module documentation.
 pub struct PinnedEngine {
@@ -41,6 +45,8 @@ struct Ctx<'w, 'a, R: Real> {
     barrier: Barrier,
     /// Sub-passes finished per supercell row, run-wide (`SubpassSync::Neighbours`).
     progress: Progress,
+    /// The core each worker got (`NO_CORE`: not pinned), published before the first barrier.
+    cores: Vec<AtomicUsize>,
     strategy: &'w dyn Strategy<R>,
     cfg: &'w RunConfig,
     threads: usize,
@@ -74,6 +80,7 @@ impl PinnedEngine {
             w: &world,
             barrier: Barrier::new(threads),
             progress: Progress::new(lay.sdy, threads),
+            cores: (0..threads).map(|_| AtomicUsize::new(NO_CORE)).collect(),
             strategy: &*strategy,
             cfg: &self.cfg,
             threads,
@@ -88,8 +95,8 @@ impl PinnedEngine {
         let (c0, rest, pinned) = team::run(
             threads,
             &self.cfg.pin,
-            || worker(&ctx, 0, Some(&mut lead)),
-            |w| worker(&ctx, w, None),
+            |core| worker(&ctx, 0, core, Some(&mut lead)),
+            |w, core| worker(&ctx, w, core, None),
         );
         lead.result()?;
         let mut clocks = vec![c0];
@@ -111,11 +118,17 @@ impl PinnedEngine {
     }
 }
 
-fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clock {
+fn worker<R: Real>(
+    ctx: &Ctx<R>,
+    wid: usize,
+    core: Option<usize>,
+    mut lead: Option<&mut Lead>,
+) -> Clock {
     let Ctx {
         w,
         barrier,
         progress,
+        cores,
         strategy,
         cfg,
         threads: t,
@@ -123,8 +136,17 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
         need_state,
     } = ctx;
     let (t, sd) = (*t, w.lay.sdy);
-    let ids = block(w.n, t, wid);
-    let keys = block(w.lay.keys(), t, wid);
+    cores[wid].store(core.unwrap_or(NO_CORE), Relaxed);
+    // The barrier orders every worker's store above before the loads here.
+    barrier.wait();
+    let shares = Shares::from_cores(
+        &cores
+            .iter()
+            .map(|c| Some(c.load(Relaxed)).filter(|&c| c != NO_CORE))
+            .collect::<Vec<_>>(),
+    );
+    let ids = shares.range(w.n, wid);
+    let keys = shares.range(w.lay.keys(), wid);
     let mut clock = Clock::new(cfg.stats);
     let sync = |clock: &mut Clock, phase: Phase| {
         clock.arrive(phase);
@@ -238,7 +260,7 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
         order.advance(sorted);
 
         // SAFETY: after the prefix phase, `start` is stable.
-        let bounds = unsafe { w.balance(step, t) };
+        let bounds = unsafe { w.balance(step, &shares) };
         let block_rows = bounds[wid]..bounds[wid + 1];
         let mut cand = 0;
         let block = [(block_rows.start, block_rows.end)];
@@ -308,7 +330,7 @@ fn worker<R: Real>(ctx: &Ctx<R>, wid: usize, mut lead: Option<&mut Lead>) -> Clo
                     .iter()
                     .map(|a| a.load(Relaxed))
                     .collect();
-                let bounds = split_by_weight(&weight, t);
+                let bounds = shares.split(&weight);
                 bounds[wid]..bounds[wid + 1]
             } else {
                 0..0

@@ -7,7 +7,7 @@ use crate::detect::RowArena;
 use crate::grid::Grid;
 use crate::real::Real;
 use crate::scene::Scene;
-use crate::team::SharedSlice;
+use crate::team::{SharedSlice, Shares};
 use atomic_float::AtomicF64;
 use crossbeam::utils::CachePadded;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64};
@@ -414,13 +414,14 @@ impl<'a, R: Real> World<'a, R> {
         crate::team::claim(&self.claimed[row], tag)
     }
 
-    /// Split supercell rows into `parts` contiguous blocks of about equal expected work
-    /// (discs in the row plus the resolution work the row cost in the previous step). Every
+    /// Split supercell rows into one contiguous block per worker, the blocks' expected work
+    /// (discs in the row plus the resolution work the row cost in the previous step) in
+    /// proportion to the workers' `shares` of their cores. Every
     /// worker computes the same split from the same data, so no one has to publish it.
     ///
     /// # Safety
     /// Only after the prefix-sum phase of step `step` (reads `start`).
-    pub unsafe fn balance(&self, step: u64, parts: usize) -> Vec<usize> {
+    pub unsafe fn balance(&self, step: u64, shares: &Shares) -> Vec<usize> {
         let lay = self.lay;
         let prev = ((step + 1) % 2) as usize * lay.sdy;
         let per_row = lay.group() * lay.sdx;
@@ -432,7 +433,7 @@ impl<'a, R: Real> World<'a, R> {
                 discs + self.work[prev + row].load(std::sync::atomic::Ordering::Relaxed)
             })
             .collect();
-        split_by_weight(&weight, parts)
+        shares.split(&weight)
     }
 }
 
@@ -460,41 +461,9 @@ impl Order {
     }
 }
 
-/// Boundaries `b[0] = 0 <= b[1] <= ... <= b[parts] = len` splitting `weight` into blocks of
-/// about equal sum.
-pub fn split_by_weight(weight: &[u64], parts: usize) -> Vec<usize> {
-    let total: u64 = weight.iter().sum::<u64>().max(1);
-    let mut bounds = vec![0usize; parts + 1];
-    let mut acc = 0u64;
-    let mut part = 1;
-    for (i, &w) in weight.iter().enumerate() {
-        acc += w;
-        while part < parts && acc * parts as u64 >= total * part as u64 {
-            bounds[part] = i + 1;
-            part += 1;
-        }
-    }
-    for b in bounds.iter_mut().skip(part) {
-        *b = weight.len();
-    }
-    bounds[parts] = weight.len();
-    bounds
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn split_balances_and_covers() {
-        assert_eq!(split_by_weight(&[1, 1, 1, 1], 2), vec![0, 2, 4]);
-        assert_eq!(split_by_weight(&[0, 0, 0, 10], 2), vec![0, 4, 4]);
-        assert_eq!(split_by_weight(&[5, 1, 1, 1, 1, 1], 2), vec![0, 1, 6]);
-        let b = split_by_weight(&[3; 7], 5);
-        assert_eq!((b[0], b[5]), (0, 7));
-        assert!(b.windows(2).all(|w| w[0] <= w[1]));
-        assert_eq!(split_by_weight(&[], 3), vec![0, 0, 0, 0]);
-    }
 
     #[test]
     fn keys_group_supercells() {

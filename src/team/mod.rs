@@ -6,17 +6,20 @@ mod claim;
 mod pin;
 mod progress;
 mod shared;
+mod shares;
 
 pub use barrier::Barrier;
 pub use claim::claim;
 pub use pin::{CpuInfo, Pinning, plan, topology};
 pub use progress::Progress;
 pub use shared::SharedSlice;
+pub use shares::Shares;
 
 /// Run a team of `threads` workers placed as `pinning` says. Worker 0 is the calling thread
-/// and runs `lead` (which may borrow non-`Send` state such as an observer); workers
-/// `1..threads` run `work(index)`. Returns worker 0's result, the others' results in order, and
-/// the core each worker was pinned to (None where pinning was off or refused).
+/// and runs `lead(core)` (which may borrow non-`Send` state such as an observer); workers
+/// `1..threads` run `work(index, core)`, where `core` is the core the worker was pinned to
+/// (None where pinning was off or refused). Returns worker 0's result, the others' results in
+/// order, and each worker's core.
 pub fn run<R, L, W>(
     threads: usize,
     pinning: &Pinning,
@@ -25,8 +28,8 @@ pub fn run<R, L, W>(
 ) -> (R, Vec<R>, Vec<Option<usize>>)
 where
     R: Send,
-    L: FnOnce() -> R,
-    W: Fn(usize) -> R + Sync,
+    L: FnOnce(Option<usize>) -> R,
+    W: Fn(usize, Option<usize>) -> R + Sync,
 {
     let cores = plan(pinning, threads.max(1));
     let pin_self = |w: usize| -> Option<usize> {
@@ -41,13 +44,13 @@ where
                     .name(format!("collide-worker-{w}"))
                     .spawn(move |_| {
                         let core = pin_self(w);
-                        (work(w), core)
+                        (work(w, core), core)
                     })
                     .expect("spawning a worker thread")
             })
             .collect();
         let core0 = pin_self(0);
-        let r0 = lead();
+        let r0 = lead(core0);
         let mut rest = Vec::new();
         let mut pinned = vec![core0];
         for h in handles {
