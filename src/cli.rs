@@ -353,6 +353,9 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         }
     }
     let out = run::simulate(&mut scene, a.engine, &cfg, a.trace.as_deref(), a.check)?;
+    for w in run::pin_warnings(a.engine, &cfg, &out.stats) {
+        eprintln!("collide: {w}");
+    }
     if let Some(path) = &a.out {
         write_state(path, scene.steps, &scene)?;
     }
@@ -578,6 +581,15 @@ fn cmd_course(input: &str, threads: &str) -> Result<()> {
         .map_err(|e| Error::io(std::path::Path::new("<stdout>"), e))
 }
 
+/// Whether `arg`, the first argument, is the course form's INPUT rather than a subcommand
+/// or an option.
+fn is_course_input(arg: &str) -> bool {
+    const COMMANDS: [&str; 8] = [
+        "run", "gen", "check", "help", "sweep", "plot", "render", "chart",
+    ];
+    !arg.starts_with('-') && !COMMANDS.contains(&arg)
+}
+
 /// Entry point; returns the process exit code.
 pub fn main() -> i32 {
     // An interrupted run leaves no temporary output behind (exit 130, as shells expect).
@@ -597,14 +609,12 @@ pub fn main() -> i32 {
             );
             cmd_run(&a)
         }
-        3 if !args[1].starts_with('-')
-            && ![
-                "run", "gen", "check", "help", "sweep", "plot", "render", "chart",
-            ]
-            .contains(&args[1].as_str()) =>
-        {
-            cmd_course(&args[1], &args[2])
-        }
+        3 if is_course_input(&args[1]) => cmd_course(&args[1], &args[2]),
+        2 if is_course_input(&args[1]) => Err(Error::Usage(format!(
+            "the course's form needs a thread count: `collide {0} NUM_THREADS`; \
+             or `collide run {0}` for a summary (see `collide --help`)",
+            args[1]
+        ))),
         _ => match Cli::try_parse() {
             Ok(cli) => match &cli.cmd {
                 Command::Run(a) => cmd_run(a),

@@ -291,6 +291,31 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
     s
 }
 
+/// One warning per worker whose pin the system refused (a core that does not exist, or one
+/// outside this process's CPU set): such a worker ran wherever the scheduler put it, and a
+/// scaling study that asked for pinning should know.
+pub fn pin_warnings(
+    kind: EngineKind,
+    cfg: &RunConfig,
+    stats: &crate::engine::RunStats,
+) -> Vec<String> {
+    if kind != EngineKind::Pinned {
+        return Vec::new();
+    }
+    let plan = crate::team::plan(&cfg.pin, stats.pinned_to.len());
+    plan.iter()
+        .zip(&stats.pinned_to)
+        .enumerate()
+        .filter_map(|(w, (want, got))| match (want, got) {
+            (Some(core), None) => Some(format!(
+                "warning: worker {w} could not be pinned to core {core} (no such CPU, or not one \
+                 this process may use); it ran unpinned"
+            )),
+            _ => None,
+        })
+        .collect()
+}
+
 /// A machine-readable summary of a run (for `--stats-json` and the sweep tool).
 pub fn summary_json(
     scene: &Scene,

@@ -191,10 +191,35 @@ fn bad_options_are_usage_errors() {
         vec!["run", p, "--pin", "fast"],
         vec!["run", p, "--engine", "gpu"],
         vec![p, "zero"],
+        vec![p],
         vec!["gen", "--preset", "nope"],
     ] {
         let o = collide(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
         assert!(!stderr(&o).contains("panicked"));
     }
+    // The course's form without its thread count says what is missing.
+    assert!(stderr(&collide(&[p])).contains("needs a thread count"));
+}
+
+#[test]
+fn a_refused_pin_is_reported_and_the_run_still_succeeds() {
+    let input = data("correctness/corner.in");
+    let o = collide(&[
+        "run",
+        input.to_str().unwrap(),
+        "-t",
+        "2",
+        "--pin",
+        "0,100000",
+        "--show-pinning",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("worker 1 could not be pinned to core 100000"),
+        "{}",
+        stderr(&o)
+    );
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("workers pinned to cores: 0 -"), "{out}");
 }

@@ -33,7 +33,10 @@ where
 {
     let cores = plan(pinning, threads.max(1));
     let pin_self = |w: usize| -> Option<usize> {
-        let id = cores[w]?;
+        // `core_affinity` panics (inside a function that cannot unwind, so the process aborts)
+        // on an id past the size of a CPU set, and a `--pin` list may name any number. Below
+        // that, the system refuses a CPU this process may not use, and the worker floats.
+        let id = cores[w].filter(|&id| id < CPU_SET_SIZE)?;
         core_affinity::set_for_current(core_affinity::CoreId { id }).then_some(id)
     };
     crossbeam::scope(|s| {
@@ -62,6 +65,9 @@ where
     })
     .expect("a worker thread panicked")
 }
+
+/// CPUs a Linux CPU set can name (glibc's `CPU_SETSIZE`).
+const CPU_SET_SIZE: usize = 1024;
 
 /// Whether a team of `threads` has more threads than the machine has cores, so that a waiter
 /// may hold the core the thread it waits for needs (the barrier and the progress waits then
