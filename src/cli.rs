@@ -253,8 +253,11 @@ impl RunArgs {
                 "--threads must be between 1 and 1024, not {threads}"
             )));
         }
-        if self.supercell == 0 || self.group_width == Some(0) {
+        if self.supercell == 0 {
             return Err(Error::Usage("--supercell must be at least 1".into()));
+        }
+        if self.group_width == Some(0) {
+            return Err(Error::Usage("--group-width must be at least 1".into()));
         }
         if !(self.cell_size >= 2.0 && self.cell_size.is_finite()) {
             return Err(Error::Usage(format!(
@@ -443,6 +446,14 @@ fn cmd_gen(a: &GenArgs) -> Result<()> {
     }
     if p.l == 0 || p.r == 0 {
         return Err(Error::Usage("L and r must be positive".into()));
+    }
+    // The reader's limit, so that a generated scene can always be read back.
+    if p.n > (u32::MAX / 2) as usize {
+        return Err(Error::Usage(format!(
+            "--n {} is more discs than collide supports ({})",
+            p.n,
+            u32::MAX / 2
+        )));
     }
     if !(p.vmin.is_finite() && p.vmax.is_finite() && p.vmin <= p.vmax) {
         return Err(Error::Usage(format!(

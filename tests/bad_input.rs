@@ -193,6 +193,7 @@ fn bad_options_are_usage_errors() {
         vec![p, "zero"],
         vec![p],
         vec!["gen", "--preset", "nope"],
+        vec!["gen", "--n", "100000000000", "--r", "1", "--l", "10"],
     ] {
         let o = collide(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
@@ -200,6 +201,7 @@ fn bad_options_are_usage_errors() {
     }
     // The course's form without its thread count says what is missing.
     assert!(stderr(&collide(&[p])).contains("needs a thread count"));
+    assert!(stderr(&collide(&["run", p, "--group-width", "0"])).contains("--group-width"));
 }
 
 #[test]
