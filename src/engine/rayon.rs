@@ -138,9 +138,6 @@ impl RayonEngine {
                             j += 1;
                         }
                         let tasks = strategy.tasks(&w, cfg.sweep.order(pass, i, subs).0);
-                        // SAFETY: resolve phase: each row is run by one task; the strategy
-                        // makes the units of one sub-pass disjoint across rows, and those of a
-                        // task-local group disjoint across tasks.
                         let work = (0..tasks)
                             .into_par_iter()
                             .map(|task| {
@@ -148,6 +145,10 @@ impl RayonEngine {
                                     .map(|k| {
                                         let (sub, backward) = cfg.sweep.order(pass, k, subs);
                                         let stamp = subpass_stamp(pass, k, subs);
+                                        // SAFETY: resolve phase: each row is run by one task;
+                                        // the strategy makes the units of one sub-pass disjoint
+                                        // across rows, and those of a task-local group disjoint
+                                        // across tasks.
                                         unsafe {
                                             strategy.run_task(&w, dst, sub, task, stamp, backward)
                                         }
