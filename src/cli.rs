@@ -363,10 +363,10 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         write_state(path, scene.steps, &scene)?;
     }
     if !a.quiet {
-        print!("{}", run::summary(&scene, a.engine, &cfg, &out));
+        say(run::summary(&scene, a.engine, &cfg, &out))?;
     }
     if let (Some(ph), false) = (&out.stats.phases, a.quiet) {
-        print!("{}", ph.table());
+        say(ph.table())?;
     }
     if let Some(path) = &a.task_log {
         let mut f = AtomicFile::create(path)?;
@@ -400,14 +400,12 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
 fn cmd_gen(a: &GenArgs) -> Result<()> {
     if a.list {
         for p in scenegen::PRESETS {
-            println!("{:<16} {}", p.name, p.about);
+            say(format!("{:<16} {}\n", p.name, p.about))?;
         }
-        println!(
-            "rush-N-D         family: corner rush (velocities in [2, 5]), N 10k, 100k or 1m, density D (e.g. rush-1m-0.8)"
-        );
-        println!(
-            "random-N-D       family: velocities in [-5, 5], N 10k, 100k or 1m, density D (e.g. random-100k-0.7)"
-        );
+        say(
+            "rush-N-D         family: corner rush (velocities in [2, 5]), N 10k, 100k or 1m, density D (e.g. rush-1m-0.8)\n\
+             random-N-D       family: velocities in [-5, 5], N 10k, 100k or 1m, density D (e.g. random-100k-0.7)\n",
+        )?;
         return Ok(());
     }
     let mut p = match &a.preset {
@@ -468,12 +466,7 @@ fn cmd_gen(a: &GenArgs) -> Result<()> {
             f.write_all(text.as_bytes())?;
             f.commit()
         }
-        None => {
-            use std::io::Write;
-            std::io::stdout()
-                .write_all(text.as_bytes())
-                .map_err(|e| Error::io(std::path::Path::new("<stdout>"), e))
-        }
+        None => say(&text),
     }
 }
 
@@ -486,10 +479,7 @@ fn cmd_check(input: &std::path::Path, trace: &std::path::Path) -> Result<()> {
         v.check(step.step, &step.scene);
     }
     match v.report() {
-        None => {
-            println!("valid: {} steps of {} discs", v.steps, scene.n());
-            Ok(())
-        }
+        None => say(format!("valid: {} steps of {} discs\n", v.steps, scene.n())),
         Some(r) => Err(Error::Invalid(r)),
     }
 }
@@ -503,12 +493,12 @@ fn cmd_sweep(
     let s = crate::experiment::study::Study::load(study)?;
     let t0 = std::time::Instant::now();
     let summary = crate::experiment::sweep::sweep(study, &s, out, !quiet && !cfg!(test))?;
-    println!(
-        "sweep '{}': {} in {:.1} s",
+    say(format!(
+        "sweep '{}': {} in {:.1} s\n",
         s.name,
         summary.display(),
         t0.elapsed().as_secs_f64()
-    );
+    ))?;
     if plot {
         cmd_plot(&summary, Some(out))?;
     }
@@ -519,10 +509,9 @@ fn cmd_plot(summary: &std::path::Path, out: Option<&std::path::Path>) -> Result<
     let out = out.unwrap_or_else(|| summary.parent().unwrap_or(std::path::Path::new(".")));
     let (files, fits) = crate::experiment::plot::plot_summary(summary, out)?;
     for f in &files {
-        println!("wrote {}", f.display());
+        say(format!("wrote {}\n", f.display()))?;
     }
-    print!("{fits}");
-    Ok(())
+    say(&fits)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -558,8 +547,7 @@ fn cmd_chart(
         })
         .collect();
     line_chart(out, title, x, y, &series, false, logx, logy)?;
-    println!("wrote {}", out.display());
-    Ok(())
+    say(format!("wrote {}\n", out.display()))
 }
 
 /// The course's form: `collide INPUT NUM_THREADS`, printing the final state.
@@ -586,10 +574,20 @@ fn cmd_course(input: &str, threads: &str) -> Result<()> {
             scene.vy[i],
         );
     }
+    say(&buf)
+}
+
+/// Write text (a summary, a scene, the course form's state) on stdout. A closed pipe (`collide run ... | head -1`) is not an
+/// error: the reader took what it wanted, and the run's files (`--out`, `--stats-json`,
+/// `--task-log`) must still be written. Any other failure is one.
+pub(crate) fn say(text: impl AsRef<[u8]>) -> Result<()> {
     use std::io::Write;
-    std::io::stdout()
-        .write_all(&buf)
-        .map_err(|e| Error::io(std::path::Path::new("<stdout>"), e))
+    match std::io::stdout().lock().write_all(text.as_ref()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(Error::io(std::path::Path::new("<stdout>"), e))
+        }
+        _ => Ok(()),
+    }
 }
 
 /// Whether `arg`, the first argument, is the course form's INPUT rather than a subcommand
@@ -615,10 +613,10 @@ pub fn main() -> i32 {
             let mut a = RunArgs::defaults();
             a.preset = Some(DEFAULT_PRESET.to_string());
             a.check = true;
-            println!(
-                "collide: running the built-in scene '{DEFAULT_PRESET}' (see `collide --help`)"
-            );
-            cmd_run(&a)
+            say(format!(
+                "collide: running the built-in scene '{DEFAULT_PRESET}' (see `collide --help`)\n"
+            ))
+            .and_then(|()| cmd_run(&a))
         }
         3 if is_course_input(&args[1]) => cmd_course(&args[1], &args[2]),
         2 if is_course_input(&args[1]) => Err(Error::Usage(format!(

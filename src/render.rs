@@ -192,11 +192,10 @@ pub fn render(a: &RenderArgs) -> Result<()> {
         ..RunConfig::default()
     };
     engine::make(EngineKind::Pinned, &cfg).run(&mut scene, &mut frames)?;
-    println!(
-        "wrote {} frames and {} to {}",
+    crate::cli::say(format!(
+        "wrote {} frames and {} to {}\n",
         frames.written,
         gif_path.display(),
         a.out.display()
-    );
-    Ok(())
+    ))
 }

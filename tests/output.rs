@@ -266,3 +266,44 @@ fn helped_rows_are_counted_only_when_claimed_from_another_owner() {
     // Two phases (gathering, detection) of at most all 12 supercell rows of this input.
     assert!((0.0..=2.0 * 12.0).contains(&stolen), "{stolen}");
 }
+
+/// `collide run ... | head -0`: stdout is closed before the summary is printed. That is no
+/// error, and the files the run was asked for are still written.
+#[test]
+fn a_closed_stdout_is_no_error_and_the_files_are_still_written() {
+    let dir = tmpdir("closed-stdout");
+    let log = dir.join("tasks.csv");
+    let out = dir.join("final.txt");
+    let input = data("standard/10k_density_0.7.in");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_collide"))
+        .args([
+            "run",
+            input.to_str().unwrap(),
+            "-t",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+            "--task-log",
+            log.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the read end at once: the run takes far longer than this, so its first write
+    // finds the pipe closed.
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        std::fs::read_to_string(&log)
+            .unwrap()
+            .starts_with("step,pass,")
+    );
+    assert_eq!(
+        std::fs::read_to_string(&out).unwrap().lines().count(),
+        10_000
+    );
+}
