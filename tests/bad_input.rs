@@ -95,11 +95,30 @@ const CASES: &[(&str, &str, usize, &str)] = &[
     (
         "truncated-header",
         "2\n10\n",
-        0,
+        3,
         "ends before the header line for r",
     ),
     ("two-values-header", "2 3\n10\n1\n5\n", 1, "expected only N"),
+    ("empty-file", "", 1, "ends before the header line for N"),
+    (
+        "no-steps-line",
+        "2\n10\n1\n",
+        4,
+        "ends before the header line for S",
+    ),
 ];
+
+#[test]
+fn a_byte_order_mark_is_skipped() {
+    let dir = tmpdir("bom");
+    let input = dir.join("bom.in");
+    std::fs::write(&input, "\u{feff}1\n10\n1\n2\n0 5 5 1 0\n").unwrap();
+    let o = collide_ok(&[input.to_str().unwrap(), "1"]);
+    assert_eq!(
+        String::from_utf8_lossy(&o.stdout),
+        "2 0 7.00000000 5.00000000 1.00000000 0.00000000\n"
+    );
+}
 
 #[test]
 fn malformed_inputs_name_file_line_and_problem() {

@@ -18,15 +18,17 @@ pub fn read_scene(path: &Path) -> Result<Scene> {
     parse_scene(path, &text)
 }
 
+/// Header line `at` (1-based), which must hold `what`.
 fn header<'a>(
     path: &Path,
     lines: &mut impl Iterator<Item = (usize, &'a str)>,
+    at: usize,
     what: &str,
 ) -> Result<(usize, i64)> {
     let Some((no, line)) = lines.next() else {
         return Err(Error::parse(
             path,
-            0,
+            at,
             format!("the file ends before the header line for {what}"),
         ));
     };
@@ -74,11 +76,13 @@ fn decimal(path: &Path, no: usize, tok: &str, what: &str) -> Result<f64> {
 
 /// Parse an input scene from text; `path` is used in messages only.
 pub fn parse_scene(path: &Path, text: &str) -> Result<Scene> {
+    // Editors on Windows may start a text file with a byte-order mark.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
-    let (_, n) = header(path, &mut lines, "N, the number of discs")?;
-    let (l_no, l) = header(path, &mut lines, "L, the side of the square")?;
-    let (r_no, r) = header(path, &mut lines, "r, the radius")?;
-    let (s_no, s) = header(path, &mut lines, "S, the number of steps")?;
+    let (_, n) = header(path, &mut lines, 1, "N, the number of discs")?;
+    let (l_no, l) = header(path, &mut lines, 2, "L, the side of the square")?;
+    let (r_no, r) = header(path, &mut lines, 3, "r, the radius")?;
+    let (s_no, s) = header(path, &mut lines, 4, "S, the number of steps")?;
     if n < 0 {
         return Err(Error::parse(
             path,
