@@ -76,6 +76,24 @@ fn trace_holds_every_step_and_checks_valid() {
     assert_eq!(steps, scene.steps);
     let o = collide_ok(&["check", input.to_str().unwrap(), trace.to_str().unwrap()]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("valid: 100 steps"));
+    // Cut off inside the last step, and after the first: each says where and what is missing.
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let n = scene.n();
+    let lines: Vec<&str> = text.lines().collect();
+    for (keep, phrase) in [
+        (
+            lines.len() - 1,
+            format!("ends inside step 100: {} of its {n} lines", n - 1),
+        ),
+        (n, "ends before step 2 of 100".to_string()),
+    ] {
+        let cut = dir.join("cut.trace");
+        std::fs::write(&cut, lines[..keep].join("\n") + "\n").unwrap();
+        let o = collide(&["check", input.to_str().unwrap(), cut.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        let want = format!("cut.trace:{keep}: the trace {phrase}");
+        assert!(stderr(&o).contains(&want), "want '{want}': {}", stderr(&o));
+    }
 }
 
 #[test]

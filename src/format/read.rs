@@ -336,6 +336,15 @@ impl TraceReader<'_> {
                 format!("the trace goes on past the last step {}", self.input.steps),
             ));
         }
+        // A short step followed by the next one is the validator's to report (ids missing);
+        // a short step at the end of the file is a cut-off trace.
+        if lines_seen < n && self.lines.peek().is_none() {
+            return Err(Error::parse(
+                self.path,
+                self.last_no,
+                format!("the trace ends inside step {step}: {lines_seen} of its {n} lines"),
+            ));
+        }
         self.next_step += 1;
         Ok(Some(TraceStep {
             step,
