@@ -10,11 +10,77 @@ use crate::validate::Validator;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+/// Steps whose records [`Outcome::steps`] keeps. At 72 bytes a step, a record of every step
+/// would grow without bound in a long run (10^8 steps of a small scene: 7 GB); past this
+/// many, only [`Outcome::totals`] goes on counting.
+pub const KEPT_STEPS: usize = 1 << 16;
+
+/// Running totals over every step of a run, whatever its length: what the summaries print.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepTotals {
+    /// Steps run.
+    pub steps: u64,
+    /// Passes, summed over the steps.
+    pub passes: u64,
+    /// Most passes in one step.
+    pub passes_max: u64,
+    /// Overlapping pairs, summed.
+    pub pairs: u64,
+    /// Wall-overlapping discs, summed.
+    pub wall_discs: u64,
+    /// Collisions resolved, summed.
+    pub collisions: u64,
+    /// Rows gathered or detected by a worker other than their owner, summed.
+    pub helped: u64,
+    /// Steps that reused the previous step's binning.
+    pub reused: u64,
+    /// Steps cut off with collisions left (`--on-cap continue`).
+    pub cut: u64,
+    /// Discs left colliding in those steps, summed.
+    pub unresolved: u64,
+    /// Whether any step had a largest component (components strategy).
+    pub grouped: bool,
+    /// The largest component's share of the step's pairs, summed over the steps.
+    pub share_sum: f64,
+    /// ... and its largest value.
+    pub share_max: f64,
+}
+
+impl StepTotals {
+    /// Count one more step.
+    pub fn add(&mut self, i: &StepInfo) {
+        self.steps += 1;
+        self.passes += i.passes;
+        self.passes_max = self.passes_max.max(i.passes);
+        self.pairs += i.pairs;
+        self.wall_discs += i.wall_discs;
+        self.collisions += i.collisions;
+        self.helped += i.helped;
+        self.reused += u64::from(!i.rebinned);
+        self.cut += u64::from(i.unresolved > 0);
+        self.unresolved += i.unresolved;
+        self.grouped |= i.largest_group > 0;
+        let share = if i.pairs > 0 {
+            i.largest_group as f64 / i.pairs as f64
+        } else {
+            0.0
+        };
+        self.share_sum += share;
+        self.share_max = self.share_max.max(share);
+    }
+
+    /// `sum` per step (0 for a run of no steps).
+    pub fn mean(&self, sum: u64) -> f64 {
+        sum as f64 / self.steps.max(1) as f64
+    }
+}
+
 /// Observers of a run: trace, validator and the per-step record.
 struct RunObserver {
     trace: Option<TraceWriter>,
     validator: Option<Validator>,
     infos: Vec<StepInfo>,
+    totals: StepTotals,
     accuracy: Option<AccuracyLog>,
 }
 
@@ -37,7 +103,10 @@ impl StepObserver for RunObserver {
         if let Some(a) = &mut self.accuracy {
             a.steps.push(accuracy::measure(scene, a.e0, a.p0, a.tol));
         }
-        self.infos.push(*info);
+        if self.infos.len() < KEPT_STEPS {
+            self.infos.push(*info);
+        }
+        self.totals.add(info);
         Ok(())
     }
 
@@ -87,8 +156,10 @@ impl StepObserver for Substeps<'_> {
 /// What a run did.
 #[derive(Debug)]
 pub struct Outcome {
-    /// Per-step records.
+    /// Per-step records of the first [`KEPT_STEPS`] steps.
     pub steps: Vec<StepInfo>,
+    /// Totals over every step.
+    pub totals: StepTotals,
     /// Wall time of the simulation (without reading input and writing the final state).
     pub wall: Duration,
     /// Engine statistics.
@@ -120,7 +191,8 @@ pub fn simulate(
     let mut obs = RunObserver {
         trace: trace.map(TraceWriter::create).transpose()?,
         validator: check.then(|| Validator::new(scene, 20)),
-        infos: Vec::with_capacity(scene.steps.min(1 << 20) as usize),
+        infos: Vec::with_capacity(scene.steps.min(KEPT_STEPS as u64) as usize),
+        totals: StepTotals::default(),
         accuracy: cfg.accuracy.then(|| AccuracyLog {
             e0: scene.energy(),
             p0,
@@ -162,6 +234,7 @@ pub fn simulate(
     Ok(Outcome {
         accuracy: obs.accuracy.map(|a| a.steps).unwrap_or_default(),
         steps: obs.infos,
+        totals: obs.totals,
         wall,
         stats,
         validation,
@@ -170,9 +243,7 @@ pub fn simulate(
 
 /// A short human summary of a run.
 pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) -> String {
-    let steps = o.steps.len().max(1) as f64;
-    let sum = |f: fn(&StepInfo) -> u64| o.steps.iter().map(f).sum::<u64>() as f64;
-    let max_passes = o.steps.iter().map(|s| s.passes).max().unwrap_or(0);
+    let t = &o.totals;
     let secs = o.wall.as_secs_f64();
     let threads = if kind == EngineKind::Reference {
         1
@@ -185,7 +256,7 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
         scene.l,
         scene.r,
         scene.density(),
-        o.steps.len(),
+        t.steps,
         kind,
         threads,
         cfg.precision.name()
@@ -194,55 +265,42 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
         "wall time {:.3} s, {:.1} steps/s\n",
         secs,
         if secs > 0.0 {
-            o.steps.len() as f64 / secs
+            t.steps as f64 / secs
         } else {
             f64::INFINITY
         }
     ));
     s.push_str(&format!(
         "per step: {:.1} passes (max {}), {:.0} overlapping pairs, {:.0} wall discs, {:.0} collisions resolved\n",
-        sum(|i| i.passes) / steps,
-        max_passes,
-        sum(|i| i.pairs) / steps,
-        sum(|i| i.wall_discs) / steps,
-        sum(|i| i.collisions) / steps
+        t.mean(t.passes),
+        t.passes_max,
+        t.mean(t.pairs),
+        t.mean(t.wall_discs),
+        t.mean(t.collisions)
     ));
-    let reused = o.steps.iter().filter(|i| !i.rebinned).count();
-    if reused > 0 {
+    if t.reused > 0 {
         s.push_str(&format!(
-            "binning reused in {reused} of {} steps (no disc changed cell)\n",
-            o.steps.len()
+            "binning reused in {} of {} steps (no disc changed cell)\n",
+            t.reused, t.steps
         ));
     }
-    let helped = sum(|i| i.helped);
-    if helped > 0.0 {
+    if t.helped > 0 {
         s.push_str(&format!(
             "rows helped: {:.1} per step (gathered or detected by a worker other than the owner)\n",
-            helped / steps
+            t.mean(t.helped)
         ));
     }
-    if o.steps.iter().any(|i| i.largest_group > 0) {
-        let share = |i: &StepInfo| {
-            if i.pairs > 0 {
-                i.largest_group as f64 / i.pairs as f64
-            } else {
-                0.0
-            }
-        };
-        let mean = o.steps.iter().map(share).sum::<f64>() / steps;
-        let max = o.steps.iter().map(share).fold(0.0, f64::max);
+    if t.grouped {
         s.push_str(&format!(
             "largest component: {:.1}% of the step's pairs on average, {:.1}% at most (resolved by one thread)\n",
-            100.0 * mean,
-            100.0 * max
+            100.0 * t.share_sum / t.steps.max(1) as f64,
+            100.0 * t.share_max
         ));
     }
-    let cut = o.steps.iter().filter(|i| i.unresolved > 0).count();
-    if cut > 0 {
+    if t.cut > 0 {
         s.push_str(&format!(
             "WARNING: {} step(s) ended with collisions left (--on-cap continue), {} disc-collisions in all\n",
-            cut,
-            sum(|i| i.unresolved)
+            t.cut, t.unresolved
         ));
     }
     if let Some(last) = o.accuracy.last() {
@@ -323,22 +381,14 @@ pub fn summary_json(
     cfg: &RunConfig,
     o: &Outcome,
 ) -> serde_json::Value {
-    let steps = o.steps.len().max(1) as f64;
-    let mean = |f: fn(&StepInfo) -> u64| o.steps.iter().map(f).sum::<u64>() as f64 / steps;
-    let share = |i: &StepInfo| {
-        if i.pairs > 0 {
-            i.largest_group as f64 / i.pairs as f64
-        } else {
-            0.0
-        }
-    };
+    let t = &o.totals;
     serde_json::json!({
         "wall_s": o.wall.as_secs_f64(),
         "n": scene.n(),
         "l": scene.l,
         "r": scene.r,
         "density": scene.density(),
-        "steps": o.steps.len(),
+        "steps": t.steps,
         "engine": format!("{kind:?}").to_lowercase(),
         "strategy": format!("{:?}", cfg.strategy).to_lowercase(),
         "threads": if kind == EngineKind::Reference { 1 } else { cfg.threads },
@@ -346,14 +396,14 @@ pub fn summary_json(
         "pinned_to": o.stats.pinned_to,
         "supercell": cfg.supercell,
         "cell_radii": cfg.cell_radii,
-        "passes_mean": mean(|i| i.passes),
-        "passes_max": o.steps.iter().map(|i| i.passes).max().unwrap_or(0),
-        "pairs_mean": mean(|i| i.pairs),
-        "collisions_mean": mean(|i| i.collisions),
-        "largest_share_mean": o.steps.iter().map(share).sum::<f64>() / steps,
-        "reused_bins_steps": o.steps.iter().filter(|i| !i.rebinned).count(),
-        "helped_rows_mean": mean(|i| i.helped),
-        "unresolved_steps": o.steps.iter().filter(|i| i.unresolved > 0).count(),
+        "passes_mean": t.mean(t.passes),
+        "passes_max": t.passes_max,
+        "pairs_mean": t.mean(t.pairs),
+        "collisions_mean": t.mean(t.collisions),
+        "largest_share_mean": t.share_sum / t.steps.max(1) as f64,
+        "reused_bins_steps": t.reused,
+        "helped_rows_mean": t.mean(t.helped),
+        "unresolved_steps": t.cut,
         "substeps": cfg.substeps.max(1),
         "tolerance": cfg.tolerance,
         "precision": cfg.precision.name(),

@@ -156,3 +156,29 @@ fn substeps_keep_energy_and_approach_finer_dynamics() {
         );
     }
 }
+
+/// A long run keeps records of its first steps only, and totals of all: the per-step record
+/// must not grow with S (72 bytes a step would be gigabytes at 10^8 steps).
+#[test]
+fn a_long_run_keeps_bounded_step_records_and_exact_totals() {
+    use collide::run::KEPT_STEPS;
+    let steps = KEPT_STEPS as u64 + 1000;
+    // Two discs bouncing between the walls and off each other, for many steps.
+    let s = scene(
+        20.0,
+        1.0,
+        steps,
+        &[[5.0, 10.0, 0.7, 0.0], [15.0, 10.0, -0.3, 0.0]],
+    );
+    for kind in [EngineKind::Reference, EngineKind::Pinned] {
+        let mut e = s.clone();
+        let o = collide::run::simulate(&mut e, kind, &cfg(2), None, false).unwrap();
+        assert_eq!(o.steps.len(), KEPT_STEPS, "{kind:?}");
+        assert_eq!(o.totals.steps, steps, "{kind:?}");
+        // The totals count the steps past the kept records too.
+        let kept: u64 = o.steps.iter().map(|i| i.collisions).sum();
+        assert!(o.totals.collisions > kept, "{kind:?}");
+        let text = collide::run::summary(&e, kind, &cfg(2), &o);
+        assert!(text.contains(&format!("{steps} steps")), "{text}");
+    }
+}
