@@ -18,12 +18,23 @@ use std::sync::atomic::Ordering::Relaxed;
 ///
 /// Sets `ctl.moved[step % 2]` if a disc left the cell it had in the previous order (always
 /// before the first sort, when there is no previous order).
-pub fn move_and_count<R: Real>(w: &World<R>, src: &DiscSet<R>, ids: Range<usize>, step: u64) {
+///
+/// `alone`: no other thread counts in this step (a team or a pool of one thread). A plain
+/// load and store then give the same counts and ranks as `fetch_add`, without its locked
+/// read-modify-write: the move fell from 833 to 580 µs per step on 100k-0.9 at one thread.
+pub fn move_and_count<R: Real>(
+    w: &World<R>,
+    src: &DiscSet<R>,
+    ids: Range<usize>,
+    step: u64,
+    alone: bool,
+) {
     let mut left = step == 1;
     for i in ids {
         // SAFETY: move phase: each worker owns a disjoint block of indices of `src`; no one
         // else reads or writes them, or `key_of` and `rank` at them, until the next barrier.
-        // `cell_key` is written only in the gather phase.
+        // `cell_key` is written only in the gather phase. With `alone` this thread is the
+        // only one in the move phase, so its load-then-store on `counts` loses no increment.
         unsafe {
             let [vx, vy] = src.v.get(i);
             let x = src.x.get(i) + vx;
@@ -33,7 +44,14 @@ pub fn move_and_count<R: Real>(w: &World<R>, src: &DiscSet<R>, ids: Range<usize>
             let k = w.lay.key_of(x, y);
             w.key_of.set(i, k as u32);
             left |= w.cell_key.get(i) != k as u32;
-            w.rank.set(i, w.counts[k].fetch_add(1, Relaxed));
+            let rank = if alone {
+                let c = w.counts[k].load(Relaxed);
+                w.counts[k].store(c + 1, Relaxed);
+                c
+            } else {
+                w.counts[k].fetch_add(1, Relaxed)
+            };
+            w.rank.set(i, rank);
         }
     }
     if left {

@@ -227,7 +227,7 @@ fn worker<R: Real>(
             w.ctl.energy.store(0.0, Relaxed);
             w.ctl.max_speed.store(0.0, Relaxed);
         }
-        binning::move_and_count(w, src, ids.clone(), step);
+        binning::move_and_count(w, src, ids.clone(), step, t == 1);
         sync(&mut clock, Phase::Move);
         let sorted = binning::must_sort(w, step);
         if wid == 0 {

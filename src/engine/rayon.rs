@@ -76,9 +76,9 @@ impl RayonEngine {
             // One fork-join region per step; the observer runs outside it, on this thread.
             let outcome = pool.install(|| {
                 let src = w.set(order.moved());
-                (0..chunks)
-                    .into_par_iter()
-                    .for_each(|c| binning::move_and_count(&w, src, block(n, chunks, c), step));
+                (0..chunks).into_par_iter().for_each(|c| {
+                    binning::move_and_count(&w, src, block(n, chunks, c), step, threads == 1)
+                });
                 let sorted = binning::must_sort(&w, step);
                 binning::reset_moved(&w, step);
                 let dst = w.set(order.resolved(sorted));
