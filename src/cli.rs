@@ -356,7 +356,7 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         }
     }
     let out = run::simulate(&mut scene, a.engine, &cfg, a.trace.as_deref(), a.check)?;
-    for w in run::pin_warnings(a.engine, &cfg, &out.stats) {
+    for w in run::pin_warnings(&out.stats) {
         eprintln!("collide: {w}");
     }
     if let Some(path) = &a.out {
@@ -577,9 +577,10 @@ fn cmd_course(input: &str, threads: &str) -> Result<()> {
     say(&buf)
 }
 
-/// Write text (a summary, a scene, the course form's state) on stdout. A closed pipe (`collide run ... | head -1`) is not an
-/// error: the reader took what it wanted, and the run's files (`--out`, `--stats-json`,
-/// `--task-log`) must still be written. Any other failure is one.
+/// Write text (a summary, a scene, the course form's state) on stdout. A closed pipe
+/// (`collide run ... | head -1`) is not an error: the reader took what it wanted, and the
+/// run's files (`--out`, `--stats-json`, `--task-log`) must still be written. Any other
+/// failure is one.
 pub(crate) fn say(text: impl AsRef<[u8]>) -> Result<()> {
     use std::io::Write;
     match std::io::stdout().lock().write_all(text.as_ref()) {

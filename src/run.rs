@@ -73,6 +73,11 @@ impl StepTotals {
     pub fn mean(&self, sum: u64) -> f64 {
         sum as f64 / self.steps.max(1) as f64
     }
+
+    /// The largest component's mean share of a step's pairs.
+    pub fn share_mean(&self) -> f64 {
+        self.share_sum / self.steps.max(1) as f64
+    }
 }
 
 /// Observers of a run: trace, validator and the per-step record.
@@ -293,7 +298,7 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
     if t.grouped {
         s.push_str(&format!(
             "largest component: {:.1}% of the step's pairs on average, {:.1}% at most (resolved by one thread)\n",
-            100.0 * t.share_sum / t.steps.max(1) as f64,
+            100.0 * t.share_mean(),
             100.0 * t.share_max
         ));
     }
@@ -331,14 +336,12 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
         s.push_str(&format!("workers pinned to cores: {}\n", cores.join(" ")));
         let p = &o.stats.pinned_to;
         if kind == EngineKind::Pinned && !crate::team::Shares::from_cores(p).is_equal() {
-            let of_core: Vec<String> = p
-                .iter()
-                .map(
-                    |c| match p.iter().filter(|o| c.is_some() && *o == c).count() {
-                        0 | 1 => "1".into(),
-                        k => format!("1/{k}"),
-                    },
-                )
+            let of_core: Vec<String> = crate::team::sharing(p)
+                .into_iter()
+                .map(|k| match k {
+                    1 => "1".into(),
+                    k => format!("1/{k}"),
+                })
                 .collect();
             s.push_str(&format!(
                 "share of a core per worker (the static splits follow it): {}\n",
@@ -352,16 +355,10 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
 /// One warning per worker whose pin the system refused (a core that does not exist, or one
 /// outside this process's CPU set): such a worker ran wherever the scheduler put it, and a
 /// scaling study that asked for pinning should know.
-pub fn pin_warnings(
-    kind: EngineKind,
-    cfg: &RunConfig,
-    stats: &crate::engine::RunStats,
-) -> Vec<String> {
-    if kind != EngineKind::Pinned {
-        return Vec::new();
-    }
-    let plan = crate::team::plan(&cfg.pin, stats.pinned_to.len());
-    plan.iter()
+pub fn pin_warnings(stats: &crate::engine::RunStats) -> Vec<String> {
+    stats
+        .pin_plan
+        .iter()
         .zip(&stats.pinned_to)
         .enumerate()
         .filter_map(|(w, (want, got))| match (want, got) {
@@ -400,7 +397,7 @@ pub fn summary_json(
         "passes_max": t.passes_max,
         "pairs_mean": t.mean(t.pairs),
         "collisions_mean": t.mean(t.collisions),
-        "largest_share_mean": t.share_sum / t.steps.max(1) as f64,
+        "largest_share_mean": t.share_mean(),
         "reused_bins_steps": t.reused,
         "helped_rows_mean": t.mean(t.helped),
         "unresolved_steps": t.cut,

@@ -301,6 +301,8 @@ pub struct RunStats {
     pub phases: Option<crate::stats::PhaseReport>,
     /// Which core each worker was pinned to (None: not pinned).
     pub pinned_to: Vec<Option<usize>>,
+    /// Which core each worker was to be pinned to (the pinning's plan; empty for rayon).
+    pub pin_plan: Vec<Option<usize>>,
     /// Every resolve task of the run in run order (step, pass, sub-pass, row), when
     /// `RunConfig::task_log` asked for it (pinned engine, row strategies).
     pub tasks: Vec<crate::stats::TaskRecord>,

@@ -92,9 +92,9 @@ impl PinnedEngine {
             records: Vec::new(),
             error: None,
         };
+        let pin_plan = team::plan(&self.cfg.pin, threads);
         let (c0, rest, pinned) = team::run(
-            threads,
-            &self.cfg.pin,
+            &pin_plan,
             |core| worker(&ctx, 0, core, Some(&mut lead)),
             |w, core| worker(&ctx, w, core, None),
         );
@@ -113,6 +113,7 @@ impl PinnedEngine {
         Ok(RunStats {
             phases,
             pinned_to: pinned,
+            pin_plan,
             tasks,
         })
     }

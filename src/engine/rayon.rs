@@ -219,6 +219,7 @@ impl RayonEngine {
         Ok(RunStats {
             phases,
             pinned_to: Vec::new(),
+            pin_plan: Vec::new(),
             tasks: Vec::new(),
         })
     }

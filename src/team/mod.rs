@@ -13,30 +13,30 @@ pub use claim::claim;
 pub use pin::{CpuInfo, Pinning, plan, topology};
 pub use progress::Progress;
 pub use shared::SharedSlice;
-pub use shares::Shares;
+pub use shares::{Shares, sharing};
 
-/// Run a team of `threads` workers placed as `pinning` says. Worker 0 is the calling thread
+/// Run a team of one worker per entry of `cores` (the [`plan`] of a pinning: the core each
+/// worker is to be pinned to, None for none). Worker 0 is the calling thread
 /// and runs `lead(core)` (which may borrow non-`Send` state such as an observer); workers
 /// `1..threads` run `work(index, core)`, where `core` is the core the worker was pinned to
 /// (None where pinning was off or refused). Returns worker 0's result, the others' results in
 /// order, and each worker's core.
-pub fn run<R, L, W>(
-    threads: usize,
-    pinning: &Pinning,
-    lead: L,
-    work: W,
-) -> (R, Vec<R>, Vec<Option<usize>>)
+pub fn run<R, L, W>(cores: &[Option<usize>], lead: L, work: W) -> (R, Vec<R>, Vec<Option<usize>>)
 where
     R: Send,
     L: FnOnce(Option<usize>) -> R,
     W: Fn(usize, Option<usize>) -> R + Sync,
 {
-    let cores = plan(pinning, threads.max(1));
+    let threads = cores.len().max(1);
     let pin_self = |w: usize| -> Option<usize> {
         // `core_affinity` panics (inside a function that cannot unwind, so the process aborts)
         // on an id past the size of a CPU set, and a `--pin` list may name any number. Below
         // that, the system refuses a CPU this process may not use, and the worker floats.
-        let id = cores[w].filter(|&id| id < CPU_SET_SIZE)?;
+        let id = cores
+            .get(w)
+            .copied()
+            .flatten()
+            .filter(|&id| id < CPU_SET_SIZE)?;
         core_affinity::set_for_current(core_affinity::CoreId { id }).then_some(id)
     };
     crossbeam::scope(|s| {

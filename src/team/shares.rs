@@ -23,19 +23,11 @@ pub struct Shares {
 }
 
 impl Shares {
-    /// `parts` workers with a whole core each.
-    pub fn equal(parts: usize) -> Self {
-        Self::from_weights(&vec![WHOLE; parts.max(1)])
-    }
-
     /// Shares from the core each worker runs on (None: not pinned, a whole share).
     pub fn from_cores(cores: &[Option<usize>]) -> Self {
-        let weights: Vec<u64> = cores
-            .iter()
-            .map(|c| match c {
-                Some(id) => WHOLE / cores.iter().filter(|o| *o == &Some(*id)).count() as u64,
-                None => WHOLE,
-            })
+        let weights: Vec<u64> = sharing(cores)
+            .into_iter()
+            .map(|k| WHOLE / k as u64)
             .collect();
         Self::from_weights(&weights)
     }
@@ -92,10 +84,29 @@ impl Shares {
     }
 }
 
+/// For each worker, how many workers run on its core (1 for an unpinned worker): its share of
+/// the core is one over that.
+pub fn sharing(cores: &[Option<usize>]) -> Vec<usize> {
+    cores
+        .iter()
+        .map(|c| match c {
+            Some(_) => cores.iter().filter(|o| *o == c).count(),
+            None => 1,
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::team::block;
+
+    impl Shares {
+        /// `parts` workers with a whole core each.
+        fn equal(parts: usize) -> Self {
+            Self::from_weights(&vec![WHOLE; parts.max(1)])
+        }
+    }
 
     #[test]
     fn equal_shares_split_as_before() {
