@@ -7,8 +7,8 @@
 //! sort each key's few ids so the order no longer depends on which thread won which
 //! `fetch_add` (the results must not depend on the number of threads).
 
-use crate::engine::world::{DiscSet, World};
 use crate::real::Real;
+use crate::world::{DiscSet, World};
 use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 

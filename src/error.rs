@@ -23,7 +23,7 @@ pub enum Error {
         msg: String,
     },
     /// The resolve loop did not finish a step.
-    NonConvergence(crate::engine::NonConvergence),
+    NonConvergence(crate::governor::NonConvergence),
     /// A step had more overlapping pairs than the budget allows.
     TooDense(String),
     /// The validator found violations (with `--check` or `collide check`).

@@ -22,11 +22,13 @@
 pub mod accuracy;
 pub mod binning;
 pub mod cli;
+pub mod config;
 pub mod detect;
 pub mod engine;
 pub mod error;
 pub mod experiment;
 pub mod format;
+pub mod governor;
 pub mod grid;
 pub mod model;
 pub mod real;
@@ -38,3 +40,4 @@ pub mod scenegen;
 pub mod stats;
 pub mod team;
 pub mod validate;
+pub mod world;

@@ -8,7 +8,6 @@
 //! counters, read after the same barrier, so no one has to broadcast them.
 
 use super::step::{Lead, StepEnd};
-use super::world::{Buffers, Layout, Order, RowPhase, World, claim_tag};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
 use crate::binning;
 use crate::detect::detect_row;
@@ -18,6 +17,7 @@ use crate::resolve::{Distribution, RowSchedule, Strategy, SubpassSync, runs_on, 
 use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport, TaskRecord};
 use crate::team::{self, Barrier, Progress, Shares};
+use crate::world::{Buffers, Layout, Order, RowPhase, World, claim_tag};
 use std::sync::atomic::AtomicUsize;
 use std::sync::atomic::Ordering::Relaxed;
 

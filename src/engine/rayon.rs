@@ -4,7 +4,6 @@
 //! the benchmark compares executors alone.
 
 use super::step::{Lead, StepEnd};
-use super::world::{Buffers, Layout, Order, World};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
 use crate::binning;
 use crate::detect::detect_row;
@@ -14,6 +13,7 @@ use crate::resolve::{SubpassWork, runs_on, subpass_stamp};
 use crate::scene::Scene;
 use crate::stats::PhaseReport;
 use crate::team::block;
+use crate::world::{Buffers, Layout, Order, World};
 use rayon::prelude::*;
 use std::sync::atomic::Ordering::Relaxed;
 

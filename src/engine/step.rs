@@ -1,11 +1,11 @@
 //! The end of a step, the same for every parallel driver: turn the counters into a
 //! [`StepInfo`], handle a step that did not converge, and call the observer.
 
-use super::world::World;
 use super::{OnCap, PassGovernor, RunConfig, StepInfo, StepObserver, StopReason, colliding_discs};
 use crate::error::{Error, Result};
 use crate::real::Real;
 use crate::stats::StepRecord;
+use crate::world::World;
 use std::sync::atomic::Ordering::Relaxed;
 
 /// How a step's resolution ended, as every worker saw it.

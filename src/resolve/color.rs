@@ -11,9 +11,9 @@
 
 use super::{Distribution, StepNote, Strategy, SubpassWork};
 use crate::detect::SPair;
-use crate::engine::world::{DiscSet, World};
 use crate::model;
 use crate::real::Real;
+use crate::world::{DiscSet, World};
 use std::cell::UnsafeCell;
 use std::sync::atomic::AtomicPtr;
 use std::sync::atomic::Ordering::Relaxed;
@@ -50,7 +50,7 @@ unsafe impl<R: Real> Sync for GraphColor<R> {}
 
 impl<R: Real> GraphColor<R> {
     /// For `n` discs.
-    pub fn new(_cfg: &crate::engine::RunConfig, n: usize) -> Self {
+    pub fn new(_cfg: &crate::config::RunConfig, n: usize) -> Self {
         GraphColor {
             plan: UnsafeCell::new(Plan {
                 start: Vec::new(),

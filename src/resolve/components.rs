@@ -11,11 +11,12 @@
 //! most of the pairs; `largest_group` reports its size every step).
 
 use super::{Distribution, StepNote, Strategy, SubpassWork};
+use crate::config::RunConfig;
 use crate::detect::SPair;
-use crate::engine::world::{DiscSet, World};
-use crate::engine::{PassGovernor, RunConfig, StopReason, Verdict};
+use crate::governor::{PassGovernor, StopReason, Verdict};
 use crate::model;
 use crate::real::Real;
+use crate::world::{DiscSet, World};
 use std::cell::UnsafeCell;
 use std::sync::atomic::Ordering::{AcqRel, Acquire, Relaxed};
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU32};

@@ -5,8 +5,9 @@ pub mod color;
 pub mod components;
 pub mod supercell;
 
-use crate::engine::world::{DiscSet, World};
+pub use crate::config::{RowSchedule, StrategyKind, SubpassSync, Sweep};
 use crate::real::Real;
+use crate::world::{DiscSet, World};
 
 /// What one worker did in one sub-pass.
 #[derive(Clone, Copy, Debug, Default)]
@@ -52,106 +53,8 @@ pub fn runs_on<R: Real>(
         )
 }
 
-/// The resolution strategies that can be chosen with `--strategy`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum StrategyKind {
-    /// Directional passes over single cells (the seed's "grid" synchronisation).
-    Cell,
-    /// The same over supercells of K rows by 3K columns of cells (`--supercell K`,
-    /// `--group-width W` for another width, W = K for square ones; the seed's winner).
-    Supercell,
-    /// The same over groups of K whole rows of cells (the seed's row synchronisation).
-    Rows,
-    /// Connected components of the overlap graph (union-find on atomics), each resolved to the
-    /// end by one thread (the seed's BFS variant).
-    Components,
-    /// Pairs coloured so that no two of a colour share a disc, resolved colour by colour.
-    GraphColor,
-}
-
-impl StrategyKind {
-    /// The group shape `(kx, ky)` in cells for supercell side `k` (and width `width`, when
-    /// given, for rectangular supercells) on a grid `dim` cells wide.
-    pub fn group(self, k: usize, width: Option<usize>, dim: usize) -> (usize, usize) {
-        match self {
-            StrategyKind::Cell => (1, 1),
-            // 3K x K by default: measured 10-15% faster than K x K on rush-100k-0.7 and equal on
-            // rush-100k-0.9 (notes/experiments.md, "Supercell shape").
-            StrategyKind::Supercell => (width.unwrap_or(3 * k), k),
-            StrategyKind::Rows => (dim, k),
-            // Detection still files pairs by supercell; these strategies regroup them.
-            StrategyKind::Components | StrategyKind::GraphColor => (k, k),
-        }
-    }
-}
-
-/// Order of the sub-passes (and of the work inside them) from pass to pass.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum Sweep {
-    /// Every pass runs forward.
-    Forward,
-    /// Odd passes run backward (symmetric Gauss-Seidel): a push travelling against the
-    /// forward order crosses a pile in a few passes instead of one disc per pass.
-    Alternate,
-    /// Every pass runs backward (from the top-right corner).
-    Backward,
-}
-
-impl Sweep {
-    /// The `i`-th sub-pass to run in pass `pass` of `n`, and whether it runs backward.
-    #[inline]
-    pub fn order(self, pass: usize, i: usize, n: usize) -> (usize, bool) {
-        if self == Sweep::Backward || (self == Sweep::Alternate && pass % 2 == 1) {
-            (n - 1 - i, true)
-        } else {
-            (i, false)
-        }
-    }
-}
-
-/// How the supercell rows of a sub-pass are shared among the workers. Any split is race-free
-/// (the strategy makes units of one sub-pass disjoint) and gives the same result; they differ
-/// in balance only.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum RowSchedule {
-    /// One contiguous block per worker, balanced by the work each row cost the step before.
-    Block,
-    /// Row `r` belongs to worker `r mod T`: a busy front a few rows high is shared by all.
-    Cyclic,
-    /// Workers take the next row from an atomic counter (self-scheduling, no static owner).
-    Dynamic,
-    /// Cyclic, but in gathering and detection a worker that has done its own rows takes,
-    /// from the far end, the rows their owners have not started. A worker held up (a busier
-    /// stretch of the scene, the host taking its CPU) is helped instead of waited for; rows
-    /// are claimed with one atomic swap each. Resolution stays cyclic: claiming there was
-    /// measured no faster (notes/design.md).
-    Steal,
-    /// As `steal` in gathering and detection. In resolution every pass is split anew into one
-    /// contiguous block of rows per worker, balanced by the work each row cost in the pass
-    /// before (pass 0: by the row's overlapping pairs and wall discs, known from detection).
-    /// The work of a step moves between rows from pass to pass as its collisions settle, so
-    /// a static share leaves one worker waiting in most passes; one block each keeps the
-    /// waits across workers to T - 1 row boundaries.
-    Rebalance,
-}
-
-/// How the sub-passes of a pass are kept apart in the pinned engine.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum SubpassSync {
-    /// A barrier after every sub-pass (after every fused group): everyone waits for the
-    /// slowest worker seven times a pass.
-    Barrier,
-    /// Each supercell row publishes how many sub-passes it has finished, and a row's task
-    /// waits only for the neighbouring rows its units share discs with (see
-    /// [`Strategy::row_reach`]); one barrier per pass, for the pass's collision count. Same
-    /// bits as the barriers: every task still runs after every earlier task it conflicts with.
-    /// Falls back to barriers for strategies that are not by rows and for the dynamic row
-    /// schedule.
-    Neighbours,
-}
-
 /// The strategy for `cfg` and `n` discs.
-pub fn make<R: Real>(cfg: &crate::engine::RunConfig, n: usize) -> Box<dyn Strategy<R>> {
+pub fn make<R: Real>(cfg: &crate::config::RunConfig, n: usize) -> Box<dyn Strategy<R>> {
     match cfg.strategy {
         StrategyKind::Cell | StrategyKind::Supercell | StrategyKind::Rows => {
             Box::new(supercell::Supercell)
@@ -251,7 +154,7 @@ pub trait Strategy<R: Real>: Sync {
     ) -> SubpassWork;
 
     /// A stop the strategy decided inside a task (a component that did not converge).
-    fn stopped(&self) -> Option<crate::engine::StopReason> {
+    fn stopped(&self) -> Option<crate::governor::StopReason> {
         None
     }
 

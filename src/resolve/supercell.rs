@@ -14,10 +14,10 @@
 
 use super::{Distribution, Strategy, SubpassWork};
 use crate::detect::UNITS;
-use crate::engine::world::{DiscSet, World};
 use crate::grid::FORWARD;
 use crate::model;
 use crate::real::Real;
+use crate::world::{DiscSet, World};
 use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 
@@ -26,7 +26,7 @@ use std::sync::atomic::Ordering::Relaxed;
 pub struct Supercell;
 
 /// Sub-passes per pass: inside, then the four forward directions in two parities.
-pub const SUBPASSES: usize = 1 + 2 * FORWARD.len();
+pub const SUBPASSES: usize = crate::world::SUBPASSES;
 
 /// Sub-passes `0..ROW_LOCAL` (inside, then +x in both parities) stay within a supercell row.
 const ROW_LOCAL: usize = 3;

@@ -2,15 +2,106 @@
 //! per-row pair arenas and the flags of the resolve loop. Allocated once per run; every phase
 //! kernel (`binning`, `detect`, `resolve`) works on a [`World`] and a range it owns.
 
-use super::{RunConfig, Shortcuts};
-use crate::detect::RowArena;
-use crate::grid::Grid;
+use crate::config::{RunConfig, Shortcuts};
+use crate::grid::{FORWARD, Grid};
+use crate::model::PairGeom;
 use crate::real::Real;
 use crate::scene::Scene;
 use crate::team::{SharedSlice, Shares};
 use atomic_float::AtomicF64;
 use crossbeam::utils::CachePadded;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64};
+
+/// Sub-passes of the supercell schedule: inside, then the four forward directions in two
+/// parities (`crate::resolve::supercell`); the arenas keep one flag per sub-pass.
+pub const SUBPASSES: usize = 1 + 2 * FORWARD.len();
+
+/// Units per supercell: inside, then the four forward directions of [`FORWARD`].
+pub const UNITS: usize = 1 + FORWARD.len();
+
+/// An overlapping pair by sorted position, with its geometry.
+#[derive(Clone, Copy, Debug)]
+pub struct SPair<R = f64> {
+    /// Sorted position of the first disc (in the unit's own supercell).
+    pub a: u32,
+    /// Sorted position of the second disc.
+    pub b: u32,
+    /// Geometry from `a` to `b`.
+    pub g: PairGeom<R>,
+}
+
+impl<R: Real> SPair<R> {
+    /// A placeholder for buffers that are filled right after they are sized.
+    pub const EMPTY: SPair<R> = SPair {
+        a: 0,
+        b: 0,
+        g: PairGeom {
+            dx: R::ZERO,
+            dy: R::ZERO,
+            inv_d2: R::ZERO,
+        },
+    };
+}
+
+/// The candidates of one row of supercells: for supercell column `c`, unit `u` holds
+/// `pairs[unit_end[c*UNITS + u - 1]..unit_end[c*UNITS + u]]` and walls
+/// `walls[wall_end[c - 1]..wall_end[c]]`.
+#[derive(Clone, Debug, Default)]
+pub struct RowArena<R = f64> {
+    /// Pairs of all units of the row, unit after unit.
+    pub pairs: Vec<SPair<R>>,
+    /// End offset of each unit in `pairs`.
+    pub unit_end: Vec<u32>,
+    /// Sorted positions of discs that overlap a wall, supercell after supercell.
+    pub walls: Vec<u32>,
+    /// End offset of each supercell's walls.
+    pub wall_end: Vec<u32>,
+    /// Stamp at which each unit was last found with nothing colliding (0: dirty).
+    pub clean: Vec<u32>,
+    /// Per sub-pass: stamp at which a scan of the whole row found nothing to resolve, so the
+    /// row can be passed over until a supercell it reaches changes (0: scan it).
+    pub row_clean: Vec<u32>,
+    /// Per sub-pass: whether few of the pairs the row examined last time collided, so the
+    /// next time it resolves them with the jumping coding (see `model::resolve_pair_as`).
+    pub sparse: Vec<bool>,
+}
+
+impl<R: Real> RowArena<R> {
+    /// An empty arena for a row of `sd` supercells.
+    pub fn new(sd: usize) -> Self {
+        RowArena {
+            unit_end: vec![0; sd * UNITS],
+            wall_end: vec![0; sd],
+            clean: vec![0; sd * UNITS],
+            row_clean: vec![0; SUBPASSES],
+            sparse: vec![false; SUBPASSES],
+            ..RowArena::default()
+        }
+    }
+
+    /// Pairs of unit `u` of supercell column `c`.
+    #[inline]
+    pub fn unit(&self, c: usize, u: usize) -> std::ops::Range<usize> {
+        let i = c * UNITS + u;
+        let lo = if i == 0 {
+            0
+        } else {
+            self.unit_end[i - 1] as usize
+        };
+        lo..self.unit_end[i] as usize
+    }
+
+    /// Wall discs of supercell column `c`.
+    #[inline]
+    pub fn walls_of(&self, c: usize) -> std::ops::Range<usize> {
+        let lo = if c == 0 {
+            0
+        } else {
+            self.wall_end[c - 1] as usize
+        };
+        lo..self.wall_end[c] as usize
+    }
+}
 
 /// Cells grouped into rectangular supercells of `kx x ky` cells, `sdx` of them across and `sdy`
 /// down. Cells are numbered supercell by supercell (a cell's *key*), so the discs of one

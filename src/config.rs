@@ -1,0 +1,267 @@
+//! The settings of a run, shared by every engine and every kernel: what the command line and
+//! the library's callers choose. Beneath the kernels, so that a phase can read its settings
+//! without knowing which driver runs it.
+
+/// What to do when a step's resolution reaches the pass cap or stalls.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum OnCap {
+    /// Stop the run with a non-convergence error (non-zero exit).
+    Fail,
+    /// End the step with the collisions left and count them in the summary.
+    Continue,
+}
+
+/// Settings shared by every engine.
+#[derive(Clone, Debug)]
+pub struct RunConfig {
+    /// Worker threads (engines that are serial ignore it).
+    pub threads: usize,
+    /// Most passes in one step.
+    pub max_passes: u64,
+    /// A step is declared jammed once it has resolved more than this many collisions per
+    /// candidate (overlapping pair or wall disc) *and* no pass in the last `stall_window`
+    /// passes resolved fewer collisions than the fewest before. A converging step's count per
+    /// pass keeps falling; a jam's hovers forever. A long chain (one collision per pass for
+    /// thousands of passes) resolves each pair about once, so the factor spares it. 0 in
+    /// either disables the test (only the cap ends a step).
+    pub stall_factor: u64,
+    /// See `stall_factor`.
+    pub stall_window: u64,
+    /// What reaching the cap (or stalling) does.
+    pub on_cap: OnCap,
+    /// Approach tolerance of the pair rule.
+    pub tolerance: f64,
+    /// Resolution strategy.
+    pub strategy: StrategyKind,
+    /// Supercell side, in cells (for `rows`: rows per group).
+    pub supercell: usize,
+    /// Supercell width in cells, for rectangular supercells (None: square).
+    pub group_width: Option<usize>,
+    /// Detection cell side, in disc radii (at least 2).
+    pub cell_radii: f64,
+    /// Split of supercell rows among workers in each sub-pass.
+    pub rows: RowSchedule,
+    /// Most overlapping pairs a step may hold (None: 64 per disc + 4 000 000). A scene packed far
+    /// beyond any packing limit (many discs on one spot) has N^2/2 of them; this stops it with
+    /// a message before it takes all memory.
+    pub max_pairs: Option<u64>,
+    /// Rows per chunk of the cyclic row schedule.
+    pub row_chunk: usize,
+    /// How the pinned engine orders the sub-passes of a pass.
+    pub subpass_sync: SubpassSync,
+    /// Log what every resolve task examined (pinned engine; `RunStats::tasks`). The log is the
+    /// same for every thread count, like the result.
+    pub task_log: bool,
+    /// Sub-pass order from pass to pass.
+    pub sweep: Sweep,
+    /// Core pinning for the worker team.
+    pub pin: crate::team::Pinning,
+    /// Record per-phase latency histograms.
+    pub stats: bool,
+    /// Measure accuracy after every step (`crate::accuracy`).
+    pub accuracy: bool,
+    /// Moves per step, each of `v / k`, with resolution after each (1: the exact model).
+    pub substeps: u64,
+    /// Print which core each worker got.
+    pub show_pinning: bool,
+    /// Floating-point type the engine stores and computes in.
+    pub precision: crate::real::Precision,
+    /// Work the parallel engines skip because the scene cannot need it.
+    pub shortcuts: Shortcuts,
+}
+
+/// Work the parallel engines derive from the scene instead of always doing it. Each is on by
+/// default and can be switched off (`--no-shortcut`) to measure what it saves; all but
+/// `sized_grid` leave the result bit-for-bit the same (`tests/shortcuts.rs`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shortcuts {
+    /// Test only the discs of supercells on the box's edge against the walls. Cells are at
+    /// least 2r wide and outside discs are binned into edge cells, so no other disc can
+    /// overlap a wall.
+    pub edge_walls: bool,
+    /// Size the grid from N as well as r: at most about 4N cells, so a huge sparse box costs
+    /// memory in N, not in (L / r)^2. Off, cells are as small as the radius allows; that
+    /// changes the supercells and so the order of resolution (the result stays valid).
+    pub sized_grid: bool,
+    /// Skip the counting sort in a step in which no disc changed cell: the sort would be the
+    /// identity, so the previous step's order, counts and offsets serve as they are.
+    pub reuse_bins: bool,
+    /// Resolve only where something can collide: skip a unit (or a whole row of units) whose
+    /// supercells have not changed since it was last found quiet.
+    pub skip_quiet: bool,
+}
+
+impl Default for Shortcuts {
+    fn default() -> Self {
+        Shortcuts {
+            edge_walls: true,
+            sized_grid: true,
+            reuse_bins: true,
+            skip_quiet: true,
+        }
+    }
+}
+
+/// One shortcut, as named on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Shortcut {
+    /// Wall tests only on the box's edge ([`Shortcuts::edge_walls`]).
+    EdgeWalls,
+    /// Grid sized from N and r ([`Shortcuts::sized_grid`]).
+    SizedGrid,
+    /// Binning reused when no disc changed cell ([`Shortcuts::reuse_bins`]).
+    ReuseBins,
+    /// Resolution only where something changed ([`Shortcuts::skip_quiet`]).
+    SkipQuiet,
+}
+
+impl Shortcuts {
+    /// All on except `off`.
+    pub fn without(off: &[Shortcut]) -> Self {
+        let mut s = Shortcuts::default();
+        for o in off {
+            match o {
+                Shortcut::EdgeWalls => s.edge_walls = false,
+                Shortcut::SizedGrid => s.sized_grid = false,
+                Shortcut::ReuseBins => s.reuse_bins = false,
+                Shortcut::SkipQuiet => s.skip_quiet = false,
+            }
+        }
+        s
+    }
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig {
+            threads: 1,
+            max_passes: 1_000_000,
+            stall_factor: 10,
+            stall_window: 1_000,
+            on_cap: OnCap::Fail,
+            tolerance: crate::model::APPROACH_TOL,
+            strategy: StrategyKind::Supercell,
+            supercell: 8,
+            group_width: None,
+            cell_radii: 2.0,
+            sweep: Sweep::Forward,
+            rows: RowSchedule::Rebalance,
+            row_chunk: 4,
+            subpass_sync: SubpassSync::Neighbours,
+            task_log: false,
+            max_pairs: None,
+            pin: crate::team::Pinning::Compact,
+            stats: false,
+            accuracy: false,
+            substeps: 1,
+            show_pinning: false,
+            precision: crate::real::Precision::F64,
+            shortcuts: Shortcuts::default(),
+        }
+    }
+}
+
+impl RunConfig {
+    /// The pair budget for `n` discs.
+    pub fn pair_limit(&self, n: usize) -> u64 {
+        self.max_pairs.unwrap_or(64 * n as u64 + 4_000_000)
+    }
+}
+
+/// The resolution strategies that can be chosen with `--strategy`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum StrategyKind {
+    /// Directional passes over single cells (the seed's "grid" synchronisation).
+    Cell,
+    /// The same over supercells of K rows by 3K columns of cells (`--supercell K`,
+    /// `--group-width W` for another width, W = K for square ones; the seed's winner).
+    Supercell,
+    /// The same over groups of K whole rows of cells (the seed's row synchronisation).
+    Rows,
+    /// Connected components of the overlap graph (union-find on atomics), each resolved to the
+    /// end by one thread (the seed's BFS variant).
+    Components,
+    /// Pairs coloured so that no two of a colour share a disc, resolved colour by colour.
+    GraphColor,
+}
+
+impl StrategyKind {
+    /// The group shape `(kx, ky)` in cells for supercell side `k` (and width `width`, when
+    /// given, for rectangular supercells) on a grid `dim` cells wide.
+    pub fn group(self, k: usize, width: Option<usize>, dim: usize) -> (usize, usize) {
+        match self {
+            StrategyKind::Cell => (1, 1),
+            // 3K x K by default: measured 10-15% faster than K x K on rush-100k-0.7 and equal on
+            // rush-100k-0.9 (notes/experiments.md, "Supercell shape").
+            StrategyKind::Supercell => (width.unwrap_or(3 * k), k),
+            StrategyKind::Rows => (dim, k),
+            // Detection still files pairs by supercell; these strategies regroup them.
+            StrategyKind::Components | StrategyKind::GraphColor => (k, k),
+        }
+    }
+}
+
+/// Order of the sub-passes (and of the work inside them) from pass to pass.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Sweep {
+    /// Every pass runs forward.
+    Forward,
+    /// Odd passes run backward (symmetric Gauss-Seidel): a push travelling against the
+    /// forward order crosses a pile in a few passes instead of one disc per pass.
+    Alternate,
+    /// Every pass runs backward (from the top-right corner).
+    Backward,
+}
+
+impl Sweep {
+    /// The `i`-th sub-pass to run in pass `pass` of `n`, and whether it runs backward.
+    #[inline]
+    pub fn order(self, pass: usize, i: usize, n: usize) -> (usize, bool) {
+        if self == Sweep::Backward || (self == Sweep::Alternate && pass % 2 == 1) {
+            (n - 1 - i, true)
+        } else {
+            (i, false)
+        }
+    }
+}
+
+/// How the supercell rows of a sub-pass are shared among the workers. Any split is race-free
+/// (the strategy makes units of one sub-pass disjoint) and gives the same result; they differ
+/// in balance only.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum RowSchedule {
+    /// One contiguous block per worker, balanced by the work each row cost the step before.
+    Block,
+    /// Row `r` belongs to worker `r mod T`: a busy front a few rows high is shared by all.
+    Cyclic,
+    /// Workers take the next row from an atomic counter (self-scheduling, no static owner).
+    Dynamic,
+    /// Cyclic, but in gathering and detection a worker that has done its own rows takes,
+    /// from the far end, the rows their owners have not started. A worker held up (a busier
+    /// stretch of the scene, the host taking its CPU) is helped instead of waited for; rows
+    /// are claimed with one atomic swap each. Resolution stays cyclic: claiming there was
+    /// measured no faster (notes/design.md).
+    Steal,
+    /// As `steal` in gathering and detection. In resolution every pass is split anew into one
+    /// contiguous block of rows per worker, balanced by the work each row cost in the pass
+    /// before (pass 0: by the row's overlapping pairs and wall discs, known from detection).
+    /// The work of a step moves between rows from pass to pass as its collisions settle, so
+    /// a static share leaves one worker waiting in most passes; one block each keeps the
+    /// waits across workers to T - 1 row boundaries.
+    Rebalance,
+}
+
+/// How the sub-passes of a pass are kept apart in the pinned engine.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SubpassSync {
+    /// A barrier after every sub-pass (after every fused group): everyone waits for the
+    /// slowest worker seven times a pass.
+    Barrier,
+    /// Each supercell row publishes how many sub-passes it has finished, and a row's task
+    /// waits only for the neighbouring rows its units share discs with (see
+    /// [`Strategy::row_reach`]); one barrier per pass, for the pass's collision count. Same
+    /// bits as the barriers: every task still runs after every earlier task it conflicts with.
+    /// Falls back to barriers for strategies that are not by rows and for the dynamic row
+    /// schedule.
+    Neighbours,
+}
