@@ -33,29 +33,78 @@ pub fn move_and_count<R: Real>(
     for i in ids {
         // SAFETY: move phase: each worker owns a disjoint block of indices of `src`; no one
         // else reads or writes them, or `key_of` and `rank` at them, until the next barrier.
-        // `cell_key` is written only in the gather phase. With `alone` this thread is the
-        // only one in the move phase, so its load-then-store on `counts` loses no increment.
         unsafe {
             let [vx, vy] = src.v.get(i);
             let x = src.x.get(i) + vx;
             let y = src.y.get(i) + vy;
             src.x.set(i, x);
             src.y.set(i, y);
-            let k = w.lay.key_of(x, y);
-            w.key_of.set(i, k as u32);
-            left |= w.cell_key.get(i) != k as u32;
-            let rank = if alone {
-                let c = w.counts[k].load(Relaxed);
-                w.counts[k].store(c + 1, Relaxed);
-                c
-            } else {
-                w.counts[k].fetch_add(1, Relaxed)
-            };
-            w.rank.set(i, rank);
+            left |= count_one(w, i, x, y, alone);
         }
     }
     if left {
         w.ctl.moved[(step % 2) as usize].store(true, Relaxed);
+    }
+}
+
+/// The move alone, for a driver that must see where the discs went before it counts them
+/// (the MPI engine migrates the discs that left its strip in between).
+pub fn move_discs<R: Real>(src: &DiscSet<R>, ids: Range<usize>) {
+    for i in ids {
+        // SAFETY: move phase: each worker owns a disjoint block of indices of `src`.
+        unsafe {
+            let [vx, vy] = src.v.get(i);
+            src.x.set(i, src.x.get(i) + vx);
+            src.y.set(i, src.y.get(i) + vy);
+        }
+    }
+}
+
+/// The counting half of [`move_and_count`], on discs already moved. `fresh`: the indices of
+/// `src` no longer match the previous order (discs arrived or left), so every disc counts as
+/// having changed cell.
+pub fn count_keys<R: Real>(
+    w: &World<R>,
+    src: &DiscSet<R>,
+    ids: Range<usize>,
+    step: u64,
+    alone: bool,
+    fresh: bool,
+) {
+    let mut left = step == 1 || fresh;
+    for i in ids {
+        // SAFETY: count phase: as in the move, each worker owns a disjoint block of indices.
+        unsafe {
+            left |= count_one(w, i, src.x.get(i), src.y.get(i), alone);
+        }
+    }
+    if left {
+        w.ctl.moved[(step % 2) as usize].store(true, Relaxed);
+    }
+}
+
+/// Count the disc at index `i` of the moved set, now at `(x, y)`, into its key; whether it left
+/// the cell it had in the previous order.
+///
+/// # Safety
+/// Move or count phase: the caller owns index `i` of `key_of`, `rank` and `cell_key`. With
+/// `alone` the caller is the only thread counting, so its load-then-store on `counts` loses no
+/// increment.
+#[inline(always)]
+unsafe fn count_one<R: Real>(w: &World<R>, i: usize, x: R, y: R, alone: bool) -> bool {
+    let k = w.lay.key_of(x, y);
+    // SAFETY: the function's contract; `cell_key` is written only in the gather phase.
+    unsafe {
+        w.key_of.set(i, k as u32);
+        let rank = if alone {
+            let c = w.counts[k].load(Relaxed);
+            w.counts[k].store(c + 1, Relaxed);
+            c
+        } else {
+            w.counts[k].fetch_add(1, Relaxed)
+        };
+        w.rank.set(i, rank);
+        w.cell_key.get(i) != k as u32
     }
 }
 
@@ -85,8 +134,9 @@ pub fn count_sum<R: Real>(w: &World<R>, keys: Range<usize>) -> u64 {
 }
 
 /// Second half: write `start` for `keys`, beginning at `base`, and zero their counts for the
-/// next step. The worker owning the last block also writes the final `start[keys]`.
-pub fn write_starts<R: Real>(w: &World<R>, keys: Range<usize>, base: u64, last: bool) {
+/// next step. The worker owning the last block also writes the end marker, `start[end]` (the
+/// number of keys in a whole box; the end of its strip's keys for an MPI rank).
+pub fn write_starts<R: Real>(w: &World<R>, keys: Range<usize>, base: u64, end: Option<usize>) {
     let mut acc = base as u32;
     for k in keys.clone() {
         let c = w.counts[k].load(Relaxed);
@@ -95,9 +145,9 @@ pub fn write_starts<R: Real>(w: &World<R>, keys: Range<usize>, base: u64, last: 
         w.counts[k].store(0, Relaxed);
         acc += c;
     }
-    if last {
+    if let Some(end) = end {
         // SAFETY: prefix phase: only the last block's worker writes the end marker.
-        unsafe { w.start.set(w.lay.keys(), acc) };
+        unsafe { w.start.set(end, acc) };
     }
 }
 

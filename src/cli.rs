@@ -190,6 +190,16 @@ struct RunArgs {
     /// sub-pass, row, candidates, collisions. Input for `experiments/schedsim.py`.
     #[arg(long)]
     task_log: Option<PathBuf>,
+    /// MPI engine: fixed strips of equal rows, or strips moved by load (discs and the
+    /// resolution cost of each row) when the balance drifts.
+    #[arg(long, value_enum, default_value_t = crate::decompose::StripMode::Balance)]
+    strips: crate::decompose::StripMode,
+    /// MPI engine: steps between balance checks.
+    #[arg(long, default_value_t = 10)]
+    balance_every: u64,
+    /// MPI engine: move the strips when the largest strip load exceeds the mean by this factor.
+    #[arg(long, default_value_t = 1.05)]
+    balance_threshold: f64,
     /// Print no summary.
     #[arg(long, short = 'q')]
     quiet: bool,
@@ -283,6 +293,17 @@ impl RunArgs {
                 self.tolerance
             )));
         }
+        if self.balance_every == 0
+            || self
+                .balance_threshold
+                .partial_cmp(&1.0)
+                .is_none_or(|o| o.is_lt())
+        {
+            return Err(Error::Usage(format!(
+                "--balance-every must be at least 1 and --balance-threshold at least 1.0, not {} and {}",
+                self.balance_every, self.balance_threshold
+            )));
+        }
         if self.precision != Precision::F64 && self.engine == EngineKind::Reference {
             return Err(Error::Usage(
                 "--precision f32 runs the pinned and rayon engines; the reference engine is the f64 yardstick".into(),
@@ -312,6 +333,11 @@ impl RunArgs {
             show_pinning: self.show_pinning,
             precision: self.precision,
             shortcuts: Shortcuts::without(&self.no_shortcut),
+            strips: crate::decompose::StripPolicy {
+                mode: self.strips,
+                every: self.balance_every,
+                threshold: self.balance_threshold,
+            },
         })
     }
 }
@@ -326,6 +352,16 @@ fn preset_params(name: &str) -> Result<GenParams> {
     })
 }
 
+fn load_scene(a: &RunArgs) -> Result<Scene> {
+    match (&a.input, &a.preset) {
+        (Some(p), _) => read_scene(p),
+        (None, Some(name)) => Ok(scenegen::generate(&preset_params(name)?)),
+        (None, None) => Err(Error::Usage(
+            "collide run needs an INPUT file or --preset NAME".into(),
+        )),
+    }
+}
+
 fn cmd_run(a: &RunArgs) -> Result<()> {
     let cfg = a.config()?;
     if a.task_log.is_some() && a.engine != EngineKind::Pinned {
@@ -333,20 +369,64 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
             "--task-log records the pinned engine's tasks; use it with --engine pinned".into(),
         ));
     }
-    let mut scene: Scene = match (&a.input, &a.preset) {
-        (Some(p), _) => read_scene(p)?,
-        (None, Some(name)) => scenegen::generate(&preset_params(name)?),
-        (None, None) => {
-            return Err(Error::Usage(
-                "collide run needs an INPUT file or --preset NAME".into(),
-            ));
+    #[cfg(feature = "mpi")]
+    if a.engine == EngineKind::Mpi {
+        return cmd_run_mpi(a, &cfg);
+    }
+    let mut scene = load_scene(a)?;
+    warn_precision(&scene, &cfg)?;
+    let out = run::simulate(&mut scene, a.engine, &cfg, a.trace.as_deref(), a.check)?;
+    write_run_files(a, &cfg, &scene, &out)
+}
+
+/// `collide run --engine mpi` on every rank: rank 0 reads the scene and writes every file;
+/// a failure on any rank ends every rank with the same message and exit code.
+#[cfg(feature = "mpi")]
+fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
+    use crate::engine::mpi;
+    let (rank, ranks) = mpi::init(cfg.stats)?;
+    let mut scene = mpi::share_scene(|| {
+        let scene = load_scene(a)?;
+        warn_precision(&scene, cfg)?;
+        // Files rank 0 will write: refuse an unwritable one before any rank starts.
+        for path in [&a.out, &a.trace, &a.stats_json].into_iter().flatten() {
+            drop(AtomicFile::create(path)?);
         }
+        Ok(scene)
+    })?;
+    if rank == 0 {
+        let lay = crate::world::Layout::new(&scene, cfg)?;
+        if ranks > lay.sdy {
+            eprintln!(
+                "collide: {ranks} ranks but only {} supercell rows: ranks {}..{} stay idle \
+                 (smaller --supercell gives more rows)",
+                lay.sdy,
+                lay.sdy,
+                ranks - 1
+            );
+        }
+    }
+    let (trace, check) = if rank == 0 {
+        (a.trace.as_deref(), a.check)
+    } else {
+        (None, false)
     };
-    for w in crate::accuracy::precision_check(&scene, cfg.precision).map_err(Error::Usage)? {
+    let done = run::simulate(&mut scene, EngineKind::Mpi, cfg, trace, check).and_then(|out| {
+        if rank == 0 {
+            write_run_files(a, cfg, &scene, &out)
+        } else {
+            Ok(())
+        }
+    });
+    mpi::agree(done)
+}
+
+fn warn_precision(scene: &Scene, cfg: &RunConfig) -> Result<()> {
+    for w in crate::accuracy::precision_check(scene, cfg.precision).map_err(Error::Usage)? {
         eprintln!("collide: {w}");
     }
     if cfg.precision == Precision::F32 {
-        let tol = crate::real::engine_tolerance::<f32>(cfg.tolerance, &scene);
+        let tol = crate::real::engine_tolerance::<f32>(cfg.tolerance, scene);
         if tol > cfg.tolerance {
             eprintln!(
                 "collide: f32: approach tolerance raised from {:e} to {tol:.2e} (f32 spacing x radius x largest speed), \
@@ -355,15 +435,19 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
             );
         }
     }
-    let out = run::simulate(&mut scene, a.engine, &cfg, a.trace.as_deref(), a.check)?;
+    Ok(())
+}
+
+/// The files and the summary of a finished run.
+fn write_run_files(a: &RunArgs, cfg: &RunConfig, scene: &Scene, out: &run::Outcome) -> Result<()> {
     for w in run::pin_warnings(&out.stats) {
         eprintln!("collide: {w}");
     }
     if let Some(path) = &a.out {
-        write_state(path, scene.steps, &scene)?;
+        write_state(path, scene.steps, scene)?;
     }
     if !a.quiet {
-        say(run::summary(&scene, a.engine, &cfg, &out))?;
+        say(run::summary(scene, a.engine, cfg, out))?;
     }
     if let (Some(ph), false) = (&out.stats.phases, a.quiet) {
         say(ph.table())?;
@@ -388,7 +472,7 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
             .phases
             .as_ref()
             .map_or_else(|| serde_json::json!({}), |ph| ph.to_json());
-        doc["summary"] = run::summary_json(&scene, a.engine, &cfg, &out);
+        doc["summary"] = run::summary_json(scene, a.engine, cfg, out);
         let mut f = AtomicFile::create(path)?;
         let text = serde_json::to_string_pretty(&doc).expect("statistics serialise");
         f.write_all(text.as_bytes())?;

@@ -68,6 +68,8 @@ pub struct RunConfig {
     pub precision: crate::real::Precision,
     /// Work the parallel engines skip because the scene cannot need it.
     pub shortcuts: Shortcuts,
+    /// How the MPI engine keeps its strips.
+    pub strips: crate::decompose::StripPolicy,
 }
 
 /// Work the parallel engines derive from the scene instead of always doing it. Each is on by
@@ -157,6 +159,7 @@ impl Default for RunConfig {
             show_pinning: false,
             precision: crate::real::Precision::F64,
             shortcuts: Shortcuts::default(),
+            strips: crate::decompose::StripPolicy::default(),
         }
     }
 }

@@ -30,6 +30,14 @@ pub enum Error {
     Invalid(String),
     /// A bad combination of options or settings.
     Usage(String),
+    /// The error another MPI rank stopped with (every rank ends with the same message and
+    /// exit code).
+    Rank {
+        /// Exit code of the rank that failed.
+        code: i32,
+        /// Its message.
+        msg: String,
+    },
 }
 
 impl Error {
@@ -58,6 +66,7 @@ impl Error {
             Error::Parse { .. } | Error::Usage(_) => 2,
             Error::NonConvergence(_) | Error::TooDense(_) => 3,
             Error::Invalid(_) => 4,
+            Error::Rank { code, .. } => *code,
         }
     }
 }
@@ -71,6 +80,7 @@ impl fmt::Display for Error {
             Error::TooDense(msg) => write!(f, "{msg}"),
             Error::Invalid(msg) => write!(f, "validation failed: {msg}"),
             Error::Usage(msg) => write!(f, "{msg}"),
+            Error::Rank { msg, .. } => write!(f, "{msg}"),
         }
     }
 }

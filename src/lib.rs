@@ -23,6 +23,7 @@ pub mod accuracy;
 pub mod binning;
 pub mod cli;
 pub mod config;
+pub mod decompose;
 pub mod detect;
 pub mod engine;
 pub mod error;

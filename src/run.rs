@@ -326,7 +326,10 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
         Some(None) => "validation: every step valid\n",
         Some(Some(_)) => "validation: FAILED\n",
     });
-    if !o.stats.pinned_to.is_empty() && cfg.show_pinning {
+    for r in &o.stats.ranks {
+        s.push_str(&rank_line(r, cfg.show_pinning || cfg.stats));
+    }
+    if !o.stats.pinned_to.is_empty() && cfg.show_pinning && o.stats.ranks.is_empty() {
         let cores: Vec<String> = o
             .stats
             .pinned_to
@@ -349,6 +352,65 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             ));
         }
     }
+    s
+}
+
+/// One MPI rank's line of the summary, from its report (see `engine::mpi`); `detail` adds its
+/// CPU set, pinning and message latencies.
+fn rank_line(r: &serde_json::Value, detail: bool) -> String {
+    let num = |k: &str| r[k].as_f64().unwrap_or(0.0);
+    let rows = &r["rows"];
+    let mut s = format!(
+        "rank {}: rows {}..{}, {} discs at the end; {:.1} messages and {:.0} bytes sent per step",
+        r["rank"],
+        rows[0],
+        rows[1],
+        r["discs"],
+        num("messages_per_step"),
+        num("bytes_per_step"),
+    );
+    if num("rebalanced_steps") > 0.0 {
+        s.push_str(&format!(
+            "; strips moved {} times (mean imbalance {:.3})",
+            r["rebalanced_steps"],
+            num("imbalance_mean")
+        ));
+    }
+    if detail {
+        let list = |k: &str| {
+            r[k].as_array()
+                .map(|v| {
+                    v.iter()
+                        .map(|c| c.as_u64().map_or("-".into(), |c| c.to_string()))
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                })
+                .unwrap_or_default()
+        };
+        s.push_str(&format!(
+            "\n  CPU set {{{}}}; workers pinned to cores {} (inside the rank's set)",
+            list("cpus"),
+            list("pinned_to")
+        ));
+        for (k, what) in [
+            ("exchange", "neighbour exchanges"),
+            ("global_count", "global counts"),
+            ("migrate_gather", "migrations and gathers"),
+        ] {
+            let h = &r[k];
+            if h.is_object() {
+                s.push_str(&format!(
+                    "\n  {what}: {} calls, p50 {:.1} us, p99 {:.1} us, max {:.1} us, {:.1} ms in all",
+                    h["calls"],
+                    h["p50_us"].as_f64().unwrap_or(0.0),
+                    h["p99_us"].as_f64().unwrap_or(0.0),
+                    h["max_us"].as_f64().unwrap_or(0.0),
+                    h["total_ms"].as_f64().unwrap_or(0.0)
+                ));
+            }
+        }
+    }
+    s.push('\n');
     s
 }
 
@@ -405,6 +467,7 @@ pub fn summary_json(
         "tolerance": cfg.tolerance,
         "precision": cfg.precision.name(),
         "max_passes": cfg.max_passes,
+        "ranks": o.stats.ranks,
         "accuracy": (!o.accuracy.is_empty()).then(|| serde_json::json!({
             "colliding_definite_max": o.accuracy.iter().map(|a| a.colliding_definite).max(),
             "colliding_tight_max": o.accuracy.iter().map(|a| a.colliding_tight).max(),

@@ -5,6 +5,8 @@
 //! each run by a pinned team. All of them share the model, the pass governor
 //! ([`crate::governor`]) and the observer interface (trace, validation) below.
 
+#[cfg(feature = "mpi")]
+pub mod mpi;
 pub mod pinned;
 pub mod rayon;
 pub mod reference;
@@ -90,6 +92,9 @@ pub struct RunStats {
     /// Every resolve task of the run in run order (step, pass, sub-pass, row), when
     /// `RunConfig::task_log` asked for it (pinned engine, row strategies).
     pub tasks: Vec<crate::stats::TaskRecord>,
+    /// What each MPI rank reported (on rank 0; empty for the other engines): its CPU set and
+    /// pinning, strip, messages and bytes per step, exchange and global-count latencies.
+    pub ranks: Vec<serde_json::Value>,
 }
 
 /// The engines that can be chosen with `--engine`.
@@ -101,6 +106,9 @@ pub enum EngineKind {
     Pinned,
     /// The same schedule on rayon.
     Rayon,
+    /// Strips of the box over MPI ranks, each run by a pinned team (cargo feature `mpi`, run
+    /// under `mpirun`).
+    Mpi,
 }
 
 /// Build an engine.
@@ -109,5 +117,25 @@ pub fn make(kind: EngineKind, cfg: &RunConfig) -> Box<dyn Engine> {
         EngineKind::Reference => Box::new(reference::ReferenceEngine::new(cfg.clone())),
         EngineKind::Pinned => Box::new(pinned::PinnedEngine::new(cfg.clone())),
         EngineKind::Rayon => Box::new(rayon::RayonEngine::new(cfg.clone())),
+        #[cfg(feature = "mpi")]
+        EngineKind::Mpi => Box::new(mpi::MpiEngine::new(cfg.clone())),
+        #[cfg(not(feature = "mpi"))]
+        EngineKind::Mpi => Box::new(NoMpi),
+    }
+}
+
+/// The MPI engine of a build without the `mpi` feature: says how to get it.
+#[cfg(not(feature = "mpi"))]
+struct NoMpi;
+
+#[cfg(not(feature = "mpi"))]
+impl Engine for NoMpi {
+    fn run(&mut self, _: &mut Scene, _: &mut dyn StepObserver) -> Result<RunStats> {
+        Err(crate::error::Error::Usage(
+            "--engine mpi needs a build with MPI: install an MPI library (Debian: libopenmpi-dev \
+             openmpi-bin libclang-dev), build with `cargo build --release --features mpi` and run \
+             under mpirun"
+                .into(),
+        ))
     }
 }

@@ -115,6 +115,7 @@ impl PinnedEngine {
             pinned_to: pinned,
             pin_plan,
             tasks,
+            ..RunStats::default()
         })
     }
 }
@@ -239,7 +240,7 @@ fn worker<R: Real>(
             w.chunk_sum[wid].store(binning::count_sum(w, keys.clone()), Relaxed);
             sync(&mut clock, Phase::Prefix);
             let base: u64 = (0..wid).map(|j| w.chunk_sum[j].load(Relaxed)).sum();
-            binning::write_starts(w, keys.clone(), base, wid == t - 1);
+            binning::write_starts(w, keys.clone(), base, (wid == t - 1).then(|| w.lay.keys()));
             sync(&mut clock, Phase::Prefix);
             binning::scatter(w, ids.clone());
             sync(&mut clock, Phase::Scatter);

@@ -92,7 +92,12 @@ impl RayonEngine {
                         base[c] = base[c - 1] + w.chunk_sum[c - 1].load(Relaxed);
                     }
                     (0..chunks).into_par_iter().for_each(|c| {
-                        binning::write_starts(&w, block(nkeys, chunks, c), base[c], c == chunks - 1)
+                        binning::write_starts(
+                            &w,
+                            block(nkeys, chunks, c),
+                            base[c],
+                            (c == chunks - 1).then_some(nkeys),
+                        )
                     });
                     (0..chunks)
                         .into_par_iter()
@@ -221,6 +226,7 @@ impl RayonEngine {
             pinned_to: Vec::new(),
             pin_plan: Vec::new(),
             tasks: Vec::new(),
+            ..RunStats::default()
         })
     }
 }

@@ -1,0 +1,260 @@
+//! The messages of the distributed engine, over MPI (rsmpi): every operation the driver needs,
+//! on byte buffers, with what it sent and how long it waited counted for `--stats`.
+//!
+//! Only the thread that initialised MPI calls it (`Threading::Funneled`): worker 0 of each
+//! rank's team, while the other workers wait at a barrier.
+
+use mpi::Rank;
+use mpi::datatype::{Partition, PartitionMut};
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+use std::time::Instant;
+
+/// Tags of the point-to-point messages, by direction, so that a rank's message to the rank
+/// above never matches the one from the rank below.
+const TAG_UP: i32 = 11;
+const TAG_DOWN: i32 = 12;
+
+/// What one rank sent and waited for, per kind of message.
+#[derive(Default)]
+pub struct CommStats {
+    /// Messages sent (point-to-point, plus one per peer in an all-to-all or gather).
+    pub messages: u64,
+    /// Bytes sent.
+    pub bytes: u64,
+    /// Time per halo or velocity exchange with the neighbours, in ns.
+    pub exchange_ns: Option<hdrhistogram::Histogram<u64>>,
+    /// Time per global count (all-reduce), in ns.
+    pub count_ns: Option<hdrhistogram::Histogram<u64>>,
+    /// Time per migration (all-to-all) and per gather to rank 0, in ns.
+    pub move_ns: Option<hdrhistogram::Histogram<u64>>,
+}
+
+fn hist() -> Option<hdrhistogram::Histogram<u64>> {
+    hdrhistogram::Histogram::new_with_bounds(1, 3_600_000_000_000, 3).ok()
+}
+
+fn record(h: &mut Option<hdrhistogram::Histogram<u64>>, t0: Instant) {
+    if let Some(h) = h {
+        h.saturating_record((t0.elapsed().as_nanos() as u64).max(1));
+    }
+}
+
+/// A rank's view of the job.
+pub struct Comm {
+    world: SimpleCommunicator,
+    /// This rank.
+    pub rank: usize,
+    /// Ranks in the job.
+    pub size: usize,
+    /// Counters and timings (histograms only with `--stats`).
+    pub stats: CommStats,
+}
+
+impl Comm {
+    /// The world communicator; `timed`: keep latency histograms.
+    pub fn new(world: SimpleCommunicator, timed: bool) -> Self {
+        let (rank, size) = (world.rank() as usize, world.size() as usize);
+        let stats = if timed {
+            CommStats {
+                exchange_ns: hist(),
+                count_ns: hist(),
+                move_ns: hist(),
+                ..CommStats::default()
+            }
+        } else {
+            CommStats::default()
+        };
+        Comm {
+            world,
+            rank,
+            size,
+            stats,
+        }
+    }
+
+    /// Element-wise sum over all ranks, in place.
+    pub fn sum(&mut self, v: &mut [u64]) {
+        let t0 = Instant::now();
+        let send = v.to_vec();
+        self.world
+            .all_reduce_into(&send[..], v, mpi::collective::SystemOperation::sum());
+        self.count_sent(self.size.saturating_sub(1) as u64, 8 * v.len() as u64);
+        record(&mut self.stats.count_ns, t0);
+    }
+
+    /// Element-wise maximum over all ranks, in place.
+    pub fn max_u8(&mut self, v: &mut [u8]) {
+        let t0 = Instant::now();
+        let send = v.to_vec();
+        self.world
+            .all_reduce_into(&send[..], v, mpi::collective::SystemOperation::max());
+        self.count_sent(self.size.saturating_sub(1) as u64, v.len() as u64);
+        record(&mut self.stats.count_ns, t0);
+    }
+
+    /// Send `parts[q]` to every rank `q` and return what each rank sent here (the disc
+    /// migration after the move).
+    pub fn all_to_all(&mut self, parts: &[Vec<u8>]) -> Vec<Vec<u8>> {
+        let t0 = Instant::now();
+        let counts: Vec<i32> = parts.iter().map(|p| p.len() as i32).collect();
+        let mut rcounts = vec![0i32; self.size];
+        self.world.all_to_all_into(&counts[..], &mut rcounts[..]);
+        let displs = offsets(&counts);
+        let rdispls = offsets(&rcounts);
+        let send = addressed(&parts.concat());
+        let total: usize = rcounts.iter().map(|&c| c as usize).sum();
+        let mut recv = vec![0u8; total + 1];
+        {
+            let sp = Partition::new(&send[..send.len() - 1], &counts[..], &displs[..]);
+            let mut rp = PartitionMut::new(&mut recv[..total], &rcounts[..], &rdispls[..]);
+            self.world.all_to_all_varcount_into(&sp, &mut rp);
+        }
+        let peers = parts
+            .iter()
+            .enumerate()
+            .filter(|&(q, p)| q != self.rank && !p.is_empty())
+            .count();
+        self.count_sent(
+            peers as u64,
+            (send.len() - 1 - parts[self.rank].len()) as u64,
+        );
+        record(&mut self.stats.move_ns, t0);
+        (0..self.size)
+            .map(|q| {
+                let at = rdispls[q] as usize;
+                recv[at..at + rcounts[q] as usize].to_vec()
+            })
+            .collect()
+    }
+
+    /// Exchange with the neighbours: send `up` to rank `above` and `down` to rank `below`, and
+    /// return what they sent here (from above, from below). Sends are posted before the
+    /// receives, so the ring of exchanges cannot deadlock.
+    pub fn neighbours(
+        &mut self,
+        above: Option<usize>,
+        below: Option<usize>,
+        up: &[u8],
+        down: &[u8],
+    ) -> (Vec<u8>, Vec<u8>) {
+        let t0 = Instant::now();
+        let world = &self.world;
+        let (up_buf, down_buf) = (addressed(up), addressed(down));
+        let (up, down) = (&up_buf[..up.len()], &down_buf[..down.len()]);
+        let (from_above, from_below) = mpi::request::scope(|scope| {
+            let s_up = above.map(|q| {
+                world
+                    .process_at_rank(q as Rank)
+                    .immediate_send_with_tag(scope, up, TAG_UP)
+            });
+            let s_down = below.map(|q| {
+                world
+                    .process_at_rank(q as Rank)
+                    .immediate_send_with_tag(scope, down, TAG_DOWN)
+            });
+            // What the rank above sends down, and the rank below sends up.
+            let a = above.map_or_else(Vec::new, |q| {
+                world
+                    .process_at_rank(q as Rank)
+                    .receive_vec_with_tag::<u8>(TAG_DOWN)
+                    .0
+            });
+            let b = below.map_or_else(Vec::new, |q| {
+                world
+                    .process_at_rank(q as Rank)
+                    .receive_vec_with_tag::<u8>(TAG_UP)
+                    .0
+            });
+            if let Some(r) = s_up {
+                r.wait();
+            }
+            if let Some(r) = s_down {
+                r.wait();
+            }
+            (a, b)
+        });
+        let n = above.is_some() as u64 + below.is_some() as u64;
+        let bytes = above.map_or(0, |_| up.len()) + below.map_or(0, |_| down.len());
+        self.count_sent(n, bytes as u64);
+        record(&mut self.stats.exchange_ns, t0);
+        (from_above, from_below)
+    }
+
+    /// Gather every rank's bytes on rank 0 (None elsewhere).
+    pub fn gather(&mut self, mine: &[u8]) -> Option<Vec<Vec<u8>>> {
+        let t0 = Instant::now();
+        let root = self.world.process_at_rank(0);
+        let n = mine.len() as i32;
+        let mine_buf = addressed(mine);
+        let mine = &mine_buf[..mine.len()];
+        let out = if self.rank == 0 {
+            let mut counts = vec![0i32; self.size];
+            root.gather_into_root(&n, &mut counts[..]);
+            let displs = offsets(&counts);
+            let total: usize = counts.iter().map(|&c| c as usize).sum();
+            let mut all = vec![0u8; total + 1];
+            {
+                let mut rp = PartitionMut::new(&mut all[..total], &counts[..], &displs[..]);
+                root.gather_varcount_into_root(mine, &mut rp);
+            }
+            Some(
+                (0..self.size)
+                    .map(|q| {
+                        let at = displs[q] as usize;
+                        all[at..at + counts[q] as usize].to_vec()
+                    })
+                    .collect(),
+            )
+        } else {
+            root.gather_into(&n);
+            root.gather_varcount_into(mine);
+            self.count_sent(1, mine.len() as u64);
+            None
+        };
+        record(&mut self.stats.move_ns, t0);
+        out
+    }
+
+    /// Rank 0's `buf` on every rank.
+    pub fn broadcast(&mut self, buf: &mut Vec<u8>) {
+        let t0 = Instant::now();
+        let root = self.world.process_at_rank(0);
+        let mut n = buf.len() as u64;
+        root.broadcast_into(&mut n);
+        buf.resize(n as usize, 0);
+        // An empty message is the length alone (see `addressed`).
+        if n > 0 {
+            root.broadcast_into(&mut buf[..]);
+        }
+        if self.rank == 0 {
+            self.count_sent(self.size.saturating_sub(1) as u64, n);
+        }
+        record(&mut self.stats.count_ns, t0);
+    }
+
+    fn count_sent(&mut self, messages: u64, bytes: u64) {
+        self.stats.messages += messages;
+        self.stats.bytes += bytes;
+    }
+}
+
+/// `bytes` in a buffer with a real address even when empty: an empty slice's dangling address
+/// is 0x1, which Open MPI reads as `MPI_IN_PLACE`.
+fn addressed(bytes: &[u8]) -> Vec<u8> {
+    let mut v = Vec::with_capacity(bytes.len() + 1);
+    v.extend_from_slice(bytes);
+    v.push(0);
+    v
+}
+
+fn offsets(counts: &[i32]) -> Vec<i32> {
+    counts
+        .iter()
+        .scan(0i32, |acc, &c| {
+            let at = *acc;
+            *acc += c;
+            Some(at)
+        })
+        .collect()
+}
