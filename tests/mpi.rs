@@ -1,0 +1,432 @@
+//! The MPI engine under `mpirun`: byte-identical to the pinned engine at every P and T, on
+//! scenes made to stress the decomposition, and every failure ends every rank, never hangs.
+//!
+//! Built only with `--features mpi`; `.ci/run` runs it as
+//! `cargo test --release --features mpi --test mpi`. Each `mpirun` is bounded by `timeout`, so
+//! a hang fails the test instead of stalling CI.
+#![cfg(feature = "mpi")]
+
+mod common;
+use collide::scene::Scene;
+use collide::scenegen::{GenParams, generate, scene_text};
+use common::*;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// `mpirun -n ranks collide args...`, oversubscribed (this machine has 2 cores), as root if
+/// need be, and killed after 120 s.
+fn mpirun(ranks: usize, args: &[&str]) -> Output {
+    Command::new("timeout")
+        .args(["-s", "KILL", "120", "mpirun", "--oversubscribe", "-n"])
+        .arg(ranks.to_string())
+        .arg(env!("CARGO_BIN_EXE_collide"))
+        .args(args)
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .output()
+        .expect("mpirun runs (install openmpi-bin)")
+}
+
+fn write_scene(dir: &Path, name: &str, s: &Scene) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, scene_text(s)).unwrap();
+    p
+}
+
+/// The pinned engine's final state and trace, then the MPI engine's at each (P, T): all must
+/// be the same bytes.
+fn same_bits(dir: &Path, input: &Path, extra: &[&str], runs: &[(usize, usize)]) {
+    let i = input.to_str().unwrap();
+    let (out, trace) = (dir.join("pinned.out"), dir.join("pinned.trace"));
+    let mut args = vec![
+        "run",
+        i,
+        "-t",
+        "2",
+        "-q",
+        "--out",
+        out.to_str().unwrap(),
+        "--trace",
+        trace.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    collide_ok(&args);
+    let want = (std::fs::read(&out).unwrap(), std::fs::read(&trace).unwrap());
+    for &(p, t) in runs {
+        let (mo, mt) = (
+            dir.join(format!("mpi-{p}x{t}.out")),
+            dir.join(format!("mpi-{p}x{t}.tr")),
+        );
+        let ts = t.to_string();
+        let mut args = vec![
+            "run",
+            i,
+            "--engine",
+            "mpi",
+            "-t",
+            &ts,
+            "-q",
+            "--out",
+            mo.to_str().unwrap(),
+            "--trace",
+            mt.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = mpirun(p, &args);
+        assert!(o.status.success(), "P = {p}, T = {t}: {}", stderr(&o));
+        assert!(
+            std::fs::read(&mo).unwrap() == want.0,
+            "{}: final state differs at P = {p}, T = {t}",
+            i
+        );
+        assert!(
+            std::fs::read(&mt).unwrap() == want.1,
+            "{}: trace differs at P = {p}, T = {t}",
+            i
+        );
+    }
+}
+
+const ALL: [(usize, usize); 8] = [
+    (1, 1),
+    (1, 2),
+    (2, 1),
+    (2, 2),
+    (3, 1),
+    (3, 2),
+    (4, 1),
+    (4, 2),
+];
+
+#[test]
+fn corner_rush_is_byte_identical_at_every_rank_and_thread_count() {
+    // Discs pile into the top-right corner: they cross strips every step, and the pile's
+    // collisions run across strip edges.
+    let dir = tmpdir("mpi-rush");
+    let s = generate(&GenParams {
+        n: 3000,
+        l: 3000,
+        r: 25,
+        steps: 40,
+        vmin: 2.0,
+        vmax: 5.0,
+        seed: 3,
+    });
+    let input = write_scene(&dir, "rush.in", &s);
+    same_bits(&dir, &input, &[], &ALL);
+}
+
+#[test]
+fn discs_crossing_several_strips_in_one_step_and_leaving_the_box() {
+    // Velocities up to a third of the box per step: a disc may skip every strip between its
+    // old and its new one, or land outside the box (it then belongs to its edge cell's strip).
+    let dir = tmpdir("mpi-fast");
+    let s = generate(&GenParams {
+        n: 1500,
+        l: 2000,
+        r: 10,
+        steps: 30,
+        vmin: -700.0,
+        vmax: 700.0,
+        seed: 5,
+    });
+    let input = write_scene(&dir, "fast.in", &s);
+    same_bits(&dir, &input, &[], &[(2, 1), (3, 2), (4, 1)]);
+}
+
+#[test]
+fn empty_strips_walls_at_strip_edges_and_idle_ranks() {
+    // Discs only in a band along the left wall, low in the box: most strips hold nothing,
+    // and the wall discs sit in every edge row between strips.
+    let dir = tmpdir("mpi-band");
+    let mut s = Scene::new(4000.0, 20.0, 30);
+    for k in 0..600 {
+        let (col, row) = ((k % 6) as f64, (k / 6) as f64);
+        s.push(
+            21.0 + 41.0 * col,
+            21.0 + 41.0 * row,
+            -1.5 + 0.01 * (k % 7) as f64,
+            0.5 - 0.02 * (k % 5) as f64,
+        );
+    }
+    let input = write_scene(&dir, "band.in", &s);
+    same_bits(&dir, &input, &[], &[(2, 1), (3, 1), (4, 2)]);
+    // A box of two supercell rows on four ranks: two ranks stay idle, and say so.
+    let small = generate(&GenParams {
+        n: 200,
+        l: 400,
+        r: 5,
+        steps: 20,
+        vmin: -2.0,
+        vmax: 2.0,
+        seed: 9,
+    });
+    let input = write_scene(&dir, "small.in", &small);
+    same_bits(&dir, &input, &["--supercell", "16"], &[(4, 1)]);
+    let o = mpirun(
+        4,
+        &[
+            "run",
+            input.to_str().unwrap(),
+            "--engine",
+            "mpi",
+            "-t",
+            "1",
+            "--supercell",
+            "16",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("stay idle"), "{}", stderr(&o));
+}
+
+#[test]
+fn precision_strategies_sweeps_and_fixed_strips_keep_the_bits() {
+    let dir = tmpdir("mpi-options");
+    let s = generate(&GenParams {
+        n: 2000,
+        l: 2400,
+        r: 25,
+        steps: 25,
+        vmin: 2.0,
+        vmax: 5.0,
+        seed: 11,
+    });
+    let input = write_scene(&dir, "rush.in", &s);
+    for extra in [
+        &["--precision", "f32"][..],
+        &["--strategy", "cell"][..],
+        &["--strategy", "rows", "--supercell", "4"][..],
+        &["--sweep", "alternate"][..],
+        &["--strips", "fixed"][..],
+        &[
+            "--strips",
+            "balance",
+            "--balance-every",
+            "1",
+            "--balance-threshold",
+            "1.0",
+        ][..],
+        &["--no-shortcut", "reuse-bins,skip-quiet,edge-walls"][..],
+    ] {
+        same_bits(&dir, &input, extra, &[(3, 1), (2, 2)]);
+    }
+}
+
+#[test]
+fn check_and_stats_run_on_rank_0_and_report_every_rank() {
+    let dir = tmpdir("mpi-stats");
+    let s = generate(&GenParams {
+        n: 2000,
+        l: 2400,
+        r: 25,
+        steps: 20,
+        vmin: 2.0,
+        vmax: 5.0,
+        seed: 2,
+    });
+    let input = write_scene(&dir, "rush.in", &s);
+    let json = dir.join("stats.json");
+    let o = mpirun(
+        3,
+        &[
+            "run",
+            input.to_str().unwrap(),
+            "--engine",
+            "mpi",
+            "-t",
+            "1",
+            "--check",
+            "--stats-json",
+            json.to_str().unwrap(),
+            "--show-pinning",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("validation: every step valid"), "{text}");
+    for r in 0..3 {
+        assert!(text.contains(&format!("rank {r}: rows")), "{text}");
+    }
+    assert!(
+        text.contains("neighbour exchanges:") && text.contains("CPU set"),
+        "{text}"
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let ranks = doc["summary"]["ranks"].as_array().unwrap();
+    assert_eq!(ranks.len(), 3);
+    // The middle rank has two neighbours, the outer ones one: it sends the most messages.
+    let msgs: Vec<f64> = ranks
+        .iter()
+        .map(|r| r["messages_per_step"].as_f64().unwrap())
+        .collect();
+    assert!(
+        msgs.iter().all(|&m| m > 0.0) && msgs[1] > msgs[0],
+        "{msgs:?}"
+    );
+    assert!(ranks[1]["exchange"]["p99_us"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn every_failure_ends_every_rank_with_the_same_message_and_code() {
+    let dir = tmpdir("mpi-faults");
+    // Bad input: exit 2 with the file and line, from rank 0's reading, on every rank.
+    let bad = dir.join("bad.in");
+    std::fs::write(&bad, "2\n10\n1\n5\n0 1 2 3 4\n0 5 6 7 8\n").unwrap();
+    let o = mpirun(
+        3,
+        &["run", bad.to_str().unwrap(), "--engine", "mpi", "-t", "1"],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("bad.in:6: id 0 appears twice"),
+        "{}",
+        stderr(&o)
+    );
+    // An output that cannot be written: refused before any rank starts (exit 1).
+    let s = generate(&GenParams {
+        n: 500,
+        l: 800,
+        r: 10,
+        steps: 5,
+        vmin: 2.0,
+        vmax: 5.0,
+        seed: 1,
+    });
+    let input = write_scene(&dir, "ok.in", &s);
+    let nowhere = dir.join("no/such/dir/out.txt");
+    let o = mpirun(
+        2,
+        &[
+            "run",
+            input.to_str().unwrap(),
+            "--engine",
+            "mpi",
+            "-t",
+            "1",
+            "--out",
+            nowhere.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("out.txt"), "{}", stderr(&o));
+    // A jammed step: every rank's governor sees the same global counts and stops (exit 3).
+    let jam = generate(&GenParams {
+        n: 300,
+        l: 10,
+        r: 2,
+        steps: 5,
+        vmin: -0.5,
+        vmax: 0.5,
+        seed: 1,
+    });
+    let input = write_scene(&dir, "jam.in", &jam);
+    let o = mpirun(
+        2,
+        &[
+            "run",
+            input.to_str().unwrap(),
+            "--engine",
+            "mpi",
+            "-t",
+            "1",
+            "--supercell",
+            "1",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    assert!(stderr(&o).contains("did not converge"), "{}", stderr(&o));
+    // A strategy the strips cannot hold: a usage error on every rank.
+    let o = mpirun(
+        2,
+        &[
+            "run",
+            input.to_str().unwrap(),
+            "--engine",
+            "mpi",
+            "--strategy",
+            "components",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        dir.read_dir()
+            .unwrap()
+            .all(|e| !e.unwrap().file_name().to_string_lossy().contains(".tmp"))
+    );
+}
+
+#[test]
+fn an_interrupt_ends_the_job_without_leaving_output() {
+    let dir = tmpdir("mpi-interrupt");
+    let s = generate(&GenParams {
+        n: 20_000,
+        l: 6000,
+        r: 18,
+        steps: 100_000,
+        vmin: 2.0,
+        vmax: 5.0,
+        seed: 4,
+    });
+    let input = write_scene(&dir, "long.in", &s);
+    let trace = dir.join("long.trace");
+    // mpirun turns the SIGINT into SIGTERM for the ranks, then SIGKILL after a grace period
+    // (1 s by default); a loaded machine (the other tests run beside this one) can take longer
+    // than that to schedule a rank's handler, so the test gives it 10 s.
+    let mut child = Command::new("mpirun")
+        .args([
+            "--oversubscribe",
+            "--mca",
+            "odls_base_sigkill_timeout",
+            "10",
+            "-n",
+            "2",
+        ])
+        .arg(env!("CARGO_BIN_EXE_collide"))
+        .args([
+            "run",
+            input.to_str().unwrap(),
+            "--engine",
+            "mpi",
+            "-t",
+            "1",
+            "--trace",
+            trace.to_str().unwrap(),
+        ])
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    // SIGINT to this job's mpirun (as Ctrl-C would); it passes it on to the ranks.
+    let _ = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+    let t0 = std::time::Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
+        }
+        if t0.elapsed() > std::time::Duration::from_secs(60) {
+            let _ = child.kill();
+            panic!("the interrupted job did not end within 60 s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    assert!(
+        !status.success(),
+        "an interrupted job must not report success"
+    );
+    assert!(
+        !trace.exists(),
+        "an interrupted run leaves no trace under the asked-for name"
+    );
+    assert!(
+        dir.read_dir()
+            .unwrap()
+            .all(|e| !e.unwrap().file_name().to_string_lossy().contains(".tmp"))
+    );
+}
