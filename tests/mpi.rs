@@ -430,3 +430,45 @@ fn an_interrupt_ends_the_job_without_leaving_output() {
             .all(|e| !e.unwrap().file_name().to_string_lossy().contains(".tmp"))
     );
 }
+
+#[test]
+fn a_sweep_launches_mpirun_for_each_rank_count_and_records_it() {
+    let dir = tmpdir("mpi-sweep");
+    let study = dir.join("study.toml");
+    std::fs::write(
+        &study,
+        "name = \"mpi-quick\"\ninputs = [\"preset:random-1k\"]\nsteps = 10\nengines = [\"pinned\", \"mpi\"]\n\
+         ranks = [1, 2, 3]\nthreads = [1]\nreps = 1\nwarmup = 0\nmpirun_args = [\"--oversubscribe\"]\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_collide"))
+        .args([
+            "sweep",
+            study.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ])
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    let head: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    let mpi: Vec<&Vec<&str>> = rows.iter().filter(|r| r[col("engine")] == "mpi").collect();
+    let ranks: Vec<&str> = mpi.iter().map(|r| r[col("ranks")]).collect();
+    assert_eq!(ranks, ["1", "2", "3"], "{csv}");
+    assert!(
+        mpi.iter().all(|r| r[col("mpi_library")].contains("MPI")),
+        "{csv}"
+    );
+    assert_eq!(rows.len(), 4, "{csv}");
+}

@@ -309,6 +309,12 @@ impl Varies {
 
     fn key(&self, r: &Row) -> String {
         let mut k = format!("{} {}", r["engine"], r["strategy"]);
+        if r.get("ranks").is_some_and(|p| p != "1") || r["engine"] == "mpi" {
+            k.push_str(&format!(
+                " P={}",
+                r.get("ranks").map_or("1", |p| p.as_str())
+            ));
+        }
         if r["engine"] != "reference" {
             if self.pin {
                 k.push_str(&format!(" pin {}", r["pin"]));

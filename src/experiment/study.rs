@@ -54,6 +54,14 @@ pub struct Study {
     /// Unmeasured warm-up runs per configuration.
     #[serde(default = "default_warmup")]
     pub warmup: usize,
+    /// MPI ranks for the `mpi` engine (each run is launched with `mpirun -n P`; the other
+    /// engines run once per configuration, as one process).
+    #[serde(default = "default_ranks")]
+    pub ranks: Vec<usize>,
+    /// Extra arguments for `mpirun` (default: each rank bound to `threads` cores of its own
+    /// when `ranks x threads` fits the hardware threads, else unbound and oversubscribed).
+    #[serde(default)]
+    pub mpirun_args: Option<Vec<String>>,
     /// Extra arguments for `collide run`.
     #[serde(default)]
     pub args: Vec<String>,
@@ -70,6 +78,9 @@ fn default_threads() -> Threads {
 }
 fn default_pins() -> Vec<String> {
     vec!["compact".into()]
+}
+fn default_ranks() -> Vec<usize> {
+    vec![1]
 }
 fn default_reps() -> usize {
     3
@@ -90,6 +101,13 @@ impl Study {
         })?;
         if s.reps == 0 {
             return Err(Error::parse(path, 0, "reps must be at least 1"));
+        }
+        if s.ranks.is_empty() || s.ranks.contains(&0) {
+            return Err(Error::parse(
+                path,
+                0,
+                "ranks must list counts of at least 1",
+            ));
         }
         if let Threads::Auto(a) = &s.threads
             && a != "auto"

@@ -65,6 +65,8 @@ struct Config {
     path: PathBuf,
     engine: String,
     strategy: String,
+    /// MPI ranks (1 for the engines that run as one process).
+    ranks: usize,
     threads: usize,
     pin: String,
     cell: Option<f64>,
@@ -73,10 +75,16 @@ struct Config {
 
 impl Config {
     fn key(&self) -> String {
+        let ranks = if self.ranks > 1 || self.engine == "mpi" {
+            format!("p{}", self.ranks)
+        } else {
+            String::new()
+        };
         format!(
-            "{}-{}-{}-t{}-{}-c{}-k{}",
+            "{}-{}{}-{}-t{}-{}-c{}-k{}",
             self.input,
             self.engine,
+            ranks,
             self.strategy,
             self.threads,
             self.pin.replace(',', "+"),
@@ -87,7 +95,7 @@ impl Config {
 }
 
 /// Columns of `runs.csv` before the per-phase ones.
-const HEAD: &str = "study,commit,cpu,cores,hw_threads,input,n,density,steps,engine,strategy,threads,pin,pinned_to,supercell,cell_radii,rep,wall_s,passes_mean,pairs_mean,collisions_mean,largest_share_mean";
+const HEAD: &str = "study,commit,cpu,cores,hw_threads,mpi_library,input,n,density,steps,engine,strategy,ranks,threads,pin,pinned_to,supercell,cell_radii,rep,wall_s,passes_mean,pairs_mean,collisions_mean,largest_share_mean";
 
 fn prepare_inputs(study: &Study, file: &Path, out: &Path) -> Result<Vec<(String, PathBuf)>> {
     let dir = out.join("inputs");
@@ -150,21 +158,29 @@ fn configs(study: &Study, inputs: &[(String, PathBuf)], hw: usize) -> Vec<Config
             } else {
                 study.pins.clone()
             };
+            let ranks = if engine == "mpi" {
+                study.ranks.clone()
+            } else {
+                vec![1]
+            };
             for strategy in &strategies {
-                for &t in &threads {
-                    for pin in &pins {
-                        for &cell in &cells {
-                            for &supercell in &supers {
-                                v.push(Config {
-                                    input: input.clone(),
-                                    path: path.clone(),
-                                    engine: engine.clone(),
-                                    strategy: strategy.clone(),
-                                    threads: t,
-                                    pin: pin.clone(),
-                                    cell,
-                                    supercell,
-                                });
+                for &ranks in &ranks {
+                    for &t in &threads {
+                        for pin in &pins {
+                            for &cell in &cells {
+                                for &supercell in &supers {
+                                    v.push(Config {
+                                        input: input.clone(),
+                                        path: path.clone(),
+                                        engine: engine.clone(),
+                                        strategy: strategy.clone(),
+                                        ranks,
+                                        threads: t,
+                                        pin: pin.clone(),
+                                        cell,
+                                        supercell,
+                                    });
+                                }
                             }
                         }
                     }
@@ -175,8 +191,37 @@ fn configs(study: &Study, inputs: &[(String, PathBuf)], hw: usize) -> Vec<Config
     v
 }
 
-fn run_once(exe: &Path, c: &Config, extra: &[String], json: &Path) -> Result<Value> {
-    let mut cmd = Command::new(exe);
+/// The `mpirun` launch of a configuration of the `mpi` engine on a machine of `hw` hardware
+/// threads: each rank bound to `threads` cores of its own when they fit (the team then pins
+/// inside them), else unbound and oversubscribed.
+fn mpirun_args(c: &Config, study_args: Option<&[String]>, hw: usize) -> Vec<String> {
+    let mut v = vec!["-n".to_string(), c.ranks.to_string()];
+    match study_args {
+        Some(a) => v.extend(a.iter().cloned()),
+        None if c.ranks * c.threads <= hw => v.extend(
+            [
+                "--map-by",
+                &format!("slot:PE={}", c.threads),
+                "--bind-to",
+                "core",
+            ]
+            .map(String::from),
+        ),
+        None => v.extend(["--oversubscribe", "--bind-to", "none"].map(String::from)),
+    }
+    v
+}
+
+fn run_once(exe: &Path, c: &Config, study: &Study, hw: usize, json: &Path) -> Result<Value> {
+    let extra = &study.args;
+    let mut cmd = if c.engine == "mpi" {
+        let mut m = Command::new("mpirun");
+        m.args(mpirun_args(c, study.mpirun_args.as_deref(), hw))
+            .arg(exe);
+        m
+    } else {
+        Command::new(exe)
+    };
     cmd.arg("run").arg(&c.path).args([
         "--engine",
         &c.engine,
@@ -195,7 +240,14 @@ fn run_once(exe: &Path, c: &Config, extra: &[String], json: &Path) -> Result<Val
         cmd.args(["--supercell", &k.to_string()]);
     }
     cmd.args(extra);
-    let out = cmd.output().map_err(|e| Error::io(exe, e))?;
+    let out = cmd.output().map_err(|e| {
+        let what = if c.engine == "mpi" {
+            Path::new("mpirun")
+        } else {
+            exe
+        };
+        Error::io(what, e)
+    })?;
     if !out.status.success() {
         return Err(Error::Usage(format!(
             "run {} failed: {}",
@@ -205,6 +257,13 @@ fn run_once(exe: &Path, c: &Config, extra: &[String], json: &Path) -> Result<Val
     }
     let text = std::fs::read_to_string(json).map_err(|e| Error::io(json, e))?;
     serde_json::from_str(&text).map_err(|e| Error::parse(json, e.line(), e.to_string()))
+}
+
+/// The MPI library a run reported (the `mpi` engine's rank 0), or "-".
+fn mpi_library(summary: &Value) -> String {
+    summary["ranks"][0]["mpi_library"]
+        .as_str()
+        .map_or("-".into(), |v| v.replace(',', " "))
 }
 
 fn num(v: &Value, path: &[&str]) -> f64 {
@@ -256,7 +315,7 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
     head.push_str(",resolve_wait_p50_us\n");
     let mut runs = head.clone();
     let mut summary = String::from(
-        "study,commit,cpu,cores,hw_threads,input,n,density,steps,engine,strategy,threads,pin,supercell,cell_radii,reps,wall_median_s,wall_min_s,wall_max_s,speedup,efficiency,passes_mean,largest_share_mean",
+        "study,commit,cpu,cores,hw_threads,mpi_library,input,n,density,steps,engine,strategy,ranks,threads,pin,supercell,cell_radii,reps,wall_median_s,wall_min_s,wall_max_s,speedup,efficiency,passes_mean,largest_share_mean",
     );
     for p in phases {
         summary.push_str(&format!(",{p}_p50_us"));
@@ -267,12 +326,12 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
     for c in &cfgs {
         bar.set_message(c.key());
         for _ in 0..study.warmup {
-            run_once(&exe, c, &study.args, &tmp)?;
+            run_once(&exe, c, study, m.threads, &tmp)?;
             bar.inc(1);
         }
         let mut docs = Vec::new();
         for rep in 0..study.reps {
-            let d = run_once(&exe, c, &study.args, &tmp)?;
+            let d = run_once(&exe, c, study, m.threads, &tmp)?;
             let s = &d["summary"];
             let pinned = s["pinned_to"]
                 .as_array()
@@ -284,8 +343,8 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
                 })
                 .unwrap_or_default();
             runs.push_str(&format!(
-                "{},{},{},{},{},{},{},{:.4},{},{},{},{},{},{},{},{},{},{:.6},{:.2},{:.1},{:.1},{:.4}",
-                study.name, m.commit, m.cpu, m.cores, m.threads, c.input, s["n"], num(s, &["density"]), s["steps"], c.engine, c.strategy, c.threads,
+                "{},{},{},{},{},{},{},{},{:.4},{},{},{},{},{},{},{},{},{},{},{:.6},{:.2},{:.1},{:.1},{:.4}",
+                study.name, m.commit, m.cpu, m.cores, m.threads, mpi_library(s), c.input, s["n"], num(s, &["density"]), s["steps"], c.engine, c.strategy, c.ranks, c.threads,
                 c.pin.replace(',', " "), pinned, s["supercell"], s["cell_radii"], rep, num(s, &["wall_s"]), num(s, &["passes_mean"]),
                 num(s, &["pairs_mean"]), num(s, &["collisions_mean"]), num(s, &["largest_share_mean"])
             ));
@@ -327,18 +386,19 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
         .map_err(|e| Error::io(out, e))?;
         let base_key = Config {
             threads: 1,
+            ranks: 1,
             ..c.clone()
         }
         .key();
-        if c.threads == 1 {
+        if c.threads == 1 && c.ranks == 1 {
             one_thread.insert(base_key.clone(), med);
         }
         let t1 = one_thread.get(&base_key).copied().unwrap_or(f64::NAN);
         let s = &pick["summary"];
         summary.push_str(&format!(
-            "{},{},{},{},{},{},{},{:.4},{},{},{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.4},{:.4},{:.2},{:.4}",
-            study.name, m.commit, m.cpu, m.cores, m.threads, c.input, s["n"], num(s, &["density"]), s["steps"], c.engine, c.strategy, c.threads,
-            c.pin.replace(',', " "), s["supercell"], s["cell_radii"], study.reps, med, lo, hi, t1 / med, t1 / med / c.threads as f64,
+            "{},{},{},{},{},{},{},{},{:.4},{},{},{},{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.4},{:.4},{:.2},{:.4}",
+            study.name, m.commit, m.cpu, m.cores, m.threads, mpi_library(s), c.input, s["n"], num(s, &["density"]), s["steps"], c.engine, c.strategy, c.ranks, c.threads,
+            c.pin.replace(',', " "), s["supercell"], s["cell_radii"], study.reps, med, lo, hi, t1 / med, t1 / med / (c.threads * c.ranks) as f64,
             num(s, &["passes_mean"]), num(s, &["largest_share_mean"])
         ));
         for p in phases {

@@ -91,7 +91,8 @@ pub fn with_comm<T>(f: impl FnOnce(&mut Comm) -> T) -> Result<T> {
 /// The MPI library's version string (for the sweep's CSV).
 pub fn library_version() -> String {
     mpi::environment::library_version()
-        .map(|v| v.lines().next().unwrap_or("").trim().to_string())
+        // "Open MPI v4.1.4  package: ..." : the name and version come before the first gap.
+        .map(|v| v.split("  ").next().unwrap_or("").trim().to_string())
         .unwrap_or_else(|_| "unknown".into())
 }
 
@@ -469,6 +470,8 @@ fn rank_report<R: Real>(
     let p = &ctx.pub_;
     serde_json::json!({
         "rank": lead.comm.rank,
+        "ranks": lead.comm.size,
+        "mpi_library": library_version(),
         "cpus": cpus,
         "pinned_to": pinned,
         "rows": [p.lo.load(Relaxed), p.hi.load(Relaxed)],

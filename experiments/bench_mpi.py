@@ -1,0 +1,106 @@
+#!/usr/bin/env python3
+"""`make bench-mpi`: the MPI engine against the pinned engine at 2 threads, side by side in one
+run, medians of repeated interleaved runs.
+
+Configurations on the 100 000-disc corner rushes (densities 0.91 and 0.71, 100 steps): pinned
+at T = 2 (one process), and `--engine mpi` at P x T = 1x2, 2x1 and 2x2 (ranks x threads per
+rank). Each rank gets its own cores when P x T fits the machine (`--map-by slot:PE=T
+--bind-to core`), else runs unbound and oversubscribed. Wall time is the simulation alone, as
+rank 0 reports it. After timing, every configuration runs once more with `--out`: the table
+gives a digest of each final state, and the bench exits non-zero unless all of them equal the
+pinned engine's (the MPI engine's promise is the same bytes at any P and T).
+
+Target (issue 13) on a 2-core machine: 2 ranks x 1 thread at most 1.3x the pinned engine at
+2 threads on both scenes.
+
+Usage: experiments/bench_mpi.py [--reps 5] [--out notes/results/bench-mpi.md]
+"""
+import argparse, hashlib, os, re, statistics, subprocess, sys, tempfile, time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BIN = os.path.join(ROOT, "target", "release", "collide")
+ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+
+
+def cpu_model():
+    for line in open("/proc/cpuinfo"):
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return "unknown"
+
+
+def command(path, cfg, extra=()):
+    ranks, threads = cfg
+    run = [BIN, "run", path, "-t", str(threads)] + list(extra)
+    if ranks == 0:
+        return run
+    hw = os.cpu_count() or 1
+    bind = (["--map-by", f"slot:PE={threads}", "--bind-to", "core"] if ranks * threads <= hw
+            else ["--oversubscribe", "--bind-to", "none"])
+    return ["mpirun", "-n", str(ranks)] + bind + run + ["--engine", "mpi"]
+
+
+def timed(path, cfg):
+    p = subprocess.run(command(path, cfg), capture_output=True, text=True, env=ENV)
+    if p.returncode != 0:
+        sys.exit(f"bench-mpi: {' '.join(command(path, cfg))} failed:\n{p.stderr}")
+    return float(re.search(r"wall time ([0-9.]+) s", p.stdout).group(1))
+
+
+def digest(path, cfg, tmp):
+    out = os.path.join(tmp, f"final-{cfg[0]}x{cfg[1]}.txt")
+    p = subprocess.run(command(path, cfg, ["--out", out, "-q"]), capture_output=True, text=True, env=ENV)
+    if p.returncode != 0:
+        sys.exit(f"bench-mpi: final-state run failed:\n{p.stderr}")
+    with open(out, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()[:12]
+
+
+def label(cfg):
+    return f"pinned, T = {cfg[1]}" if cfg[0] == 0 else f"mpi, {cfg[0]} x {cfg[1]}"
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--presets", default="rush-100k-0.9,rush-100k-0.7")
+    a = ap.parse_args()
+    tmp = tempfile.mkdtemp(prefix="collide-bench-mpi-")
+    configs = [(0, 2), (1, 2), (2, 1), (2, 2)]  # (ranks, threads); 0 ranks: the pinned engine
+    version = subprocess.run(["mpirun", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    lines = [f"machine: {cpu_model()}, {os.cpu_count()} CPUs; {version}; commit {commit}; "
+             f"{time.strftime('%Y-%m-%d %H:%M')}; median of {a.reps} interleaved runs after a warm-up", "",
+             "| scene | configuration | median s | min s | max s | x pinned T=2 | final state |",
+             "|---|---|---|---|---|---|---|"]
+    failures = []
+    for preset in a.presets.split(","):
+        path = os.path.join(tmp, preset + ".in")
+        subprocess.run([BIN, "gen", "--preset", preset, "--out", path], check=True)
+        walls = {c: [] for c in configs}
+        for rep in range(a.reps + 1):
+            for c in configs:
+                w = timed(path, c)
+                if rep > 0:
+                    walls[c].append(w)
+        digests = {c: digest(path, c, tmp) for c in configs}
+        base = statistics.median(walls[(0, 2)])
+        for c in configs:
+            m = statistics.median(walls[c])
+            lines.append(f"| {preset} | {label(c)} | {m:.3f} | {min(walls[c]):.3f} | {max(walls[c]):.3f} | "
+                         f"{m / base:.2f} | {digests[c]} |")
+        if len(set(digests.values())) != 1:
+            failures.append(f"{preset}: the MPI engine's final state differs from the pinned engine's")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if a.out:
+        os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
+        with open(a.out, "w") as f:
+            f.write(text)
+    if failures:
+        sys.exit("bench-mpi: " + "; ".join(failures))
+
+
+if __name__ == "__main__":
+    main()
