@@ -384,7 +384,7 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
 #[cfg(feature = "mpi")]
 fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
     use crate::engine::mpi;
-    let (rank, ranks) = mpi::init(cfg.stats)?;
+    let (rank, ranks) = mpi::init(cfg.stats, cfg.threads)?;
     let mut scene = mpi::share_scene(|| {
         let scene = load_scene(a)?;
         warn_precision(&scene, cfg)?;

@@ -45,7 +45,13 @@ impl Barrier {
     /// A barrier for `n` threads, with the wait policy chosen for `n` against the machine's
     /// cores. `COLLIDE_SPIN_US` overrides the spin budget (for the barrier experiment).
     pub fn new(n: usize) -> Self {
-        let oversubscribed = super::oversubscribed(n);
+        Self::for_load(n, super::oversubscribed(n))
+    }
+
+    /// A barrier for `n` threads whose cores may also be running other threads of the same
+    /// job (`oversubscribed`: then a waiter yields at once instead of spinning). The MPI
+    /// engine decides it from every rank on the node, not from its own team alone.
+    pub fn for_load(n: usize, oversubscribed: bool) -> Self {
         let spin_us = if oversubscribed {
             0
         } else {

@@ -47,6 +47,8 @@ pub struct Comm {
     pub rank: usize,
     /// Ranks in the job.
     pub size: usize,
+    /// Ranks on this rank's node (sharing its memory).
+    pub node_ranks: usize,
     /// Counters and timings (histograms only with `--stats`).
     pub stats: CommStats,
 }
@@ -55,6 +57,7 @@ impl Comm {
     /// The world communicator; `timed`: keep latency histograms.
     pub fn new(world: SimpleCommunicator, timed: bool) -> Self {
         let (rank, size) = (world.rank() as usize, world.size() as usize);
+        let node_ranks = world.split_shared(rank as i32).size() as usize;
         let stats = if timed {
             CommStats {
                 exchange_ns: hist(),
@@ -69,6 +72,7 @@ impl Comm {
             world,
             rank,
             size,
+            node_ranks,
             stats,
         }
     }

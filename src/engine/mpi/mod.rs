@@ -59,12 +59,13 @@ thread_local! {
     static JOB: RefCell<Option<(mpi::environment::Universe, Comm)>> = const { RefCell::new(None) };
 }
 
-/// Initialise MPI for this process (once; later calls do nothing), with latency histograms
-/// if `timed`. Returns (rank, ranks).
-pub fn init(timed: bool) -> Result<(usize, usize)> {
+/// Initialise MPI for this process (once; later calls do nothing) for a team of `threads`
+/// per rank, with latency histograms if `timed`. Returns (rank, ranks).
+pub fn init(timed: bool, threads: usize) -> Result<(usize, usize)> {
     JOB.with(|job| {
         let mut job = job.borrow_mut();
         if job.is_none() {
+            quiet_waits_if_crowded(threads);
             let (universe, _level) = mpi::initialize_with_threading(mpi::Threading::Funneled)
                 .ok_or_else(|| Error::Usage("MPI could not be initialised".into()))?;
             let comm = Comm::new(universe.world(), timed);
@@ -73,6 +74,43 @@ pub fn init(timed: bool) -> Result<(usize, usize)> {
         let (_, c) = job.as_ref().expect("initialised above");
         Ok((c.rank, c.size))
     })
+}
+
+/// CPUs online on this machine (all of them, whatever this process's CPU set).
+pub fn online_cpus() -> usize {
+    let count = |list: &str| -> Option<usize> {
+        let mut n = 0;
+        for part in list.trim().split(',') {
+            let (a, b) = part.split_once('-').unwrap_or((part, part));
+            n += b.trim().parse::<usize>().ok()? + 1 - a.trim().parse::<usize>().ok()?;
+        }
+        Some(n)
+    };
+    std::fs::read_to_string("/sys/devices/system/cpu/online")
+        .ok()
+        .and_then(|t| count(&t))
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |c| c.get()))
+}
+
+/// Whether the job's threads on this node outnumber its CPUs: `node_ranks` ranks of
+/// `threads` workers each, or a team larger than its own CPU set.
+pub fn crowded(node_ranks: usize, threads: usize) -> bool {
+    node_ranks * threads > online_cpus() || team::oversubscribed(threads)
+}
+
+/// Open MPI busy-polls inside a blocking call. When the job's threads on this node outnumber
+/// its CPUs (`mpirun` reports the ranks on the node in `OMPI_COMM_WORLD_LOCAL_SIZE` before MPI
+/// starts), that spin takes the core that a thread being waited for needs: ask Open MPI to
+/// yield instead, unless the user chose.
+fn quiet_waits_if_crowded(threads: usize) {
+    let local: usize = std::env::var("OMPI_COMM_WORLD_LOCAL_SIZE")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1);
+    if crowded(local, threads) && std::env::var_os("OMPI_MCA_mpi_yield_when_idle").is_none() {
+        // SAFETY: called once, before MPI starts and before this process spawns any thread.
+        unsafe { std::env::set_var("OMPI_MCA_mpi_yield_when_idle", "1") };
+    }
 }
 
 /// Run `f` with this process's MPI job ([`init`] first).
@@ -389,7 +427,7 @@ fn run_in<R: Real>(
     let rows = strips.rows(me);
     let ctx = Ctx {
         w: &world,
-        barrier: Barrier::new(threads),
+        barrier: Barrier::for_load(threads, crowded(comm.node_ranks, threads)),
         strategy: &*strategy,
         cfg,
         threads,
