@@ -47,7 +47,9 @@ fn main() {
     reduce.sort_by(f64::total_cmp);
     if rank == 0 {
         let k = rows.len() as f64;
-        let (sx, sy) = rows.iter().fold((0.0, 0.0), |(a, b), &(x, y)| (a + x, b + y));
+        let (sx, sy) = rows
+            .iter()
+            .fold((0.0, 0.0), |(a, b), &(x, y)| (a + x, b + y));
         let (mx, my) = (sx / k, sy / k);
         let sxx: f64 = rows.iter().map(|&(x, _)| (x - mx) * (x - mx)).sum();
         let sxy: f64 = rows.iter().map(|&(x, y)| (x - mx) * (y - my)).sum();

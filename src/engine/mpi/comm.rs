@@ -40,6 +40,13 @@ fn record(h: &mut Option<hdrhistogram::Histogram<u64>>, t0: Instant) {
     }
 }
 
+/// A message posted with [`Comm::post`] and not yet known to be delivered: its request and
+/// the buffer it reads, which must outlive it.
+struct Posted {
+    req: mpi::request::Request<'static, [u8], mpi::request::StaticScope>,
+    buf: *mut [u8],
+}
+
 /// A rank's view of the job.
 pub struct Comm {
     world: SimpleCommunicator,
@@ -51,6 +58,7 @@ pub struct Comm {
     pub node_ranks: usize,
     /// Counters and timings (histograms only with `--stats`).
     pub stats: CommStats,
+    posted: Vec<Posted>,
 }
 
 impl Comm {
@@ -74,6 +82,7 @@ impl Comm {
             size,
             node_ranks,
             stats,
+            posted: Vec::new(),
         }
     }
 
@@ -183,6 +192,49 @@ impl Comm {
         self.count_sent(n, bytes as u64);
         record(&mut self.stats.exchange_ns, t0);
         (from_above, from_below)
+    }
+
+    /// Start sending `up` to rank `above` and `down` to rank `below` without waiting for them
+    /// to arrive; [`Comm::collect`] receives the neighbours' messages and completes these.
+    /// The sends go out as soon as a rank's edge rows are done, so a neighbour that is behind
+    /// costs nothing until its message is needed (the resolve pipeline of `engine::mpi`).
+    pub fn post(&mut self, above: Option<usize>, below: Option<usize>, up: &[u8], down: &[u8]) {
+        for (to, bytes, tag) in [(above, up, TAG_UP), (below, down, TAG_DOWN)] {
+            let Some(q) = to else { continue };
+            let len = bytes.len();
+            // Owned until `collect` has waited for the send (see `addressed` for the extra byte).
+            let buf: &'static mut [u8] = Box::leak(addressed(bytes).into_boxed_slice());
+            let ptr: *mut [u8] = buf;
+            let req = self
+                .world
+                .process_at_rank(q as Rank)
+                .immediate_send_with_tag(mpi::request::StaticScope, &buf[..len], tag);
+            self.posted.push(Posted { req, buf: ptr });
+            self.count_sent(1, len as u64);
+        }
+    }
+
+    /// Receive what the neighbours posted (from above, from below) and complete this rank's
+    /// own posted sends.
+    pub fn collect(&mut self, above: Option<usize>, below: Option<usize>) -> (Vec<u8>, Vec<u8>) {
+        let t0 = Instant::now();
+        let recv = |q: Option<usize>, tag| {
+            q.map_or_else(Vec::new, |q| {
+                self.world
+                    .process_at_rank(q as Rank)
+                    .receive_vec_with_tag::<u8>(tag)
+                    .0
+            })
+        };
+        let (a, b) = (recv(above, TAG_DOWN), recv(below, TAG_UP));
+        for p in self.posted.drain(..) {
+            p.req.wait();
+            // SAFETY: the buffer came from `Box::leak` in `post`, and the send that read it is
+            // complete, so nothing refers to it any more.
+            drop(unsafe { Box::from_raw(p.buf) });
+        }
+        record(&mut self.stats.exchange_ns, t0);
+        (a, b)
     }
 
     /// Gather every rank's bytes on rank 0 (None elsewhere).

@@ -18,10 +18,12 @@
 //!    which appends them after its own discs as the row above its strip (a unit reaches only
 //!    the border cells of the supercell above, so one row of cells is the whole halo);
 //! 5. **detect** the strip's rows (in parallel); candidates and pairs are summed globally;
-//! 6. **resolve** in the pinned engine's sub-pass schedule. After every group of sub-passes
-//!    (the barrier points of `--subpass-sync barrier`) the two ranks sharing an edge row swap
-//!    what each changed in it: velocities (of the halo cells) and change stamps of the
-//!    supercells stamped in the group. A sub-pass never lets both sides touch one supercell (the parities of
+//! 6. **resolve** in the pinned engine's sub-pass schedule. In every group of sub-passes (the
+//!    barrier points of `--subpass-sync barrier`) a rank runs its interior rows first, then
+//!    takes what its neighbours changed in the shared edge rows in the group before, runs its
+//!    edge rows, and posts what it changed there (velocities of the halo cells and change
+//!    stamps of the supercells stamped in the group) without waiting for delivery: a
+//!    neighbour that is behind costs a wait only when its message is due. A sub-pass never lets both sides touch one supercell (the parities of
 //!    `resolve::supercell`), so the merge is a plain overwrite. A pass ends on a global sum
 //!    of its collisions, so every rank runs the same passes;
 //! 7. **observe**: when a trace, a check or the last step needs the state, it is gathered on
@@ -675,7 +677,10 @@ fn worker<R: Real>(
             break;
         }
 
-        let edges = p.above.load(Relaxed) || p.below.load(Relaxed);
+        let (above, below) = (p.above.load(Relaxed), p.below.load(Relaxed));
+        // The strip's edge rows: the first when a rank lies below (its units share row `lo`
+        // with that rank's), the last when one lies above (its units reach the halo row).
+        let edge = |row: usize| (below && row == lo) || (above && row + 1 == hi);
         let mut gov = PassGovernor::new(cfg, p.candidates.load(Relaxed));
         let mut stop = None;
         for pass in 0usize.. {
@@ -685,6 +690,7 @@ fn worker<R: Real>(
             }
             let mut hits = 0;
             let mut i = 0;
+            let mut first = true;
             while i < subs {
                 // The groups of the pinned engine's barrier schedule: sub-passes `i..j` run
                 // back to back, with no barrier between them.
@@ -692,28 +698,50 @@ fn worker<R: Real>(
                 while runs_on(*strategy, cfg.sweep, pass, j - 1, subs) {
                     j += 1;
                 }
-                for k in i..j {
-                    let (sub, backward) = cfg.sweep.order(pass, k, subs);
-                    let stamp = subpass_stamp(pass, k, subs);
-                    for row in my_rows.clone() {
-                        // SAFETY: resolve phase: this worker alone runs its rows in this
-                        // sub-pass; the strategy makes the units of one sub-pass disjoint, and
-                        // the edge rows' other units run on the neighbouring rank, on other
-                        // supercells.
+                let mut run = |row: usize, hits: &mut u64| {
+                    for k in i..j {
+                        let (sub, backward) = cfg.sweep.order(pass, k, subs);
+                        let stamp = subpass_stamp(pass, k, subs);
+                        // SAFETY: resolve phase: one worker runs a row in a sub-pass; the
+                        // strategy makes the units of one sub-pass disjoint, and the edge rows'
+                        // other units run on the neighbouring rank, on other supercells.
                         let work = unsafe { strategy.run_task(w, dst, sub, row, stamp, backward) };
-                        hits += work.hits;
+                        *hits += work.hits;
                         my_work[row] += work.examined;
+                    }
+                };
+                // The interior rows first: they need nothing from the neighbours, so a
+                // neighbour still busy with the previous group costs no wait here. (Rows of
+                // one sub-pass are independent, so their order changes no bit.)
+                for row in my_rows.clone().filter(|&r| !edge(r)) {
+                    run(row, &mut hits);
+                }
+                // No barrier before the edge rows: within one group they share no supercell
+                // with the interior rows, and the messages touch the edge rows' alone.
+                if let Some(lead) = lead.as_deref_mut()
+                    && (above || below)
+                {
+                    // SAFETY: exchange phase: the other workers run interior rows only, which
+                    // share no supercell with the edge rows (see above).
+                    unsafe {
+                        if !first {
+                            take_edges(ctx, lead, dst);
+                        }
+                        for row in (lo..hi).filter(|&r| edge(r)) {
+                            run(row, &mut hits);
+                        }
+                        post_edges(ctx, lead, dst, subpass_stamp(pass, i, subs));
                     }
                 }
                 sync(&mut clock, Phase::Resolve);
-                if edges {
-                    if let Some(lead) = lead.as_deref_mut() {
-                        // SAFETY: exchange phase: every other worker waits at the barrier below.
-                        unsafe { swap_edges(ctx, lead, dst, subpass_stamp(pass, i, subs)) };
-                    }
-                    sync(&mut clock, Phase::Resolve);
-                }
+                first = false;
                 i = j;
+            }
+            if let Some(lead) = lead.as_deref_mut()
+                && (above || below)
+            {
+                // SAFETY: as above; the pass's last group's messages complete here.
+                unsafe { take_edges(ctx, lead, dst) };
             }
             w.ctl.pass_hits[pass % 3].fetch_add(hits, Relaxed);
             sync(&mut clock, Phase::Resolve);
@@ -765,24 +793,39 @@ unsafe fn migrate<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, src: &DiscSet<R>, firs
     let me = lead.comm.rank;
     let own = p.own.load(Relaxed);
     let mut parts: Vec<Pack> = (0..lead.comm.size).map(|_| Pack::default()).collect();
+    // The strip in rows of cells: a disc stays when its cell row is in `ys` (the common case,
+    // decided without a division or a look-up of the owner).
+    let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
+    let ys = lo * lay.ky..hi * lay.ky;
     let mut kept = 0;
     // SAFETY (the whole function): this thread alone touches the world now.
     unsafe {
-        for i in 0..own {
-            let row = lay.grid.coord(src.y.get(i).to_f64()) / lay.ky;
-            let to = lead.strips.owner(row);
-            if to == me {
-                if kept != i {
-                    src.x.set(kept, src.x.get(i));
-                    src.y.set(kept, src.y.get(i));
-                    src.v.set(kept, src.v.get(i));
-                    src.id.set(kept, src.id.get(i));
-                }
-                kept += 1;
-            } else {
-                pack_disc(&mut parts[to], src, i);
+        // Stayers slide down over the holes the leavers left, a run at a time.
+        let mut run_start = 0;
+        let slide = |from: usize, to: usize, at: usize| {
+            if from != at && to > from {
+                src.x.slice_mut(0..to).copy_within(from..to, at);
+                src.y.slice_mut(0..to).copy_within(from..to, at);
+                src.v.slice_mut(0..to).copy_within(from..to, at);
+                src.id.slice_mut(0..to).copy_within(from..to, at);
             }
+        };
+        for i in 0..own {
+            let row = lay.grid.coord(src.y.get(i).to_f64());
+            if ys.contains(&row) {
+                continue;
+            }
+            let to = lead.strips.owner(row / lay.ky);
+            if to == me {
+                continue;
+            }
+            slide(run_start, i, kept);
+            kept += i - run_start;
+            run_start = i + 1;
+            pack_disc(&mut parts[to], src, i);
         }
+        slide(run_start, own, kept);
+        kept += own - run_start;
         let parts: Vec<Vec<u8>> = parts.into_iter().map(|p| p.0).collect();
         let got = lead.comm.all_to_all(&parts);
         let count = |q: usize| got[q].len() / DISC_BYTES;
@@ -897,7 +940,7 @@ unsafe fn halo<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, dst: &DiscSet<R>) {
 /// discs of their bottom cells: the only ones the other side holds).
 ///
 /// # Safety
-/// Worker 0, while every other worker waits at a barrier.
+/// Worker 0, while no other thread touches the supercells of row `row`.
 unsafe fn pack_changes<R: Real>(w: &World<R>, dst: &DiscSet<R>, row: usize, from: u32) -> Vec<u8> {
     let sdx = w.lay.sdx;
     let mut out = Pack::default();
@@ -921,7 +964,7 @@ unsafe fn pack_changes<R: Real>(w: &World<R>, dst: &DiscSet<R>, row: usize, from
 /// Apply a neighbour's changes to edge row `row`.
 ///
 /// # Safety
-/// Worker 0, while every other worker waits at a barrier.
+/// Worker 0, while no other thread touches the supercells of row `row`.
 unsafe fn apply_changes<R: Real>(w: &World<R>, dst: &DiscSet<R>, row: usize, msg: &[u8]) {
     let sdx = w.lay.sdx;
     let mut u = Unpack::new(msg);
@@ -938,17 +981,18 @@ unsafe fn apply_changes<R: Real>(w: &World<R>, dst: &DiscSet<R>, row: usize, msg
     }
 }
 
-/// After a group of sub-passes that began with stamp `from`: swap with each neighbour what
-/// either side changed in the row they share.
+/// After a group of sub-passes that began with stamp `from`, once the edge rows are done:
+/// post to each neighbour what this rank changed in the row they share.
 ///
 /// # Safety
-/// Worker 0, while every other worker waits at a barrier.
-unsafe fn swap_edges<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, dst: &DiscSet<R>, from: u32) {
+/// Worker 0, while no other worker touches the edge rows (they run interior rows or wait).
+unsafe fn post_edges<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, dst: &DiscSet<R>, from: u32) {
     let (w, p) = (ctx.w, &ctx.pub_);
     let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
     let me = lead.comm.rank;
     let (above, below) = (lead.strips.above(me), lead.strips.below(me));
-    // SAFETY (the whole function): this thread alone touches the world now.
+    // SAFETY (the whole function): the edge rows' supercells, and with them the halo cells
+    // that `pack_changes` reads and `apply_changes` writes, are this thread's alone now.
     unsafe {
         let up = if above.is_some() {
             pack_changes(w, dst, hi, from)
@@ -960,7 +1004,24 @@ unsafe fn swap_edges<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, dst: &DiscSet<R>, f
         } else {
             Vec::new()
         };
-        let (from_above, from_below) = lead.comm.neighbours(above, below, &up, &down);
+        lead.comm.post(above, below, &up, &down);
+    }
+}
+
+/// Receive and apply what the neighbours posted for the previous group, before this rank's
+/// edge rows run the next one.
+///
+/// # Safety
+/// Worker 0, while no other worker touches the edge rows (they run interior rows or wait).
+unsafe fn take_edges<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, dst: &DiscSet<R>) {
+    let (w, p) = (ctx.w, &ctx.pub_);
+    let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
+    let me = lead.comm.rank;
+    let (above, below) = (lead.strips.above(me), lead.strips.below(me));
+    let (from_above, from_below) = lead.comm.collect(above, below);
+    // SAFETY (the whole function): the edge rows' supercells, and with them the halo cells
+    // that `pack_changes` reads and `apply_changes` writes, are this thread's alone now.
+    unsafe {
         if above.is_some() {
             apply_changes(w, dst, hi, &from_above);
         }
