@@ -24,7 +24,9 @@ the halo, see src/engine/mpi/mod.rs):
   migration   one all-to-all: P - 1 messages, about 5% of a cell row's discs each way per edge
               (speeds of a few units per step against cells 2r wide)
 Compute is the one-process cost divided by P and multiplied by the strips' imbalance (the
-rush's pile sits in one corner: balance moves the cuts, but strips are whole supercell rows).
+rush's pile sits in one corner: balance moves the cuts, but strips are whole supercell rows)
+plus the share lost waiting for the slower neighbour inside each group (--sync, measured at
+P = 2; the model holds it constant, which is optimistic once a few strips hold the pile).
 """
 import argparse, math
 
@@ -42,7 +44,7 @@ def step_times(n, density, r, ranks, a):
     supercells = math.ceil(dim / 24)
     alpha, beta = a.alpha_us * 1e-6, a.beta_ns * 1e-9
     reduce = a.reduce_us * 1e-6 * max(1.0, math.log2(ranks)) if ranks > 1 else 0.0
-    compute = a.disc_ns * 1e-9 * n / ranks * (a.imbalance if ranks > 1 else 1.0)
+    compute = a.disc_ns * 1e-9 * n / ranks * ((a.imbalance + a.sync) if ranks > 1 else 1.0)
     if ranks == 1:
         return compute, 0.0, 0, 0, rows
     edges = 2
@@ -67,6 +69,9 @@ def main():
     ap.add_argument("--passes", type=float, required=True)
     ap.add_argument("--active", type=float, default=0.3)
     ap.add_argument("--imbalance", type=float, default=1.1)
+    ap.add_argument("--sync", type=float, default=0.0,
+                    help="share of compute lost waiting for the slower neighbour in each sub-pass group "
+                         "(measured at P = 2: exchange wait over step time); assumed constant in P")
     ap.add_argument("--density", type=float, default=0.9)
     ap.add_argument("--radius", type=float, default=34)
     ap.add_argument("--label", default="")
@@ -74,7 +79,7 @@ def main():
     a = ap.parse_args()
     ranks = [1, 2, 4, 8, 16, 32, 64]
     print(f"model: {a.label}: alpha {a.alpha_us} us, beta {a.beta_ns} ns/B, all-reduce {a.reduce_us} us, "
-          f"{a.disc_ns} ns per disc-step, {a.passes} passes per step, active {a.active}, imbalance {a.imbalance}")
+          f"{a.disc_ns} ns per disc-step, {a.passes} passes per step, active {a.active}, imbalance {a.imbalance}, sync {a.sync}")
     print()
     print("| scaling | N (at P = 1) | P | supercell rows | messages / step / rank | KB / step / rank | compute ms | comm ms | speed-up | efficiency |")
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -92,7 +97,7 @@ def main():
                     speedup, eff = base / t, base / t / p
                 else:
                     speedup, eff = p * base / t, base / t
-                print(f"| {kind} | {n0 / 1e6:g}M | {p} | {rows} | {msgs} | {nb / 1e3:.1f} | {comp * 1e3:.2f} | "
+                print(f"| {kind} | {n0 / 1e6:g}M | {p} | {rows} | {msgs:.0f} | {nb / 1e3:.1f} | {comp * 1e3:.2f} | "
                       f"{comm * 1e3:.3f} | {speedup:.1f} | {eff:.2f} |")
                 points.append((f"{kind} {n0 / 1e6:g}M {a.label}".strip(), p, speedup, eff))
     if a.csv:
