@@ -194,7 +194,7 @@ pub fn simulate(
     }
     let p0 = (scene.vx.iter().sum(), scene.vy.iter().sum());
     let mut obs = RunObserver {
-        trace: trace.map(TraceWriter::create).transpose()?,
+        trace: trace.map(|p| TraceWriter::create(p, scene)).transpose()?,
         validator: check.then(|| Validator::new(scene, 20)),
         infos: Vec::with_capacity(scene.steps.min(KEPT_STEPS as u64) as usize),
         totals: StepTotals::default(),

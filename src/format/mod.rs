@@ -4,4 +4,6 @@ mod read;
 mod write;
 
 pub use read::{TraceReader, TraceStep, parse_scene, read_scene, read_trace};
-pub use write::{AtomicFile, TraceWriter, format_disc_line, remove_pending, write_state};
+pub use write::{
+    AtomicFile, TraceFormat, TraceWriter, format_disc_line, npy_header, remove_pending, write_state,
+};

@@ -123,17 +123,73 @@ pub fn write_state(path: &Path, step: u64, s: &Scene) -> Result<()> {
     f.commit()
 }
 
-/// A trace being written, one step at a time; renamed into place by [`TraceWriter::finish`].
+/// The layout of a trace file, chosen by its extension.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TraceFormat {
+    /// The course's text (`step i x y vx vy`, 8 decimals): any extension but the two below.
+    Text,
+    /// A NumPy array (`.npy`, format 1.0) of shape (S, N, 4): float64 x, y, vx, vy for steps
+    /// 1..S in id order, little-endian, C order, so `numpy.load(FILE, mmap_mode="r")` maps
+    /// it without reading it.
+    Npy,
+    /// Extended XYZ (`.xyz`), one frame per step, as OVITO and ASE read it: the box as
+    /// `Lattice`, the columns named in `Properties` (id, species, position, velocity, radius;
+    /// z is 0). The species is `Ar`, since ASE accepts chemical symbols only.
+    Xyz,
+}
+
+impl TraceFormat {
+    /// The format for a file name.
+    pub fn of(path: &Path) -> Self {
+        match path.extension().and_then(|e| e.to_str()) {
+            Some(e) if e.eq_ignore_ascii_case("npy") => TraceFormat::Npy,
+            Some(e) if e.eq_ignore_ascii_case("xyz") => TraceFormat::Xyz,
+            _ => TraceFormat::Text,
+        }
+    }
+}
+
+/// The NPY 1.0 header of a float64 array of `shape`: the magic string, the version, the
+/// header's length and a Python dict literal padded with spaces so the data starts at a
+/// multiple of 64 bytes (what NumPy itself writes, and what memory-mapping wants).
+pub fn npy_header(shape: &[u64]) -> Vec<u8> {
+    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+    let tuple = if dims.len() == 1 {
+        format!("({},)", dims[0])
+    } else {
+        format!("({})", dims.join(", "))
+    };
+    let mut dict = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {tuple}, }}");
+    // 6 magic + 2 version + 2 length bytes, then the dict and a newline.
+    while (10 + dict.len() + 1) % 64 != 0 {
+        dict.push(' ');
+    }
+    dict.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+    out.extend_from_slice(dict.as_bytes());
+    out
+}
+
+/// A trace being written, one step at a time, in the format its extension names; renamed
+/// into place by [`TraceWriter::finish`]. Memory stays O(N) whatever the number of steps.
 pub struct TraceWriter {
     file: AtomicFile,
+    format: TraceFormat,
     buf: Vec<u8>,
 }
 
 impl TraceWriter {
-    /// Start a trace at `path`.
-    pub fn create(path: &Path) -> Result<Self> {
+    /// Start a trace of `scene` (its N, L, r and S) at `path`.
+    pub fn create(path: &Path, scene: &Scene) -> Result<Self> {
+        let format = TraceFormat::of(path);
+        let mut file = AtomicFile::create(path)?;
+        if format == TraceFormat::Npy {
+            file.write_all(&npy_header(&[scene.steps, scene.n() as u64, 4]))?;
+        }
         Ok(TraceWriter {
-            file: AtomicFile::create(path)?,
+            file,
+            format,
             buf: Vec::new(),
         })
     }
@@ -141,7 +197,40 @@ impl TraceWriter {
     /// Append the state after `step`.
     pub fn step(&mut self, step: u64, s: &Scene) -> Result<()> {
         self.buf.clear();
-        append_state(&mut self.buf, step, s);
+        match self.format {
+            TraceFormat::Text => append_state(&mut self.buf, step, s),
+            TraceFormat::Npy => {
+                self.buf.reserve(32 * s.n());
+                for i in 0..s.n() {
+                    for v in [s.x[i], s.y[i], s.vx[i], s.vy[i]] {
+                        self.buf.extend_from_slice(&v.to_le_bytes());
+                    }
+                }
+            }
+            TraceFormat::Xyz => {
+                let b = &mut self.buf;
+                // The third dimension is flat: OVITO and ASE want 3-vectors.
+                write!(
+                    b,
+                    "{}\nLattice=\"{l} 0 0 0 {l} 0 0 0 1\" Properties=id:I:1:species:S:1:pos:R:3:velo:R:3:radius:R:1 \
+                     Time={step} pbc=\"F F F\"\n",
+                    s.n(),
+                    l = s.l
+                )
+                .expect("writing to a Vec cannot fail");
+                for i in 0..s.n() {
+                    write!(b, "{i} Ar ").expect("writing to a Vec cannot fail");
+                    push_fixed8(b, s.x[i]);
+                    b.push(b' ');
+                    push_fixed8(b, s.y[i]);
+                    b.extend_from_slice(b" 0 ");
+                    push_fixed8(b, s.vx[i]);
+                    b.push(b' ');
+                    push_fixed8(b, s.vy[i]);
+                    writeln!(b, " 0 {}", s.r).expect("writing to a Vec cannot fail");
+                }
+            }
+        }
         self.file.write_all(&self.buf)
     }
 
@@ -154,6 +243,18 @@ impl TraceWriter {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn npy_header_is_numpys() {
+        // What numpy.save writes for np.zeros((3, 2, 4)): the same 128 bytes.
+        let h = npy_header(&[3, 2, 4]);
+        assert_eq!(h.len() % 64, 0);
+        assert_eq!(&h[..8], b"\x93NUMPY\x01\x00");
+        let text = std::str::from_utf8(&h[10..]).unwrap();
+        assert!(text.starts_with("{'descr': '<f8', 'fortran_order': False, 'shape': (3, 2, 4), }"));
+        assert!(text.ends_with(" \n"));
+        assert_eq!(u16::from_le_bytes([h[8], h[9]]) as usize, h.len() - 10);
+    }
 
     #[test]
     fn matches_printf() {
