@@ -1,9 +1,46 @@
-//! `collide`: a lock-free, explicit-thread simulator of elastic hard discs in a square box.
+//! `collide`: a lock-free, explicit-thread simulator of elastic hard discs in a square box, as a
+//! command (`collide --help`) and as a library.
 //!
-//! The pipeline of a step, one module per phase: [`binning`] (move and the atomic counting
-//! sort), [`detect`] (overlapping pairs), [`resolve`] (race-free resolution strategies), all
-//! run by the [`team`] of pinned workers in [`engine::pinned`]. The physics is in [`model`],
-//! the file formats in [`format`], the validator in [`validate`].
+//! The crate is layered like a step: the shared state and settings ([`world`], [`config`],
+//! [`governor`]) beneath the phase kernels ([`binning`]: move and the atomic counting sort,
+//! [`detect`]: overlapping pairs, [`resolve`]: race-free resolution strategies), and the
+//! drivers on top ([`engine`]: the serial reference, the pinned [`team`], rayon, MPI). The
+//! physics is in [`model`], the file formats in [`mod@format`], the validator in [`validate`].
+//!
+//! # A scene built in code, run by an engine, watched step by step, validated
+//!
+//! ```
+//! use collide::engine::{self, EngineKind, RunConfig, StepInfo, StepObserver};
+//! use collide::scene::Scene;
+//! use collide::validate::Validator;
+//!
+//! // Two discs of radius 1 in a 20 x 20 box, heading for each other, for 10 steps.
+//! let mut scene = Scene::new(20.0, 1.0, 10);
+//! scene.push(6.0, 10.0, 1.0, 0.0);
+//! scene.push(14.0, 10.0, -1.0, 0.0);
+//!
+//! // An observer sees the state after every step (in id order) and can check it.
+//! struct Watch { validator: Validator, collisions: u64 }
+//! impl StepObserver for Watch {
+//!     fn after_step(&mut self, s: &Scene, info: &StepInfo) -> collide::error::Result<()> {
+//!         self.collisions += info.collisions;
+//!         self.validator.check(info.step, s); // MODEL.md's rules, with its tolerances
+//!         Ok(())
+//!     }
+//! }
+//! let mut watch = Watch { validator: Validator::new(&scene, 10), collisions: 0 };
+//! let cfg = RunConfig { threads: 2, pin: collide::team::Pinning::None, ..RunConfig::default() };
+//! engine::make(EngineKind::Pinned, &cfg).run(&mut scene, &mut watch).unwrap();
+//!
+//! assert_eq!(watch.collisions, 1); // they met once and exchanged velocities
+//! assert_eq!(watch.validator.report(), None); // every step valid
+//! assert!(scene.vx[0] < 0.0 && scene.vx[1] > 0.0);
+//! ```
+//!
+//! # Generated scenes, the run driver and its observers
+//!
+//! [`run::simulate`] attaches the trace writer and the validator for you, and the generator
+//! ([`scenegen`]) makes the course's kinds of scene:
 //!
 //! ```
 //! use collide::engine::{EngineKind, RunConfig};
@@ -16,6 +53,9 @@
 //! assert_eq!(out.validation, Some(None)); // checked, and every step valid
 //! assert_eq!(out.steps.len(), 20);
 //! ```
+//!
+//! Results are bit-for-bit the same for every engine but the reference (which walks its own
+//! serial order) and every thread count; `examples/embed.rs` is a whole program built on this.
 
 #![warn(missing_docs)]
 

@@ -4,6 +4,15 @@
 //! engine; engines may keep private copies in another order but hand back id order.
 
 /// A square box `[0, l] x [0, l]` with `n` discs of radius `r`, run for `steps` steps.
+///
+/// ```
+/// use collide::scene::Scene;
+/// let mut s = Scene::new(100.0, 2.0, 50); // box side 100, radius 2, 50 steps
+/// s.push(10.0, 10.0, 1.5, 0.0); // disc 0 at (10, 10) moving right
+/// s.push(50.0, 50.0, 0.0, -1.0); // disc 1
+/// assert_eq!(s.n(), 2);
+/// assert!((s.density() - 2.0 * std::f64::consts::PI * 4.0 / 10_000.0).abs() < 1e-12);
+/// ```
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scene {
     /// Side of the square.

@@ -241,6 +241,22 @@ pub fn check_step(step: u64, before: &Scene, now: &Scene) -> Vec<Violation> {
 }
 
 /// Validates a run step by step, keeping the previous state.
+///
+/// ```
+/// use collide::scene::Scene;
+/// use collide::validate::Validator;
+/// let mut before = Scene::new(10.0, 1.0, 1);
+/// before.push(5.0, 5.0, 1.0, 0.0);
+/// let mut v = Validator::new(&before, 5);
+/// // After one step the disc must be at x + vx: a disc that stayed put breaks the position rule.
+/// let mut now = before.clone();
+/// assert_eq!(v.check(1, &now), 1);
+/// assert!(v.report().unwrap().contains("Position"));
+/// let mut v = Validator::new(&before, 5);
+/// now.x[0] = 6.0;
+/// assert_eq!(v.check(1, &now), 0);
+/// assert_eq!(v.report(), None);
+/// ```
 pub struct Validator {
     prev: Scene,
     /// Violations found so far (at most `keep`).

@@ -50,6 +50,32 @@ pub struct StepInfo {
 
 /// Receives the state after every step (in id order), always on the thread that called
 /// [`Engine::run`]. Used for traces, `--check` and rendering.
+///
+/// ```
+/// use collide::engine::{self, EngineKind, RunConfig, StepInfo, StepObserver};
+/// use collide::scene::Scene;
+///
+/// /// Passes per step, and no need for the state: engines may then skip the write-back.
+/// struct Passes(Vec<u64>);
+/// impl StepObserver for Passes {
+///     fn after_step(&mut self, _: &Scene, info: &StepInfo) -> collide::error::Result<()> {
+///         self.0.push(info.passes);
+///         Ok(())
+///     }
+///     fn needs_state(&self) -> bool {
+///         false
+///     }
+/// }
+/// let mut s = collide::scenegen::generate(&collide::scenegen::GenParams {
+///     n: 200, l: 200, r: 4, steps: 5, vmin: -1.0, vmax: 1.0, seed: 1,
+/// });
+/// let mut obs = Passes(Vec::new());
+/// engine::make(EngineKind::Rayon, &RunConfig { threads: 2, ..RunConfig::default() })
+///     .run(&mut s, &mut obs)
+///     .unwrap();
+/// assert_eq!(obs.0.len(), 5);
+/// assert!(obs.0.iter().all(|&p| p >= 1)); // the last pass of a step resolves nothing
+/// ```
 pub trait StepObserver {
     /// Called after step `info.step` with the scene in id order (if [`Self::needs_state`]).
     fn after_step(&mut self, scene: &Scene, info: &StepInfo) -> Result<()>;
@@ -75,6 +101,24 @@ impl StepObserver for NoObserver {
 }
 
 /// A simulation engine.
+///
+/// Every engine gives a valid result; the parallel ones give the same bits at every thread
+/// count:
+///
+/// ```
+/// use collide::engine::{self, EngineKind, NoObserver, RunConfig};
+/// let scene = collide::scenegen::generate(&collide::scenegen::GenParams {
+///     n: 400, l: 250, r: 5, steps: 10, vmin: 2.0, vmax: 5.0, seed: 3,
+/// });
+/// let run = |kind, threads| {
+///     let mut s = scene.clone();
+///     let cfg = RunConfig { threads, pin: collide::team::Pinning::None, ..RunConfig::default() };
+///     engine::make(kind, &cfg).run(&mut s, &mut NoObserver).unwrap();
+///     s
+/// };
+/// assert_eq!(run(EngineKind::Pinned, 1), run(EngineKind::Pinned, 3));
+/// assert_eq!(run(EngineKind::Pinned, 2), run(EngineKind::Rayon, 2));
+/// ```
 pub trait Engine {
     /// Run `scene.steps` steps, updating `scene` in place, calling `obs` after each step.
     fn run(&mut self, scene: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats>;

@@ -75,6 +75,15 @@ fn decimal(path: &Path, no: usize, tok: &str, what: &str) -> Result<f64> {
 }
 
 /// Parse an input scene from text; `path` is used in messages only.
+///
+/// ```
+/// use std::path::Path;
+/// let s = collide::format::parse_scene(Path::new("two.in"), "2\n10\n1\n5\n1 6 5 -1 0\n0 4 5 1 0\n").unwrap();
+/// assert_eq!((s.n(), s.l, s.r, s.steps), (2, 10.0, 1.0, 5));
+/// assert_eq!(s.x, vec![4.0, 6.0]); // arrays are by id, whatever the line order
+/// let e = collide::format::parse_scene(Path::new("bad.in"), "1\n10\n1\n5\n0 1 2 x 4\n").unwrap_err();
+/// assert_eq!(e.to_string(), "bad.in:5: vx: 'x' is not a number");
+/// ```
 pub fn parse_scene(path: &Path, text: &str) -> Result<Scene> {
     // Editors on Windows may start a text file with a byte-order mark.
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
