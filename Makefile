@@ -1,7 +1,7 @@
 # Targets for a fresh machine; `make test` is what CI runs (via .ci/run).
 CARGO ?= cargo
 
-.PHONY: build build-mpi test bench bench-mpi fmt lint experiments-quick clean
+.PHONY: build build-mpi test bench bench-mpi fmt lint experiments-quick lab clean
 
 build:
 	$(CARGO) build --release
@@ -21,6 +21,17 @@ bench-mpi: build-mpi
 
 experiments-quick: build
 	./target/release/collide sweep experiments/quick.toml --out notes/results/quick --plot
+	./target/release/collide report notes/results/quick
+
+# The full study on the machine at hand (thread counts to twice its hardware threads, compact
+# and spread pinning, every strategy, the cell sizes) and its HTML report, under
+# notes/results/<machine>/ (MACHINE=name to choose the folder; hours on a 2-core machine).
+MACHINE ?= $(shell hostname)
+lab: build
+	./target/release/collide sweep experiments/scaling.toml --out notes/results/$(MACHINE)/scaling --plot
+	./target/release/collide sweep experiments/strategies.toml --out notes/results/$(MACHINE)/strategies --plot
+	./target/release/collide sweep experiments/cellsize.toml --out notes/results/$(MACHINE)/cellsize --plot
+	./target/release/collide report notes/results/$(MACHINE)
 
 fmt:
 	$(CARGO) fmt --all

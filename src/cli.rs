@@ -85,6 +85,12 @@ enum Command {
     },
     /// Render a run as PNG snapshots and an animated GIF.
     Render(crate::render::RenderArgs),
+    /// Turn a sweep's results (or a folder of sweeps) into one self-contained HTML page,
+    /// DIR/report.html: machine, pinning, commands, tables, charts and fits.
+    Report {
+        /// A sweep's output folder, or a folder of them (what `make lab` writes).
+        dir: PathBuf,
+    },
     /// Validate a trace against its input, step by step.
     Check {
         /// The input scene.
@@ -678,8 +684,8 @@ pub(crate) fn say(text: impl AsRef<[u8]>) -> Result<()> {
 /// Whether `arg`, the first argument, is the course form's INPUT rather than a subcommand
 /// or an option.
 fn is_course_input(arg: &str) -> bool {
-    const COMMANDS: [&str; 8] = [
-        "run", "gen", "check", "help", "sweep", "plot", "render", "chart",
+    const COMMANDS: [&str; 9] = [
+        "run", "gen", "check", "help", "sweep", "plot", "render", "chart", "report",
     ];
     !arg.starts_with('-') && !COMMANDS.contains(&arg)
 }
@@ -722,6 +728,11 @@ pub fn main() -> i32 {
                 } => cmd_sweep(study, out, *plot, *quiet),
                 Command::Plot { summary, out } => cmd_plot(summary, out.as_deref()),
                 Command::Render(a) => crate::render::render(a),
+                Command::Report { dir } => {
+                    crate::experiment::report::report(dir).and_then(|(path, charts)| {
+                        say(format!("wrote {} ({charts} charts)\n", path.display()))
+                    })
+                }
                 Command::Chart {
                     csv,
                     x,

@@ -126,3 +126,65 @@ fn a_bad_study_names_the_file_and_line() {
         "{err}"
     );
 }
+
+#[test]
+fn the_lab_report_embeds_every_chart_and_table_of_a_sweep() {
+    let dir = tmpdir("report");
+    let study = dir.join("r.toml");
+    std::fs::write(
+        &study,
+        "name = \"r\"\ninputs = [\"preset:random-1k\"]\nsteps = 5\nengines = [\"reference\", \"pinned\"]\nthreads = [1, 2]\npins = [\"compact\", \"spread\"]\nreps = 1\nwarmup = 0\n",
+    )
+    .unwrap();
+    // Two sweeps in one folder, as `make lab` leaves them: one page with a section each.
+    for name in ["a", "b"] {
+        let out = dir.join("lab").join(name);
+        collide_ok(&[
+            "sweep",
+            study.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--plot",
+            "--quiet",
+        ]);
+    }
+    let lab = dir.join("lab");
+    let o = collide_ok(&["report", lab.to_str().unwrap()]);
+    let html = std::fs::read_to_string(lab.join("report.html")).unwrap();
+    let pngs: usize = ["a", "b"]
+        .iter()
+        .map(|n| {
+            std::fs::read_dir(lab.join(n))
+                .unwrap()
+                .filter(|e| {
+                    e.as_ref()
+                        .unwrap()
+                        .path()
+                        .extension()
+                        .is_some_and(|x| x == "png")
+                })
+                .count()
+        })
+        .sum();
+    assert!(pngs >= 4, "{pngs} charts");
+    assert_eq!(html.matches("src=\"data:image/png;base64,").count(), pngs);
+    assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("({pngs} charts)")));
+    for needle in [
+        "<h2 id=\"a\">",
+        "<h2 id=\"b\">",
+        "hardware threads",
+        "Pinning obtained",
+        "collide sweep",
+        "wall_median_s",
+        "Karp-Flatt",
+        "spread",
+    ] {
+        assert!(html.contains(needle), "report lacks {needle}");
+    }
+    // Nothing outside the page: no link to a file beside it.
+    assert!(!html.contains("src=\"http") && !html.contains(".png\""));
+    // A folder with no sweep is a clear error.
+    let o = collide(&["report", dir.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no summary.csv"), "{}", stderr(&o));
+}

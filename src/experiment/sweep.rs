@@ -419,6 +419,12 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
         Ok(p)
     };
     write("runs.csv", &runs)?;
+    // What made these results, for the lab report: the command line and the study itself.
+    let argv: Vec<String> = std::env::args().collect();
+    write("command.txt", &format!("{}\n", argv.join(" ")))?;
+    if let Ok(text) = std::fs::read_to_string(file) {
+        write("study.toml", &text)?;
+    }
     write(
         "machine.txt",
         &format!(
