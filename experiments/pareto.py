@@ -9,7 +9,11 @@ Accuracy: discs still colliding after a step under the validator's definite test
 tight 1e-7 test (worst step), the deepest overlap, the energy drift, and for sub-stepping the
 RMS distance of the final positions from the k = 64 run.
 
+Charts: log axes where values span decades (the sub-stepped runs take up to 60x longer), a
+label per point (the knob's value), and the Pareto front over every knob.
+
 Usage: experiments/pareto.py [--preset rush-100k-0.9] [--steps 30] [--reps 3] [--out DIR]
+       experiments/pareto.py --redraw DIR/pareto.csv   (charts only, from a CSV made before)
 """
 import argparse, json, math, os, statistics, subprocess, tempfile
 
@@ -40,7 +44,15 @@ def main():
     ap.add_argument("--steps", type=int, default=30)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--out", default=os.path.join(ROOT, "notes", "results", "pareto"))
+    ap.add_argument("--redraw", default=None, help="draw the charts from this pareto.csv and stop")
     a = ap.parse_args()
+    if a.redraw:
+        import csv
+        rows = [dict(r) for r in csv.DictReader(open(a.redraw))]
+        for r in rows:
+            r["colliding_tight_max"] = int(r["colliding_tight_max"])
+        charts(rows, list(rows[0]), os.path.dirname(os.path.abspath(a.redraw)), tempfile.mkdtemp(), a.preset, a.steps)
+        return
     os.makedirs(a.out, exist_ok=True)
     tmp = tempfile.mkdtemp(prefix="collide-pareto-")
     scene = os.path.join(tmp, "scene.in")
@@ -72,22 +84,30 @@ def main():
         f.write(",".join(cols) + "\n")
         for r in rows:
             f.write(",".join(str(r[c]) for c in cols) + "\n")
+    charts(rows, cols, a.out, tmp, a.preset, a.steps)
+    print("wrote", csv_path)
+
+
+def charts(rows, cols, out_dir, tmp, preset, steps):
+    """The three trade-off charts: time against each accuracy measure, every knob a series,
+    every point labelled with its value, the front over all knobs drawn."""
     # Colliding counts may be 0; shift by one for the log axis.
     for r in rows:
-        r["colliding_tight_plus1"] = r["colliding_tight_max"] + 1
+        r["colliding_tight_plus1"] = int(r["colliding_tight_max"]) + 1
+        r["label"] = f"{r['knob']}={r['value']}"
+    cols2 = cols + ["colliding_tight_plus1", "label"]
     with open(os.path.join(tmp, "p.csv"), "w") as f:
-        cols2 = cols + ["colliding_tight_plus1"]
         f.write(",".join(cols2) + "\n")
         for r in rows:
             f.write(",".join(str(r[c]) for c in cols2) + "\n")
     charts = [("colliding_tight_plus1", "time against discs left colliding (tight test, +1)", True),
               ("rms_vs_k64", "time against RMS distance from the k = 64 run", True),
-              ("deepest_overlap_max", "time against the deepest overlap", False)]
+              ("deepest_overlap_max", "time against the deepest overlap", True)]
     for y, title, logy in charts:
-        out = os.path.join(a.out, f"pareto_{y}.png")
-        subprocess.run([BIN, "chart", os.path.join(tmp, "p.csv"), "--x", "wall_s", "--y", y, "--series", "knob", "--title",
-                        f"{a.preset}, {a.steps} steps: {title}", "--out", out] + (["--logy"] if logy else []), check=True)
-    print("wrote", csv_path)
+        out = os.path.join(out_dir, f"pareto_{y}.png")
+        subprocess.run([BIN, "chart", os.path.join(tmp, "p.csv"), "--x", "wall_s", "--y", y, "--series", "knob",
+                        "--labels", "value", "--front", "--logx", "--title",
+                        f"{preset}, {steps} steps: {title}", "--out", out] + (["--logy"] if logy else []), check=True)
 
 
 if __name__ == "__main__":

@@ -58,31 +58,7 @@ enum Command {
         out: Option<PathBuf>,
     },
     /// Draw a line chart of two columns of any CSV, one line per value of a third.
-    Chart {
-        /// The CSV (comma-separated, a header row, no quoting).
-        csv: PathBuf,
-        /// Column for x.
-        #[arg(long)]
-        x: String,
-        /// Column for y.
-        #[arg(long)]
-        y: String,
-        /// Column whose values name the lines.
-        #[arg(long)]
-        series: Option<String>,
-        /// Chart title.
-        #[arg(long, default_value = "")]
-        title: String,
-        /// Output PNG.
-        #[arg(long)]
-        out: PathBuf,
-        /// Logarithmic x axis.
-        #[arg(long)]
-        logx: bool,
-        /// Logarithmic y axis.
-        #[arg(long)]
-        logy: bool,
-    },
+    Chart(ChartArgs),
     /// Render a run as PNG snapshots and an animated GIF.
     Render(crate::render::RenderArgs),
     /// Turn a sweep's results (or a folder of sweeps) into one self-contained HTML page,
@@ -98,6 +74,40 @@ enum Command {
         /// The trace (every step 1..S).
         trace: PathBuf,
     },
+}
+
+/// Options of `collide chart`.
+#[derive(Args, Debug)]
+struct ChartArgs {
+    /// The CSV (comma-separated, a header row, no quoting).
+    csv: PathBuf,
+    /// Column for x.
+    #[arg(long)]
+    x: String,
+    /// Column for y.
+    #[arg(long)]
+    y: String,
+    /// Column whose values name the lines.
+    #[arg(long)]
+    series: Option<String>,
+    /// Column whose values label each point (for trade-off charts whose points crowd).
+    #[arg(long)]
+    labels: Option<String>,
+    /// Draw the Pareto front over all points (lower x and lower y are better).
+    #[arg(long)]
+    front: bool,
+    /// Chart title.
+    #[arg(long, default_value = "")]
+    title: String,
+    /// Output PNG.
+    #[arg(long)]
+    out: PathBuf,
+    /// Logarithmic x axis.
+    #[arg(long)]
+    logx: bool,
+    /// Logarithmic y axis.
+    #[arg(long)]
+    logy: bool,
 }
 
 /// Options of `collide run`.
@@ -604,40 +614,44 @@ fn cmd_plot(summary: &std::path::Path, out: Option<&std::path::Path>) -> Result<
     say(&fits)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn cmd_chart(
-    csv: &std::path::Path,
-    x: &str,
-    y: &str,
-    series: Option<&str>,
-    title: &str,
-    out: &std::path::Path,
-    logx: bool,
-    logy: bool,
-) -> Result<()> {
-    use crate::experiment::plot::{line_chart, read_csv};
+fn cmd_chart(a: &ChartArgs) -> Result<()> {
+    use crate::experiment::plot::{Extras, line_chart, read_csv};
+    let (csv, x, y, series) = (&a.csv, a.x.as_str(), a.y.as_str(), a.series.as_deref());
     let rows = read_csv(csv)?;
-    for c in [Some(x), Some(y), series].into_iter().flatten() {
+    for c in [Some(x), Some(y), series, a.labels.as_deref()]
+        .into_iter()
+        .flatten()
+    {
         if rows.first().is_some_and(|r| !r.contains_key(c)) {
             return Err(Error::Usage(format!("{}: no column '{c}'", csv.display())));
         }
     }
-    let mut by: std::collections::BTreeMap<String, Vec<(f64, f64)>> = Default::default();
+    type Points = Vec<((f64, f64), String)>;
+    let mut by: std::collections::BTreeMap<String, Points> = Default::default();
     for r in &rows {
         let v = |c: &str| r[c].parse::<f64>().unwrap_or(f64::NAN);
+        let label = a.labels.as_ref().map_or(String::new(), |l| r[l].clone());
         by.entry(series.map_or(String::new(), |s| r[s].clone()))
             .or_default()
-            .push((v(x), v(y)));
+            .push(((v(x), v(y)), label));
     }
+    let mut labels = Vec::new();
     let series: Vec<(String, Vec<(f64, f64)>)> = by
         .into_iter()
         .map(|(k, mut v)| {
-            v.sort_by(|a, b| a.0.total_cmp(&b.0));
-            (k, v)
+            v.sort_by(|a, b| a.0.0.total_cmp(&b.0.0));
+            labels.push(v.iter().map(|p| p.1.clone()).collect());
+            (k, v.into_iter().map(|p| p.0).collect())
         })
         .collect();
-    line_chart(out, title, x, y, &series, false, logx, logy)?;
-    say(format!("wrote {}\n", out.display()))
+    let extras = Extras {
+        labels: a.labels.is_some().then_some(labels),
+        front: a.front,
+    };
+    line_chart(
+        &a.out, &a.title, x, y, &series, false, a.logx, a.logy, &extras,
+    )?;
+    say(format!("wrote {}\n", a.out.display()))
 }
 
 /// The course's form: `collide INPUT NUM_THREADS`, printing the final state.
@@ -733,16 +747,7 @@ pub fn main() -> i32 {
                         say(format!("wrote {} ({charts} charts)\n", path.display()))
                     })
                 }
-                Command::Chart {
-                    csv,
-                    x,
-                    y,
-                    series,
-                    title,
-                    out,
-                    logx,
-                    logy,
-                } => cmd_chart(csv, x, y, series.as_deref(), title, out, *logx, *logy),
+                Command::Chart(a) => cmd_chart(a),
             },
             Err(e) => {
                 let _ = e.print();

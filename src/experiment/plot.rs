@@ -74,7 +74,36 @@ fn tick(v: f64) -> String {
 /// A series: a label and its points.
 pub type Series = (String, Vec<(f64, f64)>);
 
-/// A line chart of `series`, optionally with the line `y = x` (ideal speed-up) and log axes.
+/// What a chart of measured trade-offs adds to plain lines.
+#[derive(Clone, Debug, Default)]
+pub struct Extras {
+    /// A label beside each point, per series in the order of its points (a knob's value, so
+    /// that points crowded into one corner can still be told apart).
+    pub labels: Option<Vec<Vec<String>>>,
+    /// Draw the Pareto front over all points: those no other point beats on both x and y
+    /// (lower is better on both axes).
+    pub front: bool,
+}
+
+/// The points of `pts` on the Pareto front (lower x and lower y are better), by x.
+pub fn pareto_front(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let mut v: Vec<(f64, f64)> = pts
+        .iter()
+        .copied()
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
+        .collect();
+    v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    let mut front: Vec<(f64, f64)> = Vec::new();
+    for p in v {
+        if front.last().is_none_or(|q| p.1 < q.1) {
+            front.push(p);
+        }
+    }
+    front
+}
+
+/// A line chart of `series`, optionally with the line `y = x` (ideal speed-up), log axes, and
+/// the [`Extras`] of a trade-off chart.
 #[allow(clippy::too_many_arguments)]
 pub fn line_chart(
     path: &Path,
@@ -85,6 +114,7 @@ pub fn line_chart(
     ideal: bool,
     logx: bool,
     logy: bool,
+    extras: &Extras,
 ) -> Result<()> {
     font();
     let pts = series
@@ -140,6 +170,8 @@ pub fn line_chart(
                 .y_desc(ydesc)
                 .x_label_formatter(&|v| tick(*v))
                 .y_label_formatter(&|v| tick(*v))
+                .x_labels(12)
+                .y_labels(10)
                 .label_style(("sans-serif", 14))
                 .draw()
                 .map_err(plot_err)?;
@@ -165,13 +197,40 @@ pub fn line_chart(
                 chart
                     .draw_series(p.iter().map(|&q| Circle::new(q, 3, c.filled())))
                     .map_err(plot_err)?;
+                if let Some(labels) = extras.labels.as_ref().and_then(|l| l.get(i)) {
+                    chart
+                        .draw_series(p.iter().zip(labels).map(|(&q, t)| {
+                            EmptyElement::at(q)
+                                + Text::new(
+                                    t.clone(),
+                                    (5, -14),
+                                    ("sans-serif", 11).into_font().color(&c),
+                                )
+                        }))
+                        .map_err(plot_err)?;
+                }
+            }
+            if extras.front {
+                let all: Vec<(f64, f64)> =
+                    series.iter().flat_map(|s| s.1.iter().copied()).collect();
+                chart
+                    .draw_series(LineSeries::new(pareto_front(&all), BLACK.stroke_width(1)))
+                    .map_err(plot_err)?
+                    .label("Pareto front")
+                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
             }
             chart
                 .configure_series_labels()
                 .background_style(WHITE.mix(0.85))
                 .border_style(BLACK)
                 .label_font(("sans-serif", 13))
-                .position(SeriesLabelPosition::UpperLeft)
+                // A trade-off chart's good corner is the lower left and its points run from
+                // the upper left to the lower right: the upper right is empty.
+                .position(if extras.front {
+                    SeriesLabelPosition::UpperRight
+                } else {
+                    SeriesLabelPosition::UpperLeft
+                })
                 .draw()
                 .map_err(plot_err)?;
         }};
@@ -379,6 +438,7 @@ pub fn plot_summary(summary: &Path, out: &Path) -> Result<(Vec<PathBuf>, String)
                 false,
                 false,
                 false,
+                &Extras::default(),
             )?;
             written.push(p);
             let p = out.join(format!("speedup_{input}.png"));
@@ -391,6 +451,7 @@ pub fn plot_summary(summary: &Path, out: &Path) -> Result<(Vec<PathBuf>, String)
                 true,
                 false,
                 false,
+                &Extras::default(),
             )?;
             written.push(p);
             let p = out.join(format!("efficiency_{input}.png"));
@@ -403,6 +464,7 @@ pub fn plot_summary(summary: &Path, out: &Path) -> Result<(Vec<PathBuf>, String)
                 false,
                 false,
                 false,
+                &Extras::default(),
             )?;
             written.push(p);
             for (k, v) in &by {
@@ -457,6 +519,7 @@ pub fn plot_summary(summary: &Path, out: &Path) -> Result<(Vec<PathBuf>, String)
                     false,
                     false,
                     true,
+                    &Extras::default(),
                 )?;
                 written.push(p);
             }
@@ -542,6 +605,7 @@ pub fn plot_summary(summary: &Path, out: &Path) -> Result<(Vec<PathBuf>, String)
             false,
             true,
             true,
+            &Extras::default(),
         )?;
         written.push(p);
     }
