@@ -16,6 +16,9 @@ pub enum Threads {
     Auto(String),
 }
 
+/// Largest study file read (1 MiB).
+pub const MAX_STUDY: usize = 1 << 20;
+
 /// A study definition.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -90,9 +93,24 @@ fn default_warmup() -> usize {
 }
 
 impl Study {
-    /// Read a study file.
+    /// Read a study file (at most [`MAX_STUDY`] bytes: a study is a page of TOML, and an
+    /// endless or huge input must end with an error, not fill memory).
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        use std::io::Read;
+        let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        let mut bytes = Vec::new();
+        f.take(MAX_STUDY as u64 + 1)
+            .read_to_end(&mut bytes)
+            .map_err(|e| Error::io(path, e))?;
+        if bytes.len() > MAX_STUDY {
+            return Err(Error::parse(
+                path,
+                0,
+                format!("a study file is at most {MAX_STUDY} bytes; this one is longer"),
+            ));
+        }
+        let text = String::from_utf8(bytes)
+            .map_err(|_| Error::parse(path, 0, "the file is not text (invalid UTF-8)"))?;
         let s: Study = toml::from_str(&text).map_err(|e| {
             let line = e
                 .span()

@@ -5,33 +5,101 @@ use crate::error::{Error, Result};
 use crate::scene::Scene;
 use std::path::Path;
 
-/// Read and parse an input scene.
+/// Longest line a scene or trace may have. A disc line is under 200 bytes even with every
+/// number written to 17 digits; a longer line is not a scene (`/dev/zero`, a binary file).
+pub const MAX_LINE: usize = 4096;
+
+/// Most bytes of blank lines a scene may hold: an endless stream of newlines must end too.
+const MAX_BLANK: usize = 1 << 16;
+
+/// Lines of a file read with a bound on each line, so that any input, endless or huge, costs
+/// memory in what it declares and not in its size. Yields 1-based line numbers.
+pub struct Lines<'p, B> {
+    path: &'p Path,
+    input: B,
+    buf: Vec<u8>,
+    no: usize,
+}
+
+impl<'p, B: std::io::BufRead> Lines<'p, B> {
+    /// Lines of `input`, named `path` in messages.
+    pub fn new(path: &'p Path, input: B) -> Self {
+        Lines {
+            path,
+            input,
+            buf: Vec::with_capacity(256),
+            no: 0,
+        }
+    }
+
+    /// The next line without its end (`\n` or `\r\n`) and its number, or None at the end of
+    /// the input.
+    pub fn next_line(&mut self) -> Result<Option<(usize, &str)>> {
+        use std::io::{BufRead as _, Read as _};
+        self.buf.clear();
+        let n = (&mut self.input)
+            .take(MAX_LINE as u64 + 1)
+            .read_until(b'\n', &mut self.buf)
+            .map_err(|e| Error::io(self.path, e))?;
+        if n == 0 {
+            return Ok(None);
+        }
+        self.no += 1;
+        if self.buf.last() == Some(&b'\n') {
+            self.buf.pop();
+            if self.buf.last() == Some(&b'\r') {
+                self.buf.pop();
+            }
+        } else if self.buf.len() > MAX_LINE {
+            return Err(Error::parse(
+                self.path,
+                self.no,
+                format!("line longer than {MAX_LINE} bytes: this is not a scene or trace file"),
+            ));
+        }
+        match std::str::from_utf8(&self.buf) {
+            Ok(line) => Ok(Some((self.no, line))),
+            Err(_) => Err(Error::parse(
+                self.path,
+                self.no,
+                "the file is not text (invalid UTF-8)",
+            )),
+        }
+    }
+}
+
+/// Read and parse an input scene, streaming: memory follows the discs the header declares and
+/// the file actually holds, whatever the file's size (`collide run /dev/zero` is an error at
+/// line 1, not a machine out of memory).
 pub fn read_scene(path: &Path) -> Result<Scene> {
-    let text = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let text = String::from_utf8(text).map_err(|e| {
-        let line = 1 + e.as_bytes()[..e.utf8_error().valid_up_to()]
-            .iter()
-            .filter(|&&b| b == b'\n')
-            .count();
-        Error::parse(path, line, "the file is not text (invalid UTF-8)")
-    })?;
-    parse_scene(path, &text)
+    let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    parse_lines(&mut Lines::new(
+        path,
+        std::io::BufReader::with_capacity(1 << 16, f),
+    ))
 }
 
 /// Header line `at` (1-based), which must hold `what`.
-fn header<'a>(
-    path: &Path,
-    lines: &mut impl Iterator<Item = (usize, &'a str)>,
+fn header<B: std::io::BufRead>(
+    lines: &mut Lines<B>,
     at: usize,
     what: &str,
 ) -> Result<(usize, i64)> {
-    let Some((no, line)) = lines.next() else {
+    let path = lines.path;
+    let Some((_, line)) = lines.next_line()? else {
         return Err(Error::parse(
             path,
             at,
             format!("the file ends before the header line for {what}"),
         ));
     };
+    // Editors on Windows may start a text file with a byte-order mark.
+    let line = if at == 1 {
+        line.strip_prefix('\u{feff}').unwrap_or(line)
+    } else {
+        line
+    };
+    let no = at;
     let mut toks = line.split_ascii_whitespace();
     let Some(tok) = toks.next() else {
         return Err(Error::parse(
@@ -85,13 +153,22 @@ fn decimal(path: &Path, no: usize, tok: &str, what: &str) -> Result<f64> {
 /// assert_eq!(e.to_string(), "bad.in:5: vx: 'x' is not a number");
 /// ```
 pub fn parse_scene(path: &Path, text: &str) -> Result<Scene> {
-    // Editors on Windows may start a text file with a byte-order mark.
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
-    let (_, n) = header(path, &mut lines, 1, "N, the number of discs")?;
-    let (l_no, l) = header(path, &mut lines, 2, "L, the side of the square")?;
-    let (r_no, r) = header(path, &mut lines, 3, "r, the radius")?;
-    let (s_no, s) = header(path, &mut lines, 4, "S, the number of steps")?;
+    parse_lines(&mut Lines::new(path, text.as_bytes()))
+}
+
+/// One disc line as read: where, and its values.
+struct DiscLine {
+    id: u32,
+    no: usize,
+    v: [f64; 4],
+}
+
+fn parse_lines<B: std::io::BufRead>(lines: &mut Lines<B>) -> Result<Scene> {
+    let path = lines.path;
+    let (_, n) = header(lines, 1, "N, the number of discs")?;
+    let (l_no, l) = header(lines, 2, "L, the side of the square")?;
+    let (r_no, r) = header(lines, 3, "r, the radius")?;
+    let (s_no, s) = header(lines, 4, "S, the number of steps")?;
     if n < 0 {
         return Err(Error::parse(
             path,
@@ -131,20 +208,25 @@ pub fn parse_scene(path: &Path, text: &str) -> Result<Scene> {
         ));
     }
     let n = n as usize;
-    let mut scene = Scene::new(l as f64, r as f64, s as u64);
-    scene.x = vec![f64::NAN; n];
-    scene.y = vec![f64::NAN; n];
-    scene.vx = vec![f64::NAN; n];
-    scene.vy = vec![f64::NAN; n];
-    let mut seen_at = vec![0usize; n];
-    let mut count = 0usize;
+    // Grown as lines arrive (not sized by the header up front), so a short file that declares
+    // a billion discs costs what it holds.
+    let mut discs: Vec<DiscLine> = Vec::with_capacity(n.min(1 << 16));
     let mut last_no = s_no;
-    for (no, line) in lines.by_ref() {
+    let mut blank = 0usize;
+    while let Some((no, line)) = lines.next_line()? {
         last_no = no;
         if line.trim().is_empty() {
+            blank += line.len() + 1;
+            if blank > MAX_BLANK {
+                return Err(Error::parse(
+                    path,
+                    no,
+                    format!("more than {MAX_BLANK} bytes of blank lines: not a scene file"),
+                ));
+            }
             continue;
         }
-        if count == n {
+        if discs.len() == n {
             return Err(Error::parse(
                 path,
                 no,
@@ -179,27 +261,45 @@ pub fn parse_scene(path: &Path, text: &str) -> Result<Scene> {
                 format!("id {id} is out of range 0..{}", n.saturating_sub(1)),
             ));
         }
-        let id = id as usize;
-        if seen_at[id] != 0 {
-            return Err(Error::parse(
-                path,
-                no,
-                format!("id {id} appears twice (first on line {})", seen_at[id]),
-            ));
-        }
-        seen_at[id] = no;
-        scene.x[id] = decimal(path, no, f[1], "x")?;
-        scene.y[id] = decimal(path, no, f[2], "y")?;
-        scene.vx[id] = decimal(path, no, f[3], "vx")?;
-        scene.vy[id] = decimal(path, no, f[4], "vy")?;
-        count += 1;
+        let v = [
+            decimal(path, no, f[1], "x")?,
+            decimal(path, no, f[2], "y")?,
+            decimal(path, no, f[3], "vx")?,
+            decimal(path, no, f[4], "vy")?,
+        ];
+        discs.push(DiscLine {
+            id: id as u32,
+            no,
+            v,
+        });
     }
-    if count < n {
+    if discs.len() < n {
         return Err(Error::parse(
             path,
             last_no,
-            format!("missing lines: the header says N = {n} discs, but the file has only {count}"),
+            format!(
+                "missing lines: the header says N = {n} discs, but the file has only {}",
+                discs.len()
+            ),
         ));
+    }
+    // Every id is below N and there are N lines, so the ids are 0..N exactly when none repeats;
+    // of the repeats, the one met first in the file is reported.
+    discs.sort_unstable_by_key(|d| (d.id, d.no));
+    if let Some(w) = discs
+        .windows(2)
+        .filter(|w| w[0].id == w[1].id)
+        .min_by_key(|w| w[1].no)
+    {
+        return Err(Error::parse(
+            path,
+            w[1].no,
+            format!("id {} appears twice (first on line {})", w[1].id, w[0].no),
+        ));
+    }
+    let mut scene = Scene::new(l as f64, r as f64, s as u64);
+    for d in &discs {
+        scene.push(d.v[0], d.v[1], d.v[2], d.v[3]);
     }
     Ok(scene)
 }
@@ -210,9 +310,9 @@ pub fn parse_scene(path: &Path, text: &str) -> Result<Scene> {
 pub struct TraceReader<'a> {
     path: &'a Path,
     input: &'a Scene,
-    lines: std::iter::Peekable<
-        std::iter::Enumerate<std::io::Lines<std::io::BufReader<std::fs::File>>>,
-    >,
+    lines: Lines<'a, std::io::BufReader<std::fs::File>>,
+    /// The line read ahead (the first of the next step), if any.
+    ahead: Option<(usize, String)>,
     next_step: u64,
     last_no: usize,
 }
@@ -229,15 +329,12 @@ pub struct TraceStep {
 
 /// Open a trace written for `input` (which gives N, L, r and S).
 pub fn read_trace<'a>(path: &'a Path, input: &'a Scene) -> Result<TraceReader<'a>> {
-    use std::io::BufRead;
     let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     Ok(TraceReader {
         path,
         input,
-        lines: std::io::BufReader::with_capacity(1 << 20, f)
-            .lines()
-            .enumerate()
-            .peekable(),
+        lines: Lines::new(path, std::io::BufReader::with_capacity(1 << 20, f)),
+        ahead: None,
         next_step: 1,
         last_no: 0,
     })
@@ -298,17 +395,17 @@ impl TraceReader<'_> {
         scene.vy = vec![f64::NAN; n];
         let mut counts = vec![0u32; n];
         let mut lines_seen = 0usize;
-        while let Some((i, line)) = self.lines.peek() {
-            let no = i + 1;
-            let line = match line {
-                Ok(l) => l.clone(),
-                Err(e) => return Err(Error::parse(self.path, no, format!("unreadable line: {e}"))),
-            };
+        loop {
+            if self.ahead.is_none() {
+                self.ahead = self.lines.next_line()?.map(|(no, l)| (no, l.to_string()));
+            }
+            let Some((no, line)) = &self.ahead else { break };
+            let no = *no;
             if line.trim().is_empty() {
-                self.lines.next();
+                self.ahead = None;
                 continue;
             }
-            let (s, id, v) = self.parse_line(no, &line)?;
+            let (s, id, v) = self.parse_line(no, line)?;
             if s != step {
                 if lines_seen > 0 && s == step + 1 {
                     break;
@@ -319,8 +416,17 @@ impl TraceReader<'_> {
                     format!("expected step {step} here, found step {s}"),
                 ));
             }
+            if lines_seen == n {
+                // More lines than discs in one step: memory stays O(N), and the extra line
+                // is the error.
+                return Err(Error::parse(
+                    self.path,
+                    no,
+                    format!("step {step} has more than its {n} lines"),
+                ));
+            }
             self.last_no = no;
-            self.lines.next();
+            self.ahead = None;
             lines_seen += 1;
             counts[id] += 1;
             scene.x[id] = v[0];
@@ -347,7 +453,7 @@ impl TraceReader<'_> {
         }
         // A short step followed by the next one is the validator's to report (ids missing);
         // a short step at the end of the file is a cut-off trace.
-        if lines_seen < n && self.lines.peek().is_none() {
+        if lines_seen < n && self.ahead.is_none() {
             return Err(Error::parse(
                 self.path,
                 self.last_no,

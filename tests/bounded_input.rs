@@ -1,0 +1,167 @@
+//! Any input, endless or huge, ends with a clear error (or a result) in memory that follows
+//! the N it declares: scenes, traces and study files, from `/dev/zero`, `/dev/urandom`,
+//! files that declare far more discs than they hold, and endless blank lines. And property
+//! tests: arbitrary bytes into every reader never panic and never hang.
+
+mod common;
+use collide::format::{parse_scene, read_trace};
+use collide::scene::Scene;
+use common::*;
+use proptest::prelude::*;
+use std::path::Path;
+
+/// Peak resident memory of a child process, from `/usr/bin/time` where it exists.
+fn peak_kb(args: &[&str]) -> (std::process::Output, Option<u64>) {
+    let time = Path::new("/usr/bin/time");
+    if !time.exists() {
+        return (collide(args), None);
+    }
+    let o = std::process::Command::new(time)
+        .args(["-f", "PEAK %M"])
+        .arg(env!("CARGO_BIN_EXE_collide"))
+        .args(args)
+        .output()
+        .unwrap();
+    let kb = String::from_utf8_lossy(&o.stderr)
+        .lines()
+        .find_map(|l| l.strip_prefix("PEAK ").and_then(|v| v.trim().parse().ok()));
+    (o, kb)
+}
+
+#[test]
+fn endless_and_huge_inputs_end_with_an_error_in_little_memory() {
+    let dir = tmpdir("bounded");
+    let big = dir.join("big.in");
+    std::fs::write(&big, "2000000000\n10\n1\n3\n0 1 1 1 1\n").unwrap();
+    let blank = dir.join("blank.in");
+    std::fs::write(&blank, format!("5\n10\n1\n3\n{}", "\n".repeat(200_000))).unwrap();
+    let study = dir.join("huge.toml");
+    std::fs::write(&study, format!("name = \"x\"\n# {}\n", "y".repeat(2 << 20))).unwrap();
+    let small = dir.join("ok.in");
+    std::fs::write(&small, "1\n10\n1\n3\n0 5 5 0 0\n").unwrap();
+    let (s1, s2) = (
+        dir.join("s").to_str().unwrap().to_string(),
+        dir.join("s2").to_str().unwrap().to_string(),
+    );
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["run", "/dev/zero"],
+            "/dev/zero:1: line longer than 4096 bytes",
+        ),
+        (
+            vec!["run", "/dev/urandom"],
+            "/dev/urandom:1: the file is not text",
+        ),
+        (vec!["/dev/zero", "2"], "/dev/zero:1: line longer"),
+        (vec!["run", big.to_str().unwrap()], "the file has only 1"),
+        (vec!["run", blank.to_str().unwrap()], "blank lines"),
+        (
+            vec!["check", small.to_str().unwrap(), "/dev/zero"],
+            "/dev/zero:1: line longer",
+        ),
+        (
+            vec!["sweep", "/dev/zero", "--out", &s1],
+            "at most 1048576 bytes",
+        ),
+        (
+            vec!["sweep", study.to_str().unwrap(), "--out", &s2],
+            "at most 1048576 bytes",
+        ),
+    ];
+    for (args, msg) in cases {
+        let (o, kb) = peak_kb(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(msg), "{args:?}: {}", stderr(&o));
+        // A few MB for the program itself; nothing that grows with the input.
+        if let Some(kb) = kb {
+            assert!(kb < 64 * 1024, "{args:?} peaked at {kb} KB");
+        }
+    }
+}
+
+#[test]
+fn a_trace_with_more_lines_than_discs_in_a_step_is_refused() {
+    let dir = tmpdir("bounded-trace");
+    let input = dir.join("two.in");
+    std::fs::write(&input, "2\n10\n1\n1\n0 2 2 0 0\n1 6 6 0 0\n").unwrap();
+    let trace = dir.join("t.trace");
+    let line = "1 0 2.00000000 2.00000000 0.00000000 0.00000000\n";
+    std::fs::write(&trace, line.repeat(1000)).unwrap();
+    let o = collide(&["check", input.to_str().unwrap(), trace.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("t.trace:3: step 1 has more than its 2 lines"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+fn scene_text_strategy() -> impl Strategy<Value = Vec<u8>> {
+    // Near-valid scenes mutated, and plain garbage: most failures live next to valid input.
+    let valid = "3\n100\n2\n4\n0 10 10 1 0\n2 50 50 -1 0.5\n1 90 90 0 -2\n";
+    prop_oneof![
+        proptest::collection::vec(any::<u8>(), 0..400),
+        (proptest::collection::vec((0usize..80, any::<u8>()), 0..6)).prop_map(move |edits| {
+            let mut b = valid.as_bytes().to_vec();
+            for (at, byte) in edits {
+                let at = at.min(b.len());
+                if byte % 3 == 0 && at < b.len() {
+                    b.remove(at);
+                } else {
+                    b.insert(at, byte);
+                }
+            }
+            b
+        }),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
+
+    /// The scene reader: a scene or an error with a line inside the input, never a panic.
+    #[test]
+    fn the_scene_reader_never_panics(bytes in scene_text_strategy()) {
+        let text = String::from_utf8_lossy(&bytes);
+        match parse_scene(Path::new("fuzz.in"), &text) {
+            Ok(s) => prop_assert!(s.x.iter().chain(&s.vx).all(|v| v.is_finite())),
+            Err(e) => {
+                let msg = e.to_string();
+                prop_assert!(msg.starts_with("fuzz.in:"), "{}", msg);
+                prop_assert_eq!(e.exit_code(), 2);
+            }
+        }
+    }
+
+    /// The trace reader on arbitrary bytes: steps or an error, never a panic, and it ends.
+    #[test]
+    fn the_trace_reader_never_panics(bytes in proptest::collection::vec(any::<u8>(), 0..600), lines in proptest::collection::vec("[0-9 .\\-]{0,60}", 0..12)) {
+        let dir = std::env::temp_dir().join(format!("collide-fuzz-trace-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join(format!("t{}.trace", bytes.len() * 31 + lines.len()));
+        let mut data = lines.join("\n").into_bytes();
+        data.extend_from_slice(&bytes);
+        std::fs::write(&p, &data).unwrap();
+        let mut input = Scene::new(10.0, 1.0, 3);
+        input.push(2.0, 2.0, 0.0, 0.0);
+        input.push(6.0, 6.0, 0.0, 0.0);
+        let mut r = read_trace(&p, &input).unwrap();
+        let mut steps = 0;
+        while let Ok(Some(_)) = r.next_step() {
+            steps += 1;
+            prop_assert!(steps <= 3);
+        }
+    }
+
+    /// The study parser on arbitrary text: a study or an error naming the file.
+    #[test]
+    fn the_study_parser_never_panics(text in "[a-z_=\\[\\]\"0-9, .\\n#:-]{0,300}") {
+        let dir = std::env::temp_dir().join(format!("collide-fuzz-study-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join(format!("s{}.toml", text.len()));
+        std::fs::write(&p, &text).unwrap();
+        if let Err(e) = collide::experiment::study::Study::load(&p) {
+            prop_assert!(e.to_string().contains(".toml"), "{}", e);
+        }
+    }
+}
