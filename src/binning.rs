@@ -16,8 +16,8 @@ use std::sync::atomic::Ordering::Relaxed;
 /// cell's key. `src` is in the previous step's cell order, so a block of indices covers a
 /// compact block of keys and the workers' `fetch_add`s rarely meet on one cache line.
 ///
-/// Sets `ctl.moved[step % 2]` if a disc left the cell it had in the previous order (always
-/// before the first sort, when there is no previous order).
+/// Sets `ctl.moved[step % 2]` if a disc left the cell it had in the previous order (always in
+/// the run's first step, when there is no previous order).
 ///
 /// `alone`: no other thread counts in this step (a team or a pool of one thread). A plain
 /// load and store then give the same counts and ranks as `fetch_add`, without its locked
@@ -29,7 +29,7 @@ pub fn move_and_count<R: Real>(
     step: u64,
     alone: bool,
 ) {
-    let mut left = step == 1;
+    let mut left = step == w.first_step;
     for i in ids {
         // SAFETY: move phase: each worker owns a disjoint block of indices of `src`; no one
         // else reads or writes them, or `key_of` and `rank` at them, until the next barrier.
@@ -71,7 +71,7 @@ pub fn count_keys<R: Real>(
     alone: bool,
     fresh: bool,
 ) {
-    let mut left = step == 1 || fresh;
+    let mut left = step == w.first_step || fresh;
     for i in ids {
         // SAFETY: count phase: as in the move, each worker owns a disjoint block of indices.
         unsafe {

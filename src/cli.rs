@@ -3,6 +3,7 @@
 
 use crate::engine::{EngineKind, OnCap, RunConfig, Shortcut, Shortcuts};
 use crate::error::{Error, Result};
+use crate::format::checkpoint::Resume;
 use crate::format::{AtomicFile, read_scene, read_trace, write_state};
 use crate::real::Precision;
 use crate::resolve::{RowSchedule, StrategyKind, SubpassSync, Sweep};
@@ -206,6 +207,14 @@ struct RunArgs {
     /// sub-pass, row, candidates, collisions. Input for `experiments/schedsim.py`.
     #[arg(long)]
     task_log: Option<PathBuf>,
+    /// Write the state, at full precision and in the engine's order, to this file when the run
+    /// is interrupted (SIGINT, SIGTERM) and, with --every, every K steps; `collide run FILE`
+    /// continues it to exactly the bytes of a run never stopped.
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// With --checkpoint: also every K steps.
+    #[arg(long)]
+    every: Option<u64>,
     /// MPI engine: fixed strips of equal rows, or strips moved by load (discs and the
     /// resolution cost of each row) when the balance drifts.
     #[arg(long, value_enum, default_value_t = crate::decompose::StripMode::Balance)]
@@ -320,6 +329,17 @@ impl RunArgs {
                 self.balance_every, self.balance_threshold
             )));
         }
+        if self.every.is_some() && self.checkpoint.is_none() {
+            return Err(Error::Usage("--every K needs --checkpoint FILE".into()));
+        }
+        if self.every == Some(0) {
+            return Err(Error::Usage("--every must be at least 1".into()));
+        }
+        if self.checkpoint.is_some() && self.substeps > 1 {
+            return Err(Error::Usage(
+                "--checkpoint saves whole steps of the exact model; not with --substeps".into(),
+            ));
+        }
         if self.precision != Precision::F64 && self.engine == EngineKind::Reference {
             return Err(Error::Usage(
                 "--precision f32 runs the pinned and rayon engines; the reference engine is the f64 yardstick".into(),
@@ -354,6 +374,14 @@ impl RunArgs {
                 every: self.balance_every,
                 threshold: self.balance_threshold,
             },
+            resume: None,
+            checkpoint: self
+                .checkpoint
+                .clone()
+                .map(|path| crate::config::CheckpointPlan {
+                    path,
+                    every: self.every,
+                }),
         })
     }
 }
@@ -368,14 +396,44 @@ fn preset_params(name: &str) -> Result<GenParams> {
     })
 }
 
-fn load_scene(a: &RunArgs) -> Result<Scene> {
+/// The scene to run: an input file, a checkpoint (with where to resume), or a preset.
+fn load_scene(a: &RunArgs) -> Result<(Scene, Option<Resume>)> {
     match (&a.input, &a.preset) {
-        (Some(p), _) => read_scene(p),
-        (None, Some(name)) => Ok(scenegen::generate(&preset_params(name)?)),
+        (Some(p), _) => read_input(p),
+        (None, Some(name)) => Ok((scenegen::generate(&preset_params(name)?), None)),
         (None, None) => Err(Error::Usage(
             "collide run needs an INPUT file or --preset NAME".into(),
         )),
     }
+}
+
+/// An input file or a checkpoint (told apart by its first line).
+fn read_input(p: &std::path::Path) -> Result<(Scene, Option<Resume>)> {
+    if crate::format::checkpoint::is_checkpoint(p) {
+        let (scene, resume) = crate::format::checkpoint::read_checkpoint(p)?;
+        Ok((scene, Some(resume)))
+    } else {
+        Ok((read_scene(p)?, None))
+    }
+}
+
+/// The settings of a run that resumes `resume` (if any): refuses what a checkpoint cannot
+/// carry on, and lets an interrupt wait for the step's end when checkpoints are written.
+fn resume_config(mut cfg: RunConfig, resume: Option<Resume>) -> Result<RunConfig> {
+    if resume.is_some() && cfg.substeps > 1 {
+        return Err(Error::Usage(
+            "a checkpoint continues the exact model; not with --substeps".into(),
+        ));
+    }
+    if let Some(r) = &resume {
+        // The checkpoint's type is the run's: the same bits need the same arithmetic.
+        cfg.precision = r.precision;
+    }
+    cfg.resume = resume.map(std::sync::Arc::new);
+    if cfg.checkpoint.is_some() {
+        crate::interrupt::defer();
+    }
+    Ok(cfg)
 }
 
 fn cmd_run(a: &RunArgs) -> Result<()> {
@@ -389,7 +447,8 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     if a.engine == EngineKind::Mpi {
         return cmd_run_mpi(a, &cfg);
     }
-    let mut scene = load_scene(a)?;
+    let (mut scene, resume) = load_scene(a)?;
+    let cfg = resume_config(cfg, resume)?;
     warn_precision(&scene, &cfg)?;
     let out = run::simulate(&mut scene, a.engine, &cfg, a.trace.as_deref(), a.check)?;
     write_run_files(a, &cfg, &scene, &out)
@@ -401,15 +460,19 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
 fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
     use crate::engine::mpi;
     let (rank, ranks) = mpi::init(cfg.stats, cfg.threads)?;
-    let mut scene = mpi::share_scene(|| {
-        let scene = load_scene(a)?;
+    let (mut scene, resume) = mpi::share_scene(|| {
+        let (scene, resume) = load_scene(a)?;
         warn_precision(&scene, cfg)?;
         // Files rank 0 will write: refuse an unwritable one before any rank starts.
-        for path in [&a.out, &a.trace, &a.stats_json].into_iter().flatten() {
+        for path in [&a.out, &a.trace, &a.stats_json, &a.checkpoint]
+            .into_iter()
+            .flatten()
+        {
             drop(AtomicFile::create(path)?);
         }
-        Ok(scene)
+        Ok((scene, resume))
     })?;
+    let cfg = &resume_config(cfg.clone(), resume)?;
     if rank == 0 {
         let lay = crate::world::Layout::new(&scene, cfg)?;
         if ranks > lay.sdy {
@@ -663,8 +726,8 @@ fn cmd_course(input: &str, threads: &str) -> Result<()> {
     })?;
     let mut a = RunArgs::defaults();
     a.threads = Some(threads);
-    let cfg = a.config()?;
-    let mut scene = read_scene(std::path::Path::new(input))?;
+    let (mut scene, resume) = read_input(std::path::Path::new(input))?;
+    let cfg = resume_config(a.config()?, resume)?;
     run::simulate(&mut scene, EngineKind::Pinned, &cfg, None, false)?;
     let mut buf = Vec::with_capacity(scene.n() * 64);
     for i in 0..scene.n() {
@@ -708,9 +771,12 @@ fn is_course_input(arg: &str) -> bool {
 pub fn main() -> i32 {
     // An interrupted run leaves no temporary output behind (exit 130, as shells expect).
     let _ = ctrlc::set_handler(|| {
-        crate::format::remove_pending();
-        eprintln!("collide: interrupted; no output written");
-        std::process::exit(130);
+        // With --checkpoint the run stops at the end of its step, after saving it.
+        if crate::interrupt::on_signal() {
+            crate::format::remove_pending();
+            eprintln!("collide: interrupted; no output written");
+            std::process::exit(130);
+        }
     });
     let args: Vec<String> = std::env::args().collect();
     let result = match args.len() {

@@ -70,6 +70,42 @@ pub struct RunConfig {
     pub shortcuts: Shortcuts,
     /// How the MPI engine keeps its strips.
     pub strips: crate::decompose::StripPolicy,
+    /// Continue a checkpointed run: its step, disc order and tolerance.
+    pub resume: Option<std::sync::Arc<crate::format::checkpoint::Resume>>,
+    /// Write checkpoints (on interrupt, and every K steps).
+    pub checkpoint: Option<CheckpointPlan>,
+}
+
+/// Where and when checkpoints are written.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CheckpointPlan {
+    /// The checkpoint file (replaced atomically each time).
+    pub path: std::path::PathBuf,
+    /// Every this many steps, besides on an interrupt.
+    pub every: Option<u64>,
+}
+
+impl CheckpointPlan {
+    /// Whether a checkpoint is due after `step`: every K steps, or when interrupted.
+    pub fn due(&self, step: u64) -> bool {
+        self.every.is_some_and(|k| step.is_multiple_of(k)) || crate::interrupt::requested()
+    }
+}
+
+impl RunConfig {
+    /// The first step this run runs (after the checkpoint it resumes from, if any).
+    pub fn first_step(&self) -> u64 {
+        self.resume.as_ref().map_or(1, |r| r.step + 1)
+    }
+
+    /// The approach tolerance an engine in `R` resolves `scene` with: the checkpoint's, when
+    /// resuming (f32 derives it from the speeds at the start of the whole run).
+    pub fn engine_tolerance<R: crate::real::Real>(&self, scene: &crate::scene::Scene) -> f64 {
+        match &self.resume {
+            Some(r) => r.tolerance,
+            None => crate::real::engine_tolerance::<R>(self.tolerance, scene),
+        }
+    }
 }
 
 /// Work the parallel engines derive from the scene instead of always doing it. Each is on by
@@ -160,6 +196,8 @@ impl Default for RunConfig {
             precision: crate::real::Precision::F64,
             shortcuts: Shortcuts::default(),
             strips: crate::decompose::StripPolicy::default(),
+            resume: None,
+            checkpoint: None,
         }
     }
 }

@@ -30,6 +30,8 @@ pub enum Error {
     Invalid(String),
     /// A bad combination of options or settings.
     Usage(String),
+    /// The run was interrupted (SIGINT, SIGTERM); the message says what was saved.
+    Interrupted(String),
     /// The error another MPI rank stopped with (every rank ends with the same message and
     /// exit code).
     Rank {
@@ -59,7 +61,8 @@ impl Error {
     }
 
     /// The process exit code for this error: 2 for bad input or usage, 3 for a run that did not
-    /// converge (or was too dense to hold), 4 for a failed validation, 1 for I/O.
+    /// converge (or was too dense to hold), 4 for a failed validation, 130 for an interrupt,
+    /// 1 for I/O.
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Io { .. } => 1,
@@ -67,6 +70,7 @@ impl Error {
             Error::NonConvergence(_) | Error::TooDense(_) => 3,
             Error::Invalid(_) => 4,
             Error::Rank { code, .. } => *code,
+            Error::Interrupted(_) => 130,
         }
     }
 }
@@ -81,6 +85,7 @@ impl fmt::Display for Error {
             Error::Invalid(msg) => write!(f, "validation failed: {msg}"),
             Error::Usage(msg) => write!(f, "{msg}"),
             Error::Rank { msg, .. } => write!(f, "{msg}"),
+            Error::Interrupted(msg) => write!(f, "interrupted: {msg}"),
         }
     }
 }

@@ -71,6 +71,7 @@ pub mod experiment;
 pub mod format;
 pub mod governor;
 pub mod grid;
+pub mod interrupt;
 pub mod model;
 pub mod real;
 pub mod render;

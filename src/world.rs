@@ -357,6 +357,9 @@ pub struct World<'a, R = f64> {
     pub max_pairs: u64,
     /// The shortcuts in force.
     pub shortcuts: Shortcuts,
+    /// The first step of this run (1, or the step after the checkpoint it resumes): it always
+    /// sorts, since the disc set has no cell order of this run yet.
+    pub first_step: u64,
 
     scene: *const Scene,
     /// Scene arrays, by id.
@@ -412,22 +415,25 @@ unsafe impl<R: Real> Sync for World<'_, R> {}
 
 impl<'a, R: Real> World<'a, R> {
     /// Views of `scene` and `buf`, with the scene copied (rounded to `R`) into the source set
-    /// of step 1. The scene's vectors must not be resized while the world lives.
+    /// of the first step, in id order or, resuming a checkpoint, in `cfg`'s saved order. The
+    /// scene's vectors must not be resized while the world lives.
     pub fn new(
         scene: &'a mut Scene,
         buf: &'a mut Buffers<R>,
         lay: &'a Layout,
+        cfg: &RunConfig,
         tol: f64,
-        max_pairs: u64,
-        shortcuts: Shortcuts,
     ) -> Self {
+        let (max_pairs, shortcuts) = (cfg.pair_limit(scene.n()), cfg.shortcuts);
         let n = scene.n();
         let first = &mut buf.sets[0];
-        for i in 0..n {
-            first.x[i] = R::from_f64(scene.x[i]);
-            first.y[i] = R::from_f64(scene.y[i]);
-            first.v[i] = [R::from_f64(scene.vx[i]), R::from_f64(scene.vy[i])];
-            first.id[i] = i as u32;
+        let order = cfg.resume.as_ref().map(|r| &r.order[..]);
+        for k in 0..n {
+            let i = order.map_or(k, |o| o[k] as usize);
+            first.x[k] = R::from_f64(scene.x[i]);
+            first.y[k] = R::from_f64(scene.y[i]);
+            first.v[k] = [R::from_f64(scene.vx[i]), R::from_f64(scene.vy[i])];
+            first.id[k] = i as u32;
         }
         let (r, l) = (R::from_f64(scene.r), R::from_f64(scene.l));
         let tol = R::from_f64(tol);
@@ -440,6 +446,7 @@ impl<'a, R: Real> World<'a, R> {
             n,
             max_pairs,
             shortcuts,
+            first_step: cfg.first_step(),
             scene: ptr,
             x: SharedSlice::new(&mut scene.x),
             y: SharedSlice::new(&mut scene.y),

@@ -472,3 +472,128 @@ fn a_sweep_launches_mpirun_for_each_rank_count_and_records_it() {
     );
     assert_eq!(rows.len(), 4, "{csv}");
 }
+
+#[test]
+fn a_checkpoint_of_one_rank_count_continues_on_another() {
+    let dir = tmpdir("mpi-checkpoint");
+    let s = generate(&GenParams {
+        n: 2500,
+        l: 2600,
+        r: 24,
+        steps: 24,
+        vmin: 2.0,
+        vmax: 5.0,
+        seed: 21,
+    });
+    let input = write_scene(&dir, "rush.in", &s);
+    let i = input.to_str().unwrap();
+    let full = dir.join("full.out");
+    collide_ok(&["run", i, "-t", "2", "-q", "--out", full.to_str().unwrap()]);
+    let want = std::fs::read(&full).unwrap();
+    // Saved by 2 ranks after step 16, continued by 3 ranks x 2 threads, and by the pinned
+    // engine; and saved by the pinned engine, continued by 4 ranks.
+    let ck = dir.join("mpi.ck");
+    let o = mpirun(
+        2,
+        &[
+            "run",
+            i,
+            "--engine",
+            "mpi",
+            "-t",
+            "1",
+            "-q",
+            "--checkpoint",
+            ck.to_str().unwrap(),
+            "--every",
+            "8",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        std::fs::read_to_string(&ck)
+            .unwrap()
+            .contains("\nstep 24\n")
+    );
+    let o = mpirun(
+        2,
+        &[
+            "run",
+            i,
+            "--engine",
+            "mpi",
+            "-t",
+            "1",
+            "-q",
+            "--checkpoint",
+            ck.to_str().unwrap(),
+            "--every",
+            "16",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.join("cont.out");
+    let o = mpirun(
+        3,
+        &[
+            "run",
+            ck.to_str().unwrap(),
+            "--engine",
+            "mpi",
+            "-t",
+            "2",
+            "-q",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        std::fs::read(&out).unwrap() == want,
+        "mpi 2 ranks, then 3 ranks"
+    );
+    collide_ok(&[
+        "run",
+        ck.to_str().unwrap(),
+        "-t",
+        "3",
+        "-q",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        std::fs::read(&out).unwrap() == want,
+        "mpi 2 ranks, then pinned"
+    );
+    let ck2 = dir.join("pinned.ck");
+    collide_ok(&[
+        "run",
+        i,
+        "-t",
+        "2",
+        "-q",
+        "--checkpoint",
+        ck2.to_str().unwrap(),
+        "--every",
+        "10",
+    ]);
+    let o = mpirun(
+        4,
+        &[
+            "run",
+            ck2.to_str().unwrap(),
+            "--engine",
+            "mpi",
+            "-t",
+            "1",
+            "-q",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        std::fs::read(&out).unwrap() == want,
+        "pinned, then mpi 4 ranks"
+    );
+}

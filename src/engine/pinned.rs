@@ -70,11 +70,11 @@ impl PinnedEngine {
         let lay = Layout::new(scene, &self.cfg)?;
         let mut buf = Buffers::<R>::new(scene.n(), &lay, threads);
         let steps = scene.steps;
-        let max_pairs = self.cfg.pair_limit(scene.n());
         let scene_n = scene.n();
-        let tol = crate::real::engine_tolerance::<R>(self.cfg.tolerance, scene);
-        let world = World::new(scene, &mut buf, &lay, tol, max_pairs, self.cfg.shortcuts);
-        let need_state = obs.needs_state();
+        let tol = self.cfg.engine_tolerance::<R>(scene);
+        let world = World::new(scene, &mut buf, &lay, &self.cfg, tol);
+        // A checkpoint is written from the state in id order, so it needs the write-back.
+        let need_state = obs.needs_state() || self.cfg.checkpoint.is_some();
         let strategy = crate::resolve::make::<R>(&self.cfg, scene_n);
         let ctx = Ctx {
             w: &world,
@@ -206,7 +206,7 @@ fn worker<R: Real>(
     // `progress`, which therefore never need resetting.
     let mut sub_base = 0u64;
     let mut order = Order::default();
-    for step in 1..=*steps {
+    for step in cfg.first_step()..=*steps {
         clock.restart();
         let cur = (step % 2) as usize;
         let src = w.set(order.moved());

@@ -52,16 +52,10 @@ impl RayonEngine {
         let chunks = 4 * threads;
         let mut buf = Buffers::<R>::new(scene.n(), &lay, chunks);
         let steps = scene.steps;
-        let tol = crate::real::engine_tolerance::<R>(cfg.tolerance, scene);
-        let w = World::new(
-            scene,
-            &mut buf,
-            &lay,
-            tol,
-            cfg.pair_limit(scene.n()),
-            cfg.shortcuts,
-        );
-        let need_state = obs.needs_state();
+        let tol = cfg.engine_tolerance::<R>(scene);
+        let w = World::new(scene, &mut buf, &lay, cfg, tol);
+        // A checkpoint is written from the state in id order, so it needs the write-back.
+        let need_state = obs.needs_state() || cfg.checkpoint.is_some();
         let n_discs = w.n;
         let mut lead = Lead {
             obs,
@@ -72,7 +66,7 @@ impl RayonEngine {
         let strategy = &*strategy;
         let (n, nkeys, sd) = (w.n, lay.keys(), lay.sdy);
         let mut order = Order::default();
-        for step in 1..=steps {
+        for step in cfg.first_step()..=steps {
             // One fork-join region per step; the observer runs outside it, on this thread.
             let outcome = pool.install(|| {
                 let src = w.set(order.moved());

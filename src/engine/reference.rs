@@ -32,9 +32,11 @@ impl Engine for ReferenceEngine {
         let mut bins = Bins::default();
         let mut pairs: Vec<(u32, u32)> = Vec::new();
         let mut walls: Vec<u32> = Vec::new();
-        let (r, l, tol) = (s.r, s.l, self.cfg.tolerance);
+        let (r, l, tol) = (s.r, s.l, self.cfg.engine_tolerance::<f64>(s));
         let limit = self.cfg.pair_limit(s.n());
-        for step in 1..=s.steps {
+        // Its order is derived from the positions every step, so a checkpoint's is id order.
+        let ids: Vec<u32> = (0..s.n() as u32).collect();
+        for step in self.cfg.first_step()..=s.steps {
             for i in 0..s.n() {
                 s.x[i] += s.vx[i];
                 s.y[i] += s.vy[i];
@@ -121,6 +123,9 @@ impl Engine for ReferenceEngine {
                 rebinned: true,
             };
             obs.after_step(s, &info)?;
+            if let Some(plan) = self.cfg.checkpoint.as_ref().filter(|p| p.due(step)) {
+                super::step::checkpoint(plan, s, step, &ids, tol, self.cfg.precision)?;
+            }
         }
         Ok(RunStats::default())
     }

@@ -34,6 +34,34 @@ pub struct Lead<'o> {
     pub error: Option<Error>,
 }
 
+/// Write the checkpoint of `plan` after `step`; an interrupt that asked for it then ends the
+/// run (as an error, so every driver stops the same way).
+pub fn checkpoint(
+    plan: &crate::config::CheckpointPlan,
+    scene: &crate::scene::Scene,
+    step: u64,
+    order: &[u32],
+    tolerance: f64,
+    precision: crate::real::Precision,
+) -> Result<()> {
+    crate::format::checkpoint::write_checkpoint(
+        &plan.path, scene, step, order, tolerance, precision,
+    )?;
+    if crate::interrupt::requested() {
+        return Err(checkpoint_done(plan, step));
+    }
+    Ok(())
+}
+
+/// The error that ends a run interrupted after its checkpoint of `step` was written.
+pub fn checkpoint_done(plan: &crate::config::CheckpointPlan, step: u64) -> Error {
+    Error::Interrupted(format!(
+        "the state after step {step} is in {} (continue with `collide run {}`)",
+        plan.path.display(),
+        plan.path.display()
+    ))
+}
+
 impl Lead<'_> {
     /// Finish step `step`. Must run while no worker writes the scene or the arenas (after the
     /// write-back barrier). Sets `w.ctl.abort` if the run must stop.
@@ -100,6 +128,14 @@ impl Lead<'_> {
         }
         if let Err(e) = self.obs.after_step(scene, &info) {
             self.fail(w, e);
+            return;
+        }
+        if let Some(plan) = cfg.checkpoint.as_ref().filter(|p| p.due(step)) {
+            // SAFETY: the order of this step's set is only read after resolution.
+            let order = unsafe { w.set(set).id.slice(0..w.n) };
+            if let Err(e) = checkpoint(plan, scene, step, order, w.tol.to_f64(), cfg.precision) {
+                self.fail(w, e);
+            }
         }
     }
 

@@ -1,9 +1,10 @@
 //! File formats of `MODEL.md`: the input scene, the final-state output and the trace.
 
+pub mod checkpoint;
 mod read;
 mod write;
 
-pub use read::{TraceReader, TraceStep, parse_scene, read_scene, read_trace};
+pub use read::{Lines, MAX_LINE, TraceReader, TraceStep, parse_scene, read_scene, read_trace};
 pub use write::{
     AtomicFile, TraceFormat, TraceWriter, format_disc_line, npy_header, remove_pending, write_state,
 };

@@ -45,6 +45,7 @@ use crate::binning;
 use crate::decompose::{StripMode, StripPolicy, Strips};
 use crate::detect::detect_row;
 use crate::error::{Error, Result};
+use crate::format::checkpoint::Resume;
 use crate::real::{Precision, Real};
 use crate::resolve::{Strategy, StrategyKind, runs_on, subpass_stamp};
 use crate::scene::Scene;
@@ -160,20 +161,22 @@ pub fn agree(result: Result<()>) -> Result<()> {
     })?
 }
 
-/// Rank 0's scene on every rank (rank 0 reads it with `load`; a failure there is every
-/// rank's failure, with the same message and exit code).
-pub fn share_scene(load: impl FnOnce() -> Result<Scene>) -> Result<Scene> {
+/// Rank 0's scene (and the checkpoint it resumes, if any) on every rank: rank 0 reads it with
+/// `load`; a failure there is every rank's failure, with the same message and exit code.
+pub fn share_scene(
+    load: impl FnOnce() -> Result<(Scene, Option<Resume>)>,
+) -> Result<(Scene, Option<Resume>)> {
     let rank = with_comm(|c| c.rank)?;
-    let mut scene = None;
-    let loaded = if rank == 0 {
-        load().map(|s| scene = Some(s))
+    let mut loaded = None;
+    let read = if rank == 0 {
+        load().map(|s| loaded = Some(s))
     } else {
         Ok(())
     };
-    agree(loaded)?;
+    agree(read)?;
     with_comm(|c| {
         let mut buf = Vec::new();
-        if let Some(s) = &scene {
+        if let Some((s, resume)) = &loaded {
             let mut p = Pack::default();
             p.u64(s.n() as u64);
             p.f64(s.l);
@@ -185,10 +188,18 @@ pub fn share_scene(load: impl FnOnce() -> Result<Scene>) -> Result<Scene> {
                 p.f64(s.vx[i]);
                 p.f64(s.vy[i]);
             }
+            if let Some(r) = resume {
+                p.u64(r.step);
+                p.f64(r.tolerance);
+                p.u32(u32::from(r.precision == crate::real::Precision::F32));
+                for &id in &r.order {
+                    p.u32(id);
+                }
+            }
             buf = p.0;
         }
         c.broadcast(&mut buf);
-        if let Some(s) = scene {
+        if let Some(s) = loaded {
             return s;
         }
         let mut u = Unpack::new(&buf);
@@ -199,7 +210,17 @@ pub fn share_scene(load: impl FnOnce() -> Result<Scene>) -> Result<Scene> {
             let (x, y, vx, vy) = (u.f64(), u.f64(), u.f64(), u.f64());
             s.push(x, y, vx, vy);
         }
-        s
+        let resume = (!u.done()).then(|| Resume {
+            step: u.u64(),
+            tolerance: u.f64(),
+            precision: if u.u32() == 1 {
+                crate::real::Precision::F32
+            } else {
+                crate::real::Precision::F64
+            },
+            order: (0..n).map(|_| u.u32()).collect(),
+        });
+        (s, resume)
     })
 }
 
@@ -365,6 +386,9 @@ struct Ctx<'w, 'a, R: Real> {
     row_work: Vec<AtomicU64>,
     /// The core each worker got, published before the first barrier.
     cores: Vec<AtomicUsize>,
+    /// Each id's place in the order the run starts from, when that is a checkpoint's (None:
+    /// id order).
+    start_rank: Option<Vec<u32>>,
 }
 
 const NO_CORE: usize = usize::MAX;
@@ -394,19 +418,20 @@ fn run_in<R: Real>(
     let n = scene.n();
     let mut buf = Buffers::<R>::new(n, &lay, threads);
     let steps = scene.steps;
-    let tol = crate::real::engine_tolerance::<R>(cfg.tolerance, scene);
-    // Rank 0 decides whether the state is needed every step (its observer); the others follow.
-    let mut flag = vec![u8::from(obs.needs_state())];
+    let tol = cfg.engine_tolerance::<R>(scene);
+    // Rank 0 decides whether the state is needed every step (its observer, or checkpoints);
+    // the others follow.
+    let mut flag = vec![u8::from(obs.needs_state() || cfg.checkpoint.is_some())];
     if comm.rank != 0 {
         flag[0] = 0;
     }
     comm.max_u8(&mut flag);
     let need_state = flag[0] != 0;
     let strips = Strips::equal(lay.sdy, comm.size);
-    let world = World::new(scene, &mut buf, &lay, tol, cfg.pair_limit(n), cfg.shortcuts);
+    let world = World::new(scene, &mut buf, &lay, cfg, tol);
     let strategy = crate::resolve::make::<R>(cfg, n);
-    // Set 0 holds the whole scene in id order; keep this strip's discs, in id order (the
-    // order one process starts from, restricted to the strip).
+    // Set 0 holds the whole scene in the order one process starts from (id order, or a
+    // checkpoint's); keep this strip's discs, in that order.
     let me = comm.rank;
     let per_row = lay.group() * lay.sdx;
     let mut own = 0;
@@ -453,6 +478,13 @@ fn run_in<R: Real>(
         },
         row_work: (0..lay.sdy).map(|_| AtomicU64::new(0)).collect(),
         cores: (0..threads).map(|_| AtomicUsize::new(NO_CORE)).collect(),
+        start_rank: cfg.resume.as_ref().map(|r| {
+            let mut rank = vec![0u32; n];
+            for (k, &id) in r.order.iter().enumerate() {
+                rank[id as usize] = k as u32;
+            }
+            rank
+        }),
     };
     let mut lead = Lead {
         comm,
@@ -555,6 +587,7 @@ fn worker<R: Real>(
         pub_: p,
         row_work,
         cores,
+        ..
     } = ctx;
     let (t, lay) = (*t, w.lay);
     let per_row = lay.group() * lay.sdx;
@@ -575,7 +608,7 @@ fn worker<R: Real>(
     let subs = strategy.subpasses();
     let mut order = Order::default();
     let mut my_work = vec![0u64; lay.sdy];
-    for step in 1..=*steps {
+    for step in cfg.first_step()..=*steps {
         clock.restart();
         let src = w.set(order.moved());
         let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
@@ -588,7 +621,7 @@ fn worker<R: Real>(
         sync(&mut clock, Phase::Move);
         if let Some(lead) = lead.as_deref_mut() {
             // SAFETY: migrate phase: every other worker waits at the barrier below.
-            unsafe { migrate(ctx, lead, src, step == 1) };
+            unsafe { migrate(ctx, lead, src, step == cfg.first_step()) };
         }
         sync(&mut clock, Phase::Move);
         let own = p.own.load(Relaxed);
@@ -782,8 +815,9 @@ fn worker<R: Real>(
 }
 
 /// Send the discs that left the strip to their new ranks and rebuild the moved set as
-/// [arrivals from below | stayers | arrivals from above]. `first`: the moved set is the
-/// scene's id order (step 1), not a cell order, so the rebuilt set is put in id order too.
+/// [arrivals from below | stayers | arrivals from above]. `first`: the moved set is in the
+/// order the run starts from (id order, or a checkpoint's), not a cell order, so the rebuilt
+/// set is put in that order too.
 ///
 /// # Safety
 /// Worker 0, while every other worker waits at a barrier.
@@ -853,14 +887,17 @@ unsafe fn migrate<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, src: &DiscSet<R>, firs
             }
         }
         if first && fresh {
-            // One process starts from id order; each part above is in id order, so the whole
+            // One process starts from that order, and each part above is in it, so the whole
             // set must be too before the in-cell sort ranks discs by their index.
-            let mut by_id: Vec<(u32, usize)> = (0..at).map(|i| (src.id.get(i), i)).collect();
+            let start = |id: u32| ctx.start_rank.as_ref().map_or(id, |r| r[id as usize]);
+            let mut by_id: Vec<(u32, u32, usize)> = (0..at)
+                .map(|i| (start(src.id.get(i)), src.id.get(i), i))
+                .collect();
             by_id.sort_unstable();
-            let x: Vec<R> = by_id.iter().map(|&(_, i)| src.x.get(i)).collect();
-            let y: Vec<R> = by_id.iter().map(|&(_, i)| src.y.get(i)).collect();
-            let v: Vec<[R; 2]> = by_id.iter().map(|&(_, i)| src.v.get(i)).collect();
-            for (k, &(id, _)) in by_id.iter().enumerate() {
+            let x: Vec<R> = by_id.iter().map(|&(_, _, i)| src.x.get(i)).collect();
+            let y: Vec<R> = by_id.iter().map(|&(_, _, i)| src.y.get(i)).collect();
+            let v: Vec<[R; 2]> = by_id.iter().map(|&(_, _, i)| src.v.get(i)).collect();
+            for (k, &(_, id, _)) in by_id.iter().enumerate() {
                 src.x.set(k, x[k]);
                 src.y.set(k, y[k]);
                 src.v.set(k, v[k]);
@@ -1104,6 +1141,47 @@ unsafe fn observe<R: Real>(
         if let Err(e) = obs.after_step(scene, &info) {
             lead.error = Some(e);
             verdict[0] = 2;
+        }
+    }
+    if let Some(plan) = &ctx.cfg.checkpoint
+        && verdict[0] == 0
+    {
+        // An interrupt may reach only some ranks: any rank's is every rank's.
+        let mut asked = vec![u8::from(crate::interrupt::requested())];
+        lead.comm.max_u8(&mut asked);
+        if plan.every.is_some_and(|k| step.is_multiple_of(k)) || asked[0] != 0 {
+            // The global order: every rank's set, in rank order (strips follow key order).
+            let mut ids = Pack::default();
+            for i in 0..own {
+                // SAFETY: the function's contract.
+                ids.u32(unsafe { dst.id.get(i) });
+            }
+            if let Some(all) = lead.comm.gather(&ids.0) {
+                let order: Vec<u32> = all
+                    .iter()
+                    .flat_map(|b| b.chunks_exact(4))
+                    .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
+                    .collect();
+                // SAFETY: observe phase: the gathered scene is complete and nobody writes it.
+                let scene = unsafe { w.scene() };
+                let tol = w.tol.to_f64();
+                if let Err(e) = crate::format::checkpoint::write_checkpoint(
+                    &plan.path,
+                    scene,
+                    step,
+                    &order,
+                    tol,
+                    ctx.cfg.precision,
+                ) {
+                    lead.error = Some(e);
+                    verdict[0] = 2;
+                }
+            }
+            if asked[0] != 0 && verdict[0] == 0 {
+                let e = super::step::checkpoint_done(plan, step);
+                lead.error = Some(e);
+                verdict[0] = 1;
+            }
         }
     }
     lead.comm.max_u8(&mut verdict);

@@ -1,0 +1,178 @@
+//! Checkpoints: the state of a run after some step, at full precision and in the engine's own
+//! disc order, so that `collide run CHECKPOINT` continues it to exactly the bytes of the run
+//! that was never stopped (the order of resolution follows the order of the discs, so the
+//! order is part of the state).
+//!
+//! Text, one disc per line, every number as the 16 hex digits of its f64 bits:
+//! ```text
+//! collide-checkpoint 1
+//! N L r S         the scene (S: the run's total steps)
+//! step K          steps done
+//! tolerance T     the approach tolerance the engine resolved with (hex bits)
+//! precision P     f64 or f32: the engine's type (the continued run uses it)
+//! id x y vx vy    N lines, in the engine's order after step K
+//! ```
+
+use super::read::Lines;
+use crate::error::{Error, Result};
+use crate::scene::Scene;
+use std::path::Path;
+
+/// The first line of a checkpoint.
+pub const MAGIC: &str = "collide-checkpoint 1";
+
+/// Where a run resumes: what a checkpoint holds beside the scene.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Resume {
+    /// Steps already done; the run continues with step `step + 1`.
+    pub step: u64,
+    /// The engine's disc order after that step (ids, each once).
+    pub order: Vec<u32>,
+    /// The approach tolerance the engine resolved with (f32 raises it from the scene's
+    /// speeds at the start; the continued run must use the same one).
+    pub tolerance: f64,
+    /// The type the engine stored and computed in.
+    pub precision: crate::real::Precision,
+}
+
+/// Write a checkpoint of `scene` (by id) after `step`, with the engine's `order`, atomically.
+pub fn write_checkpoint(
+    path: &Path,
+    scene: &Scene,
+    step: u64,
+    order: &[u32],
+    tolerance: f64,
+    precision: crate::real::Precision,
+) -> Result<()> {
+    use std::fmt::Write as _;
+    let mut text = String::with_capacity(80 * scene.n() + 128);
+    let _ = writeln!(
+        text,
+        "{MAGIC}\n{} {} {} {}\nstep {step}\ntolerance {:016x}\nprecision {}",
+        scene.n(),
+        scene.l,
+        scene.r,
+        scene.steps,
+        tolerance.to_bits(),
+        precision.name()
+    );
+    for &id in order {
+        let i = id as usize;
+        let _ = writeln!(
+            text,
+            "{id} {:016x} {:016x} {:016x} {:016x}",
+            scene.x[i].to_bits(),
+            scene.y[i].to_bits(),
+            scene.vx[i].to_bits(),
+            scene.vy[i].to_bits()
+        );
+    }
+    let mut f = super::AtomicFile::create(path)?;
+    f.write_all(text.as_bytes())?;
+    f.commit()
+}
+
+/// Whether the file at `path` starts like a checkpoint.
+pub fn is_checkpoint(path: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; MAGIC.len()];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .is_ok_and(|()| head == *MAGIC.as_bytes())
+}
+
+/// Read a checkpoint: the scene (by id) and where to resume.
+pub fn read_checkpoint(path: &Path) -> Result<(Scene, Resume)> {
+    let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut lines = Lines::new(path, std::io::BufReader::with_capacity(1 << 16, f));
+    let mut next = |what: &str| -> Result<(usize, String)> {
+        lines
+            .next_line()?
+            .map(|(no, l)| (no, l.to_string()))
+            .ok_or_else(|| Error::parse(path, 0, format!("the checkpoint ends before {what}")))
+    };
+    let bad = |no: usize, msg: String| Error::parse(path, no, msg);
+    let (no, magic) = next("its first line")?;
+    if magic != MAGIC {
+        return Err(bad(no, format!("not a checkpoint (expected '{MAGIC}')")));
+    }
+    let (no, head) = next("the scene line")?;
+    let f: Vec<&str> = head.split_ascii_whitespace().collect();
+    let num = |t: Option<&&str>| t.and_then(|t| t.parse::<f64>().ok());
+    let (Some(n), Some(l), Some(r), Some(s)) = (
+        f.first().and_then(|t| t.parse::<usize>().ok()),
+        num(f.get(1)),
+        num(f.get(2)),
+        f.get(3).and_then(|t| t.parse::<u64>().ok()),
+    ) else {
+        return Err(bad(no, "expected 'N L r S'".into()));
+    };
+    if n > (u32::MAX / 2) as usize || !(l > 0.0 && r > 0.0 && l.is_finite() && r.is_finite()) {
+        return Err(bad(no, "N, L or r out of range".into()));
+    }
+    let (no, step) = next("the step line")?;
+    let step = step
+        .strip_prefix("step ")
+        .and_then(|v| v.trim().parse::<u64>().ok())
+        .filter(|&k| k <= s)
+        .ok_or_else(|| bad(no, format!("expected 'step K' with K at most S = {s}")))?;
+    let (no, tol) = next("the tolerance line")?;
+    let hex = |t: &str| u64::from_str_radix(t, 16).ok().map(f64::from_bits);
+    let tolerance = tol
+        .strip_prefix("tolerance ")
+        .and_then(|t| hex(t.trim()))
+        .filter(|t| t.is_finite() && *t >= 0.0)
+        .ok_or_else(|| bad(no, "expected 'tolerance HEXBITS'".into()))?;
+    let (no, prec) = next("the precision line")?;
+    let precision = match prec.strip_prefix("precision ").map(str::trim) {
+        Some("f64") => crate::real::Precision::F64,
+        Some("f32") => crate::real::Precision::F32,
+        _ => {
+            return Err(bad(
+                no,
+                "expected 'precision f64' or 'precision f32'".into(),
+            ));
+        }
+    };
+    let mut scene = Scene::new(l, r, s);
+    scene.x = vec![f64::NAN; n];
+    scene.y = vec![f64::NAN; n];
+    scene.vx = vec![f64::NAN; n];
+    scene.vy = vec![f64::NAN; n];
+    let mut seen = vec![false; n];
+    let mut order = Vec::with_capacity(n);
+    for _ in 0..n {
+        let (no, line) = next("its last disc")?;
+        let t: Vec<&str> = line.split_ascii_whitespace().collect();
+        let id = t
+            .first()
+            .and_then(|v| v.parse::<usize>().ok())
+            .filter(|&i| i < n);
+        let v: Vec<f64> = t.iter().skip(1).filter_map(|v| hex(v)).collect();
+        match (id, v.len(), t.len()) {
+            (Some(i), 4, 5) if !seen[i] && v.iter().all(|v| v.is_finite()) => {
+                seen[i] = true;
+                (scene.x[i], scene.y[i], scene.vx[i], scene.vy[i]) = (v[0], v[1], v[2], v[3]);
+                order.push(i as u32);
+            }
+            _ => {
+                return Err(bad(
+                    no,
+                    "expected 'id x y vx vy' with a new id below N and four hex f64s".into(),
+                ));
+            }
+        }
+    }
+    if let Some((no, _)) = lines.next_line()? {
+        return Err(bad(no, "extra line after the last disc".into()));
+    }
+    Ok((
+        scene,
+        Resume {
+            step,
+            order,
+            tolerance,
+            precision,
+        },
+    ))
+}
