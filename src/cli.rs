@@ -729,19 +729,7 @@ fn cmd_course(input: &str, threads: &str) -> Result<()> {
     let (mut scene, resume) = read_input(std::path::Path::new(input))?;
     let cfg = resume_config(a.config()?, resume)?;
     run::simulate(&mut scene, EngineKind::Pinned, &cfg, None, false)?;
-    let mut buf = Vec::with_capacity(scene.n() * 64);
-    for i in 0..scene.n() {
-        crate::format::format_disc_line(
-            &mut buf,
-            scene.steps,
-            i,
-            scene.x[i],
-            scene.y[i],
-            scene.vx[i],
-            scene.vy[i],
-        );
-    }
-    say(&buf)
+    say(crate::format::state_text(scene.steps, &scene))
 }
 
 /// Write text (a summary, a scene, the course form's state) on stdout. A closed pipe

@@ -80,7 +80,7 @@ fn endless_and_huge_inputs_end_with_an_error_in_little_memory() {
 }
 
 #[test]
-fn a_trace_with_more_lines_than_discs_in_a_step_is_refused() {
+fn a_trace_step_of_endless_lines_is_refused() {
     let dir = tmpdir("bounded-trace");
     let input = dir.join("two.in");
     std::fs::write(&input, "2\n10\n1\n1\n0 2 2 0 0\n1 6 6 0 0\n").unwrap();
@@ -90,7 +90,7 @@ fn a_trace_with_more_lines_than_discs_in_a_step_is_refused() {
     let o = collide(&["check", input.to_str().unwrap(), trace.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(
-        stderr(&o).contains("t.trace:3: step 1 has more than its 2 lines"),
+        stderr(&o).contains("t.trace:69: step 1 has more than 68 lines (N = 2)"),
         "{}",
         stderr(&o)
     );

@@ -16,7 +16,7 @@ use crate::real::{Precision, Real};
 use crate::resolve::{Distribution, RowSchedule, Strategy, SubpassSync, runs_on, subpass_stamp};
 use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport, TaskRecord};
-use crate::team::{self, Barrier, Progress, Shares};
+use crate::team::{self, Barrier, Progress};
 use crate::world::{Buffers, Layout, Order, RowPhase, World, claim_tag};
 use std::sync::atomic::AtomicUsize;
 use std::sync::atomic::Ordering::Relaxed;
@@ -24,9 +24,6 @@ use std::sync::atomic::Ordering::Relaxed;
 /// What visiting a supercell row in one sub-pass costs, in candidates examined (the rebalanced
 /// row schedule's floor): about 100 ns a task against 4 ns a candidate (experiments/schedsim.py).
 const ROW_FLOOR: u64 = 25;
-
-/// `Ctx::cores` of a worker that is not pinned.
-const NO_CORE: usize = usize::MAX;
 
 /// See the module documentation.
 pub struct PinnedEngine {
@@ -45,7 +42,7 @@ struct Ctx<'w, 'a, R: Real> {
     barrier: Barrier,
     /// Sub-passes finished per supercell row, run-wide (`SubpassSync::Neighbours`).
     progress: Progress,
-    /// The core each worker got (`NO_CORE`: not pinned), published before the first barrier.
+    /// The core each worker got (`team::NO_CORE`: not pinned), published before the first barrier.
     cores: Vec<AtomicUsize>,
     strategy: &'w dyn Strategy<R>,
     cfg: &'w RunConfig,
@@ -80,7 +77,9 @@ impl PinnedEngine {
             w: &world,
             barrier: Barrier::new(threads),
             progress: Progress::new(lay.sdy, threads),
-            cores: (0..threads).map(|_| AtomicUsize::new(NO_CORE)).collect(),
+            cores: (0..threads)
+                .map(|_| AtomicUsize::new(team::NO_CORE))
+                .collect(),
             strategy: &*strategy,
             cfg: &self.cfg,
             threads,
@@ -138,15 +137,7 @@ fn worker<R: Real>(
         need_state,
     } = ctx;
     let (t, sd) = (*t, w.lay.sdy);
-    cores[wid].store(core.unwrap_or(NO_CORE), Relaxed);
-    // The barrier orders every worker's store above before the loads here.
-    barrier.wait();
-    let shares = Shares::from_cores(
-        &cores
-            .iter()
-            .map(|c| Some(c.load(Relaxed)).filter(|&c| c != NO_CORE))
-            .collect::<Vec<_>>(),
-    );
+    let shares = team::shares_after(cores, wid, core, barrier);
     let ids = shares.range(w.n, wid);
     let keys = shares.range(w.lay.keys(), wid);
     let mut clock = Clock::new(cfg.stats);

@@ -6,5 +6,6 @@ mod write;
 
 pub use read::{Lines, MAX_LINE, TraceReader, TraceStep, parse_scene, read_scene, read_trace};
 pub use write::{
-    AtomicFile, TraceFormat, TraceWriter, format_disc_line, npy_header, remove_pending, write_state,
+    AtomicFile, TraceFormat, TraceWriter, format_disc_line, npy_header, push_fixed8,
+    remove_pending, state_text, write_state,
 };

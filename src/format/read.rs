@@ -284,8 +284,11 @@ fn parse_lines<B: std::io::BufRead>(lines: &mut Lines<B>) -> Result<Scene> {
         ));
     }
     // Every id is below N and there are N lines, so the ids are 0..N exactly when none repeats;
-    // of the repeats, the one met first in the file is reported.
-    discs.sort_unstable_by_key(|d| (d.id, d.no));
+    // of the repeats, the one met first in the file is reported. Files in id order (the
+    // common case) need no sort.
+    if !discs.iter().enumerate().all(|(k, d)| d.id as usize == k) {
+        discs.sort_unstable_by_key(|d| (d.id, d.no));
+    }
     if let Some(w) = discs
         .windows(2)
         .filter(|w| w[0].id == w[1].id)
@@ -416,13 +419,16 @@ impl TraceReader<'_> {
                     format!("expected step {step} here, found step {s}"),
                 ));
             }
-            if lines_seen == n {
-                // More lines than discs in one step: memory stays O(N), and the extra line
-                // is the error.
+            if lines_seen == 2 * n + 64 {
+                // Repeated ids are the validator's to report, and fold into the same N
+                // slots; but a step of endless lines must end too.
                 return Err(Error::parse(
                     self.path,
                     no,
-                    format!("step {step} has more than its {n} lines"),
+                    format!(
+                        "step {step} has more than {} lines (N = {n}): not a trace of this scene",
+                        2 * n + 64
+                    ),
                 ));
             }
             self.last_no = no;

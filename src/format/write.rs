@@ -10,18 +10,91 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-fn push_fixed8(out: &mut Vec<u8>, v: f64) {
-    let start = out.len();
-    // `{:.8}` rounds the exact binary value half-to-even, as glibc's printf does.
-    write!(out, "{v:.8}").expect("writing to a Vec cannot fail");
-    if &out[start..] == b"-0.00000000" {
-        out.remove(start);
+/// `v` to exactly 8 decimals, as `format!("{v:.8}")` (and glibc's printf) write it: the exact
+/// binary value rounded half to even, with a zero of either sign written `0.00000000`.
+pub fn push_fixed8(out: &mut Vec<u8>, v: f64) {
+    if !fixed8_exact(out, v) {
+        let start = out.len();
+        write!(out, "{v:.8}").expect("writing to a Vec cannot fail");
+        if &out[start..] == b"-0.00000000" {
+            out.remove(start);
+        }
     }
+}
+
+/// The fast path of [`push_fixed8`], in integers: `v = m 2^e` exactly, so `v 10^8 = m 10^8
+/// 2^e` is a 128-bit product shifted right by `-e`, and the bits shifted out decide the
+/// rounding (half to even). Covers finite `|v| < 2^36` (positions and velocities of every
+/// scene the model allows in practice); returns false, writing nothing, otherwise.
+fn fixed8_exact(out: &mut Vec<u8>, v: f64) -> bool {
+    const SCALE: u128 = 100_000_000;
+    let bits = v.to_bits();
+    let neg = bits >> 63 == 1;
+    let exp = ((bits >> 52) & 0x7ff) as i32;
+    let frac = bits & ((1u64 << 52) - 1);
+    if exp == 0x7ff {
+        return false; // inf, NaN
+    }
+    // v = m 2^e with an integer m of at most 53 bits.
+    let (m, e) = if exp == 0 {
+        (frac, -1074)
+    } else {
+        (frac | (1u64 << 52), exp - 1075)
+    };
+    if e > -17 {
+        return false; // |v| >= 2^36: leave it to the formatter
+    }
+    let p = m as u128 * SCALE; // below 2^53 * 2^27
+    let shift = (-e) as u32;
+    let q = if shift >= 128 {
+        0 // far below half a unit of the 8th decimal
+    } else {
+        let q = p >> shift;
+        let rem = p & ((1u128 << shift) - 1);
+        let half = 1u128 << (shift - 1);
+        if rem > half || (rem == half && q & 1 == 1) {
+            q + 1
+        } else {
+            q
+        }
+    } as u64;
+    if neg && q != 0 {
+        out.push(b'-');
+    }
+    let (int, dec) = (q / SCALE as u64, q % SCALE as u64);
+    push_u64(out, int);
+    out.push(b'.');
+    let mut d = [b'0'; 8];
+    let mut f = dec;
+    for slot in d.iter_mut().rev() {
+        *slot = b'0' + (f % 10) as u8;
+        f /= 10;
+    }
+    out.extend_from_slice(&d);
+    true
+}
+
+/// Append the decimal digits of `v`.
+fn push_u64(out: &mut Vec<u8>, mut v: u64) {
+    let mut digits = [0u8; 20];
+    let mut k = digits.len();
+    loop {
+        k -= 1;
+        digits[k] = b'0' + (v % 10) as u8;
+        v /= 10;
+        if v == 0 {
+            break;
+        }
+    }
+    out.extend_from_slice(&digits[k..]);
 }
 
 /// Append one output line `step i x y vx vy` to `out`.
 pub fn format_disc_line(out: &mut Vec<u8>, step: u64, id: usize, x: f64, y: f64, vx: f64, vy: f64) {
-    write!(out, "{step} {id} ").expect("writing to a Vec cannot fail");
+    push_u64(out, step);
+    out.push(b' ');
+    push_u64(out, id as u64);
+    out.push(b' ');
     push_fixed8(out, x);
     out.push(b' ');
     push_fixed8(out, y);
@@ -32,10 +105,40 @@ pub fn format_disc_line(out: &mut Vec<u8>, step: u64, id: usize, x: f64, y: f64,
     out.push(b'\n');
 }
 
+/// Discs formatted per task when a state is formatted in parallel.
+const CHUNK: usize = 8192;
+
+/// The text of `s` after `step`, its lines in id order. Large states are formatted in chunks
+/// on the rayon pool (each chunk's bytes depend on its discs alone, so the text is the same),
+/// so writing a state or a trace step costs a fraction of the engine's step.
 fn append_state(buf: &mut Vec<u8>, step: u64, s: &Scene) {
-    for i in 0..s.n() {
-        format_disc_line(buf, step, i, s.x[i], s.y[i], s.vx[i], s.vy[i]);
+    use rayon::prelude::*;
+    let line = |out: &mut Vec<u8>, i: usize| {
+        format_disc_line(out, step, i, s.x[i], s.y[i], s.vx[i], s.vy[i])
+    };
+    if s.n() <= CHUNK {
+        (0..s.n()).for_each(|i| line(buf, i));
+        return;
     }
+    let parts: Vec<Vec<u8>> = (0..s.n().div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let mut out = Vec::with_capacity(64 * CHUNK);
+            (c * CHUNK..((c + 1) * CHUNK).min(s.n())).for_each(|i| line(&mut out, i));
+            out
+        })
+        .collect();
+    buf.reserve(parts.iter().map(Vec::len).sum());
+    for p in &parts {
+        buf.extend_from_slice(p);
+    }
+}
+
+/// The output text of `s` after `step` (`step i x y vx vy`, one line per disc, in id order).
+pub fn state_text(step: u64, s: &Scene) -> Vec<u8> {
+    let mut buf = Vec::with_capacity(s.n() * 64);
+    append_state(&mut buf, step, s);
+    buf
 }
 
 /// Temporary files not yet committed, so an interrupt (Ctrl-C) can remove them. Touched only
@@ -117,9 +220,7 @@ impl Drop for AtomicFile {
 /// Write the final state (`step` = S) to `path`, atomically.
 pub fn write_state(path: &Path, step: u64, s: &Scene) -> Result<()> {
     let mut f = AtomicFile::create(path)?;
-    let mut buf = Vec::with_capacity(s.n() * 64);
-    append_state(&mut buf, step, s);
-    f.write_all(&buf)?;
+    f.write_all(&state_text(step, s))?;
     f.commit()
 }
 
@@ -243,6 +344,95 @@ impl TraceWriter {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The fast formatter against `format!` on the edges: exact halves (k / 512 has a 5 in the
+    /// 9th decimal and nothing after), values just either side of them, zeros of both signs,
+    /// subnormals, powers of two and ten, the fast path's bound, and every magnitude between.
+    #[test]
+    fn the_fast_formatter_is_format_on_edge_cases() {
+        let slow = |v: f64| {
+            let s = format!("{v:.8}");
+            if s == "-0.00000000" {
+                "0.00000000".to_string()
+            } else {
+                s
+            }
+        };
+        let fast = |v: f64| {
+            let mut b = Vec::new();
+            push_fixed8(&mut b, v);
+            String::from_utf8(b).unwrap()
+        };
+        let mut cases = vec![
+            0.0,
+            -0.0,
+            5e-324,
+            -5e-324,
+            f64::MIN_POSITIVE,
+            1e-9,
+            5e-9,
+            -5e-9,
+            4.999999999e-9,
+        ];
+        for k in 0..4096u32 {
+            let x = k as f64 / 512.0;
+            cases.extend([
+                x,
+                -x,
+                f64::from_bits(x.to_bits() + 1),
+                f64::from_bits(x.to_bits().saturating_sub(1)),
+            ]);
+        }
+        for e in -1074..=40 {
+            let x = 2f64.powi(e);
+            cases.extend([x, -x, x * 3.0, f64::from_bits(x.to_bits() - 1)]);
+        }
+        for e in -12..=12 {
+            cases.extend([10f64.powi(e), -10f64.powi(e), 0.123456785 * 10f64.powi(e)]);
+        }
+        cases.extend([
+            68719476735.99999,
+            68719476736.0,
+            -68719476736.0,
+            1e15,
+            f64::MAX,
+            f64::INFINITY,
+            f64::NAN,
+        ]);
+        for v in cases {
+            assert_eq!(fast(v), slow(v), "{v:e} ({:#x})", v.to_bits());
+        }
+    }
+
+    /// ... and on two million random values: uniform bit patterns (every exponent) and values
+    /// of the sizes scenes hold (positions to 1e5, velocities to 10, with a random sign).
+    #[test]
+    fn the_fast_formatter_is_format_on_millions_of_random_values() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let (mut fast, mut slow) = (Vec::new(), Vec::new());
+        for k in 0..2_000_000u32 {
+            let r = next();
+            let v = match k % 3 {
+                0 => f64::from_bits(r),
+                1 => (r >> 11) as f64 / (1u64 << 53) as f64 * 1e5,
+                _ => ((r >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 20.0,
+            };
+            fast.clear();
+            slow.clear();
+            push_fixed8(&mut fast, v);
+            write!(slow, "{v:.8}").unwrap();
+            if slow == b"-0.00000000" {
+                slow.remove(0);
+            }
+            assert_eq!(fast, slow, "{v:e}");
+        }
+    }
 
     #[test]
     fn npy_header_is_numpys() {

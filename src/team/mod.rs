@@ -66,6 +66,30 @@ where
     .expect("a worker thread panicked")
 }
 
+/// The slot value of a worker that is not pinned (see [`shares_after`]).
+pub const NO_CORE: usize = usize::MAX;
+
+/// Publish the core worker `wid` got (`slots[wid]`; None: not pinned), wait at `barrier` for
+/// every worker to do the same, and read the team's [`Shares`] from all the slots. Every
+/// worker computes the same shares from the same slots, so no one has to broadcast them.
+pub fn shares_after(
+    slots: &[std::sync::atomic::AtomicUsize],
+    wid: usize,
+    core: Option<usize>,
+    barrier: &Barrier,
+) -> Shares {
+    use std::sync::atomic::Ordering::Relaxed;
+    slots[wid].store(core.unwrap_or(NO_CORE), Relaxed);
+    // The barrier orders every worker's store above before the loads below.
+    barrier.wait();
+    Shares::from_cores(
+        &slots
+            .iter()
+            .map(|c| Some(c.load(Relaxed)).filter(|&c| c != NO_CORE))
+            .collect::<Vec<_>>(),
+    )
+}
+
 /// CPUs a Linux CPU set can name (glibc's `CPU_SETSIZE`).
 const CPU_SET_SIZE: usize = 1024;
 

@@ -50,7 +50,7 @@ use crate::real::{Precision, Real};
 use crate::resolve::{Strategy, StrategyKind, runs_on, subpass_stamp};
 use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport};
-use crate::team::{self, Barrier, Shares};
+use crate::team::{self, Barrier};
 use crate::world::{Buffers, DiscSet, Layout, Order, World};
 use std::cell::RefCell;
 use std::sync::atomic::Ordering::Relaxed;
@@ -391,8 +391,6 @@ struct Ctx<'w, 'a, R: Real> {
     start_rank: Option<Vec<u32>>,
 }
 
-const NO_CORE: usize = usize::MAX;
-
 /// What rank 0's worker 0 keeps across steps, and its messages.
 struct Lead<'o, 'c> {
     comm: &'c mut Comm,
@@ -477,7 +475,9 @@ fn run_in<R: Real>(
             abort: AtomicBool::new(false),
         },
         row_work: (0..lay.sdy).map(|_| AtomicU64::new(0)).collect(),
-        cores: (0..threads).map(|_| AtomicUsize::new(NO_CORE)).collect(),
+        cores: (0..threads)
+            .map(|_| AtomicUsize::new(team::NO_CORE))
+            .collect(),
         start_rank: cfg.resume.as_ref().map(|r| {
             let mut rank = vec![0u32; n];
             for (k, &id) in r.order.iter().enumerate() {
@@ -591,14 +591,7 @@ fn worker<R: Real>(
     } = ctx;
     let (t, lay) = (*t, w.lay);
     let per_row = lay.group() * lay.sdx;
-    cores[wid].store(core.unwrap_or(NO_CORE), Relaxed);
-    barrier.wait();
-    let shares = Shares::from_cores(
-        &cores
-            .iter()
-            .map(|c| Some(c.load(Relaxed)).filter(|&c| c != NO_CORE))
-            .collect::<Vec<_>>(),
-    );
+    let shares = team::shares_after(cores, wid, core, barrier);
     let mut clock = Clock::new(cfg.stats);
     let sync = |clock: &mut Clock, phase: Phase| {
         clock.arrive(phase);
