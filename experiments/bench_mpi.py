@@ -17,16 +17,11 @@ Usage: experiments/bench_mpi.py [--reps 5] [--out notes/results/bench-mpi.md]
 """
 import argparse, hashlib, os, re, statistics, subprocess, sys, tempfile, time
 
+from bench import cpu_model
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.path.join(ROOT, "target", "release", "collide")
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
-
-
-def cpu_model():
-    for line in open("/proc/cpuinfo"):
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return "unknown"
 
 
 def command(path, cfg, extra=()):

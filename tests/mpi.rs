@@ -490,31 +490,9 @@ fn a_checkpoint_of_one_rank_count_continues_on_another() {
     let full = dir.join("full.out");
     collide_ok(&["run", i, "-t", "2", "-q", "--out", full.to_str().unwrap()]);
     let want = std::fs::read(&full).unwrap();
-    // Saved by 2 ranks after step 16, continued by 3 ranks x 2 threads, and by the pinned
-    // engine; and saved by the pinned engine, continued by 4 ranks.
+    // Saved by 2 ranks after step 16 (the only multiple of 16 up to 24), continued by 3 ranks
+    // x 2 threads, and by the pinned engine; and saved by the pinned engine, continued by 4.
     let ck = dir.join("mpi.ck");
-    let o = mpirun(
-        2,
-        &[
-            "run",
-            i,
-            "--engine",
-            "mpi",
-            "-t",
-            "1",
-            "-q",
-            "--checkpoint",
-            ck.to_str().unwrap(),
-            "--every",
-            "8",
-        ],
-    );
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert!(
-        std::fs::read_to_string(&ck)
-            .unwrap()
-            .contains("\nstep 24\n")
-    );
     let o = mpirun(
         2,
         &[

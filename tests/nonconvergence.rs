@@ -47,20 +47,7 @@ fn jammed_box_ends_quickly_with_a_clear_report() {
 #[test]
 fn command_line_reports_the_jam_and_exits_non_zero() {
     let dir = tmpdir("jam");
-    let input = dir.join("stacked.in");
-    collide_ok(&[
-        "gen",
-        "--n",
-        "300",
-        "--l",
-        "10",
-        "--r",
-        "2",
-        "--steps",
-        "10",
-        "--out",
-        input.to_str().unwrap(),
-    ]);
+    let input = jammed_input(&dir, 10);
     let o = collide(&["run", input.to_str().unwrap(), "-t", "2"]);
     assert_eq!(o.status.code(), Some(3));
     assert!(stderr(&o).contains("did not converge"), "{}", stderr(&o));

@@ -102,20 +102,7 @@ fn npy_and_xyz_traces_hold_the_text_trace() {
 #[test]
 fn a_failed_run_leaves_no_trajectory() {
     let dir = tmpdir("trajectory-fail");
-    let input = dir.join("jam.in");
-    collide_ok(&[
-        "gen",
-        "--n",
-        "300",
-        "--l",
-        "10",
-        "--r",
-        "2",
-        "--steps",
-        "3",
-        "--out",
-        input.to_str().unwrap(),
-    ]);
+    let input = jammed_input(&dir, 3);
     for name in ["j.npy", "j.xyz"] {
         let p = dir.join(name);
         let o = collide(&[

@@ -120,3 +120,24 @@ pub fn dense() -> Scene {
     assert!(s.density() > 0.85, "density {}", s.density());
     s
 }
+
+/// Write a scene far beyond the packing limit (300 discs of radius 2 in a 10 x 10 box, every
+/// pair overlapping) with `steps` steps to `dir/jam.in`, through `collide gen`.
+pub fn jammed_input(dir: &Path, steps: u64) -> PathBuf {
+    let input = dir.join("jam.in");
+    let steps = steps.to_string();
+    collide_ok(&[
+        "gen",
+        "--n",
+        "300",
+        "--l",
+        "10",
+        "--r",
+        "2",
+        "--steps",
+        &steps,
+        "--out",
+        input.to_str().unwrap(),
+    ]);
+    input
+}
