@@ -1,7 +1,7 @@
 # Targets for a fresh machine; `make test` is what CI runs (via .ci/run).
 CARGO ?= cargo
 
-.PHONY: build build-mpi test bench bench-mpi fmt lint experiments-quick lab clean
+.PHONY: build build-mpi test bench bench-mpi bench-busy fmt lint experiments-quick lab clean
 
 build:
 	$(CARGO) build --release
@@ -11,6 +11,10 @@ test:
 
 bench: build
 	python3 experiments/bench.py --out notes/results/bench-latest.md
+
+# 1 and 2 threads alone and beside a CPU-bound process (issue 15's busy neighbour).
+bench-busy: build
+	python3 experiments/busy.py --reps 3 --out notes/results/busy-latest.md
 
 build-mpi:
 	$(CARGO) build --release --features mpi
