@@ -64,133 +64,25 @@ impl RayonEngine {
         };
         let strategy = crate::resolve::make::<R>(cfg, n_discs);
         let strategy = &*strategy;
-        let (n, nkeys, sd) = (w.n, lay.keys(), lay.sdy);
         let mut order = Order::default();
         for step in cfg.first_step()..=steps {
             // One fork-join region per step; the observer runs outside it, on this thread.
             let outcome = pool.install(|| {
-                let src = w.set(order.moved());
-                (0..chunks).into_par_iter().for_each(|c| {
-                    binning::move_and_count(&w, src, block(n, chunks, c), step, threads == 1)
-                });
-                let sorted = binning::must_sort(&w, step);
-                binning::reset_moved(&w, step);
-                let dst = w.set(order.resolved(sorted));
-                if sorted {
-                    (0..chunks).into_par_iter().for_each(|c| {
-                        w.chunk_sum[c]
-                            .store(binning::count_sum(&w, block(nkeys, chunks, c)), Relaxed);
-                    });
-                    let mut base = vec![0u64; chunks];
-                    for c in 1..chunks {
-                        base[c] = base[c - 1] + w.chunk_sum[c - 1].load(Relaxed);
-                    }
-                    (0..chunks).into_par_iter().for_each(|c| {
-                        binning::write_starts(
-                            &w,
-                            block(nkeys, chunks, c),
-                            base[c],
-                            (c == chunks - 1).then_some(nkeys),
-                        )
-                    });
-                    (0..chunks)
-                        .into_par_iter()
-                        .for_each(|c| binning::scatter(&w, block(n, chunks, c)));
-                    (0..chunks).into_par_iter().for_each(|c| {
-                        binning::sort_and_gather(&w, src, dst, block(nkeys, chunks, c))
-                    });
-                } else {
-                    (0..chunks)
-                        .into_par_iter()
-                        .for_each(|c| binning::clear_counts(&w, block(nkeys, chunks, c)));
-                }
-                order.advance(sorted);
-                // SAFETY: detection phase: each row is detected by exactly one task.
-                let cand: u64 = (0..sd)
-                    .into_par_iter()
-                    .map(|row| unsafe {
-                        let c = detect_row(&w, dst, row);
-                        strategy.after_detect(&w, dst, row..row + 1);
-                        c
-                    })
-                    .sum();
-                if w.ctl.too_dense.load(Relaxed) {
-                    return None;
-                }
-                w.ctl.pairs_total.store(0, Relaxed);
-                if strategy.has_prepare() {
-                    // SAFETY: no task is running; this thread alone touches the world.
-                    unsafe { strategy.prepare(&w, dst) };
-                }
-                let mut gov = PassGovernor::new(cfg, cand);
-                let mut stop = None;
-                let mut examined = 0;
-                for pass in 0usize.. {
-                    let mut hits = 0;
-                    let subs = strategy.subpasses();
-                    let mut i = 0;
-                    while i < subs {
-                        // The pinned engine's schedule: sub-passes `i..j` run back to back
-                        // inside one task, with no join between them.
-                        let mut j = i + 1;
-                        while runs_on(strategy, cfg.sweep, pass, j - 1, subs) {
-                            j += 1;
-                        }
-                        let tasks = strategy.tasks(&w, cfg.sweep.order(pass, i, subs).0);
-                        let work = (0..tasks)
-                            .into_par_iter()
-                            .map(|task| {
-                                (i..j)
-                                    .map(|k| {
-                                        let (sub, backward) = cfg.sweep.order(pass, k, subs);
-                                        let stamp = subpass_stamp(pass, k, subs);
-                                        // SAFETY: resolve phase: each row is run by one task;
-                                        // the strategy makes the units of one sub-pass disjoint
-                                        // across rows, and those of a task-local group disjoint
-                                        // across tasks.
-                                        unsafe {
-                                            strategy.run_task(&w, dst, sub, task, stamp, backward)
-                                        }
-                                    })
-                                    .fold(SubpassWork::default(), |a, b| a + b)
-                            })
-                            .reduce(SubpassWork::default, |a, b| a + b);
-                        hits += work.hits;
-                        examined += work.examined;
-                        i = j;
-                    }
-                    let verdict = match strategy.stopped() {
-                        Some(reason) => Verdict::Stop(reason),
-                        None => gov.after_pass(hits),
-                    };
-                    match verdict {
-                        Verdict::Again => {}
-                        Verdict::Done => break,
-                        Verdict::Stop(reason) => {
-                            stop = Some(reason);
-                            break;
-                        }
-                    }
-                }
-                if need_state || step == steps || stop.is_some() {
-                    (0..chunks)
-                        .into_par_iter()
-                        .for_each(|c| binning::write_back(&w, dst, block(nkeys, chunks, c)));
-                }
-                if cfg.stats {
-                    let (e, vmax) = (0..chunks)
-                        .into_par_iter()
-                        .map(|c| binning::velocity_sums(&w, dst, block(nkeys, chunks, c)))
-                        .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1.max(b.1)));
-                    w.ctl.energy.store(e, Relaxed);
-                    w.ctl.max_speed.store(vmax, Relaxed);
-                }
-                Some((gov, stop, examined, sorted))
+                step_on_pool(
+                    &w,
+                    strategy,
+                    cfg,
+                    step,
+                    order,
+                    chunks,
+                    need_state || step == steps,
+                )
             });
             let Some((gov, stop, examined, sorted)) = outcome else {
                 lead.error = Some(super::too_dense(step, w.max_pairs));
                 break;
             };
+            order.advance(sorted);
             // SAFETY: no task is running; this thread is the only one touching the world.
             unsafe {
                 lead.finish_step(
@@ -223,4 +115,136 @@ impl RayonEngine {
             ..RunStats::default()
         })
     }
+}
+
+/// One step of the schedule on the current rayon pool (`chunks` tasks per streaming phase),
+/// the set holding the current order being `order`'s: move, bin, detect, resolve, and the
+/// write-back when `write_back` (or the step stopped early). None if the step was too dense.
+/// It returns the step's governor, why it stopped early (if it did), the candidates examined
+/// and whether it sorted; the caller advances its [`Order`].
+#[allow(clippy::type_complexity)]
+pub fn step_on_pool<R: Real>(
+    w: &World<R>,
+    strategy: &dyn crate::resolve::Strategy<R>,
+    cfg: &RunConfig,
+    step: u64,
+    order: Order,
+    chunks: usize,
+    write_back: bool,
+) -> Option<(PassGovernor, Option<super::StopReason>, u64, bool)> {
+    let threads = rayon::current_num_threads();
+    let (n, nkeys, sd) = (w.n, w.lay.keys(), w.lay.sdy);
+    let src = w.set(order.moved());
+    (0..chunks)
+        .into_par_iter()
+        .for_each(|c| binning::move_and_count(w, src, block(n, chunks, c), step, threads == 1));
+    let sorted = binning::must_sort(w, step);
+    binning::reset_moved(w, step);
+    let dst = w.set(order.resolved(sorted));
+    if sorted {
+        (0..chunks).into_par_iter().for_each(|c| {
+            w.chunk_sum[c].store(binning::count_sum(w, block(nkeys, chunks, c)), Relaxed);
+        });
+        let mut base = vec![0u64; chunks];
+        for c in 1..chunks {
+            base[c] = base[c - 1] + w.chunk_sum[c - 1].load(Relaxed);
+        }
+        (0..chunks).into_par_iter().for_each(|c| {
+            binning::write_starts(
+                w,
+                block(nkeys, chunks, c),
+                base[c],
+                (c == chunks - 1).then_some(nkeys),
+            )
+        });
+        (0..chunks)
+            .into_par_iter()
+            .for_each(|c| binning::scatter(w, block(n, chunks, c)));
+        (0..chunks)
+            .into_par_iter()
+            .for_each(|c| binning::sort_and_gather(w, src, dst, block(nkeys, chunks, c)));
+    } else {
+        (0..chunks)
+            .into_par_iter()
+            .for_each(|c| binning::clear_counts(w, block(nkeys, chunks, c)));
+    }
+    // SAFETY: detection phase: each row is detected by exactly one task.
+    let cand: u64 = (0..sd)
+        .into_par_iter()
+        .map(|row| unsafe {
+            let c = detect_row(w, dst, row);
+            strategy.after_detect(w, dst, row..row + 1);
+            c
+        })
+        .sum();
+    if w.ctl.too_dense.load(Relaxed) {
+        return None;
+    }
+    w.ctl.pairs_total.store(0, Relaxed);
+    if strategy.has_prepare() {
+        // SAFETY: no task is running; this thread alone touches the world.
+        unsafe { strategy.prepare(w, dst) };
+    }
+    let mut gov = PassGovernor::new(cfg, cand);
+    let mut stop = None;
+    let mut examined = 0;
+    for pass in 0usize.. {
+        let mut hits = 0;
+        let subs = strategy.subpasses();
+        let mut i = 0;
+        while i < subs {
+            // The pinned engine's schedule: sub-passes `i..j` run back to back
+            // inside one task, with no join between them.
+            let mut j = i + 1;
+            while runs_on(strategy, cfg.sweep, pass, j - 1, subs) {
+                j += 1;
+            }
+            let tasks = strategy.tasks(w, cfg.sweep.order(pass, i, subs).0);
+            let work = (0..tasks)
+                .into_par_iter()
+                .map(|task| {
+                    (i..j)
+                        .map(|k| {
+                            let (sub, backward) = cfg.sweep.order(pass, k, subs);
+                            let stamp = subpass_stamp(pass, k, subs);
+                            // SAFETY: resolve phase: each row is run by one task;
+                            // the strategy makes the units of one sub-pass disjoint
+                            // across rows, and those of a task-local group disjoint
+                            // across tasks.
+                            unsafe { strategy.run_task(w, dst, sub, task, stamp, backward) }
+                        })
+                        .fold(SubpassWork::default(), |a, b| a + b)
+                })
+                .reduce(SubpassWork::default, |a, b| a + b);
+            hits += work.hits;
+            examined += work.examined;
+            i = j;
+        }
+        let verdict = match strategy.stopped() {
+            Some(reason) => Verdict::Stop(reason),
+            None => gov.after_pass(hits),
+        };
+        match verdict {
+            Verdict::Again => {}
+            Verdict::Done => break,
+            Verdict::Stop(reason) => {
+                stop = Some(reason);
+                break;
+            }
+        }
+    }
+    if write_back || stop.is_some() {
+        (0..chunks)
+            .into_par_iter()
+            .for_each(|c| binning::write_back(w, dst, block(nkeys, chunks, c)));
+    }
+    if cfg.stats {
+        let (e, vmax) = (0..chunks)
+            .into_par_iter()
+            .map(|c| binning::velocity_sums(w, dst, block(nkeys, chunks, c)))
+            .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1.max(b.1)));
+        w.ctl.energy.store(e, Relaxed);
+        w.ctl.max_speed.store(vmax, Relaxed);
+    }
+    Some((gov, stop, examined, sorted))
 }
