@@ -1,10 +1,12 @@
 #!/usr/bin/env python3
 """The busy-neighbour bench (issue 15): the pinned engine at 1 and 2 threads on the 100k
 corner rushes, alone and beside one CPU-bound process (`sh -c 'while :; do :; done'`, started
-before and killed after each run), interleaved, medians of --reps runs.
+before and killed after each run), interleaved, medians of --reps runs. Two threads run with
+the default `--team adapt` (the team shrinks while a core is taken) and with `--team fixed`
+(the lockstep team as it was).
 
-Target (not met yet): 2 threads never slower than 1 thread beside the same process, and no
-slower than today when the machine is quiet.
+Target: 2 threads never slower than 1 thread beside the same process, and no slower than the
+fixed team when the machine is quiet.
 
 Usage: experiments/busy.py [--reps 3] [--out FILE]
 """
@@ -16,10 +18,14 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.path.join(ROOT, "target", "release", "collide")
 
 
-def wall(path, threads, busy):
+CONFIGS = [("1", 1, "adapt"), ("2 adapt", 2, "adapt"), ("2 fixed", 2, "fixed")]
+
+
+def wall(path, threads, team, busy):
     hog = subprocess.Popen(["sh", "-c", "while :; do :; done"]) if busy else None
     try:
-        p = subprocess.run([BIN, "run", path, "-t", str(threads)], capture_output=True, text=True)
+        p = subprocess.run([BIN, "run", path, "-t", str(threads), "--team", team],
+                           capture_output=True, text=True)
     finally:
         if hog:
             hog.kill()
@@ -44,13 +50,15 @@ def main():
         subprocess.run([BIN, "gen", "--preset", preset, "--out", path], check=True)
         res = {}
         for _ in range(a.reps):
-            for t in (1, 2):
+            for name, t, team in CONFIGS:
                 for busy in (False, True):
-                    res.setdefault((t, busy), []).append(wall(path, t, busy))
+                    res.setdefault((name, busy), []).append(wall(path, t, team, busy))
         med = {k: statistics.median(v) for k, v in res.items()}
-        for t in (1, 2):
-            lines.append(f"| {preset} | {t} | {med[(t, False)]:.3f} | {med[(t, True)]:.3f} | {med[(t, True)] / med[(t, False)]:.2f} |")
-        lines.append(f"| {preset} | **2 / 1 beside busy** | | **{med[(2, True)] / med[(1, True)]:.2f}** | |")
+        for name, _, _ in CONFIGS:
+            lines.append(f"| {preset} | {name} | {med[(name, False)]:.3f} | {med[(name, True)]:.3f} | {med[(name, True)] / med[(name, False)]:.2f} |")
+        for name in ("2 adapt", "2 fixed"):
+            lines.append(f"| {preset} | **{name} / 1 beside busy** | | **{med[(name, True)] / med[('1', True)]:.2f}** | |")
+        lines.append(f"| {preset} | **2 adapt / 2 fixed alone** | **{med[('2 adapt', False)] / med[('2 fixed', False)]:.2f}** | | |")
     text = "\n".join(lines) + "\n"
     print(text)
     if a.out:

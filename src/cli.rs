@@ -225,6 +225,10 @@ struct RunArgs {
     /// MPI engine: move the strips when the largest strip load exceeds the mean by this factor.
     #[arg(long, default_value_t = 1.05)]
     balance_threshold: f64,
+    /// Team size from step to step (pinned engine): adapt (fewer workers while other
+    /// programs take cores), fixed, or a list of sizes to cycle through, like 2,1,3 (tests).
+    #[arg(long, default_value = "adapt")]
+    team: crate::config::TeamPolicy,
     /// Print no summary.
     #[arg(long, short = 'q')]
     quiet: bool,
@@ -382,6 +386,7 @@ impl RunArgs {
                     path,
                     every: self.every,
                 }),
+            team: self.team.clone(),
         })
     }
 }

@@ -74,6 +74,41 @@ pub struct RunConfig {
     pub resume: Option<std::sync::Arc<crate::format::checkpoint::Resume>>,
     /// Write checkpoints (on interrupt, and every K steps).
     pub checkpoint: Option<CheckpointPlan>,
+    /// How the pinned engine sizes its team from step to step.
+    pub team: TeamPolicy,
+}
+
+/// How the pinned engine sizes its team from step to step. Every step gives the same bits at
+/// any team size, so this changes speed only.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum TeamPolicy {
+    /// Always all `threads` workers.
+    Fixed,
+    /// Fewer workers while other programs take cores, all of them again once the cores are
+    /// free ([`crate::team::adapt`]); only for a team that fits on the machine.
+    Adapt,
+    /// Step `s` runs with `sizes[(s - 1) % len]` workers (at most `threads`): for tests, which
+    /// must see every change of size give the same bits.
+    Pattern(Vec<usize>),
+}
+
+impl std::str::FromStr for TeamPolicy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "fixed" => Ok(TeamPolicy::Fixed),
+            "adapt" => Ok(TeamPolicy::Adapt),
+            _ => {
+                let sizes: Option<Vec<usize>> = s
+                    .split(',')
+                    .map(|v| v.trim().parse().ok().filter(|&k| k >= 1))
+                    .collect();
+                sizes.filter(|v| !v.is_empty()).map(TeamPolicy::Pattern).ok_or_else(|| {
+                    format!("'{s}' is not fixed, adapt or a list of team sizes like 2,1,3")
+                })
+            }
+        }
+    }
 }
 
 /// Where and when checkpoints are written.
@@ -198,6 +233,7 @@ impl Default for RunConfig {
             strips: crate::decompose::StripPolicy::default(),
             resume: None,
             checkpoint: None,
+            team: TeamPolicy::Adapt,
         }
     }
 }

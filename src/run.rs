@@ -289,6 +289,19 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             t.reused, t.steps
         ));
     }
+    let ts = &o.stats.team_steps;
+    if ts.len() > 1 && ts[..ts.len() - 1].iter().any(|&k| k > 0) {
+        let sizes: Vec<String> = ts
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| **n > 0)
+            .map(|(k, n)| format!("{n} at {}", k + 1))
+            .collect();
+        s.push_str(&format!(
+            "team size: steps {} worker(s) (fewer while other programs took cores)\n",
+            sizes.join(", ")
+        ));
+    }
     if t.helped > 0 {
         s.push_str(&format!(
             "rows helped: {:.1} per step (gathered or detected by a worker other than the owner)\n",
@@ -462,6 +475,7 @@ pub fn summary_json(
         "largest_share_mean": t.share_mean(),
         "reused_bins_steps": t.reused,
         "helped_rows_mean": t.mean(t.helped),
+        "team_steps": o.stats.team_steps,
         "unresolved_steps": t.cut,
         "substeps": cfg.substeps.max(1),
         "tolerance": cfg.tolerance,

@@ -543,6 +543,11 @@ pub struct Order {
 }
 
 impl Order {
+    /// The order whose current set is `set` (0 or 1), as a worker rejoining a team learns it.
+    pub fn at(set: usize) -> Self {
+        Order { cur: set }
+    }
+
     /// The set the step moves (the current order).
     pub fn moved(self) -> usize {
         self.cur

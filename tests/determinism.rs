@@ -6,6 +6,7 @@ mod common;
 use collide::engine::{EngineKind, RunConfig};
 use collide::resolve::{RowSchedule, StrategyKind, SubpassSync, Sweep};
 use collide::team::Pinning;
+use collide::scene::Scene;
 use common::*;
 
 #[test]
@@ -148,5 +149,94 @@ fn every_row_schedule_gives_the_same_result() {
                 );
             }
         }
+    }
+}
+
+/// The team changes size between steps (`--team`, as it does beside a busy process): workers
+/// left out sleep and rejoin later, each team size with its own barrier and progress counters.
+/// Every pattern of sizes, with every strategy, row schedule and sync, must give the bits of
+/// one thread and never hang (the sizes run from 1 to more threads than cores).
+#[test]
+fn a_team_that_changes_size_between_steps_gives_the_same_result() {
+    use collide::config::TeamPolicy;
+    let s = dense();
+    let forward = run(&s, EngineKind::Pinned, &cfg(1));
+    let patterns: [&[usize]; 4] = [&[1, 2], &[2, 1, 1, 3], &[5, 1, 3, 2], &[3, 5, 5, 1, 8]];
+    let mut settings: Vec<(String, RunConfig)> = Vec::new();
+    for rows in [
+        RowSchedule::Block,
+        RowSchedule::Cyclic,
+        RowSchedule::Dynamic,
+        RowSchedule::Steal,
+        RowSchedule::Rebalance,
+    ] {
+        for sync in [SubpassSync::Barrier, SubpassSync::Neighbours] {
+            settings.push((
+                format!("{rows:?} {sync:?}"),
+                RunConfig {
+                    rows,
+                    subpass_sync: sync,
+                    ..cfg(1)
+                },
+            ));
+        }
+    }
+    for sweep in [Sweep::Alternate, Sweep::Backward] {
+        settings.push((format!("{sweep:?}"), RunConfig { sweep, ..cfg(1) }));
+    }
+    // The sweep changes the bits; the row schedule and the sync do not.
+    let sweeps: Vec<Scene> = [Sweep::Alternate, Sweep::Backward]
+        .into_iter()
+        .map(|sweep| run(&s, EngineKind::Pinned, &RunConfig { sweep, ..cfg(1) }))
+        .collect();
+    for (i, pattern) in patterns.iter().enumerate() {
+        for (name, c) in &settings {
+            let base = match c.sweep {
+                Sweep::Forward => &forward,
+                Sweep::Alternate => &sweeps[0],
+                Sweep::Backward => &sweeps[1],
+            };
+            // Every pattern on a few settings, every setting on some pattern.
+            if (name.len() + i) % 2 == 1 && i > 0 {
+                continue;
+            }
+            let threads = *pattern.iter().max().unwrap();
+            let c = RunConfig {
+                threads,
+                team: TeamPolicy::Pattern(pattern.to_vec()),
+                ..c.clone()
+            };
+            let mut got = s.clone();
+            let out = collide::run::simulate(&mut got, EngineKind::Pinned, &c, None, false)
+                .unwrap_or_else(|e| panic!("{name}, {pattern:?}: {e}"));
+            assert_same(base, &got, &format!("{name}, team sizes {pattern:?}"));
+            assert_eq!(
+                out.stats.team_steps.iter().filter(|&&n| n > 0).count(),
+                pattern.iter().collect::<std::collections::BTreeSet<_>>().len(),
+                "{name}, {pattern:?}: every size in the pattern ran"
+            );
+        }
+    }
+    // The strategies that are not by rows.
+    for strategy in [
+        StrategyKind::Cell,
+        StrategyKind::Components,
+        StrategyKind::GraphColor,
+    ] {
+        let c = RunConfig {
+            strategy,
+            ..cfg(1)
+        };
+        let base = run(&s, EngineKind::Pinned, &c);
+        let c = RunConfig {
+            threads: 3,
+            team: TeamPolicy::Pattern(vec![3, 1, 2]),
+            ..c
+        };
+        assert_same(
+            &base,
+            &run(&s, EngineKind::Pinned, &c),
+            &format!("{strategy:?}, team sizes 3,1,2"),
+        );
     }
 }

@@ -139,6 +139,9 @@ pub struct RunStats {
     /// What each MPI rank reported (on rank 0; empty for the other engines): its CPU set and
     /// pinning, strip, messages and bytes per step, exchange and global-count latencies.
     pub ranks: Vec<serde_json::Value>,
+    /// Steps run at each team size, `team_steps[k - 1]` for k workers (pinned engine; empty
+    /// elsewhere). All at the full size unless other programs took cores (`--team adapt`).
+    pub team_steps: Vec<u64>,
 }
 
 /// The engines that can be chosen with `--engine`.

@@ -16,9 +16,12 @@ use crate::real::{Precision, Real};
 use crate::resolve::{Distribution, RowSchedule, Strategy, SubpassSync, runs_on, subpass_stamp};
 use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport, TaskRecord};
-use crate::team::{self, Barrier, Progress};
+use crate::config::TeamPolicy;
+use crate::team::adapt::{Adapt, Rejoin, Roster, RunDelay};
+use crate::team::{self, Barrier, Progress, Shares};
 use crate::world::{Buffers, Layout, Order, RowPhase, World, claim_tag};
-use std::sync::atomic::AtomicUsize;
+use crossbeam::utils::CachePadded;
+use std::sync::atomic::{AtomicU64, AtomicUsize};
 use std::sync::atomic::Ordering::Relaxed;
 
 /// What visiting a supercell row in one sub-pass costs, in candidates examined (the rebalanced
@@ -37,11 +40,26 @@ impl PinnedEngine {
     }
 }
 
+/// What a team of `k` workers (workers `0..k`) syncs on. A step runs with one team size
+/// throughout; the team sizes of a run each have their own barrier and progress counters.
+struct View {
+    barrier: Barrier,
+    /// Sub-passes finished per supercell row, over the steps this team size ran
+    /// (`SubpassSync::Neighbours`).
+    progress: Progress,
+}
+
 struct Ctx<'w, 'a, R: Real> {
     w: &'w World<'a, R>,
-    barrier: Barrier,
-    /// Sub-passes finished per supercell row, run-wide (`SubpassSync::Neighbours`).
-    progress: Progress,
+    /// `views[k - 1]`: the team of `k` workers.
+    views: Vec<View>,
+    /// Who runs the next step; the others sleep.
+    roster: Roster,
+    /// Each worker's run-queue wait in the step (`team::adapt`), for the lead's decision.
+    waits: Vec<CachePadded<AtomicU64>>,
+    /// Under `--team adapt`, the cores the process may run on (counted before any worker is
+    /// pinned, which narrows what a thread sees to its own core).
+    machine_cores: Option<usize>,
     /// The core each worker got (`team::NO_CORE`: not pinned), published before the first barrier.
     cores: Vec<AtomicUsize>,
     strategy: &'w dyn Strategy<R>,
@@ -73,10 +91,24 @@ impl PinnedEngine {
         // A checkpoint is written from the state in id order, so it needs the write-back.
         let need_state = obs.needs_state() || self.cfg.checkpoint.is_some();
         let strategy = crate::resolve::make::<R>(&self.cfg, scene_n);
+        let first_team = match &self.cfg.team {
+            TeamPolicy::Pattern(sizes) => pattern_team(sizes, self.cfg.first_step(), threads),
+            TeamPolicy::Fixed | TeamPolicy::Adapt => threads,
+        };
         let ctx = Ctx {
             w: &world,
-            barrier: Barrier::new(threads),
-            progress: Progress::new(lay.sdy, threads),
+            views: (1..=threads)
+                .map(|k| View {
+                    barrier: Barrier::new(k),
+                    progress: Progress::new(lay.sdy, k),
+                })
+                .collect(),
+            roster: Roster::new(self.cfg.first_step(), 0, first_team),
+            waits: (0..threads)
+                .map(|_| CachePadded::new(AtomicU64::new(0)))
+                .collect(),
+            machine_cores: (self.cfg.team == TeamPolicy::Adapt && threads > 1)
+                .then(|| std::thread::available_parallelism().map_or(1, |c| c.get())),
             cores: (0..threads)
                 .map(|_| AtomicUsize::new(team::NO_CORE))
                 .collect(),
@@ -90,6 +122,7 @@ impl PinnedEngine {
             obs,
             records: Vec::new(),
             error: None,
+            team_steps: vec![0; threads],
         };
         let pin_plan = team::plan(&self.cfg.pin, threads);
         let (c0, rest, pinned) = team::run(
@@ -114,6 +147,7 @@ impl PinnedEngine {
             pinned_to: pinned,
             pin_plan,
             tasks,
+            team_steps: lead.team_steps,
             ..RunStats::default()
         })
     }
@@ -127,25 +161,31 @@ fn worker<R: Real>(
 ) -> Clock {
     let Ctx {
         w,
-        barrier,
-        progress,
+        views,
+        roster,
+        waits,
         cores,
         strategy,
         cfg,
-        threads: t,
+        threads: full,
         steps,
         need_state,
+        machine_cores,
     } = ctx;
-    let (t, sd) = (*t, w.lay.sdy);
-    let shares = team::shares_after(cores, wid, core, barrier);
-    let ids = shares.range(w.n, wid);
-    let keys = shares.range(w.lay.keys(), wid);
+    let (full, sd) = (*full, w.lay.sdy);
+    let shares_all = team::shares_after(cores, wid, core, &views[full - 1].barrier);
+    let got: Vec<Option<usize>> = cores
+        .iter()
+        .map(|c| Some(c.load(Relaxed)).filter(|&c| c != team::NO_CORE))
+        .collect();
+    // The team shrinks only when it fits on the machine with a whole core per worker: with
+    // more workers than cores, the run-queue waits are the team's own.
+    let adapting = machine_cores.is_some_and(|c| c >= full) && shares_all.is_equal();
+    let mut adapt = machine_cores
+        .filter(|_| wid == 0 && adapting)
+        .map(|cores| Adapt::new(full, cores));
+    let mut delay = adapting.then(RunDelay::open);
     let mut clock = Clock::new(cfg.stats);
-    let sync = |clock: &mut Clock, phase: Phase| {
-        clock.arrive(phase);
-        barrier.wait();
-        clock.depart(phase);
-    };
     let mut row_work = vec![0u64; sd];
     // Under `RowSchedule::Rebalance`, the work of each row in the current pass.
     let mut pass_row_work = vec![0u64; sd];
@@ -158,18 +198,19 @@ fn worker<R: Real>(
     let by_rows = strategy.distribution() == Distribution::Rows;
     let claims = by_rows && matches!(cfg.rows, RowSchedule::Steal | RowSchedule::Rebalance);
     let rebalance = by_rows && cfg.rows == RowSchedule::Rebalance;
-    let local_rows: Option<Vec<(usize, usize)>> = (by_rows
-        && matches!(
-            cfg.rows,
-            RowSchedule::Cyclic | RowSchedule::Steal | RowSchedule::Rebalance
-        ))
-    .then(|| {
-        let c = cfg.row_chunk.max(1);
-        (wid * c..sd)
-            .step_by(t * c)
-            .map(|r0| (r0, (r0 + c).min(sd)))
-            .collect()
-    });
+    // This worker's part in a team of each size it can be in (`parts[k - 1]`, for k > wid).
+    let parts: Vec<Option<Part>> = (1..=full)
+        .map(|k| {
+            (wid < k).then(|| {
+                let shares = if k == full {
+                    shares_all.clone()
+                } else {
+                    Shares::from_cores(&got[..k])
+                };
+                Part::new(w, cfg, by_rows, shares, wid, k)
+            })
+        })
+        .collect();
     // Visit this worker's rows `own` and then, when claiming, every row nobody has claimed
     // under `tag` yet, from the far end (where the other owners get to last).
     let own_then_unclaimed = |own: &[(usize, usize)], tag: u64, f: &mut dyn FnMut(usize)| {
@@ -193,11 +234,39 @@ fn worker<R: Real>(
     };
     let per_row = w.lay.group() * w.lay.sdx;
     let mut other_work = 0u64;
-    // Sub-passes run so far in the run, alike in every worker: the base of the values in
-    // `progress`, which therefore never need resetting.
-    let mut sub_base = 0u64;
-    let mut order = Order::default();
-    for step in cfg.first_step()..=*steps {
+    // Sub-passes run so far by each team size (`sub_base[k]`), alike in every worker of it:
+    // the base of the values in that size's `progress`, which therefore never need resetting.
+    let mut sub_base = vec![0u64; full + 1];
+    let mut next = roster.next();
+    // The wake-up epoch as of the barrier that ended this worker's last step.
+    let mut seen = roster.epoch();
+    let mut step_start = std::time::Instant::now();
+    while next.step <= *steps {
+        if wid >= next.team {
+            // Left out: sleep (giving the core up) until a step needs this worker again.
+            match roster.sleep(wid, seen) {
+                Some(r) => {
+                    next = r;
+                    continue;
+                }
+                None => break,
+            }
+        }
+        let (step, t) = (next.step, next.team);
+        let mut order = Order::at(next.set);
+        let part = parts[t - 1].as_ref().expect("a worker has a part in every team it is in");
+        let View { barrier, progress } = &views[t - 1];
+        let (shares, ids, keys) = (&part.shares, part.ids.clone(), part.keys.clone());
+        let local_rows = &part.local_rows;
+        let sub_base = &mut sub_base[t];
+        let sync = |clock: &mut Clock, phase: Phase| {
+            clock.arrive(phase);
+            barrier.wait();
+            clock.depart(phase);
+        };
+        if wid == 0 {
+            step_start = std::time::Instant::now();
+        }
         clock.restart();
         let cur = (step % 2) as usize;
         let src = w.set(order.moved());
@@ -253,7 +322,7 @@ fn worker<R: Real>(
         order.advance(sorted);
 
         // SAFETY: after the prefix phase, `start` is stable.
-        let bounds = unsafe { w.balance(step, &shares) };
+        let bounds = unsafe { w.balance(step, shares) };
         let block_rows = bounds[wid]..bounds[wid + 1];
         let mut cand = 0;
         let block = [(block_rows.start, block_rows.end)];
@@ -386,8 +455,8 @@ fn worker<R: Real>(
                     // the earlier tasks it conflicts with; the order of conflicting tasks is
                     // the barriers' order, and with it the bits.
                     let wide = reach[sub] > 0;
-                    let done = sub_base + i as u64 + 1;
-                    let below = last_wide.map(|q| sub_base + q as u64 + 1);
+                    let done = *sub_base + i as u64 + 1;
+                    let below = last_wide.map(|q| *sub_base + q as u64 + 1);
                     let above = wide.then_some(done - 1);
                     let mut each = |task: usize| {
                         let deps = [
@@ -444,7 +513,7 @@ fn worker<R: Real>(
             if flow.is_some() {
                 sync(&mut clock, Phase::Resolve);
             }
-            sub_base += subs as u64;
+            *sub_base += subs as u64;
             let verdict = match strategy.stopped() {
                 Some(reason) => Verdict::Stop(reason),
                 None => gov.after_pass(w.ctl.pass_hits[pass % 3].load(Relaxed)),
@@ -477,6 +546,9 @@ fn worker<R: Real>(
             w.ctl.energy.fetch_add(e, Relaxed);
             w.ctl.max_speed.fetch_max(vmax, Relaxed);
         }
+        if let Some(d) = delay.as_mut() {
+            waits[wid].store(d.take(), Relaxed);
+        }
         sync(&mut clock, Phase::WriteBack);
         if let Some(lead) = lead.as_deref_mut() {
             let examined = w.ctl.examined.load(Relaxed);
@@ -496,13 +568,91 @@ fn worker<R: Real>(
                     },
                 )
             };
+            lead.team_steps[t - 1] += 1;
+            let team = match &cfg.team {
+                TeamPolicy::Pattern(sizes) => pattern_team(sizes, step + 1, full),
+                _ => match adapt.as_mut() {
+                    Some(a) => {
+                        let taken: Vec<u64> = waits[..t].iter().map(|x| x.load(Relaxed)).collect();
+                        let wall = step_start.elapsed().as_nanos() as u64;
+                        a.next(t, wall, &taken, team::adapt::runnable)
+                    }
+                    None => full,
+                },
+            };
+            // Read after the barrier below by every worker of this step; a worker left out of
+            // the next one sleeps, one let back in is woken.
+            roster.set(
+                Rejoin {
+                    step: step + 1,
+                    set: order.moved(),
+                    team,
+                },
+                team > t,
+            );
+        } else {
+            seen = roster.epoch();
         }
         sync(&mut clock, Phase::Observe);
         clock.end_step();
         if w.ctl.abort.load(Relaxed) {
             break;
         }
+        next = roster.next();
+    }
+    if wid == 0 {
+        // Whatever ended the run, no sleeper may wait for a step that will not come.
+        roster.finish();
     }
     clock.tasks = task_log;
     clock
+}
+
+/// The team size of step `step` under `--team` with a list of sizes.
+fn pattern_team(sizes: &[usize], step: u64, full: usize) -> usize {
+    sizes[((step.max(1) - 1) % sizes.len() as u64) as usize].clamp(1, full)
+}
+
+/// One worker's share of the static splits in a team of `k`.
+struct Part {
+    shares: Shares,
+    /// Its discs in the move and the scatter.
+    ids: std::ops::Range<usize>,
+    /// Its cells in the prefix sum and the write-back.
+    keys: std::ops::Range<usize>,
+    /// Under the cyclic row schedules, the chunks of rows it gathers, detects and resolves.
+    local_rows: Option<Vec<(usize, usize)>>,
+}
+
+impl Part {
+    fn new<R: Real>(
+        w: &World<R>,
+        cfg: &RunConfig,
+        by_rows: bool,
+        shares: Shares,
+        wid: usize,
+        k: usize,
+    ) -> Self {
+        let sd = w.lay.sdy;
+        // Under the cyclic row schedules a worker gathers and detects the rows it resolves (as
+        // chunks `r0..r1`), so each row's discs and pairs are written where they are used.
+        let local_rows = (by_rows
+            && matches!(
+                cfg.rows,
+                RowSchedule::Cyclic | RowSchedule::Steal | RowSchedule::Rebalance
+            ))
+        .then(|| {
+            let c = cfg.row_chunk.max(1);
+            (wid * c..sd)
+                .step_by(k * c)
+                .map(|r0| (r0, (r0 + c).min(sd)))
+                .collect()
+        });
+        Part {
+            ids: shares.range(w.n, wid),
+            keys: shares.range(w.lay.keys(), wid),
+            local_rows,
+            shares,
+        }
+    }
 }

@@ -61,6 +61,7 @@ impl RayonEngine {
             obs,
             records: Vec::new(),
             error: None,
+            team_steps: Vec::new(),
         };
         let strategy = crate::resolve::make::<R>(cfg, n_discs);
         let strategy = &*strategy;

@@ -32,6 +32,8 @@ pub struct Lead<'o> {
     pub records: Vec<StepRecord>,
     /// The error that stopped the run.
     pub error: Option<Error>,
+    /// Steps run at each team size (`team_steps[k - 1]`; pinned engine, else empty).
+    pub team_steps: Vec<u64>,
 }
 
 /// Write the checkpoint of `plan` after `step`; an interrupt that asked for it then ends the

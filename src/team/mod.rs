@@ -1,6 +1,7 @@
 //! The worker team: T threads spawned once per run, pinned to cores, walking the same phases
 //! separated by [`Barrier`]s.
 
+pub mod adapt;
 mod barrier;
 mod claim;
 mod pin;
