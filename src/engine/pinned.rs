@@ -91,9 +91,18 @@ impl PinnedEngine {
         // A checkpoint is written from the state in id order, so it needs the write-back.
         let need_state = obs.needs_state() || self.cfg.checkpoint.is_some();
         let strategy = crate::resolve::make::<R>(&self.cfg, scene_n);
-        let first_team = match &self.cfg.team {
-            TeamPolicy::Pattern(sizes) => pattern_team(sizes, self.cfg.first_step(), threads),
-            TeamPolicy::Fixed | TeamPolicy::Adapt => threads,
+        let machine_cores = (self.cfg.team == TeamPolicy::Adapt && threads > 1)
+            .then(|| std::thread::available_parallelism().map_or(1, |c| c.get()));
+        let first_team = match (&self.cfg.team, machine_cores) {
+            (TeamPolicy::Pattern(sizes), _) => {
+                pattern_team(sizes, self.cfg.first_step(), threads)
+            }
+            // Programs already running take their cores from the first step on (the first
+            // step of a dense scene is its longest); a wrong guess is undone after a window.
+            (TeamPolicy::Adapt, Some(cores)) if threads <= cores => {
+                team::adapt::first_team(threads, cores, team::adapt::runnable())
+            }
+            _ => threads,
         };
         let ctx = Ctx {
             w: &world,
@@ -107,8 +116,7 @@ impl PinnedEngine {
             waits: (0..threads)
                 .map(|_| CachePadded::new(AtomicU64::new(0)))
                 .collect(),
-            machine_cores: (self.cfg.team == TeamPolicy::Adapt && threads > 1)
-                .then(|| std::thread::available_parallelism().map_or(1, |c| c.get())),
+            machine_cores,
             cores: (0..threads)
                 .map(|_| AtomicUsize::new(team::NO_CORE))
                 .collect(),

@@ -87,6 +87,13 @@ pub fn runnable() -> Option<usize> {
     s.split_whitespace().nth(3)?.split('/').next()?.parse().ok()
 }
 
+/// The team a run of `full` workers on `cores` cores starts with, when `runnable` tasks (this
+/// thread among them) are runnable before it starts: the cores the others leave, at least one.
+pub fn first_team(full: usize, cores: usize, runnable: Option<usize>) -> usize {
+    let others = runnable.map_or(0, |r| r.saturating_sub(1));
+    cores.saturating_sub(others).clamp(1, full)
+}
+
 /// Where a sleeping worker rejoins: the step, the disc set that step moves and the team size
 /// (0: the run is over).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -313,6 +320,15 @@ mod tests {
         assert_eq!(a.next(2, 20 * MS, &[12 * MS, 0], || None), 1);
         assert_eq!(a.next(1, 20 * MS, &[0], || Some(1)), 1);
         assert_eq!(a.next(1, 20 * MS, &[0], || Some(1)), 2);
+    }
+
+    #[test]
+    fn a_run_starts_with_the_cores_others_leave() {
+        assert_eq!(first_team(2, 2, Some(1)), 2);
+        assert_eq!(first_team(2, 2, Some(2)), 1);
+        assert_eq!(first_team(2, 2, Some(9)), 1);
+        assert_eq!(first_team(4, 8, Some(6)), 3);
+        assert_eq!(first_team(4, 8, None), 4);
     }
 
     #[test]
