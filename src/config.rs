@@ -103,9 +103,12 @@ impl std::str::FromStr for TeamPolicy {
                     .split(',')
                     .map(|v| v.trim().parse().ok().filter(|&k| k >= 1))
                     .collect();
-                sizes.filter(|v| !v.is_empty()).map(TeamPolicy::Pattern).ok_or_else(|| {
-                    format!("'{s}' is not fixed, adapt or a list of team sizes like 2,1,3")
-                })
+                sizes
+                    .filter(|v| !v.is_empty())
+                    .map(TeamPolicy::Pattern)
+                    .ok_or_else(|| {
+                        format!("'{s}' is not fixed, adapt or a list of team sizes like 2,1,3")
+                    })
             }
         }
     }

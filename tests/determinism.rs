@@ -5,8 +5,8 @@
 mod common;
 use collide::engine::{EngineKind, RunConfig};
 use collide::resolve::{RowSchedule, StrategyKind, SubpassSync, Sweep};
-use collide::team::Pinning;
 use collide::scene::Scene;
+use collide::team::Pinning;
 use common::*;
 
 #[test]
@@ -212,7 +212,10 @@ fn a_team_that_changes_size_between_steps_gives_the_same_result() {
             assert_same(base, &got, &format!("{name}, team sizes {pattern:?}"));
             assert_eq!(
                 out.stats.team_steps.iter().filter(|&&n| n > 0).count(),
-                pattern.iter().collect::<std::collections::BTreeSet<_>>().len(),
+                pattern
+                    .iter()
+                    .collect::<std::collections::BTreeSet<_>>()
+                    .len(),
                 "{name}, {pattern:?}: every size in the pattern ran"
             );
         }
@@ -223,10 +226,7 @@ fn a_team_that_changes_size_between_steps_gives_the_same_result() {
         StrategyKind::Components,
         StrategyKind::GraphColor,
     ] {
-        let c = RunConfig {
-            strategy,
-            ..cfg(1)
-        };
+        let c = RunConfig { strategy, ..cfg(1) };
         let base = run(&s, EngineKind::Pinned, &c);
         let c = RunConfig {
             threads: 3,

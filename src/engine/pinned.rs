@@ -10,19 +10,19 @@
 use super::step::{Lead, StepEnd};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
 use crate::binning;
+use crate::config::TeamPolicy;
 use crate::detect::detect_row;
 use crate::error::Result;
 use crate::real::{Precision, Real};
 use crate::resolve::{Distribution, RowSchedule, Strategy, SubpassSync, runs_on, subpass_stamp};
 use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport, TaskRecord};
-use crate::config::TeamPolicy;
 use crate::team::adapt::{Adapt, Rejoin, Roster, RunDelay};
 use crate::team::{self, Barrier, Progress, Shares};
 use crate::world::{Buffers, Layout, Order, RowPhase, World, claim_tag};
 use crossbeam::utils::CachePadded;
-use std::sync::atomic::{AtomicU64, AtomicUsize};
 use std::sync::atomic::Ordering::Relaxed;
+use std::sync::atomic::{AtomicU64, AtomicUsize};
 
 /// What visiting a supercell row in one sub-pass costs, in candidates examined (the rebalanced
 /// row schedule's floor): about 100 ns a task against 4 ns a candidate (experiments/schedsim.py).
@@ -94,9 +94,7 @@ impl PinnedEngine {
         let machine_cores = (self.cfg.team == TeamPolicy::Adapt && threads > 1)
             .then(|| std::thread::available_parallelism().map_or(1, |c| c.get()));
         let first_team = match (&self.cfg.team, machine_cores) {
-            (TeamPolicy::Pattern(sizes), _) => {
-                pattern_team(sizes, self.cfg.first_step(), threads)
-            }
+            (TeamPolicy::Pattern(sizes), _) => pattern_team(sizes, self.cfg.first_step(), threads),
             // Programs already running take their cores from the first step on (the first
             // step of a dense scene is its longest); a wrong guess is undone after a window.
             (TeamPolicy::Adapt, Some(cores)) if threads <= cores => {
@@ -262,7 +260,9 @@ fn worker<R: Real>(
         }
         let (step, t) = (next.step, next.team);
         let mut order = Order::at(next.set);
-        let part = parts[t - 1].as_ref().expect("a worker has a part in every team it is in");
+        let part = parts[t - 1]
+            .as_ref()
+            .expect("a worker has a part in every team it is in");
         let View { barrier, progress } = &views[t - 1];
         let (shares, ids, keys) = (&part.shares, part.ids.clone(), part.keys.clone());
         let local_rows = &part.local_rows;

@@ -339,17 +339,17 @@ mod tests {
         waits[6] = 7 * MS;
         assert_eq!(a.next(8, 20 * MS, &waits, || None), 6);
         // 6 of ours and 2 others on 8 cores: no room.
-        assert_eq!(a.next(6, 20 * MS, &waits[..6], || Some(8)), 6);
+        assert_eq!(a.next(6, 20 * MS, &[0; 6], || Some(8)), 6);
         // One other left: room for 7.
         assert_eq!(a.next(6, 20 * MS, &[0; 6], || Some(7)), 7);
     }
 
     #[test]
     fn sleepers_rejoin_when_the_team_grows_and_leave_when_it_ends() {
-        let roster = Roster::new(1, 0, 1);
+        let roster = &Roster::new(1, 0, 1);
         std::thread::scope(|s| {
             let seen = roster.epoch();
-            let h = s.spawn(|| {
+            let h = s.spawn(move || {
                 let first = roster.sleep(1, seen);
                 let seen = roster.epoch();
                 let second = roster.sleep(2, seen);
@@ -377,7 +377,10 @@ mod tests {
         if std::path::Path::new("/proc/thread-self/schedstat").exists() {
             let d = RunDelay::open();
             assert!(d.file.is_some());
-            assert!(runnable().is_some_and(|r| r >= 1), "this thread is runnable");
+            assert!(
+                runnable().is_some_and(|r| r >= 1),
+                "this thread is runnable"
+            );
         }
     }
 }

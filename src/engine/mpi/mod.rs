@@ -492,7 +492,7 @@ fn run_in<R: Real>(
         strips,
         policy,
         error: None,
-            team_steps: Vec::new(),
+        team_steps: Vec::new(),
         rebalanced: 0,
         imbalance: (0.0, 0),
     };
