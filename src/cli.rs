@@ -33,7 +33,7 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Simulate a scene.
-    Run(RunArgs),
+    Run(Box<RunArgs>),
     /// Generate a scene file.
     Gen(GenArgs),
     /// Run a study (experiments/*.toml): every configuration, warm-up, repetitions; CSV out.
@@ -452,11 +452,13 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     if a.engine == EngineKind::Mpi {
         return cmd_run_mpi(a, &cfg);
     }
+    let t0 = std::time::Instant::now();
     let (mut scene, resume) = load_scene(a)?;
+    let read = t0.elapsed();
     let cfg = resume_config(cfg, resume)?;
     warn_precision(&scene, &cfg)?;
     let out = run::simulate(&mut scene, a.engine, &cfg, a.trace.as_deref(), a.check)?;
-    write_run_files(a, &cfg, &scene, &out)
+    write_run_files(a, &cfg, &scene, &out, read)
 }
 
 /// `collide run --engine mpi` on every rank: rank 0 reads the scene and writes every file;
@@ -497,7 +499,7 @@ fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
     };
     let done = run::simulate(&mut scene, EngineKind::Mpi, cfg, trace, check).and_then(|out| {
         if rank == 0 {
-            write_run_files(a, cfg, &scene, &out)
+            write_run_files(a, cfg, &scene, &out, std::time::Duration::ZERO)
         } else {
             Ok(())
         }
@@ -523,15 +525,34 @@ fn warn_precision(scene: &Scene, cfg: &RunConfig) -> Result<()> {
 }
 
 /// The files and the summary of a finished run.
-fn write_run_files(a: &RunArgs, cfg: &RunConfig, scene: &Scene, out: &run::Outcome) -> Result<()> {
+/// `read` is how long reading the input took (shown in the summary; zero: not measured).
+fn write_run_files(
+    a: &RunArgs,
+    cfg: &RunConfig,
+    scene: &Scene,
+    out: &run::Outcome,
+    read: std::time::Duration,
+) -> Result<()> {
     for w in run::pin_warnings(&out.stats) {
         eprintln!("collide: {w}");
     }
+    let t0 = std::time::Instant::now();
     if let Some(path) = &a.out {
         write_state(path, scene.steps, scene)?;
     }
+    let written = t0.elapsed();
     if !a.quiet {
         say(run::summary(scene, a.engine, cfg, out))?;
+        let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+        match (read.is_zero(), &a.out) {
+            (false, Some(_)) => say(format!(
+                "I/O: input read in {:.1} ms, final state written in {:.1} ms\n",
+                ms(read),
+                ms(written)
+            ))?,
+            (false, None) => say(format!("I/O: input read in {:.1} ms\n", ms(read)))?,
+            _ => {}
+        }
     }
     if let (Some(ph), false) = (&out.stats.phases, a.quiet) {
         say(ph.table())?;

@@ -4,7 +4,7 @@
 //! tests: arbitrary bytes into every reader never panic and never hang.
 
 mod common;
-use collide::format::{parse_scene, read_trace};
+use collide::format::{parse_scene, parse_scene_by_lines, read_trace};
 use collide::scene::Scene;
 use common::*;
 use proptest::prelude::*;
@@ -133,6 +133,29 @@ proptest! {
         }
     }
 
+    /// The bulk reader (`format::bulk`) and the line-by-line reader agree on every input: the
+    /// same scene, bit for bit, or the same error.
+    #[test]
+    fn the_bulk_reader_is_the_line_reader(bytes in scene_text_strategy(), crlf in any::<bool>(), pad in "[ \t]{0,3}") {
+        let mut text = String::from_utf8_lossy(&bytes).into_owned();
+        if crlf {
+            text = text.replace('\n', "\r\n");
+        }
+        text = text.replace(' ', &format!(" {pad}"));
+        let (a, b) = (parse_scene(Path::new("f.in"), &text), parse_scene_by_lines(Path::new("f.in"), &text));
+        match (a, b) {
+            (Ok(a), Ok(b)) => {
+                let bits = |s: &collide::scene::Scene| -> Vec<u64> {
+                    s.x.iter().chain(&s.y).chain(&s.vx).chain(&s.vy).map(|v| v.to_bits()).collect()
+                };
+                prop_assert_eq!((a.l, a.r, a.steps), (b.l, b.r, b.steps));
+                prop_assert_eq!(bits(&a), bits(&b));
+            }
+            (Err(a), Err(b)) => prop_assert_eq!(a.to_string(), b.to_string()),
+            (a, b) => prop_assert!(false, "bulk {:?} against lines {:?}", a.map(|s| s.n()), b.map(|s| s.n())),
+        }
+    }
+
     /// The trace reader on arbitrary bytes: steps or an error, never a panic, and it ends.
     #[test]
     fn the_trace_reader_never_panics(bytes in proptest::collection::vec(any::<u8>(), 0..600), lines in proptest::collection::vec("[0-9 .\\-]{0,60}", 0..12)) {
@@ -164,4 +187,29 @@ proptest! {
             prop_assert!(e.to_string().contains(".toml"), "{}", e);
         }
     }
+}
+
+/// Every course input, read from its file (the bulk path) and line by line: the same scene.
+#[test]
+fn the_course_inputs_read_the_same_both_ways() {
+    let mut files = 0;
+    for dir in ["small", "standard", "correctness"] {
+        for entry in std::fs::read_dir(data(dir)).unwrap() {
+            let path = entry.unwrap().path();
+            let text = std::fs::read_to_string(&path).unwrap();
+            let a = collide::format::read_scene(&path).unwrap();
+            let b = parse_scene_by_lines(&path, &text).unwrap();
+            let bits = |s: &Scene| -> Vec<u64> {
+                s.x.iter()
+                    .chain(&s.y)
+                    .chain(&s.vx)
+                    .chain(&s.vy)
+                    .map(|v| v.to_bits())
+                    .collect()
+            };
+            assert_eq!(bits(&a), bits(&b), "{}", path.display());
+            files += 1;
+        }
+    }
+    assert!(files >= 10, "{files} course inputs found");
 }

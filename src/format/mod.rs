@@ -1,10 +1,14 @@
 //! File formats of `MODEL.md`: the input scene, the final-state output and the trace.
 
+mod bulk;
 pub mod checkpoint;
 mod read;
 mod write;
 
-pub use read::{Lines, MAX_LINE, TraceReader, TraceStep, parse_scene, read_scene, read_trace};
+pub use read::{
+    Lines, MAX_LINE, TraceReader, TraceStep, parse_scene, parse_scene_by_lines, read_scene,
+    read_trace,
+};
 pub use write::{
     AtomicFile, TraceFormat, TraceWriter, format_disc_line, npy_header, push_fixed8,
     remove_pending, state_text, write_state,

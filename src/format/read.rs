@@ -10,7 +10,7 @@ use std::path::Path;
 pub const MAX_LINE: usize = 4096;
 
 /// Most bytes of blank lines a scene may hold: an endless stream of newlines must end too.
-const MAX_BLANK: usize = 1 << 16;
+pub(super) const MAX_BLANK: usize = 1 << 16;
 
 /// Lines of a file read with a bound on each line, so that any input, endless or huge, costs
 /// memory in what it declares and not in its size. Yields 1-based line numbers.
@@ -73,6 +73,20 @@ impl<'p, B: std::io::BufRead> Lines<'p, B> {
 /// line 1, not a machine out of memory).
 pub fn read_scene(path: &Path) -> Result<Scene> {
     let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    // A regular file of a well-formed scene goes the bulk path (`format::bulk`); anything else,
+    // or anything it refuses, is read line by line from the start, which names the problem.
+    if let Ok(meta) = f.metadata()
+        && meta.is_file()
+    {
+        let mut lines = Lines::new(path, std::io::BufReader::with_capacity(1 << 16, &f));
+        if let Ok(h) = parse_header(&mut lines)
+            && let Some(scene) = bulk_body(&mut lines.input, &h, meta.len())
+        {
+            return Ok(scene);
+        }
+        use std::io::Seek as _;
+        (&f).rewind().map_err(|e| Error::io(path, e))?;
+    }
     parse_lines(&mut Lines::new(
         path,
         std::io::BufReader::with_capacity(1 << 16, f),
@@ -153,6 +167,18 @@ fn decimal(path: &Path, no: usize, tok: &str, what: &str) -> Result<f64> {
 /// assert_eq!(e.to_string(), "bad.in:5: vx: 'x' is not a number");
 /// ```
 pub fn parse_scene(path: &Path, text: &str) -> Result<Scene> {
+    let mut lines = Lines::new(path, text.as_bytes());
+    if let Ok(h) = parse_header(&mut lines)
+        && let Some(scene) = bulk_body(&mut lines.input, &h, text.len() as u64)
+    {
+        return Ok(scene);
+    }
+    parse_scene_by_lines(path, text)
+}
+
+/// [`parse_scene`] without the bulk path: every line through the line-by-line reader (the
+/// yardstick the bulk path is tested against).
+pub fn parse_scene_by_lines(path: &Path, text: &str) -> Result<Scene> {
     parse_lines(&mut Lines::new(path, text.as_bytes()))
 }
 
@@ -163,7 +189,42 @@ struct DiscLine {
     v: [f64; 4],
 }
 
+/// The four header lines, checked.
+struct Header {
+    n: usize,
+    l: i64,
+    r: i64,
+    s: i64,
+    /// The line number of the last header line.
+    s_no: usize,
+}
+
 fn parse_lines<B: std::io::BufRead>(lines: &mut Lines<B>) -> Result<Scene> {
+    let h = parse_header(lines)?;
+    parse_body(lines, &h)
+}
+
+/// The disc lines after the header read in one piece by the bulk path, when the body is small
+/// enough for `h.n` discs; None when it is not, or not the plain case (then the line-by-line
+/// reader must parse the input from the start).
+fn bulk_body<R: std::io::Read>(body: R, h: &Header, size: u64) -> Option<Scene> {
+    use std::io::Read as _;
+    let limit = h.n as u64 * super::bulk::BYTES_PER_DISC + MAX_BLANK as u64;
+    // `size` (the input's length, when known) saves the growing; the limit bounds it.
+    let mut bytes = Vec::with_capacity(size.min(limit) as usize + 1);
+    body.take(limit + 1).read_to_end(&mut bytes).ok()?;
+    if bytes.len() as u64 > limit {
+        return None;
+    }
+    let discs = super::bulk::discs(&bytes, h.n)?;
+    let mut scene = Scene::new(h.l as f64, h.r as f64, h.s as u64);
+    for [x, y, vx, vy] in discs {
+        scene.push(x, y, vx, vy);
+    }
+    Some(scene)
+}
+
+fn parse_header<B: std::io::BufRead>(lines: &mut Lines<B>) -> Result<Header> {
     let path = lines.path;
     let (_, n) = header(lines, 1, "N, the number of discs")?;
     let (l_no, l) = header(lines, 2, "L, the side of the square")?;
@@ -207,7 +268,18 @@ fn parse_lines<B: std::io::BufRead>(lines: &mut Lines<B>) -> Result<Scene> {
             ),
         ));
     }
-    let n = n as usize;
+    Ok(Header {
+        n: n as usize,
+        l,
+        r,
+        s,
+        s_no,
+    })
+}
+
+fn parse_body<B: std::io::BufRead>(lines: &mut Lines<B>, h: &Header) -> Result<Scene> {
+    let path = lines.path;
+    let (n, l, r, s, s_no) = (h.n, h.l, h.r, h.s, h.s_no);
     // Grown as lines arrive (not sized by the header up front), so a short file that declares
     // a billion discs costs what it holds.
     let mut discs: Vec<DiscLine> = Vec::with_capacity(n.min(1 << 16));

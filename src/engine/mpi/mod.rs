@@ -492,7 +492,6 @@ fn run_in<R: Real>(
         strips,
         policy,
         error: None,
-        team_steps: Vec::new(),
         rebalanced: 0,
         imbalance: (0.0, 0),
     };
@@ -516,6 +515,7 @@ fn run_in<R: Real>(
         pin_plan,
         tasks: Vec::new(),
         ranks: reports,
+        team_steps: Vec::new(),
     })
 }
 
