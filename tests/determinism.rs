@@ -9,6 +9,15 @@ use collide::scene::Scene;
 use collide::team::Pinning;
 use common::*;
 
+/// Every row schedule of the pinned engine.
+const ROW_SCHEDULES: [RowSchedule; 5] = [
+    RowSchedule::Block,
+    RowSchedule::Cyclic,
+    RowSchedule::Dynamic,
+    RowSchedule::Steal,
+    RowSchedule::Rebalance,
+];
+
 #[test]
 fn pinned_is_bit_identical_across_thread_counts() {
     for s in [dense(), load(&data("small/random70.in"))] {
@@ -128,13 +137,7 @@ fn every_row_schedule_gives_the_same_result() {
     let s = dense();
     let base = run(&s, EngineKind::Pinned, &cfg(1));
     for sync in [SubpassSync::Barrier, SubpassSync::Neighbours] {
-        for rows in [
-            RowSchedule::Block,
-            RowSchedule::Cyclic,
-            RowSchedule::Dynamic,
-            RowSchedule::Steal,
-            RowSchedule::Rebalance,
-        ] {
+        for rows in ROW_SCHEDULES {
             for (t, chunk) in [(2, 1), (3, 4), (5, 2), (8, 1)] {
                 let c = RunConfig {
                     rows,
@@ -163,13 +166,7 @@ fn a_team_that_changes_size_between_steps_gives_the_same_result() {
     let forward = run(&s, EngineKind::Pinned, &cfg(1));
     let patterns: [&[usize]; 4] = [&[1, 2], &[2, 1, 1, 3], &[5, 1, 3, 2], &[3, 5, 5, 1, 8]];
     let mut settings: Vec<(String, RunConfig)> = Vec::new();
-    for rows in [
-        RowSchedule::Block,
-        RowSchedule::Cyclic,
-        RowSchedule::Dynamic,
-        RowSchedule::Steal,
-        RowSchedule::Rebalance,
-    ] {
+    for rows in ROW_SCHEDULES {
         for sync in [SubpassSync::Barrier, SubpassSync::Neighbours] {
             settings.push((
                 format!("{rows:?} {sync:?}"),
