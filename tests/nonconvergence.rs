@@ -124,3 +124,39 @@ fn every_strategy_reports_the_jam() {
         );
     }
 }
+
+/// A run that fails while part of the team sleeps (`--team 1,2`: step 1 runs with one worker
+/// and jams) wakes nobody into a step that never runs: it ends with the error, never hangs.
+#[test]
+fn a_jam_with_sleeping_workers_ends_and_does_not_hang() {
+    let dir = tmpdir("jam-team");
+    let input = jammed_input(&dir, 10);
+    for team in ["1,2", "1,3", "2,3,1"] {
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_collide"))
+            .args([
+                "run",
+                input.to_str().unwrap(),
+                "-t",
+                "3",
+                "--team",
+                team,
+                "-q",
+            ])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let t0 = std::time::Instant::now();
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break s;
+            }
+            if t0.elapsed() > std::time::Duration::from_secs(60) {
+                let _ = child.kill();
+                panic!("--team {team}: the failing run hung");
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        };
+        assert_eq!(status.code(), Some(3), "--team {team}");
+    }
+}

@@ -577,7 +577,11 @@ fn worker<R: Real>(
                 )
             };
             lead.team_steps[t - 1] += 1;
+            // A run that ends here (an error, the last step) wakes no one: a sleeper woken
+            // into a step that never runs would wait at its barrier for ever.
+            let ends = w.ctl.abort.load(Relaxed) || step == *steps;
             let team = match &cfg.team {
+                _ if ends => t,
                 TeamPolicy::Pattern(sizes) => pattern_team(sizes, step + 1, full),
                 _ => match adapt.as_mut() {
                     Some(a) => {
