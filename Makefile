@@ -1,7 +1,7 @@
 # Targets for a fresh machine; `make test` is what CI runs (via .ci/run).
 CARGO ?= cargo
 
-.PHONY: build build-mpi test bench bench-mpi bench-busy fmt lint experiments-quick lab clean
+.PHONY: build build-mpi test bench bench-mpi bench-busy roofline fmt lint experiments-quick lab clean
 
 build:
 	$(CARGO) build --release
@@ -15,6 +15,11 @@ bench: build
 # 1 and 2 threads alone and beside a CPU-bound process (issue 15's busy neighbour).
 bench-busy: build
 	python3 experiments/busy.py --reps 3 --out notes/results/busy-latest.md
+
+# Floors of this machine (copy bandwidth, collision latency) and each phase's distance from them.
+roofline: build
+	$(CARGO) build --release --examples
+	python3 experiments/roofline.py --out notes/results/roofline-latest.md
 
 build-mpi:
 	$(CARGO) build --release --features mpi
