@@ -27,13 +27,27 @@ pub fn push_fixed8(out: &mut Vec<u8>, v: f64) {
 /// rounding (half to even). Covers finite `|v| < 2^36` (positions and velocities of every
 /// scene the model allows in practice); returns false, writing nothing, otherwise.
 fn fixed8_exact(out: &mut Vec<u8>, v: f64) -> bool {
+    let Some((neg, q)) = fixed8_units(v) else {
+        return false;
+    };
+    let mut buf = [0u8; 32];
+    let n = put_fixed8(&mut buf, 0, neg, q);
+    out.extend_from_slice(&buf[..n]);
+    true
+}
+
+/// `v` in units of 1e-8, rounded half to even, and its sign: `v = m 2^e` exactly, so
+/// `v 10^8 = m 10^8 2^e` is a 128-bit product shifted right by `-e`, and the bits shifted out
+/// decide the rounding. Finite `|v| < 2^36` only (None otherwise).
+#[inline]
+fn fixed8_units(v: f64) -> Option<(bool, u64)> {
     const SCALE: u128 = 100_000_000;
     let bits = v.to_bits();
     let neg = bits >> 63 == 1;
     let exp = ((bits >> 52) & 0x7ff) as i32;
     let frac = bits & ((1u64 << 52) - 1);
     if exp == 0x7ff {
-        return false; // inf, NaN
+        return None; // inf, NaN
     }
     // v = m 2^e with an integer m of at most 53 bits.
     let (m, e) = if exp == 0 {
@@ -42,7 +56,7 @@ fn fixed8_exact(out: &mut Vec<u8>, v: f64) -> bool {
         (frac | (1u64 << 52), exp - 1075)
     };
     if e > -17 {
-        return false; // |v| >= 2^36: leave it to the formatter
+        return None; // |v| >= 2^36: leave it to the formatter
     }
     let p = m as u128 * SCALE; // below 2^53 * 2^27
     let shift = (-e) as u32;
@@ -58,39 +72,97 @@ fn fixed8_exact(out: &mut Vec<u8>, v: f64) -> bool {
             q
         }
     } as u64;
+    Some((neg, q))
+}
+
+/// The two-digit strings "00" to "99", for writing digits two at a time.
+const PAIRS: &[u8; 200] = b"\
+0001020304050607080910111213141516171819\
+2021222324252627282930313233343536373839\
+4041424344454647484950515253545556575859\
+6061626364656667686970717273747576777879\
+8081828384858687888990919293949596979899";
+
+/// Write `q` units of 1e-8 (negative if `neg` and not zero) at `buf[at..]`; the new end.
+#[inline]
+fn put_fixed8(buf: &mut [u8], mut at: usize, neg: bool, q: u64) -> usize {
     if neg && q != 0 {
-        out.push(b'-');
+        buf[at] = b'-';
+        at += 1;
     }
-    let (int, dec) = (q / SCALE as u64, q % SCALE as u64);
-    push_u64(out, int);
-    out.push(b'.');
-    let mut d = [b'0'; 8];
-    let mut f = dec;
-    for slot in d.iter_mut().rev() {
-        *slot = b'0' + (f % 10) as u8;
-        f /= 10;
+    at = put_u64(buf, at, q / 100_000_000);
+    buf[at] = b'.';
+    let mut dec = q % 100_000_000;
+    for k in (0..4).rev() {
+        let d = (dec % 100) as usize * 2;
+        buf[at + 1 + 2 * k..at + 3 + 2 * k].copy_from_slice(&PAIRS[d..d + 2]);
+        dec /= 100;
     }
-    out.extend_from_slice(&d);
-    true
+    at + 9
+}
+
+/// Write the decimal digits of `v` at `buf[at..]`; the new end.
+#[inline]
+fn put_u64(buf: &mut [u8], at: usize, mut v: u64) -> usize {
+    let mut digits = [0u8; 20];
+    let mut k = digits.len();
+    while v >= 100 {
+        let d = (v % 100) as usize * 2;
+        k -= 2;
+        digits[k..k + 2].copy_from_slice(&PAIRS[d..d + 2]);
+        v /= 100;
+    }
+    if v >= 10 {
+        let d = v as usize * 2;
+        k -= 2;
+        digits[k..k + 2].copy_from_slice(&PAIRS[d..d + 2]);
+    } else {
+        k -= 1;
+        digits[k] = b'0' + v as u8;
+    }
+    let n = digits.len() - k;
+    buf[at..at + n].copy_from_slice(&digits[k..]);
+    at + n
 }
 
 /// Append the decimal digits of `v`.
-fn push_u64(out: &mut Vec<u8>, mut v: u64) {
-    let mut digits = [0u8; 20];
-    let mut k = digits.len();
-    loop {
-        k -= 1;
-        digits[k] = b'0' + (v % 10) as u8;
-        v /= 10;
-        if v == 0 {
-            break;
-        }
-    }
-    out.extend_from_slice(&digits[k..]);
+fn push_u64(out: &mut Vec<u8>, v: u64) {
+    let mut buf = [0u8; 20];
+    let n = put_u64(&mut buf, 0, v);
+    out.extend_from_slice(&buf[..n]);
 }
 
-/// Append one output line `step i x y vx vy` to `out`.
+/// Append one output line `step i x y vx vy` to `out`. Built in a buffer on the stack and
+/// appended once: the numbers of a scene's discs all take the integer path.
 pub fn format_disc_line(out: &mut Vec<u8>, step: u64, id: usize, x: f64, y: f64, vx: f64, vy: f64) {
+    let units = [x, y, vx, vy].map(fixed8_units);
+    if units.iter().any(Option::is_none) {
+        return format_disc_line_slow(out, step, id, x, y, vx, vy);
+    }
+    // 20 digits for each integer, 36 + 1 + 8 for each value at most, spaces and the newline.
+    let mut line = [0u8; 2 * 21 + 4 * 47 + 1];
+    let mut at = put_u64(&mut line, 0, step);
+    line[at] = b' ';
+    at = put_u64(&mut line, at + 1, id as u64);
+    for (neg, q) in units.into_iter().flatten() {
+        line[at] = b' ';
+        at = put_fixed8(&mut line, at + 1, neg, q);
+    }
+    line[at] = b'\n';
+    out.extend_from_slice(&line[..at + 1]);
+}
+
+/// [`format_disc_line`] one value at a time, through [`push_fixed8`] (which falls back to
+/// `format!` for huge and non-finite values).
+fn format_disc_line_slow(
+    out: &mut Vec<u8>,
+    step: u64,
+    id: usize,
+    x: f64,
+    y: f64,
+    vx: f64,
+    vy: f64,
+) {
     push_u64(out, step);
     out.push(b' ');
     push_u64(out, id as u64);
@@ -112,25 +184,30 @@ const CHUNK: usize = 8192;
 /// on the rayon pool (each chunk's bytes depend on its discs alone, so the text is the same),
 /// so writing a state or a trace step costs a fraction of the engine's step.
 fn append_state(buf: &mut Vec<u8>, step: u64, s: &Scene) {
+    let parts = state_parts(step, s);
+    buf.reserve(parts.iter().map(Vec::len).sum());
+    for p in &parts {
+        buf.extend_from_slice(p);
+    }
+}
+
+/// The text of `s` after `step` in consecutive pieces (one per chunk of discs), for writers
+/// that can pass them on without joining them first.
+fn state_parts(step: u64, s: &Scene) -> Vec<Vec<u8>> {
     use rayon::prelude::*;
     let line = |out: &mut Vec<u8>, i: usize| {
         format_disc_line(out, step, i, s.x[i], s.y[i], s.vx[i], s.vy[i])
     };
-    if s.n() <= CHUNK {
-        (0..s.n()).for_each(|i| line(buf, i));
-        return;
-    }
-    let parts: Vec<Vec<u8>> = (0..s.n().div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|c| {
-            let mut out = Vec::with_capacity(64 * CHUNK);
-            (c * CHUNK..((c + 1) * CHUNK).min(s.n())).for_each(|i| line(&mut out, i));
-            out
-        })
-        .collect();
-    buf.reserve(parts.iter().map(Vec::len).sum());
-    for p in &parts {
-        buf.extend_from_slice(p);
+    let chunk = |c: usize| {
+        let mut out = Vec::with_capacity(64 * CHUNK);
+        (c * CHUNK..((c + 1) * CHUNK).min(s.n())).for_each(|i| line(&mut out, i));
+        out
+    };
+    let chunks = s.n().div_ceil(CHUNK);
+    if chunks <= 1 {
+        (0..chunks).map(chunk).collect()
+    } else {
+        (0..chunks).into_par_iter().map(chunk).collect()
     }
 }
 
@@ -220,7 +297,9 @@ impl Drop for AtomicFile {
 /// Write the final state (`step` = S) to `path`, atomically.
 pub fn write_state(path: &Path, step: u64, s: &Scene) -> Result<()> {
     let mut f = AtomicFile::create(path)?;
-    f.write_all(&state_text(step, s))?;
+    for p in state_parts(step, s) {
+        f.write_all(&p)?;
+    }
     f.commit()
 }
 
@@ -299,7 +378,13 @@ impl TraceWriter {
     pub fn step(&mut self, step: u64, s: &Scene) -> Result<()> {
         self.buf.clear();
         match self.format {
-            TraceFormat::Text => append_state(&mut self.buf, step, s),
+            TraceFormat::Text => {
+                // Passed on piece by piece: joining 6 MB a step first cost a copy of each.
+                for p in state_parts(step, s) {
+                    self.file.write_all(&p)?;
+                }
+                return Ok(());
+            }
             TraceFormat::Npy => {
                 self.buf.reserve(32 * s.n());
                 for i in 0..s.n() {
@@ -444,6 +529,54 @@ mod tests {
         assert!(text.starts_with("{'descr': '<f8', 'fortran_order': False, 'shape': (3, 2, 4), }"));
         assert!(text.ends_with(" \n"));
         assert_eq!(u16::from_le_bytes([h[8], h[9]]) as usize, h.len() - 10);
+    }
+
+    #[test]
+    fn the_line_formatter_is_format_on_random_lines() {
+        let f8 = |v: f64| {
+            let s = format!("{v:.8}");
+            if s == "-0.00000000" {
+                "0.00000000".to_string()
+            } else {
+                s
+            }
+        };
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let mut b = Vec::new();
+        for k in 0..300_000u64 {
+            let mut v = [0.0f64; 4];
+            for x in &mut v {
+                let r = next();
+                *x = match r % 5 {
+                    0 => f64::from_bits(next()),
+                    1 => (r >> 11) as f64 / (1u64 << 53) as f64 * 1e5,
+                    2 => ((r >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 20.0,
+                    3 => (r % 2000) as f64 / 512.0 - 2.0,
+                    _ => -((r >> 11) as f64) / 1e12,
+                };
+            }
+            let (step, id) = match k % 3 {
+                0 => (next() % 1000, (next() % 10_000_000) as usize),
+                1 => (u64::MAX - next() % 7, usize::MAX),
+                _ => (k, k as usize),
+            };
+            b.clear();
+            format_disc_line(&mut b, step, id, v[0], v[1], v[2], v[3]);
+            let want = format!(
+                "{step} {id} {} {} {} {}\n",
+                f8(v[0]),
+                f8(v[1]),
+                f8(v[2]),
+                f8(v[3])
+            );
+            assert_eq!(String::from_utf8_lossy(&b), want);
+        }
     }
 
     #[test]
