@@ -454,7 +454,12 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     }
     let t0 = std::time::Instant::now();
     let (mut scene, resume) = load_scene(a)?;
-    let read = t0.elapsed();
+    // Only a file is read; a preset is generated.
+    let read = if a.input.is_some() {
+        t0.elapsed()
+    } else {
+        std::time::Duration::ZERO
+    };
     let cfg = resume_config(cfg, resume)?;
     warn_precision(&scene, &cfg)?;
     let out = run::simulate(&mut scene, a.engine, &cfg, a.trace.as_deref(), a.check)?;

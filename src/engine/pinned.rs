@@ -98,7 +98,7 @@ impl PinnedEngine {
             // Programs already running take their cores from the first step on (the first
             // step of a dense scene is its longest); a wrong guess is undone after a window.
             (TeamPolicy::Adapt, Some(cores)) if threads <= cores => {
-                team::adapt::first_team(threads, cores, team::adapt::runnable())
+                team::adapt::first_team(threads, cores, team::adapt::others_runnable())
             }
             _ => threads,
         };
@@ -274,6 +274,12 @@ fn worker<R: Real>(
         };
         if wid == 0 {
             step_start = std::time::Instant::now();
+        }
+        if let Some(d) = delay.as_mut() {
+            // The observe phase is left out: while the lead writes a trace or validates on the
+            // rayon pool, the other workers waiting at its barrier give their cores to those
+            // threads of our own, which is no sign of another program.
+            d.take();
         }
         clock.restart();
         let cur = (step % 2) as usize;
@@ -587,7 +593,7 @@ fn worker<R: Real>(
                     Some(a) => {
                         let taken: Vec<u64> = waits[..t].iter().map(|x| x.load(Relaxed)).collect();
                         let wall = step_start.elapsed().as_nanos() as u64;
-                        a.next(t, wall, &taken, team::adapt::runnable)
+                        a.next(t, wall, &taken, team::adapt::others_runnable)
                     }
                     None => full,
                 },

@@ -87,11 +87,33 @@ pub fn runnable() -> Option<usize> {
     s.split_whitespace().nth(3)?.split('/').next()?.parse().ok()
 }
 
-/// The team a run of `full` workers on `cores` cores starts with, when `runnable` tasks (this
-/// thread among them) are runnable before it starts: the cores the others leave, at least one.
-pub fn first_team(full: usize, cores: usize, runnable: Option<usize>) -> usize {
-    let others = runnable.map_or(0, |r| r.saturating_sub(1));
-    cores.saturating_sub(others).clamp(1, full)
+/// Runnable tasks of other programs right now: the machine's ([`runnable`]) less this process's
+/// own runnable threads (`/proc/self/task/*/stat`), so that neither the team's workers nor the
+/// rayon pool's threads, which spin a while after each job, count as someone else.
+pub fn others_runnable() -> Option<usize> {
+    let all = runnable()?;
+    let own = std::fs::read_dir("/proc/self/task")
+        .ok()?
+        .filter_map(|e| e.ok())
+        .filter(|e| {
+            std::fs::read_to_string(e.path().join("stat"))
+                .ok()
+                .is_some_and(|s| thread_state(&s) == Some('R'))
+        })
+        .count();
+    Some(all.saturating_sub(own))
+}
+
+/// The state letter of a `/proc/.../stat` line ("pid (name) S ..."; the name may hold spaces
+/// and parentheses, so the state follows the last `)`).
+fn thread_state(stat: &str) -> Option<char> {
+    stat[stat.rfind(')')? + 1..].trim_start().chars().next()
+}
+
+/// The team a run of `full` workers on `cores` cores starts with, when `others` tasks of other
+/// programs are runnable before it starts: the cores they leave, at least one.
+pub fn first_team(full: usize, cores: usize, others: Option<usize>) -> usize {
+    cores.saturating_sub(others.unwrap_or(0)).clamp(1, full)
 }
 
 /// Where a sleeping worker rejoins: the step, the disc set that step moves and the team size
@@ -202,6 +224,9 @@ pub struct Adapt {
     evidence: u32,
     /// Whether the team grew at the end of the last window.
     just_grew: bool,
+    /// Whether the last window found a core taken (a shrink needs two windows in a row: our
+    /// own rayon pool, validating or writing a trace, takes a core for a moment too).
+    was_taken: bool,
 }
 
 impl Adapt {
@@ -215,18 +240,19 @@ impl Adapt {
             free: 0,
             evidence: 1,
             just_grew: false,
+            was_taken: false,
         }
     }
 
     /// After a step of `team` workers that took `wall` ns, in which worker `w` waited `waits[w]`
-    /// ns on a run queue: the next step's team. `runnable` counts the machine's runnable
-    /// tasks (asked only while the team is short).
+    /// ns on a run queue: the next step's team. `others` counts the runnable tasks of other
+    /// programs (asked only while the team is short).
     pub fn next(
         &mut self,
         team: usize,
         wall: u64,
         waits: &[u64],
-        runnable: impl FnOnce() -> Option<usize>,
+        others: impl FnOnce() -> Option<usize>,
     ) -> usize {
         self.window += wall;
         for (acc, &w) in self.waits.iter_mut().zip(&waits[..team]) {
@@ -244,11 +270,16 @@ impl Adapt {
             .count();
         self.waits.iter_mut().for_each(|w| *w = 0);
         let grew = std::mem::take(&mut self.just_grew);
+        let was_taken = std::mem::replace(&mut self.was_taken, taken > 0);
         if taken > 0 {
+            self.free = 0;
+            // Right after a grow one window is enough: the grow was wrong.
             if grew {
                 self.evidence = (self.evidence * 2).min(MAX_EVIDENCE);
+            } else if !was_taken {
+                return team;
             }
-            self.free = 0;
+            self.was_taken = false;
             return team.saturating_sub(taken).max(1);
         }
         if grew {
@@ -258,8 +289,7 @@ impl Adapt {
         if team == self.full {
             return team;
         }
-        // Our own `team` workers are runnable (working or spinning); the rest is someone else.
-        let others = runnable().map_or(0, |r| r.saturating_sub(team));
+        let others = others().unwrap_or(0);
         let fits = self.cores.saturating_sub(others).min(self.full);
         if fits <= team {
             self.free = 0;
@@ -310,24 +340,25 @@ mod tests {
         // Quiet: no decision before a whole window, and none after it.
         assert_eq!(a.next(2, 5 * MS, &[0, 0], || panic!("not asked")), 2);
         assert_eq!(a.next(2, 20 * MS, &[MS, 0], || panic!("not asked")), 2);
-        // Worker 1 waits half of a window: the team drops to 1.
-        assert_eq!(a.next(2, 20 * MS, &[0, 10 * MS], || None), 1);
+        // Worker 1 waits half of a window, twice in a row: the team drops to 1.
+        assert_eq!(a.next(2, 20 * MS, &[0, 10 * MS], || None), 2);
+        assert_eq!(a.next(2, 20 * MS, &[0, 9 * MS], || None), 1);
         // Someone else still runs beside the lead: stay short.
-        assert_eq!(a.next(1, 20 * MS, &[0], || Some(2)), 1);
-        // Only the lead runs: both cores free, grow after one window of evidence.
-        assert_eq!(a.next(1, 20 * MS, &[0], || Some(1)), 2);
+        assert_eq!(a.next(1, 20 * MS, &[0], || Some(1)), 1);
+        // Nobody else runs: both cores free, grow after one window of evidence.
+        assert_eq!(a.next(1, 20 * MS, &[0], || Some(0)), 2);
         // The grow was wrong: shrink, and the next grow needs two windows.
         assert_eq!(a.next(2, 20 * MS, &[12 * MS, 0], || None), 1);
-        assert_eq!(a.next(1, 20 * MS, &[0], || Some(1)), 1);
-        assert_eq!(a.next(1, 20 * MS, &[0], || Some(1)), 2);
+        assert_eq!(a.next(1, 20 * MS, &[0], || Some(0)), 1);
+        assert_eq!(a.next(1, 20 * MS, &[0], || Some(0)), 2);
     }
 
     #[test]
     fn a_run_starts_with_the_cores_others_leave() {
-        assert_eq!(first_team(2, 2, Some(1)), 2);
-        assert_eq!(first_team(2, 2, Some(2)), 1);
+        assert_eq!(first_team(2, 2, Some(0)), 2);
+        assert_eq!(first_team(2, 2, Some(1)), 1);
         assert_eq!(first_team(2, 2, Some(9)), 1);
-        assert_eq!(first_team(4, 8, Some(6)), 3);
+        assert_eq!(first_team(4, 8, Some(5)), 3);
         assert_eq!(first_team(4, 8, None), 4);
     }
 
@@ -337,11 +368,15 @@ mod tests {
         let mut waits = [0; 8];
         waits[3] = 9 * MS;
         waits[6] = 7 * MS;
+        // One window alone is not enough (a moment of our own rayon pool); two are.
+        assert_eq!(a.next(8, 20 * MS, &waits, || None), 8);
+        assert_eq!(a.next(8, 20 * MS, &[0; 8], || None), 8);
+        assert_eq!(a.next(8, 20 * MS, &waits, || None), 8);
         assert_eq!(a.next(8, 20 * MS, &waits, || None), 6);
         // 6 of ours and 2 others on 8 cores: no room.
-        assert_eq!(a.next(6, 20 * MS, &[0; 6], || Some(8)), 6);
+        assert_eq!(a.next(6, 20 * MS, &[0; 6], || Some(2)), 6);
         // One other left: room for 7.
-        assert_eq!(a.next(6, 20 * MS, &[0; 6], || Some(7)), 7);
+        assert_eq!(a.next(6, 20 * MS, &[0; 6], || Some(1)), 7);
     }
 
     #[test]
@@ -377,6 +412,10 @@ mod tests {
         if std::path::Path::new("/proc/thread-self/schedstat").exists() {
             let d = RunDelay::open();
             assert!(d.file.is_some());
+            assert_eq!(thread_state("12 (a (b) c) R 1 2"), Some('R'));
+            assert_eq!(thread_state("12 (x) S 1"), Some('S'));
+            // This thread is runnable and counted as our own.
+            assert!(others_runnable().is_some());
             assert!(
                 runnable().is_some_and(|r| r >= 1),
                 "this thread is runnable"
