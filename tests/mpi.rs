@@ -405,17 +405,11 @@ fn an_interrupt_ends_the_job_without_leaving_output() {
     let _ = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status();
-    let t0 = std::time::Instant::now();
-    let status = loop {
-        if let Some(st) = child.try_wait().unwrap() {
-            break st;
-        }
-        if t0.elapsed() > std::time::Duration::from_secs(60) {
-            let _ = child.kill();
-            panic!("the interrupted job did not end within 60 s");
-        }
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    };
+    let status = wait_within(
+        &mut child,
+        60,
+        "the interrupted job did not end within 60 s",
+    );
     assert!(
         !status.success(),
         "an interrupted job must not report success"

@@ -146,17 +146,11 @@ fn a_jam_with_sleeping_workers_ends_and_does_not_hang() {
             .stderr(std::process::Stdio::null())
             .spawn()
             .unwrap();
-        let t0 = std::time::Instant::now();
-        let status = loop {
-            if let Some(s) = child.try_wait().unwrap() {
-                break s;
-            }
-            if t0.elapsed() > std::time::Duration::from_secs(60) {
-                let _ = child.kill();
-                panic!("--team {team}: the failing run hung");
-            }
-            std::thread::sleep(std::time::Duration::from_millis(20));
-        };
+        let status = wait_within(
+            &mut child,
+            60,
+            &format!("--team {team}: the failing run hung"),
+        );
         assert_eq!(status.code(), Some(3), "--team {team}");
     }
 }

@@ -8,7 +8,7 @@
 //! counters, read after the same barrier, so no one has to broadcast them.
 
 use super::step::{Lead, StepEnd};
-use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
+use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver};
 use crate::binning;
 use crate::config::TeamPolicy;
 use crate::detect::detect_row;
@@ -180,10 +180,7 @@ fn worker<R: Real>(
     } = ctx;
     let (full, sd) = (*full, w.lay.sdy);
     let shares_all = team::shares_after(cores, wid, core, &views[full - 1].barrier);
-    let got: Vec<Option<usize>> = cores
-        .iter()
-        .map(|c| Some(c.load(Relaxed)).filter(|&c| c != team::NO_CORE))
-        .collect();
+    let got = team::cores_in(cores);
     // The team shrinks only when it fits on the machine with a whole core per worker: with
     // more workers than cores, the run-queue waits are the team's own.
     let adapting = machine_cores.is_some_and(|c| c >= full) && shares_all.is_equal();
@@ -528,17 +525,11 @@ fn worker<R: Real>(
                 sync(&mut clock, Phase::Resolve);
             }
             *sub_base += subs as u64;
-            let verdict = match strategy.stopped() {
-                Some(reason) => Verdict::Stop(reason),
-                None => gov.after_pass(w.ctl.pass_hits[pass % 3].load(Relaxed)),
-            };
-            match verdict {
-                Verdict::Again => {}
-                Verdict::Done => break,
-                Verdict::Stop(reason) => {
-                    stop = Some(reason);
-                    break;
-                }
+            if let Some(end) =
+                super::pass_end(*strategy, &mut gov, w.ctl.pass_hits[pass % 3].load(Relaxed))
+            {
+                stop = end;
+                break;
             }
         }
         let mut examined = other_work;

@@ -4,7 +4,7 @@
 //! the benchmark compares executors alone.
 
 use super::step::{Lead, StepEnd};
-use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver, Verdict};
+use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver};
 use crate::binning;
 use crate::detect::detect_row;
 use crate::error::{Error, Result};
@@ -221,17 +221,9 @@ pub fn step_on_pool<R: Real>(
             examined += work.examined;
             i = j;
         }
-        let verdict = match strategy.stopped() {
-            Some(reason) => Verdict::Stop(reason),
-            None => gov.after_pass(hits),
-        };
-        match verdict {
-            Verdict::Again => {}
-            Verdict::Done => break,
-            Verdict::Stop(reason) => {
-                stop = Some(reason);
-                break;
-            }
+        if let Some(end) = super::pass_end(strategy, &mut gov, hits) {
+            stop = end;
+            break;
         }
     }
     if write_back || stop.is_some() {

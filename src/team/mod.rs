@@ -83,12 +83,17 @@ pub fn shares_after(
     slots[wid].store(core.unwrap_or(NO_CORE), Relaxed);
     // The barrier orders every worker's store above before the loads below.
     barrier.wait();
-    Shares::from_cores(
-        &slots
-            .iter()
-            .map(|c| Some(c.load(Relaxed)).filter(|&c| c != NO_CORE))
-            .collect::<Vec<_>>(),
-    )
+    Shares::from_cores(&cores_in(slots))
+}
+
+/// The cores published in `slots` (None: not pinned), once every worker has published its own
+/// (after [`shares_after`]).
+pub fn cores_in(slots: &[std::sync::atomic::AtomicUsize]) -> Vec<Option<usize>> {
+    use std::sync::atomic::Ordering::Relaxed;
+    slots
+        .iter()
+        .map(|c| Some(c.load(Relaxed)).filter(|&c| c != NO_CORE))
+        .collect()
 }
 
 /// CPUs a Linux CPU set can name (glibc's `CPU_SETSIZE`).

@@ -141,3 +141,23 @@ pub fn jammed_input(dir: &Path, steps: u64) -> PathBuf {
     ]);
     input
 }
+
+/// Wait for `child` at most `secs` seconds; past that, kill it and fail with `what`.
+#[allow(dead_code)]
+pub fn wait_within(
+    child: &mut std::process::Child,
+    secs: u64,
+    what: &str,
+) -> std::process::ExitStatus {
+    let t0 = std::time::Instant::now();
+    loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            return st;
+        }
+        if t0.elapsed() > std::time::Duration::from_secs(secs) {
+            let _ = child.kill();
+            panic!("{what}");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
