@@ -92,14 +92,7 @@ fn independent_ns(n: usize) -> f64 {
 
 fn main() {
     let threads = std::thread::available_parallelism().map_or(1, |c| c.get());
-    let model = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown".into());
+    let model = collide::experiment::sweep::Machine::probe().cpu;
     println!("machine: {model}, {threads} CPUs; medians of 7 runs");
     println!(
         "copy bandwidth, 1 thread: {:.2} GB/s (read + write)",
