@@ -47,6 +47,32 @@ pub fn move_and_count<R: Real>(
     }
 }
 
+/// The move under a Verlet skin, which bins only once some disc has moved more than half the
+/// skin from where it was binned (its home): move the discs at indices `ids` of `src` and set
+/// `ctl.moved[step % 2]` if one of them has (always in the run's first step, unless it resumes
+/// a binning). The counting is left to [`count_keys`], in the steps that bin.
+pub fn move_and_check<R: Real>(w: &World<R>, src: &DiscSet<R>, ids: Range<usize>, step: u64) {
+    let mut far = step == w.first_step && !w.binned_at_start;
+    let h2 = w.half_skin2;
+    for i in ids {
+        // SAFETY: move phase: each worker owns a disjoint block of indices of `src` and of
+        // `home` (the current order's), which no one else touches until the next barrier.
+        unsafe {
+            let [vx, vy] = src.v.get(i);
+            let x = src.x.get(i) + vx;
+            let y = src.y.get(i) + vy;
+            src.x.set(i, x);
+            src.y.set(i, y);
+            let [hx, hy] = w.home.get(i);
+            let (dx, dy) = (x.to_f64() - hx.to_f64(), y.to_f64() - hy.to_f64());
+            far |= dx * dx + dy * dy > h2;
+        }
+    }
+    if far {
+        w.ctl.moved[(step % 2) as usize].store(true, Relaxed);
+    }
+}
+
 /// The move alone, for a driver that must see where the discs went before it counts them
 /// (the MPI engine migrates the discs that left its strip in between).
 pub fn move_discs<R: Real>(src: &DiscSet<R>, ids: Range<usize>) {
@@ -174,8 +200,10 @@ pub fn sort_and_gather<R: Real>(
     dst: &DiscSet<R>,
     keys: Range<usize>,
 ) {
+    let skin = w.skin > 0.0;
     // SAFETY: gather phase: the worker owning `keys` owns their sorted positions in `order`,
-    // `cell_key` and `dst` (`start` is fixed since the prefix phase); `src` is only read in this phase.
+    // `cell_key`, `home` and `dst` (`start` is fixed since the prefix phase); `src` is only
+    // read in this phase.
     unsafe {
         for k in keys {
             let cell = w.sorted_range(k..k + 1);
@@ -185,10 +213,16 @@ pub fn sort_and_gather<R: Real>(
             for p in cell {
                 let i = w.order.get(p) as usize;
                 w.cell_key.set(p, k as u32);
-                dst.x.set(p, src.x.get(i));
-                dst.y.set(p, src.y.get(i));
+                let (x, y) = (src.x.get(i), src.y.get(i));
+                dst.x.set(p, x);
+                dst.y.set(p, y);
                 dst.v.set(p, src.v.get(i));
                 dst.id.set(p, src.id.get(i));
+                if skin {
+                    // The home of the new order: the move of this step has read the old
+                    // one (by the old order's indices) before the barrier that ended it.
+                    w.home.set(p, [x, y]);
+                }
             }
         }
     }

@@ -158,6 +158,11 @@ struct RunArgs {
     /// Detection cell side in radii (at least 2).
     #[arg(long, default_value_t = 2.0)]
     cell_size: f64,
+    /// Verlet skin of the detection in radii: the pairs closer than 2r + skin are listed and
+    /// reused until some disc has moved half the skin (0, or --no-shortcut skin: detect afresh
+    /// every step; parallel engines, not MPI).
+    #[arg(long, default_value_t = crate::config::DEFAULT_SKIN_RADII)]
+    skin: f64,
     /// Sub-pass order from pass to pass (parallel engines).
     #[arg(long, value_enum, default_value_t = Sweep::Forward)]
     sweep: Sweep,
@@ -181,7 +186,7 @@ struct RunArgs {
     #[arg(long)]
     show_pinning: bool,
     /// Switch shortcuts off, to measure what they save: edge-walls, sized-grid, reuse-bins,
-    /// skip-quiet (comma-separated; parallel engines).
+    /// skip-quiet, skin (comma-separated; parallel engines).
     #[arg(long, value_enum, value_delimiter = ',')]
     no_shortcut: Vec<Shortcut>,
     /// Floating-point type the engine stores and computes in (pinned and rayon engines).
@@ -304,6 +309,12 @@ impl RunArgs {
                 self.cell_size
             )));
         }
+        if !(self.skin >= 0.0 && self.skin <= 1000.0) {
+            return Err(Error::Usage(format!(
+                "--skin must be between 0 and 1000 radii, not {}",
+                self.skin
+            )));
+        }
         if self.max_passes == 0 || self.max_passes > 100_000_000 {
             return Err(Error::Usage(format!(
                 "--max-passes must be between 1 and 100000000, not {}",
@@ -360,6 +371,7 @@ impl RunArgs {
             supercell: self.supercell,
             group_width: self.group_width,
             cell_radii: self.cell_size,
+            skin_radii: self.skin,
             sweep: self.sweep,
             rows: self.rows,
             row_chunk: self.row_chunk,

@@ -39,6 +39,9 @@ pub struct RunConfig {
     pub group_width: Option<usize>,
     /// Detection cell side, in disc radii (at least 2).
     pub cell_radii: f64,
+    /// Verlet skin of the detection, in disc radii (the `skin` shortcut; 0 switches it off):
+    /// see [`Shortcuts::skin`].
+    pub skin_radii: f64,
     /// Split of supercell rows among workers in each sub-pass.
     pub rows: RowSchedule,
     /// Most overlapping pairs a step may hold (None: 64 per disc + 4 000 000). A scene packed far
@@ -130,7 +133,23 @@ impl CheckpointPlan {
     }
 }
 
+/// The default Verlet skin, in radii: none. On the course's scenes discs move 0.1 to 0.4 r a
+/// step, so a skin that lasts a few steps is 1.5 to 3 r, and listing pairs over cells that wide
+/// costs about what it saves (`notes/experiments.md`, "The detection skin").
+pub const DEFAULT_SKIN_RADII: f64 = 0.0;
+
 impl RunConfig {
+    /// The Verlet skin `s` of a scene of radius `r` (0: detection afresh every step). A
+    /// resumed run keeps the skin it was checkpointed with, since its binning is part of the
+    /// state.
+    pub fn skin(&self, r: f64) -> f64 {
+        match &self.resume {
+            Some(res) => res.skin,
+            None if self.shortcuts.skin && self.skin_radii > 0.0 => self.skin_radii * r,
+            None => 0.0,
+        }
+    }
+
     /// The first step this run runs (after the checkpoint it resumes from, if any).
     pub fn first_step(&self) -> u64 {
         self.resume.as_ref().map_or(1, |r| r.step + 1)
@@ -165,6 +184,12 @@ pub struct Shortcuts {
     /// Resolve only where something can collide: skip a unit (or a whole row of units) whose
     /// supercells have not changed since it was last found quiet.
     pub skip_quiet: bool,
+    /// Detect from a Verlet list: the pairs closer than `2r + s` (a skin `s`) are listed when
+    /// the discs are binned, and the binning and the list are kept until some disc has moved
+    /// more than `s / 2` since; each step takes its overlapping pairs from the list. Cells are
+    /// then at least `2r + s` wide. Changes the order of resolution (and so the bits, which
+    /// stay the same at every thread count and on rayon); the MPI engine runs without it.
+    pub skin: bool,
 }
 
 impl Default for Shortcuts {
@@ -174,6 +199,7 @@ impl Default for Shortcuts {
             sized_grid: true,
             reuse_bins: true,
             skip_quiet: true,
+            skin: true,
         }
     }
 }
@@ -189,6 +215,8 @@ pub enum Shortcut {
     ReuseBins,
     /// Resolution only where something changed ([`Shortcuts::skip_quiet`]).
     SkipQuiet,
+    /// Detection from a Verlet list kept over steps ([`Shortcuts::skin`]).
+    Skin,
 }
 
 impl Shortcuts {
@@ -201,6 +229,7 @@ impl Shortcuts {
                 Shortcut::SizedGrid => s.sized_grid = false,
                 Shortcut::ReuseBins => s.reuse_bins = false,
                 Shortcut::SkipQuiet => s.skip_quiet = false,
+                Shortcut::Skin => s.skin = false,
             }
         }
         s
@@ -220,6 +249,7 @@ impl Default for RunConfig {
             supercell: 8,
             group_width: None,
             cell_radii: 2.0,
+            skin_radii: DEFAULT_SKIN_RADII,
             sweep: Sweep::Forward,
             rows: RowSchedule::Rebalance,
             row_chunk: 4,

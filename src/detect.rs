@@ -22,51 +22,179 @@ const AROUND: [(isize, isize); 8] = [
     (1, 1),
 ];
 
-/// Fill the arena of supercell row `row` and mark its supercells changed (stamp 1), so every
-/// unit is examined in the first pass. Returns the number of candidates (pairs + wall discs).
-/// Stops early, setting `ctl.too_dense`, once the step's pairs exceed the budget.
+/// Detection for the step: afresh from the cells, or, under the Verlet skin
+/// ([`crate::config::Shortcuts::skin`]), from the row's list, which is first rebuilt if
+/// `rebinned` (the discs were binned this step, or the run starts with a binning but no list).
+/// Returns the number of candidates (pairs + wall discs); see [`detect_row`].
+///
+/// # Safety
+/// As [`detect_row`]; with a skin, the caller also owns row `row`'s list.
+pub unsafe fn detect<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize, rebinned: bool) -> u64 {
+    if w.skin == 0.0 {
+        // SAFETY: the caller's contract.
+        return unsafe { detect_row(w, set, row) };
+    }
+    // SAFETY: the caller's contract.
+    unsafe {
+        if rebinned && !list_row(w, row) {
+            return 0;
+        }
+        scan_row(w, set, row)
+    }
+}
+
+/// What the cell walk of [`walk_supercell`] hands its candidates to.
+trait Sink {
+    /// Candidate pair of sorted positions `a < b`.
+    fn pair(&mut self, a: usize, b: usize);
+    /// Whether the row holds more than its budget (checked once per disc).
+    fn full(&self) -> bool;
+    /// Unit `u` of the supercell has had all its candidates.
+    fn unit_done(&mut self, u: usize);
+}
+
+/// Walk every candidate pair of supercell `sc` of row `row` (discs in cells that touch), unit
+/// by unit: inside the supercell (by ascending `a`, then `b`), then towards each forward
+/// neighbour of [`FORWARD`]. False if the sink filled up.
 ///
 /// Works in supercell-local cell coordinates: the key of local cell `(lc, lr)` of supercell
 /// `S` is `S kx ky + lr kx + lc`, and the padding cells past the grid's edge are simply empty, so
 /// the loops need neither divisions nor bounds checks on cells.
 ///
 /// # Safety
-/// Detection phase, after gather into `set`: the calling worker owns row `row` of the arenas
-/// and of `changed`; `set` is read-only.
-pub unsafe fn detect_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
+/// Detection phase: `start` is stable (after the prefix phase of the binning in force).
+#[inline(always)]
+unsafe fn walk_supercell<R: Real, S: Sink>(
+    w: &World<R>,
+    row: usize,
+    sc: usize,
+    sink: &mut S,
+) -> bool {
     let lay = w.lay;
     let (kx, ky, sdx, sdy) = (lay.kx, lay.ky, lay.sdx, lay.sdy);
     let kk = lay.group();
-    // SAFETY: the caller owns this row's arena in the detection phase.
-    let arena = unsafe { &mut w.rows.slice_mut(row..row + 1)[0] };
-    arena.pairs.clear();
-    arena.walls.clear();
-    arena.clean.fill(0);
-    arena.row_clean.fill(0);
-    arena.sparse.fill(false);
-    w.row_changed[row].store(1, Relaxed);
-    let (r, l) = (w.r, w.l);
     let (kxi, kyi) = (kx as isize, ky as isize);
     // SAFETY (all reads below): the sorted arrays and `start` are read-only in this phase.
     let cell = |key: usize| unsafe { w.sorted_range(key..key + 1) };
-    let pos = |p: usize| unsafe { (set.x.get(p), set.y.get(p)) };
-    let contact = model::contact_d2(r.to_f64());
-    // 10-30% of candidates overlap, often enough for a branch on the test to mispredict
-    // costly: write every candidate and let the test decide whether the length covers it
-    // (measured: 2.6 ms against 3.3 ms per step on rush-100k-0.7). `1/d2` is filled in
-    // afterwards, for the pairs kept only.
-    //
-    // The contact test is in f64 whatever `R` is (for f64 the conversions are no-ops). The
-    // difference of two stored values is exact in f64, so in f32 the test decides exactly as
-    // the validator does on the same state; its overlap margins are 1e-7 on a squared distance
-    // of 4r^2, far inside f32 rounding (8e-4 for r = 34), and a pair resolved across a margin
-    // breaks its conservation rule (measured: 8 violations on rush-100k-0.9 with the test in
-    // f32).
-    let try_pair = |pairs: &mut Vec<SPair<R>>, a: usize, b: usize| {
-        let ((xa, ya), (xb, yb)) = (pos(a), pos(b));
+    let s = row * sdx + sc;
+    let base = s * kk;
+    // SAFETY: as above.
+    let discs = unsafe { w.sorted_range(base..base + kk) };
+    // Inside the supercell: pairs in a cell and with the forward neighbours inside it.
+    // Keys run row by row inside a supercell, so "the rest of this cell and the cell to
+    // the right" is one contiguous range of sorted positions, and so are the three cells
+    // of the row above: two tight loops per disc instead of five cell look-ups.
+    if !discs.is_empty() {
+        // SAFETY: as above.
+        let at =
+            |lc: isize, lr: isize| unsafe { w.start.get(base + (lr * kxi + lc) as usize) as usize };
+        for lr in 0..kyi {
+            for lc in 0..kxi {
+                let here = cell(base + (lr * kxi + lc) as usize);
+                if here.is_empty() {
+                    continue;
+                }
+                let right_end = at((lc + 1).min(kxi - 1) + 1, lr);
+                let above = if lr + 1 < kyi {
+                    at((lc - 1).max(0), lr + 1)..at((lc + 1).min(kxi - 1) + 1, lr + 1)
+                } else {
+                    0..0
+                };
+                for a in here {
+                    for b in a + 1..right_end {
+                        sink.pair(a, b);
+                    }
+                    for b in above.clone() {
+                        sink.pair(a, b);
+                    }
+                    // One crowded cell alone can hold N^2/2 pairs: check as they grow.
+                    if sink.full() {
+                        return false;
+                    }
+                }
+            }
+        }
+    }
+    sink.unit_done(0);
+    // Towards each forward neighbour supercell: every cell pair straddling the border.
+    for (di, &(dc, dr)) in FORWARD.iter().enumerate() {
+        let target = step2(sc, row, dc, dr, sdx, sdy);
+        if let (Some((tc, tr)), false) = (target, discs.is_empty()) {
+            let tbase = (tr * sdx + tc) * kk;
+            // Only the cells on the border facing the neighbour can reach into it.
+            let edge = |d: isize, k: isize| match d {
+                1 => k - 1..k,
+                -1 => 0..1,
+                _ => 0..k,
+            };
+            for lr in edge(dr, kyi) {
+                for lc in edge(dc, kxi) {
+                    let here = cell(base + (lr * kxi + lc) as usize);
+                    if here.is_empty() {
+                        continue;
+                    }
+                    for &(oc, or) in &AROUND {
+                        let (nc, nr) = (lc + oc, lr + or);
+                        let side = |v: isize, k: isize| {
+                            if v < 0 {
+                                -1
+                            } else if v >= k {
+                                1
+                            } else {
+                                0
+                            }
+                        };
+                        if (side(nc, kxi), side(nr, kyi)) != (dc, dr) {
+                            continue;
+                        }
+                        let there =
+                            cell(tbase + ((nr - dr * kyi) * kxi + (nc - dc * kxi)) as usize);
+                        for a in here.clone() {
+                            for b in there.clone() {
+                                sink.pair(a, b);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        sink.unit_done(1 + di);
+    }
+    true
+}
+
+/// Overlapping pairs of the current positions, with their geometry, into a row's arena.
+struct PairSink<'s, 'a, R: Real> {
+    set: &'s DiscSet<'a, R>,
+    pairs: &'s mut Vec<SPair<R>>,
+    unit_end: &'s mut [u32],
+    /// `sc * UNITS`: where this supercell's units start in `unit_end`.
+    at: usize,
+    contact: f64,
+    max: u64,
+}
+
+impl<R: Real> PairSink<'_, '_, R> {
+    /// Test `a` and `b` at their current positions; the pair is kept if they overlap.
+    #[inline(always)]
+    fn test(pairs: &mut Vec<SPair<R>>, set: &DiscSet<R>, contact: f64, a: usize, b: usize) {
+        // SAFETY: positions are read-only in the detection phase.
+        let ((xa, ya), (xb, yb)) =
+            unsafe { ((set.x.get(a), set.y.get(a)), (set.x.get(b), set.y.get(b))) };
+        // 10-30% of candidates overlap, often enough for a branch on the test to mispredict
+        // costly: write every candidate and let the test decide whether the length covers it
+        // (measured: 2.6 ms against 3.3 ms per step on rush-100k-0.7). `1/d2` is filled in
+        // afterwards, for the pairs kept only.
+        //
+        // The contact test is in f64 whatever `R` is (for f64 the conversions are no-ops). The
+        // difference of two stored values is exact in f64, so in f32 the test decides exactly as
+        // the validator does on the same state; its overlap margins are 1e-7 on a squared
+        // distance of 4r^2, far inside f32 rounding (8e-4 for r = 34), and a pair resolved
+        // across a margin breaks its conservation rule (measured: 8 violations on
+        // rush-100k-0.9 with the test in f32).
         let (dx, dy) = (xb.to_f64() - xa.to_f64(), yb.to_f64() - ya.to_f64());
         let d2 = dx * dx + dy * dy;
-        // `inv_d2` holds d2 until the pairs are kept; see the end of the function.
+        // `inv_d2` holds d2 until the pairs are kept; see `finish_pairs`.
         let g = PairGeom {
             dx: R::from_f64(dx),
             dy: R::from_f64(dy),
@@ -81,118 +209,253 @@ pub unsafe fn detect_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) ->
             },
             d2 <= contact,
         );
-    };
-    for sc in 0..sdx {
-        let before = arena.pairs.len();
-        let s = row * sdx + sc;
-        w.changed[s].store(1, Relaxed);
-        let base = s * kk;
-        // SAFETY: as above.
-        let discs = unsafe { w.sorted_range(base..base + kk) };
-        // Cells are at least 2r wide and discs outside the box are binned into its edge cells,
-        // so only a supercell on the edge can hold a disc that overlaps a wall.
-        let on_edge = row == 0 || row + 1 == sdy || sc == 0 || sc + 1 == sdx;
-        if on_edge || !w.shortcuts.edge_walls {
-            for a in discs.clone() {
-                let (x, y) = pos(a);
-                if model::overlaps_wall(x, y, r, l) {
-                    arena.walls.push(a as u32);
-                }
-            }
+    }
+}
+
+impl<R: Real> Sink for PairSink<'_, '_, R> {
+    #[inline(always)]
+    fn pair(&mut self, a: usize, b: usize) {
+        Self::test(self.pairs, self.set, self.contact, a, b);
+    }
+    #[inline(always)]
+    fn full(&self) -> bool {
+        self.pairs.len() as u64 > self.max
+    }
+    #[inline(always)]
+    fn unit_done(&mut self, u: usize) {
+        self.unit_end[self.at + u] = self.pairs.len() as u32;
+    }
+}
+
+/// The pairs closer than the list's reach at the positions the discs were binned at.
+struct ListSink<'s, 'a, R: Real> {
+    home: &'s crate::team::SharedSlice<'a, [R; 2]>,
+    list: &'s mut Vec<[u32; 2]>,
+    list_end: &'s mut [u32],
+    at: usize,
+    reach2: f64,
+    max: u64,
+}
+
+impl<R: Real> Sink for ListSink<'_, '_, R> {
+    #[inline(always)]
+    fn pair(&mut self, a: usize, b: usize) {
+        // SAFETY: the home positions are read-only in the detection phase.
+        let ([xa, ya], [xb, yb]) = unsafe { (self.home.get(a), self.home.get(b)) };
+        let (dx, dy) = (xb.to_f64() - xa.to_f64(), yb.to_f64() - ya.to_f64());
+        let keep = dx * dx + dy * dy <= self.reach2;
+        let list = &mut *self.list;
+        if list.len() == list.capacity() {
+            list.reserve(1024);
         }
-        arena.wall_end[sc] = arena.walls.len() as u32;
-        // Inside the supercell: pairs in a cell and with the forward neighbours inside it.
-        // Keys run row by row inside a supercell, so "the rest of this cell and the cell to
-        // the right" is one contiguous range of sorted positions, and so are the three cells
-        // of the row above: two tight loops per disc instead of five cell look-ups.
-        if !discs.is_empty() {
-            // SAFETY: as above.
-            let at = |lc: isize, lr: isize| unsafe {
-                w.start.get(base + (lr * kxi + lc) as usize) as usize
-            };
-            for lr in 0..kyi {
-                for lc in 0..kxi {
-                    let here = cell(base + (lr * kxi + lc) as usize);
-                    if here.is_empty() {
-                        continue;
-                    }
-                    let right_end = at((lc + 1).min(kxi - 1) + 1, lr);
-                    let above = if lr + 1 < kyi {
-                        at((lc - 1).max(0), lr + 1)..at((lc + 1).min(kxi - 1) + 1, lr + 1)
-                    } else {
-                        0..0
-                    };
-                    for a in here {
-                        for b in a + 1..right_end {
-                            try_pair(&mut arena.pairs, a, b);
-                        }
-                        for b in above.clone() {
-                            try_pair(&mut arena.pairs, a, b);
-                        }
-                        // One crowded cell alone can hold N^2/2 pairs: check as they grow.
-                        if arena.pairs.len() as u64 > w.max_pairs {
-                            w.ctl.too_dense.store(true, Relaxed);
-                            return 0;
-                        }
-                    }
-                }
-            }
-        }
-        arena.unit_end[sc * UNITS] = arena.pairs.len() as u32;
-        // Towards each forward neighbour supercell: every cell pair straddling the border.
-        for (di, &(dc, dr)) in FORWARD.iter().enumerate() {
-            let target = step2(sc, row, dc, dr, sdx, sdy);
-            if let (Some((tc, tr)), false) = (target, discs.is_empty()) {
-                let tbase = (tr * sdx + tc) * kk;
-                // Only the cells on the border facing the neighbour can reach into it.
-                let edge = |d: isize, k: isize| match d {
-                    1 => k - 1..k,
-                    -1 => 0..1,
-                    _ => 0..k,
-                };
-                for lr in edge(dr, kyi) {
-                    for lc in edge(dc, kxi) {
-                        let here = cell(base + (lr * kxi + lc) as usize);
-                        if here.is_empty() {
-                            continue;
-                        }
-                        for &(oc, or) in &AROUND {
-                            let (nc, nr) = (lc + oc, lr + or);
-                            let side = |v: isize, k: isize| {
-                                if v < 0 {
-                                    -1
-                                } else if v >= k {
-                                    1
-                                } else {
-                                    0
-                                }
-                            };
-                            if (side(nc, kxi), side(nr, kyi)) != (dc, dr) {
-                                continue;
-                            }
-                            let there =
-                                cell(tbase + ((nr - dr * kyi) * kxi + (nc - dc * kxi)) as usize);
-                            for a in here.clone() {
-                                for b in there.clone() {
-                                    try_pair(&mut arena.pairs, a, b);
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-            arena.unit_end[sc * UNITS + 1 + di] = arena.pairs.len() as u32;
-        }
-        let added = (arena.pairs.len() - before) as u64;
-        if w.ctl.pairs_total.fetch_add(added, Relaxed) + added > w.max_pairs {
-            w.ctl.too_dense.store(true, Relaxed);
-            return 0;
+        let len = list.len();
+        // SAFETY: as in `push_if`: the slot is allocated, written before the length covers it,
+        // and `[u32; 2]` is `Copy`.
+        unsafe {
+            list.as_mut_ptr().add(len).write([a as u32, b as u32]);
+            list.set_len(len + keep as usize);
         }
     }
+    #[inline(always)]
+    fn full(&self) -> bool {
+        self.list.len() as u64 > self.max
+    }
+    #[inline(always)]
+    fn unit_done(&mut self, u: usize) {
+        self.list_end[self.at + u] = self.list.len() as u32;
+    }
+}
+
+/// Reset row `row`'s arena for a new step and mark its supercells changed (stamp 1), so every
+/// unit is examined in the first pass.
+///
+/// # Safety
+/// Detection phase: the caller owns row `row` of the arenas.
+#[allow(clippy::mut_from_ref)]
+unsafe fn open_row<'w, R: Real>(w: &'w World<'_, R>, row: usize) -> &'w mut RowArena<R> {
+    // SAFETY: the caller owns this row's arena in the detection phase.
+    let arena = unsafe { &mut w.rows.slice_mut(row..row + 1)[0] };
+    arena.pairs.clear();
+    arena.walls.clear();
+    arena.clean.fill(0);
+    arena.row_clean.fill(0);
+    arena.sparse.fill(false);
+    w.row_changed[row].store(1, Relaxed);
+    arena
+}
+
+/// File the wall-overlapping discs of supercell `sc` of `row` (current positions of `set`).
+///
+/// # Safety
+/// Detection phase: `start` is stable, `set` read-only.
+#[inline]
+unsafe fn walls_of<R: Real>(
+    w: &World<R>,
+    set: &DiscSet<R>,
+    arena: &mut RowArena<R>,
+    row: usize,
+    sc: usize,
+) {
+    let lay = w.lay;
+    let s = row * lay.sdx + sc;
+    let base = s * lay.group();
+    // Cells are at least 2r wide (2r + s under a skin, while no disc has moved s / 2 since
+    // it was binned) and discs outside the box are binned into its edge cells, so only a
+    // supercell on the edge can hold a disc that overlaps a wall.
+    let on_edge = row == 0 || row + 1 == lay.sdy || sc == 0 || sc + 1 == lay.sdx;
+    if on_edge || !w.shortcuts.edge_walls {
+        // SAFETY: the function's contract.
+        for a in unsafe { w.sorted_range(base..base + lay.group()) } {
+            // SAFETY: as above.
+            let (x, y) = unsafe { (set.x.get(a), set.y.get(a)) };
+            if model::overlaps_wall(x, y, w.r, w.l) {
+                arena.walls.push(a as u32);
+            }
+        }
+    }
+    arena.wall_end[sc] = arena.walls.len() as u32;
+}
+
+/// Count `added` pairs into the step's total; false (setting `ctl.too_dense`) past `max`.
+fn within_budget<R: Real>(
+    w: &World<R>,
+    total: &std::sync::atomic::AtomicU64,
+    added: u64,
+    max: u64,
+) -> bool {
+    if total.fetch_add(added, Relaxed) + added > max {
+        w.ctl.too_dense.store(true, Relaxed);
+        return false;
+    }
+    true
+}
+
+/// Turn the squared distances the kept pairs carry into `1/d2` and count the candidates.
+fn finish_pairs<R: Real>(arena: &mut RowArena<R>) -> u64 {
     for p in &mut arena.pairs {
         p.g.inv_d2 = model::inv_d2(p.g.inv_d2);
     }
     (arena.pairs.len() + arena.walls.len()) as u64
+}
+
+/// Fill the arena of supercell row `row` from the cells, and mark its supercells changed
+/// (stamp 1), so every unit is examined in the first pass. Returns the number of candidates
+/// (pairs + wall discs). Stops early, setting `ctl.too_dense`, once the step's pairs exceed
+/// the budget.
+///
+/// # Safety
+/// Detection phase, after gather into `set`: the calling worker owns row `row` of the arenas
+/// and of `changed`; `set` is read-only.
+pub unsafe fn detect_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
+    // SAFETY: the function's contract.
+    let arena = unsafe { open_row(w, row) };
+    let contact = model::contact_d2(w.r.to_f64());
+    for sc in 0..w.lay.sdx {
+        let before = arena.pairs.len();
+        w.changed[row * w.lay.sdx + sc].store(1, Relaxed);
+        // SAFETY: the function's contract.
+        unsafe { walls_of(w, set, arena, row, sc) };
+        let mut sink = PairSink {
+            set,
+            pairs: &mut arena.pairs,
+            unit_end: &mut arena.unit_end,
+            at: sc * UNITS,
+            contact,
+            max: w.max_pairs,
+        };
+        // SAFETY: the function's contract.
+        if !unsafe { walk_supercell(w, row, sc, &mut sink) } {
+            w.ctl.too_dense.store(true, Relaxed);
+            return 0;
+        }
+        if !within_budget(
+            w,
+            &w.ctl.pairs_total,
+            (arena.pairs.len() - before) as u64,
+            w.max_pairs,
+        ) {
+            return 0;
+        }
+    }
+    finish_pairs(arena)
+}
+
+/// Rebuild row `row`'s Verlet list: every candidate pair closer than `2r + s` at the home
+/// positions (where the discs were binned), unit by unit in the order [`detect_row`] walks
+/// them. False (with `ctl.too_dense` set) if the step's lists exceed four times the pair
+/// budget.
+///
+/// # Safety
+/// Detection phase of a step that binned (or the first step of a resumed run): the caller owns
+/// row `row`'s list; `start` and the home positions are read-only.
+unsafe fn list_row<R: Real>(w: &World<R>, row: usize) -> bool {
+    // SAFETY: the caller owns this row's arena in the detection phase.
+    let arena = unsafe { &mut w.rows.slice_mut(row..row + 1)[0] };
+    arena.list.clear();
+    let max = w.max_pairs.saturating_mul(4);
+    for sc in 0..w.lay.sdx {
+        let before = arena.list.len();
+        let mut sink = ListSink {
+            home: &w.home,
+            list: &mut arena.list,
+            list_end: &mut arena.list_end,
+            at: sc * UNITS,
+            reach2: w.list_reach2,
+            max,
+        };
+        // SAFETY: the function's contract.
+        if !unsafe { walk_supercell(w, row, sc, &mut sink) } {
+            w.ctl.too_dense.store(true, Relaxed);
+            return false;
+        }
+        if !within_budget(
+            w,
+            &w.ctl.list_total,
+            (arena.list.len() - before) as u64,
+            max,
+        ) {
+            return false;
+        }
+    }
+    true
+}
+
+/// Fill the arena of row `row` from its Verlet list: the listed pairs that overlap now, in the
+/// list's order, and the wall discs (see [`detect_row`]).
+///
+/// # Safety
+/// As [`detect_row`], with the row's list built since the discs were last binned.
+unsafe fn scan_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
+    // SAFETY: the function's contract.
+    let arena = unsafe { open_row(w, row) };
+    let contact = model::contact_d2(w.r.to_f64());
+    let mut lo = 0;
+    for sc in 0..w.lay.sdx {
+        let before = arena.pairs.len();
+        w.changed[row * w.lay.sdx + sc].store(1, Relaxed);
+        // SAFETY: the function's contract.
+        unsafe { walls_of(w, set, arena, row, sc) };
+        for u in 0..UNITS {
+            let hi = arena.list_end[sc * UNITS + u] as usize;
+            for &[a, b] in &arena.list[lo..hi] {
+                // Branch-free like the cell walk: measured, a branch on the test was slower
+                // here too (1.67 against 1.11 ms a step on rush-100k-0.7, skin 2r), though
+                // only one listed pair in eight overlaps.
+                PairSink::test(&mut arena.pairs, set, contact, a as usize, b as usize);
+            }
+            lo = hi;
+            arena.unit_end[sc * UNITS + u] = arena.pairs.len() as u32;
+        }
+        if !within_budget(
+            w,
+            &w.ctl.pairs_total,
+            (arena.pairs.len() - before) as u64,
+            w.max_pairs,
+        ) {
+            return 0;
+        }
+    }
+    finish_pairs(arena)
 }
 
 /// Append `p`, but count it only if `keep`.

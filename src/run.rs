@@ -283,7 +283,19 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
         t.mean(t.wall_discs),
         t.mean(t.collisions)
     ));
-    if t.reused > 0 {
+    let skin = match kind {
+        EngineKind::Pinned | EngineKind::Rayon => cfg.skin(scene.r),
+        _ => 0.0,
+    };
+    if skin > 0.0 {
+        s.push_str(&format!(
+            "skin {:.3} ({:.2} r): discs binned and listed in {} of {} steps\n",
+            skin,
+            skin / scene.r,
+            t.steps - t.reused,
+            t.steps
+        ));
+    } else if t.reused > 0 {
         s.push_str(&format!(
             "binning reused in {} of {} steps (no disc changed cell)\n",
             t.reused, t.steps

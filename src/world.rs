@@ -64,6 +64,11 @@ pub struct RowArena<R = f64> {
     /// Per sub-pass: whether few of the pairs the row examined last time collided, so the
     /// next time it resolves them with the jumping coding (see `model::resolve_pair_as`).
     pub sparse: Vec<bool>,
+    /// Under a Verlet skin: the candidate pairs of the row closer than `2r + s` where the
+    /// discs were binned, unit after unit as in `pairs` (kept until the discs are binned again).
+    pub list: Vec<[u32; 2]>,
+    /// End offset of each unit in `list`.
+    pub list_end: Vec<u32>,
 }
 
 impl<R: Real> RowArena<R> {
@@ -71,6 +76,7 @@ impl<R: Real> RowArena<R> {
     pub fn new(sd: usize) -> Self {
         RowArena {
             unit_end: vec![0; sd * UNITS],
+            list_end: vec![0; sd * UNITS],
             wall_end: vec![0; sd],
             clean: vec![0; sd * UNITS],
             row_clean: vec![0; SUBPASSES],
@@ -130,7 +136,8 @@ pub struct Layout {
 impl Layout {
     /// The layout for a scene and settings.
     pub fn new(s: &Scene, cfg: &RunConfig) -> crate::error::Result<Self> {
-        let reach = cfg.cell_radii.max(2.0) * s.r;
+        // Under a skin, a listed pair may be 2r + s apart, and must still be in touching cells.
+        let reach = (cfg.cell_radii.max(2.0) * s.r).max(list_reach(s.r, s.l, cfg.skin(s.r)));
         let grid = if cfg.shortcuts.sized_grid {
             Grid::new(s.l, reach, s.n())
         } else {
@@ -194,6 +201,18 @@ impl Layout {
     }
 }
 
+/// How far apart two discs may be, where they were binned, to be listed under a skin `s`
+/// (0 without one): `2r + s`, widened by far more than the rounding of the distances and
+/// displacements that are compared with it, so that no pair that overlaps before the next
+/// binning can be missing (a disc that moved at most `s / 2`, two of them at most `s`).
+pub fn list_reach(r: f64, l: f64, skin: f64) -> f64 {
+    if skin == 0.0 {
+        return 0.0;
+    }
+    let d = 2.0 * r + skin;
+    d * (1.0 + 1e-9) + 64.0 * f64::EPSILON * (l.abs() + d)
+}
+
 /// One copy of the discs in the engine's own order (cell order of some step).
 pub struct SetBuf<R> {
     x: Vec<R>,
@@ -246,6 +265,7 @@ pub struct Buffers<R = f64> {
     pub(crate) start: Vec<u32>,
     pub(crate) order: Vec<u32>,
     pub(crate) sets: [SetBuf<R>; 2],
+    pub(crate) home: Vec<[R; 2]>,
     pub(crate) rows: Vec<RowArena<R>>,
     pub(crate) changed: Vec<AtomicU32>,
     pub(crate) row_changed: Vec<AtomicU32>,
@@ -256,9 +276,11 @@ pub struct Buffers<R = f64> {
 }
 
 impl<R: Real> Buffers<R> {
-    /// Buffers for `n` discs on `lay`, for `threads` workers.
-    pub fn new(n: usize, lay: &Layout, threads: usize) -> Self {
+    /// Buffers for `n` discs on `lay`, for `threads` workers (`skin`: whether the run keeps a
+    /// Verlet list, which needs each disc's home position).
+    pub fn new(n: usize, lay: &Layout, threads: usize, skin: bool) -> Self {
         Buffers {
+            home: vec![[R::ZERO; 2]; if skin { n } else { 0 }],
             key_of: vec![0; n],
             rank: vec![0; n],
             cell_key: vec![0; n],
@@ -290,6 +312,8 @@ pub struct Control {
     pub next_row: [CachePadded<std::sync::atomic::AtomicUsize>; 3],
     /// Overlapping pairs found so far in this step, against the budget.
     pub pairs_total: CachePadded<AtomicU64>,
+    /// Verlet-list pairs listed so far in this step (a step that binned), against the budget.
+    pub list_total: CachePadded<AtomicU64>,
     /// Set in detection when the pair budget was exceeded.
     pub too_dense: AtomicBool,
     /// Candidates examined in the whole step (statistics).
@@ -315,6 +339,7 @@ impl Default for Control {
             examined: z(),
             helped: z(),
             pairs_total: z(),
+            list_total: z(),
             too_dense: AtomicBool::new(false),
             next_row: [0, 1, 2].map(|_| CachePadded::new(std::sync::atomic::AtomicUsize::new(0))),
             abort: AtomicBool::new(false),
@@ -358,8 +383,20 @@ pub struct World<'a, R = f64> {
     /// The shortcuts in force.
     pub shortcuts: Shortcuts,
     /// The first step of this run (1, or the step after the checkpoint it resumes): it always
-    /// sorts, since the disc set has no cell order of this run yet.
+    /// sorts, since the disc set has no cell order of this run yet (unless it resumes a
+    /// binning, `binned_at_start`).
     pub first_step: u64,
+    /// The Verlet skin `s` (0: detection afresh every step; [`Shortcuts::skin`]).
+    pub skin: f64,
+    /// `(s / 2)^2`: a disc moved farther than `s / 2` from its home makes the step bin again.
+    pub half_skin2: f64,
+    /// The squared distance at home within which a pair is listed ([`list_reach`]).
+    pub list_reach2: f64,
+    /// Under a skin, where each disc of the current order was when it was last binned.
+    pub home: SharedSlice<'a, [R; 2]>,
+    /// The run resumes a checkpoint's binning (its skin, home positions and order): its first
+    /// step sorts only if a disc has moved too far, as the run that was stopped would have.
+    pub binned_at_start: bool,
 
     scene: *const Scene,
     /// Scene arrays, by id.
@@ -435,10 +472,29 @@ impl<'a, R: Real> World<'a, R> {
             first.v[k] = [R::from_f64(scene.vx[i]), R::from_f64(scene.vy[i])];
             first.id[k] = i as u32;
         }
+        let skin = cfg.skin(scene.r);
+        let reach = list_reach(scene.r, scene.l, skin);
+        // A resumed skin brings its binning: the home positions, in the saved order, which is
+        // sorted by their keys (as it was when the stopped run binned).
+        let resumed = cfg
+            .resume
+            .as_ref()
+            .filter(|r| skin > 0.0 && r.home.len() == n);
+        let binned_at_start = resumed.is_some_and(|r| {
+            for (k, &[hx, hy]) in r.home.iter().enumerate() {
+                buf.home[k] = [R::from_f64(hx), R::from_f64(hy)];
+            }
+            bin_homes(lay, &buf.home, &mut buf.start)
+        });
         let (r, l) = (R::from_f64(scene.r), R::from_f64(scene.l));
         let tol = R::from_f64(tol);
         let ptr: *const Scene = scene;
         World {
+            skin,
+            half_skin2: (skin / 2.0) * (skin / 2.0),
+            list_reach2: reach * reach,
+            home: SharedSlice::new(&mut buf.home),
+            binned_at_start,
             lay,
             r,
             l,
@@ -533,6 +589,30 @@ impl<'a, R: Real> World<'a, R> {
             .collect();
         shares.split(&weight)
     }
+}
+
+/// Write `start` for discs binned at `home` in this order; false if the order is not sorted by
+/// the homes' keys (a checkpoint edited by hand: the run then bins afresh).
+fn bin_homes<R: Real>(lay: &Layout, home: &[[R; 2]], start: &mut [u32]) -> bool {
+    let mut prev = 0;
+    let mut key = 0;
+    start[0] = 0;
+    for (p, &[x, y]) in home.iter().enumerate() {
+        let k = lay.key_of(x, y);
+        if k < prev {
+            return false;
+        }
+        while key < k {
+            key += 1;
+            start[key] = p as u32;
+        }
+        prev = k;
+    }
+    while key < lay.keys() {
+        key += 1;
+        start[key] = home.len() as u32;
+    }
+    true
 }
 
 /// Which disc set holds the current order, as every worker (or the rayon driver) tracks it

@@ -40,13 +40,35 @@ fn a_run_continued_from_every_k_steps_matches_the_one_never_stopped() {
         },
     );
     let i = input.to_str().unwrap();
+    // Under a skin the binning is part of the state: check that step 21 (the first after the
+    // checkpoint) is one that keeps the list, so the checkpoint must carry it.
+    let skin_cfg = collide::engine::RunConfig {
+        skin_radii: 4.0,
+        ..cfg(2)
+    };
+    let mut scene = load(&input);
+    let out = collide::run::simulate(
+        &mut scene,
+        collide::engine::EngineKind::Pinned,
+        &skin_cfg,
+        None,
+        true,
+    )
+    .unwrap();
+    assert!(
+        !out.steps[20].rebinned,
+        "step 21 keeps the list of an earlier step"
+    );
+    assert!(out.steps.iter().filter(|s| s.rebinned).count() < 10);
     for (engine, extra) in [
-        ("pinned", None),
-        ("rayon", None),
-        ("reference", None),
-        ("pinned", Some("f32")),
+        ("pinned", vec![]),
+        ("rayon", vec![]),
+        ("reference", vec![]),
+        ("pinned", vec!["--precision", "f32"]),
+        ("pinned", vec!["--skin", "4"]),
+        ("rayon", vec!["--skin", "4", "--precision", "f32"]),
     ] {
-        let prec: Vec<&str> = extra.map_or(vec![], |p| vec!["--precision", p]);
+        let prec = extra;
         let (full, full_tr) = (dir.join("full.out"), dir.join("full.trace"));
         let mut args = vec![
             "run",

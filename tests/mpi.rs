@@ -569,3 +569,59 @@ fn a_checkpoint_of_one_rank_count_continues_on_another() {
         "pinned, then mpi 4 ranks"
     );
 }
+
+#[test]
+fn the_mpi_engine_runs_without_a_skin_and_refuses_to_continue_one() {
+    let dir = tmpdir("mpi-skin");
+    let s = generate(&GenParams {
+        n: 2000,
+        l: 2400,
+        r: 24,
+        steps: 20,
+        vmin: 2.0,
+        vmax: 5.0,
+        seed: 5,
+    });
+    let input = write_scene(&dir, "rush.in", &s);
+    let i = input.to_str().unwrap();
+    // `--skin` is ignored by the strips: the bits are the pinned engine's without one.
+    let full = dir.join("full.out");
+    collide_ok(&["run", i, "-t", "2", "-q", "--out", full.to_str().unwrap()]);
+    let out = dir.join("mpi.out");
+    let o = mpirun(
+        2,
+        &[
+            "run",
+            i,
+            "--engine",
+            "mpi",
+            "-t",
+            "1",
+            "-q",
+            "--skin",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::read(&out).unwrap() == std::fs::read(&full).unwrap());
+    // A checkpoint with a skin carries its binning, which the strips cannot take over.
+    let ck = dir.join("skin.ck");
+    collide_ok(&[
+        "run",
+        i,
+        "-t",
+        "2",
+        "-q",
+        "--skin",
+        "2",
+        "--checkpoint",
+        ck.to_str().unwrap(),
+        "--every",
+        "10",
+    ]);
+    let o = mpirun(2, &["run", ck.to_str().unwrap(), "--engine", "mpi", "-q"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("Verlet skin"), "{}", stderr(&o));
+}

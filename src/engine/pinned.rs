@@ -11,7 +11,7 @@ use super::step::{Lead, StepEnd};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver};
 use crate::binning;
 use crate::config::TeamPolicy;
-use crate::detect::detect_row;
+use crate::detect::detect;
 use crate::error::Result;
 use crate::real::{Precision, Real};
 use crate::resolve::{Distribution, RowSchedule, Strategy, SubpassSync, runs_on, subpass_stamp};
@@ -83,7 +83,7 @@ impl PinnedEngine {
     fn run_in<R: Real>(&self, scene: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats> {
         let threads = self.cfg.threads.max(1);
         let lay = Layout::new(scene, &self.cfg)?;
-        let mut buf = Buffers::<R>::new(scene.n(), &lay, threads);
+        let mut buf = Buffers::<R>::new(scene.n(), &lay, threads, self.cfg.skin(scene.r) > 0.0);
         let steps = scene.steps;
         let scene_n = scene.n();
         let tol = self.cfg.engine_tolerance::<R>(scene);
@@ -291,6 +291,7 @@ fn worker<R: Real>(
             w.ctl.examined.store(0, Relaxed);
             w.ctl.helped.store(0, Relaxed);
             w.ctl.pairs_total.store(0, Relaxed);
+            w.ctl.list_total.store(0, Relaxed);
             for slot in &w.ctl.next_row {
                 slot.store(0, Relaxed);
             }
@@ -300,13 +301,23 @@ fn worker<R: Real>(
             w.ctl.energy.store(0.0, Relaxed);
             w.ctl.max_speed.store(0.0, Relaxed);
         }
-        binning::move_and_count(w, src, ids.clone(), step, t == 1);
+        let skin = w.skin > 0.0;
+        if skin {
+            binning::move_and_check(w, src, ids.clone(), step);
+        } else {
+            binning::move_and_count(w, src, ids.clone(), step, t == 1);
+        }
         sync(&mut clock, Phase::Move);
         let sorted = binning::must_sort(w, step);
         if wid == 0 {
             binning::reset_moved(w, step);
         }
         let dst = w.set(order.resolved(sorted));
+        if sorted && skin {
+            // Under a skin only the steps that bin count.
+            binning::count_keys(w, src, ids.clone(), step, t == 1, false);
+            sync(&mut clock, Phase::Move);
+        }
         if sorted {
             w.chunk_sum[wid].store(binning::count_sum(w, keys.clone()), Relaxed);
             sync(&mut clock, Phase::Prefix);
@@ -325,11 +336,14 @@ fn worker<R: Real>(
                 binning::sort_and_gather(w, src, dst, keys.clone());
             }
             sync(&mut clock, Phase::Gather);
-        } else {
+        } else if !skin {
             // No disc changed cell: the sort would be the identity. The counts are zeroed
             // before the detection barrier, long before the next move adds to them.
             binning::clear_counts(w, keys.clone());
         }
+        // The Verlet list is rebuilt whenever the discs were binned (and at the start of a
+        // run that resumes a binning).
+        let rebinned = sorted || step == w.first_step;
         order.advance(sorted);
 
         // SAFETY: after the prefix phase, `start` is stable.
@@ -341,7 +355,7 @@ fn worker<R: Real>(
         own_then_unclaimed(detect_rows, claim_tag(step, RowPhase::Detect), &mut |row| {
             // SAFETY: detection phase: `balance`, the cyclic schedule or the claim gives every
             // row to exactly one worker.
-            let found = unsafe { detect_row(w, dst, row) };
+            let found = unsafe { detect(w, dst, row, rebinned) };
             cand += found;
             if rebalance {
                 // Pass 0 examines every candidate of the row once.

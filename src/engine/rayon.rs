@@ -6,7 +6,7 @@
 use super::step::{Lead, StepEnd};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver};
 use crate::binning;
-use crate::detect::detect_row;
+use crate::detect::detect;
 use crate::error::{Error, Result};
 use crate::real::{Precision, Real};
 use crate::resolve::{SubpassWork, runs_on, subpass_stamp};
@@ -50,7 +50,7 @@ impl RayonEngine {
         let lay = Layout::new(scene, cfg)?;
         // Several chunks per thread let rayon balance; the chunking never changes the result.
         let chunks = 4 * threads;
-        let mut buf = Buffers::<R>::new(scene.n(), &lay, chunks);
+        let mut buf = Buffers::<R>::new(scene.n(), &lay, chunks, cfg.skin(scene.r) > 0.0);
         let steps = scene.steps;
         let tol = cfg.engine_tolerance::<R>(scene);
         let w = World::new(scene, &mut buf, &lay, cfg, tol);
@@ -136,12 +136,22 @@ pub fn step_on_pool<R: Real>(
     let threads = rayon::current_num_threads();
     let (n, nkeys, sd) = (w.n, w.lay.keys(), w.lay.sdy);
     let src = w.set(order.moved());
-    (0..chunks)
-        .into_par_iter()
-        .for_each(|c| binning::move_and_count(w, src, block(n, chunks, c), step, threads == 1));
+    let skin = w.skin > 0.0;
+    (0..chunks).into_par_iter().for_each(|c| {
+        if skin {
+            binning::move_and_check(w, src, block(n, chunks, c), step);
+        } else {
+            binning::move_and_count(w, src, block(n, chunks, c), step, threads == 1);
+        }
+    });
     let sorted = binning::must_sort(w, step);
     binning::reset_moved(w, step);
     let dst = w.set(order.resolved(sorted));
+    if sorted && skin {
+        (0..chunks).into_par_iter().for_each(|c| {
+            binning::count_keys(w, src, block(n, chunks, c), step, threads == 1, false)
+        });
+    }
     if sorted {
         (0..chunks).into_par_iter().for_each(|c| {
             w.chunk_sum[c].store(binning::count_sum(w, block(nkeys, chunks, c)), Relaxed);
@@ -164,16 +174,17 @@ pub fn step_on_pool<R: Real>(
         (0..chunks)
             .into_par_iter()
             .for_each(|c| binning::sort_and_gather(w, src, dst, block(nkeys, chunks, c)));
-    } else {
+    } else if !skin {
         (0..chunks)
             .into_par_iter()
             .for_each(|c| binning::clear_counts(w, block(nkeys, chunks, c)));
     }
+    let rebinned = sorted || step == w.first_step;
     // SAFETY: detection phase: each row is detected by exactly one task.
     let cand: u64 = (0..sd)
         .into_par_iter()
         .map(|row| unsafe {
-            let c = detect_row(w, dst, row);
+            let c = detect(w, dst, row, rebinned);
             strategy.after_detect(w, dst, row..row + 1);
             c
         })
@@ -182,6 +193,7 @@ pub fn step_on_pool<R: Real>(
         return None;
     }
     w.ctl.pairs_total.store(0, Relaxed);
+    w.ctl.list_total.store(0, Relaxed);
     if strategy.has_prepare() {
         // SAFETY: no task is running; this thread alone touches the world.
         unsafe { strategy.prepare(w, dst) };

@@ -124,7 +124,15 @@ impl Engine for ReferenceEngine {
             };
             obs.after_step(s, &info)?;
             if let Some(plan) = self.cfg.checkpoint.as_ref().filter(|p| p.due(step)) {
-                super::step::checkpoint(plan, s, step, &ids, tol, self.cfg.precision)?;
+                super::step::checkpoint(
+                    plan,
+                    s,
+                    step,
+                    &ids,
+                    tol,
+                    self.cfg.precision,
+                    Default::default(),
+                )?;
             }
         }
         Ok(RunStats::default())

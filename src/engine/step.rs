@@ -45,9 +45,10 @@ pub fn checkpoint(
     order: &[u32],
     tolerance: f64,
     precision: crate::real::Precision,
+    binned: crate::format::checkpoint::Binned,
 ) -> Result<()> {
     crate::format::checkpoint::write_checkpoint(
-        &plan.path, scene, step, order, tolerance, precision,
+        &plan.path, scene, step, order, tolerance, precision, binned,
     )?;
     if crate::interrupt::requested() {
         return Err(checkpoint_done(plan, step));
@@ -135,7 +136,22 @@ impl Lead<'_> {
         if let Some(plan) = cfg.checkpoint.as_ref().filter(|p| p.due(step)) {
             // SAFETY: the order of this step's set is only read after resolution.
             let order = unsafe { w.set(set).id.slice(0..w.n) };
-            if let Err(e) = checkpoint(plan, scene, step, order, w.tol.to_f64(), cfg.precision) {
+            // The binning is part of the state under a skin: the homes, in the order's order.
+            let home: Vec<[f64; 2]> = if w.skin > 0.0 {
+                // SAFETY: the homes are written only in the gather phase, long over.
+                let home = unsafe { w.home.slice(0..w.n) };
+                home.iter()
+                    .map(|&[x, y]| [x.to_f64(), y.to_f64()])
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            let binned = crate::format::checkpoint::Binned {
+                skin: w.skin,
+                home: &home,
+            };
+            let tol = w.tol.to_f64();
+            if let Err(e) = checkpoint(plan, scene, step, order, tol, cfg.precision, binned) {
                 self.fail(w, e);
             }
         }

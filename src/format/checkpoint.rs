@@ -5,13 +5,16 @@
 //!
 //! Text, one disc per line, every number as the 16 hex digits of its f64 bits:
 //! ```text
-//! collide-checkpoint 1
+//! collide-checkpoint 2
 //! N L r S         the scene (S: the run's total steps)
 //! step K          steps done
 //! tolerance T     the approach tolerance the engine resolved with (hex bits)
 //! precision P     f64 or f32: the engine's type (the continued run uses it)
-//! id x y vx vy    N lines, in the engine's order after step K
+//! skin s          the Verlet skin (hex bits; 0: none)
+//! id x y vx vy    N lines, in the engine's order after step K; with a skin, each line also
+//!   [hx hy]       gives where the disc was binned (the list and the cells follow from those)
 //! ```
+//! Version 1 (no skin line, no skin) is still read.
 
 use super::read::Lines;
 use crate::error::{Error, Result};
@@ -19,7 +22,13 @@ use crate::scene::Scene;
 use std::path::Path;
 
 /// The first line of a checkpoint.
-pub const MAGIC: &str = "collide-checkpoint 1";
+pub const MAGIC: &str = "collide-checkpoint 2";
+
+/// The first line of a checkpoint written before the skin (read as one without a skin).
+const MAGIC_V1: &str = "collide-checkpoint 1";
+
+/// What `is_checkpoint` looks for: the start both versions share.
+const MAGIC_STEM: &str = "collide-checkpoint ";
 
 /// Where a run resumes: what a checkpoint holds beside the scene.
 #[derive(Clone, Debug, PartialEq)]
@@ -33,6 +42,21 @@ pub struct Resume {
     pub tolerance: f64,
     /// The type the engine stored and computed in.
     pub precision: crate::real::Precision,
+    /// The Verlet skin the engine detected with (0: none); the continued run keeps it.
+    pub skin: f64,
+    /// With a skin, where each disc of `order` was when the discs were last binned (in the
+    /// order of `order`); empty without.
+    pub home: Vec<[f64; 2]>,
+}
+
+/// What a checkpoint keeps of an engine's binning: its skin and, with one, where each disc
+/// (in the engine's order) was binned.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Binned<'a> {
+    /// The Verlet skin (0: none, and `home` is empty).
+    pub skin: f64,
+    /// Where each disc of the order was binned.
+    pub home: &'a [[f64; 2]],
 }
 
 /// Write a checkpoint of `scene` (by id) after `step`, with the engine's `order`, atomically.
@@ -43,22 +67,26 @@ pub fn write_checkpoint(
     order: &[u32],
     tolerance: f64,
     precision: crate::real::Precision,
+    binned: Binned,
 ) -> Result<()> {
     use std::fmt::Write as _;
     let mut text = String::with_capacity(80 * scene.n() + 128);
     let _ = writeln!(
         text,
-        "{MAGIC}\n{} {} {} {}\nstep {step}\ntolerance {:016x}\nprecision {}",
+        "{MAGIC}\n{} {} {} {}\nstep {step}\ntolerance {:016x}\nprecision {}\nskin {:016x}",
         scene.n(),
         scene.l,
         scene.r,
         scene.steps,
         tolerance.to_bits(),
-        precision.name()
+        precision.name(),
+        binned.skin.to_bits()
     );
-    for &id in order {
+    let with_home = binned.skin > 0.0;
+    debug_assert!(!with_home || binned.home.len() == order.len());
+    for (k, &id) in order.iter().enumerate() {
         let i = id as usize;
-        let _ = writeln!(
+        let _ = write!(
             text,
             "{id} {:016x} {:016x} {:016x} {:016x}",
             scene.x[i].to_bits(),
@@ -66,6 +94,11 @@ pub fn write_checkpoint(
             scene.vx[i].to_bits(),
             scene.vy[i].to_bits()
         );
+        if with_home {
+            let [hx, hy] = binned.home[k];
+            let _ = write!(text, " {:016x} {:016x}", hx.to_bits(), hy.to_bits());
+        }
+        text.push('\n');
     }
     let mut f = super::AtomicFile::create(path)?;
     f.write_all(text.as_bytes())?;
@@ -75,10 +108,10 @@ pub fn write_checkpoint(
 /// Whether the file at `path` starts like a checkpoint.
 pub fn is_checkpoint(path: &Path) -> bool {
     use std::io::Read;
-    let mut head = [0u8; MAGIC.len()];
+    let mut head = [0u8; MAGIC_STEM.len()];
     std::fs::File::open(path)
         .and_then(|mut f| f.read_exact(&mut head))
-        .is_ok_and(|()| head == *MAGIC.as_bytes())
+        .is_ok_and(|()| head == *MAGIC_STEM.as_bytes())
 }
 
 /// Read a checkpoint: the scene (by id) and where to resume.
@@ -93,8 +126,12 @@ pub fn read_checkpoint(path: &Path) -> Result<(Scene, Resume)> {
     };
     let bad = |no: usize, msg: String| Error::parse(path, no, msg);
     let (no, magic) = next("its first line")?;
-    if magic != MAGIC {
-        return Err(bad(no, format!("not a checkpoint (expected '{MAGIC}')")));
+    let v1 = magic == MAGIC_V1;
+    if magic != MAGIC && !v1 {
+        return Err(bad(
+            no,
+            format!("not a checkpoint this version reads (expected '{MAGIC}')"),
+        ));
     }
     let (no, head) = next("the scene line")?;
     let f: Vec<&str> = head.split_ascii_whitespace().collect();
@@ -134,6 +171,17 @@ pub fn read_checkpoint(path: &Path) -> Result<(Scene, Resume)> {
             ));
         }
     };
+    let skin = if v1 {
+        0.0
+    } else {
+        let (no, line) = next("the skin line")?;
+        line.strip_prefix("skin ")
+            .and_then(|t| hex(t.trim()))
+            .filter(|s| s.is_finite() && *s >= 0.0)
+            .ok_or_else(|| bad(no, "expected 'skin HEXBITS'".into()))?
+    };
+    let fields = if skin > 0.0 { 7 } else { 5 };
+    let mut home = Vec::with_capacity(if skin > 0.0 { n } else { 0 });
     let mut scene = Scene::new(l, r, s);
     scene.x = vec![f64::NAN; n];
     scene.y = vec![f64::NAN; n];
@@ -149,11 +197,25 @@ pub fn read_checkpoint(path: &Path) -> Result<(Scene, Resume)> {
             .and_then(|v| v.parse::<usize>().ok())
             .filter(|&i| i < n);
         let v: Vec<f64> = t.iter().skip(1).filter_map(|v| hex(v)).collect();
-        match (id, v.len(), t.len()) {
-            (Some(i), 4, 5) if !seen[i] && v.iter().all(|v| v.is_finite()) => {
+        match id {
+            Some(i)
+                if t.len() == fields
+                    && v.len() == fields - 1
+                    && !seen[i]
+                    && v.iter().all(|v| v.is_finite()) =>
+            {
                 seen[i] = true;
                 (scene.x[i], scene.y[i], scene.vx[i], scene.vy[i]) = (v[0], v[1], v[2], v[3]);
+                if fields == 7 {
+                    home.push([v[4], v[5]]);
+                }
                 order.push(i as u32);
+            }
+            _ if fields == 7 => {
+                return Err(bad(
+                    no,
+                    "expected 'id x y vx vy hx hy' with a new id below N and six hex f64s".into(),
+                ));
             }
             _ => {
                 return Err(bad(
@@ -173,6 +235,8 @@ pub fn read_checkpoint(path: &Path) -> Result<(Scene, Resume)> {
             order,
             tolerance,
             precision,
+            skin,
+            home,
         },
     ))
 }

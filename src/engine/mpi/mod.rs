@@ -169,7 +169,19 @@ pub fn share_scene(
     let rank = with_comm(|c| c.rank)?;
     let mut loaded = None;
     let read = if rank == 0 {
-        load().map(|s| loaded = Some(s))
+        load()
+            .and_then(|(s, resume)| match resume {
+                // Refused here, on rank 0 before the others learn the scene, so that every
+                // rank fails alike.
+                Some(r) if r.skin > 0.0 => Err(Error::Usage(
+                    "--engine mpi: this checkpoint was written by a run with a Verlet skin, \
+                     which the MPI engine does not keep; continue it with --engine pinned or \
+                     rayon"
+                        .into(),
+                )),
+                resume => Ok((s, resume)),
+            })
+            .map(|s| loaded = Some(s))
     } else {
         Ok(())
     };
@@ -219,6 +231,9 @@ pub fn share_scene(
                 crate::real::Precision::F64
             },
             order: (0..n).map(|_| u.u32()).collect(),
+            // Rank 0 refused a checkpoint with a skin (see `MpiEngine::new`).
+            skin: 0.0,
+            home: Vec::new(),
         });
         (s, resume)
     })
@@ -232,7 +247,10 @@ pub struct MpiEngine {
 impl MpiEngine {
     /// An engine with these settings (the strips' policy is `cfg.strips`); [`init`] must have
     /// run.
-    pub fn new(cfg: RunConfig) -> Self {
+    pub fn new(mut cfg: RunConfig) -> Self {
+        // The strips detect afresh every step: the Verlet skin would keep discs binned (and
+        // owned) where they were, across strip borders the halo exchange does not follow.
+        cfg.shortcuts.skin = false;
         MpiEngine { cfg }
     }
 }
@@ -414,7 +432,7 @@ fn run_in<R: Real>(
     let threads = cfg.threads.max(1);
     let lay = Layout::new(scene, cfg)?;
     let n = scene.n();
-    let mut buf = Buffers::<R>::new(n, &lay, threads);
+    let mut buf = Buffers::<R>::new(n, &lay, threads, false);
     let steps = scene.steps;
     let tol = cfg.engine_tolerance::<R>(scene);
     // Rank 0 decides whether the state is needed every step (its observer, or checkpoints);
@@ -1166,6 +1184,7 @@ unsafe fn observe<R: Real>(
                     &order,
                     tol,
                     ctx.cfg.precision,
+                    Default::default(),
                 ) {
                     lead.error = Some(e);
                     verdict[0] = 2;
