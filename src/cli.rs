@@ -158,11 +158,11 @@ struct RunArgs {
     /// Detection cell side in radii (at least 2).
     #[arg(long, default_value_t = 2.0)]
     cell_size: f64,
-    /// Verlet skin of the detection in radii: the pairs closer than 2r + skin are listed and
-    /// reused until some disc has moved half the skin (0, or --no-shortcut skin: detect afresh
-    /// every step; parallel engines, not MPI).
-    #[arg(long, default_value_t = crate::config::DEFAULT_SKIN_RADII)]
-    skin: f64,
+    /// Verlet skin of the detection in radii, or auto (sized from the fastest disc): the pairs
+    /// closer than 2r + skin are listed and reused until some disc has moved half the skin.
+    /// 0 (the default): detect afresh every step. Pinned and rayon engines; MPI runs without.
+    #[arg(long, default_value = "0")]
+    skin: crate::config::SkinSize,
     /// Sub-pass order from pass to pass (parallel engines).
     #[arg(long, value_enum, default_value_t = Sweep::Forward)]
     sweep: Sweep,
@@ -309,12 +309,6 @@ impl RunArgs {
                 self.cell_size
             )));
         }
-        if !(self.skin >= 0.0 && self.skin <= 1000.0) {
-            return Err(Error::Usage(format!(
-                "--skin must be between 0 and 1000 radii, not {}",
-                self.skin
-            )));
-        }
         if self.max_passes == 0 || self.max_passes > 100_000_000 {
             return Err(Error::Usage(format!(
                 "--max-passes must be between 1 and 100000000, not {}",
@@ -371,7 +365,7 @@ impl RunArgs {
             supercell: self.supercell,
             group_width: self.group_width,
             cell_radii: self.cell_size,
-            skin_radii: self.skin,
+            skin: self.skin,
             sweep: self.sweep,
             rows: self.rows,
             row_chunk: self.row_chunk,

@@ -39,9 +39,8 @@ pub struct RunConfig {
     pub group_width: Option<usize>,
     /// Detection cell side, in disc radii (at least 2).
     pub cell_radii: f64,
-    /// Verlet skin of the detection, in disc radii (the `skin` shortcut; 0 switches it off):
-    /// see [`Shortcuts::skin`].
-    pub skin_radii: f64,
+    /// Verlet skin of the detection (the `skin` shortcut): see [`Shortcuts::skin`].
+    pub skin: SkinSize,
     /// Split of supercell rows among workers in each sub-pass.
     pub rows: RowSchedule,
     /// Most overlapping pairs a step may hold (None: 64 per disc + 4 000 000). A scene packed far
@@ -133,20 +132,61 @@ impl CheckpointPlan {
     }
 }
 
-/// The default Verlet skin, in radii: none. On the course's scenes discs move 0.1 to 0.4 r a
-/// step, so a skin that lasts a few steps is 1.5 to 3 r, and listing pairs over cells that wide
-/// costs about what it saves (`notes/experiments.md`, "The detection skin").
-pub const DEFAULT_SKIN_RADII: f64 = 0.0;
+/// How wide the Verlet skin is. None by default: on the course's scenes discs move 0.1 to 0.4 r
+/// a step, so a skin that lasts a few steps is 1.5 to 3 r, and listing pairs over cells that
+/// wide costs about what it saves (`notes/experiments.md`, "The detection skin"); and the MPI
+/// engine has none, so that its bits are the default run's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SkinSize {
+    /// This many radii (0: no skin).
+    Radii(f64),
+    /// From the scene's fastest disc at the start: a skin it takes [`AUTO_SKIN_STEPS`] steps
+    /// to cross half of, at least a quarter radius; none if that is wider than one radius.
+    Auto,
+}
+
+/// Steps a disc at the starting top speed takes to move half an automatic skin.
+pub const AUTO_SKIN_STEPS: f64 = 4.0;
+
+impl std::str::FromStr for SkinSize {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "auto" {
+            return Ok(SkinSize::Auto);
+        }
+        match s.parse::<f64>() {
+            Ok(v) if (0.0..=1000.0).contains(&v) => Ok(SkinSize::Radii(v)),
+            _ => Err(format!(
+                "'{s}' is not 'auto' or a number of radii between 0 and 1000"
+            )),
+        }
+    }
+}
+
+/// The skin [`SkinSize::Auto`] gives `scene` (0: none).
+pub fn auto_skin(scene: &crate::scene::Scene) -> f64 {
+    let v2 = (0..scene.n())
+        .map(|i| scene.vx[i] * scene.vx[i] + scene.vy[i] * scene.vy[i])
+        .fold(0.0f64, f64::max);
+    let s = 2.0 * AUTO_SKIN_STEPS * v2.sqrt();
+    // NaN speeds (which the reader refuses anyway) fall to "none".
+    if s <= scene.r {
+        s.max(0.25 * scene.r)
+    } else {
+        0.0
+    }
+}
 
 impl RunConfig {
-    /// The Verlet skin `s` of a scene of radius `r` (0: detection afresh every step). A
-    /// resumed run keeps the skin it was checkpointed with, since its binning is part of the
-    /// state.
-    pub fn skin(&self, r: f64) -> f64 {
-        match &self.resume {
-            Some(res) => res.skin,
-            None if self.shortcuts.skin && self.skin_radii > 0.0 => self.skin_radii * r,
-            None => 0.0,
+    /// The Verlet skin `s` for `scene` at the start of the run (0: detection afresh every
+    /// step). A resumed run keeps the skin it was checkpointed with, since its binning is part
+    /// of the state.
+    pub fn skin(&self, scene: &crate::scene::Scene) -> f64 {
+        match (&self.resume, self.skin) {
+            (Some(res), _) => res.skin,
+            (None, _) if !self.shortcuts.skin => 0.0,
+            (None, SkinSize::Radii(k)) => k * scene.r,
+            (None, SkinSize::Auto) => auto_skin(scene),
         }
     }
 
@@ -249,7 +289,7 @@ impl Default for RunConfig {
             supercell: 8,
             group_width: None,
             cell_radii: 2.0,
-            skin_radii: DEFAULT_SKIN_RADII,
+            skin: SkinSize::Radii(0.0),
             sweep: Sweep::Forward,
             rows: RowSchedule::Rebalance,
             row_chunk: 4,

@@ -283,10 +283,7 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
         t.mean(t.wall_discs),
         t.mean(t.collisions)
     ));
-    let skin = match kind {
-        EngineKind::Pinned | EngineKind::Rayon => cfg.skin(scene.r),
-        _ => 0.0,
-    };
+    let skin = o.stats.skin;
     if skin > 0.0 {
         s.push_str(&format!(
             "skin {:.3} ({:.2} r): discs binned and listed in {} of {} steps\n",
@@ -480,6 +477,7 @@ pub fn summary_json(
         "pinned_to": o.stats.pinned_to,
         "supercell": cfg.supercell,
         "cell_radii": cfg.cell_radii,
+        "skin": o.stats.skin,
         "passes_mean": t.mean(t.passes),
         "passes_max": t.passes_max,
         "pairs_mean": t.mean(t.pairs),

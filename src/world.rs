@@ -137,7 +137,7 @@ impl Layout {
     /// The layout for a scene and settings.
     pub fn new(s: &Scene, cfg: &RunConfig) -> crate::error::Result<Self> {
         // Under a skin, a listed pair may be 2r + s apart, and must still be in touching cells.
-        let reach = (cfg.cell_radii.max(2.0) * s.r).max(list_reach(s.r, s.l, cfg.skin(s.r)));
+        let reach = (cfg.cell_radii.max(2.0) * s.r).max(list_reach(s.r, s.l, cfg.skin(s)));
         let grid = if cfg.shortcuts.sized_grid {
             Grid::new(s.l, reach, s.n())
         } else {
@@ -472,7 +472,7 @@ impl<'a, R: Real> World<'a, R> {
             first.v[k] = [R::from_f64(scene.vx[i]), R::from_f64(scene.vy[i])];
             first.id[k] = i as u32;
         }
-        let skin = cfg.skin(scene.r);
+        let skin = cfg.skin(scene);
         let reach = list_reach(scene.r, scene.l, skin);
         // A resumed skin brings its binning: the home positions, in the saved order, which is
         // sorted by their keys (as it was when the stopped run binned).

@@ -12,7 +12,7 @@ use common::*;
 
 fn skin(radii: f64, threads: usize) -> RunConfig {
     RunConfig {
-        skin_radii: radii,
+        skin: collide::config::SkinSize::Radii(radii),
         ..cfg(threads)
     }
 }
@@ -192,4 +192,25 @@ fn the_skin_can_be_switched_off() {
     let bad = collide(&["run", input.to_str().unwrap(), "--skin=-1"]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--skin"));
+}
+
+#[test]
+fn an_automatic_skin_follows_the_fastest_disc_and_stays_off_for_fast_scenes() {
+    // Slow discs (at most 0.3 sqrt 2 a step, r = 5): 8 x 0.42 = 3.4, under one radius.
+    let s = drift();
+    let v = (0..s.n())
+        .map(|i| s.vx[i] * s.vx[i] + s.vy[i] * s.vy[i])
+        .fold(0.0f64, f64::max)
+        .sqrt();
+    let auto = RunConfig {
+        skin: collide::config::SkinSize::Auto,
+        ..cfg(2)
+    };
+    assert_eq!(auto.skin(&s), (8.0 * v).max(0.25 * s.r));
+    let mut a = s.clone();
+    let out = simulate(&mut a, EngineKind::Pinned, &auto, None, true).unwrap();
+    assert_eq!(out.stats.skin, auto.skin(&s));
+    assert!(out.steps.iter().any(|i| !i.rebinned));
+    // A rush moves 0.35 r a step at the start: a skin lasting 4 steps would be 2.8 r.
+    assert_eq!(auto.skin(&rush()), 0.0);
 }

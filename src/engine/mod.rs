@@ -127,6 +127,8 @@ pub trait Engine {
 /// What an engine measured beyond the per-step infos.
 #[derive(Clone, Debug, Default)]
 pub struct RunStats {
+    /// The Verlet skin the run detected with (0: none).
+    pub skin: f64,
     /// Per-phase statistics, when `--stats` was asked for.
     pub phases: Option<crate::stats::PhaseReport>,
     /// Which core each worker was pinned to (None: not pinned).

@@ -83,7 +83,7 @@ impl PinnedEngine {
     fn run_in<R: Real>(&self, scene: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats> {
         let threads = self.cfg.threads.max(1);
         let lay = Layout::new(scene, &self.cfg)?;
-        let mut buf = Buffers::<R>::new(scene.n(), &lay, threads, self.cfg.skin(scene.r) > 0.0);
+        let mut buf = Buffers::<R>::new(scene.n(), &lay, threads, self.cfg.skin(scene) > 0.0);
         let steps = scene.steps;
         let scene_n = scene.n();
         let tol = self.cfg.engine_tolerance::<R>(scene);
@@ -154,6 +154,7 @@ impl PinnedEngine {
             pin_plan,
             tasks,
             team_steps: lead.team_steps,
+            skin: world.skin,
             ..RunStats::default()
         })
     }

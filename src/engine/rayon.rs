@@ -50,7 +50,7 @@ impl RayonEngine {
         let lay = Layout::new(scene, cfg)?;
         // Several chunks per thread let rayon balance; the chunking never changes the result.
         let chunks = 4 * threads;
-        let mut buf = Buffers::<R>::new(scene.n(), &lay, chunks, cfg.skin(scene.r) > 0.0);
+        let mut buf = Buffers::<R>::new(scene.n(), &lay, chunks, cfg.skin(scene) > 0.0);
         let steps = scene.steps;
         let tol = cfg.engine_tolerance::<R>(scene);
         let w = World::new(scene, &mut buf, &lay, cfg, tol);
@@ -113,6 +113,7 @@ impl RayonEngine {
             pinned_to: Vec::new(),
             pin_plan: Vec::new(),
             tasks: Vec::new(),
+            skin: w.skin,
             ..RunStats::default()
         })
     }

@@ -534,6 +534,7 @@ fn run_in<R: Real>(
         tasks: Vec::new(),
         ranks: reports,
         team_steps: Vec::new(),
+        skin: 0.0,
     })
 }
 
