@@ -78,11 +78,16 @@ pub fn read_scene(path: &Path) -> Result<Scene> {
     if let Ok(meta) = f.metadata()
         && meta.is_file()
     {
-        let mut lines = Lines::new(path, std::io::BufReader::with_capacity(1 << 16, &f));
-        if let Ok(h) = parse_header(&mut lines)
-            && let Some(scene) = bulk_body(&mut lines.input, &h, meta.len())
-        {
-            return Ok(scene);
+        let mut lines = Lines::new(path, std::io::BufReader::with_capacity(1 << 12, &f));
+        if let Ok(h) = parse_header(&mut lines) {
+            use std::io::Seek as _;
+            // Where the body starts: the file's position less what the buffer holds unread.
+            let held = lines.input.buffer().len() as u64;
+            if let Ok(pos) = (&f).stream_position()
+                && let Some(scene) = bulk_body(&f, &h, pos - held, meta.len())
+            {
+                return Ok(scene);
+            }
         }
         use std::io::Seek as _;
         (&f).rewind().map_err(|e| Error::io(path, e))?;
@@ -169,7 +174,7 @@ fn decimal(path: &Path, no: usize, tok: &str, what: &str) -> Result<f64> {
 pub fn parse_scene(path: &Path, text: &str) -> Result<Scene> {
     let mut lines = Lines::new(path, text.as_bytes());
     if let Ok(h) = parse_header(&mut lines)
-        && let Some(scene) = bulk_body(&mut lines.input, &h, text.len() as u64)
+        && let Some(scene) = bulk_slice(lines.input, &h)
     {
         return Ok(scene);
     }
@@ -204,23 +209,27 @@ fn parse_lines<B: std::io::BufRead>(lines: &mut Lines<B>) -> Result<Scene> {
     parse_body(lines, &h)
 }
 
-/// The disc lines after the header read in one piece by the bulk path, when the body is small
-/// enough for `h.n` discs; None when it is not, or not the plain case (then the line-by-line
-/// reader must parse the input from the start).
-fn bulk_body<R: std::io::Read>(body: R, h: &Header, size: u64) -> Option<Scene> {
-    use std::io::Read as _;
+/// The disc lines of `f` from byte `at` to its end (`size`), read in one piece by the bulk
+/// path, when the body is small enough for `h.n` discs; None when it is not, or not the plain
+/// case, or the file changed length meanwhile (then the line-by-line reader must parse the
+/// input from the start).
+fn bulk_body(f: &std::fs::File, h: &Header, at: u64, size: u64) -> Option<Scene> {
     let limit = h.n as u64 * super::bulk::BYTES_PER_DISC + MAX_BLANK as u64;
-    // `size` (the input's length, when known) saves the growing; the limit bounds it.
-    let mut bytes = Vec::with_capacity(size.min(limit) as usize + 1);
-    body.take(limit + 1).read_to_end(&mut bytes).ok()?;
-    if bytes.len() as u64 > limit {
+    let len = size.checked_sub(at)?;
+    if len > limit {
         return None;
     }
-    let discs = super::bulk::discs(&bytes, h.n)?;
-    let mut scene = Scene::new(h.l as f64, h.r as f64, h.s as u64);
-    for [x, y, vx, vy] in discs {
-        scene.push(x, y, vx, vy);
+    bulk_slice(&super::bulk::read_at(f, at, len as usize)?, h)
+}
+
+/// [`bulk_body`] of a body already in memory.
+fn bulk_slice(body: &[u8], h: &Header) -> Option<Scene> {
+    if body.len() as u64 > h.n as u64 * super::bulk::BYTES_PER_DISC + MAX_BLANK as u64 {
+        return None;
     }
+    let [x, y, vx, vy] = super::bulk::discs(body, h.n)?;
+    let mut scene = Scene::new(h.l as f64, h.r as f64, h.s as u64);
+    (scene.x, scene.y, scene.vx, scene.vy) = (x, y, vx, vy);
     Some(scene)
 }
 

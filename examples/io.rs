@@ -1,0 +1,45 @@
+//! `cargo run --release --example io -- SCENE [REPS]`: the reader and the writer of the final
+//! state timed in this process, medians of REPS (default 21) runs, so that issue 14's 15 ms
+//! targets are read off one number each (the whole-process figures add the runtime's start).
+use std::time::Instant;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let Some(path) = args.get(1) else {
+        eprintln!("usage: io SCENE [REPS]");
+        std::process::exit(2);
+    };
+    let reps: usize = args.get(2).and_then(|r| r.parse().ok()).unwrap_or(21);
+    let path = std::path::Path::new(path);
+    let out = std::env::temp_dir().join("collide-io-example.out");
+    let (mut read, mut write, mut format) = (Vec::new(), Vec::new(), Vec::new());
+    let mut n = 0;
+    for _ in 0..reps {
+        let t = Instant::now();
+        let scene = collide::format::read_scene(path).unwrap_or_else(|e| {
+            eprintln!("{e}");
+            std::process::exit(2)
+        });
+        read.push(t.elapsed().as_secs_f64() * 1e3);
+        n = scene.n();
+        let t = Instant::now();
+        collide::format::write_state(&out, scene.steps, &scene).expect("write the state");
+        write.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        std::hint::black_box(collide::format::state_text(scene.steps, &scene));
+        format.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let _ = std::fs::remove_file(&out);
+    println!(
+        "{n} discs: read {:.1} ms, write {:.1} ms, of which formatting {:.1} ms (medians of {reps}; written to {})",
+        median(read),
+        median(write),
+        median(format),
+        out.parent().map_or("?".into(), |p| p.display().to_string())
+    );
+}
