@@ -63,14 +63,11 @@ fn fixed8_units(v: f64) -> Option<(bool, u64)> {
     let q = if shift >= 128 {
         0 // far below half a unit of the 8th decimal
     } else {
-        let q = p >> shift;
-        let rem = p & ((1u128 << shift) - 1);
+        // Half to even without branches: adding half - 1, plus one more when the quotient
+        // is odd, carries into the quotient exactly when the rest is above half, or half
+        // with an odd quotient (p < 2^80 and half <= 2^126: no overflow).
         let half = 1u128 << (shift - 1);
-        if rem > half || (rem == half && q & 1 == 1) {
-            q + 1
-        } else {
-            q
-        }
+        (p + (half - 1) + ((p >> shift) & 1)) >> shift
     } as u64;
     Some((neg, q))
 }
@@ -132,24 +129,98 @@ fn push_u64(out: &mut Vec<u8>, v: u64) {
     out.extend_from_slice(&buf[..n]);
 }
 
-/// Append one output line `step i x y vx vy` to `out`. Built in a buffer on the stack and
-/// appended once: the numbers of a scene's discs all take the integer path.
+/// Most bytes of a line on the fast path: two integers of 20 digits, four values of a sign,
+/// 11 integer digits (below 2^36), a point and 8 decimals, five spaces and the newline.
+const FAST_LINE: usize = 2 * 20 + 4 * 21 + 6;
+
+/// Write the two digits of `d` (below 100) at `p`.
+///
+/// # Safety
+/// `p..p + 2` must be writable.
+#[inline(always)]
+unsafe fn put_pair_at(p: *mut u8, d: u64) {
+    // SAFETY: `2 d + 2 <= 200` bytes of PAIRS, two writable bytes at `p` (the contract).
+    unsafe { std::ptr::copy_nonoverlapping(PAIRS.as_ptr().add(2 * d as usize), p, 2) };
+}
+
+/// Write the decimal digits of `v` at `p`; how many.
+///
+/// # Safety
+/// The bytes it writes, `p..p + n` for the `n` it returns (at most 20), must be writable.
+#[inline(always)]
+unsafe fn put_u64_at(p: *mut u8, mut v: u64) -> usize {
+    let n = v.checked_ilog10().map_or(1, |l| l as usize + 1);
+    // SAFETY: every write below is inside `p..p + n` (the contract).
+    unsafe {
+        let mut end = p.add(n);
+        while v >= 100 {
+            end = end.sub(2);
+            put_pair_at(end, v % 100);
+            v /= 100;
+        }
+        if v >= 10 {
+            put_pair_at(end.sub(2), v);
+        } else {
+            *end.sub(1) = b'0' + v as u8;
+        }
+    }
+    n
+}
+
+/// Write `q` units of 1e-8 (negative if `neg` and not zero) at `p`; how many bytes.
+///
+/// # Safety
+/// The bytes it writes, `p..p + n` for the `n` it returns (a sign, the integer digits, the
+/// point and 8 decimals: 30 at most, 21 below 2^36), must be writable.
+#[inline(always)]
+unsafe fn put_fixed8_at(p: *mut u8, neg: bool, q: u64) -> usize {
+    let sign = (neg && q != 0) as usize;
+    let dec = q % 100_000_000;
+    let (hi, lo) = (dec / 10_000, dec % 10_000);
+    // SAFETY: the sign's byte is rewritten by the first digit when there is no sign; every
+    // write is inside the `n` bytes returned (the contract).
+    unsafe {
+        *p = b'-';
+        let at = sign + put_u64_at(p.add(sign), q / 100_000_000);
+        *p.add(at) = b'.';
+        put_pair_at(p.add(at + 1), hi / 100);
+        put_pair_at(p.add(at + 3), hi % 100);
+        put_pair_at(p.add(at + 5), lo / 100);
+        put_pair_at(p.add(at + 7), lo % 100);
+        at + 9
+    }
+}
+
+/// Append one output line `step i x y vx vy` to `out`. Written straight into the vector's
+/// spare room: the numbers of a scene's discs all take the integer path, and a trace formats
+/// a hundred million of them.
 pub fn format_disc_line(out: &mut Vec<u8>, step: u64, id: usize, x: f64, y: f64, vx: f64, vy: f64) {
-    let units = [x, y, vx, vy].map(fixed8_units);
-    if units.iter().any(Option::is_none) {
+    let (Some(a), Some(b), Some(c), Some(d)) = (
+        fixed8_units(x),
+        fixed8_units(y),
+        fixed8_units(vx),
+        fixed8_units(vy),
+    ) else {
         return format_disc_line_slow(out, step, id, x, y, vx, vy);
+    };
+    out.reserve(FAST_LINE);
+    let len = out.len();
+    // SAFETY: `reserve` made FAST_LINE bytes after `len` writable, and a line of two integers
+    // (20 bytes each at most) and four values below 2^36 (a sign, 11 digits, the point and 8
+    // decimals: 21 bytes each) with six separators fits in FAST_LINE; `put_*_at` write only
+    // inside those bounds. The bytes are all written before the length covers them.
+    unsafe {
+        let p = out.as_mut_ptr().add(len);
+        let mut at = put_u64_at(p, step);
+        *p.add(at) = b' ';
+        at += 1 + put_u64_at(p.add(at + 1), id as u64);
+        for (neg, q) in [a, b, c, d] {
+            *p.add(at) = b' ';
+            at += 1 + put_fixed8_at(p.add(at + 1), neg, q);
+        }
+        *p.add(at) = b'\n';
+        out.set_len(len + at + 1);
     }
-    // 20 digits for each integer, 36 + 1 + 8 for each value at most, spaces and the newline.
-    let mut line = [0u8; 2 * 21 + 4 * 47 + 1];
-    let mut at = put_u64(&mut line, 0, step);
-    line[at] = b' ';
-    at = put_u64(&mut line, at + 1, id as u64);
-    for (neg, q) in units.into_iter().flatten() {
-        line[at] = b' ';
-        at = put_fixed8(&mut line, at + 1, neg, q);
-    }
-    line[at] = b'\n';
-    out.extend_from_slice(&line[..at + 1]);
 }
 
 /// [`format_disc_line`] one value at a time, through [`push_fixed8`] (which falls back to
@@ -194,20 +265,27 @@ fn append_state(buf: &mut Vec<u8>, step: u64, s: &Scene) {
 /// The text of `s` after `step` in consecutive pieces (one per chunk of discs), for writers
 /// that can pass them on without joining them first.
 fn state_parts(step: u64, s: &Scene) -> Vec<Vec<u8>> {
+    let mut parts = Vec::new();
+    fill_parts(&mut parts, step, s);
+    parts
+}
+
+/// [`state_parts`] into `parts`, reusing their buffers: a trace writes 6 MB a step on 100k
+/// discs, and fresh buffers each step cost as many page faults again.
+fn fill_parts(parts: &mut Vec<Vec<u8>>, step: u64, s: &Scene) {
     use rayon::prelude::*;
-    let line = |out: &mut Vec<u8>, i: usize| {
-        format_disc_line(out, step, i, s.x[i], s.y[i], s.vx[i], s.vy[i])
-    };
-    let chunk = |c: usize| {
-        let mut out = Vec::with_capacity(64 * CHUNK);
-        (c * CHUNK..((c + 1) * CHUNK).min(s.n())).for_each(|i| line(&mut out, i));
-        out
-    };
     let chunks = s.n().div_ceil(CHUNK);
+    parts.resize_with(chunks, || Vec::with_capacity(64 * CHUNK));
+    let chunk = |(c, out): (usize, &mut Vec<u8>)| {
+        out.clear();
+        for i in c * CHUNK..((c + 1) * CHUNK).min(s.n()) {
+            format_disc_line(out, step, i, s.x[i], s.y[i], s.vx[i], s.vy[i]);
+        }
+    };
     if chunks <= 1 {
-        (0..chunks).map(chunk).collect()
+        parts.iter_mut().enumerate().for_each(chunk);
     } else {
-        (0..chunks).into_par_iter().map(chunk).collect()
+        parts.par_iter_mut().enumerate().for_each(chunk);
     }
 }
 
@@ -258,7 +336,8 @@ impl AtomicFile {
         Ok(AtomicFile {
             target: target.to_path_buf(),
             tmp,
-            out: Some(BufWriter::with_capacity(1 << 20, f)),
+            // Small, so that a writer's large pieces (chunks of a state) bypass it uncopied.
+            out: Some(BufWriter::with_capacity(1 << 16, f)),
         })
     }
 
@@ -357,6 +436,8 @@ pub struct TraceWriter {
     file: AtomicFile,
     format: TraceFormat,
     buf: Vec<u8>,
+    /// The text of a step, chunk by chunk (text traces), kept from step to step.
+    parts: Vec<Vec<u8>>,
 }
 
 impl TraceWriter {
@@ -371,6 +452,7 @@ impl TraceWriter {
             file,
             format,
             buf: Vec::new(),
+            parts: Vec::new(),
         })
     }
 
@@ -380,8 +462,9 @@ impl TraceWriter {
         match self.format {
             TraceFormat::Text => {
                 // Passed on piece by piece: joining 6 MB a step first cost a copy of each.
-                for p in state_parts(step, s) {
-                    self.file.write_all(&p)?;
+                fill_parts(&mut self.parts, step, s);
+                for p in &self.parts {
+                    self.file.write_all(p)?;
                 }
                 return Ok(());
             }
@@ -553,11 +636,16 @@ mod tests {
             let mut v = [0.0f64; 4];
             for x in &mut v {
                 let r = next();
-                *x = match r % 5 {
+                *x = match r % 6 {
                     0 => f64::from_bits(next()),
                     1 => (r >> 11) as f64 / (1u64 << 53) as f64 * 1e5,
                     2 => ((r >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 20.0,
                     3 => (r % 2000) as f64 / 512.0 - 2.0,
+                    // Either side of the fast path's bound, 2^36, with the widest lines.
+                    4 => {
+                        let m = (1u64 << 36) as f64 - (r >> 40) as f64 / 64.0 + 0.5;
+                        if r & 8 == 0 { m } else { -m }
+                    }
                     _ => -((r >> 11) as f64) / 1e12,
                 };
             }
