@@ -12,8 +12,14 @@ workers in cyclic chunks of CHUNK rows, or (rebalanced) in one block per worker 
 by the work of the pass before (pass 0: its candidates). Supercell sub-passes 0-2 (inside, +x) stay in their
 row; the others reach one row up.
 
+Tiles (`collide run --tiles K`): a log recorded with K tiles per row is replayed with any
+count that divides K (`--tiles 1 2 K`), by adding up the tasks of the tiles each coarser tile
+covers. A tile task waits, as in the engine, for the tiles on either side in its own row (every
+earlier sub-pass) and for the three tiles nearest it in the rows it conflicts with.
+
 Usage: experiments/schedsim.py LOG.csv [--threads 2 3 4] [--chunk 4] [--task-ns 100]
-         [--pair-ns 4] [--barrier-ns 1000] [--check-ns 150] [--steps N]
+         [--pair-ns 4] [--barrier-ns 1000] [--check-ns 150] [--steps N] [--tiles 1 2 ...]
+         [--only-tiles]
 """
 import argparse, collections, csv
 
@@ -22,9 +28,52 @@ def reach(sub):
     return 0 if sub < 3 else 1
 
 
+# The unit direction of each supercell sub-pass: inside, then +x, (-1, 1), (0, 1), (1, 1) in
+# two parities each (`grid::FORWARD`).
+DIRS = [(0, 0)] + [d for d in [(1, 0), (-1, 1), (0, 1), (1, 1)] for _ in range(2)]
+
+
+def touched(d, width):
+    """{row offset: columns} a task of a tile `0..width` touches with units of direction d."""
+    dc, dr = d
+    if dr == 0:
+        return {0: set(range(0, width + max(dc, 0)))}
+    return {0: set(range(width)), dr: set(range(dc, width + dc))}
+
+
+def conflict(dx, dy, drow, dk):
+    """Whether a task of direction dx at (row + drow, tile + dk) shares a supercell with one
+    of direction dy at (row, tile), for tiles of any width of at least 2."""
+    for width in (2, 3):
+        ty = touched(dy, width)
+        tx = {drow + r: {c + dk * width for c in cs} for r, cs in touched(dx, width).items()}
+        if any(ty.get(r, set()) & cs for r, cs in tx.items()):
+            return True
+    return False
+
+
+def dep_table(subs_in_order):
+    """For the i-th sub-pass of a pass, {(drow, dk): latest earlier index i' whose task at
+    that offset conflicts}: what a task must wait for, and nothing more."""
+    table = []
+    for i, sy in enumerate(subs_in_order):
+        t = {}
+        for drow in (-1, 0, 1):
+            for dk in (-1, 0, 1):
+                if (drow, dk) == (0, 0):
+                    continue
+                for j in range(i - 1, -1, -1):
+                    if conflict(DIRS[subs_in_order[j]], DIRS[sy], drow, dk):
+                        t[(drow, dk)] = j
+                        break
+        table.append(t)
+    return table
+
+
 def load(path, steps):
-    """{(step, pass): [(index, sub, [(row, examined)])]} in run order."""
+    """({(step, pass): {index: (sub, {(row, tile): examined})}} in run order, tiles per row)."""
     passes = collections.OrderedDict()
+    tiles = 1
     with open(path) as f:
         for r in csv.DictReader(f):
             step = int(r["step"])
@@ -35,8 +84,26 @@ def load(path, steps):
             idx = int(r["index"])
             if idx not in subs:
                 subs[idx] = (int(r["sub"]), {})
-            subs[idx][1][int(r["row"])] = int(r["examined"])
-    return passes
+            tile = int(r.get("tile") or 0)
+            tiles = max(tiles, tile + 1)
+            subs[idx][1][(int(r["row"]), tile)] = int(r["examined"])
+    return passes, tiles
+
+
+def coarsen(passes, logged, tiles):
+    """The passes with `logged` tiles per row merged into `tiles` (which must divide it), as
+    {(step, pass): {index: (sub, {task: examined})}} with task = row * tiles + tile."""
+    assert logged % tiles == 0, f"--tiles {tiles} does not divide the log's {logged}"
+    f = logged // tiles
+    out = collections.OrderedDict()
+    for k, subs in passes.items():
+        o = out[k] = collections.OrderedDict()
+        for idx, (sub, ts) in subs.items():
+            m = collections.defaultdict(int)
+            for (r, t), ex in ts.items():
+                m[r * tiles + t // f] += ex
+            o[idx] = (sub, dict(m))
+    return out
 
 
 def owners(rows, t, chunk):
@@ -85,6 +152,63 @@ def sim_barrier(subs, rows, own, t, cost, bar):
     return total
 
 
+def edges_first(block, tiles):
+    """A worker's block of tasks (row-major), its first and last rows first: those are what
+    the neighbouring blocks wait for, so a wait never runs down a chain of workers."""
+    if not block:
+        return block
+    lo, hi = block[0] // tiles, block[-1] // tiles
+    edge = [q for q in block if q // tiles in (lo, hi)]
+    return edge + [q for q in block if q // tiles not in (lo, hi)]
+
+
+def sim_tiles(subs, rows, tiles, own, t, cost, bar, check, visits, order_fn=None, exact=False):
+    """As `sim_neighbours`, with each row cut into `tiles` tasks (task = row * tiles + k); a
+    task visits `visits` of the row's supercells' worth of `cost(0)` (the per-task floor).
+    `own` is one owner map for the pass, or a dict of one per sub-pass index."""
+    ntasks = rows * tiles
+    clock = [0.0] * t
+    per_sub = isinstance(own, dict) and own and isinstance(next(iter(own.values())), dict)
+    def blocks(o):
+        order = [[q for q in range(ntasks) if o[q] == w] for w in range(t)]
+        return [order_fn(b, tiles) for b in order] if order_fn else order
+    order = None if per_sub else blocks(own)
+    finish = {}
+    last_wide = None
+    table = dep_table([sub for sub, _ in subs.values()]) if exact else None
+    for idx, (sub, tasks) in subs.items():
+        wide = reach(sub) > 0
+        o = own[idx] if per_sub else own
+        ordr = blocks(o) if per_sub else order
+        for w in range(t):
+            now = clock[w]
+            for q in ordr[w]:
+                r, k = divmod(q, tiles)
+                near = range(max(k - 1, 0), min(k + 2, tiles))
+                deps = []
+                if exact:
+                    for (drow, dk), j in table[idx].items():
+                        rr, kk = r + drow, k + dk
+                        if 0 <= rr < rows and 0 <= kk < tiles:
+                            deps.append((rr * tiles + kk, j))
+                elif last_wide is not None and r > 0:
+                    deps += [((r - 1) * tiles + kk, last_wide) for kk in near]
+                if not exact and wide and r + 1 < rows and idx > 0:
+                    deps += [((r + 1) * tiles + kk, idx - 1) for kk in near]
+                if not exact and tiles > 1 and idx > 0:
+                    deps += [(r * tiles + kk, idx - 1) for kk in near if kk != k]
+                for (j, v) in deps:
+                    if o[j] != w:
+                        now = max(now, finish.get((j, v), 0.0)) + check
+                ex = tasks.get(q, 0)
+                now += cost(ex) - cost(0) * (1 - visits)
+                finish[(q, idx)] = now
+            clock[w] = now
+        if wide:
+            last_wide = idx
+    return max(clock) + bar
+
+
 def sim_neighbours(subs, rows, own, t, cost, bar, check):
     """One barrier per pass; a row's task waits for the neighbouring rows it depends on."""
     clock = [0.0] * t
@@ -122,9 +246,12 @@ def main():
     ap.add_argument("--barrier-ns", type=float, default=1000)
     ap.add_argument("--check-ns", type=float, default=150)
     ap.add_argument("--steps", type=int, default=0, help="only the first N steps")
+    ap.add_argument("--tiles", type=int, nargs="+", default=[], help="tile counts to replay")
+    ap.add_argument("--only-tiles", action="store_true", help="skip the whole-row schedules")
     a = ap.parse_args()
-    passes = load(a.log, a.steps)
-    rows = 1 + max(r for subs in passes.values() for _, ts in subs.values() for r in ts)
+    fine, logged = load(a.log, a.steps)
+    rows = 1 + max(r for subs in fine.values() for _, ts in subs.values() for (r, _) in ts)
+    passes = coarsen(fine, logged, 1)
     cost = lambda ex: a.task_ns + a.pair_ns * ex
     serial = sum(cost(ex) for subs in passes.values() for _, ts in subs.values() for ex in ts.values())
     print(f"{len(passes)} passes, {rows} rows; serial resolve {serial / 1e6:.1f} ms "
@@ -146,6 +273,47 @@ def main():
                 pass_work[k][r] += cost(ex)
     nsubs = max(len(subs) for subs in passes.values())
     floor = nsubs * a.task_ns
+    for tiles in a.tiles:
+        tp = coarsen(fine, logged, tiles)
+        tw = {k: collections.defaultdict(float) for k in tp}
+        for k, subs in tp.items():
+            for _, ts in subs.items():
+                pass
+            for _, (_, ts) in subs.items():
+                for q, ex in ts.items():
+                    tw[k][q] += cost(ex)
+        # A tile visits its share of the row's supercells: the per-task floor shrinks with it
+        # (the per-task constant of the model is a whole row's visit).
+        visits = 1.0 / tiles
+        for t in a.threads:
+            total = 0.0
+            for (step, p), subs in tp.items():
+                weight = tw[(step, p - 1)] if p > 0 else {q: cost(ex) - a.task_ns for q, ex in subs[0][1].items()}
+                own = rebalanced(rows * tiles, t, weight, floor * visits)
+                total += sim_tiles(subs, rows, tiles, own, t, cost, a.barrier_ns, a.check_ns, visits)
+            print(f"| {t} | {tiles} tiles | neighbours, rebalanced blocks per pass | {total / 1e6:.2f} | {serial / total:.2f} | {serial / t / total:.1%} |")
+            total = 0.0
+            for (step, p), subs in tp.items():
+                weight = tw[(step, p - 1)] if p > 0 else {q: cost(ex) - a.task_ns for q, ex in subs[0][1].items()}
+                own = rebalanced(rows * tiles, t, weight, floor * visits)
+                total += sim_tiles(subs, rows, tiles, own, t, cost, a.barrier_ns, a.check_ns, visits, exact=True)
+            print(f"| {t} | {tiles} tiles | neighbours (exact conflicts), rebalanced blocks per pass | {total / 1e6:.2f} | {serial / total:.2f} | {serial / t / total:.1%} |")
+            # Blocks split anew for every sub-pass, by what that sub-pass cost each task in the
+            # pass before (pass 0: the pass's candidates, for every sub-pass).
+            total = 0.0
+            for (step, p), subs in tp.items():
+                prev = tp.get((step, p - 1))
+                own = {}
+                for idx, (sub, ts) in subs.items():
+                    if prev and idx in prev:
+                        wsub = {q: cost(ex) for q, ex in prev[idx][1].items()}
+                    else:
+                        wsub = {q: cost(ex) - a.task_ns for q, ex in subs[0][1].items()}
+                    own[idx] = rebalanced(rows * tiles, t, wsub, a.task_ns * visits)
+                total += sim_tiles(subs, rows, tiles, own, t, cost, a.barrier_ns, a.check_ns, visits)
+            print(f"| {t} | {tiles} tiles | neighbours, rebalanced blocks per sub-pass | {total / 1e6:.2f} | {serial / total:.2f} | {serial / t / total:.1%} |")
+    if a.only_tiles:
+        return
     for t in a.threads:
         reb = {}
         for (step, p), subs in passes.items():

@@ -163,6 +163,11 @@ struct RunArgs {
     /// 0 (the default): detect afresh every step. Pinned and rayon engines; MPI runs without.
     #[arg(long, default_value = "0")]
     skin: crate::config::SkinSize,
+    /// Resolve tasks per supercell row: column tiles with neighbour sync on all sides, for
+    /// many threads on few rows (auto: whole rows up to 4 threads and with more threads than
+    /// cores, else 3). Same bits at any count.
+    #[arg(long, default_value = "auto")]
+    tiles: crate::config::Tiles,
     /// Sub-pass order from pass to pass (parallel engines).
     #[arg(long, value_enum, default_value_t = Sweep::Forward)]
     sweep: Sweep,
@@ -366,6 +371,7 @@ impl RunArgs {
             group_width: self.group_width,
             cell_radii: self.cell_size,
             skin: self.skin,
+            tiles: self.tiles,
             sweep: self.sweep,
             rows: self.rows,
             row_chunk: self.row_chunk,
@@ -570,13 +576,13 @@ fn write_run_files(
     }
     if let Some(path) = &a.task_log {
         let mut f = AtomicFile::create(path)?;
-        let mut text = String::from("step,pass,index,sub,row,examined,hits\n");
+        let mut text = String::from("step,pass,index,sub,row,tile,examined,hits\n");
         for t in &out.stats.tasks {
             use std::fmt::Write as _;
             let _ = writeln!(
                 text,
-                "{},{},{},{},{},{},{}",
-                t.step, t.pass, t.index, t.sub, t.row, t.examined, t.hits
+                "{},{},{},{},{},{},{},{}",
+                t.step, t.pass, t.index, t.sub, t.row, t.tile, t.examined, t.hits
             );
         }
         f.write_all(text.as_bytes())?;

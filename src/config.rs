@@ -41,6 +41,8 @@ pub struct RunConfig {
     pub cell_radii: f64,
     /// Verlet skin of the detection (the `skin` shortcut): see [`Shortcuts::skin`].
     pub skin: SkinSize,
+    /// Resolve tasks per supercell row ([`Tiles`]).
+    pub tiles: Tiles,
     /// Split of supercell rows among workers in each sub-pass.
     pub rows: RowSchedule,
     /// Most overlapping pairs a step may hold (None: 64 per disc + 4 000 000). A scene packed far
@@ -143,6 +145,59 @@ pub enum SkinSize {
     /// From the scene's fastest disc at the start: a skin it takes [`AUTO_SKIN_STEPS`] steps
     /// to cross half of, at least a quarter radius; none if that is wider than one radius.
     Auto,
+}
+
+/// How many resolve tasks a supercell row is cut into: column tiles of at least two
+/// supercells, each a task of its own with neighbour sync on all sides, so that many workers
+/// can share few rows. The order of every two conflicting units stays the sub-pass order, so
+/// the bits do not depend on it (`tests/determinism.rs`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Tiles {
+    /// Whole rows up to [`TILES_FROM`] threads, and for a team larger than the machine (where
+    /// a wait on a descheduled neighbour costs a time slice, and tiles multiply the waits);
+    /// [`AUTO_TILES`] beyond (the cost model's choice, `notes/design.md`, "Tiles").
+    Auto,
+    /// This many (at most half the supercells of a row; 1: whole rows).
+    Fixed(usize),
+}
+
+/// Teams of up to this many threads resolve whole rows under [`Tiles::Auto`].
+pub const TILES_FROM: usize = 4;
+
+/// Tiles per row under [`Tiles::Auto`] for larger teams.
+pub const AUTO_TILES: usize = 3;
+
+impl std::str::FromStr for Tiles {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Tiles::Auto),
+            _ => s
+                .parse::<usize>()
+                .ok()
+                .filter(|&k| k >= 1)
+                .map(Tiles::Fixed)
+                .ok_or_else(|| format!("'{s}' is not 'auto' or a number of tiles (at least 1)")),
+        }
+    }
+}
+
+impl Tiles {
+    /// Tiles per row for a team of `threads` on a machine of `cores`, with `sdx` supercells
+    /// across and `schedule`: never more than `sdx / 2` (a tile is at least two supercells
+    /// wide, so that only next tiles share supercells), and 1 where rows are not split by
+    /// work (the block and cyclic schedules own whole rows).
+    pub fn count(self, threads: usize, cores: usize, sdx: usize, schedule: RowSchedule) -> usize {
+        let most = (sdx / 2).max(1);
+        if !matches!(schedule, RowSchedule::Rebalance | RowSchedule::Dynamic) {
+            return 1;
+        }
+        match self {
+            Tiles::Fixed(k) => k.clamp(1, most),
+            Tiles::Auto if threads <= TILES_FROM || threads > cores => 1,
+            Tiles::Auto => AUTO_TILES.min(most),
+        }
+    }
 }
 
 /// Steps a disc at the starting top speed takes to move half an automatic skin.
@@ -290,6 +345,7 @@ impl Default for RunConfig {
             group_width: None,
             cell_radii: 2.0,
             skin: SkinSize::Radii(0.0),
+            tiles: Tiles::Auto,
             sweep: Sweep::Forward,
             rows: RowSchedule::Rebalance,
             row_chunk: 4,

@@ -266,25 +266,41 @@ impl<R: Real> Sink for ListSink<'_, '_, R> {
     }
 }
 
-/// Reset row `row`'s arena for a new step and mark its supercells changed (stamp 1), so every
-/// unit is examined in the first pass.
+/// The arena of task `task` (a row, or a tile of one).
+///
+/// # Safety
+/// Detection phase: the caller owns the task's supercell row.
+#[allow(clippy::mut_from_ref)]
+unsafe fn arena_of<'w, R: Real>(w: &'w World<'_, R>, task: usize) -> &'w mut RowArena<R> {
+    // SAFETY: the caller owns this task's row, and with it the arena, in the detection phase.
+    unsafe { &mut w.rows.slice_mut(task..task + 1)[0] }
+}
+
+/// Reset the arena of task `task` of row `row` for a new step, so every unit is examined in
+/// the first pass.
 ///
 /// # Safety
 /// Detection phase: the caller owns row `row` of the arenas.
 #[allow(clippy::mut_from_ref)]
-unsafe fn open_row<'w, R: Real>(w: &'w World<'_, R>, row: usize) -> &'w mut RowArena<R> {
-    // SAFETY: the caller owns this row's arena in the detection phase.
-    let arena = unsafe { &mut w.rows.slice_mut(row..row + 1)[0] };
+unsafe fn open_task<'w, R: Real>(
+    w: &'w World<'_, R>,
+    row: usize,
+    task: usize,
+) -> &'w mut RowArena<R> {
+    // SAFETY: the function's contract.
+    let arena = unsafe { arena_of(w, task) };
     arena.pairs.clear();
     arena.walls.clear();
     arena.clean.fill(0);
     arena.row_clean.fill(0);
     arena.sparse.fill(false);
+    // Supercells changed at stamp 1: everything is new to the first pass.
     w.row_changed[row].store(1, Relaxed);
     arena
 }
 
-/// File the wall-overlapping discs of supercell `sc` of `row` (current positions of `set`).
+/// File the wall-overlapping discs of supercell `sc` of `row` (current positions of `set`),
+/// the arena's column `local`.
 ///
 /// # Safety
 /// Detection phase: `start` is stable, `set` read-only.
@@ -295,6 +311,7 @@ unsafe fn walls_of<R: Real>(
     arena: &mut RowArena<R>,
     row: usize,
     sc: usize,
+    local: usize,
 ) {
     let lay = w.lay;
     let s = row * lay.sdx + sc;
@@ -313,7 +330,7 @@ unsafe fn walls_of<R: Real>(
             }
         }
     }
-    arena.wall_end[sc] = arena.walls.len() as u32;
+    arena.wall_end[local] = arena.walls.len() as u32;
 }
 
 /// Count `added` pairs into the step's total; false (setting `ctl.too_dense`) past `max`.
@@ -347,37 +364,41 @@ fn finish_pairs<R: Real>(arena: &mut RowArena<R>) -> u64 {
 /// Detection phase, after gather into `set`: the calling worker owns row `row` of the arenas
 /// and of `changed`; `set` is read-only.
 pub unsafe fn detect_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
-    // SAFETY: the function's contract.
-    let arena = unsafe { open_row(w, row) };
     let contact = model::contact_d2(w.r.to_f64());
-    for sc in 0..w.lay.sdx {
-        let before = arena.pairs.len();
-        w.changed[row * w.lay.sdx + sc].store(1, Relaxed);
+    let lay = w.lay;
+    let mut found = 0;
+    for k in 0..lay.tiles {
+        let task = row * lay.tiles + k;
         // SAFETY: the function's contract.
-        unsafe { walls_of(w, set, arena, row, sc) };
-        let mut sink = PairSink {
-            set,
-            pairs: &mut arena.pairs,
-            unit_end: &mut arena.unit_end,
-            at: sc * UNITS,
-            contact,
-            max: w.max_pairs,
-        };
-        // SAFETY: the function's contract.
-        if !unsafe { walk_supercell(w, row, sc, &mut sink) } {
-            w.ctl.too_dense.store(true, Relaxed);
-            return 0;
+        let arena = unsafe { open_task(w, row, task) };
+        let cols = lay.tile_cols(k);
+        for sc in cols.clone() {
+            let local = sc - cols.start;
+            let before = arena.pairs.len();
+            w.changed[row * lay.sdx + sc].store(1, Relaxed);
+            // SAFETY: the function's contract.
+            unsafe { walls_of(w, set, arena, row, sc, local) };
+            let mut sink = PairSink {
+                set,
+                pairs: &mut arena.pairs,
+                unit_end: &mut arena.unit_end,
+                at: local * UNITS,
+                contact,
+                max: w.max_pairs,
+            };
+            // SAFETY: the function's contract.
+            if !unsafe { walk_supercell(w, row, sc, &mut sink) } {
+                w.ctl.too_dense.store(true, Relaxed);
+                return 0;
+            }
+            let added = (arena.pairs.len() - before) as u64;
+            if !within_budget(w, &w.ctl.pairs_total, added, w.max_pairs) {
+                return 0;
+            }
         }
-        if !within_budget(
-            w,
-            &w.ctl.pairs_total,
-            (arena.pairs.len() - before) as u64,
-            w.max_pairs,
-        ) {
-            return 0;
-        }
+        found += finish_pairs(arena);
     }
-    finish_pairs(arena)
+    found
 }
 
 /// Rebuild row `row`'s Verlet list: every candidate pair closer than `2r + s` at the home
@@ -389,32 +410,36 @@ pub unsafe fn detect_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) ->
 /// Detection phase of a step that binned (or the first step of a resumed run): the caller owns
 /// row `row`'s list; `start` and the home positions are read-only.
 unsafe fn list_row<R: Real>(w: &World<R>, row: usize) -> bool {
-    // SAFETY: the caller owns this row's arena in the detection phase.
-    let arena = unsafe { &mut w.rows.slice_mut(row..row + 1)[0] };
-    arena.list.clear();
     let max = w.max_pairs.saturating_mul(4);
-    for sc in 0..w.lay.sdx {
-        let before = arena.list.len();
-        let mut sink = ListSink {
-            home: &w.home,
-            list: &mut arena.list,
-            list_end: &mut arena.list_end,
-            at: sc * UNITS,
-            reach2: w.list_reach2,
-            max,
-        };
-        // SAFETY: the function's contract.
-        if !unsafe { walk_supercell(w, row, sc, &mut sink) } {
-            w.ctl.too_dense.store(true, Relaxed);
-            return false;
-        }
-        if !within_budget(
-            w,
-            &w.ctl.list_total,
-            (arena.list.len() - before) as u64,
-            max,
-        ) {
-            return false;
+    let lay = w.lay;
+    for k in 0..lay.tiles {
+        // SAFETY: the caller owns this row's arenas in the detection phase.
+        let arena = unsafe { arena_of(w, row * lay.tiles + k) };
+        arena.list.clear();
+        let cols = lay.tile_cols(k);
+        for sc in cols.clone() {
+            let before = arena.list.len();
+            let mut sink = ListSink {
+                home: &w.home,
+                list: &mut arena.list,
+                list_end: &mut arena.list_end,
+                at: (sc - cols.start) * UNITS,
+                reach2: w.list_reach2,
+                max,
+            };
+            // SAFETY: the function's contract.
+            if !unsafe { walk_supercell(w, row, sc, &mut sink) } {
+                w.ctl.too_dense.store(true, Relaxed);
+                return false;
+            }
+            if !within_budget(
+                w,
+                &w.ctl.list_total,
+                (arena.list.len() - before) as u64,
+                max,
+            ) {
+                return false;
+            }
         }
     }
     true
@@ -426,36 +451,40 @@ unsafe fn list_row<R: Real>(w: &World<R>, row: usize) -> bool {
 /// # Safety
 /// As [`detect_row`], with the row's list built since the discs were last binned.
 unsafe fn scan_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
-    // SAFETY: the function's contract.
-    let arena = unsafe { open_row(w, row) };
     let contact = model::contact_d2(w.r.to_f64());
-    let mut lo = 0;
-    for sc in 0..w.lay.sdx {
-        let before = arena.pairs.len();
-        w.changed[row * w.lay.sdx + sc].store(1, Relaxed);
+    let lay = w.lay;
+    let mut found = 0;
+    for k in 0..lay.tiles {
+        let task = row * lay.tiles + k;
         // SAFETY: the function's contract.
-        unsafe { walls_of(w, set, arena, row, sc) };
-        for u in 0..UNITS {
-            let hi = arena.list_end[sc * UNITS + u] as usize;
-            for &[a, b] in &arena.list[lo..hi] {
-                // Branch-free like the cell walk: measured, a branch on the test was slower
-                // here too (1.67 against 1.11 ms a step on rush-100k-0.7, skin 2r), though
-                // only one listed pair in eight overlaps.
-                PairSink::test(&mut arena.pairs, set, contact, a as usize, b as usize);
+        let arena = unsafe { open_task(w, row, task) };
+        let cols = lay.tile_cols(k);
+        let mut lo = 0;
+        for sc in cols.clone() {
+            let local = sc - cols.start;
+            let before = arena.pairs.len();
+            w.changed[row * lay.sdx + sc].store(1, Relaxed);
+            // SAFETY: the function's contract.
+            unsafe { walls_of(w, set, arena, row, sc, local) };
+            for u in 0..UNITS {
+                let hi = arena.list_end[local * UNITS + u] as usize;
+                for &[a, b] in &arena.list[lo..hi] {
+                    // Branch-free like the cell walk: measured, a branch on the test was
+                    // slower here too (1.67 against 1.11 ms a step on rush-100k-0.7, skin
+                    // 2r), though only one listed pair in eight overlaps.
+                    PairSink::test(&mut arena.pairs, set, contact, a as usize, b as usize);
+                }
+                lo = hi;
+                arena.unit_end[local * UNITS + u] = arena.pairs.len() as u32;
             }
-            lo = hi;
-            arena.unit_end[sc * UNITS + u] = arena.pairs.len() as u32;
+            let added = (arena.pairs.len() - before) as u64;
+            if !within_budget(w, &w.ctl.pairs_total, added, w.max_pairs) {
+                return 0;
+            }
         }
-        if !within_budget(
-            w,
-            &w.ctl.pairs_total,
-            (arena.pairs.len() - before) as u64,
-            w.max_pairs,
-        ) {
-            return 0;
-        }
+        found += finish_pairs(arena);
     }
-    finish_pairs(arena)
+    found
 }
 
 /// Append `p`, but count it only if `keep`.

@@ -60,8 +60,10 @@ pub struct TaskRecord {
     pub index: u32,
     /// The strategy's sub-pass number (differs from `index` in backward passes).
     pub sub: u32,
-    /// The task: a supercell row.
+    /// The task's supercell row.
     pub row: u32,
+    /// Its tile in the row (0 when rows are not cut into tiles).
+    pub tile: u32,
     /// Candidates (pairs and wall discs) examined.
     pub examined: u64,
     /// Collisions resolved.

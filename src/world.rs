@@ -126,6 +126,11 @@ pub struct Layout {
     pub sdx: usize,
     /// Supercells down (rows of supercells).
     pub sdy: usize,
+    /// Resolve tiles per supercell row ([`crate::config::Tiles`]); tile `k` holds supercell
+    /// columns `tile_start[k]..tile_start[k + 1]`, and task `row * tiles + k` is its arena.
+    pub tiles: usize,
+    /// See `tiles` (`tiles + 1` entries).
+    pub tile_start: Vec<usize>,
     /// Key contribution of a column: `(col / kx) * kx ky + col % kx` (a table, so the hot
     /// paths need no integer division).
     col_key: Vec<u32>,
@@ -149,7 +154,38 @@ impl Layout {
             })?
         };
         let (kx, ky) = cfg.strategy.group(cfg.supercell, cfg.group_width, grid.dim);
-        Ok(Self::with_groups(grid, kx, ky))
+        let mut lay = Self::with_groups(grid, kx, ky);
+        // Only the supercell schedules resolve by rows, so only they can split them.
+        if matches!(
+            cfg.strategy,
+            crate::config::StrategyKind::Supercell
+                | crate::config::StrategyKind::Cell
+                | crate::config::StrategyKind::Rows
+        ) {
+            let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+            lay.set_tiles(
+                cfg.tiles
+                    .count(cfg.threads.max(1), cores, lay.sdx, cfg.rows),
+            );
+        }
+        Ok(lay)
+    }
+
+    /// Cut each supercell row into `tiles` column tiles as even as can be.
+    pub fn set_tiles(&mut self, tiles: usize) {
+        let tiles = tiles.clamp(1, (self.sdx / 2).max(1));
+        self.tiles = tiles;
+        self.tile_start = (0..=tiles).map(|k| k * self.sdx / tiles).collect();
+    }
+
+    /// Resolve tasks (arenas): `sdy * tiles`.
+    pub fn tasks(&self) -> usize {
+        self.sdy * self.tiles
+    }
+
+    /// The supercell columns of tile `k`.
+    pub fn tile_cols(&self, k: usize) -> std::ops::Range<usize> {
+        self.tile_start[k]..self.tile_start[k + 1]
     }
 
     /// A layout of `kx x ky` supercells on `grid` (clamped to the grid).
@@ -168,6 +204,8 @@ impl Layout {
             ky,
             sdx,
             sdy,
+            tiles: 1,
+            tile_start: vec![0, sdx],
             col_key,
             row_key,
         }
@@ -288,11 +326,13 @@ impl<R: Real> Buffers<R> {
             start: vec![0; lay.keys() + 1],
             order: vec![0; n],
             sets: [SetBuf::new(n), SetBuf::new(n)],
-            rows: (0..lay.sdy).map(|_| RowArena::new(lay.sdx)).collect(),
+            rows: (0..lay.tasks())
+                .map(|t| RowArena::new(lay.tile_cols(t % lay.tiles).len()))
+                .collect(),
             changed: (0..lay.supercells()).map(|_| AtomicU32::new(0)).collect(),
             row_changed: (0..lay.sdy).map(|_| AtomicU32::new(0)).collect(),
             work: (0..2 * lay.sdy).map(|_| AtomicU64::new(0)).collect(),
-            pass_work: (0..2 * lay.sdy).map(|_| AtomicU64::new(0)).collect(),
+            pass_work: (0..2 * lay.tasks()).map(|_| AtomicU64::new(0)).collect(),
             claimed: (0..lay.sdy).map(|_| AtomicU64::new(0)).collect(),
             chunk_sum: (0..threads.max(1))
                 .map(|_| CachePadded::new(AtomicU64::new(0)))
@@ -425,7 +465,8 @@ pub struct World<'a, R = f64> {
     /// The discs in the engine's order: two copies that swap roles each time a step sorts
     /// (see [`Order`]).
     pub sets: [DiscSet<'a, R>; 2],
-    /// One pair arena per supercell row.
+    /// One pair arena per resolve task: per supercell row, or per tile of one
+    /// ([`Layout::tiles`]; arena `row * tiles + k`).
     pub rows: SharedSlice<'a, RowArena<R>>,
     /// Stamp of the last sub-pass that changed a velocity in each supercell.
     pub changed: &'a [AtomicU32],
@@ -434,9 +475,9 @@ pub struct World<'a, R = f64> {
     pub row_changed: &'a [AtomicU32],
     /// Resolution work per supercell row, slot `step % 2`, for balancing the next step.
     pub work: &'a [AtomicU64],
-    /// The weight of each supercell row for splitting pass `p` of a step (the rebalanced row
-    /// schedule), slot `p % 2`: written during the pass before (pass 0: in detection), read
-    /// after the barrier that ends it.
+    /// The weight of each resolve task (supercell row, or tile) for splitting pass `p` of a
+    /// step (the rebalanced row schedule), slot `p % 2` (`tasks` entries each): written during
+    /// the pass before (pass 0: in detection), read after the barrier that ends it.
     pub pass_work: &'a [AtomicU64],
     /// The last tag each supercell row was claimed with ([`World::claim_row`]).
     pub claimed: &'a [AtomicU64],

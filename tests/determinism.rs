@@ -237,3 +237,108 @@ fn a_team_that_changes_size_between_steps_gives_the_same_result() {
         );
     }
 }
+
+#[test]
+fn rows_cut_into_tiles_give_the_same_bits_at_every_thread_count() {
+    use collide::config::Tiles;
+    // A dense rush (the jam in a corner: tiles that wait on each other for hundreds of
+    // passes), a wide sparse one, and the course's random scene.
+    let wide = collide::scenegen::generate(&collide::scenegen::GenParams {
+        n: 6000,
+        l: 6000,
+        r: 20,
+        steps: 25,
+        vmin: 2.0,
+        vmax: 5.0,
+        seed: 12,
+    });
+    for (name, s) in [
+        ("dense", dense()),
+        ("wide", wide),
+        (
+            "random70",
+            collide::format::read_scene(&data("small/random70.in")).unwrap(),
+        ),
+    ] {
+        // Supercells 6 cells wide: rows of 6 or more of them, room for 3 tiles or more.
+        let cfg = |t: usize| RunConfig {
+            group_width: Some(6),
+            ..cfg(t)
+        };
+        let lay = |tiles: usize| {
+            let c = RunConfig {
+                tiles: Tiles::Fixed(tiles),
+                ..cfg(2)
+            };
+            collide::world::Layout::new(&s, &c).unwrap().tiles
+        };
+        assert!(
+            lay(2) == 2 && lay(99) >= 3,
+            "{name}: {} and {} tiles",
+            lay(2),
+            lay(99)
+        );
+        let base = run(&s, EngineKind::Pinned, &cfg(1));
+        let sweeps: Vec<Scene> = [Sweep::Alternate, Sweep::Backward]
+            .into_iter()
+            .map(|sweep| run(&s, EngineKind::Pinned, &RunConfig { sweep, ..cfg(1) }))
+            .collect();
+        for (t, tiles) in [(1, 3), (2, 2), (3, 3), (5, 5), (8, 4), (3, 99)] {
+            for sync in [SubpassSync::Neighbours, SubpassSync::Barrier] {
+                let c = RunConfig {
+                    tiles: Tiles::Fixed(tiles),
+                    subpass_sync: sync,
+                    ..cfg(t)
+                };
+                let got = run_checked(&s, EngineKind::Pinned, &c);
+                assert_same(
+                    &base,
+                    &got,
+                    &format!("{name}: T = {t}, {tiles} tiles, {sync:?}"),
+                );
+            }
+        }
+        for (k, sweep) in [Sweep::Alternate, Sweep::Backward].into_iter().enumerate() {
+            let c = RunConfig {
+                tiles: Tiles::Fixed(3),
+                sweep,
+                ..cfg(3)
+            };
+            let got = run(&s, EngineKind::Pinned, &c);
+            assert_same(&sweeps[k], &got, &format!("{name}: {sweep:?}, 3 tiles"));
+        }
+        let c = RunConfig {
+            tiles: Tiles::Fixed(4),
+            rows: RowSchedule::Dynamic,
+            ..cfg(3)
+        };
+        assert_same(
+            &base,
+            &run(&s, EngineKind::Pinned, &c),
+            &format!("{name}: dynamic"),
+        );
+        let c = RunConfig {
+            tiles: Tiles::Fixed(3),
+            ..cfg(3)
+        };
+        assert_same(
+            &base,
+            &run(&s, EngineKind::Rayon, &c),
+            &format!("{name}: rayon"),
+        );
+    }
+}
+
+#[test]
+fn tiles_follow_the_team_and_the_row() {
+    use collide::config::{RowSchedule as R, Tiles};
+    // Whole rows for small teams, for teams larger than the machine, and for schedules that
+    // own whole rows; never tiles narrower than two supercells.
+    assert_eq!(Tiles::Auto.count(4, 64, 13, R::Rebalance), 1);
+    assert_eq!(Tiles::Auto.count(16, 8, 13, R::Rebalance), 1);
+    assert_eq!(Tiles::Auto.count(16, 64, 13, R::Rebalance), 3);
+    assert_eq!(Tiles::Auto.count(16, 64, 5, R::Rebalance), 2);
+    assert_eq!(Tiles::Auto.count(16, 64, 13, R::Cyclic), 1);
+    assert_eq!(Tiles::Fixed(99).count(2, 2, 13, R::Rebalance), 6);
+    assert_eq!(Tiles::Fixed(5).count(2, 2, 3, R::Dynamic), 1);
+}

@@ -14,7 +14,10 @@ use crate::config::TeamPolicy;
 use crate::detect::detect;
 use crate::error::Result;
 use crate::real::{Precision, Real};
-use crate::resolve::{Distribution, RowSchedule, Strategy, SubpassSync, runs_on, subpass_stamp};
+use crate::resolve::{
+    Distribution, NEIGHBOURS, RowSchedule, Strategy, SubpassSync, neighbour_deps, runs_on,
+    subpass_stamp,
+};
 use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport, TaskRecord};
 use crate::team::adapt::{Adapt, Rejoin, Roster, RunDelay};
@@ -107,7 +110,7 @@ impl PinnedEngine {
             views: (1..=threads)
                 .map(|k| View {
                     barrier: Barrier::new(k),
-                    progress: Progress::new(lay.sdy, k),
+                    progress: Progress::new(lay.tasks(), k),
                 })
                 .collect(),
             roster: Roster::new(self.cfg.first_step(), 0, first_team),
@@ -180,6 +183,8 @@ fn worker<R: Real>(
         machine_cores,
     } = ctx;
     let (full, sd) = (*full, w.lay.sdy);
+    // Resolve tasks: supercell rows, or `tiles` tiles of each (task `row * tiles + k`).
+    let (tiles, ntasks) = (w.lay.tiles, w.lay.tasks());
     let shares_all = team::shares_after(cores, wid, core, &views[full - 1].barrier);
     let got = team::cores_in(cores);
     // The team shrinks only when it fits on the machine with a whole core per worker: with
@@ -190,9 +195,9 @@ fn worker<R: Real>(
         .map(|cores| Adapt::new(full, cores));
     let mut delay = adapting.then(RunDelay::open);
     let mut clock = Clock::new(cfg.stats);
-    let mut row_work = vec![0u64; sd];
+    let mut row_work = vec![0u64; ntasks];
     // Under `RowSchedule::Rebalance`, the work of each row in the current pass.
-    let mut pass_row_work = vec![0u64; sd];
+    let mut pass_row_work = vec![0u64; ntasks];
     // What a row costs beyond its candidates (visiting its supercells in every sub-pass), in
     // candidates examined: a row with nothing to do still takes a share of a pass.
     let row_floor = ROW_FLOOR * strategy.subpasses() as u64;
@@ -360,7 +365,12 @@ fn worker<R: Real>(
             cand += found;
             if rebalance {
                 // Pass 0 examines every candidate of the row once.
-                w.pass_work[row].store(found + row_floor, Relaxed);
+                for task in row * tiles..(row + 1) * tiles {
+                    // SAFETY: detection phase: this worker owns row `row`, and its arenas.
+                    let a = unsafe { &w.rows.slice(task..task + 1)[0] };
+                    let found = (a.pairs.len() + a.walls.len()) as u64;
+                    w.pass_work[task].store(found + row_floor, Relaxed);
+                }
             }
             // SAFETY: detection phase: as above, this worker owns row `row`.
             unsafe { strategy.after_detect(w, dst, row..row + 1) };
@@ -400,21 +410,28 @@ fn worker<R: Real>(
             (Distribution::Rows, RowSchedule::Dynamic) | (Distribution::Dynamic, _) => false,
             (Distribution::Rows, _) | (Distribution::Cyclic, _) => true,
         };
-        // Under neighbour sync, how far up each sub-pass's tasks reach (see `row_reach`).
-        let flow: Option<Vec<usize>> = (cfg.subpass_sync == SubpassSync::Neighbours
+        // Under neighbour sync, what each sub-pass's tasks wait for (see `neighbour_deps`),
+        // for the order of even and of odd passes (the sweeps alternate at most).
+        let flow: Option<[Vec<[Option<usize>; 8]>; 2]> = (cfg.subpass_sync
+            == SubpassSync::Neighbours
             && static_tasks
             && strategy.distribution() == Distribution::Rows)
-            .then(|| (0..subs).map(|sub| strategy.row_reach(sub)).collect())
-            .flatten();
+            .then(|| (0..subs).map(|sub| strategy.unit_dir(sub)).collect())
+            .flatten()
+            .map(|dirs: Vec<(isize, isize)>| {
+                [0, 1].map(|pass| {
+                    let order: Vec<_> = (0..subs)
+                        .map(|i| dirs[cfg.sweep.order(pass, i, subs).0])
+                        .collect();
+                    neighbour_deps(&order)
+                })
+            });
         let mut gov = PassGovernor::new(cfg, w.ctl.candidates[cur].load(Relaxed));
         let mut stop = None;
         for pass in 0usize.. {
-            // The last sub-pass of this pass (by index in the pass) whose tasks reached a row
-            // up. The barrier that ends a pass orders it against the next.
-            let mut last_wide: Option<usize> = None;
             let pass_block = if rebalance {
-                let slot = (pass % 2) * sd;
-                let weight: Vec<u64> = w.pass_work[slot..slot + sd]
+                let slot = (pass % 2) * ntasks;
+                let weight: Vec<u64> = w.pass_work[slot..slot + ntasks]
                     .iter()
                     .map(|a| a.load(Relaxed))
                     .collect();
@@ -445,7 +462,8 @@ fn worker<R: Real>(
                             pass: pass as u32,
                             index: i as u32,
                             sub: sub as u32,
-                            row: task as u32,
+                            row: (task / tiles) as u32,
+                            tile: (task % tiles) as u32,
                             examined: work.examined,
                             hits: work.hits,
                         });
@@ -473,35 +491,44 @@ fn worker<R: Real>(
                         run(task);
                     }
                 };
-                if let Some(reach) = &flow {
-                    // Task k touches rows k and k + reach. It conflicts with row k - 1's task
-                    // of an earlier sub-pass only if that one reached up into row k, and with
-                    // row k + 1's of any earlier sub-pass if it reaches up itself. Rows two
-                    // apart share nothing. So it waits for those two rows only, for exactly
-                    // the earlier tasks it conflicts with; the order of conflicting tasks is
-                    // the barriers' order, and with it the bits.
-                    let wide = reach[sub] > 0;
+                if let Some(deps_of) = &flow {
+                    // A task of row k touches rows k and k + 1 at most, and under tiles at most
+                    // one supercell column past its tile (tiles are two columns wide or
+                    // more), so it can conflict only with the eight tasks around it. It waits,
+                    // for each, for the latest earlier sub-pass of this pass whose task there
+                    // shares a supercell with it (`neighbour_deps`); the barrier ending a pass
+                    // orders it against the next. So the order of conflicting tasks is the
+                    // barriers' order, and with it the bits.
+                    let table = &deps_of[pass % 2][i];
                     let done = *sub_base + i as u64 + 1;
-                    let below = last_wide.map(|q| *sub_base + q as u64 + 1);
-                    let above = wide.then_some(done - 1);
+                    let rows_of = (tasks / tiles) as isize;
                     let mut each = |task: usize| {
-                        let deps = [
-                            task.checked_sub(1).zip(below),
-                            above.filter(|_| task + 1 < tasks).map(|v| (task + 1, v)),
-                        ];
-                        let deps = deps.iter().flatten();
-                        if deps.clone().any(|&(j, v)| !progress.reached(j, v)) {
+                        let (row, k) = ((task / tiles) as isize, (task % tiles) as isize);
+                        let mut deps = [(0usize, 0u64); 8];
+                        let mut nd = 0;
+                        for (&(drow, dk), j) in NEIGHBOURS.iter().zip(table) {
+                            let (r, kk) = (row + drow, k + dk);
+                            if let Some(j) = j
+                                && (0..rows_of).contains(&r)
+                                && (0..tiles as isize).contains(&kk)
+                            {
+                                deps[nd] = (
+                                    (r * tiles as isize + kk) as usize,
+                                    *sub_base + *j as u64 + 1,
+                                );
+                                nd += 1;
+                            }
+                        }
+                        let deps = &deps[..nd];
+                        if deps.iter().any(|&(j, v)| !progress.reached(j, v)) {
                             clock.arrive(Phase::Resolve);
-                            deps.for_each(|&(j, v)| progress.wait_for(j, v));
+                            deps.iter().for_each(|&(j, v)| progress.wait_for(j, v));
                             clock.depart(Phase::Resolve);
                         }
                         run(task);
                         progress.publish(task, done);
                     };
                     own_rows(&pass_block, tasks, &mut each);
-                    if wide {
-                        last_wide = Some(i);
-                    }
                 } else {
                     match (dist, cfg.rows) {
                         (
@@ -524,14 +551,14 @@ fn worker<R: Real>(
                     // Slot (pass + 1) % 2 was last read at the start of pass - 1, before the
                     // barrier that ended it; it is read again after the barrier ending this
                     // pass (below, or the last sub-pass's). Every row has one owner per pass.
-                    let slot = ((pass + 1) % 2) * sd;
+                    let slot = ((pass + 1) % 2) * ntasks;
                     for row in pass_block.clone() {
                         let work = std::mem::take(&mut pass_row_work[row]);
                         w.pass_work[slot + row].store(work + row_floor, Relaxed);
                     }
                 }
                 // Every worker takes the same decision from the same settings.
-                let fuse = static_tasks && runs_on(*strategy, cfg.sweep, pass, i, subs);
+                let fuse = static_tasks && runs_on(*strategy, w, cfg.sweep, pass, i, subs);
                 if flow.is_none() && !fuse {
                     sync(&mut clock, Phase::Resolve);
                 }
@@ -549,9 +576,9 @@ fn worker<R: Real>(
         }
         let mut examined = other_work;
         other_work = 0;
-        for (row, work) in row_work.iter_mut().enumerate() {
+        for (task, work) in row_work.iter_mut().enumerate() {
             if *work > 0 {
-                w.work[cur * sd + row].fetch_add(*work, Relaxed);
+                w.work[cur * sd + task / tiles].fetch_add(*work, Relaxed);
                 examined += *work;
                 *work = 0;
             }

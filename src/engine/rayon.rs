@@ -210,7 +210,7 @@ pub fn step_on_pool<R: Real>(
             // The pinned engine's schedule: sub-passes `i..j` run back to back
             // inside one task, with no join between them.
             let mut j = i + 1;
-            while runs_on(strategy, cfg.sweep, pass, j - 1, subs) {
+            while runs_on(strategy, w, cfg.sweep, pass, j - 1, subs) {
                 j += 1;
             }
             let tasks = strategy.tasks(w, cfg.sweep.order(pass, i, subs).0);

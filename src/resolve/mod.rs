@@ -41,6 +41,7 @@ pub fn subpass_stamp(pass: usize, i: usize, subs: usize) -> u32 {
 /// engine also needs a static distribution of tasks for it.)
 pub fn runs_on<R: Real>(
     strategy: &dyn Strategy<R>,
+    w: &World<R>,
     sweep: Sweep,
     pass: usize,
     i: usize,
@@ -48,6 +49,7 @@ pub fn runs_on<R: Real>(
 ) -> bool {
     i + 1 < subs
         && strategy.task_local(
+            w,
             sweep.order(pass, i, subs).0,
             sweep.order(pass, i + 1, subs).0,
         )
@@ -124,16 +126,24 @@ pub trait Strategy<R: Real>: Sync {
     /// worker that runs task `k` of `a` and then of `b` needs no barrier in between, as long
     /// as the same worker gets task `k` in both (a static distribution), and the result is
     /// bit-for-bit that of the barrier. Default: no.
-    fn task_local(&self, _a: usize, _b: usize) -> bool {
+    fn task_local(&self, _w: &World<R>, _a: usize, _b: usize) -> bool {
         false
     }
 
-    /// For strategies whose tasks are supercell rows ([`Distribution::Rows`]): how many rows
-    /// above its own a task of sub-pass `sub` touches, 0 or 1. Task `k` then touches rows `k`
-    /// and `k + reach` only, so it conflicts with no task more than one row away, and a driver
-    /// may order a pass by each row's progress instead of a barrier after every sub-pass (see
+    /// For strategies whose tasks are supercell rows ([`Distribution::Rows`]), or tiles of
+    /// them ([`crate::world::Layout::tiles`]): how many rows above its own a task of sub-pass
+    /// `sub` touches, 0 or 1. A task of row `k` then touches rows `k` and `k + reach` only,
+    /// and in them at most one supercell column beyond its tile on either side, so it
+    /// conflicts with no task more than one row or one tile away, and a driver may order a
+    /// pass by each task's progress instead of a barrier after every sub-pass (see
     /// `engine::pinned`). None (the default): keep the barriers.
     fn row_reach(&self, _sub: usize) -> Option<usize> {
+        None
+    }
+
+    /// For the same strategies: the direction `(dc, dr)` of the units of sub-pass `sub`
+    /// ((0, 0): inside a supercell), for [`neighbour_deps`]. None: not known.
+    fn unit_dir(&self, _sub: usize) -> Option<(isize, isize)> {
         None
     }
 
@@ -163,6 +173,156 @@ pub trait Strategy<R: Real>: Sync {
         StepNote {
             largest_group: 0,
             subpasses: self.subpasses() as u64,
+        }
+    }
+}
+
+/// What a task of each sub-pass of a pass must wait for under neighbour sync, when supercell
+/// rows are cut into tiles ([`crate::world::Layout::tiles`]; whole rows are one tile each):
+/// `table[i][n]` is the latest earlier sub-pass (index in the pass) whose task at neighbour
+/// offset `NEIGHBOURS[n]` (row, tile) shares a supercell with this one's, if any. `dirs[i]`
+/// is the unit direction `(dc, dr)` of the pass's `i`-th sub-pass ((0, 0): inside a
+/// supercell). Waiting for exactly these orders every two conflicting tasks as the sub-passes
+/// are ordered, so the bits are the barriers' bits.
+pub fn neighbour_deps(dirs: &[(isize, isize)]) -> Vec<[Option<usize>; 8]> {
+    (0..dirs.len())
+        .map(|i| {
+            NEIGHBOURS.map(|(drow, dk)| {
+                (0..i)
+                    .rev()
+                    .find(|&j| tiles_conflict(dirs[j], dirs[i], drow, dk))
+            })
+        })
+        .collect()
+}
+
+/// The (row, tile) offsets of a task's neighbours, in the order of [`neighbour_deps`].
+pub const NEIGHBOURS: [(isize, isize); 8] = [
+    (-1, -1),
+    (-1, 0),
+    (-1, 1),
+    (0, -1),
+    (0, 1),
+    (1, -1),
+    (1, 0),
+    (1, 1),
+];
+
+/// The supercells a task of a tile `0..width` touches with units of direction `d`: per row
+/// offset (0, or 1 for the row above), a half-open range of supercell columns.
+fn touched(d: (isize, isize), width: isize) -> [(isize, std::ops::Range<isize>); 2] {
+    let (dc, dr) = d;
+    if dr == 0 {
+        // Units {S, S + (dc, 0)}: the tile's columns and, for +x, one past its end.
+        [(0, 0..width + dc.max(0)), (0, 0..0)]
+    } else {
+        [(0, 0..width), (dr, dc..width + dc)]
+    }
+}
+
+/// Whether a task of direction `dx` at offset (`drow`, `dk`) from a task of direction `dy`
+/// shares a supercell with it. Tiles are at least two supercells wide, and a task reaches at
+/// most one column past its tile, so widths 2 and 3 cover every case.
+fn tiles_conflict(dx: (isize, isize), dy: (isize, isize), drow: isize, dk: isize) -> bool {
+    (2..=3).any(|width| {
+        let ty = touched(dy, width);
+        touched(dx, width).iter().any(|(rx, cx)| {
+            let (rx, cx) = (rx + drow, cx.start + dk * width..cx.end + dk * width);
+            ty.iter()
+                .any(|(ry, cy)| *ry == rx && cx.start.max(cy.start) < cx.end.min(cy.end))
+        })
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The supercell sub-passes in forward order: inside, then +x, (-1, 1), (0, 1), (1, 1) in
+    /// two parities each.
+    fn forward_dirs() -> Vec<(isize, isize)> {
+        let mut d = vec![(0, 0)];
+        for f in crate::grid::FORWARD {
+            d.extend([f, f]);
+        }
+        d
+    }
+
+    /// Worked out by hand (and by `experiments/schedsim.py`'s `dep_table`): e.g. the first
+    /// diagonal sub-pass (-1, 1) waits for the tile on its left (its +x units reached into
+    /// this tile) and for the tiles above (this one reaches up into them), nothing below.
+    #[test]
+    fn tile_dependencies_are_the_conflicting_sub_passes() {
+        let want: [&[((isize, isize), usize)]; 9] = [
+            &[],
+            &[((0, 1), 0)],
+            &[((0, -1), 1), ((0, 1), 1)],
+            &[((0, -1), 2), ((1, -1), 2), ((1, 0), 2)],
+            &[
+                ((-1, 0), 3),
+                ((-1, 1), 3),
+                ((0, -1), 2),
+                ((1, -1), 3),
+                ((1, 0), 3),
+            ],
+            &[
+                ((-1, 0), 4),
+                ((-1, 1), 4),
+                ((0, -1), 2),
+                ((0, 1), 4),
+                ((1, -1), 2),
+                ((1, 0), 4),
+            ],
+            &[
+                ((-1, 0), 5),
+                ((-1, 1), 4),
+                ((0, -1), 2),
+                ((0, 1), 4),
+                ((1, -1), 2),
+                ((1, 0), 5),
+            ],
+            &[
+                ((-1, 0), 6),
+                ((-1, 1), 4),
+                ((0, -1), 2),
+                ((0, 1), 6),
+                ((1, 0), 6),
+                ((1, 1), 6),
+            ],
+            &[
+                ((-1, -1), 7),
+                ((-1, 0), 7),
+                ((-1, 1), 4),
+                ((0, -1), 2),
+                ((0, 1), 6),
+                ((1, 0), 7),
+                ((1, 1), 7),
+            ],
+        ];
+        let got = neighbour_deps(&forward_dirs());
+        for (i, w) in want.iter().enumerate() {
+            let got: Vec<_> = NEIGHBOURS
+                .iter()
+                .zip(got[i])
+                .filter_map(|(&n, j)| j.map(|j| (n, j)))
+                .collect();
+            assert_eq!(got, w.to_vec(), "sub-pass {i}");
+        }
+    }
+
+    /// With whole rows (the column offset 0 only) the table is the row rule it generalises: a
+    /// row waits for the row below's last sub-pass that reached up, and, when it reaches up
+    /// itself, for the row above's sub-pass just before.
+    #[test]
+    fn whole_rows_wait_for_the_rows_next_to_them_as_before() {
+        for dirs in [forward_dirs(), forward_dirs().into_iter().rev().collect()] {
+            let t = neighbour_deps(&dirs);
+            for i in 0..dirs.len() {
+                let last_wide = (0..i).rev().find(|&j| dirs[j].1 > 0);
+                let above = (dirs[i].1 > 0 && i > 0).then(|| i - 1);
+                assert_eq!(t[i][1], last_wide, "below, sub-pass {i}");
+                assert_eq!(t[i][6], above, "above, sub-pass {i}");
+            }
         }
     }
 }

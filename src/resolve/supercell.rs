@@ -41,7 +41,7 @@ impl<R: Real> Strategy<R> for Supercell {
     }
 
     fn tasks(&self, w: &World<R>, _sub: usize) -> usize {
-        w.lay.sdy
+        w.lay.tasks()
     }
 
     fn distribution(&self) -> Distribution {
@@ -50,8 +50,9 @@ impl<R: Real> Strategy<R> for Supercell {
 
     /// The inside sub-pass and the two of direction +x touch only supercells of the task's own
     /// row, so a row's owner runs the three back to back: 7 barriers per pass instead of 9.
-    fn task_local(&self, a: usize, b: usize) -> bool {
-        a < ROW_LOCAL && b < ROW_LOCAL
+    /// Not so for tiles: a +x unit at a tile's edge reaches into the next tile.
+    fn task_local(&self, w: &World<R>, a: usize, b: usize) -> bool {
+        w.lay.tiles == 1 && a < ROW_LOCAL && b < ROW_LOCAL
     }
 
     /// A row's units reach the row above in the three sub-passes of each direction with
@@ -64,6 +65,14 @@ impl<R: Real> Strategy<R> for Supercell {
         })
     }
 
+    fn unit_dir(&self, sub: usize) -> Option<(isize, isize)> {
+        Some(if sub == 0 {
+            (0, 0)
+        } else {
+            FORWARD[(sub - 1) / 2]
+        })
+    }
+
     unsafe fn run_task(
         &self,
         w: &World<R>,
@@ -73,29 +82,32 @@ impl<R: Real> Strategy<R> for Supercell {
         stamp: u32,
         backward: bool,
     ) -> SubpassWork {
-        // SAFETY: tasks are supercell rows; the caller's contract is `run_row`'s.
+        // SAFETY: tasks are supercell rows or tiles of them; the caller's contract is
+        // `run_row`'s.
         unsafe { self.run_row(w, set, task, sub, stamp, backward) }
     }
 }
 
 impl Supercell {
-    /// Resolve sub-pass `sub` of the units filed under supercell row `row`.
+    /// Resolve sub-pass `sub` of the units filed under task `task`: a supercell row, or a tile
+    /// of one.
     ///
     /// # Safety
-    /// Resolve phase: the calling worker owns row `row` for this sub-pass, and every other row
-    /// of the sub-pass is run by at most one worker.
+    /// Resolve phase: the calling worker owns task `task` for this sub-pass, and every other
+    /// task of the sub-pass is run by at most one worker.
     unsafe fn run_row<R: Real>(
         &self,
         w: &World<R>,
         set: &DiscSet<R>,
-        row: usize,
+        task: usize,
         sub: usize,
         stamp: u32,
         backward: bool,
     ) -> SubpassWork {
         let (sdx, sdy) = (w.lay.sdx, w.lay.sdy);
-        // SAFETY: the caller owns this row's arena in this sub-pass.
-        let arena = unsafe { &mut w.rows.slice_mut(row..row + 1)[0] };
+        let (row, cols) = (task / w.lay.tiles, w.lay.tile_cols(task % w.lay.tiles));
+        // SAFETY: the caller owns this task's arena in this sub-pass.
+        let arena = unsafe { &mut w.rows.slice_mut(task..task + 1)[0] };
         let mut work = SubpassWork::default();
         let (unit, dc, dr, parity) = if sub == 0 {
             (0, 0, 0, None)
@@ -129,22 +141,28 @@ impl Supercell {
             flush(w, set, arena, jobs, row, sub, stamp, backward, work)
         };
         let mut n = 0;
-        for i in 0..sdx {
-            let sc = if backward { sdx - 1 - i } else { i };
+        let width = cols.len();
+        for i in 0..width {
+            let local = if backward { width - 1 - i } else { i };
+            let sc = cols.start + local;
             if let (Some(p), true) = (parity, dc != 0)
                 && sc % 2 != p
             {
                 continue;
             }
-            let pairs = arena.unit(sc, unit);
-            let walls = if unit == 0 { arena.walls_of(sc) } else { 0..0 };
+            let pairs = arena.unit(local, unit);
+            let walls = if unit == 0 {
+                arena.walls_of(local)
+            } else {
+                0..0
+            };
             if pairs.is_empty() && walls.is_empty() {
                 continue;
             }
             let s = row * sdx + sc;
             // A unit with pairs towards `d` has a neighbour there, so `t` is inside the grid.
             let t = ((row as isize + dr) as usize) * sdx + (sc as isize + dc) as usize;
-            let ci = sc * UNITS + unit;
+            let ci = local * UNITS + unit;
             let last_change = w.changed[s].load(Relaxed).max(w.changed[t].load(Relaxed));
             if skip && arena.clean[ci] >= last_change {
                 continue;

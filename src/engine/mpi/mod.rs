@@ -251,6 +251,9 @@ impl MpiEngine {
         // The strips detect afresh every step: the Verlet skin would keep discs binned (and
         // owned) where they were, across strip borders the halo exchange does not follow.
         cfg.shortcuts.skin = false;
+        // Ranks own whole rows, and their halo exchange follows rows: no tiles (which change
+        // no bits).
+        cfg.tiles = crate::config::Tiles::Fixed(1);
         MpiEngine { cfg }
     }
 }
@@ -741,7 +744,7 @@ fn worker<R: Real>(
                 // The groups of the pinned engine's barrier schedule: sub-passes `i..j` run
                 // back to back, with no barrier between them.
                 let mut j = i + 1;
-                while runs_on(*strategy, cfg.sweep, pass, j - 1, subs) {
+                while runs_on(*strategy, w, cfg.sweep, pass, j - 1, subs) {
                     j += 1;
                 }
                 let mut run = |row: usize, hits: &mut u64| {
