@@ -14,8 +14,10 @@ row; the others reach one row up.
 
 Tiles (`collide run --tiles K`): a log recorded with K tiles per row is replayed with any
 count that divides K (`--tiles 1 2 K`), by adding up the tasks of the tiles each coarser tile
-covers. A tile task waits, as in the engine, for the tiles on either side in its own row (every
-earlier sub-pass) and for the three tiles nearest it in the rows it conflicts with.
+covers. A task waits, as in the engine (`resolve::neighbour_deps`), for each of the eight
+tasks around it, for the latest earlier sub-pass whose units there share a supercell with its
+own (`dep_table`; with whole rows that is the row rule of `sim_neighbours`). A tile task's
+floor is its share of the row's (`--task-ns` is a whole row's visit).
 
 Usage: experiments/schedsim.py LOG.csv [--threads 2 3 4] [--chunk 4] [--task-ns 100]
          [--pair-ns 4] [--barrier-ns 1000] [--check-ns 150] [--steps N] [--tiles 1 2 ...]
@@ -152,17 +154,7 @@ def sim_barrier(subs, rows, own, t, cost, bar):
     return total
 
 
-def edges_first(block, tiles):
-    """A worker's block of tasks (row-major), its first and last rows first: those are what
-    the neighbouring blocks wait for, so a wait never runs down a chain of workers."""
-    if not block:
-        return block
-    lo, hi = block[0] // tiles, block[-1] // tiles
-    edge = [q for q in block if q // tiles in (lo, hi)]
-    return edge + [q for q in block if q // tiles not in (lo, hi)]
-
-
-def sim_tiles(subs, rows, tiles, own, t, cost, bar, check, visits, order_fn=None, exact=False):
+def sim_tiles(subs, rows, tiles, own, t, cost, bar, check, visits):
     """As `sim_neighbours`, with each row cut into `tiles` tasks (task = row * tiles + k); a
     task visits `visits` of the row's supercells' worth of `cost(0)` (the per-task floor).
     `own` is one owner map for the pass, or a dict of one per sub-pass index."""
@@ -170,33 +162,22 @@ def sim_tiles(subs, rows, tiles, own, t, cost, bar, check, visits, order_fn=None
     clock = [0.0] * t
     per_sub = isinstance(own, dict) and own and isinstance(next(iter(own.values())), dict)
     def blocks(o):
-        order = [[q for q in range(ntasks) if o[q] == w] for w in range(t)]
-        return [order_fn(b, tiles) for b in order] if order_fn else order
+        return [[q for q in range(ntasks) if o[q] == w] for w in range(t)]
     order = None if per_sub else blocks(own)
     finish = {}
-    last_wide = None
-    table = dep_table([sub for sub, _ in subs.values()]) if exact else None
+    table = dep_table([sub for sub, _ in subs.values()])
     for idx, (sub, tasks) in subs.items():
-        wide = reach(sub) > 0
         o = own[idx] if per_sub else own
         ordr = blocks(o) if per_sub else order
         for w in range(t):
             now = clock[w]
             for q in ordr[w]:
                 r, k = divmod(q, tiles)
-                near = range(max(k - 1, 0), min(k + 2, tiles))
                 deps = []
-                if exact:
-                    for (drow, dk), j in table[idx].items():
-                        rr, kk = r + drow, k + dk
-                        if 0 <= rr < rows and 0 <= kk < tiles:
-                            deps.append((rr * tiles + kk, j))
-                elif last_wide is not None and r > 0:
-                    deps += [((r - 1) * tiles + kk, last_wide) for kk in near]
-                if not exact and wide and r + 1 < rows and idx > 0:
-                    deps += [((r + 1) * tiles + kk, idx - 1) for kk in near]
-                if not exact and tiles > 1 and idx > 0:
-                    deps += [(r * tiles + kk, idx - 1) for kk in near if kk != k]
+                for (drow, dk), j in table[idx].items():
+                    rr, kk = r + drow, k + dk
+                    if 0 <= rr < rows and 0 <= kk < tiles:
+                        deps.append((rr * tiles + kk, j))
                 for (j, v) in deps:
                     if o[j] != w:
                         now = max(now, finish.get((j, v), 0.0)) + check
@@ -204,8 +185,6 @@ def sim_tiles(subs, rows, tiles, own, t, cost, bar, check, visits, order_fn=None
                 now += cost(ex) - cost(0) * (1 - visits)
                 finish[(q, idx)] = now
             clock[w] = now
-        if wide:
-            last_wide = idx
     return max(clock) + bar
 
 
@@ -291,13 +270,7 @@ def main():
                 weight = tw[(step, p - 1)] if p > 0 else {q: cost(ex) - a.task_ns for q, ex in subs[0][1].items()}
                 own = rebalanced(rows * tiles, t, weight, floor * visits)
                 total += sim_tiles(subs, rows, tiles, own, t, cost, a.barrier_ns, a.check_ns, visits)
-            print(f"| {t} | {tiles} tiles | neighbours, rebalanced blocks per pass | {total / 1e6:.2f} | {serial / total:.2f} | {serial / t / total:.1%} |")
-            total = 0.0
-            for (step, p), subs in tp.items():
-                weight = tw[(step, p - 1)] if p > 0 else {q: cost(ex) - a.task_ns for q, ex in subs[0][1].items()}
-                own = rebalanced(rows * tiles, t, weight, floor * visits)
-                total += sim_tiles(subs, rows, tiles, own, t, cost, a.barrier_ns, a.check_ns, visits, exact=True)
-            print(f"| {t} | {tiles} tiles | neighbours (exact conflicts), rebalanced blocks per pass | {total / 1e6:.2f} | {serial / total:.2f} | {serial / t / total:.1%} |")
+            print(f"| {t} | {tiles} tiles | neighbours, rebalanced blocks per pass (the engine) | {total / 1e6:.2f} | {serial / total:.2f} | {serial / t / total:.1%} |")
             # Blocks split anew for every sub-pass, by what that sub-pass cost each task in the
             # pass before (pass 0: the pass's candidates, for every sub-pass).
             total = 0.0
@@ -311,7 +284,7 @@ def main():
                         wsub = {q: cost(ex) - a.task_ns for q, ex in subs[0][1].items()}
                     own[idx] = rebalanced(rows * tiles, t, wsub, a.task_ns * visits)
                 total += sim_tiles(subs, rows, tiles, own, t, cost, a.barrier_ns, a.check_ns, visits)
-            print(f"| {t} | {tiles} tiles | neighbours, rebalanced blocks per sub-pass | {total / 1e6:.2f} | {serial / total:.2f} | {serial / t / total:.1%} |")
+            print(f"| {t} | {tiles} tiles | neighbours, rebalanced blocks per sub-pass (not built) | {total / 1e6:.2f} | {serial / total:.2f} | {serial / t / total:.1%} |")
     if a.only_tiles:
         return
     for t in a.threads:

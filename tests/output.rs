@@ -206,10 +206,10 @@ fn an_interrupted_run_leaves_nothing_behind() {
 fn task_log_is_complete_and_thread_count_independent() {
     let dir = tmpdir("tasklog");
     let input = data("standard/10k_density_0.9.in");
-    let logs: Vec<String> = ["1", "3"]
+    let logs: Vec<String> = [("1", "1"), ("3", "1"), ("1", "2"), ("3", "2")]
         .iter()
-        .map(|t| {
-            let path = dir.join(format!("tasks{t}.csv"));
+        .map(|(t, tiles)| {
+            let path = dir.join(format!("tasks{t}-{tiles}.csv"));
             collide_ok(&[
                 "run",
                 input.to_str().unwrap(),
@@ -218,6 +218,8 @@ fn task_log_is_complete_and_thread_count_independent() {
                 "-q",
                 "-t",
                 t,
+                "--tiles",
+                tiles,
             ]);
             std::fs::read_to_string(&path).unwrap()
         })
@@ -226,24 +228,31 @@ fn task_log_is_complete_and_thread_count_independent() {
         logs[0], logs[1],
         "the log must not depend on the thread count"
     );
-    let mut lines = logs[0].lines();
-    assert_eq!(lines.next(), Some("step,pass,index,sub,row,examined,hits"));
-    let rows: Vec<Vec<u64>> = lines
-        .map(|l| l.split(',').map(|f| f.parse().unwrap()).collect())
-        .collect();
+    assert_eq!(logs[2], logs[3], "nor with tiles");
     let scene = load(&input);
-    assert_eq!(rows.last().unwrap()[0], scene.steps, "every step is logged");
-    // Every (step, pass, sub-pass) lists the same rows, 0..n, once each.
-    let n_rows = 1 + rows.iter().map(|r| r[4]).max().unwrap();
-    let mut count = std::collections::BTreeMap::new();
-    for r in &rows {
-        *count.entry((r[0], r[1], r[2])).or_insert(0u64) += 1;
+    for (log, tiles) in [(&logs[0], 1), (&logs[2], 2)] {
+        let mut lines = log.lines();
+        assert_eq!(
+            lines.next(),
+            Some("step,pass,index,sub,row,tile,examined,hits")
+        );
+        let rows: Vec<Vec<u64>> = lines
+            .map(|l| l.split(',').map(|f| f.parse().unwrap()).collect())
+            .collect();
+        assert_eq!(rows.last().unwrap()[0], scene.steps, "every step is logged");
+        // Every (step, pass, sub-pass) lists the same tasks, each row's tiles, once each.
+        let n_rows = 1 + rows.iter().map(|r| r[4]).max().unwrap();
+        assert_eq!(1 + rows.iter().map(|r| r[5]).max().unwrap(), tiles);
+        let mut count = std::collections::BTreeMap::new();
+        for r in &rows {
+            *count.entry((r[0], r[1], r[2])).or_insert(0u64) += 1;
+        }
+        assert!(count.values().all(|&c| c == n_rows * tiles));
+        assert!(
+            rows.iter().map(|r| r[7]).sum::<u64>() > 0,
+            "a dense scene collides"
+        );
     }
-    assert!(count.values().all(|&c| c == n_rows));
-    assert!(
-        rows.iter().map(|r| r[6]).sum::<u64>() > 0,
-        "a dense scene collides"
-    );
     let refused = collide(&[
         "run",
         input.to_str().unwrap(),
