@@ -29,20 +29,9 @@ pub fn move_and_count<R: Real>(
     step: u64,
     alone: bool,
 ) {
-    let mut left = step == w.first_step;
-    for i in ids {
-        // SAFETY: move phase: each worker owns a disjoint block of indices of `src`; no one
-        // else reads or writes them, or `key_of` and `rank` at them, until the next barrier.
-        unsafe {
-            let [vx, vy] = src.v.get(i);
-            let x = src.x.get(i) + vx;
-            let y = src.y.get(i) + vy;
-            src.x.set(i, x);
-            src.y.set(i, y);
-            left |= count_one(w, i, x, y, alone);
-        }
-    }
-    if left {
+    // SAFETY: move phase: the caller's block `ids` of `key_of` and `rank` is its own too.
+    let left = move_with(src, ids, |i, x, y| unsafe { count_one(w, i, x, y, alone) });
+    if left || step == w.first_step {
         w.ctl.moved[(step % 2) as usize].store(true, Relaxed);
     }
 }
@@ -52,38 +41,46 @@ pub fn move_and_count<R: Real>(
 /// `ctl.moved[step % 2]` if one of them has (always in the run's first step, unless it resumes
 /// a binning). The counting is left to [`count_keys`], in the steps that bin.
 pub fn move_and_check<R: Real>(w: &World<R>, src: &DiscSet<R>, ids: Range<usize>, step: u64) {
-    let mut far = step == w.first_step && !w.binned_at_start;
     let h2 = w.half_skin2;
+    let far = move_with(src, ids, |i, x, y| {
+        // SAFETY: move phase: the caller's block of `home` (the current order's) is its own.
+        let [hx, hy] = unsafe { w.home.get(i) };
+        let (dx, dy) = (x.to_f64() - hx.to_f64(), y.to_f64() - hy.to_f64());
+        dx * dx + dy * dy > h2
+    });
+    if far || (step == w.first_step && !w.binned_at_start) {
+        w.ctl.moved[(step % 2) as usize].store(true, Relaxed);
+    }
+}
+
+/// Move the discs at indices `ids` of `src` by their velocity, and tell `moved(i, x, y)` where
+/// each went; whether it said true for any.
+#[inline(always)]
+fn move_with<R: Real>(
+    src: &DiscSet<R>,
+    ids: Range<usize>,
+    mut moved: impl FnMut(usize, R, R) -> bool,
+) -> bool {
+    let mut any = false;
     for i in ids {
-        // SAFETY: move phase: each worker owns a disjoint block of indices of `src` and of
-        // `home` (the current order's), which no one else touches until the next barrier.
+        // SAFETY: move phase: each worker owns a disjoint block of indices of `src`; no one
+        // else reads or writes them until the next barrier.
         unsafe {
             let [vx, vy] = src.v.get(i);
             let x = src.x.get(i) + vx;
             let y = src.y.get(i) + vy;
             src.x.set(i, x);
             src.y.set(i, y);
-            let [hx, hy] = w.home.get(i);
-            let (dx, dy) = (x.to_f64() - hx.to_f64(), y.to_f64() - hy.to_f64());
-            far |= dx * dx + dy * dy > h2;
+            any |= moved(i, x, y);
         }
     }
-    if far {
-        w.ctl.moved[(step % 2) as usize].store(true, Relaxed);
-    }
+    any
 }
 
 /// The move alone, for a driver that must see where the discs went before it counts them
 /// (the MPI engine migrates the discs that left its strip in between).
 pub fn move_discs<R: Real>(src: &DiscSet<R>, ids: Range<usize>) {
-    for i in ids {
-        // SAFETY: move phase: each worker owns a disjoint block of indices of `src`.
-        unsafe {
-            let [vx, vy] = src.v.get(i);
-            src.x.set(i, src.x.get(i) + vx);
-            src.y.set(i, src.y.get(i) + vy);
-        }
-    }
+    move_with(src, ids, |_, _, _| false);
 }
 
 /// The counting half of [`move_and_count`], on discs already moved. `fresh`: the indices of

@@ -365,19 +365,9 @@ fn finish_pairs<R: Real>(arena: &mut RowArena<R>) -> u64 {
 /// and of `changed`; `set` is read-only.
 pub unsafe fn detect_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
     let contact = model::contact_d2(w.r.to_f64());
-    let lay = w.lay;
-    let mut found = 0;
-    for k in 0..lay.tiles {
-        let task = row * lay.tiles + k;
-        // SAFETY: the function's contract.
-        let arena = unsafe { open_task(w, row, task) };
-        let cols = lay.tile_cols(k);
-        for sc in cols.clone() {
-            let local = sc - cols.start;
-            let before = arena.pairs.len();
-            w.changed[row * lay.sdx + sc].store(1, Relaxed);
-            // SAFETY: the function's contract.
-            unsafe { walls_of(w, set, arena, row, sc, local) };
+    // SAFETY: the function's contract.
+    unsafe {
+        fill_row(w, set, row, |arena, sc, local| {
             let mut sink = PairSink {
                 set,
                 pairs: &mut arena.pairs,
@@ -386,8 +376,38 @@ pub unsafe fn detect_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) ->
                 contact,
                 max: w.max_pairs,
             };
+            walk_supercell(w, row, sc, &mut sink)
+        })
+    }
+}
+
+/// Fill the arenas of row `row` supercell by supercell, tile by tile: each supercell's wall
+/// discs, then `pairs(arena, sc, local)` adds its units' pairs (`local`: its column in the
+/// tile's arena; false: too many). Marks the supercells changed (stamp 1) and keeps the
+/// step's pair budget; returns the row's candidates, 0 (with `ctl.too_dense` set) past it.
+///
+/// # Safety
+/// As [`detect_row`].
+#[inline(always)]
+unsafe fn fill_row<R: Real>(
+    w: &World<R>,
+    set: &DiscSet<R>,
+    row: usize,
+    mut pairs: impl FnMut(&mut RowArena<R>, usize, usize) -> bool,
+) -> u64 {
+    let lay = w.lay;
+    let mut found = 0;
+    for k in 0..lay.tiles {
+        // SAFETY: the function's contract.
+        let arena = unsafe { open_task(w, row, row * lay.tiles + k) };
+        let cols = lay.tile_cols(k);
+        for sc in cols.clone() {
+            let local = sc - cols.start;
+            let before = arena.pairs.len();
+            w.changed[row * lay.sdx + sc].store(1, Relaxed);
             // SAFETY: the function's contract.
-            if !unsafe { walk_supercell(w, row, sc, &mut sink) } {
+            unsafe { walls_of(w, set, arena, row, sc, local) };
+            if !pairs(arena, sc, local) {
                 w.ctl.too_dense.store(true, Relaxed);
                 return 0;
             }
@@ -452,20 +472,13 @@ unsafe fn list_row<R: Real>(w: &World<R>, row: usize) -> bool {
 /// As [`detect_row`], with the row's list built since the discs were last binned.
 unsafe fn scan_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
     let contact = model::contact_d2(w.r.to_f64());
-    let lay = w.lay;
-    let mut found = 0;
-    for k in 0..lay.tiles {
-        let task = row * lay.tiles + k;
-        // SAFETY: the function's contract.
-        let arena = unsafe { open_task(w, row, task) };
-        let cols = lay.tile_cols(k);
-        let mut lo = 0;
-        for sc in cols.clone() {
-            let local = sc - cols.start;
-            let before = arena.pairs.len();
-            w.changed[row * lay.sdx + sc].store(1, Relaxed);
-            // SAFETY: the function's contract.
-            unsafe { walls_of(w, set, arena, row, sc, local) };
+    // SAFETY: the function's contract.
+    unsafe {
+        fill_row(w, set, row, |arena, _, local| {
+            let mut lo = match local {
+                0 => 0,
+                _ => arena.list_end[local * UNITS - 1] as usize,
+            };
             for u in 0..UNITS {
                 let hi = arena.list_end[local * UNITS + u] as usize;
                 for &[a, b] in &arena.list[lo..hi] {
@@ -477,14 +490,9 @@ unsafe fn scan_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
                 lo = hi;
                 arena.unit_end[local * UNITS + u] = arena.pairs.len() as u32;
             }
-            let added = (arena.pairs.len() - before) as u64;
-            if !within_budget(w, &w.ctl.pairs_total, added, w.max_pairs) {
-                return 0;
-            }
-        }
-        found += finish_pairs(arena);
+            true
+        })
     }
-    found
 }
 
 /// Append `p`, but count it only if `keep`.
