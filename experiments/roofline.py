@@ -13,7 +13,12 @@ reads the sorted set and writes the scene (68 B a disc). Resolution is bounded b
 bandwidth: a collision that depends on the one before costs at least the chain latency, one
 that does not at least the independent throughput.
 
-Usage: experiments/roofline.py [--out FILE]   (run after `cargo build --release --examples`)
+With `--skin R`, a slow scene (100 000 discs of r 30 moving at most 1.4 a step, L 20000: where
+the detection skin pays) is measured both without and with `--skin R`; under the skin the
+sort runs only in the steps that rebuild, and detection's time per step averages the steps
+that rebuild the list and the steps that scan it.
+
+Usage: experiments/roofline.py [--out FILE] [--skin R]   (run after `cargo build --release --examples`)
 """
 import argparse, json, os, re, subprocess, sys, tempfile, time
 
@@ -33,9 +38,9 @@ def floors():
     return bw, chain, indep, out
 
 
-def phases(path):
+def phases(path, extra=()):
     with tempfile.NamedTemporaryFile(suffix=".json") as f:
-        subprocess.run([BIN, "run", path, "-t", "1", "--team", "fixed", "--stats-json", f.name, "-q"], check=True)
+        subprocess.run([BIN, "run", path, "-t", "1", "--team", "fixed", "--stats-json", f.name, "-q", *extra], check=True)
         d = json.load(open(f.name))
     steps = d["steps"]
     mean = lambda k: sum(s[k] for s in steps) / len(steps)
@@ -46,6 +51,7 @@ def phases(path):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=None)
+    ap.add_argument("--skin", default=None, help="also measure a slow scene with this skin (radii)")
     a = ap.parse_args()
     bw, chain, indep, raw = floors()
     commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
@@ -63,9 +69,15 @@ def main():
         p = os.path.join(DATA, name + ".in")
         if os.path.exists(p):
             scenes.append((name, p))
+    scenes = [(name, p, ()) for name, p in scenes]
+    if a.skin:
+        p = os.path.join(tmp, "drift.in")
+        subprocess.run([BIN, "gen", "--n", "100000", "--l", "20000", "--r", "30", "--vmin", "-1", "--vmax", "1",
+                        "--steps", "100", "--seed", "3", "--out", p], check=True)
+        scenes += [("drift-100k-0.7", p, ()), (f"drift-100k-0.7, skin {a.skin} r", p, ("--skin", a.skin))]
     ns_per_byte = 1.0 / bw  # GB/s = bytes per ns
-    for scene, path in scenes:
-        n, pairs, examined, hits, busy = phases(path)
+    for scene, path, extra in scenes:
+        n, pairs, examined, hits, busy = phases(path, extra)
         sort_us = busy.get("prefix", 0) + busy.get("scatter", 0) + busy.get("gather", 0)
         rows = [
             ("move", f"{n} discs", busy["move"], n, 52 * ns_per_byte),
