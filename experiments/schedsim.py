@@ -256,8 +256,6 @@ def main():
         tp = coarsen(fine, logged, tiles)
         tw = {k: collections.defaultdict(float) for k in tp}
         for k, subs in tp.items():
-            for _, ts in subs.items():
-                pass
             for _, (_, ts) in subs.items():
                 for q, ex in ts.items():
                     tw[k][q] += cost(ex)

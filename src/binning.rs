@@ -12,6 +12,46 @@ use crate::world::{DiscSet, World};
 use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 
+/// The move of step `step` over indices `ids` of `src`: with the counts ([`move_and_count`]),
+/// or, under a skin, with the check of whether the step must bin ([`move_and_check`]).
+pub fn move_step<R: Real>(
+    w: &World<R>,
+    src: &DiscSet<R>,
+    ids: Range<usize>,
+    step: u64,
+    alone: bool,
+) {
+    if w.skin > 0.0 {
+        move_and_check(w, src, ids, step);
+    } else {
+        move_and_count(w, src, ids, step, alone);
+    }
+}
+
+/// After the move barrier of a step that bins (`sorted`): under a skin, count the keys the move
+/// did not ([`count_keys`]). Whether it counted (the caller then needs a barrier before the
+/// prefix sum).
+pub fn count_deferred<R: Real>(
+    w: &World<R>,
+    src: &DiscSet<R>,
+    ids: Range<usize>,
+    step: u64,
+    alone: bool,
+    sorted: bool,
+) -> bool {
+    let due = sorted && w.skin > 0.0;
+    if due {
+        count_keys(w, src, ids, step, alone, false);
+    }
+    due
+}
+
+/// Whether detection in step `step` lists the pairs anew: whenever the discs were binned (and
+/// in the first step of a run, which may resume a binning without its list).
+pub fn relists<R: Real>(w: &World<R>, step: u64, sorted: bool) -> bool {
+    sorted || step == w.first_step
+}
+
 /// Move the discs at indices `ids` of `src` by their velocity and count them into their
 /// cell's key. `src` is in the previous step's cell order, so a block of indices covers a
 /// compact block of keys and the workers' `fetch_add`s rarely meet on one cache line.
@@ -22,7 +62,7 @@ use std::sync::atomic::Ordering::Relaxed;
 /// `alone`: no other thread counts in this step (a team or a pool of one thread). A plain
 /// load and store then give the same counts and ranks as `fetch_add`, without its locked
 /// read-modify-write: the move fell from 833 to 580 µs per step on 100k-0.9 at one thread.
-pub fn move_and_count<R: Real>(
+fn move_and_count<R: Real>(
     w: &World<R>,
     src: &DiscSet<R>,
     ids: Range<usize>,
@@ -40,7 +80,7 @@ pub fn move_and_count<R: Real>(
 /// skin from where it was binned (its home): move the discs at indices `ids` of `src` and set
 /// `ctl.moved[step % 2]` if one of them has (always in the run's first step, unless it resumes
 /// a binning). The counting is left to [`count_keys`], in the steps that bin.
-pub fn move_and_check<R: Real>(w: &World<R>, src: &DiscSet<R>, ids: Range<usize>, step: u64) {
+fn move_and_check<R: Real>(w: &World<R>, src: &DiscSet<R>, ids: Range<usize>, step: u64) {
     let h2 = w.half_skin2;
     let far = move_with(src, ids, |i, x, y| {
         // SAFETY: move phase: the caller's block of `home` (the current order's) is its own.
@@ -146,6 +186,10 @@ pub fn reset_moved<R: Real>(w: &World<R>, step: u64) {
 /// In a step that reuses the binning: zero the counts of `keys` that the move added, for the
 /// next step (the sort would have done it).
 pub fn clear_counts<R: Real>(w: &World<R>, keys: Range<usize>) {
+    if w.skin > 0.0 {
+        // Under a skin the move counts nothing: the counts are still zero.
+        return;
+    }
     for k in keys {
         w.counts[k].store(0, Relaxed);
     }

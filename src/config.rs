@@ -465,7 +465,7 @@ pub enum SubpassSync {
     Barrier,
     /// Each supercell row publishes how many sub-passes it has finished, and a row's task
     /// waits only for the neighbouring rows its units share discs with (see
-    /// [`crate::resolve::Strategy::row_reach`]); one barrier per pass, for the pass's collision count. Same
+    /// [`crate::resolve::neighbour_deps`]); one barrier per pass, for the pass's collision count. Same
     /// bits as the barriers: every task still runs after every earlier task it conflicts with.
     /// Falls back to barriers for strategies that are not by rows and for the dynamic row
     /// schedule.

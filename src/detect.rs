@@ -43,14 +43,36 @@ pub unsafe fn detect<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize, rebinn
     }
 }
 
-/// What the cell walk of [`walk_supercell`] hands its candidates to.
-trait Sink {
+/// Where the cell walk of [`walk_supercell`] files its candidates: `test(a, b)` makes the
+/// item of a candidate pair and says whether to keep it; kept items go to `items`, unit after
+/// unit, with each unit's end in `ends[at + u]`.
+struct Filer<'s, T, F> {
+    items: &'s mut Vec<T>,
+    ends: &'s mut [u32],
+    /// `local * UNITS`: where this supercell's units start in `ends`.
+    at: usize,
+    /// Most items the row may hold (checked once per disc).
+    max: u64,
+    test: F,
+}
+
+impl<T: Copy, F: FnMut(usize, usize) -> (T, bool)> Filer<'_, T, F> {
     /// Candidate pair of sorted positions `a < b`.
-    fn pair(&mut self, a: usize, b: usize);
-    /// Whether the row holds more than its budget (checked once per disc).
-    fn full(&self) -> bool;
+    #[inline(always)]
+    fn pair(&mut self, a: usize, b: usize) {
+        let (item, keep) = (self.test)(a, b);
+        push_if(self.items, item, keep);
+    }
+    /// Whether the row holds more than its budget.
+    #[inline(always)]
+    fn full(&self) -> bool {
+        self.items.len() as u64 > self.max
+    }
     /// Unit `u` of the supercell has had all its candidates.
-    fn unit_done(&mut self, u: usize);
+    #[inline(always)]
+    fn unit_done(&mut self, u: usize) {
+        self.ends[self.at + u] = self.items.len() as u32;
+    }
 }
 
 /// Walk every candidate pair of supercell `sc` of row `row` (discs in cells that touch), unit
@@ -64,11 +86,11 @@ trait Sink {
 /// # Safety
 /// Detection phase: `start` is stable (after the prefix phase of the binning in force).
 #[inline(always)]
-unsafe fn walk_supercell<R: Real, S: Sink>(
+unsafe fn walk_supercell<R: Real, T: Copy, F: FnMut(usize, usize) -> (T, bool)>(
     w: &World<R>,
     row: usize,
     sc: usize,
-    sink: &mut S,
+    sink: &mut Filer<T, F>,
 ) -> bool {
     let lay = w.lay;
     let (kx, ky, sdx, sdy) = (lay.kx, lay.ky, lay.sdx, lay.sdy);
@@ -163,107 +185,36 @@ unsafe fn walk_supercell<R: Real, S: Sink>(
     true
 }
 
-/// Overlapping pairs of the current positions, with their geometry, into a row's arena.
-struct PairSink<'s, 'a, R: Real> {
-    set: &'s DiscSet<'a, R>,
-    pairs: &'s mut Vec<SPair<R>>,
-    unit_end: &'s mut [u32],
-    /// `sc * UNITS`: where this supercell's units start in `unit_end`.
-    at: usize,
-    contact: f64,
-    max: u64,
-}
-
-impl<R: Real> PairSink<'_, '_, R> {
-    /// Test `a` and `b` at their current positions; the pair is kept if they overlap.
-    #[inline(always)]
-    fn test(pairs: &mut Vec<SPair<R>>, set: &DiscSet<R>, contact: f64, a: usize, b: usize) {
-        // SAFETY: positions are read-only in the detection phase.
-        let ((xa, ya), (xb, yb)) =
-            unsafe { ((set.x.get(a), set.y.get(a)), (set.x.get(b), set.y.get(b))) };
-        // 10-30% of candidates overlap, often enough for a branch on the test to mispredict
-        // costly: write every candidate and let the test decide whether the length covers it
-        // (measured: 2.6 ms against 3.3 ms per step on rush-100k-0.7). `1/d2` is filled in
-        // afterwards, for the pairs kept only.
-        //
-        // The contact test is in f64 whatever `R` is (for f64 the conversions are no-ops). The
-        // difference of two stored values is exact in f64, so in f32 the test decides exactly as
-        // the validator does on the same state; its overlap margins are 1e-7 on a squared
-        // distance of 4r^2, far inside f32 rounding (8e-4 for r = 34), and a pair resolved
-        // across a margin breaks its conservation rule (measured: 8 violations on
-        // rush-100k-0.9 with the test in f32).
-        let (dx, dy) = (xb.to_f64() - xa.to_f64(), yb.to_f64() - ya.to_f64());
-        let d2 = dx * dx + dy * dy;
-        // `inv_d2` holds d2 until the pairs are kept; see `finish_pairs`.
-        let g = PairGeom {
-            dx: R::from_f64(dx),
-            dy: R::from_f64(dy),
-            inv_d2: R::from_f64(d2),
-        };
-        push_if(
-            pairs,
-            SPair {
-                a: a as u32,
-                b: b as u32,
-                g,
-            },
-            d2 <= contact,
-        );
-    }
-}
-
-impl<R: Real> Sink for PairSink<'_, '_, R> {
-    #[inline(always)]
-    fn pair(&mut self, a: usize, b: usize) {
-        Self::test(self.pairs, self.set, self.contact, a, b);
-    }
-    #[inline(always)]
-    fn full(&self) -> bool {
-        self.pairs.len() as u64 > self.max
-    }
-    #[inline(always)]
-    fn unit_done(&mut self, u: usize) {
-        self.unit_end[self.at + u] = self.pairs.len() as u32;
-    }
-}
-
-/// The pairs closer than the list's reach at the positions the discs were binned at.
-struct ListSink<'s, 'a, R: Real> {
-    home: &'s crate::team::SharedSlice<'a, [R; 2]>,
-    list: &'s mut Vec<[u32; 2]>,
-    list_end: &'s mut [u32],
-    at: usize,
-    reach2: f64,
-    max: u64,
-}
-
-impl<R: Real> Sink for ListSink<'_, '_, R> {
-    #[inline(always)]
-    fn pair(&mut self, a: usize, b: usize) {
-        // SAFETY: the home positions are read-only in the detection phase.
-        let ([xa, ya], [xb, yb]) = unsafe { (self.home.get(a), self.home.get(b)) };
-        let (dx, dy) = (xb.to_f64() - xa.to_f64(), yb.to_f64() - ya.to_f64());
-        let keep = dx * dx + dy * dy <= self.reach2;
-        let list = &mut *self.list;
-        if list.len() == list.capacity() {
-            list.reserve(1024);
-        }
-        let len = list.len();
-        // SAFETY: as in `push_if`: the slot is allocated, written before the length covers it,
-        // and `[u32; 2]` is `Copy`.
-        unsafe {
-            list.as_mut_ptr().add(len).write([a as u32, b as u32]);
-            list.set_len(len + keep as usize);
-        }
-    }
-    #[inline(always)]
-    fn full(&self) -> bool {
-        self.list.len() as u64 > self.max
-    }
-    #[inline(always)]
-    fn unit_done(&mut self, u: usize) {
-        self.list_end[self.at + u] = self.list.len() as u32;
-    }
+/// The candidate pair `a`, `b` at the current positions of `set`, with its geometry, and
+/// whether the discs overlap.
+///
+/// # Safety
+/// Detection phase: positions are read-only.
+#[inline(always)]
+unsafe fn pair_at<R: Real>(set: &DiscSet<R>, contact: f64, a: usize, b: usize) -> (SPair<R>, bool) {
+    // SAFETY: the function's contract.
+    let ((xa, ya), (xb, yb)) =
+        unsafe { ((set.x.get(a), set.y.get(a)), (set.x.get(b), set.y.get(b))) };
+    // The contact test is in f64 whatever `R` is (for f64 the conversions are no-ops). The
+    // difference of two stored values is exact in f64, so in f32 the test decides exactly as
+    // the validator does on the same state; its overlap margins are 1e-7 on a squared
+    // distance of 4r^2, far inside f32 rounding (8e-4 for r = 34), and a pair resolved
+    // across a margin breaks its conservation rule (measured: 8 violations on rush-100k-0.9
+    // with the test in f32).
+    let (dx, dy) = (xb.to_f64() - xa.to_f64(), yb.to_f64() - ya.to_f64());
+    let d2 = dx * dx + dy * dy;
+    // `inv_d2` holds d2 until the pairs are kept; see `finish_pairs`.
+    let g = PairGeom {
+        dx: R::from_f64(dx),
+        dy: R::from_f64(dy),
+        inv_d2: R::from_f64(d2),
+    };
+    let p = SPair {
+        a: a as u32,
+        b: b as u32,
+        g,
+    };
+    (p, d2 <= contact)
 }
 
 /// The arena of task `task` (a row, or a tile of one).
@@ -368,13 +319,13 @@ pub unsafe fn detect_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) ->
     // SAFETY: the function's contract.
     unsafe {
         fill_row(w, set, row, |arena, sc, local| {
-            let mut sink = PairSink {
-                set,
-                pairs: &mut arena.pairs,
-                unit_end: &mut arena.unit_end,
+            let mut sink = Filer {
+                items: &mut arena.pairs,
+                ends: &mut arena.unit_end,
                 at: local * UNITS,
-                contact,
                 max: w.max_pairs,
+                // Positions are read-only in the detection phase (the function's contract).
+                test: |a, b| pair_at(set, contact, a, b),
             };
             walk_supercell(w, row, sc, &mut sink)
         })
@@ -439,13 +390,20 @@ unsafe fn list_row<R: Real>(w: &World<R>, row: usize) -> bool {
         let cols = lay.tile_cols(k);
         for sc in cols.clone() {
             let before = arena.list.len();
-            let mut sink = ListSink {
-                home: &w.home,
-                list: &mut arena.list,
-                list_end: &mut arena.list_end,
+            let reach2 = w.list_reach2;
+            let mut sink = Filer {
+                items: &mut arena.list,
+                ends: &mut arena.list_end,
                 at: (sc - cols.start) * UNITS,
-                reach2: w.list_reach2,
                 max,
+                // The pairs closer than the list's reach at the positions the discs were binned
+                // at.
+                test: |a, b| {
+                    // SAFETY: the home positions are read-only in the detection phase.
+                    let ([xa, ya], [xb, yb]) = unsafe { (w.home.get(a), w.home.get(b)) };
+                    let (dx, dy) = (xb.to_f64() - xa.to_f64(), yb.to_f64() - ya.to_f64());
+                    ([a as u32, b as u32], dx * dx + dy * dy <= reach2)
+                },
             };
             // SAFETY: the function's contract.
             if !unsafe { walk_supercell(w, row, sc, &mut sink) } {
@@ -482,10 +440,9 @@ unsafe fn scan_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
             for u in 0..UNITS {
                 let hi = arena.list_end[local * UNITS + u] as usize;
                 for &[a, b] in &arena.list[lo..hi] {
-                    // Branch-free like the cell walk: measured, a branch on the test was
-                    // slower here too (1.67 against 1.11 ms a step on rush-100k-0.7, skin
-                    // 2r), though only one listed pair in eight overlaps.
-                    PairSink::test(&mut arena.pairs, set, contact, a as usize, b as usize);
+                    // Branch-free like the cell walk (see `push_if`).
+                    let (p, keep) = pair_at(set, contact, a as usize, b as usize);
+                    push_if(&mut arena.pairs, p, keep);
                 }
                 lo = hi;
                 arena.unit_end[local * UNITS + u] = arena.pairs.len() as u32;
@@ -496,17 +453,22 @@ unsafe fn scan_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
 }
 
 /// Append `p`, but count it only if `keep`.
+///
+/// 10-30% of candidates overlap, often enough for a branch on the test to mispredict costly:
+/// every candidate is written and the test decides whether the length covers it (measured:
+/// 2.6 ms against 3.3 ms per step on rush-100k-0.7; and 1.11 against 1.67 ms for the list's
+/// scan with a skin of 2 r, where only one listed pair in eight overlaps).
 #[inline(always)]
-fn push_if<R: Real>(pairs: &mut Vec<SPair<R>>, p: SPair<R>, keep: bool) {
-    if pairs.len() == pairs.capacity() {
-        pairs.reserve(256);
+fn push_if<T: Copy>(items: &mut Vec<T>, p: T, keep: bool) {
+    if items.len() == items.capacity() {
+        items.reserve(256);
     }
-    let len = pairs.len();
+    let len = items.len();
     // SAFETY: `len < capacity` (ensured above), so the slot is allocated; it is written before
-    // the length is extended over it, and `SPair` is `Copy` (nothing to drop or leak).
+    // the length is extended over it, and `T` is `Copy` (nothing to drop or leak).
     unsafe {
-        pairs.as_mut_ptr().add(len).write(p);
-        pairs.set_len(len + keep as usize);
+        items.as_mut_ptr().add(len).write(p);
+        items.set_len(len + keep as usize);
     }
 }
 

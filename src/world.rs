@@ -131,6 +131,8 @@ pub struct Layout {
     pub tiles: usize,
     /// See `tiles` (`tiles + 1` entries).
     pub tile_start: Vec<usize>,
+    /// The Verlet skin `s` the cells were sized for (0: none; [`RunConfig::skin`]).
+    pub skin: f64,
     /// Key contribution of a column: `(col / kx) * kx ky + col % kx` (a table, so the hot
     /// paths need no integer division).
     col_key: Vec<u32>,
@@ -142,7 +144,8 @@ impl Layout {
     /// The layout for a scene and settings.
     pub fn new(s: &Scene, cfg: &RunConfig) -> crate::error::Result<Self> {
         // Under a skin, a listed pair may be 2r + s apart, and must still be in touching cells.
-        let reach = (cfg.cell_radii.max(2.0) * s.r).max(list_reach(s.r, s.l, cfg.skin(s)));
+        let skin = cfg.skin(s);
+        let reach = (cfg.cell_radii.max(2.0) * s.r).max(list_reach(s.r, s.l, skin));
         let grid = if cfg.shortcuts.sized_grid {
             Grid::new(s.l, reach, s.n())
         } else {
@@ -155,6 +158,7 @@ impl Layout {
         };
         let (kx, ky) = cfg.strategy.group(cfg.supercell, cfg.group_width, grid.dim);
         let mut lay = Self::with_groups(grid, kx, ky);
+        lay.skin = skin;
         // Only the supercell schedules resolve by rows, so only they can split them.
         if matches!(
             cfg.strategy,
@@ -171,9 +175,10 @@ impl Layout {
         Ok(lay)
     }
 
-    /// Cut each supercell row into `tiles` column tiles as even as can be.
-    pub fn set_tiles(&mut self, tiles: usize) {
-        let tiles = tiles.clamp(1, (self.sdx / 2).max(1));
+    /// Cut each supercell row into `tiles` column tiles as even as can be (`tiles` from
+    /// [`crate::config::Tiles::count`], which keeps every tile two supercells wide).
+    fn set_tiles(&mut self, tiles: usize) {
+        debug_assert!(tiles >= 1 && (tiles == 1 || 2 * tiles <= self.sdx));
         self.tiles = tiles;
         self.tile_start = (0..=tiles).map(|k| k * self.sdx / tiles).collect();
     }
@@ -206,6 +211,7 @@ impl Layout {
             sdy,
             tiles: 1,
             tile_start: vec![0, sdx],
+            skin: 0.0,
             col_key,
             row_key,
         }
@@ -314,11 +320,11 @@ pub struct Buffers<R = f64> {
 }
 
 impl<R: Real> Buffers<R> {
-    /// Buffers for `n` discs on `lay`, for `threads` workers (`skin`: whether the run keeps a
-    /// Verlet list, which needs each disc's home position).
-    pub fn new(n: usize, lay: &Layout, threads: usize, skin: bool) -> Self {
+    /// Buffers for `n` discs on `lay`, for `threads` workers (under a skin, with each disc's
+    /// home position).
+    pub fn new(n: usize, lay: &Layout, threads: usize) -> Self {
         Buffers {
-            home: vec![[R::ZERO; 2]; if skin { n } else { 0 }],
+            home: vec![[R::ZERO; 2]; if lay.skin > 0.0 { n } else { 0 }],
             key_of: vec![0; n],
             rank: vec![0; n],
             cell_key: vec![0; n],
@@ -513,7 +519,7 @@ impl<'a, R: Real> World<'a, R> {
             first.v[k] = [R::from_f64(scene.vx[i]), R::from_f64(scene.vy[i])];
             first.id[k] = i as u32;
         }
-        let skin = cfg.skin(scene);
+        let skin = lay.skin;
         let reach = list_reach(scene.r, scene.l, skin);
         // A resumed skin brings its binning: the home positions, in the saved order, which is
         // sorted by their keys (as it was when the stopped run binned).

@@ -86,7 +86,7 @@ impl PinnedEngine {
     fn run_in<R: Real>(&self, scene: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats> {
         let threads = self.cfg.threads.max(1);
         let lay = Layout::new(scene, &self.cfg)?;
-        let mut buf = Buffers::<R>::new(scene.n(), &lay, threads, self.cfg.skin(scene) > 0.0);
+        let mut buf = Buffers::<R>::new(scene.n(), &lay, threads);
         let steps = scene.steps;
         let scene_n = scene.n();
         let tol = self.cfg.engine_tolerance::<R>(scene);
@@ -307,21 +307,14 @@ fn worker<R: Real>(
             w.ctl.energy.store(0.0, Relaxed);
             w.ctl.max_speed.store(0.0, Relaxed);
         }
-        let skin = w.skin > 0.0;
-        if skin {
-            binning::move_and_check(w, src, ids.clone(), step);
-        } else {
-            binning::move_and_count(w, src, ids.clone(), step, t == 1);
-        }
+        binning::move_step(w, src, ids.clone(), step, t == 1);
         sync(&mut clock, Phase::Move);
         let sorted = binning::must_sort(w, step);
         if wid == 0 {
             binning::reset_moved(w, step);
         }
         let dst = w.set(order.resolved(sorted));
-        if sorted && skin {
-            // Under a skin only the steps that bin count.
-            binning::count_keys(w, src, ids.clone(), step, t == 1, false);
+        if binning::count_deferred(w, src, ids.clone(), step, t == 1, sorted) {
             sync(&mut clock, Phase::Move);
         }
         if sorted {
@@ -342,14 +335,12 @@ fn worker<R: Real>(
                 binning::sort_and_gather(w, src, dst, keys.clone());
             }
             sync(&mut clock, Phase::Gather);
-        } else if !skin {
+        } else {
             // No disc changed cell: the sort would be the identity. The counts are zeroed
             // before the detection barrier, long before the next move adds to them.
             binning::clear_counts(w, keys.clone());
         }
-        // The Verlet list is rebuilt whenever the discs were binned (and at the start of a
-        // run that resumes a binning).
-        let rebinned = sorted || step == w.first_step;
+        let rebinned = binning::relists(w, step, sorted);
         order.advance(sorted);
 
         // SAFETY: after the prefix phase, `start` is stable.

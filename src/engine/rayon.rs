@@ -50,7 +50,7 @@ impl RayonEngine {
         let lay = Layout::new(scene, cfg)?;
         // Several chunks per thread let rayon balance; the chunking never changes the result.
         let chunks = 4 * threads;
-        let mut buf = Buffers::<R>::new(scene.n(), &lay, chunks, cfg.skin(scene) > 0.0);
+        let mut buf = Buffers::<R>::new(scene.n(), &lay, chunks);
         let steps = scene.steps;
         let tol = cfg.engine_tolerance::<R>(scene);
         let w = World::new(scene, &mut buf, &lay, cfg, tol);
@@ -137,22 +137,15 @@ pub fn step_on_pool<R: Real>(
     let threads = rayon::current_num_threads();
     let (n, nkeys, sd) = (w.n, w.lay.keys(), w.lay.sdy);
     let src = w.set(order.moved());
-    let skin = w.skin > 0.0;
-    (0..chunks).into_par_iter().for_each(|c| {
-        if skin {
-            binning::move_and_check(w, src, block(n, chunks, c), step);
-        } else {
-            binning::move_and_count(w, src, block(n, chunks, c), step, threads == 1);
-        }
-    });
+    (0..chunks)
+        .into_par_iter()
+        .for_each(|c| binning::move_step(w, src, block(n, chunks, c), step, threads == 1));
     let sorted = binning::must_sort(w, step);
     binning::reset_moved(w, step);
     let dst = w.set(order.resolved(sorted));
-    if sorted && skin {
-        (0..chunks).into_par_iter().for_each(|c| {
-            binning::count_keys(w, src, block(n, chunks, c), step, threads == 1, false)
-        });
-    }
+    (0..chunks).into_par_iter().for_each(|c| {
+        binning::count_deferred(w, src, block(n, chunks, c), step, threads == 1, sorted);
+    });
     if sorted {
         (0..chunks).into_par_iter().for_each(|c| {
             w.chunk_sum[c].store(binning::count_sum(w, block(nkeys, chunks, c)), Relaxed);
@@ -175,12 +168,12 @@ pub fn step_on_pool<R: Real>(
         (0..chunks)
             .into_par_iter()
             .for_each(|c| binning::sort_and_gather(w, src, dst, block(nkeys, chunks, c)));
-    } else if !skin {
+    } else {
         (0..chunks)
             .into_par_iter()
             .for_each(|c| binning::clear_counts(w, block(nkeys, chunks, c)));
     }
-    let rebinned = sorted || step == w.first_step;
+    let rebinned = binning::relists(w, step, sorted);
     // SAFETY: detection phase: each row is detected by exactly one task.
     let cand: u64 = (0..sd)
         .into_par_iter()

@@ -214,17 +214,19 @@ fn parse_lines<B: std::io::BufRead>(lines: &mut Lines<B>) -> Result<Scene> {
 /// case, or the file changed length meanwhile (then the line-by-line reader must parse the
 /// input from the start).
 fn bulk_body(f: &std::fs::File, h: &Header, at: u64, size: u64) -> Option<Scene> {
-    let limit = h.n as u64 * super::bulk::BYTES_PER_DISC + MAX_BLANK as u64;
-    let len = size.checked_sub(at)?;
-    if len > limit {
-        return None;
-    }
+    // Checked before anything is allocated: memory follows the discs declared.
+    let len = size.checked_sub(at).filter(|&len| len <= body_limit(h))?;
     bulk_slice(&super::bulk::read_at(f, at, len as usize)?, h)
+}
+
+/// The most bytes the bulk path takes for the body of a scene with this header.
+fn body_limit(h: &Header) -> u64 {
+    h.n as u64 * super::bulk::BYTES_PER_DISC + MAX_BLANK as u64
 }
 
 /// [`bulk_body`] of a body already in memory.
 fn bulk_slice(body: &[u8], h: &Header) -> Option<Scene> {
-    if body.len() as u64 > h.n as u64 * super::bulk::BYTES_PER_DISC + MAX_BLANK as u64 {
+    if body.len() as u64 > body_limit(h) {
         return None;
     }
     let [x, y, vx, vy] = super::bulk::discs(body, h.n)?;

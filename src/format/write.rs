@@ -30,10 +30,26 @@ fn fixed8_exact(out: &mut Vec<u8>, v: f64) -> bool {
     let Some((neg, q)) = fixed8_units(v) else {
         return false;
     };
-    let mut buf = [0u8; 32];
-    let n = put_fixed8(&mut buf, 0, neg, q);
-    out.extend_from_slice(&buf[..n]);
+    // SAFETY: a value writes at most 30 bytes (`put_fixed8_at`), all of them reserved.
+    unsafe { append_with(out, 30, |p| put_fixed8_at(p, neg, q)) };
     true
+}
+
+/// Append what `write(p)` puts at `p`, at most `most` bytes, to `out`; `write` returns how
+/// many it wrote.
+///
+/// # Safety
+/// `write` writes only inside `p..p + n` for the `n` it returns, and `n <= most`.
+#[inline(always)]
+unsafe fn append_with(out: &mut Vec<u8>, most: usize, write: impl FnOnce(*mut u8) -> usize) {
+    out.reserve(most);
+    let len = out.len();
+    // SAFETY: `reserve` made `most` bytes after `len` writable; the contract keeps `write`
+    // inside them, and the bytes are written before the length covers them.
+    unsafe {
+        let n = write(out.as_mut_ptr().add(len));
+        out.set_len(len + n);
+    }
 }
 
 /// `v` in units of 1e-8, rounded half to even, and its sign: `v = m 2^e` exactly, so
@@ -80,53 +96,10 @@ const PAIRS: &[u8; 200] = b"\
 6061626364656667686970717273747576777879\
 8081828384858687888990919293949596979899";
 
-/// Write `q` units of 1e-8 (negative if `neg` and not zero) at `buf[at..]`; the new end.
-#[inline]
-fn put_fixed8(buf: &mut [u8], mut at: usize, neg: bool, q: u64) -> usize {
-    if neg && q != 0 {
-        buf[at] = b'-';
-        at += 1;
-    }
-    at = put_u64(buf, at, q / 100_000_000);
-    buf[at] = b'.';
-    let mut dec = q % 100_000_000;
-    for k in (0..4).rev() {
-        let d = (dec % 100) as usize * 2;
-        buf[at + 1 + 2 * k..at + 3 + 2 * k].copy_from_slice(&PAIRS[d..d + 2]);
-        dec /= 100;
-    }
-    at + 9
-}
-
-/// Write the decimal digits of `v` at `buf[at..]`; the new end.
-#[inline]
-fn put_u64(buf: &mut [u8], at: usize, mut v: u64) -> usize {
-    let mut digits = [0u8; 20];
-    let mut k = digits.len();
-    while v >= 100 {
-        let d = (v % 100) as usize * 2;
-        k -= 2;
-        digits[k..k + 2].copy_from_slice(&PAIRS[d..d + 2]);
-        v /= 100;
-    }
-    if v >= 10 {
-        let d = v as usize * 2;
-        k -= 2;
-        digits[k..k + 2].copy_from_slice(&PAIRS[d..d + 2]);
-    } else {
-        k -= 1;
-        digits[k] = b'0' + v as u8;
-    }
-    let n = digits.len() - k;
-    buf[at..at + n].copy_from_slice(&digits[k..]);
-    at + n
-}
-
 /// Append the decimal digits of `v`.
 fn push_u64(out: &mut Vec<u8>, v: u64) {
-    let mut buf = [0u8; 20];
-    let n = put_u64(&mut buf, 0, v);
-    out.extend_from_slice(&buf[..n]);
+    // SAFETY: an integer writes at most 20 bytes (`put_u64_at`), all of them reserved.
+    unsafe { append_with(out, 20, |p| put_u64_at(p, v)) };
 }
 
 /// Most bytes of a line on the fast path: two integers of 20 digits, four values of a sign,
@@ -203,23 +176,21 @@ pub fn format_disc_line(out: &mut Vec<u8>, step: u64, id: usize, x: f64, y: f64,
     ) else {
         return format_disc_line_slow(out, step, id, x, y, vx, vy);
     };
-    out.reserve(FAST_LINE);
-    let len = out.len();
-    // SAFETY: `reserve` made FAST_LINE bytes after `len` writable, and a line of two integers
-    // (20 bytes each at most) and four values below 2^36 (a sign, 11 digits, the point and 8
-    // decimals: 21 bytes each) with six separators fits in FAST_LINE; `put_*_at` write only
-    // inside those bounds. The bytes are all written before the length covers them.
+    // SAFETY: a line of two integers (20 bytes each at most) and four values below 2^36 (a
+    // sign, 11 digits, the point and 8 decimals: 21 bytes each) with six separators fits in
+    // FAST_LINE, and `put_*_at` write only the bytes they count.
     unsafe {
-        let p = out.as_mut_ptr().add(len);
-        let mut at = put_u64_at(p, step);
-        *p.add(at) = b' ';
-        at += 1 + put_u64_at(p.add(at + 1), id as u64);
-        for (neg, q) in [a, b, c, d] {
+        append_with(out, FAST_LINE, |p| {
+            let mut at = put_u64_at(p, step);
             *p.add(at) = b' ';
-            at += 1 + put_fixed8_at(p.add(at + 1), neg, q);
-        }
-        *p.add(at) = b'\n';
-        out.set_len(len + at + 1);
+            at += 1 + put_u64_at(p.add(at + 1), id as u64);
+            for (neg, q) in [a, b, c, d] {
+                *p.add(at) = b' ';
+                at += 1 + put_fixed8_at(p.add(at + 1), neg, q);
+            }
+            *p.add(at) = b'\n';
+            at + 1
+        })
     }
 }
 

@@ -131,18 +131,12 @@ pub trait Strategy<R: Real>: Sync {
     }
 
     /// For strategies whose tasks are supercell rows ([`Distribution::Rows`]), or tiles of
-    /// them ([`crate::world::Layout::tiles`]): how many rows above its own a task of sub-pass
-    /// `sub` touches, 0 or 1. A task of row `k` then touches rows `k` and `k + reach` only,
-    /// and in them at most one supercell column beyond its tile on either side, so it
-    /// conflicts with no task more than one row or one tile away, and a driver may order a
-    /// pass by each task's progress instead of a barrier after every sub-pass (see
-    /// `engine::pinned`). None (the default): keep the barriers.
-    fn row_reach(&self, _sub: usize) -> Option<usize> {
-        None
-    }
-
-    /// For the same strategies: the direction `(dc, dr)` of the units of sub-pass `sub`
-    /// ((0, 0): inside a supercell), for [`neighbour_deps`]. None: not known.
+    /// them ([`crate::world::Layout::tiles`]): the direction `(dc, dr)` of the units of
+    /// sub-pass `sub` ((0, 0): inside a supercell). A task then touches its own row and, when
+    /// `dr = 1`, the row above, and in them at most one supercell column beyond its tile on
+    /// either side, so it conflicts with no task more than one row or one tile away, and a
+    /// driver may order a pass by each task's progress instead of a barrier after every
+    /// sub-pass ([`neighbour_deps`], `engine::pinned`). None (the default): keep the barriers.
     fn unit_dir(&self, _sub: usize) -> Option<(isize, isize)> {
         None
     }

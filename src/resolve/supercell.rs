@@ -55,16 +55,7 @@ impl<R: Real> Strategy<R> for Supercell {
         w.lay.tiles == 1 && a < ROW_LOCAL && b < ROW_LOCAL
     }
 
-    /// A row's units reach the row above in the three sub-passes of each direction with
-    /// `dr = 1`, and stay inside the row otherwise.
-    fn row_reach(&self, sub: usize) -> Option<usize> {
-        Some(if sub == 0 {
-            0
-        } else {
-            FORWARD[(sub - 1) / 2].1 as usize
-        })
-    }
-
+    /// Inside a supercell, then the four directions of [`FORWARD`], two parities each.
     fn unit_dir(&self, sub: usize) -> Option<(isize, isize)> {
         Some(if sub == 0 {
             (0, 0)

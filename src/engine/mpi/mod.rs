@@ -435,7 +435,7 @@ fn run_in<R: Real>(
     let threads = cfg.threads.max(1);
     let lay = Layout::new(scene, cfg)?;
     let n = scene.n();
-    let mut buf = Buffers::<R>::new(n, &lay, threads, false);
+    let mut buf = Buffers::<R>::new(n, &lay, threads);
     let steps = scene.steps;
     let tol = cfg.engine_tolerance::<R>(scene);
     // Rank 0 decides whether the state is needed every step (its observer, or checkpoints);
