@@ -62,7 +62,7 @@ pub fn relists<R: Real>(w: &World<R>, step: u64, sorted: bool) -> bool {
 /// `alone`: no other thread counts in this step (a team or a pool of one thread). A plain
 /// load and store then give the same counts and ranks as `fetch_add`, without its locked
 /// read-modify-write: the move fell from 833 to 580 µs per step on 100k-0.9 at one thread.
-fn move_and_count<R: Real>(
+pub fn move_and_count<R: Real>(
     w: &World<R>,
     src: &DiscSet<R>,
     ids: Range<usize>,
@@ -80,7 +80,7 @@ fn move_and_count<R: Real>(
 /// skin from where it was binned (its home): move the discs at indices `ids` of `src` and set
 /// `ctl.moved[step % 2]` if one of them has (always in the run's first step, unless it resumes
 /// a binning). The counting is left to [`count_keys`], in the steps that bin.
-fn move_and_check<R: Real>(w: &World<R>, src: &DiscSet<R>, ids: Range<usize>, step: u64) {
+pub fn move_and_check<R: Real>(w: &World<R>, src: &DiscSet<R>, ids: Range<usize>, step: u64) {
     let h2 = w.half_skin2;
     let far = move_with(src, ids, |i, x, y| {
         // SAFETY: move phase: the caller's block of `home` (the current order's) is its own.
