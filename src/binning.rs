@@ -233,8 +233,13 @@ pub fn scatter<R: Real>(w: &World<R>, ids: Range<usize>) {
 }
 
 /// Sort the source indices inside each key of `keys` (undoing the arbitrary order of the
-/// `fetch_add`s) and gather the discs from `src` into `dst` in sorted order, one key at a time
-/// so that each key's slice of `order` is read while it is still in cache.
+/// `fetch_add`s) and gather the discs from `src` into `dst` in sorted order.
+///
+/// Both are flat loops over the sorted positions, not loops over keys: keys hold about one
+/// disc, so a loop per key ends after 0-2 turns and mispredicts its end (0.7 a disc,
+/// cachegrind). A key is out of order only where a descent in `order` falls inside it, which
+/// happens only where two workers' discs met in one key; the scan for descents is taken about
+/// once per disc that changed cell, and sorts only the keys that need it.
 pub fn sort_and_gather<R: Real>(
     w: &World<R>,
     src: &DiscSet<R>,
@@ -243,27 +248,34 @@ pub fn sort_and_gather<R: Real>(
 ) {
     let skin = w.skin > 0.0;
     // SAFETY: gather phase: the worker owning `keys` owns their sorted positions in `order`,
-    // `cell_key`, `home` and `dst` (`start` is fixed since the prefix phase); `src` is only
-    // read in this phase.
+    // `cell_key`, `home` and `dst` (`start` is fixed since the prefix phase); `src` and
+    // `key_of` (written in the move or count phase) are only read in this phase.
     unsafe {
-        for k in keys {
-            let cell = w.sorted_range(k..k + 1);
-            if cell.len() > 1 {
-                w.order.slice_mut(cell.clone()).sort_unstable();
-            }
-            for p in cell {
-                let i = w.order.get(p) as usize;
-                w.cell_key.set(p, k as u32);
-                let (x, y) = (src.x.get(i), src.y.get(i));
-                dst.x.set(p, x);
-                dst.y.set(p, y);
-                dst.v.set(p, src.v.get(i));
-                dst.id.set(p, src.id.get(i));
-                if skin {
-                    // The home of the new order: the move of this step has read the old
-                    // one (by the old order's indices) before the barrier that ended it.
-                    w.home.set(p, [x, y]);
+        let range = w.sorted_range(keys);
+        let mut prev = u32::MAX;
+        for p in range.clone() {
+            let i = w.order.get(p);
+            if i < prev && p > range.start {
+                let k = w.key_of.get(i as usize);
+                if w.key_of.get(prev as usize) == k {
+                    let cell = w.sorted_range(k as usize..k as usize + 1);
+                    w.order.slice_mut(cell).sort_unstable();
                 }
+            }
+            prev = w.order.get(p);
+        }
+        for p in range {
+            let i = w.order.get(p) as usize;
+            w.cell_key.set(p, w.key_of.get(i));
+            let (x, y) = (src.x.get(i), src.y.get(i));
+            dst.x.set(p, x);
+            dst.y.set(p, y);
+            dst.v.set(p, src.v.get(i));
+            dst.id.set(p, src.id.get(i));
+            if skin {
+                // The home of the new order: the move of this step has read the old
+                // one (by the old order's indices) before the barrier that ended it.
+                w.home.set(p, [x, y]);
             }
         }
     }

@@ -10,6 +10,62 @@ use crate::world::{DiscSet, World};
 pub use crate::world::{RowArena, SPair, UNITS};
 use std::sync::atomic::Ordering::Relaxed;
 
+/// Candidate slots each disc writes inside its supercell ([`Filer::span`]): enough for most
+/// discs (about 4 candidates at density 0.7, 5 at 0.9), few enough to write cheaply.
+const SPAN: usize = 8;
+
+// The x86_64 `write_span` writes two vectors of four.
+const _: () = assert!(SPAN == 8);
+
+/// Candidates tested at a time ([`Filer::span`]): a buffer that stays in the L1 cache.
+const SLOTS: usize = 1024;
+
+/// Write the `SPAN` slots `[a, b]` of [`Filer::span`] at `out`: `b = lo1 + j` for `j < n1`,
+/// then `lo2 + j - n1` (wrapping: the slots past the counts are written but not counted).
+///
+/// # Safety
+/// `out` has room for `SPAN` slots; `n1 <= SPAN`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn write_span(out: *mut [u32; 2], a: u32, lo1: u32, n1: u32, lo2: u32) {
+    use std::arch::x86_64::*;
+    // SAFETY: SSE2 is part of the x86_64 baseline; the caller gives room for the 8 slots
+    // (4 unaligned 16-byte stores). `n1 <= 8`, so the signed compare is exact.
+    unsafe {
+        let av = _mm_set1_epi32(a as i32);
+        let n1v = _mm_set1_epi32(n1 as i32);
+        let first = _mm_set1_epi32(lo1 as i32);
+        let second = _mm_set1_epi32(lo2.wrapping_sub(n1) as i32);
+        let out = out as *mut __m128i;
+        for (h, j) in [_mm_setr_epi32(0, 1, 2, 3), _mm_setr_epi32(4, 5, 6, 7)]
+            .into_iter()
+            .enumerate()
+        {
+            let in_first = _mm_cmplt_epi32(j, n1v);
+            let b = _mm_or_si128(
+                _mm_and_si128(in_first, _mm_add_epi32(first, j)),
+                _mm_andnot_si128(in_first, _mm_add_epi32(second, j)),
+            );
+            _mm_storeu_si128(out.add(2 * h), _mm_unpacklo_epi32(av, b));
+            _mm_storeu_si128(out.add(2 * h + 1), _mm_unpackhi_epi32(av, b));
+        }
+    }
+}
+
+/// Portable [`write_span`] (see the x86_64 one).
+///
+/// # Safety
+/// `out` has room for `SPAN` slots.
+#[cfg(not(target_arch = "x86_64"))]
+#[inline(always)]
+unsafe fn write_span(out: *mut [u32; 2], a: u32, lo1: u32, n1: u32, lo2: u32) {
+    for j in 0..SPAN as u32 {
+        let b = if j < n1 { lo1.wrapping_add(j) } else { lo2.wrapping_add(j.wrapping_sub(n1)) };
+        // SAFETY: the caller gives room for `SPAN` slots.
+        unsafe { out.add(j as usize).write([a, b]) };
+    }
+}
+
 /// All eight neighbour offsets.
 const AROUND: [(isize, isize); 8] = [
     (-1, -1),
@@ -48,6 +104,8 @@ pub unsafe fn detect<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize, rebinn
 /// unit, with each unit's end in `ends[at + u]`.
 struct Filer<'s, T, F> {
     items: &'s mut Vec<T>,
+    /// Candidate pairs written by [`Filer::span`] and not yet tested.
+    slots: &'s mut Vec<[u32; 2]>,
     ends: &'s mut [u32],
     /// `local * UNITS`: where this supercell's units start in `ends`.
     at: usize,
@@ -57,17 +115,63 @@ struct Filer<'s, T, F> {
 }
 
 impl<T: Copy, F: FnMut(usize, usize) -> (T, bool)> Filer<'_, T, F> {
-    /// Candidate pair of sorted positions `a < b`.
-    #[inline(always)]
-    fn pair(&mut self, a: usize, b: usize) {
-        let (item, keep) = (self.test)(a, b);
-        push_if(self.items, item, keep);
-    }
     /// Whether the row holds more than its budget.
     #[inline(always)]
     fn full(&self) -> bool {
         self.items.len() as u64 > self.max
     }
+    /// Room for [`Filer::span`]'s writes (call once before them); false if out of memory.
+    fn reserve_span(&mut self) -> bool {
+        self.slots.clear();
+        self.slots.try_reserve(SLOTS + SPAN).is_ok()
+    }
+
+    /// The candidates of disc `a` (in order): `n1` discs from `lo1`, then `n2` from `lo2`.
+    /// Writes `SPAN` slots whatever the counts, so the common case has no branch on them.
+    #[inline(always)]
+    fn span(&mut self, a: u32, lo1: u32, n1: u32, lo2: u32, n2: u32) {
+        let n = n1 as usize + n2 as usize;
+        let len = self.slots.len();
+        if n <= SPAN {
+            // SAFETY: `len <= SLOTS` (a full buffer is tested before the next disc, see
+            // `spilled`) and the room is `SLOTS + SPAN` (`reserve_span`); `[u32; 2]` is `Copy`.
+            unsafe {
+                write_span(self.slots.as_mut_ptr().add(len), a, lo1, n1, lo2);
+                self.slots.set_len(len + n);
+            }
+        } else {
+            // Rare (a crowded neighbourhood): the slots in pieces, tested as they fill.
+            for b in (lo1..lo1 + n1).chain(lo2..lo2 + n2) {
+                if self.slots.len() == self.slots.capacity() {
+                    self.test_pending();
+                }
+                self.slots.push([a, b]);
+            }
+        }
+    }
+
+    /// Whether the slots are full enough to be tested before the next disc.
+    #[inline(always)]
+    fn spilled(&self) -> bool {
+        self.slots.len() >= SLOTS
+    }
+
+    /// Test the pending slots, in order; false if the row is over its budget.
+    #[inline(always)]
+    fn test_spans(&mut self) -> bool {
+        self.test_pending();
+        !self.full()
+    }
+
+    #[inline(always)]
+    fn test_pending(&mut self) {
+        for &[a, b] in self.slots.iter() {
+            let (item, keep) = (self.test)(a as usize, b as usize);
+            push_if(self.items, item, keep);
+        }
+        self.slots.clear();
+    }
+
     /// Unit `u` of the supercell has had all its candidates.
     #[inline(always)]
     fn unit_done(&mut self, u: usize) {
@@ -93,9 +197,8 @@ unsafe fn walk_supercell<R: Real, T: Copy, F: FnMut(usize, usize) -> (T, bool)>(
     sink: &mut Filer<T, F>,
 ) -> bool {
     let lay = w.lay;
-    let (kx, ky, sdx, sdy) = (lay.kx, lay.ky, lay.sdx, lay.sdy);
+    let (sdx, sdy) = (lay.sdx, lay.sdy);
     let kk = lay.group();
-    let (kxi, kyi) = (kx as isize, ky as isize);
     // SAFETY (all reads below): the sorted arrays and `start` are read-only in this phase.
     let cell = |key: usize| unsafe { w.sorted_range(key..key + 1) };
     let s = row * sdx + sc;
@@ -105,79 +208,61 @@ unsafe fn walk_supercell<R: Real, T: Copy, F: FnMut(usize, usize) -> (T, bool)>(
     // Inside the supercell: pairs in a cell and with the forward neighbours inside it.
     // Keys run row by row inside a supercell, so "the rest of this cell and the cell to
     // the right" is one contiguous range of sorted positions, and so are the three cells
-    // of the row above: two tight loops per disc instead of five cell look-ups.
+    // of the row above: two ranges per disc, read off its cell's key (`inner_reach`), with
+    // no loop over cells. Cells hold about one disc, so a loop per cell and per range ends
+    // after 0-4 turns, and each end is a mispredicted branch (3 a disc, most of detection's
+    // time; cachegrind). Instead each disc writes a fixed `SPAN` of candidate slots, of which
+    // the first `n` count, and the tests run over the slots in one long loop.
     if !discs.is_empty() {
-        // SAFETY: as above.
-        let at =
-            |lc: isize, lr: isize| unsafe { w.start.get(base + (lr * kxi + lc) as usize) as usize };
-        for lr in 0..kyi {
-            for lc in 0..kxi {
-                let here = cell(base + (lr * kxi + lc) as usize);
-                if here.is_empty() {
-                    continue;
-                }
-                let right_end = at((lc + 1).min(kxi - 1) + 1, lr);
-                let above = if lr + 1 < kyi {
-                    at((lc - 1).max(0), lr + 1)..at((lc + 1).min(kxi - 1) + 1, lr + 1)
-                } else {
-                    0..0
-                };
-                for a in here {
-                    for b in a + 1..right_end {
-                        sink.pair(a, b);
-                    }
-                    for b in above.clone() {
-                        sink.pair(a, b);
-                    }
-                    // One crowded cell alone can hold N^2/2 pairs: check as they grow.
-                    if sink.full() {
-                        return false;
-                    }
-                }
+        if !sink.reserve_span() {
+            return false;
+        }
+        for a in discs.clone() {
+            // SAFETY: as above (`cell_key` is written in the gather phase only).
+            let lk = unsafe { w.cell_key.get(a) } as usize - base;
+            let [e, lo, hi] = lay.inner_reach(lk);
+            // SAFETY: as above; the keys are inside the supercell or its end.
+            let (e, lo, hi) = unsafe {
+                (
+                    w.start.get(base + e as usize),
+                    w.start.get(base + lo as usize),
+                    w.start.get(base + hi as usize),
+                )
+            };
+            let first = a as u32 + 1;
+            sink.span(a as u32, first, e - first, lo, hi - lo);
+            // One crowded cell alone can hold N^2/2 pairs: check as they grow.
+            if sink.spilled() && !sink.test_spans() {
+                return false;
             }
+        }
+        if !sink.test_spans() {
+            return false;
         }
     }
     sink.unit_done(0);
-    // Towards each forward neighbour supercell: every cell pair straddling the border.
+    // Towards each forward neighbour supercell: every cell pair straddling the border, from
+    // the layout's table of them (`border_pairs`).
     for (di, &(dc, dr)) in FORWARD.iter().enumerate() {
         let target = step2(sc, row, dc, dr, sdx, sdy);
         if let (Some((tc, tr)), false) = (target, discs.is_empty()) {
             let tbase = (tr * sdx + tc) * kk;
-            // Only the cells on the border facing the neighbour can reach into it.
-            let edge = |d: isize, k: isize| match d {
-                1 => k - 1..k,
-                -1 => 0..1,
-                _ => 0..k,
-            };
-            for lr in edge(dr, kyi) {
-                for lc in edge(dc, kxi) {
-                    let here = cell(base + (lr * kxi + lc) as usize);
-                    if here.is_empty() {
-                        continue;
-                    }
-                    for &(oc, or) in &AROUND {
-                        let (nc, nr) = (lc + oc, lr + or);
-                        let side = |v: isize, k: isize| {
-                            if v < 0 {
-                                -1
-                            } else if v >= k {
-                                1
-                            } else {
-                                0
-                            }
-                        };
-                        if (side(nc, kxi), side(nr, kyi)) != (dc, dr) {
-                            continue;
-                        }
-                        let there =
-                            cell(tbase + ((nr - dr * kyi) * kxi + (nc - dc * kxi)) as usize);
-                        for a in here.clone() {
-                            for b in there.clone() {
-                                sink.pair(a, b);
-                            }
-                        }
+            for &[h, t] in lay.border(di) {
+                let here = cell(base + h as usize);
+                if here.is_empty() {
+                    continue;
+                }
+                let there = cell(tbase + t as usize);
+                let (lo, n) = (there.start as u32, there.len() as u32);
+                for a in here {
+                    sink.span(a as u32, lo, n, 0, 0);
+                    if sink.spilled() && !sink.test_spans() {
+                        return false;
                     }
                 }
+            }
+            if !sink.test_spans() {
+                return false;
             }
         }
         sink.unit_done(1 + di);
@@ -185,36 +270,35 @@ unsafe fn walk_supercell<R: Real, T: Copy, F: FnMut(usize, usize) -> (T, bool)>(
     true
 }
 
-/// The candidate pair `a`, `b` at the current positions of `set`, with its geometry, and
-/// whether the discs overlap.
+/// Whether candidate pair `a`, `b` overlaps at the current positions of `set` (`contact`:
+/// the squared contact distance), with the pair, for [`push_if`].
 ///
 /// # Safety
 /// Detection phase: positions are read-only.
 #[inline(always)]
-unsafe fn pair_at<R: Real>(set: &DiscSet<R>, contact: f64, a: usize, b: usize) -> (SPair<R>, bool) {
+unsafe fn pair_at<R: Real>(set: &DiscSet<R>, contact: f64, a: usize, b: usize) -> ([u32; 2], bool) {
+    // SAFETY: the function's contract.
+    let d2 = unsafe { gap(set, a, b).2 };
+    ([a as u32, b as u32], d2 <= contact)
+}
+
+/// `(dx, dy, d2)` from `a` to `b` at the positions of `set`.
+///
+/// The contact test is in f64 whatever `R` is (for f64 the conversions are no-ops). The
+/// difference of two stored values is exact in f64, so in f32 the test decides exactly as the
+/// validator does on the same state; its overlap margins are 1e-7 on a squared distance of
+/// 4r^2, far inside f32 rounding (8e-4 for r = 34), and a pair resolved across a margin breaks
+/// its conservation rule (measured: 8 violations on rush-100k-0.9 with the test in f32).
+///
+/// # Safety
+/// Detection phase: positions are read-only.
+#[inline(always)]
+unsafe fn gap<R: Real>(set: &DiscSet<R>, a: usize, b: usize) -> (f64, f64, f64) {
     // SAFETY: the function's contract.
     let ((xa, ya), (xb, yb)) =
         unsafe { ((set.x.get(a), set.y.get(a)), (set.x.get(b), set.y.get(b))) };
-    // The contact test is in f64 whatever `R` is (for f64 the conversions are no-ops). The
-    // difference of two stored values is exact in f64, so in f32 the test decides exactly as
-    // the validator does on the same state; its overlap margins are 1e-7 on a squared
-    // distance of 4r^2, far inside f32 rounding (8e-4 for r = 34), and a pair resolved
-    // across a margin breaks its conservation rule (measured: 8 violations on rush-100k-0.9
-    // with the test in f32).
     let (dx, dy) = (xb.to_f64() - xa.to_f64(), yb.to_f64() - ya.to_f64());
-    let d2 = dx * dx + dy * dy;
-    // `inv_d2` holds d2 until the pairs are kept; see `finish_pairs`.
-    let g = PairGeom {
-        dx: R::from_f64(dx),
-        dy: R::from_f64(dy),
-        inv_d2: R::from_f64(d2),
-    };
-    let p = SPair {
-        a: a as u32,
-        b: b as u32,
-        g,
-    };
-    (p, d2 <= contact)
+    (dx, dy, dx * dx + dy * dy)
 }
 
 /// The arena of task `task` (a row, or a tile of one).
@@ -241,6 +325,7 @@ unsafe fn open_task<'w, R: Real>(
     // SAFETY: the function's contract.
     let arena = unsafe { arena_of(w, task) };
     arena.pairs.clear();
+    arena.kept.clear();
     arena.walls.clear();
     arena.clean.fill(0);
     arena.row_clean.fill(0);
@@ -298,11 +383,26 @@ fn within_budget<R: Real>(
     true
 }
 
-/// Turn the squared distances the kept pairs carry into `1/d2` and count the candidates.
-fn finish_pairs<R: Real>(arena: &mut RowArena<R>) -> u64 {
-    for p in &mut arena.pairs {
-        p.g.inv_d2 = model::inv_d2(p.g.inv_d2);
-    }
+/// The kept pairs of the arena with their geometry (computed for them alone: detection tests
+/// six candidates for each it keeps), and the number of candidates (pairs + wall discs).
+///
+/// # Safety
+/// Detection phase: positions are read-only.
+unsafe fn finish_pairs<R: Real>(set: &DiscSet<R>, arena: &mut RowArena<R>) -> u64 {
+    arena.pairs.clear();
+    arena.pairs.extend(arena.kept.iter().map(|&[a, b]| {
+        // SAFETY: the function's contract.
+        let (dx, dy, d2) = unsafe { gap(set, a as usize, b as usize) };
+        SPair {
+            a,
+            b,
+            g: PairGeom {
+                dx: R::from_f64(dx),
+                dy: R::from_f64(dy),
+                inv_d2: model::inv_d2(R::from_f64(d2)),
+            },
+        }
+    }));
     (arena.pairs.len() + arena.walls.len()) as u64
 }
 
@@ -320,7 +420,8 @@ pub unsafe fn detect_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) ->
     unsafe {
         fill_row(w, set, row, |arena, sc, local| {
             let mut sink = Filer {
-                items: &mut arena.pairs,
+                items: &mut arena.kept,
+                slots: &mut arena.slots,
                 ends: &mut arena.unit_end,
                 at: local * UNITS,
                 max: w.max_pairs,
@@ -354,7 +455,7 @@ unsafe fn fill_row<R: Real>(
         let cols = lay.tile_cols(k);
         for sc in cols.clone() {
             let local = sc - cols.start;
-            let before = arena.pairs.len();
+            let before = arena.kept.len();
             w.changed[row * lay.sdx + sc].store(1, Relaxed);
             // SAFETY: the function's contract.
             unsafe { walls_of(w, set, arena, row, sc, local) };
@@ -362,12 +463,13 @@ unsafe fn fill_row<R: Real>(
                 w.ctl.too_dense.store(true, Relaxed);
                 return 0;
             }
-            let added = (arena.pairs.len() - before) as u64;
+            let added = (arena.kept.len() - before) as u64;
             if !within_budget(w, &w.ctl.pairs_total, added, w.max_pairs) {
                 return 0;
             }
         }
-        found += finish_pairs(arena);
+        // SAFETY: the function's contract.
+        found += unsafe { finish_pairs(set, arena) };
     }
     found
 }
@@ -393,6 +495,7 @@ unsafe fn list_row<R: Real>(w: &World<R>, row: usize) -> bool {
             let reach2 = w.list_reach2;
             let mut sink = Filer {
                 items: &mut arena.list,
+                slots: &mut arena.slots,
                 ends: &mut arena.list_end,
                 at: (sc - cols.start) * UNITS,
                 max,
@@ -442,10 +545,10 @@ unsafe fn scan_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
                 for &[a, b] in &arena.list[lo..hi] {
                     // Branch-free like the cell walk (see `push_if`).
                     let (p, keep) = pair_at(set, contact, a as usize, b as usize);
-                    push_if(&mut arena.pairs, p, keep);
+                    push_if(&mut arena.kept, p, keep);
                 }
                 lo = hi;
-                arena.unit_end[local * UNITS + u] = arena.pairs.len() as u32;
+                arena.unit_end[local * UNITS + u] = arena.kept.len() as u32;
             }
             true
         })
@@ -470,6 +573,44 @@ fn push_if<T: Copy>(items: &mut Vec<T>, p: T, keep: bool) {
         items.as_mut_ptr().add(len).write(p);
         items.set_len(len + keep as usize);
     }
+}
+
+/// For each forward direction of [`FORWARD`], the pairs of cells `[here, there]` across the
+/// border of a `kx x ky` supercell and its neighbour that way (local keys `lr kx + lc`, `here`
+/// in the supercell and `there` in the neighbour), in the order detection walks them: by the
+/// border cell, then by the offset in `AROUND` order.
+pub fn border_pairs(kx: usize, ky: usize) -> [Vec<[u32; 2]>; 4] {
+    let (kxi, kyi) = (kx as isize, ky as isize);
+    // Only the cells on the border facing the neighbour can reach into it.
+    let edge = |d: isize, k: isize| match d {
+        1 => k - 1..k,
+        -1 => 0..1,
+        _ => 0..k,
+    };
+    let side = |v: isize, k: isize| {
+        if v < 0 {
+            -1
+        } else if v >= k {
+            1
+        } else {
+            0
+        }
+    };
+    FORWARD.map(|(dc, dr)| {
+        let mut cells = Vec::new();
+        for lr in edge(dr, kyi) {
+            for lc in edge(dc, kxi) {
+                for &(oc, or) in &AROUND {
+                    let (nc, nr) = (lc + oc, lr + or);
+                    if (side(nc, kxi), side(nr, kyi)) == (dc, dr) {
+                        let there = (nr - dr * kyi) * kxi + (nc - dc * kxi);
+                        cells.push([(lr * kxi + lc) as u32, there as u32]);
+                    }
+                }
+            }
+        }
+        cells
+    })
 }
 
 /// `(col + dc, row + dr)` if inside `0..cols` and `0..rows`.

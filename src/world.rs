@@ -69,6 +69,10 @@ pub struct RowArena<R = f64> {
     pub list: Vec<[u32; 2]>,
     /// End offset of each unit in `list`.
     pub list_end: Vec<u32>,
+    /// Detection's scratch: candidate pairs not yet tested (see `detect`).
+    pub slots: Vec<[u32; 2]>,
+    /// Detection's scratch: the overlapping pairs found, before their geometry is computed.
+    pub kept: Vec<[u32; 2]>,
 }
 
 impl<R: Real> RowArena<R> {
@@ -138,6 +142,12 @@ pub struct Layout {
     col_key: Vec<u32>,
     /// Key contribution of a row: `(row / ky) * sdx kx ky + (row % ky) * kx`.
     row_key: Vec<u32>,
+    /// For each local key of a supercell, the keys (relative to the supercell's first) whose
+    /// `start` bound its discs' forward candidates inside the supercell (see
+    /// [`Layout::inner_reach`]).
+    inner: Vec<[u32; 3]>,
+    /// [`crate::detect::border_pairs`] of the supercell shape.
+    border: [Vec<[u32; 2]>; 4],
 }
 
 impl Layout {
@@ -203,6 +213,19 @@ impl Layout {
         let row_key = (0..grid.dim)
             .map(|r| ((r / ky) * sdx * kx * ky + (r % ky) * kx) as u32)
             .collect();
+        let inner = (0..kx * ky)
+            .map(|lk| {
+                let (lc, lr) = (lk % kx, lk / kx);
+                let last = (lc + 1).min(kx - 1) + 1;
+                let right_end = lr * kx + last;
+                if lr + 1 < ky {
+                    let above = (lr + 1) * kx;
+                    [right_end, above + lc.saturating_sub(1), above + last].map(|k| k as u32)
+                } else {
+                    [right_end as u32, 0, 0]
+                }
+            })
+            .collect();
         Layout {
             grid,
             kx,
@@ -214,7 +237,26 @@ impl Layout {
             skin: 0.0,
             col_key,
             row_key,
+            inner,
+            border: crate::detect::border_pairs(kx, ky),
         }
+    }
+
+    /// The forward candidates inside its supercell of a disc in local cell `lk` (`lr kx + lc`):
+    /// keys `[e, lo, hi]`, relative to the supercell's first, such that they are the discs
+    /// after it up to the start of key `e` (the rest of its cell and the cell to its right),
+    /// and the discs from the start of key `lo` to the start of key `hi` (the up to three
+    /// cells of the row above; `lo = hi` in the top row). Keys run row by row inside a
+    /// supercell, so both are contiguous runs of sorted positions.
+    #[inline(always)]
+    pub fn border(&self, di: usize) -> &[[u32; 2]] {
+        &self.border[di]
+    }
+
+    /// See [`Layout::inner_reach`].
+    #[inline(always)]
+    pub fn inner_reach(&self, lk: usize) -> [u32; 3] {
+        self.inner[lk]
     }
 
     /// Cells in one supercell.
@@ -459,7 +501,8 @@ pub struct World<'a, R = f64> {
     /// index in the set being moved: its slot inside the key, before the key is sorted.
     pub rank: SharedSlice<'a, u32>,
     /// Key of the cell of each sorted position of the current order (written in the gather
-    /// phase), so the move can tell whether a disc left its cell.
+    /// phase, or from a resumed binning), so the move can tell whether a disc left its cell and
+    /// detection where each disc's candidates are.
     pub cell_key: SharedSlice<'a, u32>,
     /// Per-key counts (zeroed again in the prefix phase).
     pub counts: &'a [AtomicU32],
@@ -531,7 +574,7 @@ impl<'a, R: Real> World<'a, R> {
             for (k, &[hx, hy]) in r.home.iter().enumerate() {
                 buf.home[k] = [R::from_f64(hx), R::from_f64(hy)];
             }
-            bin_homes(lay, &buf.home, &mut buf.start)
+            bin_homes(lay, &buf.home, &mut buf.start, &mut buf.cell_key)
         });
         let (r, l) = (R::from_f64(scene.r), R::from_f64(scene.l));
         let tol = R::from_f64(tol);
@@ -638,9 +681,15 @@ impl<'a, R: Real> World<'a, R> {
     }
 }
 
-/// Write `start` for discs binned at `home` in this order; false if the order is not sorted by
-/// the homes' keys (a checkpoint edited by hand: the run then bins afresh).
-fn bin_homes<R: Real>(lay: &Layout, home: &[[R; 2]], start: &mut [u32]) -> bool {
+/// Write `start` and `cell_key` for discs binned at `home` in this order, as the gather
+/// would have; false if the order is not sorted by the homes' keys (a checkpoint edited by
+/// hand: the run then bins afresh).
+fn bin_homes<R: Real>(
+    lay: &Layout,
+    home: &[[R; 2]],
+    start: &mut [u32],
+    cell_key: &mut [u32],
+) -> bool {
     let mut prev = 0;
     let mut key = 0;
     start[0] = 0;
@@ -649,6 +698,7 @@ fn bin_homes<R: Real>(lay: &Layout, home: &[[R; 2]], start: &mut [u32]) -> bool 
         if k < prev {
             return false;
         }
+        cell_key[p] = k as u32;
         while key < k {
             key += 1;
             start[key] = p as u32;
