@@ -60,7 +60,11 @@ unsafe fn write_span(out: *mut [u32; 2], a: u32, lo1: u32, n1: u32, lo2: u32) {
 #[inline(always)]
 unsafe fn write_span(out: *mut [u32; 2], a: u32, lo1: u32, n1: u32, lo2: u32) {
     for j in 0..SPAN as u32 {
-        let b = if j < n1 { lo1.wrapping_add(j) } else { lo2.wrapping_add(j.wrapping_sub(n1)) };
+        let b = if j < n1 {
+            lo1.wrapping_add(j)
+        } else {
+            lo2.wrapping_add(j.wrapping_sub(n1))
+        };
         // SAFETY: the caller gives room for `SPAN` slots.
         unsafe { out.add(j as usize).write([a, b]) };
     }

@@ -76,14 +76,22 @@ fn blob(l: f64, r: f64, n: usize, x0: f64, side: f64, v: f64, seed: u64) -> Scen
 fn check(name: &str, s: &Scene) {
     let want = brute_force(s);
     assert!(want.0 > 0, "{name}: the scene should have overlaps");
-    assert_eq!(first_step(s, EngineKind::Reference, 1, 0.0), want, "{name}: reference");
+    assert_eq!(
+        first_step(s, EngineKind::Reference, 1, 0.0),
+        want,
+        "{name}: reference"
+    );
     for t in [1, 2, 3, 5] {
         for skin in [0.0, 1.0] {
             let got = first_step(s, EngineKind::Pinned, t, skin);
             assert_eq!(got, want, "{name}: pinned x{t}, skin {skin} r");
         }
     }
-    assert_eq!(first_step(s, EngineKind::Rayon, 3, 0.0), want, "{name}: rayon x3");
+    assert_eq!(
+        first_step(s, EngineKind::Rayon, 3, 0.0),
+        want,
+        "{name}: rayon x3"
+    );
 }
 
 #[test]
