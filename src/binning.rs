@@ -12,6 +12,24 @@ use crate::world::{DiscSet, World};
 use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 
+/// How the move counts its discs into their keys.
+#[derive(Clone, Debug)]
+pub enum Counting {
+    /// No other thread counts in this step: plain loads and stores.
+    Alone,
+    /// Every disc with a `fetch_add`.
+    Atomic,
+    /// Plain loads and stores for the discs whose key is in this block's `zone` (which no
+    /// other block counts into in the move), and the rest left as strays for
+    /// [`count_strays`]; `block` is this block's number in [`World::stray_count`].
+    Zoned {
+        /// See [`zone`].
+        zone: Range<usize>,
+        /// The counting block.
+        block: usize,
+    },
+}
+
 /// The move of step `step` over indices `ids` of `src`: with the counts ([`move_and_count`]),
 /// or, under a skin, with the check of whether the step must bin ([`move_and_check`]).
 pub fn move_step<R: Real>(
@@ -19,12 +37,67 @@ pub fn move_step<R: Real>(
     src: &DiscSet<R>,
     ids: Range<usize>,
     step: u64,
-    alone: bool,
+    how: &Counting,
 ) {
     if w.skin > 0.0 {
         move_and_check(w, src, ids, step);
     } else {
-        move_and_count(w, src, ids, step, alone);
+        move_and_count(w, src, ids, step, how);
+    }
+}
+
+/// The keys that block `j` of `blocks` counts alone ([`Counting::Zoned`]), where block `j`
+/// moves the discs at indices `starts(j)..starts(j + 1)` of the current order: the keys from
+/// that of its first disc to that of the next block's first disc (the first block from key 0,
+/// the last to the end). The order is sorted by key, so the zones are contiguous, in order,
+/// and cover every key once; and a disc that stays in its cell, or moves within its block's
+/// span of keys, is counted in its own block's zone.
+///
+/// # Safety
+/// Move phase (`cell_key` is written only in the gather phase).
+pub unsafe fn zone<R: Real>(
+    w: &World<R>,
+    starts: impl Fn(usize) -> usize,
+    j: usize,
+    blocks: usize,
+) -> Range<usize> {
+    let lo = |j: usize| match j {
+        0 => 0,
+        _ if j == blocks => w.lay.keys(),
+        _ => match starts(j) {
+            i if i >= w.n => w.lay.keys(),
+            // SAFETY: the function's contract.
+            i => unsafe { w.cell_key.get(i) as usize },
+        },
+    };
+    lo(j)..lo(j + 1)
+}
+
+/// After the move barrier of a step that sorts under [`Counting::Zoned`]: count the strays of
+/// every block (`starts(j)` as in [`zone`]) whose key is in `zone`, this block's. Each key is
+/// in one zone, so each stray is counted once, by the zone's block alone.
+pub fn count_strays<R: Real>(
+    w: &World<R>,
+    starts: impl Fn(usize) -> usize,
+    blocks: usize,
+    zone: &Range<usize>,
+) {
+    for j in 0..blocks {
+        let from = starts(j);
+        let strays = w.stray_count[j].load(Relaxed) as usize;
+        for q in from..from + strays {
+            // SAFETY: count phase: the strays and their keys were written in the move, before
+            // the barrier; only the zone's block counts into its keys now.
+            unsafe {
+                let i = w.strays.get(q) as usize;
+                let k = w.key_of.get(i) as usize;
+                if zone.contains(&k) {
+                    let c = w.counts[k].load(Relaxed);
+                    w.counts[k].store(c + 1, Relaxed);
+                    w.rank.set(i, c);
+                }
+            }
+        }
     }
 }
 
@@ -53,24 +126,51 @@ pub fn relists<R: Real>(w: &World<R>, step: u64, sorted: bool) -> bool {
 }
 
 /// Move the discs at indices `ids` of `src` by their velocity and count them into their
-/// cell's key. `src` is in the previous step's cell order, so a block of indices covers a
-/// compact block of keys and the workers' `fetch_add`s rarely meet on one cache line.
+/// cell's key, as `how` says. `src` is in the previous step's cell order, so a block of indices
+/// covers a compact block of keys: the workers' `fetch_add`s rarely meet on one cache line,
+/// and under [`Counting::Zoned`] few discs leave their block's zone.
 ///
 /// Sets `ctl.moved[step % 2]` if a disc left the cell it had in the previous order (always in
 /// the run's first step, when there is no previous order).
 ///
-/// `alone`: no other thread counts in this step (a team or a pool of one thread). A plain
-/// load and store then give the same counts and ranks as `fetch_add`, without its locked
-/// read-modify-write: the move fell from 833 to 580 µs per step on 100k-0.9 at one thread.
+/// A plain load and store give the same counts and ranks as `fetch_add`, without its locked
+/// read-modify-write, where no other thread counts into the key: the move fell from 833 to
+/// 580 µs per step on 100k-0.9 at one thread.
 pub fn move_and_count<R: Real>(
     w: &World<R>,
     src: &DiscSet<R>,
     ids: Range<usize>,
     step: u64,
-    alone: bool,
+    how: &Counting,
 ) {
-    // SAFETY: move phase: the caller's block `ids` of `key_of` and `rank` is its own too.
-    let left = move_with(src, ids, |i, x, y| unsafe { count_one(w, i, x, y, alone) });
+    let left = match how {
+        // SAFETY: move phase: the caller's block `ids` of `key_of` and `rank` is its own too,
+        // and no other thread counts.
+        Counting::Alone => move_with(src, ids, |i, x, y| unsafe { count_one(w, i, x, y, true) }),
+        // SAFETY: as above; the counts are shared, and `fetch_add`ed.
+        Counting::Atomic => move_with(src, ids, |i, x, y| unsafe { count_one(w, i, x, y, false) }),
+        Counting::Zoned { zone, block } => {
+            let mut strays = ids.start;
+            // SAFETY: move phase: the caller's block `ids` of `key_of`, `rank`, `cell_key` and
+            // `strays` is its own, and so are the counts of its `zone` (see `zone`).
+            let left = move_with(src, ids.clone(), |i, x, y| unsafe {
+                let k = w.lay.key_of(x, y);
+                w.key_of.set(i, k as u32);
+                if zone.contains(&k) {
+                    // No other block counts into this zone in the move.
+                    let c = w.counts[k].load(Relaxed);
+                    w.counts[k].store(c + 1, Relaxed);
+                    w.rank.set(i, c);
+                } else {
+                    w.strays.set(strays, i as u32);
+                    strays += 1;
+                }
+                w.cell_key.get(i) != k as u32
+            });
+            w.stray_count[*block].store((strays - ids.start) as u64, Relaxed);
+            left
+        }
+    };
     if left || step == w.first_step {
         w.ctl.moved[(step % 2) as usize].store(true, Relaxed);
     }

@@ -359,6 +359,8 @@ pub struct Buffers<R = f64> {
     pub(crate) pass_work: Vec<AtomicU64>,
     pub(crate) claimed: Vec<AtomicU64>,
     pub(crate) chunk_sum: Vec<CachePadded<AtomicU64>>,
+    pub(crate) strays: Vec<u32>,
+    pub(crate) stray_count: Vec<CachePadded<AtomicU64>>,
 }
 
 impl<R: Real> Buffers<R> {
@@ -383,6 +385,10 @@ impl<R: Real> Buffers<R> {
             pass_work: (0..2 * lay.tasks()).map(|_| AtomicU64::new(0)).collect(),
             claimed: (0..lay.sdy).map(|_| AtomicU64::new(0)).collect(),
             chunk_sum: (0..threads.max(1))
+                .map(|_| CachePadded::new(AtomicU64::new(0)))
+                .collect(),
+            strays: vec![0; n],
+            stray_count: (0..threads.max(1))
                 .map(|_| CachePadded::new(AtomicU64::new(0)))
                 .collect(),
         }
@@ -532,6 +538,12 @@ pub struct World<'a, R = f64> {
     pub claimed: &'a [AtomicU64],
     /// Per-worker partial sums of the prefix-sum phase.
     pub chunk_sum: &'a [CachePadded<AtomicU64>],
+    /// Under [`crate::binning::Counting::Zoned`]: the indices of the discs each counting block
+    /// moved out of its zone, in the block's own range of indices (written in the move, read
+    /// in the count phase after it).
+    pub strays: SharedSlice<'a, u32>,
+    /// How many strays each counting block left (see `strays`).
+    pub stray_count: &'a [CachePadded<AtomicU64>],
     /// Loop control.
     pub ctl: Control,
 }
@@ -615,6 +627,8 @@ impl<'a, R: Real> World<'a, R> {
             pass_work: &buf.pass_work,
             claimed: &buf.claimed,
             chunk_sum: &buf.chunk_sum,
+            strays: SharedSlice::new(&mut buf.strays),
+            stray_count: &buf.stray_count,
             ctl: Control::default(),
         }
     }

@@ -9,7 +9,7 @@
 
 use super::step::{Lead, StepEnd};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver};
-use crate::binning;
+use crate::binning::{self, Counting};
 use crate::config::TeamPolicy;
 use crate::detect::detect;
 use crate::error::Result;
@@ -307,7 +307,19 @@ fn worker<R: Real>(
             w.ctl.energy.store(0.0, Relaxed);
             w.ctl.max_speed.store(0.0, Relaxed);
         }
-        binning::move_step(w, src, ids.clone(), step, t == 1);
+        let starts = |j: usize| shares.range(w.n, j).start;
+        let counting = if t == 1 {
+            Counting::Alone
+        } else if w.skin > 0.0 {
+            Counting::Atomic
+        } else {
+            Counting::Zoned {
+                // SAFETY: move phase.
+                zone: unsafe { binning::zone(w, starts, wid, t) },
+                block: wid,
+            }
+        };
+        binning::move_step(w, src, ids.clone(), step, &counting);
         sync(&mut clock, Phase::Move);
         let sorted = binning::must_sort(w, step);
         if wid == 0 {
@@ -318,10 +330,19 @@ fn worker<R: Real>(
             sync(&mut clock, Phase::Move);
         }
         if sorted {
-            w.chunk_sum[wid].store(binning::count_sum(w, keys.clone()), Relaxed);
+            // Under zoned counting each worker's prefix block is its zone, whose counts it
+            // alone has written (the strays it counts now included): no barrier in between.
+            let block = match &counting {
+                Counting::Zoned { zone, .. } => {
+                    binning::count_strays(w, starts, t, zone);
+                    zone.clone()
+                }
+                _ => keys.clone(),
+            };
+            w.chunk_sum[wid].store(binning::count_sum(w, block.clone()), Relaxed);
             sync(&mut clock, Phase::Prefix);
             let base: u64 = (0..wid).map(|j| w.chunk_sum[j].load(Relaxed)).sum();
-            binning::write_starts(w, keys.clone(), base, (wid == t - 1).then(|| w.lay.keys()));
+            binning::write_starts(w, block, base, (wid == t - 1).then(|| w.lay.keys()));
             sync(&mut clock, Phase::Prefix);
             binning::scatter(w, ids.clone());
             sync(&mut clock, Phase::Scatter);

@@ -5,7 +5,7 @@
 
 use super::step::{Lead, StepEnd};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver};
-use crate::binning;
+use crate::binning::{self, Counting};
 use crate::detect::detect;
 use crate::error::{Error, Result};
 use crate::real::{Precision, Real};
@@ -137,9 +137,25 @@ pub fn step_on_pool<R: Real>(
     let threads = rayon::current_num_threads();
     let (n, nkeys, sd) = (w.n, w.lay.keys(), w.lay.sdy);
     let src = w.set(order.moved());
-    (0..chunks)
-        .into_par_iter()
-        .for_each(|c| binning::move_step(w, src, block(n, chunks, c), step, threads == 1));
+    // The pinned engine's counting, by chunk (see `binning::Counting`).
+    let counting: Vec<Counting> = (0..chunks)
+        .map(|c| {
+            if threads == 1 {
+                Counting::Alone
+            } else if w.skin > 0.0 {
+                Counting::Atomic
+            } else {
+                Counting::Zoned {
+                    // SAFETY: before the move, as in it: `cell_key` is written in the gather.
+                    zone: unsafe { binning::zone(w, |j| block(n, chunks, j).start, c, chunks) },
+                    block: c,
+                }
+            }
+        })
+        .collect();
+    (0..chunks).into_par_iter().for_each(|c| {
+        binning::move_step(w, src, block(n, chunks, c), step, &counting[c]);
+    });
     let sorted = binning::must_sort(w, step);
     binning::reset_moved(w, step);
     let dst = w.set(order.resolved(sorted));
@@ -147,8 +163,15 @@ pub fn step_on_pool<R: Real>(
         binning::count_deferred(w, src, block(n, chunks, c), step, threads == 1, sorted);
     });
     if sorted {
+        let prefix_block = |c: usize| match &counting[c] {
+            Counting::Zoned { zone, .. } => zone.clone(),
+            _ => block(nkeys, chunks, c),
+        };
         (0..chunks).into_par_iter().for_each(|c| {
-            w.chunk_sum[c].store(binning::count_sum(w, block(nkeys, chunks, c)), Relaxed);
+            if let Counting::Zoned { zone, .. } = &counting[c] {
+                binning::count_strays(w, |j| block(n, chunks, j).start, chunks, zone);
+            }
+            w.chunk_sum[c].store(binning::count_sum(w, prefix_block(c)), Relaxed);
         });
         let mut base = vec![0u64; chunks];
         for c in 1..chunks {
@@ -157,7 +180,7 @@ pub fn step_on_pool<R: Real>(
         (0..chunks).into_par_iter().for_each(|c| {
             binning::write_starts(
                 w,
-                block(nkeys, chunks, c),
+                prefix_block(c),
                 base[c],
                 (c == chunks - 1).then_some(nkeys),
             )
