@@ -73,15 +73,36 @@ pub unsafe fn zone<R: Real>(
     lo(j)..lo(j + 1)
 }
 
-/// After the move barrier of a step that sorts under [`Counting::Zoned`]: count the strays of
-/// every block (`starts(j)` as in [`zone`]) whose key is in `zone`, this block's. Each key is
-/// in one zone, so each stray is counted once, by the zone's block alone.
-pub fn count_strays<R: Real>(
+/// After the move barrier of a step that sorts: this block's part of the prefix sum, its keys
+/// and their total count. Under [`Counting::Zoned`] that is its zone, once it has counted the
+/// strays that landed there ([`count_strays`]; `starts` and `blocks` as in [`zone`]), and the
+/// total needs no pass over the keys; otherwise the block `keys` of a static split.
+pub fn prefix_part<R: Real>(
+    w: &World<R>,
+    how: &Counting,
+    starts: impl Fn(usize) -> usize,
+    blocks: usize,
+    keys: Range<usize>,
+) -> (Range<usize>, u64) {
+    match how {
+        Counting::Zoned { zone, block } => {
+            let strays = count_strays(w, starts, blocks, zone);
+            (zone.clone(), w.zone_count[*block].load(Relaxed) + strays)
+        }
+        _ => (keys.clone(), count_sum(w, keys)),
+    }
+}
+
+/// Count the strays of every block (`starts(j)` as in [`zone`]) whose key is in `zone`, this
+/// block's; how many. Each key is in one zone, so each stray is counted once, by the zone's
+/// block alone.
+fn count_strays<R: Real>(
     w: &World<R>,
     starts: impl Fn(usize) -> usize,
     blocks: usize,
     zone: &Range<usize>,
-) {
+) -> u64 {
+    let mut counted = 0;
     for j in 0..blocks {
         let from = starts(j);
         let strays = w.stray_count[j].load(Relaxed) as usize;
@@ -95,10 +116,12 @@ pub fn count_strays<R: Real>(
                     let c = w.counts[k].load(Relaxed);
                     w.counts[k].store(c + 1, Relaxed);
                     w.rank.set(i, c);
+                    counted += 1;
                 }
             }
         }
     }
+    counted
 }
 
 /// After the move barrier of a step that bins (`sorted`): under a skin, count the keys the move
@@ -150,7 +173,7 @@ pub fn move_and_count<R: Real>(
         // SAFETY: as above; the counts are shared, and `fetch_add`ed.
         Counting::Atomic => move_with(src, ids, |i, x, y| unsafe { count_one(w, i, x, y, false) }),
         Counting::Zoned { zone, block } => {
-            let mut strays = ids.start;
+            let (mut strays, mut in_zone) = (ids.start, 0u64);
             // SAFETY: move phase: the caller's block `ids` of `key_of`, `rank`, `cell_key` and
             // `strays` is its own, and so are the counts of its `zone` (see `zone`).
             let left = move_with(src, ids.clone(), |i, x, y| unsafe {
@@ -161,6 +184,7 @@ pub fn move_and_count<R: Real>(
                     let c = w.counts[k].load(Relaxed);
                     w.counts[k].store(c + 1, Relaxed);
                     w.rank.set(i, c);
+                    in_zone += 1;
                 } else {
                     w.strays.set(strays, i as u32);
                     strays += 1;
@@ -168,6 +192,7 @@ pub fn move_and_count<R: Real>(
                 w.cell_key.get(i) != k as u32
             });
             w.stray_count[*block].store((strays - ids.start) as u64, Relaxed);
+            w.zone_count[*block].store(in_zone, Relaxed);
             left
         }
     };

@@ -361,6 +361,7 @@ pub struct Buffers<R = f64> {
     pub(crate) chunk_sum: Vec<CachePadded<AtomicU64>>,
     pub(crate) strays: Vec<u32>,
     pub(crate) stray_count: Vec<CachePadded<AtomicU64>>,
+    pub(crate) zone_count: Vec<CachePadded<AtomicU64>>,
 }
 
 impl<R: Real> Buffers<R> {
@@ -389,6 +390,9 @@ impl<R: Real> Buffers<R> {
                 .collect(),
             strays: vec![0; n],
             stray_count: (0..threads.max(1))
+                .map(|_| CachePadded::new(AtomicU64::new(0)))
+                .collect(),
+            zone_count: (0..threads.max(1))
                 .map(|_| CachePadded::new(AtomicU64::new(0)))
                 .collect(),
         }
@@ -544,6 +548,8 @@ pub struct World<'a, R = f64> {
     pub strays: SharedSlice<'a, u32>,
     /// How many strays each counting block left (see `strays`).
     pub stray_count: &'a [CachePadded<AtomicU64>],
+    /// How many discs each counting block counted into its own zone in the move.
+    pub zone_count: &'a [CachePadded<AtomicU64>],
     /// Loop control.
     pub ctl: Control,
 }
@@ -629,6 +635,7 @@ impl<'a, R: Real> World<'a, R> {
             chunk_sum: &buf.chunk_sum,
             strays: SharedSlice::new(&mut buf.strays),
             stray_count: &buf.stray_count,
+            zone_count: &buf.zone_count,
             ctl: Control::default(),
         }
     }

@@ -332,14 +332,8 @@ fn worker<R: Real>(
         if sorted {
             // Under zoned counting each worker's prefix block is its zone, whose counts it
             // alone has written (the strays it counts now included): no barrier in between.
-            let block = match &counting {
-                Counting::Zoned { zone, .. } => {
-                    binning::count_strays(w, starts, t, zone);
-                    zone.clone()
-                }
-                _ => keys.clone(),
-            };
-            w.chunk_sum[wid].store(binning::count_sum(w, block.clone()), Relaxed);
+            let (block, total) = binning::prefix_part(w, &counting, starts, t, keys.clone());
+            w.chunk_sum[wid].store(total, Relaxed);
             sync(&mut clock, Phase::Prefix);
             let base: u64 = (0..wid).map(|j| w.chunk_sum[j].load(Relaxed)).sum();
             binning::write_starts(w, block, base, (wid == t - 1).then(|| w.lay.keys()));

@@ -163,24 +163,21 @@ pub fn step_on_pool<R: Real>(
         binning::count_deferred(w, src, block(n, chunks, c), step, threads == 1, sorted);
     });
     if sorted {
-        let prefix_block = |c: usize| match &counting[c] {
-            Counting::Zoned { zone, .. } => zone.clone(),
-            _ => block(nkeys, chunks, c),
-        };
-        (0..chunks).into_par_iter().for_each(|c| {
-            if let Counting::Zoned { zone, .. } = &counting[c] {
-                binning::count_strays(w, |j| block(n, chunks, j).start, chunks, zone);
-            }
-            w.chunk_sum[c].store(binning::count_sum(w, prefix_block(c)), Relaxed);
-        });
+        let parts: Vec<(std::ops::Range<usize>, u64)> = (0..chunks)
+            .into_par_iter()
+            .map(|c| {
+                let starts = |j| block(n, chunks, j).start;
+                binning::prefix_part(w, &counting[c], starts, chunks, block(nkeys, chunks, c))
+            })
+            .collect();
         let mut base = vec![0u64; chunks];
         for c in 1..chunks {
-            base[c] = base[c - 1] + w.chunk_sum[c - 1].load(Relaxed);
+            base[c] = base[c - 1] + parts[c - 1].1;
         }
         (0..chunks).into_par_iter().for_each(|c| {
             binning::write_starts(
                 w,
-                prefix_block(c),
+                parts[c].0.clone(),
                 base[c],
                 (c == chunks - 1).then_some(nkeys),
             )
