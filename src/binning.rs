@@ -21,7 +21,7 @@ pub enum Counting {
     Atomic,
     /// Plain loads and stores for the discs whose key is in this block's `zone` (which no
     /// other block counts into in the move), and the rest left as strays for
-    /// [`count_strays`]; `block` is this block's number in [`World::stray_count`].
+    /// [`prefix_part`]; `block` is this block's number in [`World::stray_count`].
     Zoned {
         /// See [`zone`].
         zone: Range<usize>,
@@ -75,7 +75,7 @@ pub unsafe fn zone<R: Real>(
 
 /// After the move barrier of a step that sorts: this block's part of the prefix sum, its keys
 /// and their total count. Under [`Counting::Zoned`] that is its zone, once it has counted the
-/// strays that landed there ([`count_strays`]; `starts` and `blocks` as in [`zone`]), and the
+/// strays that landed there (`count_strays`; `starts` and `blocks` as in [`zone`]), and the
 /// total needs no pass over the keys; otherwise the block `keys` of a static split.
 pub fn prefix_part<R: Real>(
     w: &World<R>,
