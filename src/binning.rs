@@ -46,6 +46,32 @@ pub fn move_step<R: Real>(
     }
 }
 
+/// How block `block` of `blocks` counts in this step's move (`starts` as in [`zone`]): alone
+/// when it is the only one (`alone`); with `fetch_add` under a skin, whose counting is deferred
+/// to the steps that bin ([`count_deferred`]); else zoned.
+///
+/// # Safety
+/// Move phase, or before it (`cell_key` is written only in the gather phase).
+pub unsafe fn counting<R: Real>(
+    w: &World<R>,
+    starts: impl Fn(usize) -> usize,
+    block: usize,
+    blocks: usize,
+    alone: bool,
+) -> Counting {
+    if alone {
+        Counting::Alone
+    } else if w.skin > 0.0 {
+        Counting::Atomic
+    } else {
+        Counting::Zoned {
+            // SAFETY: the function's contract.
+            zone: unsafe { zone(w, starts, block, blocks) },
+            block,
+        }
+    }
+}
+
 /// The keys that block `j` of `blocks` counts alone ([`Counting::Zoned`]), where block `j`
 /// moves the discs at indices `starts(j)..starts(j + 1)` of the current order: the keys from
 /// that of its first disc to that of the next block's first disc (the first block from key 0,
@@ -113,9 +139,7 @@ fn count_strays<R: Real>(
                 let i = w.strays.get(q) as usize;
                 let k = w.key_of.get(i) as usize;
                 if zone.contains(&k) {
-                    let c = w.counts[k].load(Relaxed);
-                    w.counts[k].store(c + 1, Relaxed);
-                    w.rank.set(i, c);
+                    count_plain(w, i, k);
                     counted += 1;
                 }
             }
@@ -181,9 +205,7 @@ pub fn move_and_count<R: Real>(
                 w.key_of.set(i, k as u32);
                 if zone.contains(&k) {
                     // No other block counts into this zone in the move.
-                    let c = w.counts[k].load(Relaxed);
-                    w.counts[k].store(c + 1, Relaxed);
-                    w.rank.set(i, c);
+                    count_plain(w, i, k);
                     in_zone += 1;
                 } else {
                     w.strays.set(strays, i as u32);
@@ -284,16 +306,25 @@ unsafe fn count_one<R: Real>(w: &World<R>, i: usize, x: R, y: R, alone: bool) ->
     // SAFETY: the function's contract; `cell_key` is written only in the gather phase.
     unsafe {
         w.key_of.set(i, k as u32);
-        let rank = if alone {
-            let c = w.counts[k].load(Relaxed);
-            w.counts[k].store(c + 1, Relaxed);
-            c
+        if alone {
+            count_plain(w, i, k);
         } else {
-            w.counts[k].fetch_add(1, Relaxed)
-        };
-        w.rank.set(i, rank);
+            w.rank.set(i, w.counts[k].fetch_add(1, Relaxed));
+        }
         w.cell_key.get(i) != k as u32
     }
+}
+
+/// Count the disc at index `i` into key `k` with a plain load and store, keeping its rank.
+///
+/// # Safety
+/// No other thread counts into key `k` in this phase, and the caller owns index `i` of `rank`.
+#[inline(always)]
+unsafe fn count_plain<R: Real>(w: &World<R>, i: usize, k: usize) {
+    let c = w.counts[k].load(Relaxed);
+    w.counts[k].store(c + 1, Relaxed);
+    // SAFETY: the function's contract.
+    unsafe { w.rank.set(i, c) };
 }
 
 /// Whether step `step` must sort: some disc changed cell, or the shortcut is off. Read after

@@ -138,7 +138,7 @@ impl<T: Copy, F: FnMut(usize, usize) -> (T, bool)> Filer<'_, T, F> {
         let len = self.slots.len();
         if n <= SPAN {
             // SAFETY: `len <= SLOTS` (a full buffer is tested before the next disc, see
-            // `spilled`) and the room is `SLOTS + SPAN` (`reserve_span`); `[u32; 2]` is `Copy`.
+            // `add`) and the room is `SLOTS + SPAN` (`reserve_span`); `[u32; 2]` is `Copy`.
             unsafe {
                 write_span(self.slots.as_mut_ptr().add(len), a, lo1, n1, lo2);
                 self.slots.set_len(len + n);
@@ -154,10 +154,12 @@ impl<T: Copy, F: FnMut(usize, usize) -> (T, bool)> Filer<'_, T, F> {
         }
     }
 
-    /// Whether the slots are full enough to be tested before the next disc.
+    /// [`Filer::span`], then the test of the slots once they are full enough (before the next
+    /// disc's span); false if the row is then over its budget.
     #[inline(always)]
-    fn spilled(&self) -> bool {
-        self.slots.len() >= SLOTS
+    fn add(&mut self, a: u32, lo1: u32, n1: u32, lo2: u32, n2: u32) -> bool {
+        self.span(a, lo1, n1, lo2, n2);
+        self.slots.len() < SLOTS || self.test_spans()
     }
 
     /// Test the pending slots, in order; false if the row is over its budget.
@@ -234,9 +236,8 @@ unsafe fn walk_supercell<R: Real, T: Copy, F: FnMut(usize, usize) -> (T, bool)>(
                 )
             };
             let first = a as u32 + 1;
-            sink.span(a as u32, first, e - first, lo, hi - lo);
-            // One crowded cell alone can hold N^2/2 pairs: check as they grow.
-            if sink.spilled() && !sink.test_spans() {
+            // One crowded cell alone can hold N^2/2 pairs: `add` checks as they grow.
+            if !sink.add(a as u32, first, e - first, lo, hi - lo) {
                 return false;
             }
         }
@@ -259,8 +260,7 @@ unsafe fn walk_supercell<R: Real, T: Copy, F: FnMut(usize, usize) -> (T, bool)>(
                 let there = cell(tbase + t as usize);
                 let (lo, n) = (there.start as u32, there.len() as u32);
                 for a in here {
-                    sink.span(a as u32, lo, n, 0, 0);
-                    if sink.spilled() && !sink.test_spans() {
+                    if !sink.add(a as u32, lo, n, 0, 0) {
                         return false;
                     }
                 }
@@ -577,6 +577,28 @@ fn push_if<T: Copy>(items: &mut Vec<T>, p: T, keep: bool) {
         items.as_mut_ptr().add(len).write(p);
         items.set_len(len + keep as usize);
     }
+}
+
+/// For each local key `lr kx + lc` of a `kx x ky` supercell, the keys `[e, lo, hi]` (relative
+/// to the supercell's first) whose `start` bound the forward candidates inside the supercell
+/// of a disc in that cell: the discs after it up to the start of key `e` (the rest of its cell
+/// and the cell to its right), and the discs from the start of key `lo` to the start of key
+/// `hi` (the up to three cells of the row above; `lo = hi` in the top row). Keys run row by
+/// row inside a supercell, so both are contiguous runs of sorted positions.
+pub fn inner_reach(kx: usize, ky: usize) -> Vec<[u32; 3]> {
+    (0..kx * ky)
+        .map(|lk| {
+            let (lc, lr) = (lk % kx, lk / kx);
+            let last = (lc + 1).min(kx - 1) + 1;
+            let right_end = lr * kx + last;
+            if lr + 1 < ky {
+                let above = (lr + 1) * kx;
+                [right_end, above + lc.saturating_sub(1), above + last].map(|k| k as u32)
+            } else {
+                [right_end as u32, 0, 0]
+            }
+        })
+        .collect()
 }
 
 /// For each forward direction of [`FORWARD`], the pairs of cells `[here, there]` across the

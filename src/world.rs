@@ -142,9 +142,7 @@ pub struct Layout {
     col_key: Vec<u32>,
     /// Key contribution of a row: `(row / ky) * sdx kx ky + (row % ky) * kx`.
     row_key: Vec<u32>,
-    /// For each local key of a supercell, the keys (relative to the supercell's first) whose
-    /// `start` bound its discs' forward candidates inside the supercell (see
-    /// [`Layout::inner_reach`]).
+    /// [`crate::detect::inner_reach`] of the supercell shape.
     inner: Vec<[u32; 3]>,
     /// [`crate::detect::border_pairs`] of the supercell shape.
     border: [Vec<[u32; 2]>; 4],
@@ -213,19 +211,6 @@ impl Layout {
         let row_key = (0..grid.dim)
             .map(|r| ((r / ky) * sdx * kx * ky + (r % ky) * kx) as u32)
             .collect();
-        let inner = (0..kx * ky)
-            .map(|lk| {
-                let (lc, lr) = (lk % kx, lk / kx);
-                let last = (lc + 1).min(kx - 1) + 1;
-                let right_end = lr * kx + last;
-                if lr + 1 < ky {
-                    let above = (lr + 1) * kx;
-                    [right_end, above + lc.saturating_sub(1), above + last].map(|k| k as u32)
-                } else {
-                    [right_end as u32, 0, 0]
-                }
-            })
-            .collect();
         Layout {
             grid,
             kx,
@@ -237,23 +222,20 @@ impl Layout {
             skin: 0.0,
             col_key,
             row_key,
-            inner,
+            inner: crate::detect::inner_reach(kx, ky),
             border: crate::detect::border_pairs(kx, ky),
         }
     }
 
-    /// The forward candidates inside its supercell of a disc in local cell `lk` (`lr kx + lc`):
-    /// keys `[e, lo, hi]`, relative to the supercell's first, such that they are the discs
-    /// after it up to the start of key `e` (the rest of its cell and the cell to its right),
-    /// and the discs from the start of key `lo` to the start of key `hi` (the up to three
-    /// cells of the row above; `lo = hi` in the top row). Keys run row by row inside a
-    /// supercell, so both are contiguous runs of sorted positions.
+    /// The cell pairs across the border towards forward direction `di`
+    /// ([`crate::detect::border_pairs`]).
     #[inline(always)]
     pub fn border(&self, di: usize) -> &[[u32; 2]] {
         &self.border[di]
     }
 
-    /// See [`Layout::inner_reach`].
+    /// The keys bounding the forward candidates of a disc in local cell `lk` inside its
+    /// supercell ([`crate::detect::inner_reach`]).
     #[inline(always)]
     pub fn inner_reach(&self, lk: usize) -> [u32; 3] {
         self.inner[lk]

@@ -9,7 +9,7 @@
 
 use super::step::{Lead, StepEnd};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver};
-use crate::binning::{self, Counting};
+use crate::binning;
 use crate::config::TeamPolicy;
 use crate::detect::detect;
 use crate::error::Result;
@@ -308,17 +308,8 @@ fn worker<R: Real>(
             w.ctl.max_speed.store(0.0, Relaxed);
         }
         let starts = |j: usize| shares.range(w.n, j).start;
-        let counting = if t == 1 {
-            Counting::Alone
-        } else if w.skin > 0.0 {
-            Counting::Atomic
-        } else {
-            Counting::Zoned {
-                // SAFETY: move phase.
-                zone: unsafe { binning::zone(w, starts, wid, t) },
-                block: wid,
-            }
-        };
+        // SAFETY: move phase.
+        let counting = unsafe { binning::counting(w, starts, wid, t, t == 1) };
         binning::move_step(w, src, ids.clone(), step, &counting);
         sync(&mut clock, Phase::Move);
         let sorted = binning::must_sort(w, step);

@@ -5,7 +5,7 @@
 
 use super::step::{Lead, StepEnd};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver};
-use crate::binning::{self, Counting};
+use crate::binning;
 use crate::detect::detect;
 use crate::error::{Error, Result};
 use crate::real::{Precision, Real};
@@ -138,19 +138,10 @@ pub fn step_on_pool<R: Real>(
     let (n, nkeys, sd) = (w.n, w.lay.keys(), w.lay.sdy);
     let src = w.set(order.moved());
     // The pinned engine's counting, by chunk (see `binning::Counting`).
-    let counting: Vec<Counting> = (0..chunks)
-        .map(|c| {
-            if threads == 1 {
-                Counting::Alone
-            } else if w.skin > 0.0 {
-                Counting::Atomic
-            } else {
-                Counting::Zoned {
-                    // SAFETY: before the move, as in it: `cell_key` is written in the gather.
-                    zone: unsafe { binning::zone(w, |j| block(n, chunks, j).start, c, chunks) },
-                    block: c,
-                }
-            }
+    let counting: Vec<_> = (0..chunks)
+        // SAFETY: before the move: `cell_key` is written in the gather.
+        .map(|c| unsafe {
+            binning::counting(w, |j| block(n, chunks, j).start, c, chunks, threads == 1)
         })
         .collect();
     (0..chunks).into_par_iter().for_each(|c| {
