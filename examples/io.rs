@@ -35,11 +35,15 @@ fn main() {
         format.push(t.elapsed().as_secs_f64() * 1e3);
     }
     let _ = std::fs::remove_file(&out);
+    let least = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
     println!(
-        "{n} discs: read {:.1} ms, write {:.1} ms, of which formatting {:.1} ms (medians of {reps}; written to {})",
-        median(read),
-        median(write),
-        median(format),
+        "{n} discs: read {:.1} ms, write {:.1} ms, of which formatting {:.1} ms (medians of {reps}; minima {:.1}, {:.1}, {:.1}; written to {})",
+        median(read.clone()),
+        median(write.clone()),
+        median(format.clone()),
+        least(&read),
+        least(&write),
+        least(&format),
         out.parent().map_or("?".into(), |p| p.display().to_string())
     );
 }

@@ -772,7 +772,16 @@ fn cmd_course(input: &str, threads: &str) -> Result<()> {
     let (mut scene, resume) = read_input(std::path::Path::new(input))?;
     let cfg = resume_config(a.config()?, resume)?;
     run::simulate(&mut scene, EngineKind::Pinned, &cfg, None, false)?;
-    say(crate::format::state_text(scene.steps, &scene))
+    // Printed piece by piece as the pieces are formatted; every piece ends a line, so the
+    // line-buffered stdout passes each on whole. A closed pipe is no error (see `say`).
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match crate::format::stream_state(scene.steps, &scene, |p| out.write_all(p)) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(Error::io(std::path::Path::new("<stdout>"), e))
+        }
+        _ => Ok(()),
+    }
 }
 
 /// Write text (a summary, a scene, the course form's state) on stdout. A closed pipe

@@ -10,209 +10,285 @@
 //! has a plain form, see [`plain_f64`]), so a file both accept gives the same scene (`tests`
 //! below and `tests/bounded_input.rs` compare the two on arbitrary inputs).
 
+use super::par;
 use super::read::{MAX_BLANK, MAX_LINE};
-use rayon::prelude::*;
 
 /// The bulk path takes a body of at most this many bytes per declared disc (a disc line of the
 /// course's files is 60-100 bytes), so memory stays proportional to N; a larger body goes to
 /// the line-by-line reader, which streams it.
 pub const BYTES_PER_DISC: u64 = 256;
 
-/// A disc line as parsed: its id and `x y vx vy`.
-type Disc = (u32, [f64; 4]);
+/// Bodies are read and parsed in blocks of this many bytes, each a task of [`par::map_with`]
+/// reading into its thread's buffer: a buffer that stays in the cache and is faulted in once
+/// per thread, where reading the whole body first faulted in a fresh page every 4 KiB.
+const BLOCK: usize = 1 << 18;
 
-/// Bodies smaller than this are parsed on the calling thread alone.
-const PARALLEL_FROM: usize = 1 << 18;
+/// Bodies smaller than this are parsed on the calling thread alone, in one block.
+const PARALLEL_FROM: usize = BLOCK;
 
-/// `len` bytes of `f` from byte `at`, read in parallel blocks (each worker faults in its own
-/// part of the buffer), or None if the file is shorter or longer than that now.
-pub fn read_at(f: &std::fs::File, at: u64, len: usize) -> Option<Vec<u8>> {
-    use std::os::unix::fs::FileExt as _;
-    // Zeroed by the allocator's fresh pages: nothing touches them before the reads do.
-    let mut bytes = vec![0u8; len];
-    let block = (len / (4 * rayon::current_num_threads())).max(1 << 20);
-    let ok = if len >= PARALLEL_FROM {
-        bytes
-            .par_chunks_mut(block)
-            .enumerate()
-            .all(|(k, part)| f.read_exact_at(part, at + (k * block) as u64).is_ok())
-    } else {
-        f.read_exact_at(&mut bytes, at).is_ok()
-    };
-    // A file that grew since its length was taken is left to the streaming reader.
-    let mut probe = [0u8; 1];
-    (ok && f.read_at(&mut probe, at + len as u64).ok()? == 0).then_some(bytes)
+/// Where a body's bytes are.
+pub enum Body<'a> {
+    /// `len` bytes of a file from byte `at`, read by positional reads.
+    File {
+        /// The open file.
+        file: &'a std::fs::File,
+        /// Where the body starts.
+        at: u64,
+        /// Its length when the reading began.
+        len: usize,
+    },
+    /// Already in memory.
+    Mem(&'a [u8]),
+}
+
+impl Body<'_> {
+    fn len(&self) -> usize {
+        match self {
+            Body::File { len, .. } => *len,
+            Body::Mem(b) => b.len(),
+        }
+    }
 }
 
 /// The discs of `body` (everything after the header) by id, as the columns `x y vx vy`, or
-/// None if the body is not the plain case (see the module documentation).
-pub fn discs(body: &[u8], n: usize) -> Option<[Vec<f64>; 4]> {
-    let chunks = split(body);
-    let parsed: Vec<Option<Vec<Disc>>> = if body.len() >= PARALLEL_FROM {
-        chunks.par_iter().map(|c| chunk(c)).collect()
+/// None if the body is not the plain case (see the module documentation), or if the file is
+/// now shorter or longer than `len`.
+pub fn discs(body: Body<'_>, n: usize) -> Option<[Vec<f64>; 4]> {
+    let block = if body.len() >= PARALLEL_FROM {
+        BLOCK
     } else {
-        chunks.iter().map(|c| chunk(c)).collect()
+        body.len()
     };
-    let parsed: Vec<Vec<Disc>> = parsed.into_iter().collect::<Option<_>>()?;
-    // What the file holds, not what its header claims, sizes the arrays: a header declaring
-    // two billion discs over one line must not allocate for them.
-    let lines: usize = parsed
-        .iter()
-        .map(|p| p.iter().filter(|d| d.0 != u32::MAX).count())
-        .sum();
-    if lines != n {
+    discs_in_blocks(body, n, block)
+}
+
+/// What one block held: its disc lines and blank lines, and where the first blank line and
+/// the last disc line start (offsets in the body).
+#[derive(Default)]
+struct Part {
+    discs: usize,
+    blank_bytes: usize,
+    first_blank: Option<usize>,
+    last_disc: Option<usize>,
+}
+
+/// The columns being filled, shared by the blocks' threads.
+struct Columns {
+    cols: [*mut f64; 4],
+    seen: Vec<std::sync::atomic::AtomicBool>,
+}
+
+// SAFETY: `put` writes a slot only after winning that id's `seen` flag, so every slot is
+// written by one thread at most (see `put`); the columns outlive the scoped threads.
+unsafe impl Sync for Columns {}
+
+impl Columns {
+    /// Store disc `id`; false if it is out of range or was stored already.
+    fn put(&self, id: u32, v: [f64; 4]) -> bool {
+        use std::sync::atomic::Ordering;
+        let id = id as usize;
+        if id >= self.seen.len() || self.seen[id].swap(true, Ordering::Relaxed) {
+            return false;
+        }
+        for (c, v) in self.cols.iter().zip(v) {
+            // SAFETY: `id < n`, the columns' length; the swap above handed this id to this
+            // thread alone, and the scope's join orders the write before the columns are read.
+            unsafe { *c.add(id) = v };
+        }
+        true
+    }
+}
+
+/// [`discs`] in blocks of `block` bytes (small ones in tests, to put block edges everywhere).
+fn discs_in_blocks(body: Body<'_>, n: usize, block: usize) -> Option<[Vec<f64>; 4]> {
+    let len = body.len();
+    // What the body holds, not what its header claims, bounds the arrays: a disc line takes
+    // at least 9 bytes, so a header declaring two billion discs over one line allocates
+    // nothing (the line-by-line reader then says what is wrong).
+    if n > len / 9 + 1 {
         return None;
     }
-    let mut out: [Vec<f64>; 4] = std::array::from_fn(|_| vec![f64::NAN; n]);
-    let mut seen = vec![false; n];
-    let mut count = 0usize;
-    let mut tail_blank = false;
-    for p in parsed {
-        // Only the body's last chunk may end in blank lines (the chunk reports them by an
-        // empty trailing entry: see `chunk`).
-        if tail_blank {
-            return None;
-        }
-        for (id, v) in p {
-            if id == u32::MAX {
-                tail_blank = true;
-                continue;
-            }
-            if tail_blank {
-                return None;
-            }
-            let id = id as usize;
-            if id >= n || std::mem::replace(&mut seen[id], true) {
-                return None;
-            }
-            for (col, v) in out.iter_mut().zip(v) {
-                col[id] = v;
-            }
-            count += 1;
-        }
-    }
-    (count == n).then_some(out)
-}
-
-/// `body` cut into chunks of whole lines, one per worker of the pool and then some.
-fn split(body: &[u8]) -> Vec<&[u8]> {
-    let parts = if body.len() >= PARALLEL_FROM {
-        4 * rayon::current_num_threads()
-    } else {
-        1
+    // Zeroed by the allocator's fresh pages, faulted in by the threads that fill them.
+    let mut out: [Vec<f64>; 4] = std::array::from_fn(|_| vec![0.0; n]);
+    let cols = Columns {
+        cols: out.each_mut().map(|c| c.as_mut_ptr()),
+        seen: (0..n).map(|_| Default::default()).collect(),
     };
-    let mut chunks = Vec::with_capacity(parts);
-    let mut start = 0;
-    for k in 1..=parts {
-        let mut end = body.len() * k / parts;
-        if k < parts {
-            // Extend to the end of the line the cut falls in.
-            while end < body.len() && body[end - 1] != b'\n' {
-                end += 1;
-            }
-        } else {
-            end = body.len();
-        }
-        if end > start {
-            chunks.push(&body[start..end]);
-            start = end;
+    let block = block.max(1);
+    let parts = par::map_with(
+        len.div_ceil(block).max(1),
+        Vec::new,
+        |buf: &mut Vec<u8>, k| {
+            let (a, b) = (k * block, ((k + 1) * block).min(len));
+            // The block's lines are those starting in a..b; the window adds the byte before (to
+            // tell whether a line starts at a) and room for the last line to end.
+            let w0 = a.saturating_sub(1);
+            let w1 = (b + MAX_LINE + 2).min(len);
+            let win = match &body {
+                Body::Mem(all) => &all[w0..w1],
+                Body::File { file, at, .. } => {
+                    use std::os::unix::fs::FileExt as _;
+                    buf.resize(w1 - w0, 0);
+                    file.read_exact_at(buf, at + w0 as u64).ok()?;
+                    &buf[..]
+                }
+            };
+            block_lines(win, w0, a, b, len, &cols)
+        },
+    );
+    if let Body::File { file, at, len } = body {
+        // A file that grew since its length was taken is left to the streaming reader.
+        use std::os::unix::fs::FileExt as _;
+        if file.read_at(&mut [0u8; 1], at + len as u64).ok()? != 0 {
+            return None;
         }
     }
-    chunks
+    let mut total = Part::default();
+    for p in parts {
+        let p = p?;
+        total.discs += p.discs;
+        total.blank_bytes += p.blank_bytes;
+        total.first_blank = total.first_blank.or(p.first_blank);
+        total.last_disc = p.last_disc.or(total.last_disc);
+    }
+    // Blank lines only after the last disc line, within the line-by-line reader's cap.
+    let blanks_last = match (total.first_blank, total.last_disc) {
+        (Some(blank), Some(disc)) => blank > disc,
+        _ => true,
+    };
+    // n distinct ids below n: every id once.
+    (total.discs == n && blanks_last && total.blank_bytes <= MAX_BLANK).then_some(out)
 }
 
-/// The disc lines of one chunk, in order. A run of blank lines is allowed only at the chunk's
-/// end and reported as one entry of id `u32::MAX`; None if the chunk is not the plain case.
+/// The lines starting in `a..b` of a body of `len` bytes, from `win`, the bytes from offset
+/// `w0` on (from `a - 1`, or 0, to at least the end of the last line or of the body), stored
+/// into `cols`; None if one is not the plain case.
+fn block_lines(
+    win: &[u8],
+    w0: usize,
+    a: usize,
+    b: usize,
+    len: usize,
+    cols: &Columns,
+) -> Option<Part> {
+    let mut part = Part::default();
+    let mut i = if a == 0 {
+        0
+    } else {
+        // The first line starting at or after a: after the first newline from a - 1 on.
+        match win.iter().position(|&c| c == b'\n') {
+            Some(nl) => nl + 1,
+            None => return Some(part),
+        }
+    };
+    while w0 + i < b {
+        let start = w0 + i;
+        let (line, next, terminated) = line(win, i)?;
+        // A line cut by the window's end is longer than the window allows for.
+        if !terminated && w0 + win.len() < len {
+            return None;
+        }
+        match line {
+            Line::Blank(bytes) => {
+                part.blank_bytes += bytes;
+                part.first_blank.get_or_insert(start);
+            }
+            Line::Disc(id, v) => {
+                if part.first_blank.is_some() || !cols.put(id, v) {
+                    return None;
+                }
+                part.discs += 1;
+                part.last_disc = Some(start);
+            }
+        }
+        i = next;
+    }
+    Some(part)
+}
+
+/// One line as parsed.
+enum Line {
+    /// No tokens: the bytes it counts against MAX_BLANK.
+    Blank(usize),
+    /// A disc line: its id and `x y vx vy`.
+    Disc(u32, [f64; 4]),
+}
+
+/// The line starting at `c[i]`, where the next one starts, and whether it ended in a newline;
+/// None if it is not the plain case.
 ///
-/// One pass over the bytes: each line is tokenised and its numbers parsed as the cursor goes,
-/// with the line-by-line reader's rules (tokens end at ASCII whitespace; a `\r` before the
-/// `\n` is dropped; a line of more than MAX_LINE bytes, or a blank run of more than
-/// MAX_BLANK bytes, is refused).
-fn chunk(c: &[u8]) -> Option<Vec<Disc>> {
-    let mut out = Vec::with_capacity(c.len() / 64 + 1);
-    let mut blank = false;
-    let mut blank_bytes = 0;
-    let mut i = 0;
-    while i < c.len() {
-        let start = i;
-        let mut vals = [0.0f64; 4];
-        let mut id = 0u32;
-        let mut toks = 0usize;
-        loop {
-            // Skip the whitespace before a token (or before the line's end).
-            while i < c.len() && c[i] != b'\n' && c[i].is_ascii_whitespace() {
-                i += 1;
-            }
-            if i == c.len() || c[i] == b'\n' {
-                break;
-            }
-            let t0 = i;
-            match toks {
-                0 => {
-                    while i < c.len() && c[i].is_ascii_digit() {
-                        id = id.wrapping_mul(10).wrapping_add((c[i] - b'0') as u32);
-                        i += 1;
-                    }
-                    if i == t0 || i - t0 > 9 {
-                        return None;
-                    }
-                }
-                1..=4 => {
-                    // The plain prefix is the value only if the token ends with it.
-                    let ends = |used: usize| c.get(t0 + used).is_none_or(u8::is_ascii_whitespace);
-                    let (v, used) = match plain_prefix(&c[i..]) {
-                        Some((v, used)) if ends(used) => (v, used),
-                        _ => {
-                            let len = c[t0..]
-                                .iter()
-                                .position(u8::is_ascii_whitespace)
-                                .unwrap_or(c.len() - t0);
-                            (parse_f64(&c[t0..t0 + len])?, len)
-                        }
-                    };
-                    if !v.is_finite() {
-                        return None;
-                    }
-                    vals[toks - 1] = v;
-                    i += used;
-                }
-                _ => return None,
-            }
-            // A token ends at whitespace or at the end of the input, nowhere else.
-            if i < c.len() && !c[i].is_ascii_whitespace() {
-                return None;
-            }
-            toks += 1;
+/// The line is tokenised and its numbers parsed as the cursor goes, with the line-by-line
+/// reader's rules (tokens end at ASCII whitespace; a `\r` before the `\n` is dropped; a line
+/// of more than MAX_LINE bytes, or a blank run of more than MAX_BLANK bytes, is refused).
+#[inline]
+fn line(c: &[u8], mut i: usize) -> Option<(Line, usize, bool)> {
+    let start = i;
+    let mut vals = [0.0f64; 4];
+    let mut id = 0u32;
+    let mut toks = 0usize;
+    loop {
+        // Skip the whitespace before a token (or before the line's end).
+        while i < c.len() && c[i] != b'\n' && c[i].is_ascii_whitespace() {
+            i += 1;
         }
-        let terminated = i < c.len();
-        let mut len = i - start;
-        // The line-by-line reader refuses a line over MAX_LINE bytes, `\r` included, and drops
-        // a `\r` only before a `\n`.
-        if len > MAX_LINE {
+        if i == c.len() || c[i] == b'\n' {
+            break;
+        }
+        let t0 = i;
+        match toks {
+            0 => {
+                while i < c.len() && c[i].is_ascii_digit() {
+                    id = id.wrapping_mul(10).wrapping_add((c[i] - b'0') as u32);
+                    i += 1;
+                }
+                if i == t0 || i - t0 > 9 {
+                    return None;
+                }
+            }
+            1..=4 => {
+                // The plain prefix is the value only if the token ends with it.
+                let ends = |used: usize| c.get(t0 + used).is_none_or(u8::is_ascii_whitespace);
+                let (v, used) = match plain_prefix(&c[i..]) {
+                    Some((v, used)) if ends(used) => (v, used),
+                    _ => {
+                        let len = c[t0..]
+                            .iter()
+                            .position(u8::is_ascii_whitespace)
+                            .unwrap_or(c.len() - t0);
+                        (parse_f64(&c[t0..t0 + len])?, len)
+                    }
+                };
+                if !v.is_finite() {
+                    return None;
+                }
+                vals[toks - 1] = v;
+                i += used;
+            }
+            _ => return None,
+        }
+        // A token ends at whitespace or at the end of the input, nowhere else.
+        if i < c.len() && !c[i].is_ascii_whitespace() {
             return None;
         }
-        if terminated && len > 0 && c[i - 1] == b'\r' {
-            len -= 1;
-        }
-        i += terminated as usize;
-        if toks == 0 {
-            // Counted as the line-by-line reader counts them, against the same cap.
-            blank_bytes += len + 1;
-            if blank_bytes > MAX_BLANK {
-                return None;
-            }
-            blank = true;
-            continue;
-        }
-        if blank || toks != 5 {
-            return None;
-        }
-        out.push((id, vals));
+        toks += 1;
     }
-    if blank {
-        out.push((u32::MAX, [0.0; 4]));
+    let terminated = i < c.len();
+    let mut len = i - start;
+    // The line-by-line reader refuses a line over MAX_LINE bytes, `\r` included, and drops
+    // a `\r` only before a `\n`.
+    if len > MAX_LINE {
+        return None;
     }
-    Some(out)
+    if terminated && len > 0 && c[i - 1] == b'\r' {
+        len -= 1;
+    }
+    let next = i + terminated as usize;
+    match toks {
+        // Counted as the line-by-line reader counts them, against the same cap.
+        0 => Some((Line::Blank(len + 1), next, terminated)),
+        5 => Some((Line::Disc(id, vals), next, terminated)),
+        _ => None,
+    }
 }
 
 /// A decimal token as `str::parse::<f64>` reads it (None where that fails): by
@@ -246,13 +322,154 @@ fn plain_prefix(t: &[u8]) -> Option<(f64, usize)> {
     if first != b'-' && !first.is_ascii_digit() {
         return None;
     }
+    // The form of the course's files, `-?D+.D+`, in words of eight bytes where the input
+    // has room for them; the prefix is the longest only if the token ends after it.
+    if t.len() >= WORDS_NEED
+        && let Some((v, used)) = decimal_in_words(t)
+        && !matches!(t[used], b'0'..=b'9' | b'.' | b'e' | b'E')
+    {
+        return Some((v, used));
+    }
     let (v, used) = fast_float2::parse_partial::<f64, _>(t).ok()?;
     (used > 0 && t[used - 1].is_ascii_digit()).then_some((v, used))
+}
+
+/// Bytes [`decimal_in_words`] reads: a sign, 8 bytes of integer digits, the point and three
+/// words of decimals, with room to spare.
+const WORDS_NEED: usize = 40;
+
+/// `10^k` for `k` in `0..20` (exact as floats too: below 2^53 times a power of two).
+const POW10: [u64; 20] = {
+    let mut t = [1u64; 20];
+    let mut k = 1;
+    while k < 20 {
+        t[k] = t[k - 1] * 10;
+        k += 1;
+    }
+    t
+};
+
+/// `b'0'` in every byte.
+const ZEROS: u64 = 0x3030_3030_3030_3030;
+
+/// Bit 7 of each byte of `d` (a word of text xor ZEROS) set from its first byte that is not
+/// a digit on; only the lowest mark is read, so carries into later bytes do not matter.
+#[inline(always)]
+fn not_digits(d: u64) -> u64 {
+    (d | d.wrapping_add(0x7676_7676_7676_7676)) & 0x8080_8080_8080_8080
+}
+
+/// The number the first `j` (0 to 8) digits of `d` write (first digit in the lowest byte).
+#[inline(always)]
+fn word_value(d: u64, j: usize) -> u64 {
+    // Shifted so the digits are the word's last; the bytes shifted in are zeros, leading.
+    let d = d.checked_shl(8 * (8 - j) as u32).unwrap_or(0);
+    let v = (d.wrapping_mul(10) + (d >> 8)) & 0x00ff_00ff_00ff_00ff;
+    let v = (v.wrapping_mul(100) + (v >> 16)) & 0x0000_ffff_0000_ffff;
+    (v.wrapping_mul(10_000) + (v >> 32)) & 0xffff_ffff
+}
+
+/// The value of `-?D+(.D+)?` at the start of `t` (at least WORDS_NEED bytes) and the bytes it
+/// took, reading digits eight at a time without a loop; None for another form, an integer
+/// part of eight digits or more, more than 19 digits, or a value [`exact_quotient`] cannot
+/// settle (the caller then asks `fast_float2`).
+#[inline(always)]
+fn decimal_in_words(t: &[u8]) -> Option<(f64, usize)> {
+    debug_assert!(t.len() >= WORDS_NEED);
+    let word = |at: usize| {
+        debug_assert!(at + 8 <= WORDS_NEED);
+        // SAFETY: `at + 8 <= 34 < WORDS_NEED <= t.len()` for every word read below (the
+        // integer word at 0 or 1, the decimals' at most at 9 + 16), and an unaligned read of
+        // initialised bytes is any u64.
+        u64::from_le(unsafe { t.as_ptr().add(at).cast::<u64>().read_unaligned() }) ^ ZEROS
+    };
+    let neg = (t[0] == b'-') as usize;
+    let int = word(neg);
+    let ni = (not_digits(int).trailing_zeros() / 8) as usize;
+    if ni == 0 || ni == 8 {
+        return None;
+    }
+    let whole = word_value(int, ni);
+    let (w, k, end) = if t[neg + ni] == b'.' {
+        let q = neg + ni + 1;
+        let (f1, f2, f3) = (word(q), word(q + 8), word(q + 16));
+        // Without branches: a word of digits only counts 8 and lets the next one count.
+        let count = |d: u64| (not_digits(d).trailing_zeros() / 8) as usize;
+        let (k1, k2, k3) = (count(f1), count(f2), count(f3));
+        let k = k1 + (k1 == 8) as usize * (k2 + (k2 == 8) as usize * k3);
+        if k == 0 || ni + k > 19 {
+            return None;
+        }
+        let (j1, j2, j3) = (k.min(8), k.saturating_sub(8).min(8), k.saturating_sub(16));
+        let frac =
+            (word_value(f1, j1) * POW10[j2] + word_value(f2, j2)) * POW10[j3] + word_value(f3, j3);
+        (whole * POW10[k] + frac, k, q + k)
+    } else {
+        (whole, 0, neg + ni)
+    };
+    let v = exact_quotient(w, k)?;
+    Some((if neg == 1 { -v } else { v }, end))
+}
+
+/// `w / 10^k` correctly rounded (half to even), or None where this cannot tell.
+///
+/// The quotient in floating point (two roundings) is within an ulp or so of the answer; the
+/// candidate `m 2^e` is then checked in 128-bit integers against the exact value: it is the
+/// answer when `w 10^-k` lies strictly between the midpoints `(m -+ 1/2) 2^e`, that is when
+/// `(2m - 1) 10^k < w 2^(1-e) < (2m + 1) 10^k`. Otherwise the neighbour is tried once. Values at or above 2^53, subnormal ones, powers of two
+/// (whose lower midpoint is nearer) and products past 128 bits are left to the caller.
+#[inline(always)]
+fn exact_quotient(w: u64, k: usize) -> Option<f64> {
+    if w == 0 {
+        return Some(0.0);
+    }
+    let mut bits = (w as f64 / POW10[k] as f64).to_bits();
+    let p = POW10[k] as u128;
+    for _ in 0..2 {
+        let biased = (bits >> 52) as i32;
+        let m = (bits & ((1u64 << 52) - 1)) | (1u64 << 52);
+        let e = biased - 1075;
+        if biased == 0 || e >= 0 || m == 1u64 << 52 {
+            return None;
+        }
+        let s = (1 - e) as u32;
+        if s >= w.leading_zeros() + 64 {
+            return None; // w 2^s would not fit in 128 bits
+        }
+        let a = (w as u128) << s;
+        let (lo, hi) = ((2 * m as u128 - 1) * p, (2 * m as u128 + 1) * p);
+        if a > hi {
+            bits += 1;
+        } else if a < lo {
+            bits -= 1;
+        } else if a == hi || a == lo {
+            // A midpoint takes 30 decimals or more below 10^7, so no token read here has
+            // one; left to the caller all the same.
+            return None;
+        } else {
+            return Some(f64::from_bits(bits));
+        }
+    }
+    None
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// [`discs`] of a body in memory, after checking that every block size gives the same.
+    fn discs(body: &[u8], n: usize) -> Option<[Vec<f64>; 4]> {
+        let whole = super::discs(Body::Mem(body), n);
+        for block in 1..=body.len() + 1 {
+            assert_eq!(
+                discs_in_blocks(Body::Mem(body), n, block),
+                whole,
+                "{:?} in blocks of {block}",
+                String::from_utf8_lossy(body)
+            );
+        }
+        whole
+    }
 
     #[test]
     fn plain_bodies_parse_and_odd_ones_are_refused() {
@@ -280,6 +497,8 @@ mod tests {
             b"0 1 2 inf 4\n1 1 2 3 4\n",          // not finite
             b"0 1 2 3 4\n1 1 2 3 \xff\n",         // not text
             b"5 1 2 3 4\n1 1 2 3 4\n",            // id out of range
+            b"\n0 1 2 3 4\n1 1 2 3 4\n",          // blank line first
+            b"0 1 2 3 4\n \n\n1 1 2 3 4",         // blank lines in the middle
         ] {
             assert_eq!(discs(odd, 2), None, "{:?}", String::from_utf8_lossy(odd));
         }
@@ -296,6 +515,13 @@ mod tests {
                 want.map(f64::to_bits),
                 "{t}: {got:?} against {want:?}"
             );
+            // Inside a body, with room for the word-wise reader: the token as a prefix.
+            let padded = format!("{t} 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19");
+            if let Some((v, used)) = plain_prefix(padded.as_bytes())
+                && used == t.len()
+            {
+                assert_eq!(Some(v.to_bits()), want.map(f64::to_bits), "{t} in a body");
+            }
         };
         // The course's numbers take the plain path (else it would be no faster).
         for t in [
@@ -308,6 +534,7 @@ mod tests {
             assert_eq!(plain_f64(t.as_bytes()), Some(t.parse().unwrap()), "{t}");
         }
         let mut plain = 0;
+        let mut words = 0;
         for t in [
             "0",
             "-0",
@@ -375,6 +602,8 @@ mod tests {
             }
             same(&format!("{x}"));
             plain += (i % 4 != 0 && plain_f64(format!("{x}").as_bytes()).is_some()) as u32;
+            let long = format!("{x} and more than forty bytes after it, for the words");
+            words += (i % 4 != 0 && decimal_in_words(long.as_bytes()).is_some()) as u32;
             if i % 8 < 2 {
                 same(&format!("{x:.8}"));
                 same(&format!("{x:.3}"));
@@ -385,10 +614,15 @@ mod tests {
             plain > 1_400_000,
             "only {plain} of 1500000 took the plain path"
         );
+        // And most of them the word-wise one, which the checks above then covered.
+        assert!(
+            words > 1_000_000,
+            "only {words} of 1500000 took the word-wise path"
+        );
     }
 
     #[test]
-    fn chunks_cut_at_line_ends_whatever_the_size() {
+    fn blocks_cut_anywhere_in_memory_and_in_a_file() {
         let mut body = Vec::new();
         let n = 40_000;
         for id in (0..n).rev() {
@@ -396,17 +630,50 @@ mod tests {
                 format!("{id} {}.25 {} -{}e-3 0.5\n", id, id * 3, id).as_bytes(),
             );
         }
-        assert!(body.len() >= PARALLEL_FROM);
-        let [x, y, vx, vy] = discs(&body, n).expect("plain");
-        for id in 0..n {
-            let want: f64 = format!("-{id}e-3").parse().unwrap();
-            assert_eq!(
-                [x[id], y[id], vx[id], vy[id]],
-                [id as f64 + 0.25, (id * 3) as f64, want, 0.5]
-            );
+        body.extend_from_slice(b"\n \r\n");
+        assert!(body.len() >= 2 * PARALLEL_FROM);
+        let path = std::env::temp_dir().join(format!("collide-bulk-{}.in", std::process::id()));
+        std::fs::write(&path, [&b"head\n"[..], &body].concat()).unwrap();
+        let file = std::fs::File::open(&path).unwrap();
+        let at = 5;
+        for block in [1000, 4099, 65_536, BLOCK, body.len()] {
+            for got in [
+                discs_in_blocks(Body::Mem(&body), n, block),
+                discs_in_blocks(
+                    Body::File {
+                        file: &file,
+                        at,
+                        len: body.len(),
+                    },
+                    n,
+                    block,
+                ),
+            ] {
+                let [x, y, vx, vy] = got.expect("plain");
+                for id in 0..n {
+                    let want: f64 = format!("-{id}e-3").parse().unwrap();
+                    assert_eq!(
+                        [x[id], y[id], vx[id], vy[id]],
+                        [id as f64 + 0.25, (id * 3) as f64, want, 0.5]
+                    );
+                }
+            }
+            // A file shorter or longer than its length as taken goes to the line reader.
+            for len in [body.len() - 1, body.len() + 1] {
+                assert_eq!(
+                    discs_in_blocks(
+                        Body::File {
+                            file: &file,
+                            at,
+                            len
+                        },
+                        n,
+                        block
+                    ),
+                    None
+                );
+            }
         }
-        for part in split(&body) {
-            assert_eq!(part.last(), Some(&b'\n'));
-        }
+        let _ = std::fs::remove_file(&path);
     }
 }

@@ -2,6 +2,7 @@
 
 mod bulk;
 pub mod checkpoint;
+mod par;
 mod read;
 mod write;
 
@@ -11,5 +12,5 @@ pub use read::{
 };
 pub use write::{
     AtomicFile, TraceFormat, TraceWriter, format_disc_line, npy_header, push_fixed8,
-    remove_pending, state_text, write_state,
+    remove_pending, state_text, stream_state, write_state,
 };

@@ -216,7 +216,12 @@ fn parse_lines<B: std::io::BufRead>(lines: &mut Lines<B>) -> Result<Scene> {
 fn bulk_body(f: &std::fs::File, h: &Header, at: u64, size: u64) -> Option<Scene> {
     // Checked before anything is allocated: memory follows the discs declared.
     let len = size.checked_sub(at).filter(|&len| len <= body_limit(h))?;
-    bulk_slice(&super::bulk::read_at(f, at, len as usize)?, h)
+    let body = super::bulk::Body::File {
+        file: f,
+        at,
+        len: len as usize,
+    };
+    bulk_scene(super::bulk::discs(body, h.n)?, h)
 }
 
 /// The most bytes the bulk path takes for the body of a scene with this header.
@@ -229,7 +234,11 @@ fn bulk_slice(body: &[u8], h: &Header) -> Option<Scene> {
     if body.len() as u64 > body_limit(h) {
         return None;
     }
-    let [x, y, vx, vy] = super::bulk::discs(body, h.n)?;
+    bulk_scene(super::bulk::discs(super::bulk::Body::Mem(body), h.n)?, h)
+}
+
+/// The scene of a header and the columns of its body.
+fn bulk_scene([x, y, vx, vy]: [Vec<f64>; 4], h: &Header) -> Option<Scene> {
     let mut scene = Scene::new(h.l as f64, h.r as f64, h.s as u64);
     (scene.x, scene.y, scene.vx, scene.vy) = (x, y, vx, vy);
     Some(scene)

@@ -52,11 +52,50 @@ unsafe fn append_with(out: &mut Vec<u8>, most: usize, write: impl FnOnce(*mut u8
     }
 }
 
-/// `v` in units of 1e-8, rounded half to even, and its sign: `v = m 2^e` exactly, so
-/// `v 10^8 = m 10^8 2^e` is a 128-bit product shifted right by `-e`, and the bits shifted out
-/// decide the rounding. Finite `|v| < 2^36` only (None otherwise).
+/// `v` in units of 1e-8, rounded half to even, and its sign. Finite `|v| < 2^36` only (None
+/// otherwise).
 #[inline]
 fn fixed8_units(v: f64) -> Option<(bool, u64)> {
+    let a = v.abs();
+    if a < SMALL {
+        Some((v.is_sign_negative(), small_units(a)))
+    } else {
+        wide_units(v)
+    }
+}
+
+/// Below this, `v 10^8` is below 2^52 and [`small_units`] applies.
+const SMALL: f64 = 4.5e7;
+
+/// [`fixed8_units`] of `0 <= a < SMALL`, in floating point, exactly: a third of the
+/// instructions of the 128-bit path, which this machine's formatting of a state was spending
+/// 650 instructions a line on.
+///
+/// `a 10^8` is the sum of two exact products: `a`'s top 26 significant bits times 10^8
+/// (whose 19 significant bits make 45 at most) and the remaining 27 bits times 10^8. Their
+/// rounded sum `p` and its error `e` (Fast2Sum: the first term is the larger) are then
+/// exactly `a 10^8 = p + e` with `|e|` at most half an ulp of `p`. Adding and taking away 2^52
+/// rounds `p` to the nearest integer `n`, half to even; `p - n` is exact. The exact value
+/// rounds to `n` unless `p` sits on a half, where the sign of `e` (below the half's ulp)
+/// decides, and a zero `e` is a true tie, which `n`, even, already settled.
+#[inline(always)]
+fn small_units(a: f64) -> u64 {
+    const SCALE: f64 = 1e8;
+    const TWO52: f64 = 4_503_599_627_370_496.0;
+    let hi = f64::from_bits(a.to_bits() & !((1u64 << 27) - 1));
+    let (x, y) = (hi * SCALE, (a - hi) * SCALE);
+    let p = x + y;
+    let e = y - (p - x);
+    let n = (p + TWO52) - TWO52;
+    let t = p - n;
+    // Through i64, one instruction: `n` is below 2^52.
+    n as i64 as u64 + (t == 0.5 && e > 0.0) as u64 - (t == -0.5 && e < 0.0) as u64
+}
+
+/// [`fixed8_units`] in integers, for any finite `|v| < 2^36`: `v = m 2^e` exactly, so
+/// `v 10^8 = m 10^8 2^e` is a 128-bit product shifted right by `-e`, and the bits shifted out
+/// decide the rounding.
+fn wide_units(v: f64) -> Option<(bool, u64)> {
     const SCALE: u128 = 100_000_000;
     let bits = v.to_bits();
     let neg = bits >> 63 == 1;
@@ -106,6 +145,9 @@ fn push_u64(out: &mut Vec<u8>, v: u64) {
 /// 11 integer digits (below 2^36), a point and 8 decimals, five spaces and the newline.
 const FAST_LINE: usize = 2 * 20 + 4 * 21 + 6;
 
+/// Bytes a fast writer may store past the digits it counts (see [`put_int_at`]).
+const SPARE: usize = 9;
+
 /// Write the two digits of `d` (below 100) at `p`.
 ///
 /// # Safety
@@ -140,26 +182,58 @@ unsafe fn put_u64_at(p: *mut u8, mut v: u64) -> usize {
     n
 }
 
+/// The 8 decimal digits of `v` (below 10^8, with leading zeros) as the ASCII bytes of a
+/// little-endian word, the first digit in the lowest byte: eight digits in a few multiplies,
+/// without a loop or a table.
+#[inline(always)]
+fn ascii8(v: u64) -> u64 {
+    // Each step splits every lane in two, the high part first: lanes of 32 bits hold 4
+    // digits, then 16 bits hold 2, then 8 bits hold 1. The quotients come from multiplying
+    // by a rounded reciprocal, exact over each lane's range (n < 10^4: n * 5243 >> 19 is
+    // n / 100; m < 100: m * 103 >> 10 is m / 10), and no lane's product reaches the next lane.
+    let x = (v / 10_000) | ((v % 10_000) << 32);
+    let q = ((x * 5243) >> 19) & 0x0000_007f_0000_007f;
+    let y = q | ((x - 100 * q) << 16);
+    let t = ((y * 103) >> 10) & 0x000f_000f_000f_000f;
+    let z = t | ((y - 10 * t) << 8);
+    z + 0x3030_3030_3030_3030
+}
+
+/// Write the decimal digits of `v` at `p`, writing 8 bytes whatever the length when `v` is
+/// below 10^8; how many digits.
+///
+/// # Safety
+/// `p..p + 20` must be writable.
+#[inline(always)]
+unsafe fn put_int_at(p: *mut u8, v: u64) -> usize {
+    if v >= 100_000_000 {
+        // SAFETY: at most 20 digits, inside the contract.
+        return unsafe { put_u64_at(p, v) };
+    }
+    let a = ascii8(v);
+    // The leading zeros are the low bytes equal to b'0'; one digit stays for a zero.
+    let lead = (((a ^ 0x3030_3030_3030_3030).trailing_zeros() / 8) as usize).min(7);
+    // SAFETY: 8 bytes at `p`, inside the contract; unaligned store.
+    unsafe { (p as *mut u64).write_unaligned((a >> (8 * lead)).to_le()) };
+    8 - lead
+}
+
 /// Write `q` units of 1e-8 (negative if `neg` and not zero) at `p`; how many bytes.
 ///
 /// # Safety
-/// The bytes it writes, `p..p + n` for the `n` it returns (a sign, the integer digits, the
-/// point and 8 decimals: 30 at most, 21 below 2^36), must be writable.
+/// `p..p + 30` must be writable (a sign, up to 20 integer digits, the point and 8 decimals;
+/// [`put_int_at`] may write 8 bytes for fewer digits, which the point and decimals then
+/// overwrite).
 #[inline(always)]
 unsafe fn put_fixed8_at(p: *mut u8, neg: bool, q: u64) -> usize {
     let sign = (neg && q != 0) as usize;
-    let dec = q % 100_000_000;
-    let (hi, lo) = (dec / 10_000, dec % 10_000);
     // SAFETY: the sign's byte is rewritten by the first digit when there is no sign; every
-    // write is inside the `n` bytes returned (the contract).
+    // write is inside `p..p + 30` (the contract).
     unsafe {
         *p = b'-';
-        let at = sign + put_u64_at(p.add(sign), q / 100_000_000);
+        let at = sign + put_int_at(p.add(sign), q / 100_000_000);
         *p.add(at) = b'.';
-        put_pair_at(p.add(at + 1), hi / 100);
-        put_pair_at(p.add(at + 3), hi % 100);
-        put_pair_at(p.add(at + 5), lo / 100);
-        put_pair_at(p.add(at + 7), lo % 100);
+        (p.add(at + 1) as *mut u64).write_unaligned(ascii8(q % 100_000_000).to_le());
         at + 9
     }
 }
@@ -178,12 +252,13 @@ pub fn format_disc_line(out: &mut Vec<u8>, step: u64, id: usize, x: f64, y: f64,
     };
     // SAFETY: a line of two integers (20 bytes each at most) and four values below 2^36 (a
     // sign, 11 digits, the point and 8 decimals: 21 bytes each) with six separators fits in
-    // FAST_LINE, and `put_*_at` write only the bytes they count.
+    // FAST_LINE, and the last writer may write up to 9 bytes past its own digits (an integer
+    // below 10^8 as 8 bytes, `put_fixed8_at`'s spare room), which SPARE covers.
     unsafe {
-        append_with(out, FAST_LINE, |p| {
-            let mut at = put_u64_at(p, step);
+        append_with(out, FAST_LINE + SPARE, |p| {
+            let mut at = put_int_at(p, step);
             *p.add(at) = b' ';
-            at += 1 + put_u64_at(p.add(at + 1), id as u64);
+            at += 1 + put_int_at(p.add(at + 1), id as u64);
             for (neg, q) in [a, b, c, d] {
                 *p.add(at) = b' ';
                 at += 1 + put_fixed8_at(p.add(at + 1), neg, q);
@@ -244,19 +319,26 @@ fn state_parts(step: u64, s: &Scene) -> Vec<Vec<u8>> {
 /// [`state_parts`] into `parts`, reusing their buffers: a trace writes 6 MB a step on 100k
 /// discs, and fresh buffers each step cost as many page faults again.
 fn fill_parts(parts: &mut Vec<Vec<u8>>, step: u64, s: &Scene) {
-    use rayon::prelude::*;
     let chunks = s.n().div_ceil(CHUNK);
     parts.resize_with(chunks, || Vec::with_capacity(64 * CHUNK));
-    let chunk = |(c, out): (usize, &mut Vec<u8>)| {
+    let chunk = |c: usize, out: &mut Vec<u8>| {
         out.clear();
-        for i in c * CHUNK..((c + 1) * CHUNK).min(s.n()) {
-            format_disc_line(out, step, i, s.x[i], s.y[i], s.vx[i], s.vy[i]);
-        }
+        format_chunk(out, c, step, s);
     };
     if chunks <= 1 {
-        parts.iter_mut().enumerate().for_each(chunk);
+        parts
+            .iter_mut()
+            .enumerate()
+            .for_each(|(c, out)| chunk(c, out));
     } else {
-        parts.par_iter_mut().enumerate().for_each(chunk);
+        super::par::map_mut(parts, chunk);
+    }
+}
+
+/// Append the lines of chunk `c` (discs `c CHUNK` on) of `s` after `step` to `out`.
+fn format_chunk(out: &mut Vec<u8>, c: usize, step: u64, s: &Scene) {
+    for i in c * CHUNK..((c + 1) * CHUNK).min(s.n()) {
+        format_disc_line(out, step, i, s.x[i], s.y[i], s.vx[i], s.vy[i]);
     }
 }
 
@@ -290,7 +372,14 @@ pub struct AtomicFile {
     target: PathBuf,
     tmp: PathBuf,
     out: Option<BufWriter<File>>,
+    /// Bytes appended so far, and the first of them not yet handed to the disk.
+    written: u64,
+    handed: u64,
 }
+
+/// Written bytes are handed to the disk in runs of at least this many (see
+/// [`AtomicFile::write_all`]).
+const HAND_EVERY: u64 = 1 << 20;
 
 impl AtomicFile {
     /// Create the temporary file beside `target`.
@@ -309,13 +398,27 @@ impl AtomicFile {
             tmp,
             // Small, so that a writer's large pieces (chunks of a state) bypass it uncopied.
             out: Some(BufWriter::with_capacity(1 << 16, f)),
+            written: 0,
+            handed: 0,
         })
     }
 
-    /// Append bytes.
+    /// Append bytes. Every HAND_EVERY bytes, the ones written so far are handed to the disk
+    /// (Linux's `sync_file_range` with `SYNC_FILE_RANGE_WRITE`, which starts the writing and
+    /// does not wait for it), so the sync at [`AtomicFile::commit`] waits for the last run
+    /// only: on a disk of about 300 MB/s, an fsync after 6 MB took 15 ms.
     pub fn write_all(&mut self, bytes: &[u8]) -> Result<()> {
         let out = self.out.as_mut().expect("not yet committed");
-        out.write_all(bytes).map_err(|e| Error::io(&self.target, e))
+        out.write_all(bytes)
+            .map_err(|e| Error::io(&self.target, e))?;
+        self.written += bytes.len() as u64;
+        if self.written - self.handed >= HAND_EVERY {
+            // What the buffer holds is not in the file yet.
+            let held = out.buffer().len() as u64;
+            hand_to_disk(out.get_ref(), self.handed, self.written - held);
+            self.handed = self.written - held;
+        }
+        Ok(())
     }
 
     /// Flush, sync and rename over the target.
@@ -344,13 +447,53 @@ impl Drop for AtomicFile {
     }
 }
 
+/// Start the disk writing bytes `from..to` of `f`, without waiting for it. A hint only: where
+/// it fails or the system has no such call, the sync at the end writes them as before.
+fn hand_to_disk(f: &File, from: u64, to: u64) {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::fd::AsRawFd as _;
+        // SAFETY: a system call on an open descriptor that `f` owns for the call's length;
+        // it reads no memory of ours.
+        unsafe {
+            libc::sync_file_range(
+                f.as_raw_fd(),
+                from as libc::off64_t,
+                (to - from) as libc::off64_t,
+                libc::SYNC_FILE_RANGE_WRITE,
+            )
+        };
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = (f, from, to);
+}
+
 /// Write the final state (`step` = S) to `path`, atomically.
 pub fn write_state(path: &Path, step: u64, s: &Scene) -> Result<()> {
     let mut f = AtomicFile::create(path)?;
-    for p in state_parts(step, s) {
-        f.write_all(&p)?;
-    }
+    // Handed to the disk as it goes (`AtomicFile::write_all`), so the formatting, the copy
+    // into the page cache and the disk's writing overlap instead of following one another.
+    stream_state(step, s, |part| f.write_all(part))?;
     f.commit()
+}
+
+/// The text of `s` after `step` (as [`state_text`]) passed to `sink` piece by piece, in
+/// order: the pieces are formatted in parallel and each is passed on as soon as it and those
+/// before it are done, so the writing overlaps the formatting. Stops at `sink`'s first error.
+pub fn stream_state<E>(
+    step: u64,
+    s: &Scene,
+    mut sink: impl FnMut(&[u8]) -> std::result::Result<(), E>,
+) -> std::result::Result<(), E> {
+    super::par::for_each_in_order(
+        s.n().div_ceil(CHUNK),
+        |c| {
+            let mut out = Vec::with_capacity(64 * CHUNK);
+            format_chunk(&mut out, c, step, s);
+            out
+        },
+        |part| sink(&part),
+    )
 }
 
 /// The layout of a trace file, chosen by its extension.
@@ -513,8 +656,10 @@ mod tests {
             -5e-9,
             4.999999999e-9,
         ];
-        for k in 0..4096u32 {
-            let x = k as f64 / 512.0;
+        // Halves of 1e-8 (k / 512 for odd k are ties), near zero and near the bound of the
+        // floating-point path.
+        for k in 0..8192u32 {
+            let x = k as f64 / 512.0 + if k < 4096 { 0.0 } else { SMALL - 8.0 };
             cases.extend([
                 x,
                 -x,
@@ -530,6 +675,9 @@ mod tests {
             cases.extend([10f64.powi(e), -10f64.powi(e), 0.123456785 * 10f64.powi(e)]);
         }
         cases.extend([
+            SMALL,
+            f64::from_bits(SMALL.to_bits() - 1),
+            -f64::from_bits(SMALL.to_bits() - 1),
             68719476735.99999,
             68719476736.0,
             -68719476736.0,
@@ -620,9 +768,17 @@ mod tests {
                     _ => -((r >> 11) as f64) / 1e12,
                 };
             }
-            let (step, id) = match k % 3 {
+            let (step, id) = match k % 4 {
                 0 => (next() % 1000, (next() % 10_000_000) as usize),
                 1 => (u64::MAX - next() % 7, usize::MAX),
+                // Either side of 10^8, where integers leave the eight-digit word.
+                2 => {
+                    let edge = [0, 9, 10, 99_999_999, 100_000_000, 100_000_001];
+                    (
+                        edge[k as usize / 4 % 6],
+                        edge[(k as usize / 24) % 6] as usize,
+                    )
+                }
                 _ => (k, k as usize),
             };
             b.clear();
@@ -635,6 +791,22 @@ mod tests {
                 f8(v[3])
             );
             assert_eq!(String::from_utf8_lossy(&b), want);
+        }
+    }
+
+    /// Every word of eight digits against the digits taken one by one.
+    #[test]
+    fn eight_digits_in_a_word_for_every_value() {
+        for v in 0..100_000_000u64 {
+            let mut want = 0u64;
+            let mut r = v;
+            for k in (0..8).rev() {
+                want |= (b'0' as u64 + r % 10) << (8 * k);
+                r /= 10;
+            }
+            if ascii8(v) != want {
+                panic!("{v}: {:x} against {want:x}", ascii8(v));
+            }
         }
     }
 
