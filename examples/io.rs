@@ -31,7 +31,12 @@ fn main() {
         collide::format::write_state(&out, scene.steps, &scene).expect("write the state");
         write.push(t.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
-        std::hint::black_box(collide::format::state_text(scene.steps, &scene));
+        let mut bytes = 0;
+        let _ = collide::format::stream_state(scene.steps, &scene, |p| {
+            bytes += std::hint::black_box(p).len();
+            Ok::<(), ()>(())
+        });
+        std::hint::black_box(bytes);
         format.push(t.elapsed().as_secs_f64() * 1e3);
     }
     let _ = std::fs::remove_file(&out);

@@ -101,8 +101,7 @@ pub fn for_each_in_order<T: Send, E>(
                 crate::team::unpin_current();
                 loop {
                     let k = next.fetch_add(1, Ordering::Relaxed);
-                    if k >= tasks || stop.load(Ordering::Relaxed) || tx.send((k, f(k))).is_err()
-                    {
+                    if k >= tasks || stop.load(Ordering::Relaxed) || tx.send((k, f(k))).is_err() {
                         return;
                     }
                 }
@@ -168,7 +167,9 @@ mod tests {
             &[first, first],
             |_| {
                 let lead = core_affinity::get_core_ids().unwrap_or_default().len();
-                let helpers = map(4, |_| core_affinity::get_core_ids().unwrap_or_default().len());
+                let helpers = map(4, |_| {
+                    core_affinity::get_core_ids().unwrap_or_default().len()
+                });
                 (lead, helpers, workers(4))
             },
             |_, _| (0, Vec::new(), 0),

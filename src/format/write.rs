@@ -485,14 +485,22 @@ pub fn stream_state<E>(
     s: &Scene,
     mut sink: impl FnMut(&[u8]) -> std::result::Result<(), E>,
 ) -> std::result::Result<(), E> {
+    // Buffers go back to the helpers once written: a few of them, warm in the cache, instead
+    // of 6 MB of fresh pages for 100 000 discs.
+    let free = crossbeam::queue::SegQueue::new();
     super::par::for_each_in_order(
         s.n().div_ceil(CHUNK),
         |c| {
-            let mut out = Vec::with_capacity(64 * CHUNK);
+            let mut out = free.pop().unwrap_or_else(|| Vec::with_capacity(64 * CHUNK));
+            out.clear();
             format_chunk(&mut out, c, step, s);
             out
         },
-        |part| sink(&part),
+        |part| {
+            let done = sink(&part);
+            free.push(part);
+            done
+        },
     )
 }
 
@@ -792,6 +800,42 @@ mod tests {
             );
             assert_eq!(String::from_utf8_lossy(&b), want);
         }
+    }
+
+    /// A state of many chunks, streamed and written to a file, is its lines in id order.
+    #[test]
+    fn a_state_of_many_chunks_streams_and_writes_in_order() {
+        let n = 5 * CHUNK + 17;
+        let mut s = Scene::new(1e6, 1.0, 9);
+        for i in 0..n {
+            let f = i as f64;
+            s.x.push(f * 1.5 + 0.123456785);
+            s.y.push(1e6 - f);
+            s.vx.push(-f / 7.0);
+            s.vy.push(f.sin());
+        }
+        let mut want = Vec::new();
+        for i in 0..n {
+            format_disc_line(&mut want, 9, i, s.x[i], s.y[i], s.vx[i], s.vy[i]);
+        }
+        let mut got = Vec::new();
+        let mut pieces = 0;
+        stream_state(9, &s, |p| {
+            pieces += 1;
+            got.extend_from_slice(p);
+            Ok::<(), ()>(())
+        })
+        .unwrap();
+        assert_eq!(pieces, n.div_ceil(CHUNK));
+        assert!(got == want, "streamed text differs");
+        assert!(state_text(9, &s) == want, "state_text differs");
+        let path = std::env::temp_dir().join(format!("collide-state-{}.txt", std::process::id()));
+        write_state(&path, 9, &s).unwrap();
+        assert!(
+            std::fs::read(&path).unwrap() == want,
+            "written file differs"
+        );
+        let _ = std::fs::remove_file(&path);
     }
 
     /// Every word of eight digits against the digits taken one by one.
