@@ -17,12 +17,8 @@ fn workers(tasks: usize) -> usize {
     crate::team::usable_cpus().min(tasks).max(1)
 }
 
-/// `f(k)` for every `k` in `0..tasks`, in order of `k`, computed on up to one thread per core.
-pub fn map<T: Send>(tasks: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
-    map_with(tasks, || (), |(), k| f(k))
-}
-
-/// [`map`] with a state per thread, made by `init` on the thread that uses it: scratch space
+/// `f(state, k)` for every `k` in `0..tasks`, in order of `k`, computed on up to one thread
+/// per core, with a state per thread made by `init` on the thread that uses it: scratch space
 /// a thread reuses from task to task instead of faulting in fresh pages for each.
 pub fn map_with<S, T: Send>(
     tasks: usize,
@@ -131,28 +127,13 @@ pub fn for_each_in_order<T: Send, E>(
     })
 }
 
-/// `f(k, &mut items[k])` for every item, in parallel as [`map`]; the results in order.
-pub fn map_mut<T: Send, R: Send>(items: &mut [T], f: impl Fn(usize, &mut T) -> R + Sync) -> Vec<R> {
-    /// The items' base, shared by the workers.
-    struct Base<T>(*mut T);
-    // SAFETY: the pointer is used only to reach items handed out one each (below), and the
-    // items are `Send`.
-    unsafe impl<T: Send> Sync for Base<T> {}
-    let base = Base(items.as_mut_ptr());
-    let len = items.len();
-    let base = &base;
-    map(len, move |k| {
-        // SAFETY: `map` calls this closure exactly once for each `k` in `0..len` (the shared
-        // counter's `fetch_add` hands each index to one worker), so no two threads hold the
-        // same item; `items` is borrowed mutably for the whole call, so nothing else does.
-        let item = unsafe { &mut *base.0.add(k) };
-        f(k, item)
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn map<T: Send>(tasks: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+        map_with(tasks, || (), |(), k| f(k))
+    }
 
     /// Helpers started by a pinned worker (the trace's, by the lead) may run on every CPU the
     /// process may use, not on the worker's one core.
@@ -191,13 +172,6 @@ mod tests {
             });
             assert_eq!(got, (0..tasks).map(|k| k * k).collect::<Vec<_>>());
             assert_eq!(runs.into_inner(), tasks);
-            let mut items: Vec<usize> = (0..tasks).collect();
-            let sums = map_mut(&mut items, |k, v| {
-                *v += 10 * k;
-                *v
-            });
-            assert_eq!(items, (0..tasks).map(|k| 11 * k).collect::<Vec<_>>());
-            assert_eq!(sums, items);
             let mut seen = Vec::new();
             let done: Result<(), ()> = for_each_in_order(
                 tasks,

@@ -297,44 +297,6 @@ fn format_disc_line_slow(
 /// Discs formatted per task when a state is formatted in parallel.
 const CHUNK: usize = 8192;
 
-/// The text of `s` after `step`, its lines in id order. Large states are formatted in chunks
-/// on the rayon pool (each chunk's bytes depend on its discs alone, so the text is the same),
-/// so writing a state or a trace step costs a fraction of the engine's step.
-fn append_state(buf: &mut Vec<u8>, step: u64, s: &Scene) {
-    let parts = state_parts(step, s);
-    buf.reserve(parts.iter().map(Vec::len).sum());
-    for p in &parts {
-        buf.extend_from_slice(p);
-    }
-}
-
-/// The text of `s` after `step` in consecutive pieces (one per chunk of discs), for writers
-/// that can pass them on without joining them first.
-fn state_parts(step: u64, s: &Scene) -> Vec<Vec<u8>> {
-    let mut parts = Vec::new();
-    fill_parts(&mut parts, step, s);
-    parts
-}
-
-/// [`state_parts`] into `parts`, reusing their buffers: a trace writes 6 MB a step on 100k
-/// discs, and fresh buffers each step cost as many page faults again.
-fn fill_parts(parts: &mut Vec<Vec<u8>>, step: u64, s: &Scene) {
-    let chunks = s.n().div_ceil(CHUNK);
-    parts.resize_with(chunks, || Vec::with_capacity(64 * CHUNK));
-    let chunk = |c: usize, out: &mut Vec<u8>| {
-        out.clear();
-        format_chunk(out, c, step, s);
-    };
-    if chunks <= 1 {
-        parts
-            .iter_mut()
-            .enumerate()
-            .for_each(|(c, out)| chunk(c, out));
-    } else {
-        super::par::map_mut(parts, chunk);
-    }
-}
-
 /// Append the lines of chunk `c` (discs `c CHUNK` on) of `s` after `step` to `out`.
 fn format_chunk(out: &mut Vec<u8>, c: usize, step: u64, s: &Scene) {
     for i in c * CHUNK..((c + 1) * CHUNK).min(s.n()) {
@@ -345,7 +307,11 @@ fn format_chunk(out: &mut Vec<u8>, c: usize, step: u64, s: &Scene) {
 /// The output text of `s` after `step` (`step i x y vx vy`, one line per disc, in id order).
 pub fn state_text(step: u64, s: &Scene) -> Vec<u8> {
     let mut buf = Vec::with_capacity(s.n() * 64);
-    append_state(&mut buf, step, s);
+    stream_state(step, s, |p| {
+        buf.extend_from_slice(p);
+        Ok::<(), std::convert::Infallible>(())
+    })
+    .unwrap_or_else(|e| match e {});
     buf
 }
 
@@ -483,11 +449,22 @@ pub fn write_state(path: &Path, step: u64, s: &Scene) -> Result<()> {
 pub fn stream_state<E>(
     step: u64,
     s: &Scene,
+    sink: impl FnMut(&[u8]) -> std::result::Result<(), E>,
+) -> std::result::Result<(), E> {
+    stream_state_in(&Pieces::new(), step, s, sink)
+}
+
+/// Spare buffers for the pieces of a state: a few of them, warm in the cache, instead of 6 MB
+/// of fresh pages for 100 000 discs (a trace keeps them from step to step).
+type Pieces = crossbeam::queue::SegQueue<Vec<u8>>;
+
+/// [`stream_state`] with its pieces' buffers taken from and given back to `free`.
+fn stream_state_in<E>(
+    free: &Pieces,
+    step: u64,
+    s: &Scene,
     mut sink: impl FnMut(&[u8]) -> std::result::Result<(), E>,
 ) -> std::result::Result<(), E> {
-    // Buffers go back to the helpers once written: a few of them, warm in the cache, instead
-    // of 6 MB of fresh pages for 100 000 discs.
-    let free = crossbeam::queue::SegQueue::new();
     super::par::for_each_in_order(
         s.n().div_ceil(CHUNK),
         |c| {
@@ -559,7 +536,8 @@ pub struct TraceWriter {
     format: TraceFormat,
     buf: Vec<u8>,
     /// The text of a step, chunk by chunk (text traces), kept from step to step.
-    parts: Vec<Vec<u8>>,
+    /// The text trace's piece buffers, kept from step to step.
+    pieces: Pieces,
 }
 
 impl TraceWriter {
@@ -574,7 +552,7 @@ impl TraceWriter {
             file,
             format,
             buf: Vec::new(),
-            parts: Vec::new(),
+            pieces: Pieces::new(),
         })
     }
 
@@ -583,12 +561,10 @@ impl TraceWriter {
         self.buf.clear();
         match self.format {
             TraceFormat::Text => {
-                // Passed on piece by piece: joining 6 MB a step first cost a copy of each.
-                fill_parts(&mut self.parts, step, s);
-                for p in &self.parts {
-                    self.file.write_all(p)?;
-                }
-                return Ok(());
+                // Passed on piece by piece as formatted: joining 6 MB a step first cost a copy
+                // of each, and writing after the formatting left the helpers' cores idle.
+                let file = &mut self.file;
+                return stream_state_in(&self.pieces, step, s, |p| file.write_all(p));
             }
             TraceFormat::Npy => {
                 self.buf.reserve(32 * s.n());
