@@ -818,6 +818,11 @@ pub fn main() -> i32 {
             std::process::exit(130);
         }
     });
+    // A worker's panic (a bug) ends the run as a main-thread panic would, output removed.
+    crate::team::set_on_panic(|| {
+        crate::format::remove_pending();
+        std::process::exit(101)
+    });
     let args: Vec<String> = std::env::args().collect();
     let result = match args.len() {
         1 => {

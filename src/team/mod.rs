@@ -31,6 +31,8 @@ where
     let threads = cores.len().max(1);
     // Worker 0 is the caller: its affinity is put back when the team ends, even by a panic.
     let _restore = CallerAffinity::save();
+    // Dropped first, so a panicking lead ends the process before anything waits on the team.
+    let _lead_guard = PanicGuard;
     let pin_self = |w: usize| -> Option<usize> {
         // `core_affinity` panics (inside a function that cannot unwind, so the process aborts)
         // on an id past the size of a CPU set, and a `--pin` list may name any number. Below
@@ -49,6 +51,7 @@ where
                 s.builder()
                     .name(format!("collide-worker-{w}"))
                     .spawn(move |_| {
+                        let _guard = PanicGuard;
                         let core = pin_self(w);
                         (work(w, core), core)
                     })
@@ -67,6 +70,31 @@ where
         (r0, rest, pinned)
     })
     .expect("a worker thread panicked")
+}
+
+/// What a worker's panic does once its message is printed: by default abort the process, for
+/// the others would wait at the next barrier for a worker that never comes (the command line
+/// sets its own, which removes temporary output files first). Set once, before a team runs.
+static ON_PANIC: std::sync::OnceLock<fn() -> !> = std::sync::OnceLock::new();
+
+/// Set what a panicking worker does after its message (see ON_PANIC); false if set before.
+pub fn set_on_panic(f: fn() -> !) -> bool {
+    ON_PANIC.set(f).is_ok()
+}
+
+/// Ends the process when dropped by a panicking worker (see ON_PANIC), instead of leaving
+/// the rest of the team spinning and sleeping at a barrier for ever.
+struct PanicGuard;
+
+impl Drop for PanicGuard {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("collide: a worker thread panicked (a bug); stopping the run");
+            ON_PANIC
+                .get()
+                .map_or_else(|| std::process::abort(), |f| f());
+        }
+    }
 }
 
 /// The calling thread's CPU affinity, put back when dropped. Worker 0 runs on the calling
@@ -194,6 +222,56 @@ pub fn block(len: usize, parts: usize, k: usize) -> std::ops::Range<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A worker's panic ends the process (here: aborts the child running the test) instead of
+    /// leaving the lead at a barrier for ever. The test runs itself in a child process.
+    #[test]
+    fn a_panicking_worker_ends_the_run_instead_of_hanging() {
+        const CHILD: &str = "COLLIDE_TEAM_PANIC_CHILD";
+        if std::env::var_os(CHILD).is_some() {
+            let barrier = Barrier::new(3);
+            run(
+                &[None, None, None],
+                |_| barrier.wait(),
+                |w, _| {
+                    if w == 2 {
+                        panic!("a deliberate bug in worker 2");
+                    }
+                    barrier.wait()
+                },
+            );
+            // Reached only if the guard did nothing: the parent sees a success and fails.
+            std::process::exit(0);
+        }
+        let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+            .args([
+                "--exact",
+                "team::tests::a_panicking_worker_ends_the_run_instead_of_hanging",
+                "--test-threads=1",
+                "--nocapture",
+            ])
+            .env(CHILD, "1")
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let t0 = std::time::Instant::now();
+        let status = loop {
+            if let Some(status) = child.try_wait().unwrap() {
+                break status;
+            }
+            if t0.elapsed() > std::time::Duration::from_secs(60) {
+                let _ = child.kill();
+                panic!("the team hung after a worker's panic");
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        };
+        let mut err = String::new();
+        std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+        assert!(!status.success(), "{status:?}: {err}");
+        assert!(err.contains("a deliberate bug in worker 2"), "{err}");
+        assert!(err.contains("a worker thread panicked"), "{err}");
+    }
 
     /// The caller may use the same CPUs after a pinned team as before it, at any team size.
     #[test]
