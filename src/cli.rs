@@ -776,12 +776,9 @@ fn cmd_course(input: &str, threads: &str) -> Result<()> {
     // line-buffered stdout passes each on whole. A closed pipe is no error (see `say`).
     use std::io::Write;
     let mut out = std::io::stdout().lock();
-    match crate::format::stream_state(scene.steps, &scene, |p| out.write_all(p)) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
-            Err(Error::io(std::path::Path::new("<stdout>"), e))
-        }
-        _ => Ok(()),
-    }
+    stdout_result(crate::format::stream_state(scene.steps, &scene, |p| {
+        out.write_all(p)
+    }))
 }
 
 /// Write text (a summary, a scene, the course form's state) on stdout. A closed pipe
@@ -790,7 +787,12 @@ fn cmd_course(input: &str, threads: &str) -> Result<()> {
 /// failure is one.
 pub(crate) fn say(text: impl AsRef<[u8]>) -> Result<()> {
     use std::io::Write;
-    match std::io::stdout().lock().write_all(text.as_ref()) {
+    stdout_result(std::io::stdout().lock().write_all(text.as_ref()))
+}
+
+/// A write to stdout as [`say`] judges it: a closed pipe is no error.
+fn stdout_result(written: std::io::Result<()>) -> Result<()> {
+    match written {
         Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
             Err(Error::io(std::path::Path::new("<stdout>"), e))
         }

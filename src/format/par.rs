@@ -25,53 +25,13 @@ pub fn map_with<S, T: Send>(
     init: impl Fn() -> S + Sync,
     f: impl Fn(&mut S, usize) -> T + Sync,
 ) -> Vec<T> {
-    let next = AtomicUsize::new(0);
-    let work = || {
-        let mut done = Vec::new();
-        let mut state = None;
-        loop {
-            let k = next.fetch_add(1, Ordering::Relaxed);
-            if k >= tasks {
-                return done;
-            }
-            done.push((k, f(state.get_or_insert_with(&init), k)));
-        }
-    };
-    if tasks <= 1 {
-        return (0..tasks).map(|k| f(&mut init(), k)).collect();
-    }
-    let mut parts: Vec<Vec<(usize, T)>> = std::thread::scope(|s| {
-        // The caller only waits: a helper started beside a caller that keeps working was put
-        // on the caller's own CPU and stayed there (8 tasks of 1.8 ms on 2 vCPUs: 13.2 ms,
-        // median of 20, as on rayon's pool), where helpers alone spread (7.4 ms). A thread the
-        // system refuses to start leaves its tasks to the others, or to the caller.
-        let helper = || {
-            crate::team::unpin_current();
-            work()
-        };
-        let helpers: Vec<_> = (0..workers(tasks))
-            .filter_map(|_| std::thread::Builder::new().spawn_scoped(s, helper).ok())
-            .collect();
-        let mut parts = if helpers.is_empty() {
-            vec![work()]
-        } else {
-            Vec::new()
-        };
-        // A helper's panic is a bug in `f`, passed on as the caller's own.
-        parts.extend(
-            helpers
-                .into_iter()
-                .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))),
-        );
-        parts
-    });
-    let mut out: Vec<Option<T>> = std::iter::repeat_with(|| None).take(tasks).collect();
-    for (k, v) in parts.iter_mut().flat_map(|p| p.drain(..)) {
-        out[k] = Some(v);
-    }
-    out.into_iter()
-        .map(|v| v.expect("every task ran once"))
-        .collect()
+    let mut out = Vec::with_capacity(tasks);
+    for_each_in_order_with(tasks, init, f, |v| {
+        out.push(v);
+        Ok::<(), std::convert::Infallible>(())
+    })
+    .unwrap_or_else(|e| match e {});
+    out
 }
 
 /// `sink(f(k))` for every `k` in `0..tasks`, in order of `k`: helper threads (one per core)
@@ -81,10 +41,29 @@ pub fn map_with<S, T: Send>(
 pub fn for_each_in_order<T: Send, E>(
     tasks: usize,
     f: impl Fn(usize) -> T + Sync,
+    sink: impl FnMut(T) -> Result<(), E>,
+) -> Result<(), E> {
+    for_each_in_order_with(tasks, || (), |(), k| f(k), sink)
+}
+
+/// [`for_each_in_order`] with a state per helper thread (see [`map_with`]).
+///
+/// The caller only passes results on: a helper started beside a caller that keeps working
+/// was put on the caller's own CPU and stayed there (8 tasks of 1.8 ms on 2 vCPUs: 13.2 ms,
+/// median of 20, as on rayon's pool), where helpers alone spread (7.4 ms).
+fn for_each_in_order_with<S, T: Send, E>(
+    tasks: usize,
+    init: impl Fn() -> S + Sync,
+    f: impl Fn(&mut S, usize) -> T + Sync,
     mut sink: impl FnMut(T) -> Result<(), E>,
 ) -> Result<(), E> {
+    // On the caller: one task, or no helper could start.
+    let alone = |sink: &mut dyn FnMut(T) -> Result<(), E>| {
+        let mut state = init();
+        (0..tasks).try_for_each(|k| sink(f(&mut state, k)))
+    };
     if tasks <= 1 {
-        return (0..tasks).try_for_each(|k| sink(f(k)));
+        return alone(&mut sink);
     }
     let next = AtomicUsize::new(0);
     let stop = std::sync::atomic::AtomicBool::new(false);
@@ -92,22 +71,27 @@ pub fn for_each_in_order<T: Send, E>(
         let (tx, rx) = std::sync::mpsc::channel();
         let mut started = 0;
         for _ in 0..workers(tasks) {
-            let (tx, next, stop, f) = (tx.clone(), &next, &stop, &f);
+            let (tx, next, stop, init, f) = (tx.clone(), &next, &stop, &init, &f);
             let helper = move || {
                 crate::team::unpin_current();
+                let mut state = None;
                 loop {
                     let k = next.fetch_add(1, Ordering::Relaxed);
-                    if k >= tasks || stop.load(Ordering::Relaxed) || tx.send((k, f(k))).is_err() {
+                    if k >= tasks || stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let v = f(state.get_or_insert_with(init), k);
+                    if tx.send((k, v)).is_err() {
                         return;
                     }
                 }
             };
+            // A thread the system refuses to start leaves its tasks to the others.
             started += std::thread::Builder::new().spawn_scoped(s, helper).is_ok() as usize;
         }
         drop(tx);
         if started == 0 {
-            // No helper could start: the caller does it all.
-            return (0..tasks).try_for_each(|k| sink(f(k)));
+            return alone(&mut sink);
         }
         let mut held: Vec<Option<T>> = std::iter::repeat_with(|| None).take(tasks).collect();
         let mut want = 0;

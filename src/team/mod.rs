@@ -11,7 +11,8 @@ mod shares;
 
 pub use barrier::Barrier;
 pub use claim::claim;
-pub use pin::{CpuInfo, Pinning, plan, topology};
+use pin::CallerAffinity;
+pub use pin::{CpuInfo, Pinning, plan, topology, unpin_current, usable_cpus};
 pub use progress::Progress;
 pub use shared::SharedSlice;
 pub use shares::{Shares, sharing};
@@ -93,83 +94,6 @@ impl Drop for PanicGuard {
             ON_PANIC
                 .get()
                 .map_or_else(|| std::process::abort(), |f| f());
-        }
-    }
-}
-
-/// The calling thread's CPU affinity, put back when dropped. Worker 0 runs on the calling
-/// thread and is pinned like the others; left pinned, everything the caller did after the
-/// run ran on that one core: writing the final state spread its formatting over the CPUs the
-/// thread may use, which had become one, and a sweep's next run, which reads the CPUs it may
-/// use from the same mask, would have planned its whole team on that core.
-struct CallerAffinity {
-    #[cfg(target_os = "linux")]
-    set: Option<libc::cpu_set_t>,
-}
-
-/// The CPUs the first team's caller could use before it was pinned: where helper threads
-/// started during a run (by the lead, pinned) go instead of inheriting the lead's one core.
-#[cfg(target_os = "linux")]
-static UNPINNED: std::sync::OnceLock<libc::cpu_set_t> = std::sync::OnceLock::new();
-
-impl CallerAffinity {
-    fn save() -> Self {
-        #[cfg(target_os = "linux")]
-        {
-            // SAFETY: `cpu_set_t` is plain bits, and all zeros is the empty set; the call
-            // writes at most `size_of::<cpu_set_t>()` bytes into it (it fails, leaving None,
-            // on a machine whose CPUs do not fit, where the caller was never pinned either:
-            // see CPU_SET_SIZE).
-            let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-            let got = unsafe {
-                libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set)
-            };
-            if got == 0 {
-                UNPINNED.get_or_init(|| set);
-            }
-            CallerAffinity {
-                set: (got == 0).then_some(set),
-            }
-        }
-        #[cfg(not(target_os = "linux"))]
-        CallerAffinity {}
-    }
-}
-
-/// How many CPUs a team's caller could use before it was pinned (what
-/// `available_parallelism` says where no team ran yet, or off Linux).
-pub fn usable_cpus() -> usize {
-    #[cfg(target_os = "linux")]
-    if let Some(set) = UNPINNED.get() {
-        // SAFETY: counts the bits of a saved, initialised set.
-        return (unsafe { libc::CPU_COUNT(set) } as usize).max(1);
-    }
-    std::thread::available_parallelism().map_or(1, |c| c.get())
-}
-
-/// Let the calling thread run on every CPU a team's caller could use before it was pinned
-/// (nothing if no team ran yet, or off Linux). For helper threads started by a pinned worker,
-/// which would otherwise share its one core: the trace's formatting threads, started by the
-/// lead after each step.
-pub fn unpin_current() {
-    #[cfg(target_os = "linux")]
-    if let Some(set) = UNPINNED.get() {
-        // SAFETY: reads a saved set of the size given; a refusal leaves the thread as it is.
-        unsafe {
-            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), set);
-        }
-    }
-}
-
-impl Drop for CallerAffinity {
-    fn drop(&mut self) {
-        #[cfg(target_os = "linux")]
-        if let Some(set) = &self.set {
-            // SAFETY: reads the set saved above, of the size given; a refusal (a CPU taken
-            // away meanwhile) leaves the thread as it is.
-            unsafe {
-                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), set);
-            }
         }
     }
 }

@@ -118,6 +118,89 @@ pub fn plan(mode: &Pinning, threads: usize) -> Vec<Option<usize>> {
         .collect()
 }
 
+/// The calling thread's CPU affinity, put back when dropped. Worker 0 runs on the calling
+/// thread and is pinned like the others; left pinned, everything the caller did after the
+/// run ran on that one core: writing the final state spread its formatting over the CPUs the
+/// thread may use, which had become one, and a sweep's next run, which reads the CPUs it may
+/// use from the same mask, would have planned its whole team on that core.
+pub(super) struct CallerAffinity {
+    #[cfg(target_os = "linux")]
+    set: Option<libc::cpu_set_t>,
+}
+
+/// The CPUs the first team's caller could use before it was pinned: where helper threads
+/// started during a run (by the lead, pinned) go instead of inheriting the lead's one core.
+#[cfg(target_os = "linux")]
+static UNPINNED: std::sync::OnceLock<libc::cpu_set_t> = std::sync::OnceLock::new();
+
+/// The calling thread's CPU set, or None where it does not fit a `cpu_set_t` (where the
+/// caller was never pinned either: see `CPU_SET_SIZE`).
+#[cfg(target_os = "linux")]
+fn thread_cpus() -> Option<libc::cpu_set_t> {
+    // SAFETY: `cpu_set_t` is plain bits, and all zeros is the empty set; the call writes at
+    // most `size_of::<cpu_set_t>()` bytes into it.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    let got =
+        unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
+    (got == 0).then_some(set)
+}
+
+/// Let the calling thread run on `set`; a refusal (a CPU taken away meanwhile) leaves it as
+/// it is.
+#[cfg(target_os = "linux")]
+fn run_on(set: &libc::cpu_set_t) {
+    // SAFETY: reads an initialised set of the size given.
+    unsafe {
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), set);
+    }
+}
+
+impl CallerAffinity {
+    pub(super) fn save() -> Self {
+        #[cfg(target_os = "linux")]
+        {
+            let set = thread_cpus();
+            if let Some(set) = set {
+                UNPINNED.get_or_init(|| set);
+            }
+            CallerAffinity { set }
+        }
+        #[cfg(not(target_os = "linux"))]
+        CallerAffinity {}
+    }
+}
+
+impl Drop for CallerAffinity {
+    fn drop(&mut self) {
+        #[cfg(target_os = "linux")]
+        if let Some(set) = &self.set {
+            run_on(set);
+        }
+    }
+}
+
+/// How many CPUs a team's caller could use before it was pinned (what
+/// `available_parallelism` says where no team ran yet, or off Linux).
+pub fn usable_cpus() -> usize {
+    #[cfg(target_os = "linux")]
+    if let Some(set) = UNPINNED.get() {
+        // SAFETY: counts the bits of a saved, initialised set.
+        return (unsafe { libc::CPU_COUNT(set) } as usize).max(1);
+    }
+    std::thread::available_parallelism().map_or(1, |c| c.get())
+}
+
+/// Let the calling thread run on every CPU a team's caller could use before it was pinned
+/// (nothing if no team ran yet, or off Linux). For helper threads started by a pinned worker,
+/// which would otherwise share its one core: the trace's formatting threads, started by the
+/// lead after each step.
+pub fn unpin_current() {
+    #[cfg(target_os = "linux")]
+    if let Some(set) = UNPINNED.get() {
+        run_on(set);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
