@@ -5,6 +5,7 @@
 //! each run by a pinned team. All of them share the model, the pass governor
 //! ([`crate::governor`]) and the observer interface (trace, validation) below.
 
+mod flow;
 #[cfg(feature = "mpi")]
 pub mod mpi;
 pub mod pinned;

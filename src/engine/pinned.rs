@@ -7,6 +7,7 @@
 //! Every worker runs the same control flow and takes the same decisions from the same shared
 //! counters, read after the same barrier, so no one has to broadcast them.
 
+use super::flow::{Flow, Owners};
 use super::step::{Lead, StepEnd};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver};
 use crate::binning;
@@ -110,7 +111,7 @@ impl PinnedEngine {
             views: (1..=threads)
                 .map(|k| View {
                     barrier: Barrier::new(k),
-                    progress: Progress::new(lay.tasks(), k),
+                    progress: Progress::new(k, k),
                 })
                 .collect(),
             roster: Roster::new(self.cfg.first_step(), 0, first_team),
@@ -198,9 +199,11 @@ fn worker<R: Real>(
     let mut row_work = vec![0u64; ntasks];
     // Under `RowSchedule::Rebalance`, the work of each row in the current pass.
     let mut pass_row_work = vec![0u64; ntasks];
-    // What a row costs beyond its candidates (visiting its supercells in every sub-pass), in
-    // candidates examined: a row with nothing to do still takes a share of a pass.
-    let row_floor = ROW_FLOOR * strategy.subpasses() as u64;
+    // What a task costs beyond its candidates (visiting its supercells in every sub-pass), in
+    // candidates examined: a task with nothing to do still takes a share of a pass. A tile
+    // visits its share of the row's supercells (a whole row's floor in every tile made the
+    // split of many small tiles nearly even, whatever their work).
+    let row_floor = (ROW_FLOOR * strategy.subpasses() as u64 / tiles as u64).max(1);
     let mut task_log: Vec<TaskRecord> = Vec::new();
     // Under the cyclic row schedules a worker gathers and detects the rows it resolves (as
     // chunks `r0..r1`), so each row's discs and pairs are written where they are used.
@@ -246,6 +249,10 @@ fn worker<R: Real>(
     // Sub-passes run so far by each team size (`sub_base[k]`), alike in every worker of it:
     // the base of the values in that size's `progress`, which therefore never need resetting.
     let mut sub_base = vec![0u64; full + 1];
+    // This worker's side of the neighbour sync, for each team size it can be in.
+    let mut flows: Vec<Option<Flow>> = (0..=full)
+        .map(|k| (k > wid).then(|| Flow::new(k, strategy.subpasses(), ntasks)))
+        .collect();
     let mut next = roster.next();
     // The wake-up epoch as of the barrier that ended this worker's last step.
     let mut seen = roster.epoch();
@@ -409,34 +416,57 @@ fn worker<R: Real>(
         };
         // Under neighbour sync, what each sub-pass's tasks wait for (see `neighbour_deps`),
         // for the order of even and of odd passes (the sweeps alternate at most).
+        // `engine::flow` locates a dependency by its place in its owner's run order, which
+        // needs the same tasks in every sub-pass.
         let flow: Option<[Vec<[Option<usize>; 8]>; 2]> = (cfg.subpass_sync
             == SubpassSync::Neighbours
             && static_tasks
-            && strategy.distribution() == Distribution::Rows)
-            .then(|| (0..subs).map(|sub| strategy.unit_dir(sub)).collect())
-            .flatten()
-            .map(|dirs: Vec<(isize, isize)>| {
-                [0, 1].map(|pass| {
-                    let order: Vec<_> = (0..subs)
-                        .map(|i| dirs[cfg.sweep.order(pass, i, subs).0])
-                        .collect();
-                    neighbour_deps(&order)
-                })
-            });
+            && strategy.distribution() == Distribution::Rows
+            && (0..subs).all(|sub| strategy.tasks(w, sub) == ntasks))
+        .then(|| (0..subs).map(|sub| strategy.unit_dir(sub)).collect())
+        .flatten()
+        .map(|dirs: Vec<(isize, isize)>| {
+            [0, 1].map(|pass| {
+                let order: Vec<_> = (0..subs)
+                    .map(|i| dirs[cfg.sweep.order(pass, i, subs).0])
+                    .collect();
+                neighbour_deps(&order)
+            })
+        });
         let mut gov = PassGovernor::new(cfg, w.ctl.candidates[cur].load(Relaxed));
         let mut stop = None;
         for pass in 0usize.. {
-            let pass_block = if rebalance {
+            let pass_bounds = if rebalance {
                 let slot = (pass % 2) * ntasks;
                 let weight: Vec<u64> = w.pass_work[slot..slot + ntasks]
                     .iter()
                     .map(|a| a.load(Relaxed))
                     .collect();
-                let bounds = shares.split(&weight);
-                bounds[wid]..bounds[wid + 1]
+                shares.split(&weight)
+            } else {
+                Vec::new()
+            };
+            let pass_block = if rebalance {
+                pass_bounds[wid]..pass_bounds[wid + 1]
             } else {
                 0..0
             };
+            // Who runs which task in this pass, as every worker can tell (see `flow`).
+            let owners = match cfg.rows {
+                _ if rebalance => Owners::Blocks(&pass_bounds),
+                RowSchedule::Block => Owners::Blocks(&bounds),
+                _ => Owners::Chunks {
+                    chunk: cfg.row_chunk.max(1),
+                    workers: t,
+                    tasks: ntasks,
+                },
+            };
+            if flow.is_some() {
+                let f = flows[t]
+                    .as_mut()
+                    .expect("a flow for every team of this worker");
+                f.start_pass(*sub_base / subs as u64, &owners);
+            }
             if wid == 0 {
                 // Slot (pass + 1) % 3 was last read after pass - 2, two barriers ago at least.
                 w.ctl.pass_hits[(pass + 1) % 3].store(0, Relaxed);
@@ -497,11 +527,21 @@ fn worker<R: Real>(
                     // orders it against the next. So the order of conflicting tasks is the
                     // barriers' order, and with it the bits.
                     let table = &deps_of[pass % 2][i];
-                    let done = *sub_base + i as u64 + 1;
                     let rows_of = (tasks / tiles) as isize;
+                    let f = flows[t]
+                        .as_mut()
+                        .expect("a flow for every team of this worker");
                     let mut each = |task: usize| {
+                        // Inside this worker's block a task's eight neighbours are its own,
+                        // run in order: nothing to look up (most tasks with few workers).
+                        let reach = tiles as isize + 1;
+                        if owners.owns(wid, task as isize - reach, task as isize + reach) {
+                            run(task);
+                            f.publish(progress, wid);
+                            return;
+                        }
                         let (row, k) = ((task / tiles) as isize, (task % tiles) as isize);
-                        let mut deps = [(0usize, 0u64); 8];
+                        let mut deps = [(0usize, 0usize); 8];
                         let mut nd = 0;
                         for (&(drow, dk), j) in NEIGHBOURS.iter().zip(table) {
                             let (r, kk) = (row + drow, k + dk);
@@ -509,21 +549,19 @@ fn worker<R: Real>(
                                 && (0..rows_of).contains(&r)
                                 && (0..tiles as isize).contains(&kk)
                             {
-                                deps[nd] = (
-                                    (r * tiles as isize + kk) as usize,
-                                    *sub_base + *j as u64 + 1,
-                                );
+                                deps[nd] = ((r * tiles as isize + kk) as usize, *j);
                                 nd += 1;
                             }
                         }
-                        let deps = &deps[..nd];
-                        if deps.iter().any(|&(j, v)| !progress.reached(j, v)) {
-                            clock.arrive(Phase::Resolve);
-                            deps.iter().for_each(|&(j, v)| progress.wait_for(j, v));
-                            clock.depart(Phase::Resolve);
-                        }
+                        f.wait(progress, &owners, wid, &deps[..nd], &mut |blocked| {
+                            if blocked {
+                                clock.arrive(Phase::Resolve)
+                            } else {
+                                clock.depart(Phase::Resolve)
+                            }
+                        });
                         run(task);
-                        progress.publish(task, done);
+                        f.publish(progress, wid);
                     };
                     own_rows(&pass_block, tasks, &mut each);
                 } else {

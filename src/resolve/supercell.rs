@@ -124,14 +124,13 @@ impl Supercell {
         if skip && arena.row_clean[sub] >= reach {
             return work;
         }
-        let mut jobs: [Job; BATCH] = std::array::from_fn(|_| Job::default());
+        let mut jobs = Batch::new();
         // SAFETY: the caller's contract (this row, this sub-pass), passed on to each batch.
         let run = |arena: &mut crate::detect::RowArena<R>,
                    jobs: &mut [Job],
                    work: &mut SubpassWork| unsafe {
             flush(w, set, arena, jobs, row, sub, stamp, backward, work)
         };
-        let mut n = 0;
         let width = cols.len();
         for i in 0..width {
             let local = if backward { width - 1 - i } else { i };
@@ -158,21 +157,18 @@ impl Supercell {
             if skip && arena.clean[ci] >= last_change {
                 continue;
             }
-            jobs[n] = Job {
+            if jobs.push(Job {
                 ci,
                 s,
                 t,
                 pairs,
                 walls,
                 hits: 0,
-            };
-            n += 1;
-            if n == BATCH {
-                run(arena, &mut jobs[..n], &mut work);
-                n = 0;
+            }) {
+                run(arena, jobs.take(), &mut work);
             }
         }
-        run(arena, &mut jobs[..n], &mut work);
+        run(arena, jobs.take(), &mut work);
         arena.row_clean[sub] = if work.hits == 0 { stamp } else { 0 };
         // The coding only changes speed, never bits, so any rule is deterministic; this one
         // follows the row's own last hit rate.
@@ -187,6 +183,41 @@ const SPARSE_BELOW: u64 = 6;
 
 /// Units collected before they are resolved together.
 const BATCH: usize = 32;
+
+/// Up to [`BATCH`] dirty units of one task visit. Its slots start uninitialised: a tile task
+/// is visited thousands of times a step, mostly to find one or two dirty units, and writing
+/// out all 32 empty jobs first cost about 70 instructions a visit.
+struct Batch {
+    jobs: [std::mem::MaybeUninit<Job>; BATCH],
+    n: usize,
+}
+
+impl Batch {
+    fn new() -> Self {
+        Batch {
+            jobs: [const { std::mem::MaybeUninit::uninit() }; BATCH],
+            n: 0,
+        }
+    }
+
+    /// Add a job; true when the batch is full.
+    #[inline]
+    fn push(&mut self, job: Job) -> bool {
+        self.jobs[self.n].write(job);
+        self.n += 1;
+        self.n == BATCH
+    }
+
+    /// The jobs added since the last take, to resolve; the batch is empty again after.
+    #[inline]
+    fn take(&mut self) -> &mut [Job] {
+        let n = std::mem::take(&mut self.n);
+        // SAFETY: `push` wrote slots `0..n` since the last take (n never exceeds BATCH, as
+        // a full batch is taken at once), and a `Job` has no drop glue, so slots written over
+        // later need no dropping.
+        unsafe { &mut *(&mut self.jobs[..n] as *mut [std::mem::MaybeUninit<Job>] as *mut [Job]) }
+    }
+}
 
 /// A dirty unit waiting to be resolved.
 #[derive(Clone, Debug, Default)]

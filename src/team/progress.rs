@@ -43,15 +43,32 @@ impl Progress {
         self.slots[item].load(Acquire) >= value
     }
 
+    /// The value `item` has reached (Acquire, as [`Self::reached`]).
+    #[inline]
+    pub fn value(&self, item: usize) -> u64 {
+        self.slots[item].load(Acquire)
+    }
+
     /// Wait until `item` has reached `value`: spin, then yield.
     pub fn wait_for(&self, item: usize, value: u64) {
-        if self.reached(item, value) {
-            return;
+        self.wait_until(item, value);
+    }
+
+    /// Wait until `item` has reached `value`, and return the value it has then (at least
+    /// `value`): a waiter that keeps it knows everything up to it is done.
+    pub fn wait_until(&self, item: usize, value: u64) -> u64 {
+        let mut got = self.value(item);
+        if got >= value {
+            return got;
         }
         let start = Instant::now();
         let mut spinning = !self.oversubscribed;
         let mut spins = 0u32;
-        while !self.reached(item, value) {
+        loop {
+            got = self.value(item);
+            if got >= value {
+                return got;
+            }
             if spinning {
                 std::hint::spin_loop();
                 spins += 1;
