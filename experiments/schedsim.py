@@ -5,9 +5,11 @@ noise: the task list is the same for every thread count and every machine, so th
 is exact for the model, whatever the machine is doing.
 
 Model: a task (one supercell row in one sub-pass) costs TASK_NS plus PAIR_NS per examined
-candidate. A barrier costs BARRIER_NS after the last arrival. Under neighbour sync a task whose
-dependency is another worker's row pays CHECK_NS (a cache miss on that row's counter), and
-waits until that row has finished what it depends on (see `engine::pinned`). Rows belong to
+candidate. A barrier costs BARRIER_NS after the last arrival. Under neighbour sync a task waits
+until the tasks it depends on have finished (see `engine::flow`): each worker has one progress
+counter, a task's dependencies on one other worker fold into one value, and only a value past
+what it last read of that worker costs CHECK_NS (a cache miss on that counter). Weights for the
+rebalanced split are what the engine uses: candidates (PAIR_NS each) plus a floor a task. Rows belong to
 workers in cyclic chunks of CHUNK rows, or (rebalanced) in one block per worker per pass, split
 by the work of the pass before (pass 0: its candidates). Supercell sub-passes 0-2 (inside, +x) stay in their
 row; the others reach one row up.
@@ -16,14 +18,16 @@ Tiles (`collide run --tiles K`): a log recorded with K tiles per row is replayed
 count that divides K (`--tiles 1 2 K`), by adding up the tasks of the tiles each coarser tile
 covers. A task waits, as in the engine (`resolve::neighbour_deps`), for each of the eight
 tasks around it, for the latest earlier sub-pass whose units there share a supercell with its
-own (`dep_table`; with whole rows that is the row rule of `sim_neighbours`). A tile task's
-floor is its share of the row's (`--task-ns` is a whole row's visit).
+own (`dep_table`; with whole rows that is the row rule of `sim_neighbours`). A tile visit
+costs `--visit-share` of a row's TASK_NS in full plus its share of the rest: 0 (the default)
+is the old assumption that a tile costs its share of the row; 0.85 is what a tile visit was
+measured to cost (notes/design.md, "One progress counter per worker").
 
 Usage: experiments/schedsim.py LOG.csv [--threads 2 3 4] [--chunk 4] [--task-ns 100]
          [--pair-ns 4] [--barrier-ns 1000] [--check-ns 150] [--steps N] [--tiles 1 2 ...]
-         [--only-tiles]
+         [--only-tiles] [--visit-share 0.85]
 """
-import argparse, collections, csv
+import argparse, bisect, collections, csv
 
 
 def reach(sub):
@@ -154,10 +158,16 @@ def sim_barrier(subs, rows, own, t, cost, bar):
     return total
 
 
-def sim_tiles(subs, rows, tiles, own, t, cost, bar, check, visits):
+def sim_tiles(subs, rows, tiles, own, t, cost, bar, check, visits, counters="worker"):
     """As `sim_neighbours`, with each row cut into `tiles` tasks (task = row * tiles + k); a
     task visits `visits` of the row's supercells' worth of `cost(0)` (the per-task floor).
-    `own` is one owner map for the pass, or a dict of one per sub-pass index."""
+    `own` is one owner map for the pass, or a dict of one per sub-pass index.
+
+    counters="worker" is the engine (`engine::flow`): one progress counter per worker, which
+    counts the tasks it has finished in the pass; a task's dependencies on one other worker
+    fold into one value, and a value seen once covers every later one it exceeds, so only a
+    dependency past what was last seen of that worker costs a check. counters="task" is the
+    engine before it: a counter per task, a check for every dependency on another worker."""
     ntasks = rows * tiles
     clock = [0.0] * t
     per_sub = isinstance(own, dict) and own and isinstance(next(iter(own.values())), dict)
@@ -166,7 +176,12 @@ def sim_tiles(subs, rows, tiles, own, t, cost, bar, check, visits):
     order = None if per_sub else blocks(own)
     finish = {}
     table = dep_table([sub for sub, _ in subs.values()])
-    for idx, (sub, tasks) in subs.items():
+    # Per worker: the finish times of its tasks in run order, and each task's place in it
+    # (1-based), for the per-worker counters; what each worker has seen of the others.
+    done = [[] for _ in range(t)]
+    place = {}
+    seen = [[0] * t for _ in range(t)]
+    for n, (idx, (sub, tasks)) in enumerate(subs.items()):
         o = own[idx] if per_sub else own
         ordr = blocks(o) if per_sub else order
         for w in range(t):
@@ -178,18 +193,35 @@ def sim_tiles(subs, rows, tiles, own, t, cost, bar, check, visits):
                     rr, kk = r + drow, k + dk
                     if 0 <= rr < rows and 0 <= kk < tiles:
                         deps.append((rr * tiles + kk, j))
-                for (j, v) in deps:
-                    if o[j] != w:
-                        now = max(now, finish.get((j, v), 0.0)) + check
+                if counters == "task" or per_sub:
+                    for (j, v) in deps:
+                        if o[j] != w:
+                            now = max(now, finish.get((j, v), 0.0)) + check
+                else:
+                    need = {}
+                    for (j, v) in deps:
+                        if o[j] != w:
+                            need[o[j]] = max(need.get(o[j], 0), place[(j, v)])
+                    for ow, pos in need.items():
+                        if seen[w][ow] >= pos:
+                            continue
+                        now = max(now, done[ow][pos - 1]) + check
+                        # What the load returns: every task the owner has finished by then
+                        # (of those simulated so far; the rest finish later anyway).
+                        seen[w][ow] = bisect.bisect_right(done[ow], now)
                 ex = tasks.get(q, 0)
                 now += cost(ex) - cost(0) * (1 - visits)
                 finish[(q, idx)] = now
+                done[w].append(now)
+                place[(q, idx)] = len(done[w])
             clock[w] = now
     return max(clock) + bar
 
 
 def sim_neighbours(subs, rows, own, t, cost, bar, check):
-    """One barrier per pass; a row's task waits for the neighbouring rows it depends on."""
+    """One barrier per pass; a row's task waits for the neighbouring rows it depends on, with
+    a counter per row (the engine before `engine::flow`; `sim_tiles` with one tile is the
+    engine now)."""
     clock = [0.0] * t
     order = [[r for r in range(rows) if own[r] == w] for w in range(t)]
     finish = {}  # (row, index) -> time
@@ -225,6 +257,8 @@ def main():
     ap.add_argument("--barrier-ns", type=float, default=1000)
     ap.add_argument("--check-ns", type=float, default=150)
     ap.add_argument("--steps", type=int, default=0, help="only the first N steps")
+    ap.add_argument("--visit-share", type=float, default=0.0,
+                    help="the part of a row visit's TASK_NS that every tile visit costs in full")
     ap.add_argument("--tiles", type=int, nargs="+", default=[], help="tile counts to replay")
     ap.add_argument("--only-tiles", action="store_true", help="skip the whole-row schedules")
     a = ap.parse_args()
@@ -249,7 +283,7 @@ def main():
     for k, subs in passes.items():
         for _, ts in subs.values():
             for r, ex in ts.items():
-                pass_work[k][r] += cost(ex)
+                pass_work[k][r] += a.pair_ns * ex
     nsubs = max(len(subs) for subs in passes.values())
     floor = nsubs * a.task_ns
     for tiles in a.tiles:
@@ -258,10 +292,10 @@ def main():
         for k, subs in tp.items():
             for _, (_, ts) in subs.items():
                 for q, ex in ts.items():
-                    tw[k][q] += cost(ex)
-        # A tile visits its share of the row's supercells: the per-task floor shrinks with it
-        # (the per-task constant of the model is a whole row's visit).
-        visits = 1.0 / tiles
+                    tw[k][q] += a.pair_ns * ex
+        # A tile visit costs a fixed part of a row's (calling the task, its checks, its
+        # arena: `--visit-share`) plus its share of the row's supercells.
+        visits = a.visit_share + (1.0 - a.visit_share) / tiles
         for t in a.threads:
             total = 0.0
             for (step, p), subs in tp.items():
@@ -269,6 +303,14 @@ def main():
                 own = rebalanced(rows * tiles, t, weight, floor * visits)
                 total += sim_tiles(subs, rows, tiles, own, t, cost, a.barrier_ns, a.check_ns, visits)
             print(f"| {t} | {tiles} tiles | neighbours, rebalanced blocks per pass (the engine) | {total / 1e6:.2f} | {serial / total:.2f} | {serial / t / total:.1%} |")
+            # The engine before `engine::flow`: a counter per task, and a whole row's floor
+            # in the weight of every tile.
+            total = 0.0
+            for (step, p), subs in tp.items():
+                weight = tw[(step, p - 1)] if p > 0 else {q: cost(ex) - a.task_ns for q, ex in subs[0][1].items()}
+                own = rebalanced(rows * tiles, t, weight, floor)
+                total += sim_tiles(subs, rows, tiles, own, t, cost, a.barrier_ns, a.check_ns, visits, "task")
+            print(f"| {t} | {tiles} tiles | the same, a counter per task (before) | {total / 1e6:.2f} | {serial / total:.2f} | {serial / t / total:.1%} |")
             # Blocks split anew for every sub-pass, by what that sub-pass cost each task in the
             # pass before (pass 0: the pass's candidates, for every sub-pass).
             total = 0.0

@@ -155,16 +155,18 @@ pub enum SkinSize {
 pub enum Tiles {
     /// Whole rows up to [`TILES_FROM`] threads, and for a team larger than the machine (where
     /// a wait on a descheduled neighbour costs a time slice, and tiles multiply the waits);
-    /// [`AUTO_TILES`] beyond (the cost model's choice, `notes/design.md`, "Tiles").
+    /// beyond, one tile more for every [`TILES_FROM`] threads, at most [`AUTO_TILES`] (the
+    /// cost model's choice with the measured cost of a tile visit, `notes/design.md`, "One
+    /// progress counter per worker").
     Auto,
     /// This many (at most half the supercells of a row; 1: whole rows).
     Fixed(usize),
 }
 
 /// Teams of up to this many threads resolve whole rows under [`Tiles::Auto`].
-pub const TILES_FROM: usize = 4;
+pub const TILES_FROM: usize = 8;
 
-/// Tiles per row under [`Tiles::Auto`] for larger teams.
+/// The most tiles per row under [`Tiles::Auto`].
 pub const AUTO_TILES: usize = 3;
 
 impl std::str::FromStr for Tiles {
@@ -195,7 +197,7 @@ impl Tiles {
         match self {
             Tiles::Fixed(k) => k.clamp(1, most),
             Tiles::Auto if threads <= TILES_FROM || threads > cores => 1,
-            Tiles::Auto => AUTO_TILES.min(most),
+            Tiles::Auto => threads.div_ceil(TILES_FROM).min(AUTO_TILES).min(most),
         }
     }
 }

@@ -335,9 +335,12 @@ fn tiles_follow_the_team_and_the_row() {
     // Whole rows for small teams, for teams larger than the machine, and for schedules that
     // own whole rows; never tiles narrower than two supercells.
     assert_eq!(Tiles::Auto.count(4, 64, 13, R::Rebalance), 1);
+    assert_eq!(Tiles::Auto.count(8, 64, 13, R::Rebalance), 1);
     assert_eq!(Tiles::Auto.count(16, 8, 13, R::Rebalance), 1);
-    assert_eq!(Tiles::Auto.count(16, 64, 13, R::Rebalance), 3);
-    assert_eq!(Tiles::Auto.count(16, 64, 5, R::Rebalance), 2);
+    assert_eq!(Tiles::Auto.count(16, 64, 13, R::Rebalance), 2);
+    assert_eq!(Tiles::Auto.count(32, 64, 13, R::Rebalance), 3);
+    assert_eq!(Tiles::Auto.count(64, 64, 13, R::Rebalance), 3);
+    assert_eq!(Tiles::Auto.count(32, 64, 5, R::Rebalance), 2);
     assert_eq!(Tiles::Auto.count(16, 64, 13, R::Cyclic), 1);
     assert_eq!(Tiles::Fixed(99).count(2, 2, 13, R::Rebalance), 6);
     assert_eq!(Tiles::Fixed(5).count(2, 2, 3, R::Dynamic), 1);
