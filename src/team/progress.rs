@@ -31,27 +31,16 @@ impl Progress {
     }
 
     /// The owner of `item` has finished everything up to `value`. Release: whatever it wrote
-    /// before is visible to a thread that then sees the value in [`Self::reached`].
+    /// before is visible to a thread that then sees the value in [`Self::value`].
     #[inline]
     pub fn publish(&self, item: usize, value: u64) {
         self.slots[item].store(value, Release);
     }
 
-    /// Whether `item` has reached `value` (Acquire: its owner's writes before are visible).
-    #[inline]
-    pub fn reached(&self, item: usize, value: u64) -> bool {
-        self.slots[item].load(Acquire) >= value
-    }
-
-    /// The value `item` has reached (Acquire, as [`Self::reached`]).
+    /// The value `item` has reached (Acquire: its owner's writes before it are visible).
     #[inline]
     pub fn value(&self, item: usize) -> u64 {
         self.slots[item].load(Acquire)
-    }
-
-    /// Wait until `item` has reached `value`: spin, then yield.
-    pub fn wait_for(&self, item: usize, value: u64) {
-        self.wait_until(item, value);
     }
 
     /// Wait until `item` has reached `value`, and return the value it has then (at least
@@ -125,7 +114,7 @@ mod tests {
                                 // the slot this writes.
                                 for j in [k.wrapping_sub(1), k + 1] {
                                     if j < items {
-                                        p.wait_for(j, r);
+                                        p.wait_until(j, r);
                                     }
                                 }
                                 new[k].store(step(&|j| old[j].load(Relaxed), k), Relaxed);
