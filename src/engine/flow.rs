@@ -80,7 +80,10 @@ pub struct Flow {
     /// Values of one pass: pass `ord` publishes `ord * stride + n` after `n` tasks, with
     /// `n < stride`, so values rise from pass to pass and need no reset.
     stride: u64,
-    /// Pass ordinal times `stride`.
+    /// Passes started so far: alike in every worker of the team, which all run the same
+    /// passes.
+    passes: u64,
+    /// The current pass's ordinal times `stride`.
     base: u64,
     /// How many tasks this worker has finished in this pass.
     done: u64,
@@ -96,6 +99,7 @@ impl Flow {
     pub fn new(workers: usize, subs: usize, tasks: usize) -> Self {
         Flow {
             stride: (subs * tasks) as u64 + 1,
+            passes: 0,
             base: 0,
             done: 0,
             seen: vec![0; workers],
@@ -103,10 +107,10 @@ impl Flow {
         }
     }
 
-    /// Start pass `ord` of this team's counters (a count that rises by one every pass), under
-    /// `owners`.
-    pub fn start_pass(&mut self, ord: u64, owners: &Owners) {
-        self.base = ord * self.stride;
+    /// Start the team's next pass, under `owners`.
+    pub fn start_pass(&mut self, owners: &Owners) {
+        self.base = self.passes * self.stride;
+        self.passes += 1;
         self.done = 0;
         for (k, c) in self.counts.iter_mut().enumerate() {
             *c = owners.count(k) as u64;
@@ -237,7 +241,7 @@ mod tests {
                                     tasks,
                                 }
                             };
-                            flow.start_pass(pass, &owners);
+                            flow.start_pass(&owners);
                             let mine: Vec<usize> =
                                 (0..tasks).filter(|&k| owners.locate(k).0 == me).collect();
                             for r in 0..rounds {

@@ -246,9 +246,6 @@ fn worker<R: Real>(
     };
     let per_row = w.lay.group() * w.lay.sdx;
     let mut other_work = 0u64;
-    // Sub-passes run so far by each team size (`sub_base[k]`), alike in every worker of it:
-    // the base of the values in that size's `progress`, which therefore never need resetting.
-    let mut sub_base = vec![0u64; full + 1];
     // This worker's side of the neighbour sync, for each team size it can be in.
     let mut flows: Vec<Option<Flow>> = (0..=full)
         .map(|k| (k > wid).then(|| Flow::new(k, strategy.subpasses(), ntasks)))
@@ -276,7 +273,6 @@ fn worker<R: Real>(
         let View { barrier, progress } = &views[t - 1];
         let (shares, ids, keys) = (&part.shares, part.ids.clone(), part.keys.clone());
         let local_rows = &part.local_rows;
-        let sub_base = &mut sub_base[t];
         let sync = |clock: &mut Clock, phase: Phase| {
             clock.arrive(phase);
             barrier.wait();
@@ -436,20 +432,17 @@ fn worker<R: Real>(
         let mut gov = PassGovernor::new(cfg, w.ctl.candidates[cur].load(Relaxed));
         let mut stop = None;
         for pass in 0usize.. {
-            let pass_bounds = if rebalance {
+            let (pass_bounds, pass_block) = if rebalance {
                 let slot = (pass % 2) * ntasks;
                 let weight: Vec<u64> = w.pass_work[slot..slot + ntasks]
                     .iter()
                     .map(|a| a.load(Relaxed))
                     .collect();
-                shares.split(&weight)
+                let bounds = shares.split(&weight);
+                let block = bounds[wid]..bounds[wid + 1];
+                (bounds, block)
             } else {
-                Vec::new()
-            };
-            let pass_block = if rebalance {
-                pass_bounds[wid]..pass_bounds[wid + 1]
-            } else {
-                0..0
+                (Vec::new(), 0..0)
             };
             // Who runs which task in this pass, as every worker can tell (see `flow`).
             let owners = match cfg.rows {
@@ -465,7 +458,7 @@ fn worker<R: Real>(
                 let f = flows[t]
                     .as_mut()
                     .expect("a flow for every team of this worker");
-                f.start_pass(*sub_base / subs as u64, &owners);
+                f.start_pass(&owners);
             }
             if wid == 0 {
                 // Slot (pass + 1) % 3 was last read after pass - 2, two barriers ago at least.
@@ -535,31 +528,28 @@ fn worker<R: Real>(
                         // Inside this worker's block a task's eight neighbours are its own,
                         // run in order: nothing to look up (most tasks with few workers).
                         let reach = tiles as isize + 1;
-                        if owners.owns(wid, task as isize - reach, task as isize + reach) {
-                            run(task);
-                            f.publish(progress, wid);
-                            return;
-                        }
-                        let (row, k) = ((task / tiles) as isize, (task % tiles) as isize);
-                        let mut deps = [(0usize, 0usize); 8];
-                        let mut nd = 0;
-                        for (&(drow, dk), j) in NEIGHBOURS.iter().zip(table) {
-                            let (r, kk) = (row + drow, k + dk);
-                            if let Some(j) = j
-                                && (0..rows_of).contains(&r)
-                                && (0..tiles as isize).contains(&kk)
-                            {
-                                deps[nd] = ((r * tiles as isize + kk) as usize, *j);
-                                nd += 1;
+                        if !owners.owns(wid, task as isize - reach, task as isize + reach) {
+                            let (row, k) = ((task / tiles) as isize, (task % tiles) as isize);
+                            let mut deps = [(0usize, 0usize); 8];
+                            let mut nd = 0;
+                            for (&(drow, dk), j) in NEIGHBOURS.iter().zip(table) {
+                                let (r, kk) = (row + drow, k + dk);
+                                if let Some(j) = j
+                                    && (0..rows_of).contains(&r)
+                                    && (0..tiles as isize).contains(&kk)
+                                {
+                                    deps[nd] = ((r * tiles as isize + kk) as usize, *j);
+                                    nd += 1;
+                                }
                             }
+                            f.wait(progress, &owners, wid, &deps[..nd], &mut |blocked| {
+                                if blocked {
+                                    clock.arrive(Phase::Resolve)
+                                } else {
+                                    clock.depart(Phase::Resolve)
+                                }
+                            });
                         }
-                        f.wait(progress, &owners, wid, &deps[..nd], &mut |blocked| {
-                            if blocked {
-                                clock.arrive(Phase::Resolve)
-                            } else {
-                                clock.depart(Phase::Resolve)
-                            }
-                        });
                         run(task);
                         f.publish(progress, wid);
                     };
@@ -601,7 +591,6 @@ fn worker<R: Real>(
             if flow.is_some() {
                 sync(&mut clock, Phase::Resolve);
             }
-            *sub_base += subs as u64;
             if let Some(end) =
                 super::pass_end(*strategy, &mut gov, w.ctl.pass_hits[pass % 3].load(Relaxed))
             {
