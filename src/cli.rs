@@ -164,13 +164,18 @@ struct RunArgs {
     #[arg(long, default_value = "0")]
     skin: crate::config::SkinSize,
     /// Resolve tasks per supercell row: column tiles with neighbour sync on all sides, for
-    /// many threads on few rows (auto: whole rows up to 4 threads and with more threads than
-    /// cores, else 3). Same bits at any count.
+    /// many threads on few rows (auto: whole rows up to 8 threads and with more threads than
+    /// cores, then one more tile for every 8 threads, at most 3). Same bits at any count.
     #[arg(long, default_value = "auto")]
     tiles: crate::config::Tiles,
     /// Sub-pass order from pass to pass (parallel engines).
     #[arg(long, value_enum, default_value_t = Sweep::Forward)]
     sweep: Sweep,
+    /// Resolve a unit's pairs interleaved from this many streams, so a core overlaps that many
+    /// dependency chains (1: detection's order, a disc's pairs in a row). Changes the bits,
+    /// the same way at every thread count (parallel engines).
+    #[arg(long, default_value_t = crate::config::PAIR_STREAMS as u64, value_parser = clap::value_parser!(u64).range(1..=64))]
+    pair_streams: u64,
     /// How supercell rows are shared among workers in a sub-pass (pinned engine).
     #[arg(long, value_enum, default_value_t = RowSchedule::Rebalance)]
     rows: RowSchedule,
@@ -373,6 +378,7 @@ impl RunArgs {
             skin: self.skin,
             tiles: self.tiles,
             sweep: self.sweep,
+            pair_streams: self.pair_streams as usize,
             rows: self.rows,
             row_chunk: self.row_chunk,
             subpass_sync: self.subpass_sync,

@@ -58,6 +58,10 @@ pub struct RunConfig {
     pub task_log: bool,
     /// Sub-pass order from pass to pass.
     pub sweep: Sweep,
+    /// Streams the pairs of a unit are interleaved from ([`crate::detect::stream_order`]; 1:
+    /// detection's order). It changes the order of resolution, so the bits, the same way at
+    /// every thread count and in every engine but the reference.
+    pub pair_streams: usize,
     /// Core pinning for the worker team.
     pub pin: crate::team::Pinning,
     /// Record per-phase latency histograms.
@@ -162,6 +166,12 @@ pub enum Tiles {
     /// This many (at most half the supercells of a row; 1: whole rows).
     Fixed(usize),
 }
+
+/// The default of [`RunConfig::pair_streams`]: a unit's pairs resolved four streams at a time,
+/// so the core overlaps four dependency chains where detection's order (a disc's pairs one
+/// after another) made one; it also took fewer collisions and passes on the rushes and the
+/// sparse scenes (`notes/design.md`, "Pairs in streams").
+pub const PAIR_STREAMS: usize = 4;
 
 /// Teams of up to this many threads resolve whole rows under [`Tiles::Auto`].
 pub const TILES_FROM: usize = 8;
@@ -349,6 +359,7 @@ impl Default for RunConfig {
             skin: SkinSize::Radii(0.0),
             tiles: Tiles::Auto,
             sweep: Sweep::Forward,
+            pair_streams: PAIR_STREAMS,
             rows: RowSchedule::Rebalance,
             row_chunk: 4,
             subpass_sync: SubpassSync::Neighbours,

@@ -387,26 +387,53 @@ fn within_budget<R: Real>(
     true
 }
 
+/// The order in which a unit's `n` pairs are resolved, from `streams` streams: the unit cut
+/// into `streams` runs, then the first pair of each run, the second of each, and so on.
+///
+/// Detection finds a disc's pairs one after another, and each pair's new velocities are the
+/// next one's input, so in that order a core runs one dependency chain (about 30 cycles a
+/// pair) where it could run several. Pairs a run apart lie far apart in the supercell and
+/// rarely share a disc. `streams` 1 is detection's order.
+pub fn stream_order(n: usize, streams: usize) -> impl Iterator<Item = usize> {
+    let run = n.div_ceil(streams.max(1)).max(1);
+    (0..run.min(n)).flat_map(move |j| (j..n).step_by(run))
+}
+
 /// The kept pairs of the arena with their geometry (computed for them alone: detection tests
-/// six candidates for each it keeps), and the number of candidates (pairs + wall discs).
+/// six candidates for each it keeps), each unit's in [`stream_order`] for `streams`, and the
+/// number of candidates (pairs + wall discs). `width`: the arena's supercell columns.
 ///
 /// # Safety
 /// Detection phase: positions are read-only.
-unsafe fn finish_pairs<R: Real>(set: &DiscSet<R>, arena: &mut RowArena<R>) -> u64 {
+unsafe fn finish_pairs<R: Real>(
+    set: &DiscSet<R>,
+    arena: &mut RowArena<R>,
+    width: usize,
+    streams: usize,
+) -> u64 {
     arena.pairs.clear();
-    arena.pairs.extend(arena.kept.iter().map(|&[a, b]| {
-        // SAFETY: the function's contract.
-        let (dx, dy, d2) = unsafe { gap(set, a as usize, b as usize) };
-        SPair {
-            a,
-            b,
-            g: PairGeom {
-                dx: R::from_f64(dx),
-                dy: R::from_f64(dy),
-                inv_d2: model::inv_d2(R::from_f64(d2)),
-            },
-        }
-    }));
+    let mut lo = 0;
+    for &end in &arena.unit_end[..width * UNITS] {
+        let kept = &arena.kept[lo..end as usize];
+        lo = end as usize;
+        arena
+            .pairs
+            .extend(stream_order(kept.len(), streams).map(|i| {
+                let [a, b] = kept[i];
+                // SAFETY: the function's contract.
+                let (dx, dy, d2) = unsafe { gap(set, a as usize, b as usize) };
+                SPair {
+                    a,
+                    b,
+                    g: PairGeom {
+                        dx: R::from_f64(dx),
+                        dy: R::from_f64(dy),
+                        inv_d2: model::inv_d2(R::from_f64(d2)),
+                    },
+                }
+            }));
+    }
+    debug_assert_eq!(arena.pairs.len(), arena.kept.len());
     (arena.pairs.len() + arena.walls.len()) as u64
 }
 
@@ -473,7 +500,7 @@ unsafe fn fill_row<R: Real>(
             }
         }
         // SAFETY: the function's contract.
-        found += unsafe { finish_pairs(set, arena) };
+        found += unsafe { finish_pairs(set, arena, cols.len(), lay.streams) };
     }
     found
 }
@@ -652,4 +679,35 @@ pub fn step2(
     let c = col.checked_add_signed(dc)?;
     let r = row.checked_add_signed(dr)?;
     (c < cols && r < rows).then_some((c, r))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::stream_order;
+
+    #[test]
+    fn stream_order_is_a_permutation_that_interleaves_runs() {
+        for n in 0..70 {
+            for streams in 1..9 {
+                let order: Vec<usize> = stream_order(n, streams).collect();
+                let mut seen = order.clone();
+                seen.sort_unstable();
+                assert_eq!(seen, (0..n).collect::<Vec<_>>(), "n {n}, streams {streams}");
+                let run = n.div_ceil(streams).max(1);
+                // Consecutive pairs come from different runs, except where the last run is
+                // short and the order wraps to the next position of the first run.
+                for w in order.windows(2) {
+                    assert!(w[1] == w[0] + run || w[1] % run == w[0] % run + 1 && w[1] < run);
+                }
+            }
+        }
+        assert_eq!(
+            stream_order(10, 1).collect::<Vec<_>>(),
+            (0..10).collect::<Vec<_>>()
+        );
+        assert_eq!(
+            stream_order(10, 4).collect::<Vec<_>>(),
+            [0, 3, 6, 9, 1, 4, 7, 2, 5, 8]
+        );
+    }
 }

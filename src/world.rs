@@ -137,6 +137,8 @@ pub struct Layout {
     pub tile_start: Vec<usize>,
     /// The Verlet skin `s` the cells were sized for (0: none; [`RunConfig::skin`]).
     pub skin: f64,
+    /// Streams a unit's pairs are interleaved from ([`RunConfig::pair_streams`]).
+    pub streams: usize,
     /// Key contribution of a column: `(col / kx) * kx ky + col % kx` (a table, so the hot
     /// paths need no integer division).
     col_key: Vec<u32>,
@@ -167,6 +169,7 @@ impl Layout {
         let (kx, ky) = cfg.strategy.group(cfg.supercell, cfg.group_width, grid.dim);
         let mut lay = Self::with_groups(grid, kx, ky);
         lay.skin = skin;
+        lay.streams = cfg.pair_streams.max(1);
         // Only the supercell schedules resolve by rows, so only they can split them.
         if matches!(
             cfg.strategy,
@@ -220,6 +223,7 @@ impl Layout {
             tiles: 1,
             tile_start: vec![0, sdx],
             skin: 0.0,
+            streams: 1,
             col_key,
             row_key,
             inner: crate::detect::inner_reach(kx, ky),

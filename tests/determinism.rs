@@ -68,24 +68,51 @@ fn rayon_baseline_gives_the_pinned_result() {
 #[test]
 fn every_setting_is_thread_count_independent_and_valid() {
     let s = dense();
-    for (k, cell, sweep) in [
-        (1, 2.0, Sweep::Forward),
-        (3, 3.0, Sweep::Alternate),
-        (8, 2.0, Sweep::Backward),
+    for (k, cell, sweep, streams) in [
+        (1, 2.0, Sweep::Forward, 1),
+        (3, 3.0, Sweep::Alternate, 3),
+        (8, 2.0, Sweep::Backward, 7),
+        (8, 2.0, Sweep::Forward, 1),
     ] {
         let c = |t| RunConfig {
             supercell: k,
             cell_radii: cell,
             sweep,
+            pair_streams: streams,
             ..cfg(t)
         };
         let base = run_checked(&s, EngineKind::Pinned, &c(1));
-        assert_same(
-            &base,
-            &run(&s, EngineKind::Pinned, &c(3)),
-            &format!("K {k} cell {cell} {sweep:?}"),
-        );
+        let what = format!("K {k} cell {cell} {sweep:?} streams {streams}");
+        assert_same(&base, &run(&s, EngineKind::Pinned, &c(3)), &what);
+        assert_same(&base, &run(&s, EngineKind::Rayon, &c(2)), &what);
     }
+}
+
+#[test]
+fn pair_streams_change_the_order_of_resolution() {
+    // The setting must reach the kernels: detection's order and four streams resolve the
+    // dense scene to different (both valid) states.
+    let s = dense();
+    let one = run_checked(
+        &s,
+        EngineKind::Pinned,
+        &RunConfig {
+            pair_streams: 1,
+            ..cfg(2)
+        },
+    );
+    let four = run_checked(
+        &s,
+        EngineKind::Pinned,
+        &RunConfig {
+            pair_streams: 4,
+            ..cfg(2)
+        },
+    );
+    assert!(
+        one.vx != four.vx || one.vy != four.vy,
+        "1 and 4 pair streams gave the same velocities"
+    );
 }
 
 #[test]
