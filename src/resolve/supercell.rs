@@ -234,10 +234,10 @@ struct Job {
 
 /// Resolve a batch of dirty units of one row and one sub-pass, then update their stamps.
 ///
-/// Each unit's pairs run in a plain loop over their contiguous geometry. (Two interleaved
-/// streams of units, meant to overlap the Gauss-Seidel dependency chains, gained nothing: the
-/// core's out-of-order window already overlaps pairs that share no disc, and the stream
-/// bookkeeping cost a third more instructions per pair; see `notes/design.md`.)
+/// Each unit's pairs run in a plain loop over their contiguous geometry. The core's
+/// out-of-order window overlaps pairs that share no disc, so detection stores a unit's pairs
+/// already interleaved ([`crate::detect::stream_order`]); interleaving units here instead
+/// cost a third more instructions per pair for the bookkeeping (`notes/design.md`).
 ///
 /// # Safety
 /// As [`Strategy::run_row`]: the caller owns this row for the sub-pass.
