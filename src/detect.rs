@@ -394,9 +394,19 @@ fn within_budget<R: Real>(
 /// next one's input, so in that order a core runs one dependency chain (about 30 cycles a
 /// pair) where it could run several. Pairs a run apart lie far apart in the supercell and
 /// rarely share a disc. `streams` 1 is detection's order.
-pub fn stream_order(n: usize, streams: usize) -> impl Iterator<Item = usize> {
+///
+/// Calls `f` with each index in turn: plain loops, where an iterator of the same order
+/// (`flat_map` of `step_by`) was not inlined and took 8% of a 10k-disc run.
+#[inline(always)]
+pub fn stream_order(n: usize, streams: usize, mut f: impl FnMut(usize)) {
     let run = n.div_ceil(streams.max(1)).max(1);
-    (0..run.min(n)).flat_map(move |j| (j..n).step_by(run))
+    for j in 0..run.min(n) {
+        let mut i = j;
+        while i < n {
+            f(i);
+            i += run;
+        }
+    }
 }
 
 /// The kept pairs of the arena with their geometry (computed for them alone: detection tests
@@ -412,26 +422,25 @@ unsafe fn finish_pairs<R: Real>(
     streams: usize,
 ) -> u64 {
     arena.pairs.clear();
+    arena.pairs.reserve(arena.kept.len());
     let mut lo = 0;
     for &end in &arena.unit_end[..width * UNITS] {
         let kept = &arena.kept[lo..end as usize];
         lo = end as usize;
-        arena
-            .pairs
-            .extend(stream_order(kept.len(), streams).map(|i| {
-                let [a, b] = kept[i];
-                // SAFETY: the function's contract.
-                let (dx, dy, d2) = unsafe { gap(set, a as usize, b as usize) };
-                SPair {
-                    a,
-                    b,
-                    g: PairGeom {
-                        dx: R::from_f64(dx),
-                        dy: R::from_f64(dy),
-                        inv_d2: model::inv_d2(R::from_f64(d2)),
-                    },
-                }
-            }));
+        stream_order(kept.len(), streams, |i| {
+            let [a, b] = kept[i];
+            // SAFETY: the function's contract.
+            let (dx, dy, d2) = unsafe { gap(set, a as usize, b as usize) };
+            arena.pairs.push(SPair {
+                a,
+                b,
+                g: PairGeom {
+                    dx: R::from_f64(dx),
+                    dy: R::from_f64(dy),
+                    inv_d2: model::inv_d2(R::from_f64(d2)),
+                },
+            });
+        });
     }
     debug_assert_eq!(arena.pairs.len(), arena.kept.len());
     (arena.pairs.len() + arena.walls.len()) as u64
@@ -685,11 +694,17 @@ pub fn step2(
 mod tests {
     use super::stream_order;
 
+    fn order(n: usize, streams: usize) -> Vec<usize> {
+        let mut v = Vec::new();
+        stream_order(n, streams, |i| v.push(i));
+        v
+    }
+
     #[test]
     fn stream_order_is_a_permutation_that_interleaves_runs() {
         for n in 0..70 {
             for streams in 1..9 {
-                let order: Vec<usize> = stream_order(n, streams).collect();
+                let order = order(n, streams);
                 let mut seen = order.clone();
                 seen.sort_unstable();
                 assert_eq!(seen, (0..n).collect::<Vec<_>>(), "n {n}, streams {streams}");
@@ -701,13 +716,7 @@ mod tests {
                 }
             }
         }
-        assert_eq!(
-            stream_order(10, 1).collect::<Vec<_>>(),
-            (0..10).collect::<Vec<_>>()
-        );
-        assert_eq!(
-            stream_order(10, 4).collect::<Vec<_>>(),
-            [0, 3, 6, 9, 1, 4, 7, 2, 5, 8]
-        );
+        assert_eq!(order(10, 1), (0..10).collect::<Vec<_>>());
+        assert_eq!(order(10, 4), [0, 3, 6, 9, 1, 4, 7, 2, 5, 8]);
     }
 }
