@@ -413,15 +413,18 @@ fn decimal_in_words(t: &[u8]) -> Option<(f64, usize)> {
 
 /// `w / 10^k` correctly rounded (half to even), or None where this cannot tell.
 ///
-/// The quotient in floating point (two roundings) is within an ulp or so of the answer; the
+/// Below 2^53, `w` is exact as a float, and so is `10^k` (`k < 20`, and `5^19 < 2^53`), so
+/// their IEEE quotient is rounded once, correctly: Clinger's fast path, which takes every
+/// token of up to 15 digits (the course's files have at most 13). Above, the float quotient
+/// (two roundings) is within an ulp or so of the answer; the
 /// candidate `m 2^e` is then checked in 128-bit integers against the exact value: it is the
 /// answer when `w 10^-k` lies strictly between the midpoints `(m -+ 1/2) 2^e`, that is when
 /// `(2m - 1) 10^k < w 2^(1-e) < (2m + 1) 10^k`. Otherwise the neighbour is tried once. Values at or above 2^53, subnormal ones, powers of two
 /// (whose lower midpoint is nearer) and products past 128 bits are left to the caller.
 #[inline(always)]
 fn exact_quotient(w: u64, k: usize) -> Option<f64> {
-    if w == 0 {
-        return Some(0.0);
+    if w < 1 << 53 {
+        return Some(w as f64 / POW10[k] as f64);
     }
     let mut bits = (w as f64 / POW10[k] as f64).to_bits();
     let p = POW10[k] as u128;
@@ -553,6 +556,13 @@ mod tests {
             "9007199254740992.5",
             "4503599627370496.5",
             "4503599627370497.5",
+            "4503599627370495.5",
+            "900719925474099.1",
+            "900719925474099.3",
+            "0.9007199254740991",
+            "0.9007199254740993",
+            "1000.00000000",
+            "-0.00000001",
             "0.0000000000000000001",
             "1234567890123456789",
             "12345678901234567890",
