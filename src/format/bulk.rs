@@ -414,13 +414,16 @@ fn decimal_in_words(t: &[u8]) -> Option<(f64, usize)> {
 /// `w / 10^k` correctly rounded (half to even), or None where this cannot tell.
 ///
 /// Below 2^53, `w` is exact as a float, and so is `10^k` (`k < 20`, and `5^19 < 2^53`), so
-/// their IEEE quotient is rounded once, correctly: Clinger's fast path, which takes every
-/// token of up to 15 digits (the course's files have at most 13). Above, the float quotient
-/// (two roundings) is within an ulp or so of the answer; the
-/// candidate `m 2^e` is then checked in 128-bit integers against the exact value: it is the
-/// answer when `w 10^-k` lies strictly between the midpoints `(m -+ 1/2) 2^e`, that is when
-/// `(2m - 1) 10^k < w 2^(1-e) < (2m + 1) 10^k`. Otherwise the neighbour is tried once. Values at or above 2^53, subnormal ones, powers of two
-/// (whose lower midpoint is nearer) and products past 128 bits are left to the caller.
+/// their IEEE quotient is rounded once, correctly: Clinger's fast path. It takes every token
+/// of up to 15 digits (our output's, with 8 decimals) and those of 16 whose digits, read as
+/// an integer, are below 2^53 (about 9.007e15); the course's files print 16 or 17.
+///
+/// From 2^53 on, the float quotient (two roundings) is within an ulp or so of the answer;
+/// the candidate `m 2^e` is then checked in 128-bit integers against the exact value: it is
+/// the answer when `w 10^-k` lies strictly between the midpoints `(m -+ 1/2) 2^e`, that is
+/// when `(2m - 1) 10^k < w 2^(1-e) < (2m + 1) 10^k`. Otherwise the neighbour is tried once.
+/// There, results at or above 2^53, subnormal ones, powers of two (whose lower midpoint is
+/// nearer) and products past 128 bits are left to the caller.
 #[inline(always)]
 fn exact_quotient(w: u64, k: usize) -> Option<f64> {
     if w < 1 << 53 {
