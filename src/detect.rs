@@ -393,7 +393,7 @@ fn within_budget<R: Real>(
 /// Detection finds a disc's pairs one after another, and each pair's new velocities are the
 /// next one's input, so in that order a core runs one dependency chain (about 30 cycles a
 /// pair) where it could run several. Pairs a run apart lie far apart in the supercell and
-/// rarely share a disc. `streams` 1 is detection's order.
+/// rarely share a disc. `streams` 1 (or 0) is detection's order.
 ///
 /// Calls `f` with each index in turn: plain loops, where an iterator of the same order
 /// (`flat_map` of `step_by`) was not inlined and took 8% of a 10k-disc run.

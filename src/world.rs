@@ -169,7 +169,7 @@ impl Layout {
         let (kx, ky) = cfg.strategy.group(cfg.supercell, cfg.group_width, grid.dim);
         let mut lay = Self::with_groups(grid, kx, ky);
         lay.skin = skin;
-        lay.streams = cfg.pair_streams.max(1);
+        lay.streams = cfg.pair_streams;
         // Only the supercell schedules resolve by rows, so only they can split them.
         if matches!(
             cfg.strategy,
