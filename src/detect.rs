@@ -171,10 +171,10 @@ impl<T: Copy, F: FnMut(usize, usize) -> (T, bool)> Filer<'_, T, F> {
 
     #[inline(always)]
     fn test_pending(&mut self) {
-        for &[a, b] in self.slots.iter() {
-            let (item, keep) = (self.test)(a as usize, b as usize);
-            push_if(self.items, item, keep);
-        }
+        let test = &mut self.test;
+        keep_if(self.items, self.slots, |[a, b]| {
+            test(a as usize, b as usize)
+        });
         self.slots.clear();
     }
 
@@ -275,7 +275,7 @@ unsafe fn walk_supercell<R: Real, T: Copy, F: FnMut(usize, usize) -> (T, bool)>(
 }
 
 /// Whether candidate pair `a`, `b` overlaps at the current positions of `set` (`contact`:
-/// the squared contact distance), with the pair, for [`push_if`].
+/// the squared contact distance), with the pair, for [`keep_if`].
 ///
 /// # Safety
 /// Detection phase: positions are read-only.
@@ -423,6 +423,8 @@ unsafe fn finish_pairs<R: Real>(
 ) -> u64 {
     arena.pairs.clear();
     arena.pairs.reserve(arena.kept.len());
+    // Written through a local length, as in `keep_if`.
+    let (out, cap, mut len) = (arena.pairs.as_mut_ptr(), arena.pairs.capacity(), 0);
     let mut lo = 0;
     for &end in &arena.unit_end[..width * UNITS] {
         let kept = &arena.kept[lo..end as usize];
@@ -431,7 +433,7 @@ unsafe fn finish_pairs<R: Real>(
             let [a, b] = kept[i];
             // SAFETY: the function's contract.
             let (dx, dy, d2) = unsafe { gap(set, a as usize, b as usize) };
-            arena.pairs.push(SPair {
+            let pair = SPair {
                 a,
                 b,
                 g: PairGeom {
@@ -439,9 +441,18 @@ unsafe fn finish_pairs<R: Real>(
                     dy: R::from_f64(dy),
                     inv_d2: model::inv_d2(R::from_f64(d2)),
                 },
-            });
+            };
+            // Never fails: the units' runs add up to at most the kept pairs, and
+            // `stream_order` visits each index once (its test); the check keeps a bug there
+            // from writing out of bounds.
+            assert!(len < cap);
+            // SAFETY: `len < cap`, so `out + len` is allocated; `SPair` is `Copy`.
+            unsafe { out.add(len).write(pair) };
+            len += 1;
         });
     }
+    // SAFETY: the first `len` pairs are written above.
+    unsafe { arena.pairs.set_len(len) };
     debug_assert_eq!(arena.pairs.len(), arena.kept.len());
     (arena.pairs.len() + arena.walls.len()) as u64
 }
@@ -582,11 +593,9 @@ unsafe fn scan_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
             };
             for u in 0..UNITS {
                 let hi = arena.list_end[local * UNITS + u] as usize;
-                for &[a, b] in &arena.list[lo..hi] {
-                    // Branch-free like the cell walk (see `push_if`).
-                    let (p, keep) = pair_at(set, contact, a as usize, b as usize);
-                    push_if(&mut arena.kept, p, keep);
-                }
+                keep_if(&mut arena.kept, &arena.list[lo..hi], |[a, b]| {
+                    pair_at(set, contact, a as usize, b as usize)
+                });
                 lo = hi;
                 arena.unit_end[local * UNITS + u] = arena.kept.len() as u32;
             }
@@ -595,24 +604,31 @@ unsafe fn scan_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
     }
 }
 
-/// Append `p`, but count it only if `keep`.
+/// Append `test(c)` for each candidate `c` of `from`, in order, keeping the items it says to.
 ///
 /// 10-30% of candidates overlap, often enough for a branch on the test to mispredict costly:
-/// every candidate is written and the test decides whether the length covers it (measured:
-/// 2.6 ms against 3.3 ms per step on rush-100k-0.7; and 1.11 against 1.67 ms for the list's
-/// scan with a skin of 2 r, where only one listed pair in eight overlaps).
+/// every item is written and the test decides whether the length covers it (measured: 2.6 ms
+/// against 3.3 ms per step on rush-100k-0.7; and 1.11 against 1.67 ms for the list's scan with
+/// a skin of 2 r, where only one listed pair in eight overlaps). The length and the end
+/// pointer live in registers for the loop: pushed one by one, the `Vec`'s length went to
+/// memory and came back for every candidate (LLVM cannot tell the item stores from the
+/// `Vec`'s fields), a store-to-load chain in detection's hottest loop; cachegrind counted 6%
+/// of a rush-100k-0.7 run's instructions for it (`notes/design.md`, "Detection's test loop").
 #[inline(always)]
-fn push_if<T: Copy>(items: &mut Vec<T>, p: T, keep: bool) {
-    if items.len() == items.capacity() {
-        items.reserve(256);
+fn keep_if<S: Copy, T: Copy>(items: &mut Vec<T>, from: &[S], mut test: impl FnMut(S) -> (T, bool)) {
+    items.reserve(from.len());
+    let mut len = items.len();
+    let out = items.as_mut_ptr();
+    for &c in from {
+        let (item, keep) = test(c);
+        // SAFETY: room for every candidate was reserved above and `len` grows by at most one
+        // a candidate, so `out + len` is allocated; the item is written before the length
+        // covers it, and `T` is `Copy` (nothing to drop or leak).
+        unsafe { out.add(len).write(item) };
+        len += keep as usize;
     }
-    let len = items.len();
-    // SAFETY: `len < capacity` (ensured above), so the slot is allocated; it is written before
-    // the length is extended over it, and `T` is `Copy` (nothing to drop or leak).
-    unsafe {
-        items.as_mut_ptr().add(len).write(p);
-        items.set_len(len + keep as usize);
-    }
+    // SAFETY: the first `len` items are written (above, or before this call).
+    unsafe { items.set_len(len) };
 }
 
 /// For each local key `lr kx + lc` of a `kx x ky` supercell, the keys `[e, lo, hi]` (relative
