@@ -85,6 +85,10 @@ def main():
             ("detect", f"{pairs:.0f} pairs", busy["detect"], n, (16 + 32 * pairs / n) * ns_per_byte),
             ("resolve, per collision (chain floor)", f"{hits:.0f} collisions, {examined:.0f} examined", busy["resolve"], hits, chain),
             ("resolve, per collision (independent floor)", "", busy["resolve"], hits, indep),
+            # Every examined pair costs a pair rule, whether it collides or not: this row
+            # splits the distance above into the pairs examined per collision and the cost
+            # of one examination against the independent floor.
+            ("resolve, per examined pair (independent floor)", "", busy["resolve"], examined, indep),
             ("write-back", f"{n} discs", busy["writeback"], n, 68 * ns_per_byte),
         ]
         for phase, work, us, units, floor in rows:
