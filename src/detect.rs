@@ -246,22 +246,40 @@ unsafe fn walk_supercell<R: Real, T: Copy, F: FnMut(usize, usize) -> (T, bool)>(
         }
     }
     sink.unit_done(0);
-    // Towards each forward neighbour supercell: every cell pair straddling the border, from
-    // the layout's table of them (`border_pairs`).
+    // Towards each forward neighbour supercell: every border cell with the runs of cells it
+    // touches across the border, from the layout's table of them (`border_reach`). The pairs
+    // go cell pair by cell pair, every disc of the border cell against one cell across, then
+    // the next; a border cell of one disc gives them in that order with one span for the
+    // three cells above it, where a span per cell pair cost three. (One span per disc for
+    // every border cell would change the pairs' order, and with it the bits: tried, it also
+    // raised collisions by 3-5% on the dense scenes.)
     for (di, &(dc, dr)) in FORWARD.iter().enumerate() {
         let target = step2(sc, row, dc, dr, sdx, sdy);
         if let (Some((tc, tr)), false) = (target, discs.is_empty()) {
             let tbase = (tr * sdx + tc) * kk;
-            for &[h, t] in lay.border(di) {
+            // SAFETY: as above; the table's keys are inside the neighbour or its end.
+            let start = |k: u32| unsafe { w.start.get(tbase + k as usize) };
+            for &[h, lo1, hi1, lo2, hi2] in lay.border(di) {
                 let here = cell(base + h as usize);
-                if here.is_empty() {
-                    continue;
-                }
-                let there = cell(tbase + t as usize);
-                let (lo, n) = (there.start as u32, there.len() as u32);
-                for a in here {
-                    if !sink.add(a as u32, lo, n, 0, 0) {
-                        return false;
+                match here.len() {
+                    0 => {}
+                    1 => {
+                        let (s1, s2) = (start(lo1), start(lo2));
+                        let (n1, n2) = (start(hi1) - s1, start(hi2) - s2);
+                        if !sink.add(here.start as u32, s1, n1, s2, n2) {
+                            return false;
+                        }
+                    }
+                    _ => {
+                        for t in (lo1..hi1).chain(lo2..hi2) {
+                            let there = cell(tbase + t as usize);
+                            let (lo, n) = (there.start as u32, there.len() as u32);
+                            for a in here.clone() {
+                                if !sink.add(a as u32, lo, n, 0, 0) {
+                                    return false;
+                                }
+                            }
+                        }
                     }
                 }
             }
@@ -691,6 +709,35 @@ pub fn border_pairs(kx: usize, ky: usize) -> [Vec<[u32; 2]>; 4] {
     })
 }
 
+/// [`border_pairs`] grouped for detection: for each forward direction, entries `[here, lo1,
+/// hi1, lo2, hi2]`, a border cell and up to two runs of consecutive cells across the border
+/// (local keys `lo..hi` of the neighbour; an empty second run is `0..0`), covering every
+/// pair of [`border_pairs`] once. A border cell gets one entry if its cells across the border
+/// make at most two runs (the three cells above a top-row cell are one), else more.
+pub fn border_reach(kx: usize, ky: usize) -> [Vec<[u32; 5]>; 4] {
+    border_pairs(kx, ky).map(|pairs| {
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < pairs.len() {
+            let h = pairs[i][0];
+            let mut runs: Vec<[u32; 2]> = Vec::new();
+            while i < pairs.len() && pairs[i][0] == h {
+                let t = pairs[i][1];
+                match runs.last_mut() {
+                    Some(run) if run[1] == t => run[1] = t + 1,
+                    _ => runs.push([t, t + 1]),
+                }
+                i += 1;
+            }
+            for two in runs.chunks(2) {
+                let [lo2, hi2] = two.get(1).copied().unwrap_or([0, 0]);
+                out.push([h, two[0][0], two[0][1], lo2, hi2]);
+            }
+        }
+        out
+    })
+}
+
 /// `(col + dc, row + dr)` if inside `0..cols` and `0..rows`.
 #[inline]
 pub fn step2(
@@ -708,7 +755,7 @@ pub fn step2(
 
 #[cfg(test)]
 mod tests {
-    use super::stream_order;
+    use super::{border_pairs, border_reach, stream_order};
 
     fn order(n: usize, streams: usize) -> Vec<usize> {
         let mut v = Vec::new();
@@ -734,5 +781,32 @@ mod tests {
         }
         assert_eq!(order(10, 1), (0..10).collect::<Vec<_>>());
         assert_eq!(order(10, 4), [0, 3, 6, 9, 1, 4, 7, 2, 5, 8]);
+    }
+
+    #[test]
+    fn border_reach_covers_each_border_pair_once_in_runs() {
+        for kx in 1..7 {
+            for ky in 1..7 {
+                for (pairs, reach) in border_pairs(kx, ky).iter().zip(border_reach(kx, ky)) {
+                    let mut covered = Vec::new();
+                    for &[h, lo1, hi1, lo2, hi2] in &reach {
+                        assert!(
+                            lo1 < hi1 && lo2 <= hi2,
+                            "{kx}x{ky}: {lo1}..{hi1}, {lo2}..{hi2}"
+                        );
+                        covered.extend((lo1..hi1).chain(lo2..hi2).map(|t| [h, t]));
+                    }
+                    let mut want = pairs.clone();
+                    want.sort_unstable();
+                    covered.sort_unstable();
+                    assert_eq!(covered, want, "{kx}x{ky}");
+                }
+            }
+        }
+        // The three cells above a top-row cell are one run; the +x neighbour's column is
+        // three runs a row apart, so a right-column cell needs two entries.
+        let [px, _, py, _] = border_reach(3, 3);
+        assert_eq!(py[1], [7, 0, 3, 0, 0]);
+        assert_eq!(&px[1..3], &[[5, 0, 1, 3, 4], [5, 6, 7, 0, 0]]);
     }
 }

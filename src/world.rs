@@ -146,8 +146,8 @@ pub struct Layout {
     row_key: Vec<u32>,
     /// [`crate::detect::inner_reach`] of the supercell shape.
     inner: Vec<[u32; 3]>,
-    /// [`crate::detect::border_pairs`] of the supercell shape.
-    border: [Vec<[u32; 2]>; 4],
+    /// [`crate::detect::border_reach`] of the supercell shape.
+    border: [Vec<[u32; 5]>; 4],
 }
 
 impl Layout {
@@ -227,14 +227,14 @@ impl Layout {
             col_key,
             row_key,
             inner: crate::detect::inner_reach(kx, ky),
-            border: crate::detect::border_pairs(kx, ky),
+            border: crate::detect::border_reach(kx, ky),
         }
     }
 
-    /// The cell pairs across the border towards forward direction `di`
-    /// ([`crate::detect::border_pairs`]).
+    /// The border cells towards forward direction `di` with the runs of cells they touch
+    /// across it ([`crate::detect::border_reach`]).
     #[inline(always)]
-    pub fn border(&self, di: usize) -> &[[u32; 2]] {
+    pub fn border(&self, di: usize) -> &[[u32; 5]] {
         &self.border[di]
     }
 
