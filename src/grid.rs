@@ -68,9 +68,16 @@ impl Grid {
     pub fn coord(&self, x: f64) -> usize {
         let c = x * self.inv;
         // Truncation is floor for c >= 0; negative values and NaN fail the test and clamp to 0,
-        // large ones saturate and clamp to the last cell. (No call to libm's floor.)
+        // large ones clamp to the last cell. (No call to libm's floor.) The clamp is in floats,
+        // before the conversion: `c as usize` saturates and handles values past 2^63, about
+        // 16 instructions a coordinate, a fifth of the move's (cachegrind).
         if c > 0.0 {
-            (c as usize).min(self.dim - 1)
+            // The last cell's index, exact as a float (a grid has at most 2 sqrt(n) or 2^13
+            // cells a side, far below the bound that makes it certain).
+            let last = (self.dim - 1).min(u32::MAX as usize) as f64;
+            // SAFETY: `c.min(last)` is in `(0, last]` (not NaN: `c` passed `c > 0.0`), so its
+            // truncation fits in a u32.
+            unsafe { c.min(last).to_int_unchecked::<u32>() as usize }
         } else {
             0
         }
@@ -174,6 +181,41 @@ mod tests {
         assert_eq!(g.coord(-5.0), 0);
         assert_eq!(g.coord(1e9), g.dim - 1);
         assert_eq!(g.coord(f64::NAN), 0);
+    }
+
+    /// The clamp before the conversion gives what `(c as usize).min(dim - 1)` gave.
+    #[test]
+    fn coord_is_the_saturating_conversion_clamped() {
+        let old = |g: &Grid, x: f64| {
+            let c = x * g.inv;
+            if c > 0.0 {
+                (c as usize).min(g.dim - 1)
+            } else {
+                0
+            }
+        };
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        for (l, reach, n) in [(100.0, 2.0, 1000), (20000.0, 60.0, 100_000), (7.0, 7.0, 1)] {
+            let g = Grid::new(l, reach, n);
+            let edges = (0..=g.dim + 1).flat_map(|k| {
+                let x = k as f64 * g.cell;
+                [x, x.next_up(), x.next_down()]
+            });
+            let special = [0.0, -0.0, 1e-300, -1e-300, l, 2.0 * l, 1e300, -1e300];
+            let special = special
+                .into_iter()
+                .chain([f64::INFINITY, f64::NEG_INFINITY]);
+            let random = (0..100_000).map(|_| {
+                seed ^= seed << 13;
+                seed ^= seed >> 7;
+                seed ^= seed << 17;
+                (seed >> 11) as f64 / (1u64 << 53) as f64 * 3.0 * l - l
+            });
+            for x in edges.chain(special).chain(random) {
+                assert_eq!(g.coord(x), old(&g, x), "l {l}, x {x:e}");
+            }
+            assert_eq!(g.coord(f64::NAN), old(&g, f64::NAN));
+        }
     }
 
     #[test]
