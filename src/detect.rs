@@ -631,8 +631,8 @@ unsafe fn scan_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
 /// pointer live in registers for the loop: pushed one by one, the `Vec`'s length went to
 /// memory and came back for every candidate (LLVM cannot tell the item stores from the
 /// `Vec`'s fields), a store-to-load chain in detection's hottest loop; cachegrind counted 6%
-/// of a rush-100k-0.7 run's instructions for it (`notes/design.md`, "Detection's test loop
-/// and border cells").
+/// of a rush-100k-0.7 run's instructions for it (`notes/design.md`, "Detection's test loop,
+/// border cells and the move's coordinates").
 #[inline(always)]
 fn keep_if<S: Copy, T: Copy>(items: &mut Vec<T>, from: &[S], mut test: impl FnMut(S) -> (T, bool)) {
     items.reserve(from.len());
