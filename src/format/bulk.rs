@@ -10,6 +10,7 @@
 //! has a plain form, see [`plain_f64`]), so a file both accept gives the same scene (`tests`
 //! below and `tests/bounded_input.rs` compare the two on arbitrary inputs).
 
+use super::course::Marks;
 use super::par;
 use super::read::{MAX_BLANK, MAX_LINE};
 
@@ -117,8 +118,8 @@ fn discs_in_blocks(body: Body<'_>, n: usize, block: usize) -> Option<[Vec<f64>; 
     let block = block.max(1);
     let parts = par::map_with(
         len.div_ceil(block).max(1),
-        Vec::new,
-        |buf: &mut Vec<u8>, k| {
+        || (Vec::new(), Marks::default()),
+        |(buf, marks): &mut (Vec<u8>, Marks), k| {
             let (a, b) = (k * block, ((k + 1) * block).min(len));
             // The block's lines are those starting in a..b; the window adds the byte before (to
             // tell whether a line starts at a) and room for the last line to end.
@@ -133,7 +134,7 @@ fn discs_in_blocks(body: Body<'_>, n: usize, block: usize) -> Option<[Vec<f64>; 
                     &buf[..]
                 }
             };
-            block_lines(win, w0, a, b, len, &cols)
+            block_lines(win, w0, a, b, len, &cols, marks)
         },
     );
     if let Body::File { file, at, len } = body {
@@ -163,6 +164,9 @@ fn discs_in_blocks(body: Body<'_>, n: usize, block: usize) -> Option<[Vec<f64>; 
 /// The lines starting in `a..b` of a body of `len` bytes, from `win`, the bytes from offset
 /// `w0` on (from `a - 1`, or 0, to at least the end of the last line or of the body), stored
 /// into `cols`; None if one is not the plain case.
+///
+/// Each line is first offered to the course-form reader ([`Marks::line`], on marks made
+/// once for the window), and only the lines it leaves go to [`line`], the general parser.
 fn block_lines(
     win: &[u8],
     w0: usize,
@@ -170,6 +174,7 @@ fn block_lines(
     b: usize,
     len: usize,
     cols: &Columns,
+    marks: &mut Marks,
 ) -> Option<Part> {
     let mut part = Part::default();
     let mut i = if a == 0 {
@@ -181,9 +186,17 @@ fn block_lines(
             None => return Some(part),
         }
     };
+    marks.mark(win, i);
     while w0 + i < b {
         let start = w0 + i;
-        let (line, next, terminated) = line(win, i)?;
+        let (line, next, terminated) = match marks.line(win, i) {
+            Some((id, v, next)) => (Line::Disc(id, v), next, true),
+            None => {
+                let read = line(win, i)?;
+                marks.skip_to(read.1);
+                read
+            }
+        };
         // A line cut by the window's end is longer than the window allows for.
         if !terminated && w0 + win.len() < len {
             return None;
@@ -339,7 +352,7 @@ fn plain_prefix(t: &[u8]) -> Option<(f64, usize)> {
 const WORDS_NEED: usize = 40;
 
 /// `10^k` for `k` in `0..20` (exact as floats too: below 2^53 times a power of two).
-const POW10: [u64; 20] = {
+pub(super) const POW10: [u64; 20] = {
     let mut t = [1u64; 20];
     let mut k = 1;
     while k < 20 {
@@ -350,7 +363,7 @@ const POW10: [u64; 20] = {
 };
 
 /// `b'0'` in every byte.
-const ZEROS: u64 = 0x3030_3030_3030_3030;
+pub(super) const ZEROS: u64 = 0x3030_3030_3030_3030;
 
 /// Bit 7 of each byte of `d` (a word of text xor ZEROS) set from its first byte that is not
 /// a digit on; only the lowest mark is read, so carries into later bytes do not matter.
@@ -361,7 +374,7 @@ fn not_digits(d: u64) -> u64 {
 
 /// The number the first `j` (0 to 8) digits of `d` write (first digit in the lowest byte).
 #[inline(always)]
-fn word_value(d: u64, j: usize) -> u64 {
+pub(super) fn word_value(d: u64, j: usize) -> u64 {
     // Shifted so the digits are the word's last; the bytes shifted in are zeros, leading.
     let d = d.checked_shl(8 * (8 - j) as u32).unwrap_or(0);
     let v = (d.wrapping_mul(10) + (d >> 8)) & 0x00ff_00ff_00ff_00ff;
@@ -425,7 +438,7 @@ fn decimal_in_words(t: &[u8]) -> Option<(f64, usize)> {
 /// There, results at or above 2^53, subnormal ones, powers of two (whose lower midpoint is
 /// nearer) and products past 128 bits are left to the caller.
 #[inline(always)]
-fn exact_quotient(w: u64, k: usize) -> Option<f64> {
+pub(super) fn exact_quotient(w: u64, k: usize) -> Option<f64> {
     if w < 1 << 53 {
         return Some(w as f64 / POW10[k] as f64);
     }
@@ -632,6 +645,151 @@ mod tests {
             words > 1_000_000,
             "only {words} of 1500000 took the word-wise path"
         );
+    }
+
+    /// The course-form reader (`course::Marks`) takes exactly the lines of the course's form
+    /// and reads them as the general line parser does, bit for bit: on random lines of that
+    /// form and on every way a line can stray from it.
+    #[test]
+    fn marked_lines_are_read_as_the_general_parser_reads_them() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let odd_values = [
+            "5",
+            "-5",
+            "1.",
+            ".5",
+            "-.5",
+            "--1.0",
+            "1-.0",
+            "1.2.3",
+            "-0.0",
+            "00.50",
+            "0.00000000000000000001",
+            "0.1234567890123456789",
+            "1234567.5",
+            "12345678.5",
+            "1e5",
+            "1.5e-3",
+            "+1.5",
+            "inf",
+            "nan",
+            "x",
+            "1.5x",
+            "-",
+            ".",
+            "0x1.8",
+            "9007199254740993.0",
+            "4503599627370497.5",
+            "0.5",
+            "1024.00000000000000",
+        ];
+        let odd_ids = [
+            "00",
+            "12345678",
+            "123456789",
+            "1234567890",
+            "-1",
+            "+1",
+            "1.0",
+            "x",
+        ];
+        let mut win = Vec::new();
+        let (mut course_form, mut lines) = (0usize, 0usize);
+        while lines < 300_000 {
+            let r = next();
+            let plain = r % 4 != 0;
+            let mut line = String::new();
+            if !plain && r % 23 == 1 {
+                line.push(' ');
+            }
+            if !plain && r % 7 == 1 {
+                line.push_str(odd_ids[(r >> 8) as usize % odd_ids.len()]);
+            } else {
+                line.push_str(&(next() % 10u64.pow(1 + (r >> 20) as u32 % 8)).to_string());
+            }
+            let tokens = if !plain && r % 11 == 3 {
+                3 + (r >> 30) % 4
+            } else {
+                4
+            };
+            for t in 0..tokens {
+                let sep = match (!plain, (r >> (10 + 3 * t)) % 16) {
+                    (true, 0) => "  ",
+                    (true, 1) => "\t",
+                    _ => " ",
+                };
+                line.push_str(sep);
+                let v = next();
+                let x = match v % 4 {
+                    0 => (v >> 11) as f64 / (1u64 << 53) as f64 * 20000.0,
+                    1 => ((v >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 20.0,
+                    2 => (v >> 11) as f64 / (1u64 << 53) as f64,
+                    _ => (v % 1_000_000_000) as f64 / 1e8 - 5.0,
+                };
+                let text = match (!plain, (v >> 40) % 8) {
+                    (true, 0) | (true, 1) => {
+                        odd_values[(v >> 44) as usize % odd_values.len()].into()
+                    }
+                    (true, 2) => format!("{x:e}"),
+                    (_, 3) => format!("{x:.8}"),
+                    _ => format!("{x}"),
+                };
+                // `{x}` of a whole number has no point; the course's form needs one.
+                line.push_str(&text);
+            }
+            if !plain && r % 13 == 5 {
+                line.push(' ');
+            }
+            line.push_str(if !plain && r % 17 == 2 { "\r\n" } else { "\n" });
+            win.extend_from_slice(line.as_bytes());
+            lines += 1;
+        }
+        let mut marks = Marks::default();
+        marks.mark(&win, 0);
+        let mut i = 0;
+        while i < win.len() {
+            let fast = marks.line(&win, i);
+            let slow = line(&win, i);
+            match (fast, &slow) {
+                (Some((id, v, next)), Some((Line::Disc(id2, v2), next2, true))) => {
+                    assert_eq!(
+                        (id, v.map(f64::to_bits), next),
+                        (*id2, v2.map(f64::to_bits), *next2),
+                        "{:?}",
+                        String::from_utf8_lossy(&win[i..next])
+                    );
+                    course_form += 1;
+                    i = next;
+                }
+                (Some((_, _, next)), _) => panic!(
+                    "{:?}: taken, where the general parser says {}",
+                    String::from_utf8_lossy(&win[i..next]),
+                    if slow.is_some() {
+                        "something else"
+                    } else {
+                        "no"
+                    }
+                ),
+                (None, _) => {
+                    i += win[i..]
+                        .iter()
+                        .position(|&c| c == b'\n')
+                        .expect("a newline")
+                        + 1;
+                    marks.skip_to(i);
+                }
+            }
+        }
+        // Every plain line but those a value's form sends away (a whole number printed
+        // without a point, about one in a thousand) took the fast path, or the test above
+        // would prove little.
+        assert!(course_form > 220_000, "only {course_form} of {lines} lines");
     }
 
     #[test]

@@ -2,6 +2,7 @@
 
 mod bulk;
 pub mod checkpoint;
+mod course;
 mod par;
 mod read;
 mod write;
