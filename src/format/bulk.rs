@@ -79,22 +79,31 @@ struct Columns {
     seen: Vec<std::sync::atomic::AtomicBool>,
 }
 
-// SAFETY: `put` writes a slot only after winning that id's `seen` flag, so every slot is
-// written by one thread at most (see `put`); the columns outlive the scoped threads.
+// SAFETY: `put` writes the columns only below `n`, their length, and only with atomic
+// stores, so two threads that store the same id (a repeated id, which then fails the whole
+// body) do not race; the columns outlive the scoped threads, whose join orders every store
+// before the columns are read.
 unsafe impl Sync for Columns {}
 
 impl Columns {
-    /// Store disc `id`; false if it is out of range or was stored already.
+    /// Store disc `id`; false if it is out of range or this thread's load saw it stored
+    /// already.
+    ///
+    /// The flag is loaded and then set, not swapped: a locked `xchg` a line, a full barrier
+    /// behind four column stores, took about a tenth of the course-form reader's time. Two
+    /// threads may then both store one id; `discs_in_blocks` catches that afterwards, as
+    /// `n` lines whose ids leave a flag unset.
     fn put(&self, id: u32, v: [f64; 4]) -> bool {
-        use std::sync::atomic::Ordering;
+        use std::sync::atomic::{AtomicU64, Ordering};
         let id = id as usize;
-        if id >= self.seen.len() || self.seen[id].swap(true, Ordering::Relaxed) {
+        if id >= self.seen.len() || self.seen[id].load(Ordering::Relaxed) {
             return false;
         }
+        self.seen[id].store(true, Ordering::Relaxed);
         for (c, v) in self.cols.iter().zip(v) {
-            // SAFETY: `id < n`, the columns' length; the swap above handed this id to this
-            // thread alone, and the scope's join orders the write before the columns are read.
-            unsafe { *c.add(id) = v };
+            // SAFETY: `id < n`, the columns' length, and an f64 slot is aligned as a u64; the
+            // store is atomic, so a second thread storing the same id does not race with it.
+            unsafe { AtomicU64::from_ptr(c.add(id).cast()) }.store(v.to_bits(), Ordering::Relaxed);
         }
         true
     }
@@ -157,8 +166,14 @@ fn discs_in_blocks(body: Body<'_>, n: usize, block: usize) -> Option<[Vec<f64>; 
         (Some(blank), Some(disc)) => blank > disc,
         _ => true,
     };
-    // n distinct ids below n: every id once.
-    (total.discs == n && blanks_last && total.blank_bytes <= MAX_BLANK).then_some(out)
+    // n lines whose ids below n set all n flags: every id once (two threads that both
+    // stored one id leave another's flag unset).
+    let every_id = || {
+        cols.seen
+            .iter()
+            .all(|s| s.load(std::sync::atomic::Ordering::Relaxed))
+    };
+    (total.discs == n && blanks_last && total.blank_bytes <= MAX_BLANK && every_id()).then_some(out)
 }
 
 /// The lines starting in `a..b` of a body of `len` bytes, from `win`, the bytes from offset
@@ -362,6 +377,17 @@ pub(super) const POW10: [u64; 20] = {
     t
 };
 
+/// [`POW10`] as floats, each exact.
+const POW10_F64: [f64; 20] = {
+    let mut t = [1.0; 20];
+    let mut k = 0;
+    while k < 20 {
+        t[k] = POW10[k] as f64;
+        k += 1;
+    }
+    t
+};
+
 /// `b'0'` in every byte.
 pub(super) const ZEROS: u64 = 0x3030_3030_3030_3030;
 
@@ -439,10 +465,14 @@ fn decimal_in_words(t: &[u8]) -> Option<(f64, usize)> {
 /// nearer) and products past 128 bits are left to the caller.
 #[inline(always)]
 pub(super) fn exact_quotient(w: u64, k: usize) -> Option<f64> {
+    // As an i64 the conversion is one instruction (as a u64, six); 19-digit tokens from
+    // 2^63 on are left to the caller.
+    let w = i64::try_from(w).ok()?;
     if w < 1 << 53 {
-        return Some(w as f64 / POW10[k] as f64);
+        return Some(w as f64 / POW10_F64[k]);
     }
-    let mut bits = (w as f64 / POW10[k] as f64).to_bits();
+    let mut bits = (w as f64 / POW10_F64[k]).to_bits();
+    let w = w as u64;
     let p = POW10[k] as u128;
     for _ in 0..2 {
         let biased = (bits >> 52) as i32;
@@ -581,6 +611,10 @@ mod tests {
             "-0.00000001",
             "0.0000000000000000001",
             "1234567890123456789",
+            "9223372036854775807",
+            "9223372036854775808",
+            "9999999999999999999",
+            "922337203.6854775808",
             "12345678901234567890",
             "0.1234567890123456789",
             "1.5",
