@@ -772,6 +772,8 @@ mod tests {
                     }
                     (true, 2) => format!("{x:e}"),
                     (_, 3) => format!("{x:.8}"),
+                    // Every number of decimals, each word and lane of the conversion.
+                    (_, 4) => format!("{x:.*}", 1 + (v >> 50) as usize % 16),
                     _ => format!("{x}"),
                 };
                 // `{x}` of a whole number has no point; the course's form needs one.

@@ -237,11 +237,17 @@ fn value(win: &[u8], a: usize, q: usize, b: usize) -> Option<f64> {
     if ni == 0 || k == 0 || ni >= 8 || ni + k > 19 {
         return None;
     }
-    let (j1, j2) = (k.min(8), k.saturating_sub(8).min(8));
-    let mut frac = word_value(word(win, q + 1), j1) * POW10[j2] + word_value(word(win, q + 9), j2);
-    if k > 16 {
-        frac = frac * POW10[k - 16] + word_value(word(win, q + 17), k - 16);
-    }
+    let frac = if k <= 16 && b >= 16 {
+        decimals16(win, b, k)
+    } else {
+        let (j1, j2) = (k.min(8), k.saturating_sub(8).min(8));
+        let frac = word_value(word(win, q + 1), j1) * POW10[j2] + word_value(word(win, q + 9), j2);
+        if k > 16 {
+            frac * POW10[k - 16] + word_value(word(win, q + 17), k - 16)
+        } else {
+            frac
+        }
+    };
     match exact_quotient(word_value(first >> (8 * neg), ni) * POW10[k] + frac, k) {
         // The quotient is not negative, so a minus is its sign bit set (without a branch:
         // the signs of the course's velocities are a coin toss).
@@ -249,4 +255,55 @@ fn value(win: &[u8], a: usize, q: usize, b: usize) -> Option<f64> {
         // A quotient the check cannot settle (a power of two, a midpoint): the library's.
         None => parse_f64(&win[a..b]),
     }
+}
+
+/// The number the `k` (at most 16) digits before `win[b]` write, `b >= 16`, converted 16
+/// bytes at once in SSE2: the bytes before the digits masked to zeros, then pairs, fours and
+/// eights of digits summed by `pmaddwd` with weights 10, 100 and 10 000.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn decimals16(win: &[u8], b: usize, k: usize) -> u64 {
+    use std::arch::x86_64::*;
+    /// Sixteen zeros then sixteen ones: the 16 bytes from `k` keep the last `k` lanes.
+    static LAST: [u8; 32] = {
+        let mut t = [0u8; 32];
+        let mut j = 16;
+        while j < 32 {
+            t[j] = 0xff;
+            j += 1;
+        }
+        t
+    };
+    assert!(k <= 16 && (16..=win.len()).contains(&b));
+    // SAFETY: SSE2 is part of x86-64; the loads read `win[b - 16..b]` (asserted inside
+    // `win`) and `LAST[k..k + 16]` (`k <= 16`).
+    unsafe {
+        let x = _mm_loadu_si128(win.as_ptr().add(b - 16).cast());
+        let keep = _mm_loadu_si128(LAST.as_ptr().add(k).cast());
+        let d = _mm_and_si128(_mm_subs_epu8(x, _mm_set1_epi8(b'0' as i8)), keep);
+        let zero = _mm_setzero_si128();
+        // Lane j of each pair's weights: the first digit (lower lane) is the tens.
+        let tens = _mm_set_epi16(1, 10, 1, 10, 1, 10, 1, 10);
+        let pairs = _mm_packs_epi32(
+            _mm_madd_epi16(_mm_unpacklo_epi8(d, zero), tens),
+            _mm_madd_epi16(_mm_unpackhi_epi8(d, zero), tens),
+        );
+        let fours = _mm_madd_epi16(pairs, _mm_set_epi16(1, 100, 1, 100, 1, 100, 1, 100));
+        let fours = _mm_packs_epi32(fours, fours);
+        let eights = _mm_madd_epi16(
+            fours,
+            _mm_set_epi16(1, 10_000, 1, 10_000, 1, 10_000, 1, 10_000),
+        );
+        let v = _mm_cvtsi128_si64(eights) as u64;
+        (v & 0xffff_ffff) * 100_000_000 + (v >> 32)
+    }
+}
+
+/// [`decimals16`] in words, where SSE2 is not to be had.
+#[cfg(not(target_arch = "x86_64"))]
+#[inline(always)]
+fn decimals16(win: &[u8], b: usize, k: usize) -> u64 {
+    let q = b - k - 1;
+    let (j1, j2) = (k.min(8), k.saturating_sub(8));
+    word_value(word(win, q + 1), j1) * POW10[j2] + word_value(word(win, q + 9), j2)
 }
