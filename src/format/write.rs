@@ -242,23 +242,55 @@ unsafe fn put_fixed8_at(p: *mut u8, neg: bool, q: u64) -> usize {
 /// spare room: the numbers of a scene's discs all take the integer path, and a trace formats
 /// a hundred million of them.
 pub fn format_disc_line(out: &mut Vec<u8>, step: u64, id: usize, x: f64, y: f64, vx: f64, vy: f64) {
+    format_line_after(out, &StepText::new(step), id, [x, y, vx, vy]);
+}
+
+/// A step number and its space, formatted once for all the lines that start with it: every
+/// line of a state or a trace step has the same, and formatting it took about 30 of a line's
+/// 600 instructions.
+struct StepText {
+    step: u64,
+    /// The digits and the space, then spare bytes (copied with them, overwritten after).
+    bytes: [u8; 24],
+    len: usize,
+}
+
+impl StepText {
+    fn new(step: u64) -> StepText {
+        let digits = step.to_string();
+        let mut bytes = [0u8; 24];
+        bytes[..digits.len()].copy_from_slice(digits.as_bytes());
+        bytes[digits.len()] = b' ';
+        StepText {
+            step,
+            bytes,
+            len: digits.len() + 1,
+        }
+    }
+}
+
+/// [`format_disc_line`] of `v = [x, y, vx, vy]` after a step already formatted.
+#[inline]
+fn format_line_after(out: &mut Vec<u8>, step: &StepText, id: usize, v: [f64; 4]) {
+    let [x, y, vx, vy] = v;
     let (Some(a), Some(b), Some(c), Some(d)) = (
         fixed8_units(x),
         fixed8_units(y),
         fixed8_units(vx),
         fixed8_units(vy),
     ) else {
-        return format_disc_line_slow(out, step, id, x, y, vx, vy);
+        return format_disc_line_slow(out, step.step, id, x, y, vx, vy);
     };
-    // SAFETY: a line of two integers (20 bytes each at most) and four values below 2^36 (a
-    // sign, 11 digits, the point and 8 decimals: 21 bytes each) with six separators fits in
-    // FAST_LINE, and the last writer may write up to 9 bytes past its own digits (an integer
-    // below 10^8 as 8 bytes, `put_fixed8_at`'s spare room), which SPARE covers.
+    // SAFETY: a line of two integers (20 bytes each at most, the step copied as 24 bytes of
+    // which the first 21 at most count) and four values below 2^36 (a sign, 11 digits, the
+    // point and 8 decimals: 21 bytes each) with six separators fits in FAST_LINE, and the
+    // last writer may write up to 9 bytes past its own digits (an integer below 10^8 as 8
+    // bytes, `put_fixed8_at`'s spare room), which SPARE covers.
     unsafe {
         append_with(out, FAST_LINE + SPARE, |p| {
-            let mut at = put_int_at(p, step);
-            *p.add(at) = b' ';
-            at += 1 + put_int_at(p.add(at + 1), id as u64);
+            (p as *mut [u8; 24]).write_unaligned(step.bytes);
+            let mut at = step.len;
+            at += put_int_at(p.add(at), id as u64);
             for (neg, q) in [a, b, c, d] {
                 *p.add(at) = b' ';
                 at += 1 + put_fixed8_at(p.add(at + 1), neg, q);
@@ -299,8 +331,9 @@ const CHUNK: usize = 8192;
 
 /// Append the lines of chunk `c` (discs `c CHUNK` on) of `s` after `step` to `out`.
 fn format_chunk(out: &mut Vec<u8>, c: usize, step: u64, s: &Scene) {
+    let step = StepText::new(step);
     for i in c * CHUNK..((c + 1) * CHUNK).min(s.n()) {
-        format_disc_line(out, step, i, s.x[i], s.y[i], s.vx[i], s.vy[i]);
+        format_line_after(out, &step, i, [s.x[i], s.y[i], s.vx[i], s.vy[i]]);
     }
 }
 
