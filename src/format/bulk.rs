@@ -506,6 +506,17 @@ pub(super) fn exact_quotient(w: u64, k: usize) -> Option<f64> {
 mod tests {
     use super::*;
 
+    /// A xorshift64 stream from `state` (not zero): random enough for test inputs, and the
+    /// same on every run.
+    fn xorshift(mut state: u64) -> impl FnMut() -> u64 {
+        move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        }
+    }
+
     /// [`discs`] of a body in memory, after checking that every block size gives the same.
     fn discs(body: &[u8], n: usize) -> Option<[Vec<f64>; 4]> {
         let whole = super::discs(Body::Mem(body), n);
@@ -642,13 +653,7 @@ mod tests {
             same(t);
         }
         // Random values printed the ways the course's files and our writer print them.
-        let mut state = 0x9e3779b97f4a7c15u64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut next = xorshift(0x9e3779b97f4a7c15);
         for i in 0..2_000_000u64 {
             let r = next();
             let x = match i % 4 {
@@ -686,13 +691,7 @@ mod tests {
     /// form and on every way a line can stray from it.
     #[test]
     fn marked_lines_are_read_as_the_general_parser_reads_them() {
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut next = xorshift(0x2545_f491_4f6c_dd1d);
         let odd_values = [
             "5",
             "-5",
@@ -737,7 +736,7 @@ mod tests {
         let (mut course_form, mut lines) = (0usize, 0usize);
         while lines < 300_000 {
             let r = next();
-            let plain = r % 4 != 0;
+            let plain = !r.is_multiple_of(4);
             let mut line = String::new();
             if !plain && r % 23 == 1 {
                 line.push(' ');

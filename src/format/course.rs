@@ -31,6 +31,7 @@ pub struct Marks {
 
 /// One 64-byte chunk's classes, one bit a byte: separators, points, minus signs, and the
 /// bytes that are digits or one of those.
+#[derive(Default)]
 struct Chunk {
     sep: u64,
     dot: u64,
@@ -43,12 +44,7 @@ struct Chunk {
 #[inline(always)]
 fn classify(p: &[u8; 64]) -> Chunk {
     use std::arch::x86_64::*;
-    let mut c = Chunk {
-        sep: 0,
-        dot: 0,
-        minus: 0,
-        known: 0,
-    };
+    let mut c = Chunk::default();
     // SAFETY: SSE2 is part of x86-64; each unaligned load reads 16 of the 64 bytes of `p`.
     unsafe {
         let (nl, sp, dot, minus) = (
@@ -79,12 +75,7 @@ fn classify(p: &[u8; 64]) -> Chunk {
 #[cfg(not(target_arch = "x86_64"))]
 #[inline(always)]
 fn classify(p: &[u8; 64]) -> Chunk {
-    let mut c = Chunk {
-        sep: 0,
-        dot: 0,
-        minus: 0,
-        known: 0,
-    };
+    let mut c = Chunk::default();
     for (j, &b) in p.iter().enumerate() {
         let bit = 1u64 << j;
         match b {
