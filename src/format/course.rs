@@ -90,15 +90,15 @@ fn classify(p: &[u8; 64]) -> Chunk {
     c
 }
 
-/// Append `base + j` for every bit `j` of `m`, lowest first, to `v`, which has room for 64
-/// more.
+/// Append `base + j` for every bit `j` of `m`, lowest first, to `v`, which must have room
+/// for 64 more (checked).
 #[inline(always)]
 fn push_bits(v: &mut Vec<u32>, base: u32, mut m: u64) {
-    debug_assert!(v.capacity() - v.len() >= 64);
+    assert!(v.capacity() - v.len() >= 64, "room for a chunk's marks");
     let mut n = v.len();
     let out = v.as_mut_ptr();
     while m != 0 {
-        // SAFETY: a chunk has at most 64 bits and the caller reserved room for 64 more.
+        // SAFETY: at most 64 bits, and room for 64 more entries was checked above.
         unsafe { out.add(n).write(base + m.trailing_zeros()) };
         n += 1;
         m &= m - 1;
@@ -178,8 +178,8 @@ impl Marks {
         let (s0, s1, s2, s3) = (s[0] as usize, s[1] as usize, s[2] as usize, s[3] as usize);
         let (d0, d1, d2, d3) = (d[0] as usize, d[1] as usize, d[2] as usize, d[3] as usize);
         // One point inside each value and none in the id (empty tokens fail this too), no
-        // fifth point and no unexpected byte before the newline, room for the words read, and four spaces then
-        // the newline.
+        // fifth point and no unexpected byte before the newline, room for the words read,
+        // and four spaces then the newline.
         if !(i < s0 && s0 < d0 && d0 < s1 && s1 < d1 && d1 < s2 && s2 < d2 && d2 < s3)
             || !(s3 < d3 && d3 < e)
             || self.dots.get(jd + 4).is_some_and(|&q| q as usize <= e)
@@ -192,26 +192,33 @@ impl Marks {
         {
             return None;
         }
-        let id = word_value(word(win, i), s0 - i) as u32;
-        let v = [
-            value(win, s0 + 1, d0, s1)?,
-            value(win, s1 + 1, d1, s2)?,
-            value(win, s2 + 1, d2, s3)?,
-            value(win, s3 + 1, d3, e)?,
-        ];
+        // SAFETY: every word read lies before `e + 32 <= win.len()` (see `word`): the id's
+        // at `i < e`, and each value's between its start and 17 bytes past its point, which
+        // is before `e`.
+        let (id, v) = unsafe {
+            let id = word_value(word(win, i), s0 - i) as u32;
+            let v = [
+                value(win, s0 + 1, d0, s1)?,
+                value(win, s1 + 1, d1, s2)?,
+                value(win, s2 + 1, d2, s3)?,
+                value(win, s3 + 1, d3, e)?,
+            ];
+            (id, v)
+        };
         self.at = [js + 5, jd + 4, jo];
         Some((id, v, e + 1))
     }
 }
 
-/// The word of `win` at `at` xor ZEROS, for `at` at most 24 bytes past the newline at the
-/// end of a line that [`Marks::line`] checked has 32 bytes of `win` after it.
+/// The word of `win` at `at` xor ZEROS, unchecked: [`Marks::line`] reads 13 a line, and the
+/// bounds checks cost more than the check it makes once (32 bytes of `win` after the line).
+///
+/// # Safety
+/// `at + 8 <= win.len()`.
 #[inline(always)]
-fn word(win: &[u8], at: usize) -> u64 {
+unsafe fn word(win: &[u8], at: usize) -> u64 {
     debug_assert!(at + 8 <= win.len());
-    // SAFETY: `Marks::line` reads words only at a line's id and in its values, each word
-    // starting at most 17 bytes past a point before the line's newline `e`, and it
-    // returns before reading any unless `e + 32 <= win.len()`: so `at + 8 <= win.len()`.
+    // SAFETY: the caller's contract; an unaligned read of initialised bytes is any u64.
     u64::from_le(unsafe { win.as_ptr().add(at).cast::<u64>().read_unaligned() }) ^ ZEROS
 }
 
@@ -219,9 +226,13 @@ fn word(win: &[u8], at: usize) -> u64 {
 /// leading minus (as [`Marks::line`] checked), correctly rounded; at least 32 bytes of `win`
 /// follow `b`. None for a form the words do not take: no digit before or after the point,
 /// 8 or more before it, more than 19 in all.
+///
+/// # Safety
+/// `b + 24 <= win.len()` (the words [`word`] reads start at most 17 bytes past `q < b`).
 #[inline(always)]
-fn value(win: &[u8], a: usize, q: usize, b: usize) -> Option<f64> {
-    let first = word(win, a);
+unsafe fn value(win: &[u8], a: usize, q: usize, b: usize) -> Option<f64> {
+    // SAFETY: `a < q < b`, inside the contract.
+    let first = unsafe { word(win, a) };
     // A minus xor '0' is 0x1d; a digit is below 10.
     let neg = ((first & 0xff) == (b'-' ^ b'0') as u64) as usize;
     let (ni, k) = (q - a - neg, b - q - 1);
@@ -232,11 +243,15 @@ fn value(win: &[u8], a: usize, q: usize, b: usize) -> Option<f64> {
         decimals16(win, b, k)
     } else {
         let (j1, j2) = (k.min(8), k.saturating_sub(8).min(8));
-        let frac = word_value(word(win, q + 1), j1) * POW10[j2] + word_value(word(win, q + 9), j2);
-        if k > 16 {
-            frac * POW10[k - 16] + word_value(word(win, q + 17), k - 16)
-        } else {
-            frac
+        // SAFETY: the words start at most at `q + 17 <= b + 16`, inside the contract.
+        unsafe {
+            let frac =
+                word_value(word(win, q + 1), j1) * POW10[j2] + word_value(word(win, q + 9), j2);
+            if k > 16 {
+                frac * POW10[k - 16] + word_value(word(win, q + 17), k - 16)
+            } else {
+                frac
+            }
         }
     };
     match exact_quotient(word_value(first >> (8 * neg), ni) * POW10[k] + frac, k) {
@@ -296,5 +311,8 @@ fn decimals16(win: &[u8], b: usize, k: usize) -> u64 {
 fn decimals16(win: &[u8], b: usize, k: usize) -> u64 {
     let q = b - k - 1;
     let (j1, j2) = (k.min(8), k.saturating_sub(8));
-    word_value(word(win, q + 1), j1) * POW10[j2] + word_value(word(win, q + 9), j2)
+    assert!(b + 16 <= win.len());
+    // SAFETY: the two words start at `b - k` and `b - k + 8`, so end before `b + 16`, which
+    // is inside `win` (asserted).
+    unsafe { word_value(word(win, q + 1), j1) * POW10[j2] + word_value(word(win, q + 9), j2) }
 }
