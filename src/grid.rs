@@ -194,7 +194,7 @@ mod tests {
                 0
             }
         };
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = crate::testing::xorshift(0x9e37_79b9_7f4a_7c15);
         for (l, reach, n) in [(100.0, 2.0, 1000), (20000.0, 60.0, 100_000), (7.0, 7.0, 1)] {
             let g = Grid::new(l, reach, n);
             let edges = (0..=g.dim + 1).flat_map(|k| {
@@ -205,12 +205,8 @@ mod tests {
             let special = special
                 .into_iter()
                 .chain([f64::INFINITY, f64::NEG_INFINITY]);
-            let random = (0..100_000).map(|_| {
-                seed ^= seed << 13;
-                seed ^= seed >> 7;
-                seed ^= seed << 17;
-                (seed >> 11) as f64 / (1u64 << 53) as f64 * 3.0 * l - l
-            });
+            let random =
+                (0..100_000).map(|_| (next() >> 11) as f64 / (1u64 << 53) as f64 * 3.0 * l - l);
             for x in edges.chain(special).chain(random) {
                 assert_eq!(g.coord(x), old(&g, x), "l {l}, x {x:e}");
             }

@@ -81,5 +81,7 @@ pub mod scene;
 pub mod scenegen;
 pub mod stats;
 pub mod team;
+#[cfg(test)]
+mod testing;
 pub mod validate;
 pub mod world;

@@ -408,6 +408,14 @@ pub(super) fn word_value(d: u64, j: usize) -> u64 {
     (v.wrapping_mul(10_000) + (v >> 32)) & 0xffff_ffff
 }
 
+/// The number the first `k` (at most 19) digits of the words `f` write, eight a word (each
+/// word's first digit in its lowest byte), without a branch on `k`.
+#[inline(always)]
+pub(super) fn decimals_in_words(f: [u64; 3], k: usize) -> u64 {
+    let (j1, j2, j3) = (k.min(8), k.saturating_sub(8).min(8), k.saturating_sub(16));
+    (word_value(f[0], j1) * POW10[j2] + word_value(f[1], j2)) * POW10[j3] + word_value(f[2], j3)
+}
+
 /// The value of `-?D+(.D+)?` at the start of `t` (at least WORDS_NEED bytes) and the bytes it
 /// took, reading digits eight at a time without a loop; None for another form, an integer
 /// part of eight digits or more, more than 19 digits, or a value [`exact_quotient`] cannot
@@ -439,10 +447,11 @@ fn decimal_in_words(t: &[u8]) -> Option<(f64, usize)> {
         if k == 0 || ni + k > 19 {
             return None;
         }
-        let (j1, j2, j3) = (k.min(8), k.saturating_sub(8).min(8), k.saturating_sub(16));
-        let frac =
-            (word_value(f1, j1) * POW10[j2] + word_value(f2, j2)) * POW10[j3] + word_value(f3, j3);
-        (whole * POW10[k] + frac, k, q + k)
+        (
+            whole * POW10[k] + decimals_in_words([f1, f2, f3], k),
+            k,
+            q + k,
+        )
     } else {
         (whole, 0, neg + ni)
     };
@@ -467,12 +476,11 @@ fn decimal_in_words(t: &[u8]) -> Option<(f64, usize)> {
 pub(super) fn exact_quotient(w: u64, k: usize) -> Option<f64> {
     // As an i64 the conversion is one instruction (as a u64, six); 19-digit tokens from
     // 2^63 on are left to the caller.
-    let w = i64::try_from(w).ok()?;
+    let wf = i64::try_from(w).ok()? as f64;
     if w < 1 << 53 {
-        return Some(w as f64 / POW10_F64[k]);
+        return Some(wf / POW10_F64[k]);
     }
-    let mut bits = (w as f64 / POW10_F64[k]).to_bits();
-    let w = w as u64;
+    let mut bits = (wf / POW10_F64[k]).to_bits();
     let p = POW10[k] as u128;
     for _ in 0..2 {
         let biased = (bits >> 52) as i32;
@@ -505,17 +513,7 @@ pub(super) fn exact_quotient(w: u64, k: usize) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A xorshift64 stream from `state` (not zero): random enough for test inputs, and the
-    /// same on every run.
-    fn xorshift(mut state: u64) -> impl FnMut() -> u64 {
-        move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        }
-    }
+    use crate::testing::xorshift;
 
     /// [`discs`] of a body in memory, after checking that every block size gives the same.
     fn discs(body: &[u8], n: usize) -> Option<[Vec<f64>; 4]> {

@@ -12,7 +12,7 @@
 //! parser, line by line, so the two agree on every input
 //! (`bulk::tests::marked_lines_are_read_as_the_general_parser_reads_them`).
 
-use super::bulk::{POW10, ZEROS, exact_quotient, parse_f64, word_value};
+use super::bulk::{POW10, ZEROS, decimals_in_words, exact_quotient, parse_f64, word_value};
 
 /// The positions of a window's separators, points and unexpected bytes, from some line start
 /// on, and how far [`Marks::line`] has used them.
@@ -145,13 +145,6 @@ impl Marks {
             push_bits(&mut self.odd, b, odd);
             base += 64;
         }
-        // The padding's bits past the window are not bytes of it.
-        let end = win.len() as u32;
-        for v in [&mut self.seps, &mut self.dots, &mut self.odd] {
-            while v.last().is_some_and(|&p| p >= end) {
-                v.pop();
-            }
-        }
     }
 
     /// Move the cursors to the first marks at or after `i`, where the general parser left
@@ -239,20 +232,12 @@ unsafe fn value(win: &[u8], a: usize, q: usize, b: usize) -> Option<f64> {
     if ni == 0 || k == 0 || ni >= 8 || ni + k > 19 {
         return None;
     }
-    let frac = if k <= 16 && b >= 16 {
-        decimals16(win, b, k)
-    } else {
-        let (j1, j2) = (k.min(8), k.saturating_sub(8).min(8));
-        // SAFETY: the words start at most at `q + 17 <= b + 16`, inside the contract.
-        unsafe {
-            let frac =
-                word_value(word(win, q + 1), j1) * POW10[j2] + word_value(word(win, q + 9), j2);
-            if k > 16 {
-                frac * POW10[k - 16] + word_value(word(win, q + 17), k - 16)
-            } else {
-                frac
-            }
-        }
+    let frac = match decimals16(win, b, k) {
+        Some(frac) => frac,
+        // SAFETY: the words end at `q + 25 <= b + 24`, inside the contract.
+        None => unsafe {
+            decimals_in_words([word(win, q + 1), word(win, q + 9), word(win, q + 17)], k)
+        },
     };
     match exact_quotient(word_value(first >> (8 * neg), ni) * POW10[k] + frac, k) {
         // The quotient is not negative, so a minus is its sign bit set (without a branch:
@@ -263,12 +248,13 @@ unsafe fn value(win: &[u8], a: usize, q: usize, b: usize) -> Option<f64> {
     }
 }
 
-/// The number the `k` (at most 16) digits before `win[b]` write, `b >= 16`, converted 16
-/// bytes at once in SSE2: the bytes before the digits masked to zeros, then pairs, fours and
-/// eights of digits summed by `pmaddwd` with weights 10, 100 and 10 000.
+/// The number the `k` digits before `win[b]` write, converted 16 bytes at once in SSE2: the
+/// bytes before the digits masked to zeros, then pairs, fours and eights of digits summed by
+/// `pmaddwd` with weights 10, 100 and 10 000. None where `k > 16` or `b < 16` (the caller
+/// then reads words).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn decimals16(win: &[u8], b: usize, k: usize) -> u64 {
+fn decimals16(win: &[u8], b: usize, k: usize) -> Option<u64> {
     use std::arch::x86_64::*;
     /// Sixteen zeros then sixteen ones: the 16 bytes from `k` keep the last `k` lanes.
     static LAST: [u8; 32] = {
@@ -280,9 +266,12 @@ fn decimals16(win: &[u8], b: usize, k: usize) -> u64 {
         }
         t
     };
-    assert!(k <= 16 && (16..=win.len()).contains(&b));
-    // SAFETY: SSE2 is part of x86-64; the loads read `win[b - 16..b]` (asserted inside
-    // `win`) and `LAST[k..k + 16]` (`k <= 16`).
+    if k > 16 || b < 16 {
+        return None;
+    }
+    assert!(b <= win.len());
+    // SAFETY: SSE2 is part of x86-64; the loads read `win[b - 16..b]` (`16 <= b <=
+    // win.len()`, checked above) and `LAST[k..k + 16]` (`k <= 16`).
     unsafe {
         let x = _mm_loadu_si128(win.as_ptr().add(b - 16).cast());
         let keep = _mm_loadu_si128(LAST.as_ptr().add(k).cast());
@@ -301,18 +290,13 @@ fn decimals16(win: &[u8], b: usize, k: usize) -> u64 {
             _mm_set_epi16(1, 10_000, 1, 10_000, 1, 10_000, 1, 10_000),
         );
         let v = _mm_cvtsi128_si64(eights) as u64;
-        (v & 0xffff_ffff) * 100_000_000 + (v >> 32)
+        Some((v & 0xffff_ffff) * 100_000_000 + (v >> 32))
     }
 }
 
-/// [`decimals16`] in words, where SSE2 is not to be had.
+/// Where SSE2 is not to be had, every value's decimals are read in words by the caller.
 #[cfg(not(target_arch = "x86_64"))]
 #[inline(always)]
-fn decimals16(win: &[u8], b: usize, k: usize) -> u64 {
-    let q = b - k - 1;
-    let (j1, j2) = (k.min(8), k.saturating_sub(8));
-    assert!(b + 16 <= win.len());
-    // SAFETY: the two words start at `b - k` and `b - k + 8`, so end before `b + 16`, which
-    // is inside `win` (asserted).
-    unsafe { word_value(word(win, q + 1), j1) * POW10[j2] + word_value(word(win, q + 9), j2) }
+fn decimals16(_win: &[u8], _b: usize, _k: usize) -> Option<u64> {
+    None
 }

@@ -712,13 +712,7 @@ mod tests {
     /// of the sizes scenes hold (positions to 1e5, velocities to 10, with a random sign).
     #[test]
     fn the_fast_formatter_is_format_on_millions_of_random_values() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut next = crate::testing::xorshift(0x9e37_79b9_7f4a_7c15);
         let (mut fast, mut slow) = (Vec::new(), Vec::new());
         for k in 0..2_000_000u32 {
             let r = next();
@@ -760,13 +754,7 @@ mod tests {
                 s
             }
         };
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut next = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut next = crate::testing::xorshift(0x2545_f491_4f6c_dd1d);
         let mut b = Vec::new();
         for k in 0..300_000u64 {
             let mut v = [0.0f64; 4];
