@@ -389,13 +389,26 @@ const POW10_F64: [f64; 20] = {
 };
 
 /// `b'0'` in every byte.
-pub(super) const ZEROS: u64 = 0x3030_3030_3030_3030;
+const ZEROS: u64 = 0x3030_3030_3030_3030;
 
 /// Bit 7 of each byte of `d` (a word of text xor ZEROS) set from its first byte that is not
 /// a digit on; only the lowest mark is read, so carries into later bytes do not matter.
 #[inline(always)]
 fn not_digits(d: u64) -> u64 {
     (d | d.wrapping_add(0x7676_7676_7676_7676)) & 0x8080_8080_8080_8080
+}
+
+/// The eight bytes of `t` at `at` as a little-endian word xor ZEROS, unchecked: the course
+/// reader reads 13 a line, and the bounds checks cost more than the one check its caller
+/// makes for all of them.
+///
+/// # Safety
+/// `at + 8 <= t.len()`.
+#[inline(always)]
+pub(super) unsafe fn word(t: &[u8], at: usize) -> u64 {
+    debug_assert!(at + 8 <= t.len());
+    // SAFETY: the caller's contract; an unaligned read of initialised bytes is any u64.
+    u64::from_le(unsafe { t.as_ptr().add(at).cast::<u64>().read_unaligned() }) ^ ZEROS
 }
 
 /// The number the first `j` (0 to 8) digits of `d` write (first digit in the lowest byte).
@@ -426,9 +439,8 @@ fn decimal_in_words(t: &[u8]) -> Option<(f64, usize)> {
     let word = |at: usize| {
         debug_assert!(at + 8 <= WORDS_NEED);
         // SAFETY: `at + 8 <= 34 < WORDS_NEED <= t.len()` for every word read below (the
-        // integer word at 0 or 1, the decimals' at most at 9 + 16), and an unaligned read of
-        // initialised bytes is any u64.
-        u64::from_le(unsafe { t.as_ptr().add(at).cast::<u64>().read_unaligned() }) ^ ZEROS
+        // integer word at 0 or 1, the decimals' at most at 9 + 16).
+        unsafe { word(t, at) }
     };
     let neg = (t[0] == b'-') as usize;
     let int = word(neg);

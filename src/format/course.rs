@@ -12,7 +12,7 @@
 //! parser, line by line, so the two agree on every input
 //! (`bulk::tests::marked_lines_are_read_as_the_general_parser_reads_them`).
 
-use super::bulk::{POW10, ZEROS, decimals_in_words, exact_quotient, parse_f64, word_value};
+use super::bulk::{POW10, decimals_in_words, exact_quotient, parse_f64, word, word_value};
 
 /// The positions of a window's separators, points and unexpected bytes, from some line start
 /// on, and how far [`Marks::line`] has used them.
@@ -201,18 +201,6 @@ impl Marks {
         self.at = [js + 5, jd + 4, jo];
         Some((id, v, e + 1))
     }
-}
-
-/// The word of `win` at `at` xor ZEROS, unchecked: [`Marks::line`] reads 13 a line, and the
-/// bounds checks cost more than the check it makes once (32 bytes of `win` after the line).
-///
-/// # Safety
-/// `at + 8 <= win.len()`.
-#[inline(always)]
-unsafe fn word(win: &[u8], at: usize) -> u64 {
-    debug_assert!(at + 8 <= win.len());
-    // SAFETY: the caller's contract; an unaligned read of initialised bytes is any u64.
-    u64::from_le(unsafe { win.as_ptr().add(at).cast::<u64>().read_unaligned() }) ^ ZEROS
 }
 
 /// The value `-?D+.D+` in `win[a..b]`, its point at `q` and every other byte a digit but a
