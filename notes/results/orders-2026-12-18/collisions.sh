@@ -1,0 +1,8 @@
+#!/bin/bash
+# usage: coll.sh BIN LABEL
+B=$1; L=$2
+for s in /tmp/sc/rush-100k-0.9.in /tmp/sc/rush-100k-0.7.in /work/shared/data/standard/10k_density_0.9.in /work/shared/data/standard/10k_density_0.8.in /work/shared/data/standard/10k_density_0.7.in; do
+  $B run $s -t 2 -q --out /tmp/coll-$L.out --stats-json /tmp/coll-$L.json || echo FAIL
+  python3 -c "
+import json,sys;d=json.load(open('/tmp/coll-$L.json'))['summary'];print('$L', '$(basename $s .in)', d['collisions_mean'], d['passes_mean'], round(d['wall_s'],3))"
+done
