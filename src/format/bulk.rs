@@ -436,14 +436,14 @@ pub(super) fn decimals_in_words(f: [u64; 3], k: usize) -> u64 {
 #[inline(always)]
 fn decimal_in_words(t: &[u8]) -> Option<(f64, usize)> {
     debug_assert!(t.len() >= WORDS_NEED);
-    let word = |at: usize| {
+    let word_at = |at: usize| {
         debug_assert!(at + 8 <= WORDS_NEED);
         // SAFETY: `at + 8 <= 34 < WORDS_NEED <= t.len()` for every word read below (the
         // integer word at 0 or 1, the decimals' at most at 9 + 16).
         unsafe { word(t, at) }
     };
     let neg = (t[0] == b'-') as usize;
-    let int = word(neg);
+    let int = word_at(neg);
     let ni = (not_digits(int).trailing_zeros() / 8) as usize;
     if ni == 0 || ni == 8 {
         return None;
@@ -451,7 +451,7 @@ fn decimal_in_words(t: &[u8]) -> Option<(f64, usize)> {
     let whole = word_value(int, ni);
     let (w, k, end) = if t[neg + ni] == b'.' {
         let q = neg + ni + 1;
-        let (f1, f2, f3) = (word(q), word(q + 8), word(q + 16));
+        let (f1, f2, f3) = (word_at(q), word_at(q + 8), word_at(q + 16));
         // Without branches: a word of digits only counts 8 and lets the next one count.
         let count = |d: u64| (not_digits(d).trailing_zeros() / 8) as usize;
         let (k1, k2, k3) = (count(f1), count(f2), count(f3));

@@ -1,4 +1,7 @@
 #!/bin/bash
+# Builds one binary per order of grid::FORWARD (+x kept first) in a worktree of the commit under
+# test (`git worktree add /tmp/wt-perm e3cec7b`), then counts collisions with collisions.sh
+# (copied to /tmp/coll.sh).
 cd /tmp/wt-perm
 i=0
 for P in "(1, 0), (-1, 1), (1, 1), (0, 1)" "(1, 0), (0, 1), (-1, 1), (1, 1)" "(1, 0), (0, 1), (1, 1), (-1, 1)" "(1, 0), (1, 1), (-1, 1), (0, 1)" "(1, 0), (1, 1), (0, 1), (-1, 1)"; do
