@@ -254,8 +254,9 @@ struct RunArgs {
     /// MPI engine: move the strips when the largest strip load exceeds the mean by this factor.
     #[arg(long, default_value_t = 1.05)]
     balance_threshold: f64,
-    /// Team size from step to step (pinned engine): adapt (fewer workers while other
-    /// programs take cores), fixed, or a list of sizes to cycle through, like 2,1,3 (tests).
+    /// Team size from step to step (pinned engine): adapt (no more workers than cores, and
+    /// fewer while other programs take cores), fixed (every worker in every step: the lockstep
+    /// team of any size), or a list of sizes to cycle through, like 2,1,3 (tests).
     #[arg(long, default_value = "adapt")]
     team: crate::config::TeamPolicy,
     /// Print no summary.

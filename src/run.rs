@@ -346,7 +346,7 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             .map(|(k, n)| format!("{n} at {}", k + 1))
             .collect();
         s.push_str(&format!(
-            "team size: steps {} worker(s) (fewer while other programs took cores)\n",
+            "team size: steps {} worker(s) (no more than the cores; fewer while other programs took cores)\n",
             sizes.join(", ")
         ));
     }

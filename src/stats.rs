@@ -82,6 +82,24 @@ pub struct Clock {
     pub wait_hist: Vec<Histogram<u64>>,
     /// Resolve tasks this worker ran, when the run logs them.
     pub tasks: Vec<TaskRecord>,
+    /// The whole run's totals (the run-queue wait is set by the engine at the end).
+    pub totals: WorkerTotals,
+}
+
+/// Where one worker's run went, in nanoseconds: working, waiting for the others (barriers and
+/// neighbouring rows), and runnable but without a CPU because another thread had it (the
+/// kernel's count, `/proc/thread-self/schedstat`; 0 where it is missing). The last is what a
+/// busy neighbour or an oversubscribed core costs, which no timing inside the worker can see.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct WorkerTotals {
+    /// Steps the worker ran (fewer than the run's when the adaptive team left it out).
+    pub steps: u64,
+    /// Time in the phases' work.
+    pub busy_ns: u64,
+    /// Time in barrier and neighbour waits.
+    pub wait_ns: u64,
+    /// Time runnable but descheduled, over the whole run (sleeps excluded).
+    pub run_queue_ns: u64,
 }
 
 impl Clock {
@@ -103,6 +121,7 @@ impl Clock {
                 Vec::new()
             },
             tasks: Vec::new(),
+            totals: WorkerTotals::default(),
         }
     }
 
@@ -139,6 +158,9 @@ impl Clock {
         if !self.on {
             return;
         }
+        self.totals.steps += 1;
+        self.totals.busy_ns += self.busy.iter().sum::<u64>();
+        self.totals.wait_ns += self.wait.iter().sum::<u64>();
         for p in 0..NPHASES {
             self.busy_hist[p]
                 .record(self.busy[p])
@@ -187,6 +209,8 @@ pub struct PhaseReport {
     pub wait: Vec<Histogram<u64>>,
     /// Per step counters.
     pub steps: Vec<StepRecord>,
+    /// Each worker's totals, in worker order.
+    pub per_worker: Vec<WorkerTotals>,
 }
 
 impl PhaseReport {
@@ -209,6 +233,7 @@ impl PhaseReport {
             busy,
             wait,
             steps,
+            per_worker: clocks.iter().filter(|c| c.on).map(|c| c.totals).collect(),
         }
     }
 
@@ -247,6 +272,7 @@ impl PhaseReport {
         let passes = self.passes();
         json!({
             "workers": self.workers,
+            "per_worker": self.per_worker,
             "phases": phases,
             "passes_per_step": {
                 "p50": passes.value_at_quantile(0.5), "p90": passes.value_at_quantile(0.9),
@@ -287,6 +313,22 @@ impl PhaseReport {
             passes.value_at_quantile(0.99),
             passes.max()
         ));
+        if self.per_worker.len() > 1 {
+            s.push_str(&format!(
+                "per worker, seconds (waiting: for other workers; no CPU: runnable while another thread had its CPU)\n{:<10} {:>8} {:>10} {:>10} {:>10}\n",
+                "worker", "steps", "working", "waiting", "no CPU"
+            ));
+            let sec = |ns: u64| ns as f64 / 1e9;
+            for (k, t) in self.per_worker.iter().enumerate() {
+                s.push_str(&format!(
+                    "{k:<10} {:>8} {:>10.3} {:>10.3} {:>10.3}\n",
+                    t.steps,
+                    sec(t.busy_ns),
+                    sec(t.wait_ns),
+                    sec(t.run_queue_ns)
+                ));
+            }
+        }
         s
     }
 }

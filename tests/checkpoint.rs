@@ -98,6 +98,9 @@ fn a_run_continued_from_every_k_steps_matches_the_one_never_stopped() {
                 engine,
                 "-t",
                 &t1,
+                // Every worker in every step, so 3 workers on 2 cores run as 3.
+                "--team",
+                "fixed",
                 "-q",
                 "--checkpoint",
                 ck.to_str().unwrap(),
@@ -120,6 +123,8 @@ fn a_run_continued_from_every_k_steps_matches_the_one_never_stopped() {
                 engine,
                 "-t",
                 &t2,
+                "--team",
+                "fixed",
                 "-q",
                 "--out",
                 out.to_str().unwrap(),

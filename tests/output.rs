@@ -218,6 +218,9 @@ fn task_log_is_complete_and_thread_count_independent() {
                 "-q",
                 "-t",
                 t,
+                // Every worker in every step, so 3 workers on 2 cores run as 3.
+                "--team",
+                "fixed",
                 "--tiles",
                 tiles,
             ]);
@@ -288,8 +291,11 @@ fn helped_rows_are_counted_only_when_claimed_from_another_owner() {
         doc["summary"]["helped_rows_mean"].as_f64().unwrap()
     };
     assert_eq!(helped(&["-t", "1"]), 0.0);
-    assert_eq!(helped(&["-t", "8", "--rows", "cyclic"]), 0.0);
-    let stolen = helped(&["-t", "8"]);
+    assert_eq!(
+        helped(&["-t", "8", "--team", "fixed", "--rows", "cyclic"]),
+        0.0
+    );
+    let stolen = helped(&["-t", "8", "--team", "fixed"]);
     // Two phases (gathering, detection) of at most all 12 supercell rows of this input.
     assert!((0.0..=2.0 * 12.0).contains(&stolen), "{stolen}");
 }

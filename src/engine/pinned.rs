@@ -101,7 +101,7 @@ impl PinnedEngine {
             (TeamPolicy::Pattern(sizes), _) => pattern_team(sizes, self.cfg.first_step(), threads),
             // Programs already running take their cores from the first step on (the first
             // step of a dense scene is its longest); a wrong guess is undone after a window.
-            (TeamPolicy::Adapt, Some(cores)) if threads <= cores => {
+            (TeamPolicy::Adapt, Some(cores)) => {
                 team::adapt::first_team(threads, cores, team::adapt::others_runnable())
             }
             _ => threads,
@@ -188,14 +188,17 @@ fn worker<R: Real>(
     let (tiles, ntasks) = (w.lay.tiles, w.lay.tasks());
     let shares_all = team::shares_after(cores, wid, core, &views[full - 1].barrier);
     let got = team::cores_in(cores);
-    // The team shrinks only when it fits on the machine with a whole core per worker: with
-    // more workers than cores, the run-queue waits are the team's own.
-    let adapting = machine_cores.is_some_and(|c| c >= full) && shares_all.is_equal();
+    // The team adapts only when the workers of its largest step (no more than the cores) have
+    // a whole core each: workers sharing a core wait on a run queue for each other, which says
+    // nothing about other programs.
+    let adapting =
+        machine_cores.is_some_and(|c| Shares::from_cores(&got[..full.min(c)]).is_equal());
     let mut adapt = machine_cores
         .filter(|_| wid == 0 && adapting)
         .map(|cores| Adapt::new(full, cores));
     let mut delay = adapting.then(RunDelay::open);
     let mut clock = Clock::new(cfg.stats);
+    let mut run_queue = cfg.stats.then(RunDelay::open);
     let mut row_work = vec![0u64; ntasks];
     // Under `RowSchedule::Rebalance`, the work of each row in the current pass.
     let mut pass_row_work = vec![0u64; ntasks];
@@ -251,6 +254,11 @@ fn worker<R: Real>(
         .map(|k| (k > wid).then(|| Flow::new(k, strategy.subpasses(), ntasks)))
         .collect();
     let mut next = roster.next();
+    if !adapting && cfg.team == TeamPolicy::Adapt {
+        // The first team was sized before the pins were known; every worker finds the same
+        // here, and the lead's later steps use the whole team too.
+        next.team = full;
+    }
     // The wake-up epoch as of the barrier that ended this worker's last step.
     let mut seen = roster.epoch();
     let mut step_start = std::time::Instant::now();
@@ -686,6 +694,9 @@ fn worker<R: Real>(
         roster.finish();
     }
     clock.tasks = task_log;
+    if let Some(rq) = run_queue.as_mut() {
+        clock.totals.run_queue_ns = rq.take();
+    }
     clock
 }
 

@@ -18,6 +18,13 @@
 //! windows in a row, the sleepers are woken and rejoin. A grow that the next window contradicts
 //! doubles the evidence the next grow needs.
 //!
+//! A step never runs more workers than the machine has cores, however large the team: a
+//! lockstep team larger than its cores only waits for workers the scheduler has parked. Beside
+//! one busy process on 2 cores a team of 3 took 8-9x as long as one of 2, and a team of 6 on a
+//! jammed scene 300-400x its time alone (`notes/design.md`, "More threads than cores"). So the
+//! workers past the cores sleep from the first step, and past the free cores once another
+//! program takes some; `--team fixed` keeps the lockstep team of every size, for measuring it.
+//!
 //! The size changes between steps only, and every step computes the same bits whatever its team
 //! size (every schedule is thread-count independent), so results never depend on it.
 
@@ -214,6 +221,7 @@ impl Roster {
 /// The lead's decisions: how many workers the next step gets.
 #[derive(Clone, Debug)]
 pub struct Adapt {
+    /// The largest team a step gets: the team's size or the machine's cores, the fewer.
     full: usize,
     cores: usize,
     window: u64,
@@ -230,10 +238,13 @@ pub struct Adapt {
 }
 
 impl Adapt {
-    /// Decisions for a team of `full` workers on a machine of `cores` cores.
+    /// Decisions for a team of `full` workers on a machine of `cores` cores. A step never runs
+    /// more workers than there are cores: a lockstep team larger than its cores only adds
+    /// waits for workers the scheduler has parked (`notes/design.md`, "More threads than
+    /// cores"), so the extra workers sleep and their rows go to the others.
     pub fn new(full: usize, cores: usize) -> Self {
         Adapt {
-            full,
+            full: full.min(cores.max(1)),
             cores,
             window: 0,
             waits: vec![0; full],
@@ -351,6 +362,22 @@ mod tests {
         assert_eq!(a.next(2, 20 * MS, &[12 * MS, 0], || None), 1);
         assert_eq!(a.next(1, 20 * MS, &[0], || Some(0)), 1);
         assert_eq!(a.next(1, 20 * MS, &[0], || Some(0)), 2);
+    }
+
+    #[test]
+    fn a_team_larger_than_the_cores_runs_on_the_cores_only() {
+        // 8 workers on 2 cores: a step never gets more than 2, even on a quiet machine.
+        let mut a = Adapt::new(8, 2);
+        assert_eq!(first_team(8, 2, Some(0)), 2);
+        assert_eq!(a.next(2, 20 * MS, &[0, 0], || panic!("not asked")), 2);
+        // A busy process takes a core for two windows: one worker is left.
+        assert_eq!(a.next(2, 20 * MS, &[0, 8 * MS], || None), 2);
+        assert_eq!(a.next(2, 20 * MS, &[0, 8 * MS], || None), 1);
+        // It ends: the team grows back to the cores, not to the 8 workers.
+        assert_eq!(a.next(1, 20 * MS, &[0], || Some(0)), 2);
+        assert_eq!(a.next(2, 20 * MS, &[0, 0], || panic!("not asked")), 2);
+        // Beside a busy process from the start, a team of 8 starts with one worker.
+        assert_eq!(first_team(8, 2, Some(1)), 1);
     }
 
     #[test]

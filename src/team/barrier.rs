@@ -1,42 +1,33 @@
 //! A reusable barrier on atomics: arrive with a fetch-add, wait for the generation to flip.
 //!
-//! Waiting spins first, then yields, then sleeps on a futex (`atomic-wait`). How long to spin
-//! is the whole design: on a virtual machine a sleeping vCPU is halted by the host, and waking
+//! Waiting spins first, then yields, then sleeps on a futex (`atomic-wait`), as every wait of
+//! the team does (`team::wait`). How long to spin is the whole design: on a virtual machine a sleeping vCPU is halted by the host, and waking
 //! it costs 40 µs and more (measured in `notes/design.md`, "Barrier"), while a dense step runs
 //! about a thousand barriers, most of them after a few microseconds of work. So a team that
 //! fits on the cores spins for a time budget (500 µs at most, about ten wake-ups) before it
 //! gives up the core: a short wait never pays the wake-up, a long one pays it at most once.
 //!
-//! The budget adapts. Each wait that runs out of spin halves the budget of the waits
-//! after it (down to 1/1024), each wait that the spin ends restores a step. On an idle machine
-//! waits end inside the spin and the budget stays whole. On a loaded one (other programs, tests
-//! run in parallel) a waiter's partner is often descheduled, waits run long, and the team soon
-//! stops burning the cores that partner needs. Yielding inside the spin would be the obvious
+//! The budget adapts (`team::wait`): on a loaded machine (other programs, tests run in parallel)
+//! a waiter's partner is often descheduled, waits run long, and the team soon stops burning the
+//! cores that partner needs. Yielding inside the spin would be the obvious
 //! alternative, but on this machine a yield every 20 µs made the dense scene 13% slower even
 //! idle. A team with more threads than cores skips the spin and yields instead. The last
 //! arriver flips the generation and wakes sleepers only if there are any, so the common case
 //! costs no system call.
 
-use crossbeam::utils::{Backoff, CachePadded};
+use super::wait::WaitPolicy;
+use crossbeam::utils::CachePadded;
 use std::sync::atomic::{AtomicU32, AtomicUsize, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// See the module documentation.
 pub struct Barrier {
     arrived: CachePadded<AtomicUsize>,
     generation: CachePadded<AtomicU32>,
     sleepers: CachePadded<AtomicU32>,
-    /// How many halvings the spin budget currently takes (0 ..= `MAX_PENALTY`).
-    penalty: CachePadded<AtomicU32>,
     n: usize,
-    /// The whole spin budget (zero: a few `Backoff` rounds only).
-    spin: Duration,
-    /// How many times a waiter yields after the spin, before it sleeps.
-    yields: u32,
+    policy: WaitPolicy,
 }
-
-/// Most halvings of the spin budget: 500 µs becomes 0.5 µs.
-const MAX_PENALTY: u32 = 10;
 
 /// Default spin budget of a team that fits on the cores, in microseconds.
 pub const DEFAULT_SPIN_US: u64 = 500;
@@ -52,42 +43,35 @@ impl Barrier {
     /// job (`oversubscribed`: then a waiter yields at once instead of spinning). The MPI
     /// engine decides it from every rank on the node, not from its own team alone.
     pub fn for_load(n: usize, oversubscribed: bool) -> Self {
-        let spin_us = if oversubscribed {
-            0
-        } else {
-            std::env::var("COLLIDE_SPIN_US")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(DEFAULT_SPIN_US)
-        };
-        // With more threads than cores a yield hands the core straight to a late arriver,
-        // without a futex round trip or a halted vCPU; 1000 yields (about 0.2 ms when nothing
-        // else is runnable) made 3 threads on 2 cores 2.6x faster and 8 threads 1.5x faster
-        // than 4 yields (`notes/design.md`, "Barrier").
-        Self::with_policy(
+        let spin_us = std::env::var("COLLIDE_SPIN_US")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(DEFAULT_SPIN_US);
+        Self::with(
             n,
-            Duration::from_micros(spin_us),
-            if oversubscribed { 1000 } else { 64 },
+            WaitPolicy::for_team(Duration::from_micros(spin_us), oversubscribed),
         )
     }
 
-    /// A barrier for `n` threads that spins for at most `spin` (adapting as the module says),
-    /// then yields `yields` times, then sleeps.
+    /// A barrier for `n` threads that spins for at most `spin` (adapting as `team::wait`
+    /// says), then yields `yields` times, then sleeps.
     pub fn with_policy(n: usize, spin: Duration, yields: u32) -> Self {
+        Self::with(n, WaitPolicy::new(spin, yields))
+    }
+
+    fn with(n: usize, policy: WaitPolicy) -> Self {
         Barrier {
             arrived: CachePadded::new(AtomicUsize::new(0)),
             generation: CachePadded::new(AtomicU32::new(0)),
             sleepers: CachePadded::new(AtomicU32::new(0)),
-            penalty: CachePadded::new(AtomicU32::new(0)),
             n: n.max(1),
-            spin,
-            yields,
+            policy,
         }
     }
 
     /// The spin budget the next wait gets.
     pub fn spin_budget(&self) -> Duration {
-        self.spin / (1 << self.penalty.load(Ordering::Relaxed))
+        self.policy.spin_budget()
     }
 
     /// Wait until all `n` threads have arrived. Returns true on exactly one thread (the last).
@@ -108,44 +92,8 @@ impl Barrier {
             return true;
         }
         let flipped = || self.generation.load(Ordering::Acquire) != epoch;
-        let budget = self.spin_budget();
-        if budget > Duration::ZERO {
-            // Reading the clock costs about as much as a few dozen spins, so read it rarely.
-            let t0 = Instant::now();
-            loop {
-                for _ in 0..64 {
-                    if flipped() {
-                        let p = self.penalty.load(Ordering::Relaxed);
-                        if p > 0 {
-                            // A lost update between waiters only delays the recovery a step.
-                            self.penalty.store(p - 1, Ordering::Relaxed);
-                        }
-                        return false;
-                    }
-                    std::hint::spin_loop();
-                }
-                if t0.elapsed() >= budget {
-                    break;
-                }
-            }
-            let p = self.penalty.load(Ordering::Relaxed);
-            if p < MAX_PENALTY {
-                self.penalty.store(p + 1, Ordering::Relaxed);
-            }
-        } else {
-            let backoff = Backoff::new();
-            while !backoff.is_completed() {
-                if flipped() {
-                    return false;
-                }
-                backoff.snooze();
-            }
-        }
-        for _ in 0..self.yields {
-            if flipped() {
-                return false;
-            }
-            std::thread::yield_now();
+        if self.policy.spin_then_yield(flipped) {
+            return false;
         }
         loop {
             // SeqCst on both sides: either the leader sees our count, or we see its generation.

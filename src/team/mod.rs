@@ -8,6 +8,7 @@ mod pin;
 mod progress;
 mod shared;
 mod shares;
+mod wait;
 
 pub use barrier::Barrier;
 pub use claim::claim;

@@ -1,22 +1,34 @@
 //! Point-to-point ordering: per-item progress counters that one owner raises and neighbours
 //! wait on, in place of a barrier that would make every worker wait for the slowest.
 
+use super::wait::WaitPolicy;
 use crossbeam::utils::CachePadded;
-use std::sync::atomic::AtomicU64;
-use std::sync::atomic::Ordering::{Acquire, Release};
-use std::time::{Duration, Instant};
+use std::sync::atomic::Ordering::{Acquire, Relaxed, SeqCst};
+use std::sync::atomic::{AtomicU32, AtomicU64};
+use std::time::Duration;
 
-/// How long a waiter in a team that fits on the cores spins before it starts yielding. The
-/// waits are short (a neighbour finishing one row of one sub-pass); yielding after this keeps a
-/// loaded machine (tests in parallel, other programs) from starving the owner being waited for.
-const SPIN: Duration = Duration::from_micros(50);
+/// How long a waiter in a team that fits on the cores spins before it starts yielding: the
+/// barrier's budget, halved by each wait that outlasts it (`team::wait`). Beside a busy process,
+/// with the fixed team of 2 on 2 cores, 50 µs followed by yields without end took 1.25 s on
+/// rush-100k-0.7 and this 0.6-0.9 s (`notes/design.md`, "More threads than cores").
+const SPIN: Duration = Duration::from_micros(super::barrier::DEFAULT_SPIN_US);
+
+/// One item's counter, with what a waiter parks on: all on one cache line, so the owner's
+/// check for sleepers after each publish reads a line it has just written.
+#[derive(Default)]
+struct Slot {
+    value: AtomicU64,
+    /// Waiters parked (or about to park) on `wake`.
+    sleepers: AtomicU32,
+    /// Raised by a publish that finds sleepers; the futex word they park on.
+    wake: AtomicU32,
+}
 
 /// One counter per item, each raised only by the item's owner; counters never go down, so
 /// they are never reset: values run on for the whole run.
 pub struct Progress {
-    slots: Vec<CachePadded<AtomicU64>>,
-    /// More threads than cores: a waiter's owner may not be running, so yield at once.
-    oversubscribed: bool,
+    slots: Vec<CachePadded<Slot>>,
+    policy: WaitPolicy,
 }
 
 impl Progress {
@@ -24,49 +36,60 @@ impl Progress {
     pub fn new(items: usize, threads: usize) -> Self {
         Progress {
             slots: (0..items)
-                .map(|_| CachePadded::new(AtomicU64::new(0)))
+                .map(|_| CachePadded::new(Slot::default()))
                 .collect(),
-            oversubscribed: super::oversubscribed(threads),
+            policy: WaitPolicy::for_team(SPIN, super::oversubscribed(threads)),
         }
     }
 
-    /// The owner of `item` has finished everything up to `value`. Release: whatever it wrote
-    /// before is visible to a thread that then sees the value in [`Self::value`].
+    /// The owner of `item` has finished everything up to `value`. Whatever it wrote before is
+    /// visible to a thread that then sees the value in [`Self::value`].
     #[inline]
     pub fn publish(&self, item: usize, value: u64) {
-        self.slots[item].store(value, Release);
+        let slot = &self.slots[item];
+        // SeqCst store, then SeqCst load of the sleepers: with the waiter's SeqCst increment
+        // and re-check in `park`, either the waiter sees the value or this sees the waiter.
+        slot.value.store(value, SeqCst);
+        if slot.sleepers.load(SeqCst) > 0 {
+            slot.wake.fetch_add(1, SeqCst);
+            atomic_wait::wake_all(&slot.wake);
+        }
     }
 
     /// The value `item` has reached (Acquire: its owner's writes before it are visible).
     #[inline]
     pub fn value(&self, item: usize) -> u64 {
-        self.slots[item].load(Acquire)
+        self.slots[item].value.load(Acquire)
     }
 
     /// Wait until `item` has reached `value`, and return the value it has then (at least
     /// `value`): a waiter that keeps it knows everything up to it is done.
     pub fn wait_until(&self, item: usize, value: u64) -> u64 {
-        let mut got = self.value(item);
+        let got = self.value(item);
         if got >= value {
             return got;
         }
-        let start = Instant::now();
-        let mut spinning = !self.oversubscribed;
-        let mut spins = 0u32;
+        if !self.policy.spin_then_yield(|| self.value(item) >= value) {
+            self.park(item, value);
+        }
+        self.value(item)
+    }
+
+    /// Sleep on the futex of `item` until its value reaches `value`.
+    fn park(&self, item: usize, value: u64) {
+        let slot = &self.slots[item];
         loop {
-            got = self.value(item);
-            if got >= value {
-                return got;
+            slot.sleepers.fetch_add(1, SeqCst);
+            let seen = slot.wake.load(SeqCst);
+            if slot.value.load(SeqCst) >= value {
+                slot.sleepers.fetch_sub(1, Relaxed);
+                return;
             }
-            if spinning {
-                std::hint::spin_loop();
-                spins += 1;
-                // Checking the clock every 64 rounds keeps its cost out of the spin.
-                if spins.is_multiple_of(64) && start.elapsed() >= SPIN {
-                    spinning = false;
-                }
-            } else {
-                std::thread::yield_now();
+            // Returns at once if a publish has raised `wake` since `seen`.
+            atomic_wait::wait(&slot.wake, seen);
+            slot.sleepers.fetch_sub(1, Relaxed);
+            if self.value(item) >= value {
+                return;
             }
         }
     }
@@ -80,7 +103,9 @@ mod tests {
     /// A wavefront as the resolve passes use it: item k's round r waits for items k - 1 and
     /// k + 1 to finish round r - 1, and items are dealt to threads cyclically. Each round
     /// writes data[k] from data[k - 1] and data[k + 1] of the round before; the result must be
-    /// the serial one at every thread count, including more threads than cores.
+    /// the serial one at every thread count, including more threads than cores, and under each
+    /// way of waiting: the team's own policy, and parking at once (which must never lose a
+    /// publish's wake-up).
     #[test]
     fn neighbour_waits_give_the_serial_result_at_odd_thread_counts() {
         let (items, rounds) = (23usize, 40u64);
@@ -98,8 +123,15 @@ mod tests {
             let old = want.clone();
             want = (0..items).map(|k| step(&|j| old[j], k)).collect();
         }
-        for threads in [1, 2, 3, 5, 9] {
-            let p = Progress::new(items, threads);
+        let policies = [false, true];
+        for (threads, park_at_once) in [1, 2, 3, 5, 9]
+            .into_iter()
+            .flat_map(|t| policies.map(|p| (t, p)))
+        {
+            let mut p = Progress::new(items, threads);
+            if park_at_once {
+                p.policy = WaitPolicy::new(Duration::ZERO, 0);
+            }
             // Round r reads buffer r % 2 and writes the other.
             let bufs: [Vec<AtomicU64>; 2] =
                 std::array::from_fn(|_| (0..items as u64).map(AtomicU64::new).collect());
@@ -128,7 +160,7 @@ mod tests {
                 .iter()
                 .map(|a| a.load(Relaxed))
                 .collect();
-            assert_eq!(got, want, "T = {threads}");
+            assert_eq!(got, want, "T = {threads}, parking at once: {park_at_once}");
         }
     }
 }

@@ -65,11 +65,14 @@ pub fn load(p: &Path) -> Scene {
     read_scene(p).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// Settings for `threads` workers, pinning off (tests share the machine).
+/// Settings for `threads` workers, pinning off (tests share the machine), every worker in
+/// every step (`--team fixed`: the adaptive team would run 5 workers on 2 cores as 2, and the
+/// tests at odd thread counts are there to run all 5).
 pub fn cfg(threads: usize) -> RunConfig {
     RunConfig {
         threads,
         pin: collide::team::Pinning::None,
+        team: collide::config::TeamPolicy::Fixed,
         ..RunConfig::default()
     }
 }

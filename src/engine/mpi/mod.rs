@@ -617,6 +617,7 @@ fn worker<R: Real>(
     let per_row = lay.group() * lay.sdx;
     let shares = team::shares_after(cores, wid, core, barrier);
     let mut clock = Clock::new(cfg.stats);
+    let mut run_queue = cfg.stats.then(team::adapt::RunDelay::open);
     let sync = |clock: &mut Clock, phase: Phase| {
         clock.arrive(phase);
         barrier.wait();
@@ -827,6 +828,9 @@ fn worker<R: Real>(
         if p.abort.load(Relaxed) {
             break;
         }
+    }
+    if let Some(rq) = run_queue.as_mut() {
+        clock.totals.run_queue_ns = rq.take();
     }
     clock
 }
