@@ -1,7 +1,7 @@
 # Targets for a fresh machine; `make test` is what CI runs (via .ci/run).
 CARGO ?= cargo
 
-.PHONY: build build-mpi test bench bench-mpi bench-busy bench-exact eos trade roofline fmt lint experiments-quick lab clean
+.PHONY: build build-mpi test bench bench-mpi bench-busy busy-diagnose bench-exact eos trade roofline fmt lint experiments-quick lab clean
 
 build:
 	$(CARGO) build --release
@@ -12,9 +12,15 @@ test:
 bench: build
 	python3 experiments/bench.py --out notes/results/bench-latest.md
 
-# 1 and 2 threads alone and beside a CPU-bound process (the busy-neighbour bench).
+# The busy-neighbour bench: the pinned engine at T = 1..4x cores beside a CPU-bound process,
+# against rayon at the same T and against itself alone (notes/results/busy/bench.md).
 bench-busy: build
-	python3 experiments/busy.py --reps 3 --out notes/results/busy-latest.md
+	python3 experiments/busy.py --reps 3 --out notes/results/busy/bench.md
+
+# Where a team's time goes beside 0, 1 and 2 busy processes, T = 1..8, fixed and adaptive team:
+# working, waiting for other workers, runnable without a CPU (notes/results/busy/diagnose.md).
+busy-diagnose: build
+	python3 experiments/busy.py diagnose --out notes/results/busy/diagnose.md
 
 # The exact engine: collisions per second on one core (gas-100k-0.5, gas-10k-0.3), events of
 # each kind, peak RSS (notes/results/exact/bench.md).

@@ -6,8 +6,9 @@ Runs are interleaved and each figure is the median of --reps runs of the simulat
 time ("wall time" in the summary: reading the scene and starting the process are left out).
 
 Scenes: rush-100k-0.9 and rush-100k-0.7 (100 steps each), and a jammed scene of 1500 discs at
-density 1.3 (50 steps, `--pair-streams 8`), where a lockstep team of 6 used to take 300-400x its
-time alone beside a busy process.
+density 1.3 (`--pair-streams 8`), where a lockstep team of 6 used to take 300-400x its time
+alone beside a busy process over 50 steps; the bench runs it for 200 steps, since 50 steps take
+about 50 ms, within the jitter of a shared virtual machine.
 
 Targets: beside the busy process, the pinned engine at every T within 1.3x of its best time
 there (the better of T = 1 and T = 2) and never slower than rayon at the same T; alone, T = 2x
@@ -18,7 +19,7 @@ processes, `--stats-json`, summing over the workers the time spent working, wait
 workers, and runnable without a CPU (the kernel's run-queue wait, /proc/thread-self/schedstat),
 for the fixed lockstep team and the adaptive one (shorter scene: 30 steps).
 
-Usage: experiments/busy.py [--reps 3] [--out FILE]
+Usage: experiments/busy.py [--reps 3] [--out FILE] [--scenes NAME ...]
        experiments/busy.py diagnose [--out FILE]
 """
 import argparse, json, os, re, statistics, subprocess, sys, tempfile, time
@@ -33,7 +34,7 @@ CORES = os.cpu_count() or 1
 SCENES = [
     ("rush-100k-0.9", ["--preset", "rush-100k-0.9"], []),
     ("rush-100k-0.7", ["--preset", "rush-100k-0.7"], []),
-    ("jam-1500-1.3", ["--n", "1500", "--density", "1.3", "--steps", "50"], ["--pair-streams", "8"]),
+    ("jam-1500-1.3", ["--n", "1500", "--density", "1.3", "--steps", "200"], ["--pair-streams", "8"]),
 ]
 
 
@@ -82,7 +83,7 @@ def bench(a):
              "pinned busy / best busy | pinned / rayon busy | steps at 1, 2, ... workers (busy) |",
              "|---|---|---|---|---|---|---|---|"]
     verdicts = []
-    for name, gargs, rargs in SCENES:
+    for name, gargs, rargs in [sc for sc in SCENES if not a.scenes or sc[0] in a.scenes]:
         path = gen(tmp, name, gargs)
         res, sizes = {}, {}
         for _ in range(a.reps):
@@ -144,6 +145,7 @@ def main():
     ap.add_argument("mode", nargs="?", default="bench", choices=["bench", "diagnose"])
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--scenes", nargs="*", default=None, help="only these scenes (by name)")
     a = ap.parse_args()
     text = bench(a) if a.mode == "bench" else diagnose(a)
     print(text)

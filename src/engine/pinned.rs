@@ -85,7 +85,18 @@ impl Engine for PinnedEngine {
 impl PinnedEngine {
     /// The run, storing and computing in `R`.
     fn run_in<R: Real>(&self, scene: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats> {
-        let threads = self.cfg.threads.max(1);
+        let asked = self.cfg.threads.max(1);
+        let machine_cores = (self.cfg.team == TeamPolicy::Adapt && asked > 1)
+            .then(|| std::thread::available_parallelism().map_or(1, |c| c.get()));
+        // The adaptive team never runs a step with more workers than cores, so workers past
+        // them would only sleep: they are not spawned (beside a busy process, 6 idle workers
+        // cost a jammed scene of 50 ms about 10 ms of starting, parking and joining). Where
+        // the first workers of the plan share a core the team cannot adapt, and runs them all.
+        let pin_plan_all = team::plan(&self.cfg.pin, asked);
+        let threads = match machine_cores {
+            Some(c) if Shares::from_cores(&pin_plan_all[..asked.min(c)]).is_equal() => asked.min(c),
+            _ => asked,
+        };
         let lay = Layout::new(scene, &self.cfg)?;
         let mut buf = Buffers::<R>::new(scene.n(), &lay, threads);
         let steps = scene.steps;
@@ -95,8 +106,6 @@ impl PinnedEngine {
         // A checkpoint is written from the state in id order, so it needs the write-back.
         let need_state = obs.needs_state() || self.cfg.checkpoint.is_some();
         let strategy = crate::resolve::make::<R>(&self.cfg, scene_n);
-        let machine_cores = (self.cfg.team == TeamPolicy::Adapt && threads > 1)
-            .then(|| std::thread::available_parallelism().map_or(1, |c| c.get()));
         let first_team = match (&self.cfg.team, machine_cores) {
             (TeamPolicy::Pattern(sizes), _) => pattern_team(sizes, self.cfg.first_step(), threads),
             // Programs already running take their cores from the first step on (the first
@@ -134,7 +143,7 @@ impl PinnedEngine {
             error: None,
             team_steps: vec![0; threads],
         };
-        let pin_plan = team::plan(&self.cfg.pin, threads);
+        let pin_plan = pin_plan_all[..threads].to_vec();
         let (c0, rest, pinned) = team::run(
             &pin_plan,
             |core| worker(&ctx, 0, core, Some(&mut lead)),
@@ -157,7 +166,12 @@ impl PinnedEngine {
             pinned_to: pinned,
             pin_plan,
             tasks,
-            team_steps: lead.team_steps,
+            // One entry per worker asked for, so the report shows the ones never run.
+            team_steps: {
+                let mut ts = lead.team_steps;
+                ts.resize(asked, 0);
+                ts
+            },
             skin: world.skin,
             ..RunStats::default()
         })

@@ -96,19 +96,36 @@ pub fn runnable() -> Option<usize> {
 
 /// Runnable tasks of other programs right now: the machine's ([`runnable`]) less this process's
 /// own runnable threads (`/proc/self/task/*/stat`), so that neither the team's workers nor the
-/// rayon pool's threads, which spin a while after each job, count as someone else.
+/// rayon pool's threads, which spin a while after each job, count as someone else. A pool
+/// thread can stop spinning between the two readings and be counted as another program's
+/// task: a quiet run of 50 ms (the scene just read on the pool) then started with one worker
+/// in most runs. So the own threads are counted on both sides of the machine's count, and the
+/// least of three samples is taken: another program that takes a core is runnable in all of
+/// them.
 pub fn others_runnable() -> Option<usize> {
+    (0..3).map(|_| others_runnable_once()).min().flatten()
+}
+
+fn others_runnable_once() -> Option<usize> {
+    let before = own_runnable()?;
     let all = runnable()?;
-    let own = std::fs::read_dir("/proc/self/task")
-        .ok()?
-        .filter_map(|e| e.ok())
-        .filter(|e| {
-            std::fs::read_to_string(e.path().join("stat"))
-                .ok()
-                .is_some_and(|s| thread_state(&s) == Some('R'))
-        })
-        .count();
-    Some(all.saturating_sub(own))
+    let after = own_runnable()?;
+    Some(all.saturating_sub(before.max(after)))
+}
+
+/// This process's threads that are runnable right now.
+fn own_runnable() -> Option<usize> {
+    Some(
+        std::fs::read_dir("/proc/self/task")
+            .ok()?
+            .filter_map(|e| e.ok())
+            .filter(|e| {
+                std::fs::read_to_string(e.path().join("stat"))
+                    .ok()
+                    .is_some_and(|s| thread_state(&s) == Some('R'))
+            })
+            .count(),
+    )
 }
 
 /// The state letter of a `/proc/.../stat` line ("pid (name) S ..."; the name may hold spaces
