@@ -333,7 +333,9 @@ fn worker<R: Real>(
             w.ctl.max_speed.store(0.0, Relaxed);
         }
         let starts = |j: usize| shares.range(w.n, j).start;
-        // SAFETY: move phase.
+        // SAFETY: move phase, before its barrier: `counting` reads the cells' keys
+        // (`cell_key`), which only the gather phase writes, and every worker is here or
+        // still before the gather of this step.
         let counting = unsafe { binning::counting(w, starts, wid, t, t == 1) };
         binning::move_step(w, src, ids.clone(), step, &counting);
         sync(&mut clock, Phase::Move);
@@ -374,7 +376,9 @@ fn worker<R: Real>(
         let rebinned = binning::relists(w, step, sorted);
         order.advance(sorted);
 
-        // SAFETY: after the prefix phase, `start` is stable.
+        // SAFETY: detect phase, after the prefix and scatter barriers: `balance` reads the
+        // cells' `start`, which the prefix phase wrote and nobody writes again until the
+        // next step's prefix, behind the barriers to come.
         let bounds = unsafe { w.balance(step, shares) };
         let block_rows = bounds[wid]..bounds[wid + 1];
         let mut cand = 0;

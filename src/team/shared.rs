@@ -11,11 +11,15 @@ pub struct SharedSlice<'a, T> {
     _life: PhantomData<&'a mut [T]>,
 }
 
-// SAFETY: the view hands out access only through unsafe methods whose callers guarantee that no
-// two threads touch the same index in one phase; T itself must be sendable between threads.
+// SAFETY: the view is a `&mut [T]` borrowed for `'a`, so moving it to another thread moves
+// that borrow, which needs `T: Send`.
 unsafe impl<T: Send> Send for SharedSlice<'_, T> {}
-// SAFETY: as above.
-unsafe impl<T: Send> Sync for SharedSlice<'_, T> {}
+// SAFETY: shared between threads, the view lets each write the indices its phase owns (a `T`
+// moved in from that thread: `T: Send`) and lets several read one index at once through
+// `slice` and `get` (shared references to one `T` on several threads: `T: Sync`). That no two
+// threads write, or write and read, one index in one phase is the callers' promise, stated at
+// each unsafe call.
+unsafe impl<T: Send + Sync> Sync for SharedSlice<'_, T> {}
 
 impl<'a, T> SharedSlice<'a, T> {
     /// View `s` for the lifetime of the borrow.
