@@ -193,8 +193,12 @@ unsafe fn walk_supercell<R: Real, T: Copy, F: FnMut(usize, usize) -> (T, bool)>(
     let lay = w.lay;
     let (sdx, sdy) = (lay.sdx, lay.sdy);
     let kk = lay.group();
-    // SAFETY (all reads below): the sorted arrays and `start` are read-only in this phase.
-    let cell = |key: usize| unsafe { w.sorted_range(key..key + 1) };
+    let cell = |key: usize| {
+        // SAFETY: detection phase (the function's contract): the sorted arrays and `start`
+        // were written by the prefix and scatter phases before their barriers and are only
+        // read until the next step's binning.
+        unsafe { w.sorted_range(key..key + 1) }
+    };
     let s = row * sdx + sc;
     let base = s * kk;
     // SAFETY: as above.

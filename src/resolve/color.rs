@@ -190,11 +190,12 @@ impl<R: Real> Strategy<R> for GraphColor<R> {
         let (r, l, tol) = (w.r, w.l, w.tol);
         let skip = w.shortcuts.skip_quiet;
         let mut work = SubpassWork::default();
-        // SAFETY (every access below): resolve phase. In the wall sub-pass each wall disc is in
+        // SAFETY: every access below: resolve phase. In the wall sub-pass each wall disc is in
         // one task only; in a colour's sub-pass no two pairs share a disc. So the velocities,
         // the `changed` stamp of every disc touched and the `clean` stamp of every pair or wall
         // touched belong to this task alone; the pointers point into vectors that `prepare`
         // sized for this step and nobody resizes until the next `prepare`.
+        // SAFETY: as the paragraph above says.
         unsafe {
             if sub == 0 {
                 let lo = task * CHUNK;

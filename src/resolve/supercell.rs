@@ -258,12 +258,14 @@ unsafe fn flush<R: Real>(
     }
     let (r, l, tol) = (w.r, w.l, w.tol);
     let sdx = w.lay.sdx;
-    // SAFETY (every access to `set` below): resolve phase, this sub-pass: the discs of a job's
+    // SAFETY: every access to `set` below: resolve phase, this sub-pass: the discs of a job's
     // supercells `s` and `t` belong to that job alone (see the module documentation), so no
     // other worker, and no other job, reads or writes their velocities; positions are
     // read-only while resolving.
     let observe = w.observe;
     let mut imp = crate::model::Impulses::default();
+    // SAFETY: resolve phase, as the paragraph above says: disc `a` is a wall disc of this
+    // job's supercells, which no other job touches in this sub-pass.
     let mut wall = |a: u32| unsafe {
         let a = a as usize;
         let [mut vx, mut vy] = set.v.get(a);

@@ -140,6 +140,7 @@ fn thread_cpus() -> Option<libc::cpu_set_t> {
     // SAFETY: `cpu_set_t` is plain bits, and all zeros is the empty set; the call writes at
     // most `size_of::<cpu_set_t>()` bytes into it.
     let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: `set` is a live, writable `cpu_set_t` of the size passed; pid 0 is this thread.
     let got =
         unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
     (got == 0).then_some(set)

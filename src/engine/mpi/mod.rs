@@ -853,7 +853,7 @@ unsafe fn migrate<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, src: &DiscSet<R>, firs
     let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
     let ys = lo * lay.ky..hi * lay.ky;
     let mut kept = 0;
-    // SAFETY (the whole function): this thread alone touches the world now.
+    // SAFETY: the whole function: this thread alone touches the world now.
     unsafe {
         // Stayers slide down over the holes the leavers left, a run at a time.
         let mut run_start = 0;
@@ -951,7 +951,7 @@ unsafe fn halo<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, dst: &DiscSet<R>) {
     let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
     let me = lead.comm.rank;
     let (above, below) = (lead.strips.above(me), lead.strips.below(me));
-    // SAFETY (the whole function): this thread alone touches the world now.
+    // SAFETY: the whole function: this thread alone touches the world now.
     unsafe {
         let mut down = Pack::default();
         if below.is_some() {
@@ -1010,6 +1010,7 @@ unsafe fn pack_changes<R: Real>(w: &World<R>, dst: &DiscSet<R>, row: usize, from
             out.u32(c);
             // SAFETY: the caller's contract.
             for i in unsafe { w.sorted_range(edge_keys(w, s)) } {
+                // SAFETY: the caller's contract: the edge rows are this thread's alone now.
                 let [vx, vy] = unsafe { dst.v.get(i) };
                 out.f64(vx.to_f64());
                 out.f64(vy.to_f64());
@@ -1032,6 +1033,7 @@ unsafe fn apply_changes<R: Real>(w: &World<R>, dst: &DiscSet<R>, row: usize, msg
         // SAFETY: the caller's contract.
         for i in unsafe { w.sorted_range(edge_keys(w, s)) } {
             let (vx, vy) = (u.f64(), u.f64());
+            // SAFETY: the caller's contract: the halo rows are this thread's alone now.
             unsafe { dst.v.set(i, [R::from_f64(vx), R::from_f64(vy)]) };
         }
         w.changed[s].fetch_max(c, Relaxed);
@@ -1049,7 +1051,7 @@ unsafe fn post_edges<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, dst: &DiscSet<R>, f
     let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
     let me = lead.comm.rank;
     let (above, below) = (lead.strips.above(me), lead.strips.below(me));
-    // SAFETY (the whole function): the edge rows' supercells, and with them the halo cells
+    // SAFETY: the whole function: the edge rows' supercells, and with them the halo cells
     // that `pack_changes` reads and `apply_changes` writes, are this thread's alone now.
     unsafe {
         let up = if above.is_some() {
@@ -1077,7 +1079,7 @@ unsafe fn take_edges<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, dst: &DiscSet<R>) {
     let me = lead.comm.rank;
     let (above, below) = (lead.strips.above(me), lead.strips.below(me));
     let (from_above, from_below) = lead.comm.collect(above, below);
-    // SAFETY (the whole function): the edge rows' supercells, and with them the halo cells
+    // SAFETY: the whole function: the edge rows' supercells, and with them the halo cells
     // that `pack_changes` reads and `apply_changes` writes, are this thread's alone now.
     unsafe {
         if above.is_some() {
@@ -1121,6 +1123,8 @@ unsafe fn observe<R: Real>(
                 let mut u = Unpack::new(bytes);
                 while !u.done() {
                     let (id, x, y, vx, vy) = (u.u32() as usize, u.f64(), u.f64(), u.f64(), u.f64());
+                    // SAFETY: observe phase: the other workers wait at its barrier, so this
+                    // thread alone writes the scene's columns.
                     unsafe {
                         w.x.set(id, x);
                         w.y.set(id, y);
