@@ -624,7 +624,11 @@ impl<'a, R: Real> World<'a, R> {
         });
         let (r, l) = (R::from_f64(scene.r), R::from_f64(scene.l));
         let tol = R::from_f64(tol);
-        let ptr: *const Scene = scene;
+        // Every view of the scene comes from this one raw pointer, and the columns' views from
+        // `Vec::as_mut_ptr`: reading the scene later through `scene()` (the observe phase) then
+        // leaves the columns' views valid. Views made from `&mut scene.x` were invalidated by
+        // that read (Miri, Stacked Borrows, on the engine test of every strategy).
+        let sp: *mut Scene = scene;
         World {
             skin,
             half_skin2: (skin / 2.0) * (skin / 2.0),
@@ -640,11 +644,16 @@ impl<'a, R: Real> World<'a, R> {
             max_pairs,
             shortcuts,
             first_step: cfg.first_step(),
-            scene: ptr,
-            x: SharedSlice::new(&mut scene.x),
-            y: SharedSlice::new(&mut scene.y),
-            vx: SharedSlice::new(&mut scene.vx),
-            vy: SharedSlice::new(&mut scene.vy),
+            scene: sp,
+            // SAFETY: `sp` is the `&mut Scene` borrowed for 'a; each `&mut` below lives only
+            // for the call and touches one field's header.
+            x: SharedSlice::from_vec(unsafe { &mut (*sp).x }),
+            // SAFETY: as above.
+            y: SharedSlice::from_vec(unsafe { &mut (*sp).y }),
+            // SAFETY: as above.
+            vx: SharedSlice::from_vec(unsafe { &mut (*sp).vx }),
+            // SAFETY: as above.
+            vy: SharedSlice::from_vec(unsafe { &mut (*sp).vy }),
             key_of: SharedSlice::new(&mut buf.key_of),
             rank: SharedSlice::new(&mut buf.rank),
             cell_key: SharedSlice::new(&mut buf.cell_key),

@@ -188,7 +188,12 @@ mod tests {
     /// every thread count, more threads than cores included.
     #[test]
     fn waits_on_worker_counters_give_the_serial_result_at_odd_thread_counts() {
-        let (tasks, rounds, passes) = (23usize, 6usize, 5u64);
+        // Miri runs some 10^4 times slower and explores interleavings itself: a smaller wave.
+        let (tasks, rounds, passes) = if cfg!(miri) {
+            (7usize, 2usize, 2u64)
+        } else {
+            (23, 6, 5)
+        };
         let step = |left: u64, me: u64, right: u64, k: usize| {
             left.wrapping_mul(31)
                 .wrapping_add(right ^ me)

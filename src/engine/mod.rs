@@ -218,3 +218,77 @@ pub(crate) fn pass_end<R: crate::real::Real>(
         Verdict::Stop(reason) => Some(Some(reason)),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::config::{StrategyKind, TeamPolicy};
+    use crate::engine::{EngineKind, RunConfig};
+    use crate::scenegen::{GenParams, generate};
+    use crate::team::Pinning;
+
+    /// The whole pipeline on a small dense scene (every phase's unsafe code: the move, the
+    /// counting sort, gathering, detection and each strategy's resolve kernel, on shared
+    /// columns), so that Miri (`cargo +nightly miri test`) checks it for undefined behaviour
+    /// and data races between the workers. Every strategy at 1 and 3 workers, and the rayon
+    /// twin, must give the same bits.
+    #[test]
+    fn every_strategy_gives_the_same_bits_at_odd_thread_counts_on_a_small_dense_scene() {
+        let scene = generate(&GenParams {
+            n: if cfg!(miri) { 40 } else { 400 },
+            l: if cfg!(miri) { 32 } else { 100 },
+            r: 3,
+            steps: if cfg!(miri) { 2 } else { 6 },
+            vmin: -2.0,
+            vmax: 2.0,
+            seed: 11,
+        });
+        assert!(scene.density() > 0.5, "density {}", scene.density());
+        let bits = |s: &crate::scene::Scene| -> Vec<u64> {
+            (0..s.n())
+                .flat_map(|i| [s.x[i], s.y[i], s.vx[i], s.vy[i]])
+                .map(f64::to_bits)
+                .collect()
+        };
+        for strategy in [
+            StrategyKind::Cell,
+            StrategyKind::Supercell,
+            StrategyKind::Rows,
+            StrategyKind::Components,
+            StrategyKind::GraphColor,
+        ] {
+            let mut want = None;
+            // Under Miri's Stacked Borrows, rayon's pool fails inside crossbeam-epoch (its
+            // intrusive lists are not Stacked-Borrows clean; Tree Borrows accepts them), so
+            // the rayon twin runs natively only.
+            let runs: &[(EngineKind, usize)] = if cfg!(miri) {
+                &[(EngineKind::Pinned, 1), (EngineKind::Pinned, 3)]
+            } else {
+                &[
+                    (EngineKind::Pinned, 1),
+                    (EngineKind::Pinned, 3),
+                    (EngineKind::Rayon, 3),
+                ]
+            };
+            for &(kind, threads) in runs {
+                let cfg = RunConfig {
+                    threads,
+                    strategy,
+                    pin: Pinning::None,
+                    team: TeamPolicy::Fixed,
+                    ..RunConfig::default()
+                };
+                let mut s = scene.clone();
+                crate::run::simulate(&mut s, kind, &cfg, None, false)
+                    .unwrap_or_else(|e| panic!("{strategy:?}, {kind:?} at {threads}: {e}"));
+                let got = bits(&s);
+                match &want {
+                    None => want = Some(got),
+                    Some(w) => assert!(
+                        *w == got,
+                        "{strategy:?}: {kind:?} at {threads} threads differs from one worker"
+                    ),
+                }
+            }
+        }
+    }
+}

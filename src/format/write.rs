@@ -673,9 +673,12 @@ mod tests {
             -5e-9,
             4.999999999e-9,
         ];
+        // Under Miri (some 10^4 times slower) a sample of each family below: the unsafe
+        // appends are the same for every value.
+        let every = if cfg!(miri) { 37 } else { 1 };
         // Halves of 1e-8 (k / 512 for odd k are ties), near zero and near the bound of the
         // floating-point path.
-        for k in 0..8192u32 {
+        for k in (0..8192u32).step_by(every) {
             let x = k as f64 / 512.0 + if k < 4096 { 0.0 } else { SMALL - 8.0 };
             cases.extend([
                 x,
@@ -684,8 +687,14 @@ mod tests {
                 f64::from_bits(x.to_bits().saturating_sub(1)),
             ]);
         }
-        for e in -1074..=40 {
-            let x = 2f64.powi(e);
+        for e in (-1074..=40i32).step_by(every) {
+            // Built from its bits: `powi`'s precision is unspecified (Miri varies it, and a
+            // 2^-1074 that came out 0 made the neighbour below underflow).
+            let x = if e >= -1022 {
+                f64::from_bits(((e + 1023) as u64) << 52)
+            } else {
+                f64::from_bits(1u64 << (e + 1074))
+            };
             cases.extend([x, -x, x * 3.0, f64::from_bits(x.to_bits() - 1)]);
         }
         for e in -12..=12 {
@@ -714,7 +723,9 @@ mod tests {
     fn the_fast_formatter_is_format_on_millions_of_random_values() {
         let mut next = crate::testing::xorshift(0x9e37_79b9_7f4a_7c15);
         let (mut fast, mut slow) = (Vec::new(), Vec::new());
-        for k in 0..2_000_000u32 {
+        // Under Miri (some 10^4 times slower) a sample checks the unsafe writes, not the digits.
+        let count = if cfg!(miri) { 300 } else { 2_000_000u32 };
+        for k in 0..count {
             let r = next();
             let v = match k % 3 {
                 0 => f64::from_bits(r),
@@ -801,6 +812,10 @@ mod tests {
 
     /// A state of many chunks, streamed and written to a file, is its lines in id order.
     #[test]
+    #[cfg_attr(
+        miri,
+        ignore = "41 000 lines on the rayon pool; the writes are the other tests'"
+    )]
     fn a_state_of_many_chunks_streams_and_writes_in_order() {
         let n = 5 * CHUNK + 17;
         let mut s = Scene::new(1e6, 1.0, 9);
@@ -837,6 +852,7 @@ mod tests {
 
     /// Every word of eight digits against the digits taken one by one.
     #[test]
+    #[cfg_attr(miri, ignore = "10^8 values of plain arithmetic, no unsafe code")]
     fn eight_digits_in_a_word_for_every_value() {
         for v in 0..100_000_000u64 {
             let mut want = 0u64;

@@ -142,8 +142,11 @@ mod tests {
 
     #[test]
     fn odd_thread_counts() {
+        // Miri (`cargo +nightly miri test`) runs some 10^4 times slower, and explores thread
+        // interleavings itself: a few rounds are enough there.
+        let n = if cfg!(miri) { 8 } else { 2000 };
         for t in [1, 2, 3, 5, 8, 13] {
-            rounds(Barrier::new(t), t, 2000);
+            rounds(Barrier::new(t), t, n);
         }
     }
 
@@ -153,14 +156,15 @@ mod tests {
     #[test]
     fn every_wait_policy_at_odd_thread_counts() {
         let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+        let n = if cfg!(miri) { 6 } else { 500 };
         for t in [2, 3, 5, 8] {
             // Spinning past the cores only burns the time slices the others need (that is why
             // `new` does not do it), so the spin-only policy runs where it is meant to.
             if t <= cores {
-                rounds(Barrier::with_policy(t, Duration::from_secs(5), 0), t, 500);
+                rounds(Barrier::with_policy(t, Duration::from_secs(5), 0), t, n);
             }
-            rounds(Barrier::with_policy(t, Duration::ZERO, 4), t, 500);
-            rounds(Barrier::with_policy(t, Duration::ZERO, 0), t, 500);
+            rounds(Barrier::with_policy(t, Duration::ZERO, 4), t, n);
+            rounds(Barrier::with_policy(t, Duration::ZERO, 0), t, n);
         }
     }
 }

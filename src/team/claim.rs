@@ -25,10 +25,11 @@ mod tests {
     /// engine does); each item must be won exactly once per round, at any thread count.
     #[test]
     fn each_item_is_won_once_per_round_at_odd_thread_counts() {
-        let items = 37;
+        // Miri runs some 10^4 times slower and explores interleavings itself: fewer rounds.
+        let items = if cfg!(miri) { 9 } else { 37 };
         for threads in [1, 2, 3, 5, 9] {
             let slots: Vec<AtomicU64> = (0..items).map(|_| AtomicU64::new(0)).collect();
-            let rounds = 50;
+            let rounds = if cfg!(miri) { 3 } else { 50 };
             let wins: Vec<AtomicU32> = (0..rounds * items).map(|_| AtomicU32::new(0)).collect();
             let barrier = Barrier::new(threads);
             std::thread::scope(|s| {

@@ -151,6 +151,10 @@ mod tests {
     /// A worker's panic ends the process (here: aborts the child running the test) instead of
     /// leaving the lead at a barrier for ever. The test runs itself in a child process.
     #[test]
+    #[cfg_attr(
+        miri,
+        ignore = "runs itself in a child process, which Miri cannot spawn"
+    )]
     fn a_panicking_worker_ends_the_run_instead_of_hanging() {
         const CHILD: &str = "COLLIDE_TEAM_PANIC_CHILD";
         if std::env::var_os(CHILD).is_some() {

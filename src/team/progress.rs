@@ -108,7 +108,8 @@ mod tests {
     /// publish's wake-up).
     #[test]
     fn neighbour_waits_give_the_serial_result_at_odd_thread_counts() {
-        let (items, rounds) = (23usize, 40u64);
+        // Miri runs some 10^4 times slower and explores interleavings itself: fewer rounds.
+        let (items, rounds) = if cfg!(miri) { (7usize, 4u64) } else { (23, 40) };
         // Item k's new value from its own and its neighbours' old ones (7 and 11 past the ends).
         let step = |old: &dyn Fn(usize) -> u64, k: usize| -> u64 {
             let left = if k > 0 { old(k - 1) } else { 7 };

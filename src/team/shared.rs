@@ -31,6 +31,19 @@ impl<'a, T> SharedSlice<'a, T> {
         }
     }
 
+    /// View the elements of `v` for the lifetime of the borrow, through `Vec::as_mut_ptr`,
+    /// which makes no reference to them: the vector may then still be read (`v[i]`, through a
+    /// pointer to its header kept elsewhere) while the view lives, and the view's pointer stays
+    /// valid under Stacked and Tree Borrows. [`SharedSlice::new`] derives its pointer from a
+    /// `&mut [T]`, which a later read through the vector would invalidate.
+    pub fn from_vec(v: &'a mut Vec<T>) -> Self {
+        SharedSlice {
+            len: v.len(),
+            ptr: v.as_mut_ptr(),
+            _life: PhantomData,
+        }
+    }
+
     /// Length.
     pub fn len(&self) -> usize {
         self.len
