@@ -249,13 +249,7 @@ mod tests {
                 .map(f64::to_bits)
                 .collect()
         };
-        for strategy in [
-            StrategyKind::Cell,
-            StrategyKind::Supercell,
-            StrategyKind::Rows,
-            StrategyKind::Components,
-            StrategyKind::GraphColor,
-        ] {
+        for &strategy in <StrategyKind as clap::ValueEnum>::value_variants() {
             let mut want = None;
             // Under Miri's Stacked Borrows, rayon's pool fails inside crossbeam-epoch (its
             // intrusive lists are not Stacked-Borrows clean; Tree Borrows accepts them), so
