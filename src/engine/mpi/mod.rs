@@ -330,6 +330,26 @@ impl<'b> Unpack<'b> {
     fn f64(&mut self) -> f64 {
         f64::from_le_bytes(self.take())
     }
+    /// A u32 the receiver will index with, checked against `len` in every build: the unsafe
+    /// writes it feeds check bounds only in debug builds, and a message is data from another
+    /// process (a short message already ends the run in `take`).
+    fn index(&mut self, what: &str, len: usize) -> usize {
+        let v = self.u32() as usize;
+        assert!(
+            v < len,
+            "a message between ranks holds {what} {v}, past the {len} there are (a bug in the wire format)"
+        );
+        v
+    }
+}
+
+/// Check, in every build, that a received disc goes to a slot of `set`.
+fn check_slot<R: Real>(set: &DiscSet<R>, i: usize) {
+    assert!(
+        i < set.id.len(),
+        "messages between ranks hold more discs than the {} slots of the set they fill (a bug in the wire format)",
+        set.id.len()
+    );
 }
 
 /// Bytes of one migrating or gathered disc: id, x, y, vx, vy.
@@ -356,6 +376,7 @@ unsafe fn pack_disc<R: Real>(p: &mut Pack, set: &DiscSet<R>, i: usize) {
 /// # Safety
 /// No other thread touches index `i` of `set` now.
 unsafe fn unpack_disc<R: Real>(u: &mut Unpack, set: &DiscSet<R>, i: usize) {
+    check_slot(set, i);
     let (id, x, y, vx, vy) = (u.u32(), u.f64(), u.f64(), u.f64(), u.f64());
     // SAFETY: the caller's contract. The f64 values were exact copies of `R` values.
     unsafe {
@@ -1028,7 +1049,7 @@ unsafe fn apply_changes<R: Real>(w: &World<R>, dst: &DiscSet<R>, row: usize, msg
     let sdx = w.lay.sdx;
     let mut u = Unpack::new(msg);
     while !u.done() {
-        let s = row * sdx + u.u32() as usize;
+        let s = row * sdx + u.index("supercell column", sdx);
         let c = u.u32();
         // SAFETY: the caller's contract.
         for i in unsafe { w.sorted_range(edge_keys(w, s)) } {
@@ -1122,7 +1143,8 @@ unsafe fn observe<R: Real>(
             for bytes in all.iter().skip(1) {
                 let mut u = Unpack::new(bytes);
                 while !u.done() {
-                    let (id, x, y, vx, vy) = (u.u32() as usize, u.f64(), u.f64(), u.f64(), u.f64());
+                    let id = u.index("disc id", w.n);
+                    let (x, y, vx, vy) = (u.f64(), u.f64(), u.f64(), u.f64());
                     // SAFETY: observe phase: the other workers wait at its barrier, so this
                     // thread alone writes the scene's columns.
                     unsafe {
@@ -1293,5 +1315,21 @@ fn rebalance<R: Real>(ctx: &Ctx<R>, lead: &mut Lead) {
         p.hi.store(rows.end, Relaxed);
         p.above.store(lead.strips.above(me).is_some(), Relaxed);
         p.below.store(lead.strips.below(me).is_some(), Relaxed);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Unpack;
+
+    #[test]
+    fn indices_from_a_message_are_checked_in_every_build() {
+        let msg: Vec<u8> = [3u32, 9].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let mut u = Unpack::new(&msg);
+        assert_eq!(u.index("disc id", 4), 3);
+        let past = std::panic::catch_unwind(move || u.index("disc id", 9));
+        let err = past.expect_err("9 is past 9 discs");
+        let text = err.downcast_ref::<String>().cloned().unwrap_or_default();
+        assert!(text.contains("disc id 9, past the 9"), "{text}");
     }
 }
