@@ -82,8 +82,10 @@ pub struct Clock {
     pub wait_hist: Vec<Histogram<u64>>,
     /// Resolve tasks this worker ran, when the run logs them.
     pub tasks: Vec<TaskRecord>,
-    /// The whole run's totals (the run-queue wait is set by the engine at the end).
+    /// The whole run's totals (the run-queue wait once [`Clock::end_run`] has read it).
     pub totals: WorkerTotals,
+    /// The worker's run-queue counter, opened by the thread that made the clock.
+    run_queue: Option<crate::team::adapt::RunDelay>,
 }
 
 /// Where one worker's run went, in nanoseconds: working, waiting for the others (barriers and
@@ -103,7 +105,8 @@ pub struct WorkerTotals {
 }
 
 impl Clock {
-    /// A clock that records only if `on`.
+    /// A clock that records only if `on`, for the calling thread (its run-queue wait is the
+    /// thread's own).
     pub fn new(on: bool) -> Self {
         Clock {
             on,
@@ -122,6 +125,14 @@ impl Clock {
             },
             tasks: Vec::new(),
             totals: WorkerTotals::default(),
+            run_queue: on.then(crate::team::adapt::RunDelay::open),
+        }
+    }
+
+    /// The run is over: record the run-queue wait the thread had since the clock was made.
+    pub fn end_run(&mut self) {
+        if let Some(rq) = self.run_queue.as_mut() {
+            self.totals.run_queue_ns = rq.take();
         }
     }
 

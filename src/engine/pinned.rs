@@ -61,7 +61,8 @@ struct Ctx<'w, 'a, R: Real> {
     roster: Roster,
     /// Each worker's run-queue wait in the step (`team::adapt`), for the lead's decision.
     waits: Vec<CachePadded<AtomicU64>>,
-    /// Under `--team adapt`, the cores the process may run on (counted before any worker is
+    /// Under `--team adapt`, where the plan gives the workers of the largest step a core each
+    /// (the team can adapt), the cores the process may run on (counted before any worker is
     /// pinned, which narrows what a thread sees to its own core).
     machine_cores: Option<usize>,
     /// The core each worker got (`team::NO_CORE`: not pinned), published before the first barrier.
@@ -92,11 +93,16 @@ impl PinnedEngine {
         // them would only sleep: they are not spawned (beside a busy process, 6 idle workers
         // cost a jammed scene of 50 ms about 10 ms of starting, parking and joining). Where
         // the first workers of the plan share a core the team cannot adapt, and runs them all.
+        // A refused pin only makes a worker float (a whole share), so the workers get a core
+        // each wherever the plan gives them one, and the team adapts exactly when it does.
         let pin_plan_all = team::plan(&self.cfg.pin, asked);
-        let threads = match machine_cores {
-            Some(c) if Shares::from_cores(&pin_plan_all[..asked.min(c)]).is_equal() => asked.min(c),
-            _ => asked,
-        };
+        // Equal shares are not enough: two workers planned on one core have equal halves.
+        let machine_cores = machine_cores.filter(|&c| {
+            team::sharing(&pin_plan_all[..asked.min(c)])
+                .iter()
+                .all(|&k| k == 1)
+        });
+        let threads = machine_cores.map_or(asked, |c| asked.min(c));
         let lay = Layout::new(scene, &self.cfg)?;
         let mut buf = Buffers::<R>::new(scene.n(), &lay, threads);
         let steps = scene.steps;
@@ -202,17 +208,15 @@ fn worker<R: Real>(
     let (tiles, ntasks) = (w.lay.tiles, w.lay.tasks());
     let shares_all = team::shares_after(cores, wid, core, &views[full - 1].barrier);
     let got = team::cores_in(cores);
-    // The team adapts only when the workers of its largest step (no more than the cores) have
-    // a whole core each: workers sharing a core wait on a run queue for each other, which says
-    // nothing about other programs.
-    let adapting =
-        machine_cores.is_some_and(|c| Shares::from_cores(&got[..full.min(c)]).is_equal());
+    // `machine_cores` is set only where the workers of the team's largest step (no more than
+    // the cores) have a whole core each: workers sharing a core wait on a run queue for each
+    // other, which says nothing about other programs.
+    let adapting = machine_cores.is_some();
     let mut adapt = machine_cores
         .filter(|_| wid == 0 && adapting)
         .map(|cores| Adapt::new(full, cores));
     let mut delay = adapting.then(RunDelay::open);
     let mut clock = Clock::new(cfg.stats);
-    let mut run_queue = cfg.stats.then(RunDelay::open);
     let mut row_work = vec![0u64; ntasks];
     // Under `RowSchedule::Rebalance`, the work of each row in the current pass.
     let mut pass_row_work = vec![0u64; ntasks];
@@ -268,11 +272,6 @@ fn worker<R: Real>(
         .map(|k| (k > wid).then(|| Flow::new(k, strategy.subpasses(), ntasks)))
         .collect();
     let mut next = roster.next();
-    if !adapting && cfg.team == TeamPolicy::Adapt {
-        // The first team was sized before the pins were known; every worker finds the same
-        // here, and the lead's later steps use the whole team too.
-        next.team = full;
-    }
     // The wake-up epoch as of the barrier that ended this worker's last step.
     let mut seen = roster.epoch();
     let mut step_start = std::time::Instant::now();
@@ -712,9 +711,7 @@ fn worker<R: Real>(
         roster.finish();
     }
     clock.tasks = task_log;
-    if let Some(rq) = run_queue.as_mut() {
-        clock.totals.run_queue_ns = rq.take();
-    }
+    clock.end_run();
     clock
 }
 

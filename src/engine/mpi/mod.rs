@@ -638,7 +638,6 @@ fn worker<R: Real>(
     let per_row = lay.group() * lay.sdx;
     let shares = team::shares_after(cores, wid, core, barrier);
     let mut clock = Clock::new(cfg.stats);
-    let mut run_queue = cfg.stats.then(team::adapt::RunDelay::open);
     let sync = |clock: &mut Clock, phase: Phase| {
         clock.arrive(phase);
         barrier.wait();
@@ -850,9 +849,7 @@ fn worker<R: Real>(
             break;
         }
     }
-    if let Some(rq) = run_queue.as_mut() {
-        clock.totals.run_queue_ns = rq.take();
-    }
+    clock.end_run();
     clock
 }
 
