@@ -707,6 +707,33 @@ impl<'a, R: Real> World<'a, R> {
         unsafe { self.start.get(keys.start) as usize..self.start.get(keys.end) as usize }
     }
 
+    /// Zero what step `step` adds up: the pass and candidate counters, the pair budgets, the
+    /// row counters of the dynamic schedule, each row's work of this step and the
+    /// diagnostics. Every driver calls it once a step on one thread, before the step's move
+    /// barrier (nobody reads these before it) and after the barrier that ended the last
+    /// step's observe phase (where the last of the old values were read). The slots of the
+    /// step before (`candidates`, `work`) are kept: this step's balance reads them.
+    pub fn begin_step(&self, step: u64) {
+        use std::sync::atomic::Ordering::Relaxed;
+        let cur = (step % 2) as usize;
+        let c = &self.ctl;
+        for slot in c.pass_hits.iter().chain(c.candidates.get(cur)) {
+            slot.store(0, Relaxed);
+        }
+        for slot in [&c.examined, &c.helped, &c.pairs_total, &c.list_total] {
+            slot.store(0, Relaxed);
+        }
+        for slot in &c.next_row {
+            slot.store(0, Relaxed);
+        }
+        let sd = self.lay.sdy;
+        for slot in &self.work[cur * sd..(cur + 1) * sd] {
+            slot.store(0, Relaxed);
+        }
+        c.energy.store(0.0, Relaxed);
+        c.max_speed.store(0.0, Relaxed);
+    }
+
     /// Claim supercell row `row` under `tag` (see [`claim_tag`] and [`crate::team::claim`]):
     /// true for exactly one caller per row and tag. A worker takes its own rows first and then
     /// the rows nobody has reached yet, so a worker slowed down (by a busier stretch of the

@@ -12,7 +12,7 @@ pub mod mpi;
 pub mod pinned;
 pub mod rayon;
 pub mod reference;
-pub mod step;
+pub mod schedule;
 
 use crate::error::Result;
 pub use crate::model::Impulses;
@@ -198,24 +198,6 @@ impl Engine for NoMpi {
              under mpirun"
                 .into(),
         ))
-    }
-}
-
-/// After a pass of a parallel driver: None to run another, or Some with why the step stopped
-/// early (None inside: it converged). The strategy's own stop comes before the governor's.
-pub(crate) fn pass_end<R: crate::real::Real>(
-    strategy: &dyn crate::resolve::Strategy<R>,
-    gov: &mut PassGovernor,
-    hits: u64,
-) -> Option<Option<StopReason>> {
-    let verdict = match strategy.stopped() {
-        Some(reason) => Verdict::Stop(reason),
-        None => gov.after_pass(hits),
-    };
-    match verdict {
-        Verdict::Again => None,
-        Verdict::Done => Some(None),
-        Verdict::Stop(reason) => Some(Some(reason)),
     }
 }
 

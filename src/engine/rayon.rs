@@ -3,17 +3,17 @@
 //! bit-identical result (the schedule, not the executor, fixes the order of resolution), so
 //! the benchmark compares executors alone.
 
-use super::step::{Lead, StepEnd};
+use super::schedule::{Lead, Setup, StepEnd, groups, pass_end};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver};
 use crate::binning;
 use crate::detect::detect;
 use crate::error::{Error, Result};
 use crate::real::{Precision, Real};
-use crate::resolve::{SubpassWork, runs_on, subpass_stamp};
+use crate::resolve::{SubpassWork, subpass_stamp};
 use crate::scene::Scene;
 use crate::stats::PhaseReport;
 use crate::team::block;
-use crate::world::{Buffers, Layout, Order, World};
+use crate::world::{Order, World};
 use rayon::prelude::*;
 use std::sync::atomic::Ordering::Relaxed;
 
@@ -47,23 +47,19 @@ impl RayonEngine {
             .num_threads(threads)
             .build()
             .map_err(|e| Error::Usage(format!("cannot start {threads} rayon threads: {e}")))?;
-        let lay = Layout::new(scene, cfg)?;
         // Several chunks per thread let rayon balance; the chunking never changes the result.
         let chunks = 4 * threads;
-        let mut buf = Buffers::<R>::new(scene.n(), &lay, chunks);
-        let steps = scene.steps;
-        let tol = cfg.engine_tolerance::<R>(scene);
-        let w = World::new(scene, &mut buf, &lay, cfg, tol);
+        let mut setup = Setup::<R>::new(scene, cfg, chunks)?;
+        let steps = setup.steps;
+        let (w, strategy) = setup.world(scene, cfg);
         // A checkpoint is written from the state in id order, so it needs the write-back.
         let need_state = obs.needs_state() || cfg.checkpoint.is_some();
-        let n_discs = w.n;
         let mut lead = Lead {
             obs,
             records: Vec::new(),
             error: None,
             team_steps: Vec::new(),
         };
-        let strategy = crate::resolve::make::<R>(cfg, n_discs);
         let strategy = &*strategy;
         let mut order = Order::default();
         for step in cfg.first_step()..=steps {
@@ -136,6 +132,7 @@ pub fn step_on_pool<R: Real>(
 ) -> Option<(PassGovernor, Option<super::StopReason>, u64, bool)> {
     let threads = rayon::current_num_threads();
     let (n, nkeys, sd) = (w.n, w.lay.keys(), w.lay.sdy);
+    w.begin_step(step);
     let src = w.set(order.moved());
     // The pinned engine's counting, by chunk (see `binning::Counting`).
     let counting: Vec<_> = (0..chunks)
@@ -197,8 +194,6 @@ pub fn step_on_pool<R: Real>(
     if w.ctl.too_dense.load(Relaxed) {
         return None;
     }
-    w.ctl.pairs_total.store(0, Relaxed);
-    w.ctl.list_total.store(0, Relaxed);
     if strategy.has_prepare() {
         // SAFETY: no task is running; this thread alone touches the world.
         unsafe { strategy.prepare(w, dst) };
@@ -209,19 +204,14 @@ pub fn step_on_pool<R: Real>(
     for pass in 0usize.. {
         let mut hits = 0;
         let subs = strategy.subpasses();
-        let mut i = 0;
-        while i < subs {
-            // The pinned engine's schedule: sub-passes `i..j` run back to back
-            // inside one task, with no join between them.
-            let mut j = i + 1;
-            while runs_on(strategy, w, cfg.sweep, pass, j - 1, subs) {
-                j += 1;
-            }
-            let tasks = strategy.tasks(w, cfg.sweep.order(pass, i, subs).0);
+        // A group's sub-passes run back to back inside one task, with no join between them.
+        for group in groups(strategy, w, cfg.sweep, pass, true) {
+            let tasks = strategy.tasks(w, cfg.sweep.order(pass, group.start, subs).0);
             let work = (0..tasks)
                 .into_par_iter()
                 .map(|task| {
-                    (i..j)
+                    group
+                        .clone()
                         .map(|k| {
                             let (sub, backward) = cfg.sweep.order(pass, k, subs);
                             let stamp = subpass_stamp(pass, k, subs);
@@ -239,9 +229,8 @@ pub fn step_on_pool<R: Real>(
             if w.observe {
                 w.ctl.add_impulses(&work.imp);
             }
-            i = j;
         }
-        if let Some(end) = super::pass_end(strategy, &mut gov, hits) {
+        if let Some(end) = pass_end(strategy, &mut gov, hits) {
             stop = end;
             break;
         }

@@ -138,7 +138,7 @@ impl Engine for ReferenceEngine {
             };
             obs.after_step(s, &info)?;
             if let Some(plan) = self.cfg.checkpoint.as_ref().filter(|p| p.due(step)) {
-                super::step::checkpoint(
+                super::schedule::checkpoint(
                     plan,
                     s,
                     step,

@@ -433,7 +433,7 @@ impl Engine for ExactEngine {
             };
             obs.after_step(sim.s, &info)?;
             if let Some(plan) = self.cfg.checkpoint.as_ref().filter(|p| p.due(step)) {
-                super::step::checkpoint(
+                super::schedule::checkpoint(
                     plan,
                     sim.s,
                     step,

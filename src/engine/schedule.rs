@@ -1,12 +1,64 @@
-//! The end of a step, the same for every parallel driver: turn the counters into a
-//! [`StepInfo`], handle a step that did not converge, and call the observer.
+//! The schedule every parallel driver walks, step by step, and the pieces of it they share.
+//!
+//! A step is: [`World::begin_step`] on one thread; the move; the counting sort (count, prefix,
+//! scatter, gather) unless no disc changed cell; detection; the strategy's `prepare`; then
+//! resolution passes, each a run of sub-pass [`groups`] (a driver syncs its workers after each
+//! group) ended by [`pass_end`]; the write-back; and [`Lead::finish_step`] on one thread (the
+//! observer, a step that did not converge, the checkpoint). The drivers differ only in how
+//! they run a phase's tasks: one thread (`reference`), a pinned team with barriers and
+//! neighbour counters (`pinned`), a rayon pool with a join per phase (`rayon`), or a pinned
+//! team per rank with halo and edge exchanges between ranks (`mpi`), whose lead sums the
+//! counters over the ranks before taking the same decisions.
 
-use super::{OnCap, PassGovernor, RunConfig, StepInfo, StepObserver, StopReason, colliding_discs};
+use super::{
+    OnCap, PassGovernor, RunConfig, StepInfo, StepObserver, StopReason, Verdict, colliding_discs,
+};
+use crate::config::Sweep;
 use crate::error::{Error, Result};
 use crate::real::Real;
+use crate::resolve::{Strategy, runs_on};
+use crate::scene::Scene;
 use crate::stats::StepRecord;
-use crate::world::World;
+use crate::world::{Buffers, Layout, World};
 use std::sync::atomic::Ordering::Relaxed;
+
+/// What every driver builds before its first step: the layout of cells and supercells, the
+/// buffers (with `chunks` slots for per-chunk sums: workers, or rayon's chunks), the engine's
+/// tolerance, and the scene's step count. [`Setup::world`] then lends them to a [`World`].
+pub struct Setup<R: Real> {
+    /// Cells, supercells and keys of the scene.
+    pub lay: Layout,
+    buf: Buffers<R>,
+    tol: f64,
+    /// Steps of the run (the scene's `S`).
+    pub steps: u64,
+}
+
+impl<R: Real> Setup<R> {
+    /// The setup of `scene` under `cfg`, or why the scene cannot be laid out.
+    pub fn new(scene: &Scene, cfg: &RunConfig, chunks: usize) -> Result<Self> {
+        let lay = Layout::new(scene, cfg)?;
+        Ok(Setup {
+            buf: Buffers::new(scene.n(), &lay, chunks),
+            tol: cfg.engine_tolerance::<R>(scene),
+            steps: scene.steps,
+            lay,
+        })
+    }
+
+    /// The world over `scene` (copied into the first step's set) and the strategy of `cfg`.
+    pub fn world<'s>(
+        &'s mut self,
+        scene: &'s mut Scene,
+        cfg: &RunConfig,
+    ) -> (World<'s, R>, Box<dyn Strategy<R>>) {
+        let strategy = crate::resolve::make::<R>(cfg, scene.n());
+        (
+            World::new(scene, &mut self.buf, &self.lay, cfg, self.tol),
+            strategy,
+        )
+    }
+}
 
 /// How a step's resolution ended, as every worker saw it.
 pub struct StepEnd<'g> {
@@ -34,6 +86,52 @@ pub struct Lead<'o> {
     pub error: Option<Error>,
     /// Steps run at each team size (`team_steps[k - 1]`; pinned engine, else empty).
     pub team_steps: Vec<u64>,
+}
+
+/// The sub-pass groups of pass `pass`: ranges `i..j` of sub-passes, in run order, whose tasks
+/// a worker runs back to back with nothing in between (the strategy says a sub-pass's units
+/// stay inside the task that ran them in the one before: [`runs_on`]). A driver syncs its
+/// workers after each group. Without `fuse` (a worker's tasks change from sub-pass to
+/// sub-pass, as under self-scheduling), every sub-pass is a group of its own.
+pub fn groups<'s, R: Real>(
+    strategy: &'s dyn Strategy<R>,
+    w: &'s World<R>,
+    sweep: Sweep,
+    pass: usize,
+    fuse: bool,
+) -> impl Iterator<Item = std::ops::Range<usize>> + 's {
+    let subs = strategy.subpasses();
+    let mut i = 0;
+    std::iter::from_fn(move || {
+        if i >= subs {
+            return None;
+        }
+        let mut j = i + 1;
+        while fuse && runs_on(strategy, w, sweep, pass, j - 1, subs) {
+            j += 1;
+        }
+        let group = i..j;
+        i = j;
+        Some(group)
+    })
+}
+
+/// After a pass of a parallel driver: None to run another, or Some with why the step stopped
+/// early (None inside: it converged). The strategy's own stop comes before the governor's.
+pub fn pass_end<R: Real>(
+    strategy: &dyn Strategy<R>,
+    gov: &mut PassGovernor,
+    hits: u64,
+) -> Option<Option<StopReason>> {
+    let verdict = match strategy.stopped() {
+        Some(reason) => Verdict::Stop(reason),
+        None => gov.after_pass(hits),
+    };
+    match verdict {
+        Verdict::Again => None,
+        Verdict::Done => Some(None),
+        Verdict::Stop(reason) => Some(Some(reason)),
+    }
 }
 
 /// Write the checkpoint of `plan` after `step`; an interrupt that asked for it then ends the

@@ -1,0 +1,271 @@
+//! The end of a step across the ranks: the state gathered on rank 0 when something needs it,
+//! the observer and the checkpoint there, one verdict for every rank, the strips' balance; and
+//! each rank's report at the end of the run.
+
+use super::wire::{Pack, Unpack, pack_disc};
+use super::{Comm, Ctx, Lead, library_version};
+use crate::decompose::{StripMode, Strips};
+use crate::engine::schedule::checkpoint_done;
+use crate::engine::{OnCap, PassGovernor, StepInfo, StopReason, colliding_discs};
+use crate::error::Error;
+use crate::real::Real;
+use crate::team;
+use crate::world::DiscSet;
+use std::sync::atomic::Ordering::Relaxed;
+
+/// What one rank reports at the end (gathered on rank 0 for the summary and `--stats-json`).
+pub(super) fn rank_report<R: Real>(
+    ctx: &Ctx<R>,
+    lead: &Lead,
+    pinned: &[Option<usize>],
+    steps: u64,
+) -> serde_json::Value {
+    let s = &lead.comm.stats;
+    let per_step = |v: u64| v as f64 / steps.max(1) as f64;
+    let pct = |h: &Option<hdrhistogram::Histogram<u64>>| {
+        h.as_ref().filter(|h| !h.is_empty()).map(|h| {
+            serde_json::json!({
+                "calls": h.len(),
+                "p50_us": h.value_at_quantile(0.5) as f64 / 1e3,
+                "p99_us": h.value_at_quantile(0.99) as f64 / 1e3,
+                "max_us": h.max() as f64 / 1e3,
+                "total_ms": h.mean() * h.len() as f64 / 1e6,
+            })
+        })
+    };
+    let cpus: Vec<usize> = team::topology().iter().map(|c| c.cpu).collect();
+    let p = &ctx.pub_;
+    serde_json::json!({
+        "rank": lead.comm.rank,
+        "ranks": lead.comm.size,
+        "mpi_library": library_version(),
+        "cpus": cpus,
+        "pinned_to": pinned,
+        "rows": [p.lo.load(Relaxed), p.hi.load(Relaxed)],
+        "discs": p.own.load(Relaxed),
+        "messages_per_step": per_step(s.messages),
+        "bytes_per_step": per_step(s.bytes),
+        "exchange": pct(&s.exchange_ns),
+        "global_count": pct(&s.count_ns),
+        "migrate_gather": pct(&s.move_ns),
+        "rebalanced_steps": lead.rebalanced,
+        "imbalance_mean": if lead.imbalance.1 > 0 { lead.imbalance.0 / lead.imbalance.1 as f64 } else { 1.0 },
+    })
+}
+
+pub(super) fn gather_reports(comm: &mut Comm, mine: &serde_json::Value) -> Vec<serde_json::Value> {
+    let text = mine.to_string();
+    match comm.gather(text.as_bytes()) {
+        Some(all) => all
+            .iter()
+            .filter_map(|b| serde_json::from_slice(b).ok())
+            .collect(),
+        None => Vec::new(),
+    }
+}
+
+/// The end of a step on worker 0: gather the state on rank 0 if it is needed, run the
+/// observer there, agree on whether to go on, and move the strips if the balance drifted.
+///
+/// # Safety
+/// Worker 0, while every other worker waits at a barrier; after the write-back.
+pub(super) unsafe fn observe<R: Real>(
+    ctx: &Ctx<R>,
+    lead: &mut Lead,
+    dst: &DiscSet<R>,
+    step: u64,
+    gov: &PassGovernor,
+    stop: Option<StopReason>,
+) {
+    let (w, p) = (ctx.w, &ctx.pub_);
+    let me = lead.comm.rank;
+    let own = p.own.load(Relaxed);
+    let last = step == ctx.steps;
+    let gathered = ctx.need_state || last || stop.is_some();
+    if gathered {
+        let mut mine = Pack::default();
+        if me != 0 {
+            for i in 0..own {
+                // SAFETY: the function's contract.
+                unsafe { pack_disc(&mut mine, dst, i) };
+            }
+        }
+        if let Some(all) = lead.comm.gather(&mine.0) {
+            // SAFETY: observe phase: no worker writes the scene now.
+            for bytes in all.iter().skip(1) {
+                let mut u = Unpack::new(bytes);
+                while !u.done() {
+                    let id = u.index("disc id", w.n);
+                    let (x, y, vx, vy) = (u.f64(), u.f64(), u.f64(), u.f64());
+                    // SAFETY: observe phase: the other workers wait at its barrier, so this
+                    // thread alone writes the scene's columns.
+                    unsafe {
+                        w.x.set(id, x);
+                        w.y.set(id, y);
+                        w.vx.set(id, vx);
+                        w.vy.set(id, vy);
+                    }
+                }
+            }
+        }
+    }
+    let mut unresolved = 0;
+    let mut failed = None;
+    if let Some(reason) = stop {
+        let left = colliding_left(ctx, lead, dst);
+        if ctx.cfg.on_cap == OnCap::Fail {
+            failed = Some(Error::NonConvergence(gov.failure(step, reason, left)));
+        }
+        unresolved = left as u64;
+    }
+    // Rank 0 observes; its verdict (go on or stop) is every rank's.
+    let mut verdict = vec![0u8];
+    if let Some(e) = failed {
+        lead.error = Some(e);
+        verdict[0] = 1;
+    } else if let Some(obs) = lead.obs.as_deref_mut() {
+        let info = StepInfo {
+            step,
+            passes: gov.passes(),
+            pairs: p.pairs.load(Relaxed),
+            wall_discs: p.walls.load(Relaxed),
+            collisions: gov.collisions(),
+            unresolved,
+            largest_group: 0,
+            helped: 0,
+            rebinned: p.sorted.load(Relaxed),
+            impulses: Default::default(),
+        };
+        // SAFETY: observe phase: the scene is complete (when needed) and nobody writes it.
+        let scene = unsafe { w.scene() };
+        if let Err(e) = obs.after_step(scene, &info) {
+            lead.error = Some(e);
+            verdict[0] = 2;
+        }
+    }
+    if let Some(plan) = &ctx.cfg.checkpoint
+        && verdict[0] == 0
+    {
+        // An interrupt may reach only some ranks: any rank's is every rank's.
+        let mut asked = vec![u8::from(crate::interrupt::requested())];
+        lead.comm.max_u8(&mut asked);
+        if plan.every.is_some_and(|k| step.is_multiple_of(k)) || asked[0] != 0 {
+            // The global order: every rank's set, in rank order (strips follow key order).
+            let mut ids = Pack::default();
+            for i in 0..own {
+                // SAFETY: the function's contract.
+                ids.u32(unsafe { dst.id.get(i) });
+            }
+            if let Some(all) = lead.comm.gather(&ids.0) {
+                let order: Vec<u32> = all
+                    .iter()
+                    .flat_map(|b| b.chunks_exact(4))
+                    .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
+                    .collect();
+                // SAFETY: observe phase: the gathered scene is complete and nobody writes it.
+                let scene = unsafe { w.scene() };
+                let tol = w.tol.to_f64();
+                if let Err(e) = crate::format::checkpoint::write_checkpoint(
+                    &plan.path,
+                    scene,
+                    step,
+                    &order,
+                    tol,
+                    ctx.cfg.precision,
+                    Default::default(),
+                ) {
+                    lead.error = Some(e);
+                    verdict[0] = 2;
+                }
+            }
+            if asked[0] != 0 && verdict[0] == 0 {
+                let e = checkpoint_done(plan, step);
+                lead.error = Some(e);
+                verdict[0] = 1;
+            }
+        }
+    }
+    lead.comm.max_u8(&mut verdict);
+    if verdict[0] == 2 && lead.error.is_none() {
+        lead.error = Some(Error::Rank {
+            code: 1,
+            msg: "rank 0 could not record a step (see its message); every rank stops".into(),
+        });
+    }
+    if verdict[0] != 0 {
+        p.abort.store(true, Relaxed);
+        return;
+    }
+    if !last
+        && lead.policy.mode == StripMode::Balance
+        && step.is_multiple_of(lead.policy.every.max(1))
+    {
+        rebalance(ctx, lead);
+    }
+}
+
+/// Count the discs still colliding after a step that stopped early, as one process would:
+/// rank 0 gathers every strip's pairs (by id) and counts them on the gathered state.
+pub(super) fn colliding_left<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, dst: &DiscSet<R>) -> usize {
+    let (w, p) = (ctx.w, &ctx.pub_);
+    let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
+    let mut mine = Pack::default();
+    // SAFETY: observe phase: the arenas and the set are only read.
+    unsafe {
+        for arena in w.rows.slice(lo..hi) {
+            for pair in &arena.pairs {
+                mine.u32(dst.id.get(pair.a as usize));
+                mine.u32(dst.id.get(pair.b as usize));
+            }
+        }
+    }
+    let count = lead.comm.gather(&mine.0).map(|all| {
+        let pairs = all.iter().flat_map(|b| {
+            b.chunks_exact(8).map(|c| {
+                (
+                    u32::from_le_bytes(c[..4].try_into().expect("4 bytes")),
+                    u32::from_le_bytes(c[4..].try_into().expect("4 bytes")),
+                )
+            })
+        });
+        // SAFETY: observe phase: the gathered scene is complete and nobody writes it.
+        let scene = unsafe { w.scene() };
+        colliding_discs(scene, pairs.collect::<Vec<_>>().into_iter(), w.tol.to_f64())
+    });
+    let mut v = [count.unwrap_or(0) as u64];
+    lead.comm.sum(&mut v);
+    v[0] as usize
+}
+
+/// Move the cuts if the strips' loads drifted apart (LAMMPS's `balance shift`): every rank
+/// sums the same row loads and takes the same decision.
+pub(super) fn rebalance<R: Real>(ctx: &Ctx<R>, lead: &mut Lead) {
+    let (w, p) = (ctx.w, &ctx.pub_);
+    let lay = w.lay;
+    let per_row = lay.group() * lay.sdx;
+    let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
+    let mut load = vec![0u64; lay.sdy];
+    for (row, slot) in load.iter_mut().enumerate().take(hi).skip(lo) {
+        // SAFETY: observe phase: `start` is stable until the next prefix phase.
+        let discs = unsafe { w.sorted_range(row * per_row..(row + 1) * per_row) }.len() as u64;
+        *slot = discs + ctx.row_work[row].load(Relaxed);
+    }
+    lead.comm.sum(&mut load);
+    let now = lead.strips.imbalance(&load);
+    lead.imbalance.0 += now;
+    lead.imbalance.1 += 1;
+    if now <= lead.policy.threshold {
+        return;
+    }
+    let next = Strips::by_load(&load, lead.comm.size);
+    if next.imbalance(&load) < now && next != lead.strips {
+        lead.strips = next;
+        lead.rebalanced += 1;
+        let me = lead.comm.rank;
+        let rows = lead.strips.rows(me);
+        p.lo.store(rows.start, Relaxed);
+        p.hi.store(rows.end, Relaxed);
+        p.above.store(lead.strips.above(me).is_some(), Relaxed);
+        p.below.store(lead.strips.below(me).is_some(), Relaxed);
+    }
+}
