@@ -1,7 +1,7 @@
 # Targets for a fresh machine; `make test` is what CI runs (via .ci/run).
 CARGO ?= cargo
 
-.PHONY: build build-mpi test bench bench-mpi bench-busy busy-diagnose bench-exact eos trade roofline fmt lint experiments-quick lab clean
+.PHONY: build build-mpi test bench bench-mpi bench-busy busy-diagnose bench-exact eos trade roofline fmt lint options-doc experiments-quick lab clean
 
 build:
 	$(CARGO) build --release
@@ -67,6 +67,10 @@ lab: build
 
 fmt:
 	$(CARGO) fmt --all
+
+# notes/options.md from `collide run --help` and `collide gen --help` (tests/options_doc.rs checks it).
+options-doc:
+	COLLIDE_BLESS=1 $(CARGO) test --release --test options_doc
 
 lint:
 	$(CARGO) fmt --all -- --check

@@ -126,141 +126,231 @@ struct RunArgs {
     /// Input scene file (or use --preset).
     input: Option<PathBuf>,
     /// Run a generated preset scene instead of a file (see `collide gen --list`).
-    #[arg(long, conflicts_with = "input")]
+    #[arg(help_heading = "Scene", long, conflicts_with = "input")]
     preset: Option<String>,
     /// Worker threads (default: all available CPUs).
-    #[arg(long, short = 't')]
+    ///
+    /// With the pinned engine under `--team adapt` (the default) no step runs more workers than
+    /// the machine has cores; `--team fixed` runs them all.
+    #[arg(help_heading = "Engine and team", long, short = 't')]
     threads: Option<usize>,
     /// Engine.
-    #[arg(long, value_enum, default_value_t = EngineKind::Pinned)]
+    ///
+    /// `mpi` needs the build with `--features mpi` and runs under mpirun (README, "Beyond one
+    /// machine"). `exact` runs hard-disc states only, such as `collide gen --preset gas-N-ETA`;
+    /// the course's inputs overlap and are refused (README, "Exact dynamics").
+    #[arg(help_heading = "Engine and team", long, value_enum, default_value_t = EngineKind::Pinned)]
     engine: EngineKind,
     /// Write the final state here.
-    #[arg(long)]
+    ///
+    /// One line per disc, `S i x y vx vy` with 8 decimals, in id order. Written under a
+    /// temporary name and renamed when complete, so a failed run leaves nothing behind.
+    #[arg(help_heading = "Output", long)]
     out: Option<PathBuf>,
     /// Write every step here.
-    #[arg(long)]
+    ///
+    /// The course's text format; or, by the extension, `FILE.npy` (a NumPy array (S, N, 4) of
+    /// float64 x, y, vx, vy in id order, written step by step; `numpy.load(FILE,
+    /// mmap_mode="r")`) or `FILE.xyz` (extended XYZ for OVITO and ASE: `Lattice`, `Properties`,
+    /// a radius per disc).
+    #[arg(help_heading = "Output", long)]
     trace: Option<PathBuf>,
     /// Validate every step in memory.
-    #[arg(long)]
+    ///
+    /// MODEL.md's rules and tolerances, after every step; the summary says whether the run was
+    /// valid and the exit code is 4 if not.
+    #[arg(help_heading = "Validation and accuracy", long)]
     check: bool,
     /// Most resolution passes in one step.
-    #[arg(long, default_value_t = 1_000_000)]
+    ///
+    /// A step that reaches it stops the run (exit 3) or, with `--on-cap continue`, ends with
+    /// its collisions left and counts them.
+    #[arg(help_heading = "When a step ends", long, default_value_t = 1_000_000)]
     max_passes: u64,
     /// What reaching --max-passes (or a jam) does.
-    #[arg(long, value_enum, default_value_t = OnCap::Fail)]
+    #[arg(help_heading = "When a step ends", long, value_enum, default_value_t = OnCap::Fail)]
     on_cap: OnCap,
     /// Declare a step jammed after this many collisions per overlapping pair or wall disc...
-    #[arg(long, default_value_t = 10)]
+    ///
+    /// A step is jammed after more than F collisions per candidate and W passes (`--stall-
+    /// window`) without a new lowest collision count. 0 turns the detection off.
+    #[arg(help_heading = "When a step ends", long, default_value_t = 10)]
     stall_factor: u64,
     /// ...and this many passes without a new fewest collisions per pass (0: never jammed).
-    #[arg(long, default_value_t = 1000)]
+    #[arg(help_heading = "When a step ends", long, default_value_t = 1000)]
     stall_window: u64,
     /// Resolution strategy: cell, supercell or rows (parallel engines).
-    #[arg(long, value_enum, default_value_t = StrategyKind::Supercell)]
+    ///
+    /// All give valid results; `notes/design.md` compares them. The MPI engine runs
+    /// `supercell`, `cell` and `rows`.
+    #[arg(help_heading = "Resolution", long, value_enum, default_value_t = StrategyKind::Supercell)]
     strategy: StrategyKind,
     /// Supercell side in cells (resolution granularity; for rows, rows per group).
-    #[arg(long, default_value_t = 8)]
+    ///
+    /// Resolution groups of K rows by W columns of cells (`--group-width`, default 3K;
+    /// `--group-width 8` with K = 8 for square 8 x 8).
+    #[arg(help_heading = "Resolution", long, default_value_t = 8)]
     supercell: usize,
     /// Supercell width in cells (default: 3 x --supercell; equal to it for square supercells).
-    #[arg(long)]
+    #[arg(help_heading = "Resolution", long)]
     group_width: Option<usize>,
     /// Detection cell side in radii (at least 2).
-    #[arg(long, default_value_t = 2.0)]
+    ///
+    /// Detection cells of this side in radii; the default 2 is the smallest that finds every
+    /// pair from the half stencil (`notes/experiments.md` has the cell-size study).
+    #[arg(help_heading = "Detection", long, default_value_t = 2.0)]
     cell_size: f64,
     /// Verlet skin of the detection in radii, or auto (sized from the fastest disc): the pairs
     /// closer than 2r + skin are listed and reused until some disc has moved half the skin.
     /// 0 (the default): detect afresh every step. Pinned and rayon engines; MPI runs without.
-    #[arg(long, default_value = "0")]
+    ///
+    /// Pays on slow scenes (1.6x where discs move 0.05 r a step), not on the course's rushes.
+    /// Same bits at every thread count and on rayon, but not those without a skin
+    /// (`notes/experiments.md`, "The detection skin").
+    #[arg(help_heading = "Detection", long, default_value = "0")]
     skin: crate::config::SkinSize,
     /// Resolve tasks per supercell row: column tiles with neighbour sync on all sides, for
     /// many threads on few rows (auto: whole rows up to 8 threads and with more threads than
     /// cores, then one more tile for every 8 threads, at most 3). Same bits at any count.
-    #[arg(long, default_value = "auto")]
+    ///
+    /// Each tile waits only for the neighbouring tasks it shares a supercell with
+    /// (`notes/design.md`, "Tiles").
+    #[arg(
+        help_heading = "Schedule of the pinned team",
+        long,
+        default_value = "auto"
+    )]
     tiles: crate::config::Tiles,
     /// Sub-pass order from pass to pass (parallel engines).
-    #[arg(long, value_enum, default_value_t = Sweep::Forward)]
+    #[arg(help_heading = "Resolution", long, value_enum, default_value_t = Sweep::Forward)]
     sweep: Sweep,
     /// Resolve a unit's pairs interleaved from this many streams, so a core overlaps that many
     /// dependency chains (1: detection's order, a disc's pairs in a row). Changes the bits,
     /// the same way at every thread count (parallel engines).
-    #[arg(long, default_value_t = crate::config::PAIR_STREAMS as u64, value_parser = clap::value_parser!(u64).range(1..=64))]
+    ///
+    /// 1-64, default 4 (`notes/design.md`, "Pairs in streams").
+    #[arg(help_heading = "Resolution", long, default_value_t = crate::config::PAIR_STREAMS as u64, value_parser = clap::value_parser!(u64).range(1..=64))]
     pair_streams: u64,
     /// How supercell rows are shared among workers in a sub-pass (pinned engine).
-    #[arg(long, value_enum, default_value_t = RowSchedule::Rebalance)]
+    ///
+    /// rebalance (default): in gathering and detection cyclic chunks of `--row-chunk` rows, an
+    /// idle worker claiming rows not yet started; in resolution one block of rows per worker,
+    /// split anew every pass by the work each row cost in the pass before. steal: cyclic chunks
+    /// and claims throughout. cyclic, block, dynamic: the plain schedules, for comparison. Same
+    /// bits under every one.
+    #[arg(help_heading = "Schedule of the pinned team", long, value_enum, default_value_t = RowSchedule::Rebalance)]
     rows: RowSchedule,
     /// Rows per chunk of the cyclic row schedule.
-    #[arg(long, default_value_t = 4)]
+    #[arg(
+        help_heading = "Schedule of the pinned team",
+        long,
+        default_value_t = 4
+    )]
     row_chunk: usize,
     /// How sub-passes are kept apart (pinned engine): a barrier after each, or each row
     /// waiting for its neighbouring rows only.
-    #[arg(long, value_enum, default_value_t = SubpassSync::Neighbours)]
+    ///
+    /// neighbours (default): one barrier per pass, each row waiting for the two rows next to
+    /// it; barrier: a barrier after every group of sub-passes. Same bits.
+    #[arg(help_heading = "Schedule of the pinned team", long, value_enum, default_value_t = SubpassSync::Neighbours)]
     subpass_sync: SubpassSync,
     /// Most overlapping pairs in one step (default: 64 per disc + 4000000).
-    #[arg(long)]
+    ///
+    /// Many discs on one spot would need N^2/2 pairs; such a scene stops with a message (exit
+    /// 3) instead of exhausting memory.
+    #[arg(help_heading = "When a step ends", long)]
     max_pairs: Option<u64>,
     /// Core pinning: compact, spread, none, or a list of CPU ids like 0,2,4.
-    #[arg(long, default_value = "compact")]
+    ///
+    /// The topology comes from sysfs; `--show-pinning` prints it.
+    #[arg(help_heading = "Engine and team", long, default_value = "compact")]
     pin: Pinning,
     /// Print which core each worker got.
-    #[arg(long)]
+    #[arg(help_heading = "Engine and team", long)]
     show_pinning: bool,
     /// Switch shortcuts off, to measure what they save: edge-walls, sized-grid, reuse-bins,
     /// skip-quiet, skin (comma-separated; parallel engines).
-    #[arg(long, value_enum, value_delimiter = ',')]
+    ///
+    /// Every shortcut but skin leaves the results identical.
+    #[arg(help_heading = "Detection", long, value_enum, value_delimiter = ',')]
     no_shortcut: Vec<Shortcut>,
     /// Floating-point type the engine stores and computes in (pinned and rayon engines).
-    #[arg(long, value_enum, default_value_t = Precision::F64)]
+    ///
+    /// f32 runs through the same engine code; boxes that f32 cannot hold are refused, and the
+    /// summary warns about its rounding.
+    #[arg(help_heading = "Engine and team", long, value_enum, default_value_t = Precision::F64)]
     precision: Precision,
     /// Approach tolerance of the pair rule (the model's is 1e-7).
-    #[arg(long, default_value_t = crate::model::APPROACH_TOL)]
+    #[arg(help_heading = "Validation and accuracy", long, default_value_t = crate::model::APPROACH_TOL)]
     tolerance: f64,
     /// Print per-phase latency percentiles.
-    #[arg(long)]
+    ///
+    /// Per-phase latency percentiles (an HdrHistogram per worker); waits at barriers (in
+    /// resolve also for neighbouring rows); passes per step; and per worker the steps it ran
+    /// and its time working, waiting for the others and runnable without a CPU (the kernel's
+    /// run-queue wait: what a busy neighbour or a shared core costs).
+    #[arg(help_heading = "Statistics", long)]
     stats: bool,
     /// Measure accuracy after every step: discs still colliding, deepest overlap, drift.
-    #[arg(long)]
+    ///
+    /// With `--substeps k`, each step moves k times by v/k: not the exact model, so not with
+    /// `--check`.
+    #[arg(help_heading = "Validation and accuracy", long)]
     accuracy: bool,
     /// Write the physical observables of every step as CSV here: t, collisions, wall_hits,
     /// Z_wall, Z_virial, approach_speed, kurtosis, msd, kT (every engine but MPI measures its
     /// collisions' impulses), with block averages in the summary.
-    #[arg(long)]
+    ///
+    /// The one-step pressures too. Block averages (last half of the run, 10 blocks) with error
+    /// bars go in the summary (`src/observe.rs`).
+    #[arg(help_heading = "Output", long)]
     observe: Option<PathBuf>,
     /// Moves per step, each of v/k, with resolution after each (approaches true hard-disc
     /// dynamics; 1 is the exact model).
-    #[arg(long, default_value_t = 1)]
+    #[arg(help_heading = "Validation and accuracy", long, default_value_t = 1)]
     substeps: u64,
     /// Write the statistics as JSON here (implies --stats).
-    #[arg(long)]
+    #[arg(help_heading = "Statistics", long)]
     stats_json: Option<PathBuf>,
     /// Write what every resolve task examined as CSV here (pinned engine): step, pass,
     /// sub-pass, row, candidates, collisions. Input for `experiments/schedsim.py`.
-    #[arg(long)]
+    #[arg(help_heading = "Statistics", long)]
     task_log: Option<PathBuf>,
     /// Write the state, at full precision and in the engine's order, to this file when the run
     /// is interrupted (SIGINT, SIGTERM) and, with --every, every K steps; `collide run FILE`
     /// continues it to exactly the bytes of a run never stopped.
-    #[arg(long)]
+    ///
+    /// A second interrupt stops at once. The checkpoint continues under any engine and thread
+    /// count, and with the course form `collide FILE T`.
+    #[arg(help_heading = "Output", long)]
     checkpoint: Option<PathBuf>,
     /// With --checkpoint: also every K steps.
-    #[arg(long)]
+    #[arg(help_heading = "Output", long)]
     every: Option<u64>,
     /// MPI engine: fixed strips of equal rows, or strips moved by load (discs and the
     /// resolution cost of each row) when the balance drifts.
-    #[arg(long, value_enum, default_value_t = crate::decompose::StripMode::Balance)]
+    ///
+    /// With balance, the cuts move every `--balance-every` steps when the largest strip's load
+    /// exceeds the mean by `--balance-threshold`.
+    #[arg(help_heading = "MPI engine", long, value_enum, default_value_t = crate::decompose::StripMode::Balance)]
     strips: crate::decompose::StripMode,
     /// MPI engine: steps between balance checks.
-    #[arg(long, default_value_t = 10)]
+    #[arg(help_heading = "MPI engine", long, default_value_t = 10)]
     balance_every: u64,
     /// MPI engine: move the strips when the largest strip load exceeds the mean by this factor.
-    #[arg(long, default_value_t = 1.05)]
+    #[arg(help_heading = "MPI engine", long, default_value_t = 1.05)]
     balance_threshold: f64,
     /// Team size from step to step (pinned engine): adapt (no more workers than cores, and
     /// fewer while other programs take cores), fixed (every worker in every step: the lockstep
     /// team of any size), or a list of sizes to cycle through, like 2,1,3 (tests).
-    #[arg(long, default_value = "adapt")]
+    ///
+    /// Under adapt a worker whose core another program takes (its run-queue wait, from
+    /// /proc/thread-self/schedstat) is left out and let back once /proc/loadavg shows the core
+    /// free. Same bits at any size; the summary says how many steps ran at each size.
+    #[arg(help_heading = "Engine and team", long, default_value = "adapt")]
     team: crate::config::TeamPolicy,
     /// Print no summary.
-    #[arg(long, short = 'q')]
+    #[arg(help_heading = "Output", long, short = 'q')]
     quiet: bool,
 }
 
@@ -888,6 +978,7 @@ fn cmd_chart(a: &ChartArgs) -> Result<()> {
         labels: a.labels.is_some().then_some(labels),
         front: a.front,
         yerr: a.yerr.is_some().then_some(errs),
+        ..Extras::default()
     };
     let (xd, yd) = (
         a.xdesc.as_deref().unwrap_or(x),

@@ -136,22 +136,21 @@ fn the_lab_report_embeds_every_chart_and_table_of_a_sweep() {
         "name = \"r\"\ninputs = [\"preset:random-1k\"]\nsteps = 5\nengines = [\"reference\", \"pinned\"]\nthreads = [1, 2]\npins = [\"compact\", \"spread\"]\nreps = 1\nwarmup = 0\n",
     )
     .unwrap();
-    // Two sweeps in one folder, as `make lab` leaves them: one page with a section each.
-    for name in ["a", "b"] {
+    // Two sweeps in one folder, as `make lab` leaves them: one page with a section each. The
+    // second ran without --plot: the report draws its charts.
+    for (name, plot) in [("a", true), ("b", false)] {
         let out = dir.join("lab").join(name);
-        collide_ok(&[
-            "sweep",
-            study.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--plot",
-            "--quiet",
-        ]);
+        let out = out.to_str().unwrap();
+        let mut args = vec!["sweep", study.to_str().unwrap(), "--out", out, "--quiet"];
+        if plot {
+            args.push("--plot");
+        }
+        collide_ok(&args);
     }
     let lab = dir.join("lab");
     let o = collide_ok(&["report", lab.to_str().unwrap()]);
     let html = std::fs::read_to_string(lab.join("report.html")).unwrap();
-    let pngs: usize = ["a", "b"]
+    let counts: Vec<usize> = ["a", "b"]
         .iter()
         .map(|n| {
             std::fs::read_dir(lab.join(n))
@@ -165,8 +164,12 @@ fn the_lab_report_embeds_every_chart_and_table_of_a_sweep() {
                 })
                 .count()
         })
-        .sum();
-    assert!(pngs >= 4, "{pngs} charts");
+        .collect();
+    assert!(
+        counts[0] >= 4 && counts[1] == counts[0],
+        "{counts:?} charts"
+    );
+    let pngs: usize = counts.iter().sum();
     assert_eq!(html.matches("src=\"data:image/png;base64,").count(), pngs);
     assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("({pngs} charts)")));
     for needle in [

@@ -159,11 +159,19 @@ fn section(out: &mut String, dir: &Path) -> Result<usize> {
             esc(fit.trim())
         );
     }
-    let mut pngs: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| Error::io(dir, e))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "png"))
-        .collect();
+    let list = || -> Result<Vec<PathBuf>> {
+        Ok(std::fs::read_dir(dir)
+            .map_err(|e| Error::io(dir, e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "png"))
+            .collect())
+    };
+    let mut pngs = list()?;
+    if pngs.is_empty() {
+        // A sweep run without --plot: draw its charts now, beside its summary.
+        super::plot::plot_summary(&dir.join("summary.csv"), dir)?;
+        pngs = list()?;
+    }
     pngs.sort();
     if !pngs.is_empty() {
         out.push_str("<h3>Charts</h3>");
