@@ -7,37 +7,29 @@ use crate::error::{Error, Result};
 use crate::format::read_scene;
 use crate::scene::Scene;
 use crate::validate::{group_of, touching_groups};
-use clap::Args;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::PathBuf;
 
-/// Options of `collide render`.
-#[derive(Args, Debug, Clone)]
-pub struct RenderArgs {
-    /// Input scene (or --preset).
-    input: Option<PathBuf>,
+/// What `collide render` draws (its command-line options, `cli::RenderArgs`).
+#[derive(Debug, Clone)]
+pub struct RenderJob {
+    /// Input scene (or `preset`).
+    pub input: Option<PathBuf>,
     /// A generator preset instead of a file.
-    #[arg(long, conflicts_with = "input")]
-    preset: Option<String>,
+    pub preset: Option<String>,
     /// Output folder for the frames and `run.gif`.
-    #[arg(long)]
-    out: PathBuf,
+    pub out: PathBuf,
     /// Frames in all (spread evenly over the run).
-    #[arg(long, default_value_t = 20)]
-    frames: u64,
-    /// Colour by speed or by nearly-touching component.
-    #[arg(long, value_enum, default_value_t = ColorBy::Speed)]
-    color: ColorBy,
+    pub frames: u64,
+    /// What a disc's colour shows.
+    pub color: ColorBy,
     /// Image side in pixels.
-    #[arg(long, default_value_t = 800)]
-    size: u32,
-    /// Override the number of steps.
-    #[arg(long)]
-    steps: Option<u64>,
+    pub size: u32,
+    /// Steps to run instead of the scene's.
+    pub steps: Option<u64>,
     /// Worker threads.
-    #[arg(long, short = 't', default_value_t = 2)]
-    threads: usize,
+    pub threads: usize,
 }
 
 /// What a disc's colour shows.
@@ -149,7 +141,7 @@ impl StepObserver for Frames<'_> {
 }
 
 /// Run `collide render`.
-pub fn render(a: &RenderArgs) -> Result<Rendered> {
+pub fn render(a: &RenderJob) -> Result<Rendered> {
     crate::experiment::plot::font();
     let mut scene = match (&a.input, &a.preset) {
         (Some(p), _) => read_scene(p)?,

@@ -1,0 +1,280 @@
+//! `collide run` and the course's form `collide INPUT NUM_THREADS`: the scene to run (a file,
+//! a checkpoint or a preset), the MPI job's start and end when `--engine mpi`, the run, and
+//! the files it leaves (final state, statistics, task log); and stdout as the summary and the
+//! course form write it.
+
+use super::args::RunArgs;
+use crate::engine::{EngineKind, RunConfig};
+use crate::error::{Error, Result};
+use crate::format::checkpoint::Resume;
+use crate::format::{AtomicFile, read_scene, write_state};
+use crate::real::Precision;
+use crate::run;
+use crate::scene::Scene;
+use crate::scenegen::{self, GenParams};
+
+pub(super) fn preset_params(name: &str) -> Result<GenParams> {
+    match preset_recipe(name)? {
+        scenegen::Recipe::Uniform(p) => Ok(p),
+        scenegen::Recipe::Gas(_) => Err(Error::Usage(format!(
+            "'{name}' is a gas scene; it takes --n, --kt, --speeds, --steps and --seed"
+        ))),
+    }
+}
+
+/// The scene of a recipe named `name`; an error if it cannot be made.
+pub(super) fn recipe_scene(r: &scenegen::Recipe, name: &str) -> Result<Scene> {
+    r.scene().map_err(|e| Error::Usage(format!("{name}: {e}")))
+}
+
+pub(super) fn preset_recipe(name: &str) -> Result<scenegen::Recipe> {
+    scenegen::recipe(name).ok_or_else(|| {
+        let names: Vec<&str> = scenegen::PRESETS.iter().map(|p| p.name).collect();
+        Error::Usage(format!(
+            "unknown preset '{name}'; the presets are: {}",
+            names.join(", ")
+        ))
+    })
+}
+
+/// The scene to run: an input file, a checkpoint (with where to resume), or a preset.
+pub(super) fn load_scene(a: &RunArgs) -> Result<(Scene, Option<Resume>)> {
+    match (&a.input, &a.preset) {
+        (Some(p), _) => read_input(p),
+        (None, Some(name)) => Ok((recipe_scene(&preset_recipe(name)?, name)?, None)),
+        (None, None) => Err(Error::Usage(
+            "collide run needs an INPUT file or --preset NAME".into(),
+        )),
+    }
+}
+
+/// An input file or a checkpoint (told apart by its first line).
+pub(super) fn read_input(p: &std::path::Path) -> Result<(Scene, Option<Resume>)> {
+    if crate::format::checkpoint::is_checkpoint(p) {
+        let (scene, resume) = crate::format::checkpoint::read_checkpoint(p)?;
+        Ok((scene, Some(resume)))
+    } else {
+        Ok((read_scene(p)?, None))
+    }
+}
+
+/// The settings of a run that resumes `resume` (if any): refuses what a checkpoint cannot
+/// carry on, and lets an interrupt wait for the step's end when checkpoints are written.
+pub(super) fn resume_config(mut cfg: RunConfig, resume: Option<Resume>) -> Result<RunConfig> {
+    if resume.is_some() && cfg.substeps > 1 {
+        return Err(Error::Usage(
+            "a checkpoint continues the exact model; not with --substeps".into(),
+        ));
+    }
+    if let Some(r) = &resume {
+        // The checkpoint's type is the run's: the same bits need the same arithmetic.
+        cfg.precision = r.precision;
+    }
+    cfg.resume = resume.map(std::sync::Arc::new);
+    if cfg.checkpoint.is_some() {
+        crate::interrupt::defer();
+    }
+    Ok(cfg)
+}
+
+pub(super) fn cmd_run(a: &RunArgs) -> Result<()> {
+    let cfg = a.config()?;
+    if a.task_log.is_some() && a.engine != EngineKind::Pinned {
+        return Err(Error::Usage(
+            "--task-log records the pinned engine's tasks; use it with --engine pinned".into(),
+        ));
+    }
+    #[cfg(feature = "mpi")]
+    if a.engine == EngineKind::Mpi {
+        return cmd_run_mpi(a, &cfg);
+    }
+    let t0 = std::time::Instant::now();
+    let (mut scene, resume) = load_scene(a)?;
+    // Only a file is read; a preset is generated.
+    let read = if a.input.is_some() {
+        t0.elapsed()
+    } else {
+        std::time::Duration::ZERO
+    };
+    let cfg = resume_config(cfg, resume)?;
+    warn_precision(&scene, &cfg)?;
+    let out = run::simulate(&mut scene, a.engine, &cfg, a.trace.as_deref(), a.check)?;
+    write_run_files(a, &cfg, &scene, &out, read)
+}
+
+/// `collide run --engine mpi` on every rank: rank 0 reads the scene and writes every file;
+/// a failure on any rank ends every rank with the same message and exit code.
+#[cfg(feature = "mpi")]
+pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
+    use crate::engine::mpi;
+    let (rank, ranks) = mpi::init(cfg.stats, cfg.threads)?;
+    let (mut scene, resume) = mpi::share_scene(|| {
+        let (scene, resume) = load_scene(a)?;
+        warn_precision(&scene, cfg)?;
+        // Files rank 0 will write: refuse an unwritable one before any rank starts.
+        for path in [&a.out, &a.trace, &a.stats_json, &a.checkpoint]
+            .into_iter()
+            .flatten()
+        {
+            drop(AtomicFile::create(path)?);
+        }
+        Ok((scene, resume))
+    })?;
+    let cfg = &resume_config(cfg.clone(), resume)?;
+    if rank == 0 {
+        let lay = crate::world::Layout::new(&scene, cfg)?;
+        if ranks > lay.sdy {
+            eprintln!(
+                "collide: {ranks} ranks but only {} supercell rows: ranks {}..{} stay idle \
+                 (smaller --supercell gives more rows)",
+                lay.sdy,
+                lay.sdy,
+                ranks - 1
+            );
+        }
+    }
+    let (trace, check) = if rank == 0 {
+        (a.trace.as_deref(), a.check)
+    } else {
+        (None, false)
+    };
+    let done = run::simulate(&mut scene, EngineKind::Mpi, cfg, trace, check).and_then(|out| {
+        if rank == 0 {
+            write_run_files(a, cfg, &scene, &out, std::time::Duration::ZERO)
+        } else {
+            Ok(())
+        }
+    });
+    mpi::agree(done)
+}
+
+pub(super) fn warn_precision(scene: &Scene, cfg: &RunConfig) -> Result<()> {
+    for w in crate::accuracy::precision_check(scene, cfg.precision).map_err(Error::Usage)? {
+        eprintln!("collide: {w}");
+    }
+    if cfg.precision == Precision::F32 {
+        let tol = crate::real::engine_tolerance::<f32>(cfg.tolerance, scene);
+        if tol > cfg.tolerance {
+            eprintln!(
+                "collide: f32: approach tolerance raised from {:e} to {tol:.2e} (f32 spacing x radius x largest speed), \
+                 below which rounding keeps pairs colliding for ever",
+                cfg.tolerance
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The files and the summary of a finished run.
+/// `read` is how long reading the input took (shown in the summary; zero: not measured).
+pub(super) fn write_run_files(
+    a: &RunArgs,
+    cfg: &RunConfig,
+    scene: &Scene,
+    out: &run::Outcome,
+    read: std::time::Duration,
+) -> Result<()> {
+    for w in run::pin_warnings(&out.stats) {
+        eprintln!("collide: {w}");
+    }
+    let t0 = std::time::Instant::now();
+    if let Some(path) = &a.out {
+        write_state(path, scene.steps, scene)?;
+    }
+    let written = t0.elapsed();
+    if !a.quiet {
+        say(run::summary(scene, a.engine, cfg, out))?;
+        let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+        match (read.is_zero(), &a.out) {
+            (false, Some(_)) => say(format!(
+                "I/O: input read in {:.1} ms, final state written in {:.1} ms\n",
+                ms(read),
+                ms(written)
+            ))?,
+            (false, None) => say(format!("I/O: input read in {:.1} ms\n", ms(read)))?,
+            _ => {}
+        }
+    }
+    if let (Some(ph), false) = (&out.stats.phases, a.quiet) {
+        say(ph.table())?;
+    }
+    if let (Some(path), Some(rec)) = (&a.observe, &out.observed) {
+        if !rec.rows.first().is_none_or(|r| r.imp.measured) {
+            eprintln!(
+                "collide: --observe: the {:?} engine does not measure collision impulses; the \
+                 pressure and approach-speed columns are empty (every other engine measures them)",
+                a.engine
+            );
+        }
+        let mut f = AtomicFile::create(path)?;
+        f.write_all(rec.csv().as_bytes())?;
+        f.commit()?;
+    }
+    if let Some(path) = &a.task_log {
+        let mut f = AtomicFile::create(path)?;
+        let mut text = String::from("step,pass,index,sub,row,tile,examined,hits\n");
+        for t in &out.stats.tasks {
+            use std::fmt::Write as _;
+            let _ = writeln!(
+                text,
+                "{},{},{},{},{},{},{},{}",
+                t.step, t.pass, t.index, t.sub, t.row, t.tile, t.examined, t.hits
+            );
+        }
+        f.write_all(text.as_bytes())?;
+        f.commit()?;
+    }
+    if let Some(path) = &a.stats_json {
+        let mut doc = out
+            .stats
+            .phases
+            .as_ref()
+            .map_or_else(|| serde_json::json!({}), |ph| ph.to_json());
+        doc["summary"] = run::summary_json(scene, a.engine, cfg, out);
+        let mut f = AtomicFile::create(path)?;
+        let text = serde_json::to_string_pretty(&doc).expect("statistics serialise");
+        f.write_all(text.as_bytes())?;
+        f.commit()?;
+    }
+    Ok(())
+}
+
+/// The course's form: `collide INPUT NUM_THREADS`, printing the final state.
+pub(super) fn cmd_course(input: &str, threads: &str) -> Result<()> {
+    let threads: usize = threads.parse().map_err(|_| {
+        Error::Usage(format!(
+            "NUM_THREADS must be a positive integer, not '{threads}'"
+        ))
+    })?;
+    let mut a = RunArgs::defaults();
+    a.threads = Some(threads);
+    let (mut scene, resume) = read_input(std::path::Path::new(input))?;
+    let cfg = resume_config(a.config()?, resume)?;
+    run::simulate(&mut scene, EngineKind::Pinned, &cfg, None, false)?;
+    // Printed piece by piece as the pieces are formatted; every piece ends a line, so the
+    // line-buffered stdout passes each on whole. A closed pipe is no error (see `say`).
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    stdout_result(crate::format::stream_state(scene.steps, &scene, |p| {
+        out.write_all(p)
+    }))
+}
+
+/// Write text (a summary, a scene, the course form's state) on stdout. A closed pipe
+/// (`collide run ... | head -1`) is not an error: the reader took what it wanted, and the
+/// run's files (`--out`, `--stats-json`, `--task-log`) must still be written. Any other
+/// failure is one.
+pub(crate) fn say(text: impl AsRef<[u8]>) -> Result<()> {
+    use std::io::Write;
+    stdout_result(std::io::stdout().lock().write_all(text.as_ref()))
+}
+
+/// A write to stdout as [`say`] judges it: a closed pipe is no error.
+pub(super) fn stdout_result(written: std::io::Result<()>) -> Result<()> {
+    match written {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(Error::io(std::path::Path::new("<stdout>"), e))
+        }
+        _ => Ok(()),
+    }
+}

@@ -1,0 +1,126 @@
+//! Files written under a temporary name beside the target and renamed only when complete,
+//! so a failed or interrupted run never leaves a truncated file under the name asked for.
+
+use crate::error::{Error, Result};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Temporary files not yet committed, so an interrupt (Ctrl-C) can remove them. Touched only
+/// when a file is created, committed or dropped: never on the simulation's hot path.
+pub(super) static PENDING: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+pub(super) fn pending() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    // A panic while holding this lock leaves a list that is still usable.
+    PENDING.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Remove every temporary file not yet committed (called on interrupt).
+pub fn remove_pending() {
+    for p in pending().drain(..) {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+/// A file written under a temporary name and renamed over the target by [`AtomicFile::commit`].
+/// Dropped without commit, or interrupted (see [`remove_pending`]), it removes the temporary
+/// file.
+pub struct AtomicFile {
+    target: PathBuf,
+    tmp: PathBuf,
+    out: Option<BufWriter<File>>,
+    /// Bytes appended so far, and the first of them not yet handed to the disk.
+    written: u64,
+    handed: u64,
+}
+
+/// Written bytes are handed to the disk in runs of at least this many (see
+/// [`AtomicFile::write_all`]).
+pub(super) const HAND_EVERY: u64 = 1 << 20;
+
+impl AtomicFile {
+    /// Create the temporary file beside `target`.
+    pub fn create(target: &Path) -> Result<Self> {
+        let name = target
+            .file_name()
+            .ok_or_else(|| Error::Usage(format!("{}: not a file name", target.display())))?;
+        let mut tmp_name = std::ffi::OsString::from(".");
+        tmp_name.push(name);
+        tmp_name.push(format!(".tmp{}", std::process::id()));
+        let tmp = target.with_file_name(tmp_name);
+        let f = File::create(&tmp).map_err(|e| Error::io(target, e))?;
+        pending().push(tmp.clone());
+        Ok(AtomicFile {
+            target: target.to_path_buf(),
+            tmp,
+            // Small, so that a writer's large pieces (chunks of a state) bypass it uncopied.
+            out: Some(BufWriter::with_capacity(1 << 16, f)),
+            written: 0,
+            handed: 0,
+        })
+    }
+
+    /// Append bytes. Every HAND_EVERY bytes, the ones written so far are handed to the disk
+    /// (Linux's `sync_file_range` with `SYNC_FILE_RANGE_WRITE`, which starts the writing and
+    /// does not wait for it), so the sync at [`AtomicFile::commit`] waits for the last run
+    /// only: on a disk of about 300 MB/s, an fsync after 6 MB took 15 ms.
+    pub fn write_all(&mut self, bytes: &[u8]) -> Result<()> {
+        let out = self.out.as_mut().expect("not yet committed");
+        out.write_all(bytes)
+            .map_err(|e| Error::io(&self.target, e))?;
+        self.written += bytes.len() as u64;
+        if self.written - self.handed >= HAND_EVERY {
+            // What the buffer holds is not in the file yet.
+            let held = out.buffer().len() as u64;
+            hand_to_disk(out.get_ref(), self.handed, self.written - held);
+            self.handed = self.written - held;
+        }
+        Ok(())
+    }
+
+    /// Flush, sync and rename over the target.
+    pub fn commit(mut self) -> Result<()> {
+        let out = self.out.take().expect("committed once");
+        let f = out
+            .into_inner()
+            .map_err(|e| Error::io(&self.target, e.into_error()))?;
+        f.sync_all().map_err(|e| Error::io(&self.target, e))?;
+        drop(f);
+        let done = std::fs::rename(&self.tmp, &self.target).map_err(|e| Error::io(&self.target, e));
+        if done.is_err() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+        pending().retain(|p| p != &self.tmp);
+        done
+    }
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if self.out.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+            pending().retain(|p| p != &self.tmp);
+        }
+    }
+}
+
+/// Start the disk writing bytes `from..to` of `f`, without waiting for it. A hint only: where
+/// it fails or the system has no such call, the sync at the end writes them as before.
+pub(super) fn hand_to_disk(f: &File, from: u64, to: u64) {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::fd::AsRawFd as _;
+        // SAFETY: a system call on an open descriptor that `f` owns for the call's length;
+        // it reads no memory of ours.
+        unsafe {
+            libc::sync_file_range(
+                f.as_raw_fd(),
+                from as libc::off64_t,
+                (to - from) as libc::off64_t,
+                libc::SYNC_FILE_RANGE_WRITE,
+            )
+        };
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = (f, from, to);
+}
