@@ -82,8 +82,6 @@ pub struct RunConfig {
     pub shortcuts: Shortcuts,
     /// How the MPI engine keeps its strips.
     pub strips: crate::decompose::StripPolicy,
-    /// Continue a checkpointed run: its step, disc order and tolerance.
-    pub resume: Option<std::sync::Arc<Resume>>,
     /// Write checkpoints (on interrupt, and every K steps).
     pub checkpoint: Option<CheckpointPlan>,
     /// How the pinned engine sizes its team from step to step.
@@ -268,29 +266,61 @@ pub fn auto_skin(scene: &crate::scene::Scene) -> f64 {
 }
 
 impl RunConfig {
-    /// The Verlet skin `s` for `scene` at the start of the run (0: detection afresh every
-    /// step). A resumed run keeps the skin it was checkpointed with, since its binning is part
-    /// of the state.
+    /// The Verlet skin `s` for `scene` in a run from step 1 (0: detection afresh every step);
+    /// a resumed run keeps its checkpoint's ([`Start::skin`]).
     pub fn skin(&self, scene: &crate::scene::Scene) -> f64 {
-        match (&self.resume, self.skin) {
-            (Some(res), _) => res.skin,
-            (None, _) if !self.shortcuts.skin => 0.0,
-            (None, SkinSize::Radii(k)) => k * scene.r,
-            (None, SkinSize::Auto) => auto_skin(scene),
+        match self.skin {
+            _ if !self.shortcuts.skin => 0.0,
+            SkinSize::Radii(k) => k * scene.r,
+            SkinSize::Auto => auto_skin(scene),
         }
+    }
+}
+
+/// Where a run starts: the scene as it is, at step 1, or a checkpoint's state after its step
+/// (the disc order, binning and tolerance of the run that wrote it). It is state, not a
+/// setting, so it travels beside the [`RunConfig`] (to [`crate::engine::make_from`] and
+/// [`crate::run::simulate_from`]), never inside it.
+#[derive(Clone, Debug, Default)]
+pub struct Start(pub Option<std::sync::Arc<Resume>>);
+
+impl Start {
+    /// The start of a run that continues `resume`.
+    pub fn resuming(resume: Resume) -> Self {
+        Start(Some(std::sync::Arc::new(resume)))
+    }
+
+    /// The checkpoint this run continues, if any.
+    pub fn resume(&self) -> Option<&Resume> {
+        self.0.as_deref()
     }
 
     /// The first step this run runs (after the checkpoint it resumes from, if any).
     pub fn first_step(&self) -> u64 {
-        self.resume.as_ref().map_or(1, |r| r.step + 1)
+        self.resume().map_or(1, |r| r.step + 1)
     }
 
-    /// The approach tolerance an engine in `R` resolves `scene` with: the checkpoint's, when
-    /// resuming (f32 derives it from the speeds at the start of the whole run).
-    pub fn engine_tolerance<R: crate::real::Real>(&self, scene: &crate::scene::Scene) -> f64 {
-        match &self.resume {
+    /// The Verlet skin `s` for `scene` at the start of the run under `cfg` (0: detection
+    /// afresh every step). A resumed run keeps the skin it was checkpointed with, since its
+    /// binning is part of the state.
+    pub fn skin(&self, cfg: &RunConfig, scene: &crate::scene::Scene) -> f64 {
+        match self.resume() {
+            Some(res) => res.skin,
+            None => cfg.skin(scene),
+        }
+    }
+
+    /// The approach tolerance an engine in `R` resolves `scene` with under `cfg`: the
+    /// checkpoint's, when resuming (f32 derives it from the speeds at the start of the whole
+    /// run).
+    pub fn tolerance<R: crate::real::Real>(
+        &self,
+        cfg: &RunConfig,
+        scene: &crate::scene::Scene,
+    ) -> f64 {
+        match self.resume() {
             Some(r) => r.tolerance,
-            None => crate::real::engine_tolerance::<R>(self.tolerance, scene),
+            None => crate::real::engine_tolerance::<R>(cfg.tolerance, scene),
         }
     }
 }
@@ -397,7 +427,6 @@ impl Default for RunConfig {
             precision: crate::real::Precision::F64,
             shortcuts: Shortcuts::default(),
             strips: crate::decompose::StripPolicy::default(),
-            resume: None,
             checkpoint: None,
             team: TeamPolicy::Adapt,
         }

@@ -2,7 +2,7 @@
 //! validation), time the run and summarise it.
 
 use crate::accuracy::{self, Accuracy};
-use crate::engine::{self, EngineKind, RunConfig, RunStats, StepInfo, StepObserver};
+use crate::engine::{self, EngineKind, RunConfig, RunStats, Start, StepInfo, StepObserver};
 use crate::error::{Error, Result};
 use crate::format::TraceWriter;
 use crate::scene::Scene;
@@ -192,12 +192,25 @@ pub struct Outcome {
     pub observed: Option<crate::observe::Recorder>,
 }
 
-/// Run `scene` in place with `kind`. With `trace`, writes every step there (atomically, only if
-/// the run succeeds); with `check`, validates every step in memory.
+/// Run `scene` in place with `kind`, from step 1. With `trace`, writes every step there
+/// (atomically, only if the run succeeds); with `check`, validates every step in memory.
 pub fn simulate(
     scene: &mut Scene,
     kind: EngineKind,
     cfg: &RunConfig,
+    trace: Option<&Path>,
+    check: bool,
+) -> Result<Outcome> {
+    simulate_from(scene, kind, cfg, &Start::default(), trace, check)
+}
+
+/// [`simulate`] from `start`: the state of a checkpoint (`scene` is its state after its step),
+/// or step 1.
+pub fn simulate_from(
+    scene: &mut Scene,
+    kind: EngineKind,
+    cfg: &RunConfig,
+    start: &Start,
     trace: Option<&Path>,
     check: bool,
 ) -> Result<Outcome> {
@@ -226,7 +239,7 @@ pub fn simulate(
     };
     let t0 = Instant::now();
     let stats = if k == 1 {
-        engine::make(kind, cfg).run(scene, &mut obs)?
+        engine::make_from(kind, cfg, start).run(scene, &mut obs)?
     } else {
         let kf = k as f64;
         scene.map_velocities(|v| v / kf);
@@ -241,7 +254,7 @@ pub fn simulate(
             acc: StepInfo::default(),
             view: Scene::new(scene.l, scene.r, scene.steps),
         };
-        let r = engine::make(kind, &sub).run(scene, &mut wrap);
+        let r = engine::make_from(kind, &sub, start).run(scene, &mut wrap);
         scene.map_velocities(|v| v * kf);
         scene.steps /= k;
         r?

@@ -2,7 +2,7 @@
 //! per-row pair arenas and the flags of the resolve loop. Allocated once per run; every phase
 //! kernel (`binning`, `detect`, `resolve`) works on a [`World`] and a range it owns.
 
-use crate::config::{RunConfig, Shortcuts};
+use crate::config::{RunConfig, Shortcuts, Start};
 use crate::grid::{FORWARD, Grid};
 use crate::model::PairGeom;
 use crate::real::Real;
@@ -151,10 +151,15 @@ pub struct Layout {
 }
 
 impl Layout {
-    /// The layout for a scene and settings.
+    /// The layout for a scene and settings, for a run from step 1.
     pub fn new(s: &Scene, cfg: &RunConfig) -> crate::error::Result<Self> {
+        Self::starting(s, cfg, &Start::default())
+    }
+
+    /// The layout for a scene and settings, for a run from `start`.
+    pub fn starting(s: &Scene, cfg: &RunConfig, start: &Start) -> crate::error::Result<Self> {
         // Under a skin, a listed pair may be 2r + s apart, and must still be in touching cells.
-        let skin = cfg.skin(s);
+        let skin = start.skin(cfg, s);
         let reach = (cfg.cell_radii.max(2.0) * s.r).max(list_reach(s.r, s.l, skin));
         let grid = if cfg.shortcuts.sized_grid {
             Grid::new(s.l, reach, s.n())
@@ -588,19 +593,20 @@ impl Control {
 
 impl<'a, R: Real> World<'a, R> {
     /// Views of `scene` and `buf`, with the scene copied (rounded to `R`) into the source set
-    /// of the first step, in id order or, resuming a checkpoint, in `cfg`'s saved order. The
+    /// of the first step, in id order or, resuming a checkpoint, in `start`'s saved order. The
     /// scene's vectors must not be resized while the world lives.
     pub fn new(
         scene: &'a mut Scene,
         buf: &'a mut Buffers<R>,
         lay: &'a Layout,
         cfg: &RunConfig,
+        start: &Start,
         tol: f64,
     ) -> Self {
         let (max_pairs, shortcuts) = (cfg.pair_limit(scene.n()), cfg.shortcuts);
         let n = scene.n();
         let first = &mut buf.sets[0];
-        let order = cfg.resume.as_ref().map(|r| &r.order[..]);
+        let order = start.resume().map(|r| &r.order[..]);
         for k in 0..n {
             let i = order.map_or(k, |o| o[k] as usize);
             first.x[k] = R::from_f64(scene.x[i]);
@@ -612,10 +618,7 @@ impl<'a, R: Real> World<'a, R> {
         let reach = list_reach(scene.r, scene.l, skin);
         // A resumed skin brings its binning: the home positions, in the saved order, which is
         // sorted by their keys (as it was when the stopped run binned).
-        let resumed = cfg
-            .resume
-            .as_ref()
-            .filter(|r| skin > 0.0 && r.home.len() == n);
+        let resumed = start.resume().filter(|r| skin > 0.0 && r.home.len() == n);
         let binned_at_start = resumed.is_some_and(|r| {
             for (k, &[hx, hy]) in r.home.iter().enumerate() {
                 buf.home[k] = [R::from_f64(hx), R::from_f64(hy)];
@@ -643,7 +646,7 @@ impl<'a, R: Real> World<'a, R> {
             n,
             max_pairs,
             shortcuts,
-            first_step: cfg.first_step(),
+            first_step: start.first_step(),
             scene: sp,
             // SAFETY: `sp` is the `&mut Scene` borrowed for 'a; each `&mut` below lives only
             // for the call and touches one field's header.

@@ -169,7 +169,11 @@ fn no_file_of_the_crate_imports_in_a_circle() {
         "{:?}",
         g["engine::reference"]
     );
-    assert!(g["cli::simulate"].contains("run"), "{:?}", g["cli::simulate"]);
+    assert!(
+        g["cli::simulate"].contains("run"),
+        "{:?}",
+        g["cli::simulate"]
+    );
     if let Some(c) = cycle(&g) {
         panic!(
             "an import circle between files: {} (move what both need beneath both)",

@@ -502,7 +502,6 @@ impl RunArgs {
                 every: self.balance_every,
                 threshold: self.balance_threshold,
             },
-            resume: None,
             checkpoint: self
                 .checkpoint
                 .clone()

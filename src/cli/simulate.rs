@@ -4,7 +4,7 @@
 //! course form write it.
 
 use super::args::RunArgs;
-use crate::engine::{EngineKind, RunConfig};
+use crate::engine::{EngineKind, RunConfig, Start};
 use crate::error::{Error, Result};
 use crate::format::checkpoint::Resume;
 use crate::format::{AtomicFile, read_scene, write_state};
@@ -58,9 +58,13 @@ pub(super) fn read_input(p: &std::path::Path) -> Result<(Scene, Option<Resume>)>
     }
 }
 
-/// The settings of a run that resumes `resume` (if any): refuses what a checkpoint cannot
-/// carry on, and lets an interrupt wait for the step's end when checkpoints are written.
-pub(super) fn resume_config(mut cfg: RunConfig, resume: Option<Resume>) -> Result<RunConfig> {
+/// The settings and the start of a run that resumes `resume` (if any): refuses what a
+/// checkpoint cannot carry on, and lets an interrupt wait for the step's end when checkpoints
+/// are written.
+pub(super) fn resume_config(
+    mut cfg: RunConfig,
+    resume: Option<Resume>,
+) -> Result<(RunConfig, Start)> {
     if resume.is_some() && cfg.substeps > 1 {
         return Err(Error::Usage(
             "a checkpoint continues the exact model; not with --substeps".into(),
@@ -70,11 +74,10 @@ pub(super) fn resume_config(mut cfg: RunConfig, resume: Option<Resume>) -> Resul
         // The checkpoint's type is the run's: the same bits need the same arithmetic.
         cfg.precision = r.precision;
     }
-    cfg.resume = resume.map(std::sync::Arc::new);
     if cfg.checkpoint.is_some() {
         crate::interrupt::defer();
     }
-    Ok(cfg)
+    Ok((cfg, resume.map_or_else(Start::default, Start::resuming)))
 }
 
 pub(super) fn cmd_run(a: &RunArgs) -> Result<()> {
@@ -96,9 +99,10 @@ pub(super) fn cmd_run(a: &RunArgs) -> Result<()> {
     } else {
         std::time::Duration::ZERO
     };
-    let cfg = resume_config(cfg, resume)?;
+    let (cfg, start) = resume_config(cfg, resume)?;
     warn_precision(&scene, &cfg)?;
-    let out = run::simulate(&mut scene, a.engine, &cfg, a.trace.as_deref(), a.check)?;
+    let (trace, check) = (a.trace.as_deref(), a.check);
+    let out = run::simulate_from(&mut scene, a.engine, &cfg, &start, trace, check)?;
     write_run_files(a, &cfg, &scene, &out, read)
 }
 
@@ -120,9 +124,10 @@ pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
         }
         Ok((scene, resume))
     })?;
-    let cfg = &resume_config(cfg.clone(), resume)?;
+    let (cfg, start) = resume_config(cfg.clone(), resume)?;
+    let cfg = &cfg;
     if rank == 0 {
-        let lay = crate::world::Layout::new(&scene, cfg)?;
+        let lay = crate::world::Layout::starting(&scene, cfg, &start)?;
         if ranks > lay.sdy {
             eprintln!(
                 "collide: {ranks} ranks but only {} supercell rows: ranks {}..{} stay idle \
@@ -138,7 +143,8 @@ pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
     } else {
         (None, false)
     };
-    let done = run::simulate(&mut scene, EngineKind::Mpi, cfg, trace, check).and_then(|out| {
+    let done = run::simulate_from(&mut scene, EngineKind::Mpi, cfg, &start, trace, check);
+    let done = done.and_then(|out| {
         if rank == 0 {
             write_run_files(a, cfg, &scene, &out, std::time::Duration::ZERO)
         } else {
@@ -249,8 +255,8 @@ pub(super) fn cmd_course(input: &str, threads: &str) -> Result<()> {
     let mut a = RunArgs::defaults();
     a.threads = Some(threads);
     let (mut scene, resume) = read_input(std::path::Path::new(input))?;
-    let cfg = resume_config(a.config()?, resume)?;
-    run::simulate(&mut scene, EngineKind::Pinned, &cfg, None, false)?;
+    let (cfg, start) = resume_config(a.config()?, resume)?;
+    run::simulate_from(&mut scene, EngineKind::Pinned, &cfg, &start, None, false)?;
     // Printed piece by piece as the pieces are formatted; every piece ends a line, so the
     // line-buffered stdout passes each on whole. A closed pipe is no error (see `say`).
     use std::io::Write;

@@ -18,7 +18,7 @@ use crate::error::Result;
 pub use crate::model::Impulses;
 use crate::scene::Scene;
 
-pub use crate::config::{OnCap, RunConfig, Shortcut, Shortcuts};
+pub use crate::config::{OnCap, RunConfig, Shortcut, Shortcuts, Start};
 pub use crate::governor::{
     NonConvergence, PassGovernor, StopReason, Verdict, colliding_discs, too_dense,
 };
@@ -171,15 +171,21 @@ pub enum EngineKind {
     Exact,
 }
 
-/// Build an engine.
+/// Build an engine that runs a scene from step 1.
 pub fn make(kind: EngineKind, cfg: &RunConfig) -> Box<dyn Engine> {
+    make_from(kind, cfg, &Start::default())
+}
+
+/// Build an engine that runs a scene from `start` (a checkpoint's state, or step 1).
+pub fn make_from(kind: EngineKind, cfg: &RunConfig, start: &Start) -> Box<dyn Engine> {
+    let (cfg, start) = (cfg.clone(), start.clone());
     match kind {
-        EngineKind::Reference => Box::new(reference::ReferenceEngine::new(cfg.clone())),
-        EngineKind::Pinned => Box::new(pinned::PinnedEngine::new(cfg.clone())),
-        EngineKind::Rayon => Box::new(rayon::RayonEngine::new(cfg.clone())),
-        EngineKind::Exact => Box::new(exact::ExactEngine::new(cfg.clone())),
+        EngineKind::Reference => Box::new(reference::ReferenceEngine::new(cfg, start)),
+        EngineKind::Pinned => Box::new(pinned::PinnedEngine::new(cfg, start)),
+        EngineKind::Rayon => Box::new(rayon::RayonEngine::new(cfg, start)),
+        EngineKind::Exact => Box::new(exact::ExactEngine::new(cfg, start)),
         #[cfg(feature = "mpi")]
-        EngineKind::Mpi => Box::new(mpi::MpiEngine::new(cfg.clone())),
+        EngineKind::Mpi => Box::new(mpi::MpiEngine::new(cfg, start)),
         #[cfg(not(feature = "mpi"))]
         EngineKind::Mpi => Box::new(NoMpi),
     }

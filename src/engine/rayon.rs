@@ -20,12 +20,13 @@ use std::sync::atomic::Ordering::Relaxed;
 /// See the module documentation.
 pub struct RayonEngine {
     cfg: RunConfig,
+    start: crate::config::Start,
 }
 
 impl RayonEngine {
     /// An engine with these settings (pinning is rayon's business and is ignored).
-    pub fn new(cfg: RunConfig) -> Self {
-        RayonEngine { cfg }
+    pub fn new(cfg: RunConfig, start: crate::config::Start) -> Self {
+        RayonEngine { cfg, start }
     }
 }
 
@@ -49,9 +50,9 @@ impl RayonEngine {
             .map_err(|e| Error::Usage(format!("cannot start {threads} rayon threads: {e}")))?;
         // Several chunks per thread let rayon balance; the chunking never changes the result.
         let chunks = 4 * threads;
-        let mut setup = Setup::<R>::new(scene, cfg, chunks)?;
+        let mut setup = Setup::<R>::new(scene, cfg, &self.start, chunks)?;
         let steps = setup.steps;
-        let (w, strategy) = setup.world(scene, cfg);
+        let (w, strategy) = setup.world(scene, cfg, &self.start);
         // A checkpoint is written from the state in id order, so it needs the write-back.
         let need_state = obs.needs_state() || cfg.checkpoint.is_some();
         let mut lead = Lead {
@@ -62,7 +63,7 @@ impl RayonEngine {
         };
         let strategy = &*strategy;
         let mut order = Order::default();
-        for step in cfg.first_step()..=steps {
+        for step in self.start.first_step()..=steps {
             // One fork-join region per step; the observer runs outside it, on this thread.
             let outcome = pool.install(|| {
                 step_on_pool(

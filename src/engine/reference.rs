@@ -17,12 +17,13 @@ use crate::scene::Scene;
 /// See the module documentation.
 pub struct ReferenceEngine {
     cfg: RunConfig,
+    start: crate::config::Start,
 }
 
 impl ReferenceEngine {
     /// A reference engine with these settings (threads, supercells and pinning are ignored).
-    pub fn new(cfg: RunConfig) -> Self {
-        ReferenceEngine { cfg }
+    pub fn new(cfg: RunConfig, start: crate::config::Start) -> Self {
+        ReferenceEngine { cfg, start }
     }
 }
 
@@ -32,11 +33,11 @@ impl Engine for ReferenceEngine {
         let mut bins = Bins::default();
         let mut pairs: Vec<(u32, u32)> = Vec::new();
         let mut walls: Vec<u32> = Vec::new();
-        let (r, l, tol) = (s.r, s.l, self.cfg.engine_tolerance::<f64>(s));
+        let (r, l, tol) = (s.r, s.l, self.start.tolerance::<f64>(&self.cfg, s));
         let limit = self.cfg.pair_limit(s.n());
         // Its order is derived from the positions every step, so a checkpoint's is id order.
         let ids: Vec<u32> = (0..s.n() as u32).collect();
-        for step in self.cfg.first_step()..=s.steps {
+        for step in self.start.first_step()..=s.steps {
             for i in 0..s.n() {
                 s.x[i] += s.vx[i];
                 s.y[i] += s.vy[i];

@@ -13,7 +13,7 @@
 use super::{
     OnCap, PassGovernor, RunConfig, StepInfo, StepObserver, StopReason, Verdict, colliding_discs,
 };
-use crate::config::Sweep;
+use crate::config::{Start, Sweep};
 use crate::error::{Error, Result};
 use crate::real::Real;
 use crate::resolve::{Strategy, runs_on};
@@ -35,26 +35,28 @@ pub struct Setup<R: Real> {
 }
 
 impl<R: Real> Setup<R> {
-    /// The setup of `scene` under `cfg`, or why the scene cannot be laid out.
-    pub fn new(scene: &Scene, cfg: &RunConfig, chunks: usize) -> Result<Self> {
-        let lay = Layout::new(scene, cfg)?;
+    /// The setup of `scene` under `cfg` from `start`, or why the scene cannot be laid out.
+    pub fn new(scene: &Scene, cfg: &RunConfig, start: &Start, chunks: usize) -> Result<Self> {
+        let lay = Layout::starting(scene, cfg, start)?;
         Ok(Setup {
             buf: Buffers::new(scene.n(), &lay, chunks),
-            tol: cfg.engine_tolerance::<R>(scene),
+            tol: start.tolerance::<R>(cfg, scene),
             steps: scene.steps,
             lay,
         })
     }
 
-    /// The world over `scene` (copied into the first step's set) and the strategy of `cfg`.
+    /// The world over `scene` (copied into the first step's set, in `start`'s order) and the
+    /// strategy of `cfg`.
     pub fn world<'s>(
         &'s mut self,
         scene: &'s mut Scene,
         cfg: &RunConfig,
+        start: &Start,
     ) -> (World<'s, R>, Box<dyn Strategy<R>>) {
         let strategy = crate::resolve::make::<R>(cfg, scene.n());
         (
-            World::new(scene, &mut self.buf, &self.lay, cfg, self.tol),
+            World::new(scene, &mut self.buf, &self.lay, cfg, start, self.tol),
             strategy,
         )
     }

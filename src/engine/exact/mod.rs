@@ -43,12 +43,13 @@ use queue::EventTree;
 /// See the module documentation.
 pub struct ExactEngine {
     cfg: RunConfig,
+    start: crate::config::Start,
 }
 
 impl ExactEngine {
     /// An exact engine; of the settings it uses only the checkpoint plan and the resume step.
-    pub fn new(cfg: RunConfig) -> Self {
-        ExactEngine { cfg }
+    pub fn new(cfg: RunConfig, start: crate::config::Start) -> Self {
+        ExactEngine { cfg, start }
     }
 }
 
@@ -415,7 +416,7 @@ impl Engine for ExactEngine {
         }
         let ids: Vec<u32> = (0..s.n() as u32).collect();
         let mut sim = Sim::new(s);
-        for step in self.cfg.first_step()..=sim.s.steps {
+        for step in self.start.first_step()..=sim.s.steps {
             sim.restart();
             let mut imp = Impulses {
                 measured: true,

@@ -50,6 +50,7 @@ pub use setup::{agree, crowded, init, library_version, online_cpus, share_scene,
 
 pub use comm::{Comm, CommStats};
 
+use super::Start;
 use super::schedule::{Setup, groups, pass_end};
 use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver};
 use crate::binning;
@@ -68,19 +69,20 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize};
 /// See the module documentation.
 pub struct MpiEngine {
     cfg: RunConfig,
+    start: crate::config::Start,
 }
 
 impl MpiEngine {
     /// An engine with these settings (the strips' policy is `cfg.strips`); [`init`] must have
     /// run.
-    pub fn new(mut cfg: RunConfig) -> Self {
+    pub fn new(mut cfg: RunConfig, start: crate::config::Start) -> Self {
         // The strips detect afresh every step: the Verlet skin would keep discs binned (and
         // owned) where they were, across strip borders the halo exchange does not follow.
         cfg.shortcuts.skin = false;
         // Ranks own whole rows, and their halo exchange follows rows: no tiles (which change
         // no bits).
         cfg.tiles = crate::config::Tiles::Fixed(1);
-        MpiEngine { cfg }
+        MpiEngine { cfg, start }
     }
 }
 
@@ -96,7 +98,7 @@ impl Engine for MpiEngine {
                 self.cfg.strategy
             )));
         }
-        let (cfg, policy) = (self.cfg.clone(), self.cfg.strips);
+        let (cfg, policy, start) = (self.cfg.clone(), self.cfg.strips, &self.start);
         JOB.with(|job| {
             let mut job = job.borrow_mut();
             let Some((_, comm)) = job.as_mut() else {
@@ -105,8 +107,8 @@ impl Engine for MpiEngine {
                 ));
             };
             match cfg.precision {
-                Precision::F64 => run_in::<f64>(&cfg, policy, comm, scene, obs),
-                Precision::F32 => run_in::<f32>(&cfg, policy, comm, scene, obs),
+                Precision::F64 => run_in::<f64>(&cfg, start, policy, comm, scene, obs),
+                Precision::F32 => run_in::<f32>(&cfg, start, policy, comm, scene, obs),
             }
         })
     }
@@ -156,6 +158,8 @@ struct Ctx<'w, 'a, R: Real> {
     /// Each id's place in the order the run starts from, when that is a checkpoint's (None:
     /// id order).
     start_rank: Option<Vec<u32>>,
+    /// The run's first step (1, or the step after the checkpoint it continues).
+    first_step: u64,
 }
 
 /// What rank 0's worker 0 keeps across steps, and its messages.
@@ -173,6 +177,7 @@ struct Lead<'o, 'c> {
 
 fn run_in<R: Real>(
     cfg: &RunConfig,
+    start: &Start,
     policy: StripPolicy,
     comm: &mut Comm,
     scene: &mut Scene,
@@ -180,7 +185,7 @@ fn run_in<R: Real>(
 ) -> Result<RunStats> {
     let threads = cfg.threads.max(1);
     let n = scene.n();
-    let mut setup = Setup::<R>::new(scene, cfg, threads)?;
+    let mut setup = Setup::<R>::new(scene, cfg, start, threads)?;
     let steps = setup.steps;
     // Rank 0 decides whether the state is needed every step (its observer, or checkpoints);
     // the others follow.
@@ -191,7 +196,7 @@ fn run_in<R: Real>(
     comm.max_u8(&mut flag);
     let need_state = flag[0] != 0;
     let strips = Strips::equal(setup.lay.sdy, comm.size);
-    let (world, strategy) = setup.world(scene, cfg);
+    let (world, strategy) = setup.world(scene, cfg, start);
     let lay = world.lay;
     // Set 0 holds the whole scene in the order one process starts from (id order, or a
     // checkpoint's); keep this strip's discs, in that order.
@@ -243,7 +248,8 @@ fn run_in<R: Real>(
         cores: (0..threads)
             .map(|_| AtomicUsize::new(team::NO_CORE))
             .collect(),
-        start_rank: cfg.resume.as_ref().map(|r| {
+        first_step: start.first_step(),
+        start_rank: start.resume().map(|r| {
             let mut rank = vec![0u32; n];
             for (k, &id) in r.order.iter().enumerate() {
                 rank[id as usize] = k as u32;
@@ -318,7 +324,7 @@ fn worker<R: Real>(
     let subs = strategy.subpasses();
     let mut order = Order::default();
     let mut my_work = vec![0u64; lay.sdy];
-    for step in cfg.first_step()..=*steps {
+    for step in ctx.first_step..=*steps {
         clock.restart();
         let cur = (step % 2) as usize;
         if wid == 0 {
@@ -337,7 +343,7 @@ fn worker<R: Real>(
         sync(&mut clock, Phase::Move);
         if let Some(lead) = lead.as_deref_mut() {
             // SAFETY: migrate phase: every other worker waits at the barrier below.
-            unsafe { migrate(ctx, lead, src, step == cfg.first_step()) };
+            unsafe { migrate(ctx, lead, src, step == ctx.first_step) };
         }
         sync(&mut clock, Phase::Move);
         let own = p.own.load(Relaxed);

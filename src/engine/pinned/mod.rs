@@ -31,12 +31,13 @@ const ROW_FLOOR: u64 = 25;
 /// See the module documentation.
 pub struct PinnedEngine {
     cfg: RunConfig,
+    start: crate::config::Start,
 }
 
 impl PinnedEngine {
     /// An engine with these settings.
-    pub fn new(cfg: RunConfig) -> Self {
-        PinnedEngine { cfg }
+    pub fn new(cfg: RunConfig, start: crate::config::Start) -> Self {
+        PinnedEngine { cfg, start }
     }
 }
 
@@ -99,13 +100,15 @@ impl PinnedEngine {
                 .all(|&k| k == 1)
         });
         let threads = machine_cores.map_or(asked, |c| asked.min(c));
-        let mut setup = Setup::<R>::new(scene, &self.cfg, threads)?;
+        let mut setup = Setup::<R>::new(scene, &self.cfg, &self.start, threads)?;
         let steps = setup.steps;
-        let (world, strategy) = setup.world(scene, &self.cfg);
+        let (world, strategy) = setup.world(scene, &self.cfg, &self.start);
         // A checkpoint is written from the state in id order, so it needs the write-back.
         let need_state = obs.needs_state() || self.cfg.checkpoint.is_some();
         let first_team = match (&self.cfg.team, machine_cores) {
-            (TeamPolicy::Pattern(sizes), _) => pattern_team(sizes, self.cfg.first_step(), threads),
+            (TeamPolicy::Pattern(sizes), _) => {
+                pattern_team(sizes, self.start.first_step(), threads)
+            }
             // Programs already running take their cores from the first step on (the first
             // step of a dense scene is its longest); a wrong guess is undone after a window.
             (TeamPolicy::Adapt, Some(cores)) => {
@@ -121,7 +124,7 @@ impl PinnedEngine {
                     progress: Progress::new(k, k),
                 })
                 .collect(),
-            roster: Roster::new(self.cfg.first_step(), 0, first_team),
+            roster: Roster::new(self.start.first_step(), 0, first_team),
             waits: (0..threads)
                 .map(|_| CachePadded::new(AtomicU64::new(0)))
                 .collect(),
