@@ -5,11 +5,11 @@
 //! the wall-overlapping discs once; then full passes over all of them, in the order found, until
 //! a pass resolves nothing.
 
+use super::schedule::{checkpoint, stopped_early};
 use super::{
-    Engine, OnCap, PassGovernor, RunConfig, RunStats, StepInfo, StepObserver, Verdict,
-    colliding_discs,
+    Engine, PassGovernor, RunConfig, RunStats, StepInfo, StepObserver, Verdict, colliding_discs,
 };
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::grid::{Bins, Grid};
 use crate::model::{self, PairGeom};
 use crate::scene::Scene;
@@ -117,10 +117,7 @@ impl Engine for ReferenceEngine {
                     Verdict::Done => break,
                     Verdict::Stop(reason) => {
                         let left = colliding_discs(s, pairs.iter().copied(), tol);
-                        if self.cfg.on_cap == OnCap::Fail {
-                            return Err(Error::NonConvergence(gov.failure(step, reason, left)));
-                        }
-                        unresolved = left as u64;
+                        unresolved = stopped_early(&self.cfg, &gov, step, reason, left)?;
                         break;
                     }
                 }
@@ -139,7 +136,7 @@ impl Engine for ReferenceEngine {
             };
             obs.after_step(s, &info)?;
             if let Some(plan) = self.cfg.checkpoint.as_ref().filter(|p| p.due(step)) {
-                super::schedule::checkpoint(
+                checkpoint(
                     plan,
                     s,
                     step,

@@ -136,6 +136,22 @@ pub fn pass_end<R: Real>(
     }
 }
 
+/// A step that stopped early for `reason` with `left` discs still colliding: under `--on-cap
+/// fail` the run's error, else the count the step reports as unresolved. The rule of every
+/// driver (the MPI lead counts `left` over all ranks first).
+pub fn stopped_early(
+    cfg: &RunConfig,
+    gov: &PassGovernor,
+    step: u64,
+    reason: StopReason,
+    left: usize,
+) -> Result<u64> {
+    match cfg.on_cap {
+        OnCap::Fail => Err(Error::NonConvergence(gov.failure(step, reason, left))),
+        OnCap::Continue => Ok(left as u64),
+    }
+}
+
 /// Write the checkpoint of `plan` after `step`; an interrupt that asked for it then ends the
 /// run (as an error, so every driver stops the same way).
 pub fn checkpoint(
@@ -201,11 +217,13 @@ impl Lead<'_> {
                 .flat_map(|a| a.pairs.iter())
                 .map(|p| (order[p.a as usize], order[p.b as usize]));
             let left = colliding_discs(scene, ids, w.tol.to_f64());
-            if cfg.on_cap == OnCap::Fail {
-                self.fail(w, Error::NonConvergence(gov.failure(step, reason, left)));
-                return;
+            match stopped_early(cfg, gov, step, reason, left) {
+                Ok(count) => unresolved = count,
+                Err(e) => {
+                    self.fail(w, e);
+                    return;
+                }
             }
-            unresolved = left as u64;
         }
         let info = StepInfo {
             step,

@@ -5,8 +5,8 @@
 use super::wire::{Pack, Unpack, pack_disc};
 use super::{Comm, Ctx, Lead, library_version};
 use crate::decompose::{StripMode, Strips};
-use crate::engine::schedule::checkpoint_done;
-use crate::engine::{OnCap, PassGovernor, StepInfo, StopReason, colliding_discs};
+use crate::engine::schedule::{checkpoint_done, stopped_early};
+use crate::engine::{PassGovernor, StepInfo, StopReason, colliding_discs};
 use crate::error::Error;
 use crate::real::Real;
 use crate::team;
@@ -113,10 +113,10 @@ pub(super) unsafe fn observe<R: Real>(
     let mut failed = None;
     if let Some(reason) = stop {
         let left = colliding_left(ctx, lead, dst);
-        if ctx.cfg.on_cap == OnCap::Fail {
-            failed = Some(Error::NonConvergence(gov.failure(step, reason, left)));
+        match stopped_early(ctx.cfg, gov, step, reason, left) {
+            Ok(count) => unresolved = count,
+            Err(e) => failed = Some(e),
         }
-        unresolved = left as u64;
     }
     // Rank 0 observes; its verdict (go on or stop) is every rank's.
     let mut verdict = vec![0u8];
