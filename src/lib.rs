@@ -7,6 +7,13 @@
 //! drivers on top ([`engine`]: the serial reference, the pinned [`team`], rayon, MPI). The
 //! physics is in [`model`], the file formats in [`mod@format`], the validator in [`validate`].
 //!
+//! Two sources are named throughout. "The course" is the parallel-programming course this
+//! problem comes from: its model, validity rules and file formats are `MODEL.md`, and its
+//! public inputs `data/`, in the `shared/` folder beside the checkout (`../shared/`). "The
+//! seed report" is the OpenMP design report the project grew from (grid binning, overlap
+//! lists, directional cell and supercell passes, a connected-component variant), in
+//! `../shared/seed/`.
+//!
 //! # A scene built in code, run by an engine, watched step by step, validated
 //!
 //! ```

@@ -1,4 +1,4 @@
-//! `collide render`: pictures of a run, so a user can see the corner pile the seed report
+//! `collide render`: pictures of a run, so a user can see the corner pile the seed report (`../shared/seed/`)
 //! describes. PNG snapshots every few steps and an animated GIF of the same frames; discs are
 //! coloured by speed, or by nearly-touching component (the largest in red).
 

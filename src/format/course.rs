@@ -1,4 +1,4 @@
-//! Disc lines of the course's exact form, `id x y vx vy` with single spaces and values
+//! Disc lines of the course's exact form (`../shared/MODEL.md`), `id x y vx vy` with single spaces and values
 //! `-?D+.D+`, read at a fraction of the cost of [`super::bulk`]'s general line parser.
 //!
 //! The general parser walks a line byte by byte: the whitespace before each token, the id's

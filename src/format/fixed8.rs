@@ -1,4 +1,4 @@
-//! The course's fixed-point text: each number to exactly 8 decimals, as the course's printer
+//! The course's fixed-point text (`../shared/MODEL.md`): each number to exactly 8 decimals, as the course's printer
 //! writes it (`printf("%d %d %.8f %.8f %.8f %.8f\n")`, a zero of either sign written
 //! `0.00000000`), without going through `format!`: integer arithmetic on the exact binary
 //! value, eight digits a machine word.

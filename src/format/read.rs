@@ -1,4 +1,4 @@
-//! Readers for the course's input format and for traces. Every malformed file is an error that
+//! Readers for the course's input format (`../shared/MODEL.md`) and for traces. Every malformed file is an error that
 //! names the file, the line and what was wrong; nothing here panics on bad input.
 
 use crate::error::{Error, Result};

@@ -1,4 +1,4 @@
-//! Graph colouring (not in the seed report): colour the overlapping pairs so that no two pairs
+//! Graph colouring (not in the seed report, the OpenMP design in `../shared/seed/`): colour the overlapping pairs so that no two pairs
 //! of one colour share a disc, then resolve colour by colour. All pairs of a colour can run at
 //! once on any number of workers, so there is no coarse unit that one busy region can hold up;
 //! the price is more sub-passes (one per colour, separated by barriers) and a colouring per

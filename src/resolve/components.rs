@@ -1,4 +1,4 @@
-//! Connected components of the overlap graph, as in the seed report's BFS variant: discs joined
+//! Connected components of the overlap graph, as in the BFS variant of the seed report (the OpenMP design in `../shared/seed/`): discs joined
 //! by overlapping pairs form components that can never affect each other within a step, so each
 //! component is resolved to the end by one thread, with no barrier between its passes.
 //!

@@ -1,4 +1,4 @@
-//! Supercell passes, as in the seed report: first every supercell resolves the pairs inside it
+//! Supercell passes, as in the seed report (the OpenMP design in `../shared/seed/`): first every supercell resolves the pairs inside it
 //! (and its wall discs), then the pairs between neighbouring supercells, one forward direction
 //! at a time, in two parities so that the units running together share no supercell.
 //!

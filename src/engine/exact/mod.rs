@@ -27,7 +27,7 @@
 //!   `notes/exact.md`.
 //!
 //! The state must be one of hard discs: no two closer than a diameter, none across a wall.
-//! The course's inputs are not (their positions are uniform, so discs overlap); the engine
+//! The course's inputs (`../shared/data/`) are not (their positions are uniform, so discs overlap); the engine
 //! refuses them and names the first overlapping pair (`collide gen --preset gas-N-ETA` makes
 //! scenes that are).
 
