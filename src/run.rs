@@ -358,8 +358,12 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             .filter(|(_, n)| **n > 0)
             .map(|(k, n)| format!("{n} at {}", k + 1))
             .collect();
+        let why = match cfg.team {
+            crate::config::TeamPolicy::Pattern(_) => "the sizes --team lists, in turn",
+            _ => "no more than the cores; fewer while other programs took cores",
+        };
         s.push_str(&format!(
-            "team size: steps {} worker(s) (no more than the cores; fewer while other programs took cores)\n",
+            "team size: steps {} worker(s) ({why})\n",
             sizes.join(", ")
         ));
     }
