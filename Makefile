@@ -1,7 +1,7 @@
 # Targets for a fresh machine; `make test` is what CI runs (via .ci/run).
 CARGO ?= cargo
 
-.PHONY: build build-mpi test bench bench-mpi bench-busy busy-diagnose bench-exact eos trade roofline fmt lint options-doc experiments-quick lab clean
+.PHONY: build build-mpi test bench bench-mpi bench-mpi-memory bench-busy busy-diagnose bench-exact eos trade roofline fmt lint options-doc experiments-quick lab clean
 
 build:
 	$(CARGO) build --release
@@ -50,6 +50,11 @@ build-mpi:
 # The MPI engine against the pinned engine at 2 threads (needs Open MPI; see README).
 bench-mpi: build-mpi
 	python3 experiments/bench_mpi.py --reps 5 --out notes/results/bench-mpi-latest.md
+
+# Peak memory per rank and input/output times at P = 1, 2, 4 x 1 thread against one pinned
+# process, on the 10-million-disc presets (minutes; needs about 10 GB of memory today).
+bench-mpi-memory: build-mpi
+	python3 experiments/bench_mpi_memory.py --reps 3 --out notes/results/mpi-memory/bench.md
 
 experiments-quick: build
 	./target/release/collide sweep experiments/quick.toml --out notes/results/quick --plot

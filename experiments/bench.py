@@ -21,6 +21,16 @@ BIN = os.path.join(ROOT, "target", "release", "collide")
 DATA = os.path.join(ROOT, "..", "shared", "data", "standard")
 
 
+def emit(lines, out):
+    """Print a table's lines and, with `out`, write them there too (its folder made)."""
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if out:
+        os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
+        with open(out, "w") as f:
+            f.write(text)
+
+
 def cpu_model():
     try:
         for line in open("/proc/cpuinfo"):
@@ -118,12 +128,7 @@ def main():
         else:
             _, scene, engine, t, m, lo, hi, rss, xref, x1, valid, digest = row
             lines.append(f"| {scene} | {engine} | {t} | {m:.3f} | {lo:.3f} | {hi:.3f} | {rss:.1f} | {xref:.2f} | {x1:.2f} | {valid} | {digest} |")
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if a.out:
-        os.makedirs(os.path.dirname(a.out), exist_ok=True)
-        with open(a.out, "w") as f:
-            f.write(text)
+    emit(lines, a.out)
     if failures:
         sys.exit("bench: " + "; ".join(failures))
 

@@ -128,9 +128,9 @@ pub fn preset(name: &str) -> Option<&'static Preset> {
 }
 
 /// The study families of MODEL.md and of the scaling studies: `rush-N-D` (the corner rush, velocities in
-/// [2, 5]) and `random-N-D` (velocities in [-5, 5]) for N in 10k, 100k, 1m and a density D
+/// [2, 5]) and `random-N-D` (velocities in [-5, 5]) for N in 10k, 100k, 1m, 10m and a density D
 /// (e.g. 0.7). The side follows the course's scenes (10 000 for 10k, 20 000 for 100k, and the
-/// same area per disc for 1m); the integer radius comes from the density.
+/// same area per disc for 1m and 10m); the integer radius comes from the density.
 pub fn family(name: &str) -> Option<GenParams> {
     let mut parts = name.splitn(3, '-');
     let (recipe, size, density) = (parts.next()?, parts.next()?, parts.next()?);
@@ -143,6 +143,8 @@ pub fn family(name: &str) -> Option<GenParams> {
         "10k" => (10_000, 10_000),
         "100k" => (100_000, 20_000),
         "1m" => (1_000_000, 63_246),
+        // The distributed engine's scale: the same area per disc again.
+        "10m" => (10_000_000, 200_000),
         _ => return None,
     };
     let d: f64 = density
@@ -251,7 +253,7 @@ mod tests {
 
     #[test]
     fn families_hit_their_density() {
-        for size in ["10k", "100k", "1m"] {
+        for size in ["10k", "100k", "1m", "10m"] {
             for d in [0.7, 0.8, 0.9] {
                 for recipe in ["rush", "random"] {
                     let p = family(&format!("{recipe}-{size}-{d}")).unwrap();
@@ -263,6 +265,9 @@ mod tests {
         }
         // The named 100k presets are the course's (r 30 and 34).
         assert_eq!(lookup("rush-100k-0.9").unwrap().r, 34);
+        // The distributed scale keeps the 100k scenes' area per disc.
+        let big = family("rush-10m-0.9").unwrap();
+        assert_eq!((big.n, big.l, big.r), (10_000_000, 200_000, 34));
         assert!(family("rush-5k-0.9").is_none() && family("rush-10k-1.5").is_none());
     }
 

@@ -112,6 +112,8 @@ pub(super) fn cmd_run(a: &RunArgs) -> Result<()> {
 pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
     use crate::engine::mpi;
     let (rank, ranks) = mpi::init(cfg.stats, cfg.threads)?;
+    // Rank 0's read and the broadcast to every rank: the input's cost to the job.
+    let t0 = std::time::Instant::now();
     let (mut scene, resume) = mpi::share_scene(|| {
         let (scene, resume) = load_scene(a)?;
         warn_precision(&scene, cfg)?;
@@ -124,6 +126,7 @@ pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
         }
         Ok((scene, resume))
     })?;
+    let read = t0.elapsed();
     let (cfg, start) = resume_config(cfg.clone(), resume)?;
     let cfg = &cfg;
     if rank == 0 {
@@ -146,7 +149,7 @@ pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
     let done = run::simulate_from(&mut scene, EngineKind::Mpi, cfg, &start, trace, check);
     let done = done.and_then(|out| {
         if rank == 0 {
-            write_run_files(a, cfg, &scene, &out, std::time::Duration::ZERO)
+            write_run_files(a, cfg, &scene, &out, read)
         } else {
             Ok(())
         }
