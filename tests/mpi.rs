@@ -266,6 +266,32 @@ fn check_and_stats_run_on_rank_0_and_report_every_rank() {
         "{msgs:?}"
     );
     assert!(ranks[1]["exchange"]["p99_us"].as_f64().unwrap() > 0.0);
+    // Rank 0 keeps the lead's per-step records, over every rank: the pinned engine's passes,
+    // pairs, collisions and candidates examined, step for step.
+    let pinned_json = dir.join("pinned.json");
+    collide_ok(&[
+        "run",
+        input.to_str().unwrap(),
+        "-t",
+        "2",
+        "-q",
+        "--stats-json",
+        pinned_json.to_str().unwrap(),
+    ]);
+    let pinned: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&pinned_json).unwrap()).unwrap();
+    let (mine, theirs) = (
+        doc["steps"].as_array().unwrap(),
+        pinned["steps"].as_array().unwrap(),
+    );
+    assert_eq!(mine.len(), 20);
+    for (m, p) in mine.iter().zip(theirs) {
+        for k in ["step", "passes", "pairs", "collisions", "examined"] {
+            assert_eq!(m[k], p[k], "{k}: {m} against {p}");
+        }
+        let (em, ep) = (m["energy"].as_f64().unwrap(), p["energy"].as_f64().unwrap());
+        assert!((em - ep).abs() <= 1e-9 * ep, "energy {em} against {ep}");
+    }
 }
 
 #[test]

@@ -152,6 +152,20 @@ pub fn stopped_early(
     }
 }
 
+/// The `--stats` record of a finished step, as every lead keeps it: `examined` candidates over
+/// the whole step, and the energy and largest speed after it.
+pub fn step_record(info: &StepInfo, examined: u64, energy: f64, max_speed: f64) -> StepRecord {
+    StepRecord {
+        step: info.step,
+        passes: info.passes,
+        pairs: info.pairs,
+        collisions: info.collisions,
+        examined,
+        energy,
+        max_speed,
+    }
+}
+
 /// Write the checkpoint of `plan` after `step`; an interrupt that asked for it then ends the
 /// run (as an error, so every driver stops the same way).
 pub fn checkpoint(
@@ -238,15 +252,8 @@ impl Lead<'_> {
             impulses: w.ctl.take_impulses(w.observe),
         };
         if cfg.stats {
-            self.records.push(StepRecord {
-                step,
-                passes: info.passes,
-                pairs,
-                collisions: info.collisions,
-                examined,
-                energy: w.ctl.energy.load(Relaxed),
-                max_speed: w.ctl.max_speed.load(Relaxed),
-            });
+            let (energy, top) = (w.ctl.energy.load(Relaxed), w.ctl.max_speed.load(Relaxed));
+            self.records.push(step_record(&info, examined, energy, top));
         }
         if let Err(e) = self.obs.after_step(scene, &info) {
             self.fail(w, e);

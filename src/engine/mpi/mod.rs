@@ -173,6 +173,8 @@ struct Lead<'o, 'c> {
     rebalanced: u64,
     /// Sum of the strips' imbalance at every check, and checks made.
     imbalance: (f64, u64),
+    /// Rank 0, with `--stats`: the record of every step (`schedule::step_record`).
+    records: Vec<crate::stats::StepRecord>,
 }
 
 fn run_in<R: Real>(
@@ -265,6 +267,7 @@ fn run_in<R: Real>(
         error: None,
         rebalanced: 0,
         imbalance: (0.0, 0),
+        records: Vec::new(),
     };
     let pin_plan = team::plan(&cfg.pin, threads);
     let (c0, rest, pinned) = team::run(
@@ -277,7 +280,9 @@ fn run_in<R: Real>(
     }
     let mut clocks = vec![c0];
     clocks.extend(rest);
-    let phases = cfg.stats.then(|| PhaseReport::merge(&clocks, Vec::new()));
+    let phases = cfg
+        .stats
+        .then(|| PhaseReport::merge(&clocks, std::mem::take(&mut lead.records)));
     let report = rank_report(&ctx, &lead, &pinned, steps);
     let reports = gather_reports(lead.comm, &report);
     Ok(RunStats {

@@ -4,8 +4,9 @@
 
 use super::wire::{Pack, Unpack, pack_disc};
 use super::{Comm, Ctx, Lead, library_version};
+use crate::binning;
 use crate::decompose::{StripMode, Strips};
-use crate::engine::schedule::{checkpoint_done, stopped_early};
+use crate::engine::schedule::{checkpoint_done, step_record, stopped_early};
 use crate::engine::{PassGovernor, StepInfo, StopReason, colliding_discs};
 use crate::error::Error;
 use crate::real::Real;
@@ -118,6 +119,29 @@ pub(super) unsafe fn observe<R: Real>(
             Err(e) => failed = Some(e),
         }
     }
+    // The lead's per-step record under --stats, as one process keeps it: the candidates
+    // examined on every rank, and the energy and top speed of every rank's discs, gathered on
+    // rank 0 and added in rank order. Every rank has the same settings, so all gather or none.
+    let totals = ctx
+        .cfg
+        .stats
+        .then(|| {
+            let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
+            let per_row = w.lay.group() * w.lay.sdx;
+            let examined: u64 = (lo..hi).map(|r| ctx.row_work[r].load(Relaxed)).sum();
+            let (energy, top) = binning::velocity_sums(w, dst, lo * per_row..hi * per_row);
+            let mut mine = Pack::default();
+            mine.u64(examined);
+            mine.f64(energy);
+            mine.f64(top);
+            lead.comm.gather(&mine.0).map(|all| {
+                all.iter().fold((0u64, 0.0f64, 0.0f64), |(x, e, t), b| {
+                    let mut u = Unpack::new(b);
+                    (x + u.u64(), e + u.f64(), t.max(u.f64()))
+                })
+            })
+        })
+        .flatten();
     // Rank 0 observes; its verdict (go on or stop) is every rank's.
     let mut verdict = vec![0u8];
     if let Some(e) = failed {
@@ -136,6 +160,9 @@ pub(super) unsafe fn observe<R: Real>(
             rebinned: p.sorted.load(Relaxed),
             impulses: Default::default(),
         };
+        if let Some((examined, energy, top)) = totals {
+            lead.records.push(step_record(&info, examined, energy, top));
+        }
         // SAFETY: observe phase: the scene is complete (when needed) and nobody writes it.
         let scene = unsafe { w.scene() };
         if let Err(e) = obs.after_step(scene, &info) {
