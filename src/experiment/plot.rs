@@ -76,8 +76,7 @@ fn tick(v: f64) -> String {
     } else if a >= 1e-4 {
         // Plain decimals to two significant digits (0.09, 0.0035), not 9.00e-2.
         let d = (-a.log10()).ceil() as usize + 1;
-        let t = format!("{v:.d$}");
-        t.trim_end_matches('0').trim_end_matches('.').to_string()
+        trim(format!("{v:.d$}"))
     } else {
         format!("{v:.1e}")
     }
@@ -243,6 +242,20 @@ pub fn in_time_unit(series: &mut [Series]) -> &'static str {
     unit
 }
 
+/// `bars` (values in seconds) in the unit [`time_unit`] picks for the longest bar; the unit's
+/// name.
+fn bars_in_time_unit(bars: &mut [(String, Vec<(String, f64)>)]) -> &'static str {
+    let longest = bars
+        .iter()
+        .map(|b| b.1.iter().map(|s| s.1.max(0.0)).sum::<f64>())
+        .fold(0.0, f64::max);
+    let (k, unit) = time_unit(longest);
+    for v in bars.iter_mut().flat_map(|b| b.1.iter_mut()) {
+        v.1 *= k;
+    }
+    unit
+}
+
 /// The points of `pts` on the Pareto front (lower x and lower y are better), by x.
 pub fn pareto_front(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
     let mut v: Vec<(f64, f64)> = pts
@@ -347,22 +360,12 @@ pub fn line_chart(
                 .label_style(("sans-serif", 14))
                 .draw()
                 .map_err(plot_err)?;
-            if ideal {
+            // The ideal: y = x on a speed-up chart, a level on an efficiency chart.
+            let diagonal = ideal.then_some([(x0, x0), (x1, x1)]);
+            let level = extras.level.map(|l| [(x0, l), (x1, l)]);
+            for line in diagonal.into_iter().chain(level) {
                 chart
-                    .draw_series(LineSeries::new(
-                        [(x0, x0), (x1, x1)],
-                        BLACK.mix(0.5).stroke_width(1),
-                    ))
-                    .map_err(plot_err)?
-                    .label("ideal")
-                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.5)));
-            }
-            if let Some(l) = extras.level {
-                chart
-                    .draw_series(LineSeries::new(
-                        [(x0, l), (x1, l)],
-                        BLACK.mix(0.5).stroke_width(1),
-                    ))
+                    .draw_series(LineSeries::new(line, BLACK.mix(0.5).stroke_width(1)))
                     .map_err(plot_err)?
                     .label("ideal")
                     .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.5)));
@@ -426,14 +429,11 @@ pub fn line_chart(
                 .label_font(("sans-serif", 13))
                 // A trade-off chart's good corner is the lower left and its points run from
                 // the upper left to the lower right: the upper right is empty.
-                .position(match &extras.legend {
-                    Some(SeriesLabelPosition::LowerLeft) => SeriesLabelPosition::LowerLeft,
-                    Some(SeriesLabelPosition::LowerRight) => SeriesLabelPosition::LowerRight,
-                    Some(SeriesLabelPosition::UpperRight) => SeriesLabelPosition::UpperRight,
-                    Some(_) => SeriesLabelPosition::UpperLeft,
-                    None if extras.front => SeriesLabelPosition::UpperRight,
-                    None => SeriesLabelPosition::UpperLeft,
-                })
+                .position(extras.legend.clone().unwrap_or(if extras.front {
+                    SeriesLabelPosition::UpperRight
+                } else {
+                    SeriesLabelPosition::UpperLeft
+                }))
                 .draw()
                 .map_err(plot_err)?;
         }};
@@ -540,20 +540,18 @@ pub fn stacked_bars(
         .disable_y_mesh()
         .draw()
         .map_err(plot_err)?;
+    // One bar a segment: bars of one configuration (the label after its "input: ") share a
+    // colour across inputs.
+    let key = |l: &str| l.split_once(": ").map_or(l, |x| x.1).to_string();
+    let mut keys: Vec<String> = bars.iter().map(|b| key(&b.0)).collect();
+    keys.sort();
+    keys.dedup();
+    let bar_colour: Vec<usize> = bars
+        .iter()
+        .map(|b| keys.binary_search(&key(&b.0)).unwrap_or(0))
+        .collect();
     for (k, name) in names.iter().enumerate() {
-        // One bar a segment: bars of one configuration (the label after its "input: ")
-        // share a colour across inputs.
-        let colour = |i: usize| {
-            if single {
-                let key = |l: &str| l.split_once(": ").map_or(l, |x| x.1).to_string();
-                let mut keys: Vec<String> = bars.iter().map(|b| key(&b.0)).collect();
-                keys.sort();
-                keys.dedup();
-                colour(keys.binary_search(&key(&bars[i].0)).unwrap_or(0))
-            } else {
-                colour(k)
-            }
-        };
+        let colour = |i: usize| colour(if single { bar_colour[i] } else { k });
         let rects: Vec<Rectangle<(f64, f64)>> = bars
             .iter()
             .enumerate()
@@ -817,15 +815,8 @@ pub fn plot_summary(summary: &Path, out: &Path) -> Result<(Vec<PathBuf>, String)
             .collect();
         if !bars.is_empty() {
             let p = out.join(format!("phases_{input}.png"));
-            let total = bars
-                .iter()
-                .map(|b| b.1.iter().map(|s| s.1.max(0.0)).sum::<f64>())
-                .fold(0.0, f64::max);
-            let (k, unit) = time_unit(total);
-            let bars: Vec<_> = bars
-                .into_iter()
-                .map(|(l, v)| (l, v.into_iter().map(|(n, x)| (n, x * k)).collect()))
-                .collect();
+            let mut bars = bars;
+            let unit = bars_in_time_unit(&mut bars);
             stacked_bars(
                 &p,
                 &format!("{input}: per-phase time per step (p50 of one worker)"),
@@ -853,12 +844,8 @@ pub fn plot_summary(summary: &Path, out: &Path) -> Result<(Vec<PathBuf>, String)
         })
         .collect();
     if cmp.len() > 1 {
-        let max = cmp.iter().map(|b| b.1[0].1).fold(0.0, f64::max);
-        let (k, unit) = time_unit(max);
-        let cmp: Vec<_> = cmp
-            .into_iter()
-            .map(|(l, v)| (l, vec![(v[0].0.clone(), v[0].1 * k)]))
-            .collect();
+        let mut cmp = cmp;
+        let unit = bars_in_time_unit(&mut cmp);
         let p = out.join("comparison.png");
         stacked_bars(
             &p,

@@ -510,6 +510,12 @@ fn worker<R: Real>(
         if *rank == 0 && (*need_state || step == *steps || stop.is_some()) {
             binning::write_back(w, dst, keys.clone());
         }
+        if cfg.stats {
+            // Each worker its own keys, as in the pinned engine; the lead sends the sums on.
+            let (e, vmax) = binning::velocity_sums(w, dst, keys.clone());
+            w.ctl.energy.fetch_add(e, Relaxed);
+            w.ctl.max_speed.fetch_max(vmax, Relaxed);
+        }
         sync(&mut clock, Phase::WriteBack);
         if let Some(lead) = lead.as_deref_mut() {
             // SAFETY: observe phase: every other worker waits at the barrier below.

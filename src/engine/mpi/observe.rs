@@ -4,7 +4,6 @@
 
 use super::wire::{Pack, Unpack, pack_disc};
 use super::{Comm, Ctx, Lead, library_version};
-use crate::binning;
 use crate::decompose::{StripMode, Strips};
 use crate::engine::schedule::{checkpoint_done, step_record, stopped_early};
 use crate::engine::{PassGovernor, StepInfo, StopReason, colliding_discs};
@@ -127,13 +126,11 @@ pub(super) unsafe fn observe<R: Real>(
         .stats
         .then(|| {
             let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
-            let per_row = w.lay.group() * w.lay.sdx;
             let examined: u64 = (lo..hi).map(|r| ctx.row_work[r].load(Relaxed)).sum();
-            let (energy, top) = binning::velocity_sums(w, dst, lo * per_row..hi * per_row);
             let mut mine = Pack::default();
             mine.u64(examined);
-            mine.f64(energy);
-            mine.f64(top);
+            mine.f64(w.ctl.energy.load(Relaxed));
+            mine.f64(w.ctl.max_speed.load(Relaxed));
             lead.comm.gather(&mine.0).map(|all| {
                 all.iter().fold((0u64, 0.0f64, 0.0f64), |(x, e, t), b| {
                     let mut u = Unpack::new(b);
