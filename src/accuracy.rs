@@ -81,16 +81,27 @@ pub fn precision_check(s: &Scene, p: Precision) -> std::result::Result<Vec<Strin
             .chain(&s.y)
             .map(|v| v.abs())
             .fold(s.l.abs(), f64::max);
+    precision_check_of(s.r, top, s.max_speed(), p)
+}
+
+/// [`precision_check`] of a scene of radius `r` whose largest coordinate (or side) is `top`
+/// and largest speed `vmax`: what the distributed engine's ranks find together.
+pub fn precision_check_of(
+    r: f64,
+    top: f64,
+    vmax: f64,
+    p: Precision,
+) -> std::result::Result<Vec<String>, String> {
     let eps = p.spacing(1.0);
     let name = p.name();
     let spacing = p.spacing(top);
     // f32 also overflows to infinity beyond 3.4e38; treat that as no spacing at all.
-    let fine = spacing <= 1e-3 * s.r && (p == Precision::F64 || top <= f32::MAX as f64);
+    let fine = spacing <= 1e-3 * r && (p == Precision::F64 || top <= f32::MAX as f64);
     let coarse = !fine;
     let what = format!(
         "coordinates reach {top:e}, where {name} values are {spacing:e} apart ({:.1e} of the radius {})",
-        spacing / s.r,
-        s.r
+        spacing / r,
+        r
     );
     if coarse && p == Precision::F32 {
         return Err(format!(
@@ -105,9 +116,8 @@ pub fn precision_check(s: &Scene, p: Precision) -> std::result::Result<Vec<Strin
         ));
     }
     if p == Precision::F32 {
-        let vmax = s.max_speed();
-        let d2_err = 1.5 * eps * 4.0 * s.r * s.r;
-        let dot_err = 2.0 * eps * (2.0 * s.r) * (2.0 * vmax);
+        let d2_err = 1.5 * eps * 4.0 * r * r;
+        let dot_err = 2.0 * eps * (2.0 * r) * (2.0 * vmax);
         if d2_err > 1e-7 || dot_err > 1e-4 {
             warnings.push(format!(
                 "warning: --precision f32 rounds squared distances near contact by up to {d2_err:.1e} \

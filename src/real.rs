@@ -163,10 +163,15 @@ impl Precision {
 /// The floor `eps * r * vmax` (vmax: the scene's largest initial speed) is 2.9e-5 there. f64
 /// keeps the asked-for tolerance: the exact model.
 pub fn engine_tolerance<R: Real>(tol: f64, scene: &crate::scene::Scene) -> f64 {
+    engine_tolerance_of::<R>(tol, scene.r, scene.max_speed())
+}
+
+/// [`engine_tolerance`] of a scene of radius `r` whose largest speed is `vmax`.
+pub fn engine_tolerance_of<R: Real>(tol: f64, r: f64, vmax: f64) -> f64 {
     if !R::NOOP_IS_QUIET {
         return tol;
     }
-    let floor = R::EPSILON * scene.r * scene.max_speed();
+    let floor = R::EPSILON * r * vmax;
     if floor.is_finite() {
         tol.max(floor)
     } else {

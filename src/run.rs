@@ -5,7 +5,7 @@ use crate::accuracy::{self, Accuracy};
 use crate::engine::{self, EngineKind, RunConfig, RunStats, Start, StepInfo, StepObserver};
 use crate::error::{Error, Result};
 use crate::format::TraceWriter;
-use crate::scene::Scene;
+use crate::scene::{Frame, Scene};
 use crate::validate::Validator;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -279,7 +279,7 @@ pub fn simulate_from(
 }
 
 /// A short human summary of a run.
-pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) -> String {
+pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) -> String {
     let t = &o.totals;
     let secs = o.wall.as_secs_f64();
     let threads = if matches!(kind, EngineKind::Reference | EngineKind::Exact) {
@@ -289,7 +289,7 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
     };
     let mut s = format!(
         "collide: {} discs, L {}, r {}, density {:.3}, {} steps; engine {:?}, {} thread(s), {}\n",
-        scene.n(),
+        scene.n,
         scene.l,
         scene.r,
         scene.density(),
@@ -320,7 +320,7 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             e.walls,
             e.cells,
             e.stale,
-            2.0 * t.mean(e.collisions) / scene.n().max(1) as f64
+            2.0 * t.mean(e.collisions) / scene.n.max(1) as f64
         ));
     } else {
         s.push_str(&format!(
@@ -332,7 +332,7 @@ pub fn summary(scene: &Scene, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             t.mean(t.collisions)
         ));
     }
-    if let Some(sm) = o.observed.as_ref().and_then(|r| r.summary(scene.n())) {
+    if let Some(sm) = o.observed.as_ref().and_then(|r| r.summary(scene.n)) {
         s.push_str(&sm.line());
     }
     let skin = o.stats.skin;
@@ -513,7 +513,7 @@ pub fn pin_warnings(stats: &crate::engine::RunStats) -> Vec<String> {
 
 /// A machine-readable summary of a run (for `--stats-json` and the sweep tool).
 pub fn summary_json(
-    scene: &Scene,
+    scene: &Frame,
     kind: EngineKind,
     cfg: &RunConfig,
     o: &Outcome,
@@ -521,7 +521,7 @@ pub fn summary_json(
     let t = &o.totals;
     serde_json::json!({
         "wall_s": o.wall.as_secs_f64(),
-        "n": scene.n(),
+        "n": scene.n,
         "l": scene.l,
         "r": scene.r,
         "density": scene.density(),
@@ -549,7 +549,7 @@ pub fn summary_json(
         "max_passes": cfg.max_passes,
         "ranks": o.stats.ranks,
         "events": o.stats.events,
-        "observables": o.observed.as_ref().and_then(|r| r.summary(scene.n())),
+        "observables": o.observed.as_ref().and_then(|r| r.summary(scene.n)),
         "accuracy": (!o.accuracy.is_empty()).then(|| serde_json::json!({
             "colliding_definite_max": o.accuracy.iter().map(|a| a.colliding_definite).max(),
             "colliding_tight_max": o.accuracy.iter().map(|a| a.colliding_tight).max(),

@@ -31,6 +31,34 @@ pub struct Scene {
     pub vy: Vec<f64>,
 }
 
+/// A scene's size and box without its discs: what a summary of a run says of it (the
+/// distributed engine's ranks hold only some of the discs).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Frame {
+    /// Number of discs.
+    pub n: usize,
+    /// Side of the square.
+    pub l: f64,
+    /// Radius of every disc.
+    pub r: f64,
+}
+
+impl Frame {
+    /// The frame of `s`.
+    pub fn of(s: &Scene) -> Self {
+        Frame {
+            n: s.n(),
+            l: s.l,
+            r: s.r,
+        }
+    }
+
+    /// Area fraction `N pi r^2 / L^2`.
+    pub fn density(&self) -> f64 {
+        self.n as f64 * std::f64::consts::PI * self.r * self.r / (self.l * self.l)
+    }
+}
+
 impl Scene {
     /// An empty scene.
     pub fn new(l: f64, r: f64, steps: u64) -> Self {
@@ -60,7 +88,7 @@ impl Scene {
 
     /// Area fraction `N pi r^2 / L^2`.
     pub fn density(&self) -> f64 {
-        self.n() as f64 * std::f64::consts::PI * self.r * self.r / (self.l * self.l)
+        Frame::of(self).density()
     }
 
     /// Apply `f` to every velocity component.

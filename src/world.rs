@@ -159,15 +159,25 @@ impl Layout {
     /// The layout for a scene and settings, for a run from `start`.
     pub fn starting(s: &Scene, cfg: &RunConfig, start: &Start) -> crate::error::Result<Self> {
         // Under a skin, a listed pair may be 2r + s apart, and must still be in touching cells.
-        let skin = start.skin(cfg, s);
-        let reach = (cfg.cell_radii.max(2.0) * s.r).max(list_reach(s.r, s.l, skin));
+        Self::of_box(s.l, s.r, s.n(), start.skin(cfg, s), cfg)
+    }
+
+    /// The layout of a box of side `l` holding `n` discs of radius `r`, with skin `skin`,
+    /// under `cfg` (what [`Layout::starting`] takes from a scene).
+    pub fn of_box(
+        l: f64,
+        r: f64,
+        n: usize,
+        skin: f64,
+        cfg: &RunConfig,
+    ) -> crate::error::Result<Self> {
+        let reach = (cfg.cell_radii.max(2.0) * r).max(list_reach(r, l, skin));
         let grid = if cfg.shortcuts.sized_grid {
-            Grid::new(s.l, reach, s.n())
+            Grid::new(l, reach, n)
         } else {
-            Grid::uncapped(s.l, reach).ok_or_else(|| {
+            Grid::uncapped(l, reach).ok_or_else(|| {
                 crate::error::Error::Usage(format!(
-                    "--no-shortcut sized-grid: a box of side {} with cells {reach} wide needs more than 2^26 cells",
-                    s.l
+                    "--no-shortcut sized-grid: a box of side {l} with cells {reach} wide needs more than 2^26 cells"
                 ))
             })?
         };
@@ -364,7 +374,7 @@ impl<R: Real> Buffers<R> {
             key_of: vec![0; n],
             rank: vec![0; n],
             cell_key: vec![0; n],
-            counts: (0..lay.keys()).map(|_| AtomicU32::new(0)).collect(),
+            counts: zeroed_counters(lay.keys()),
             start: vec![0; lay.keys() + 1],
             order: vec![0; n],
             sets: [SetBuf::new(n), SetBuf::new(n)],
@@ -388,6 +398,18 @@ impl<R: Real> Buffers<R> {
                 .collect(),
         }
     }
+}
+
+/// `n` counters at zero, from zeroed memory: a page of them is faulted in only when a worker
+/// first counts into it, so a rank of the distributed engine, which counts the keys of its
+/// strip only, holds those pages and not the whole grid's.
+fn zeroed_counters(n: usize) -> Vec<AtomicU32> {
+    let mut zeros = std::mem::ManuallyDrop::new(vec![0u32; n]);
+    let (ptr, len, cap) = (zeros.as_mut_ptr(), zeros.len(), zeros.capacity());
+    // SAFETY: `AtomicU32` has the size, alignment and bit validity of `u32`, so the vector's
+    // allocation (taken over from `zeros`, which is never dropped) holds `len` valid counters
+    // at zero, and frees with the same layout.
+    unsafe { Vec::from_raw_parts(ptr.cast::<AtomicU32>(), len, cap) }
 }
 
 /// Loop-control words shared by the team. Slots rotate (by pass mod 3, by step mod 2) so a
@@ -603,7 +625,6 @@ impl<'a, R: Real> World<'a, R> {
         start: &Start,
         tol: f64,
     ) -> Self {
-        let (max_pairs, shortcuts) = (cfg.pair_limit(scene.n()), cfg.shortcuts);
         let n = scene.n();
         let first = &mut buf.sets[0];
         let order = start.resume().map(|r| &r.order[..]);
@@ -614,6 +635,22 @@ impl<'a, R: Real> World<'a, R> {
             first.v[k] = [R::from_f64(scene.vx[i]), R::from_f64(scene.vy[i])];
             first.id[k] = i as u32;
         }
+        Self::over(scene, n, buf, lay, cfg, start, tol)
+    }
+
+    /// Views of `scene` and `buf` for a run of `n` discs whose first disc set the caller
+    /// fills: the distributed engine's rank, which holds some of the discs and keeps `scene`
+    /// (its box, and the whole state only where an observer on rank 0 needs it) apart.
+    pub fn over(
+        scene: &'a mut Scene,
+        n: usize,
+        buf: &'a mut Buffers<R>,
+        lay: &'a Layout,
+        cfg: &RunConfig,
+        start: &Start,
+        tol: f64,
+    ) -> Self {
+        let (max_pairs, shortcuts) = (cfg.pair_limit(n), cfg.shortcuts);
         let skin = lay.skin;
         let reach = list_reach(scene.r, scene.l, skin);
         // A resumed skin brings its binning: the home positions, in the saved order, which is

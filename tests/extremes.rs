@@ -178,7 +178,7 @@ fn a_long_run_keeps_bounded_step_records_and_exact_totals() {
         // The totals count the steps past the kept records too.
         let kept: u64 = o.steps.iter().map(|i| i.collisions).sum();
         assert!(o.totals.collisions > kept, "{kind:?}");
-        let text = collide::run::summary(&e, kind, &cfg(2), &o);
+        let text = collide::run::summary(&collide::scene::Frame::of(&e), kind, &cfg(2), &o);
         assert!(text.contains(&format!("{steps} steps")), "{text}");
     }
 }

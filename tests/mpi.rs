@@ -653,3 +653,317 @@ fn the_mpi_engine_runs_without_a_skin_and_refuses_to_continue_one() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("Verlet skin"), "{}", stderr(&o));
 }
+
+/// The first `collide: error:` line of a run's stderr (mpirun adds its own lines after it).
+fn error_line(o: &Output) -> String {
+    stderr(o)
+        .lines()
+        .find(|l| l.starts_with("collide: error:"))
+        .unwrap_or("")
+        .to_string()
+}
+
+/// Every rank parses its own byte range: a file read by P ranks gives the pinned engine's
+/// result, and a bad file the message and exit code one process gives, naming the right
+/// line wherever it falls (line numbers come from the ranges before).
+#[test]
+fn every_rank_reads_its_range_and_a_bad_line_anywhere_is_named_right() {
+    let dir = tmpdir("mpi-read");
+    let s = generate(&GenParams {
+        n: 3000,
+        l: 3000,
+        r: 10,
+        steps: 3,
+        vmin: -3.0,
+        vmax: 3.0,
+        seed: 5,
+    });
+    let text = scene_text(&s);
+    let lines: Vec<&str> = text.lines().collect();
+    let (head, body) = lines.split_at(4);
+    // Ids out of file order; CRLF ends; a blank line inside: valid, but not the plain case.
+    let mut shuffled: Vec<&str> = body.to_vec();
+    shuffled.reverse();
+    let join = |h: &[&str], b: &[String], end: &str| {
+        let mut t = h.join(end);
+        t += end;
+        for l in b {
+            t += l;
+            t += end;
+        }
+        t
+    };
+    let owned = |v: &[&str]| v.iter().map(|l| l.to_string()).collect::<Vec<_>>();
+    let mut with_blank = owned(body);
+    with_blank.insert(2000, String::new());
+    let good = [
+        ("reversed.in", join(head, &owned(&shuffled), "\n")),
+        ("crlf.in", join(head, &owned(body), "\r\n")),
+        ("blank.in", join(head, &with_blank, "\n")),
+    ];
+    let mut bad_value = owned(body);
+    bad_value[2400] = bad_value[2400].replacen(' ', " x", 2);
+    let mut repeat = owned(body);
+    repeat[2900] = repeat[100].clone();
+    let mut extra = owned(body);
+    extra.push("7 1 1 1 1".into());
+    let missing = owned(&body[..2999]);
+    let mut few = owned(body);
+    few[1700] = "1700 5 5 5".into();
+    let bad = [
+        ("value.in", join(head, &bad_value, "\n")),
+        ("repeat.in", join(head, &repeat, "\n")),
+        ("extra.in", join(head, &extra, "\n")),
+        ("missing.in", join(head, &missing, "\n")),
+        ("few.in", join(head, &few, "\n")),
+    ];
+    for (name, t) in good.iter().chain(&bad) {
+        let path = dir.join(name);
+        std::fs::write(&path, t).unwrap();
+        let p = path.to_str().unwrap();
+        let want_out = dir.join(format!("{name}.pinned"));
+        let pinned = collide(&[
+            "run",
+            p,
+            "-t",
+            "2",
+            "-q",
+            "--out",
+            want_out.to_str().unwrap(),
+        ]);
+        for ranks in [2, 3, 4] {
+            let got_out = dir.join(format!("{name}.{ranks}"));
+            let o = mpirun(
+                ranks,
+                &[
+                    "run",
+                    p,
+                    "--engine",
+                    "mpi",
+                    "-t",
+                    "1",
+                    "-q",
+                    "--out",
+                    got_out.to_str().unwrap(),
+                ],
+            );
+            assert_eq!(
+                o.status.code(),
+                pinned.status.code(),
+                "{name}, P = {ranks}: {}",
+                stderr(&o)
+            );
+            if pinned.status.success() {
+                assert!(
+                    std::fs::read(&got_out).unwrap() == std::fs::read(&want_out).unwrap(),
+                    "{name}: P = {ranks} differs from pinned"
+                );
+            } else {
+                // The job says what one process says (the ranks' lines may interleave, and
+                // mpirun may end the others once the first has exited).
+                let want = error_line(&pinned);
+                let msg = want.trim_start_matches("collide: error: ");
+                assert!(msg.contains(name), "{want}");
+                assert!(
+                    stderr(&o).contains(msg),
+                    "{name}, P = {ranks}: {}",
+                    stderr(&o)
+                );
+                assert!(!got_out.exists(), "{name}: no output after a bad input");
+            }
+        }
+    }
+    assert!(
+        dir.read_dir()
+            .unwrap()
+            .all(|e| !e.unwrap().file_name().to_string_lossy().contains(".tmp"))
+    );
+}
+
+/// Output without a gather: traces in every format, a sub-stepped run, a checked run (the
+/// whole state on rank 0 for the validator), a preset (read on rank 0 and handed out) and a
+/// checkpoint are the pinned engine's bytes.
+#[test]
+fn every_file_every_rank_writes_is_the_pinned_engines_bytes() {
+    let dir = tmpdir("mpi-files");
+    let s = generate(&GenParams {
+        n: 2000,
+        l: 2200,
+        r: 20,
+        steps: 6,
+        vmin: 2.0,
+        vmax: 5.0,
+        seed: 9,
+    });
+    let input = write_scene(&dir, "rush.in", &s);
+    let i = input.to_str().unwrap();
+    for (ext, extra) in [
+        ("npy", &[][..]),
+        ("xyz", &[][..]),
+        ("txt", &["--substeps", "2"][..]),
+        ("txt", &["--check"][..]),
+    ] {
+        let (po, pt) = (dir.join("p.out"), dir.join(format!("p.{ext}")));
+        let mut args = vec!["run", i, "-t", "2", "-q", "--out", po.to_str().unwrap()];
+        args.extend(["--trace", pt.to_str().unwrap()]);
+        args.extend_from_slice(extra);
+        collide_ok(&args);
+        for ranks in [2, 3] {
+            let (mo, mt) = (dir.join("m.out"), dir.join(format!("m.{ext}")));
+            let mut args = vec!["run", i, "--engine", "mpi", "-t", "1", "-q"];
+            args.extend([
+                "--out",
+                mo.to_str().unwrap(),
+                "--trace",
+                mt.to_str().unwrap(),
+            ]);
+            args.extend_from_slice(extra);
+            let o = mpirun(ranks, &args);
+            assert!(
+                o.status.success(),
+                "{ext} {extra:?} P = {ranks}: {}",
+                stderr(&o)
+            );
+            assert!(
+                std::fs::read(&mo).unwrap() == std::fs::read(&po).unwrap(),
+                "{ext} {extra:?}: state"
+            );
+            assert!(
+                std::fs::read(&mt).unwrap() == std::fs::read(&pt).unwrap(),
+                "{ext} {extra:?}: trace"
+            );
+        }
+    }
+    // A preset, generated on rank 0 and handed out.
+    let (po, mo) = (dir.join("preset.p"), dir.join("preset.m"));
+    collide_ok(&[
+        "run",
+        "--preset",
+        "random-1k",
+        "-t",
+        "2",
+        "-q",
+        "--out",
+        po.to_str().unwrap(),
+    ]);
+    let o = mpirun(
+        3,
+        &[
+            "run",
+            "--preset",
+            "random-1k",
+            "--engine",
+            "mpi",
+            "-t",
+            "1",
+            "-q",
+            "--out",
+            mo.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        std::fs::read(&mo).unwrap() == std::fs::read(&po).unwrap(),
+        "preset"
+    );
+    // A checkpoint written by 3 ranks at once holds what the pinned engine's holds.
+    let (pc, mc) = (dir.join("p.ck"), dir.join("m.ck"));
+    collide_ok(&[
+        "run",
+        i,
+        "-t",
+        "2",
+        "-q",
+        "--checkpoint",
+        pc.to_str().unwrap(),
+        "--every",
+        "4",
+    ]);
+    let o = mpirun(
+        3,
+        &[
+            "run",
+            i,
+            "--engine",
+            "mpi",
+            "-t",
+            "1",
+            "-q",
+            "--checkpoint",
+            mc.to_str().unwrap(),
+            "--every",
+            "4",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        std::fs::read(&mc).unwrap() == std::fs::read(&pc).unwrap(),
+        "checkpoint"
+    );
+}
+
+/// A write that fails on one rank only (rank 1 may write no file beyond 100 blocks, and
+/// ignores the signal that would kill it): every rank ends with its message and exit 1, and no
+/// output is left, under its name or a temporary one.
+#[test]
+fn a_failed_write_on_one_rank_leaves_nothing_and_every_rank_exits_1() {
+    let dir = tmpdir("mpi-write-fails");
+    let s = generate(&GenParams {
+        n: 10_000,
+        l: 8000,
+        r: 10,
+        steps: 2,
+        vmin: -1.0,
+        vmax: 1.0,
+        seed: 3,
+    });
+    let input = write_scene(&dir, "s.in", &s);
+    let wrap = dir.join("limit.sh");
+    std::fs::write(
+        &wrap,
+        "#!/bin/sh\nif [ \"$OMPI_COMM_WORLD_RANK\" = 1 ]; then trap '' XFSZ; ulimit -f 100; fi\nexec \"$@\"\n",
+    )
+    .unwrap();
+    let out = dir.join("state.out");
+    // Shared memory files would meet the limit too: the ranks talk over TCP here.
+    let o = Command::new("timeout")
+        .args([
+            "-s",
+            "KILL",
+            "120",
+            "mpirun",
+            "--oversubscribe",
+            "--mca",
+            "btl",
+            "self,tcp",
+            "-n",
+            "2",
+        ])
+        .args(["sh", wrap.to_str().unwrap(), env!("CARGO_BIN_EXE_collide")])
+        .args([
+            "run",
+            input.to_str().unwrap(),
+            "--engine",
+            "mpi",
+            "-t",
+            "1",
+            "-q",
+        ])
+        .args(["--out", out.to_str().unwrap()])
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("state.out: File too large"),
+        "the job names the file: {}",
+        stderr(&o)
+    );
+    assert!(!out.exists());
+    assert!(
+        dir.read_dir()
+            .unwrap()
+            .all(|e| !e.unwrap().file_name().to_string_lossy().contains(".tmp"))
+    );
+}

@@ -10,7 +10,7 @@ use crate::format::checkpoint::Resume;
 use crate::format::{AtomicFile, read_scene, write_state};
 use crate::real::Precision;
 use crate::run;
-use crate::scene::Scene;
+use crate::scene::{Frame, Scene};
 use crate::scenegen::{self, GenParams};
 
 pub(super) fn preset_params(name: &str) -> Result<GenParams> {
@@ -106,31 +106,38 @@ pub(super) fn cmd_run(a: &RunArgs) -> Result<()> {
     write_run_files(a, &cfg, &scene, &out, read)
 }
 
-/// `collide run --engine mpi` on every rank: rank 0 reads the scene and writes every file;
-/// a failure on any rank ends every rank with the same message and exit code.
+/// `collide run --engine mpi` on every rank. No rank reads or writes the whole scene: every
+/// rank reads its byte range of the input and writes its part of every output file
+/// (`engine::mpi::input`, `output`); a failure on any rank ends every rank with the same
+/// message and exit code, and leaves no output behind.
 #[cfg(feature = "mpi")]
 pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
     use crate::engine::mpi;
     let (rank, ranks) = mpi::init(cfg.stats, cfg.threads)?;
-    // Rank 0's read and the broadcast to every rank: the input's cost to the job.
+    // A rank's readers and writers use its team's threads, not the whole node.
+    crate::format::limit_io_threads(cfg.threads.max(1));
+    // The input's cost to the job: every rank's read, and the checks over them.
     let t0 = std::time::Instant::now();
-    let (mut scene, resume) = mpi::share_scene(|| {
-        let (scene, resume) = load_scene(a)?;
-        warn_precision(&scene, cfg)?;
-        // Files rank 0 will write: refuse an unwritable one before any rank starts.
-        for path in [&a.out, &a.trace, &a.stats_json, &a.checkpoint]
-            .into_iter()
-            .flatten()
-        {
-            drop(AtomicFile::create(path)?);
-        }
-        Ok((scene, resume))
-    })?;
+    let (holding, resume) = mpi::with_comm(|c| mpi_input(a, c))??;
     let read = t0.elapsed();
+    let frame = Frame {
+        n: holding.n,
+        l: holding.l,
+        r: holding.r,
+    };
+    // Every rank finds the same; rank 0 says it.
+    let warnings =
+        crate::accuracy::precision_check_of(holding.r, holding.top, holding.vmax, cfg.precision)
+            .map_err(Error::Usage)?;
+    if rank == 0 {
+        for w in warnings {
+            eprintln!("collide: {w}");
+        }
+    }
     let (cfg, start) = resume_config(cfg.clone(), resume)?;
     let cfg = &cfg;
     if rank == 0 {
-        let lay = crate::world::Layout::starting(&scene, cfg, &start)?;
+        let lay = crate::world::Layout::of_box(frame.l, frame.r, frame.n, 0.0, cfg)?;
         if ranks > lay.sdy {
             eprintln!(
                 "collide: {ranks} ranks but only {} supercell rows: ranks {}..{} stay idle \
@@ -141,20 +148,90 @@ pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
             );
         }
     }
-    let (trace, check) = if rank == 0 {
-        (a.trace.as_deref(), a.check)
-    } else {
-        (None, false)
-    };
-    let done = run::simulate_from(&mut scene, EngineKind::Mpi, cfg, &start, trace, check);
-    let done = done.and_then(|out| {
-        if rank == 0 {
-            write_run_files(a, cfg, &scene, &out, read)
-        } else {
-            Ok(())
+    // The files, made before any rank starts: the final state and the trace by every rank
+    // (under temporary names until the end), the others by rank 0 alone.
+    let io = mpi::with_comm(|c| -> Result<mpi::Io> {
+        let mut io = mpi::Io::default();
+        if let Some(p) = &a.out {
+            io.out = Some(mpi::output::open_shared(c, p)?);
         }
-    });
-    mpi::agree(done)
+        if let Some(p) = &a.trace {
+            let file = mpi::output::open_shared(c, p)?;
+            let format = crate::format::TraceFormat::of(p);
+            let pre = crate::format::trace_preamble(format, holding.steps, holding.n);
+            let at = if c.rank == 0 { pre.as_slice() } else { &[] };
+            let len = mpi::output::write_pieces(c, &file, 0, at)?;
+            io.trace = Some((file, format, len));
+        }
+        let mut tried = Ok(());
+        if c.rank == 0 {
+            for path in [&a.stats_json, &a.checkpoint, &a.observe]
+                .into_iter()
+                .flatten()
+            {
+                tried = tried.and_then(|()| AtomicFile::create(path).map(drop));
+            }
+        }
+        mpi::input::agreed(c, tried)?;
+        Ok(io)
+    })??;
+    // Observers that need the whole state (a check, accuracy, observables) get it on rank 0
+    // alone; every other run keeps each rank to its own discs.
+    let whole = rank == 0 && (a.check || cfg.accuracy || cfg.observe);
+    let mut wanted = vec![u8::from(whole)];
+    mpi::with_comm(|c| c.max_u8(&mut wanted))?;
+    let mut scene = Scene::new(frame.l, frame.r, holding.steps);
+    if wanted[0] != 0 {
+        mpi::with_comm(|c| mpi::input::gather_scene(c, &holding, &mut scene))?;
+    }
+    mpi::stage(holding, io);
+    let check = a.check && rank == 0;
+    let done = run::simulate_from(&mut scene, EngineKind::Mpi, cfg, &start, None, check);
+    let io = mpi::unstage();
+    // Rank 0 alone validates: its verdict joins every rank's.
+    let out = mpi::with_comm(|c| mpi::input::agreed(c, done))??;
+    let mut io = io.unwrap_or_default();
+    let written = io.written;
+    mpi::with_comm(|c| -> Result<()> {
+        if let Some(f) = io.out.take() {
+            mpi::output::commit_shared(c, f)?;
+        }
+        if let Some((f, _, _)) = io.trace.take() {
+            mpi::output::commit_shared(c, f)?;
+        }
+        Ok(())
+    })??;
+    let reported = if rank == 0 {
+        write_reports(a, cfg, &frame, &out, read, written)
+    } else {
+        Ok(())
+    };
+    mpi::agree(reported)
+}
+
+/// This rank's share of the input and the checkpoint it resumes, if any: a scene file read by
+/// every rank at once, anything else (a preset, a checkpoint, a pipe) read whole on rank 0 and
+/// handed out.
+#[cfg(feature = "mpi")]
+fn mpi_input(
+    a: &RunArgs,
+    c: &mut crate::engine::mpi::Comm,
+) -> Result<(crate::engine::mpi::input::Holding, Option<Resume>)> {
+    use crate::engine::mpi::input;
+    let mut split = vec![0u8];
+    if c.rank == 0
+        && let Some(p) = &a.input
+    {
+        split[0] = u8::from(!crate::format::checkpoint::is_checkpoint(p));
+    }
+    c.max_u8(&mut split);
+    if split[0] != 0
+        && let Some(p) = &a.input
+        && let Some(h) = input::read_file(c, p)?
+    {
+        return Ok((h, None));
+    }
+    input::read_whole(c, || load_scene(a))
 }
 
 pub(super) fn warn_precision(scene: &Scene, cfg: &RunConfig) -> Result<()> {
@@ -190,9 +267,20 @@ pub(super) fn write_run_files(
     if let Some(path) = &a.out {
         write_state(path, scene.steps, scene)?;
     }
-    let written = t0.elapsed();
+    write_reports(a, cfg, &Frame::of(scene), out, read, t0.elapsed())
+}
+
+/// The summary and the reports of a finished run whose final state took `written` to write.
+pub(super) fn write_reports(
+    a: &RunArgs,
+    cfg: &RunConfig,
+    frame: &Frame,
+    out: &run::Outcome,
+    read: std::time::Duration,
+    written: std::time::Duration,
+) -> Result<()> {
     if !a.quiet {
-        say(run::summary(scene, a.engine, cfg, out))?;
+        say(run::summary(frame, a.engine, cfg, out))?;
         let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
         match (read.is_zero(), &a.out) {
             (false, Some(_)) => say(format!(
@@ -239,7 +327,7 @@ pub(super) fn write_run_files(
             .phases
             .as_ref()
             .map_or_else(|| serde_json::json!({}), |ph| ph.to_json());
-        doc["summary"] = run::summary_json(scene, a.engine, cfg, out);
+        doc["summary"] = run::summary_json(frame, a.engine, cfg, out);
         let mut f = AtomicFile::create(path)?;
         let text = serde_json::to_string_pretty(&doc).expect("statistics serialise");
         f.write_all(text.as_bytes())?;

@@ -46,6 +46,41 @@ impl<R: Real> Setup<R> {
         })
     }
 
+    /// The setup of a distributed rank's run: a box of side `l` with `n` discs of radius
+    /// `r` for `steps` steps, resolved with tolerance `tol` (no skin: the strips detect afresh).
+    /// The disc buffers are sized for `n` discs of address space; a rank writes only the slots
+    /// of the discs it holds, so only their pages are ever in memory (`notes/mpi.md`).
+    pub fn of_box(
+        (l, r, n, steps): (f64, f64, usize, u64),
+        tol: f64,
+        cfg: &RunConfig,
+        chunks: usize,
+    ) -> Result<Self> {
+        let lay = Layout::of_box(l, r, n, 0.0, cfg)?;
+        Ok(Setup {
+            buf: Buffers::new(n, &lay, chunks),
+            tol,
+            steps,
+            lay,
+        })
+    }
+
+    /// The world of a distributed rank: [`World::over`] `scene` (its box, and on rank 0 the
+    /// whole state when an observer needs it), for `n` discs, with set 0 left to the caller.
+    pub fn world_over<'s>(
+        &'s mut self,
+        scene: &'s mut Scene,
+        n: usize,
+        cfg: &RunConfig,
+        start: &Start,
+    ) -> (World<'s, R>, Box<dyn Strategy<R>>) {
+        let strategy = crate::resolve::make::<R>(cfg, n);
+        (
+            World::over(scene, n, &mut self.buf, &self.lay, cfg, start, self.tol),
+            strategy,
+        )
+    }
+
     /// The world over `scene` (copied into the first step's set, in `start`'s order) and the
     /// strategy of `cfg`.
     pub fn world<'s>(

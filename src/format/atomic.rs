@@ -124,3 +124,97 @@ pub(super) fn hand_to_disk(f: &File, from: u64, to: u64) {
     #[cfg(not(target_os = "linux"))]
     let _ = (f, from, to);
 }
+
+/// A file that the ranks of a distributed run write at once, each its pieces at their own
+/// offsets (positioned writes), under a temporary name beside the target: rank 0 creates it
+/// and, when every rank has written and flushed, renames it over the target
+/// ([`SharedFile::commit`]). Dropped uncommitted on rank 0, or interrupted, it is removed, so a
+/// failed write on any rank leaves no file behind once the ranks agree to stop.
+pub struct SharedFile {
+    target: PathBuf,
+    tmp: PathBuf,
+    file: Option<File>,
+    /// Whether this process created the file (and so renames or removes it).
+    owner: bool,
+}
+
+impl SharedFile {
+    /// Create the temporary file beside `target` (on the rank that will rename it).
+    pub fn create(target: &Path) -> Result<Self> {
+        let tmp = AtomicFile::create(target)?;
+        let f = std::fs::OpenOptions::new()
+            .write(true)
+            .open(&tmp.tmp)
+            .map_err(|e| Error::io(target, e))?;
+        let out = SharedFile {
+            target: tmp.target.clone(),
+            tmp: tmp.tmp.clone(),
+            file: Some(f),
+            owner: true,
+        };
+        // The `AtomicFile` made the name and registered it for removal on interrupt; with its
+        // writer gone, dropping it leaves the file to this one.
+        let mut tmp = tmp;
+        tmp.out = None;
+        Ok(out)
+    }
+
+    /// Open the temporary file `tmp` that another rank created for `target`.
+    pub fn open(target: &Path, tmp: &Path) -> Result<Self> {
+        let f = std::fs::OpenOptions::new()
+            .write(true)
+            .open(tmp)
+            .map_err(|e| Error::io(target, e))?;
+        Ok(SharedFile {
+            target: target.to_path_buf(),
+            tmp: tmp.to_path_buf(),
+            file: Some(f),
+            owner: false,
+        })
+    }
+
+    /// The temporary name (for the other ranks to [`SharedFile::open`]).
+    pub fn tmp(&self) -> &Path {
+        &self.tmp
+    }
+
+    /// Write `bytes` at byte `at`.
+    pub fn write_at(&self, bytes: &[u8], at: u64) -> Result<()> {
+        use std::os::unix::fs::FileExt as _;
+        let f = self.file.as_ref().expect("open until committed");
+        f.write_all_at(bytes, at)
+            .map_err(|e| Error::io(&self.target, e))
+    }
+
+    /// Hand this rank's writes to the disk and wait for them (every rank, before the one that
+    /// renames learns that all have written).
+    pub fn flush(&self) -> Result<()> {
+        let f = self.file.as_ref().expect("open until committed");
+        f.sync_data().map_err(|e| Error::io(&self.target, e))
+    }
+
+    /// Rename over the target (the owner; other ranks just close). Call when every rank has
+    /// flushed.
+    pub fn commit(mut self) -> Result<()> {
+        drop(self.file.take());
+        if !self.owner {
+            return Ok(());
+        }
+        self.owner = false;
+        let done = std::fs::rename(&self.tmp, &self.target).map_err(|e| Error::io(&self.target, e));
+        if done.is_err() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+        pending().retain(|p| p != &self.tmp);
+        done
+    }
+}
+
+impl Drop for SharedFile {
+    fn drop(&mut self) {
+        if self.owner {
+            let _ = std::fs::remove_file(&self.tmp);
+            pending().retain(|p| p != &self.tmp);
+        }
+    }
+}

@@ -64,14 +64,118 @@ pub fn discs(body: Body<'_>, n: usize) -> Option<[Vec<f64>; 4]> {
     discs_in_blocks(body, n, block)
 }
 
-/// What one block held: its disc lines and blank lines, and where the first blank line and
-/// the last disc line start (offsets in the body).
-#[derive(Default)]
-struct Part {
-    discs: usize,
-    blank_bytes: usize,
-    first_blank: Option<usize>,
-    last_disc: Option<usize>,
+/// What one block (or one rank's range) held: its disc lines and blank lines, and where the
+/// first blank line and the last disc line start (offsets in the body).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Part {
+    /// Disc lines.
+    pub discs: usize,
+    /// Bytes of blank lines (each with its newline).
+    pub blank_bytes: usize,
+    /// Where the first blank line starts.
+    pub first_blank: Option<usize>,
+    /// Where the last disc line starts.
+    pub last_disc: Option<usize>,
+}
+
+impl Part {
+    /// The parts of consecutive pieces of a body, as one.
+    pub fn join(self, next: Part) -> Part {
+        Part {
+            discs: self.discs + next.discs,
+            blank_bytes: self.blank_bytes + next.blank_bytes,
+            first_blank: self.first_blank.or(next.first_blank),
+            last_disc: next.last_disc.or(self.last_disc),
+        }
+    }
+
+    /// Whether a body of these parts, declaring `n` discs, is the plain case as far as counts
+    /// go: `n` disc lines, blank lines only after the last of them and within the readers' cap.
+    /// (That every id came once is the caller's to check.)
+    pub fn plain(&self, n: usize) -> bool {
+        let blanks_last = match (self.first_blank, self.last_disc) {
+            (Some(blank), Some(disc)) => blank > disc,
+            _ => true,
+        };
+        self.discs == n && blanks_last && self.blank_bytes <= MAX_BLANK
+    }
+}
+
+/// Where the lines of a block go: stored by id ([`Columns`]) or listed in file order
+/// ([`range_discs`]). False refuses the line (out of range, or seen before).
+trait Sink {
+    fn put(&mut self, id: u32, v: [f64; 4]) -> bool;
+}
+
+impl Sink for &Columns {
+    fn put(&mut self, id: u32, v: [f64; 4]) -> bool {
+        Columns::put(self, id, v)
+    }
+}
+
+/// A disc as a line gives it: its id and `[x, y, vx, vy]`.
+pub type Disc = (u32, [f64; 4]);
+
+/// Discs listed in file order, ids below `n`.
+struct Listed {
+    n: usize,
+    discs: Vec<Disc>,
+}
+
+impl Sink for Listed {
+    fn put(&mut self, id: u32, v: [f64; 4]) -> bool {
+        let ok = (id as usize) < self.n;
+        if ok {
+            self.discs.push((id, v));
+        }
+        ok
+    }
+}
+
+/// The disc lines that start in `a..b` of `body` (offsets in the body), in file order, as
+/// `(id, [x, y, vx, vy])`, and what the range held; None if one of its lines is not the plain
+/// case or has an id of `n` or more. One rank's share of a scene file in the distributed
+/// engine: the ranges of consecutive ranks are consecutive, so what every range held, joined,
+/// says whether the whole body is plain ([`Part::plain`]; every id once is checked apart).
+pub fn range_discs(body: Body<'_>, n: usize, a: usize, b: usize) -> Option<(Vec<Disc>, Part)> {
+    let len = body.len();
+    let b = b.min(len);
+    let blocks = b.saturating_sub(a).div_ceil(BLOCK).max(1);
+    let parts = par::map_with(
+        blocks,
+        || (Vec::new(), Marks::default()),
+        |(buf, marks): &mut (Vec<u8>, Marks), k| {
+            let (a, b) = ((a + k * BLOCK).min(b), (a + (k + 1) * BLOCK).min(b));
+            let w0 = a.saturating_sub(1);
+            let w1 = (b + MAX_LINE + 2).min(len);
+            let win = match &body {
+                Body::Mem(all) => &all[w0..w1],
+                Body::File { file, at, .. } => {
+                    use std::os::unix::fs::FileExt as _;
+                    buf.resize(w1 - w0, 0);
+                    file.read_exact_at(buf, at + w0 as u64).ok()?;
+                    &buf[..]
+                }
+            };
+            // About 80 bytes a line in the course's files.
+            let mut sink = Listed {
+                n,
+                discs: Vec::with_capacity((b - a) / 64 + 1),
+            };
+            let part = block_lines(win, w0, a, b, len, &mut sink, marks)?;
+            Some((sink.discs, part))
+        },
+    );
+    let parts: Vec<(Vec<Disc>, Part)> = parts.into_iter().collect::<Option<_>>()?;
+    // Sized once, and each block's list freed as it is copied: the pages written hold about
+    // one copy of the range's discs at any time.
+    let mut all = Vec::with_capacity(parts.iter().map(|(d, _)| d.len()).sum());
+    let mut total = Part::default();
+    for (discs, part) in parts {
+        all.extend_from_slice(&discs);
+        total = total.join(part);
+    }
+    Some((all, total))
 }
 
 /// The columns being filled, shared by the blocks' threads.
@@ -144,7 +248,7 @@ fn discs_in_blocks(body: Body<'_>, n: usize, block: usize) -> Option<[Vec<f64>; 
                     &buf[..]
                 }
             };
-            block_lines(win, w0, a, b, len, &cols, marks)
+            block_lines(win, w0, a, b, len, &mut &cols, marks)
         },
     );
     if let Body::File { file, at, len } = body {
@@ -156,17 +260,8 @@ fn discs_in_blocks(body: Body<'_>, n: usize, block: usize) -> Option<[Vec<f64>; 
     }
     let mut total = Part::default();
     for p in parts {
-        let p = p?;
-        total.discs += p.discs;
-        total.blank_bytes += p.blank_bytes;
-        total.first_blank = total.first_blank.or(p.first_blank);
-        total.last_disc = p.last_disc.or(total.last_disc);
+        total = total.join(p?);
     }
-    // Blank lines only after the last disc line, within the line-by-line reader's cap.
-    let blanks_last = match (total.first_blank, total.last_disc) {
-        (Some(blank), Some(disc)) => blank > disc,
-        _ => true,
-    };
     // n lines whose ids below n set all n flags: every id once (two threads that both
     // stored one id leave another's flag unset).
     let every_id = || {
@@ -174,7 +269,7 @@ fn discs_in_blocks(body: Body<'_>, n: usize, block: usize) -> Option<[Vec<f64>; 
             .iter()
             .all(|s| s.load(std::sync::atomic::Ordering::Relaxed))
     };
-    (total.discs == n && blanks_last && total.blank_bytes <= MAX_BLANK && every_id()).then_some(out)
+    (total.plain(n) && every_id()).then_some(out)
 }
 
 /// The lines starting in `a..b` of a body of `len` bytes, from `win`, the bytes from offset
@@ -189,7 +284,7 @@ fn block_lines(
     a: usize,
     b: usize,
     len: usize,
-    cols: &Columns,
+    cols: &mut impl Sink,
     marks: &mut Marks,
 ) -> Option<Part> {
     let mut part = Part::default();

@@ -53,40 +53,59 @@ pub fn write_checkpoint(
     precision: crate::real::Precision,
     binned: Binned,
 ) -> Result<()> {
-    use std::fmt::Write as _;
     let mut text = String::with_capacity(80 * scene.n() + 128);
-    let _ = writeln!(
-        text,
-        "{MAGIC}\n{} {} {} {}\nstep {step}\ntolerance {:016x}\nprecision {}\nskin {:016x}",
-        scene.n(),
-        scene.l,
-        scene.r,
-        scene.steps,
-        tolerance.to_bits(),
-        precision.name(),
-        binned.skin.to_bits()
+    text += &checkpoint_head(
+        (scene.n(), scene.l, scene.r, scene.steps),
+        step,
+        tolerance,
+        precision,
+        binned.skin,
     );
     let with_home = binned.skin > 0.0;
     debug_assert!(!with_home || binned.home.len() == order.len());
     for (k, &id) in order.iter().enumerate() {
         let i = id as usize;
-        let _ = write!(
-            text,
-            "{id} {:016x} {:016x} {:016x} {:016x}",
-            scene.x[i].to_bits(),
-            scene.y[i].to_bits(),
-            scene.vx[i].to_bits(),
-            scene.vy[i].to_bits()
-        );
-        if with_home {
-            let [hx, hy] = binned.home[k];
-            let _ = write!(text, " {:016x} {:016x}", hx.to_bits(), hy.to_bits());
-        }
-        text.push('\n');
+        let v = [scene.x[i], scene.y[i], scene.vx[i], scene.vy[i]];
+        checkpoint_line(&mut text, id, v, with_home.then(|| binned.home[k]));
     }
     let mut f = super::AtomicFile::create(path)?;
     f.write_all(text.as_bytes())?;
     f.commit()
+}
+
+/// The lines of a checkpoint before its discs: the scene `(N, L, r, S)`, the step, the
+/// tolerance, the precision and the skin.
+pub fn checkpoint_head(
+    (n, l, r, steps): (usize, f64, f64, u64),
+    step: u64,
+    tolerance: f64,
+    precision: crate::real::Precision,
+    skin: f64,
+) -> String {
+    format!(
+        "{MAGIC}\n{n} {l} {r} {steps}\nstep {step}\ntolerance {:016x}\nprecision {}\nskin {:016x}\n",
+        tolerance.to_bits(),
+        precision.name(),
+        skin.to_bits()
+    )
+}
+
+/// Append a checkpoint's line of disc `id` with `[x, y, vx, vy]` (and where it was binned,
+/// under a skin).
+pub fn checkpoint_line(text: &mut String, id: u32, v: [f64; 4], home: Option<[f64; 2]>) {
+    use std::fmt::Write as _;
+    let _ = write!(
+        text,
+        "{id} {:016x} {:016x} {:016x} {:016x}",
+        v[0].to_bits(),
+        v[1].to_bits(),
+        v[2].to_bits(),
+        v[3].to_bits()
+    );
+    if let Some([hx, hy]) = home {
+        let _ = write!(text, " {:016x} {:016x}", hx.to_bits(), hy.to_bits());
+    }
+    text.push('\n');
 }
 
 /// Whether the file at `path` starts like a checkpoint.

@@ -264,6 +264,24 @@ impl StepText {
     }
 }
 
+/// The length of the line [`format_line_after`] writes, without writing it where every
+/// value takes the integer path (a sign, the integer digits, the point and 8 decimals);
+/// otherwise the line is formatted into `scratch` and measured.
+#[inline]
+pub(super) fn line_len(step: &StepText, id: usize, v: [f64; 4], scratch: &mut Vec<u8>) -> usize {
+    let digits = |x: u64| x.checked_ilog10().map_or(1, |l| l as usize + 1);
+    let mut len = step.len + digits(id as u64) + 1;
+    for x in v {
+        let Some((neg, q)) = fixed8_units(x) else {
+            scratch.clear();
+            format_line_after(scratch, step, id, v);
+            return scratch.len();
+        };
+        len += 1 + usize::from(neg && q != 0) + digits(q / 100_000_000) + 9;
+    }
+    len
+}
+
 /// [`format_disc_line`] of `v = [x, y, vx, vy]` after a step already formatted.
 #[inline]
 pub(super) fn format_line_after(out: &mut Vec<u8>, step: &StepText, id: usize, v: [f64; 4]) {

@@ -9,12 +9,17 @@ mod fixed8;
 mod limits;
 mod par;
 mod read;
+pub mod split;
 mod write;
 
-pub use atomic::{AtomicFile, remove_pending};
+pub use atomic::{AtomicFile, SharedFile, remove_pending};
 pub use fixed8::{format_disc_line, push_fixed8};
+pub use par::limit_threads as limit_io_threads;
 pub use read::{
     Lines, MAX_LINE, TraceReader, TraceStep, parse_scene, parse_scene_by_lines, read_scene,
     read_trace,
 };
-pub use write::{TraceFormat, TraceWriter, npy_header, state_text, stream_state, write_state};
+pub use write::{
+    TraceFormat, TraceWriter, block_bytes, block_text_len, frame_header, npy_header, state_text,
+    stream_block_text, stream_state, trace_preamble, write_state,
+};

@@ -12,9 +12,24 @@
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// Threads for `tasks` tasks: one per hardware thread, at most one per task, at least one.
+/// The most threads a reader or writer may use (0: one per usable CPU).
+static LIMIT: AtomicUsize = AtomicUsize::new(0);
+
+/// Let the readers and writers of this process use at most `threads` threads: a rank of the
+/// distributed engine keeps to its team's, as its simulation does, instead of every CPU of the
+/// node (which the node's other ranks use).
+pub fn limit_threads(threads: usize) {
+    LIMIT.store(threads, Ordering::Relaxed);
+}
+
+/// Threads for `tasks` tasks: one per hardware thread (or the limit), at most one per task, at
+/// least one.
 fn workers(tasks: usize) -> usize {
-    crate::team::usable_cpus().min(tasks).max(1)
+    let limit = match LIMIT.load(Ordering::Relaxed) {
+        0 => usize::MAX,
+        k => k,
+    };
+    crate::team::usable_cpus().min(limit).min(tasks).max(1)
 }
 
 /// `f(state, k)` for every `k` in `0..tasks`, in order of `k`, computed on up to one thread

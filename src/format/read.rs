@@ -28,6 +28,14 @@ impl<'p, B: std::io::BufRead> Lines<'p, B> {
         }
     }
 
+    /// Lines of `input` numbered from `first` (the line number of its first line), named
+    /// `path` in messages: a piece of a file that starts at line `first`.
+    pub fn numbered_from(path: &'p Path, input: B, first: usize) -> Self {
+        let mut lines = Self::new(path, input);
+        lines.no = first.saturating_sub(1);
+        lines
+    }
+
     /// The next line without its end (`\n` or `\r\n`) and its number, or None at the end of
     /// the input.
     pub fn next_line(&mut self) -> Result<Option<(usize, &str)>> {
@@ -92,6 +100,23 @@ pub fn read_scene(path: &Path) -> Result<Scene> {
         path,
         std::io::BufReader::with_capacity(1 << 16, f),
     ))
+}
+
+/// The header of the regular file `path` and where its body starts, or None if `path` is not
+/// a regular file (a pipe or a device, which only a reader from the start can take). A bad
+/// header is the error [`read_scene`] gives.
+pub(super) fn header_and_body(path: &Path) -> Result<Option<(Header, u64, u64)>> {
+    use std::io::Seek as _;
+    let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let meta = f.metadata().map_err(|e| Error::io(path, e))?;
+    if !meta.is_file() {
+        return Ok(None);
+    }
+    let mut lines = Lines::new(path, std::io::BufReader::with_capacity(1 << 12, &f));
+    let h = parse_header(&mut lines)?;
+    let held = lines.input.buffer().len() as u64;
+    let pos = (&f).stream_position().map_err(|e| Error::io(path, e))?;
+    Ok(Some((h, pos - held, meta.len())))
 }
 
 /// Header line `at` (1-based), which must hold `what`.
@@ -184,20 +209,20 @@ pub fn parse_scene_by_lines(path: &Path, text: &str) -> Result<Scene> {
 }
 
 /// One disc line as read: where, and its values.
-struct DiscLine {
-    id: u32,
-    no: usize,
-    v: [f64; 4],
+pub(super) struct DiscLine {
+    pub(super) id: u32,
+    pub(super) no: usize,
+    pub(super) v: [f64; 4],
 }
 
 /// The four header lines, checked.
-struct Header {
-    n: usize,
-    l: i64,
-    r: i64,
-    s: i64,
+pub(super) struct Header {
+    pub(super) n: usize,
+    pub(super) l: i64,
+    pub(super) r: i64,
+    pub(super) s: i64,
     /// The line number of the last header line.
-    s_no: usize,
+    pub(super) s_no: usize,
 }
 
 fn parse_lines<B: std::io::BufRead>(lines: &mut Lines<B>) -> Result<Scene> {
@@ -240,7 +265,7 @@ fn bulk_scene([x, y, vx, vy]: [Vec<f64>; 4], h: &Header) -> Option<Scene> {
     Some(scene)
 }
 
-fn parse_header<B: std::io::BufRead>(lines: &mut Lines<B>) -> Result<Header> {
+pub(super) fn parse_header<B: std::io::BufRead>(lines: &mut Lines<B>) -> Result<Header> {
     let path = lines.path;
     let (_, n) = header(lines, 1, "N, the number of discs")?;
     let (l_no, l) = header(lines, 2, "L, the side of the square")?;
@@ -303,73 +328,12 @@ fn parse_body<B: std::io::BufRead>(lines: &mut Lines<B>, h: &Header) -> Result<S
     let mut blank = 0usize;
     while let Some((no, line)) = lines.next_line()? {
         last_no = no;
-        if line.trim().is_empty() {
-            blank += line.len() + 1;
-            if blank > MAX_BLANK {
-                return Err(Error::parse(
-                    path,
-                    no,
-                    format!("more than {MAX_BLANK} bytes of blank lines: not a scene file"),
-                ));
-            }
-            continue;
+        if let Some(d) = body_line(path, no, line, n, discs.len(), &mut blank)? {
+            discs.push(d);
         }
-        if discs.len() == n {
-            return Err(Error::parse(
-                path,
-                no,
-                format!(
-                    "extra line: the header says N = {n} discs, but there is more after the last one"
-                ),
-            ));
-        }
-        let mut toks = line.split_ascii_whitespace();
-        let mut f = [""; 5];
-        let mut k = 0;
-        for t in toks.by_ref() {
-            if k < 5 {
-                f[k] = t;
-            }
-            k += 1;
-        }
-        if k != 5 {
-            return Err(Error::parse(
-                path,
-                no,
-                format!("expected 5 values 'id x y vx vy', found {k}"),
-            ));
-        }
-        let id: i64 = f[0]
-            .parse()
-            .map_err(|_| Error::parse(path, no, format!("id: '{}' is not an integer", f[0])))?;
-        if id < 0 || id as u64 >= n as u64 {
-            return Err(Error::parse(
-                path,
-                no,
-                format!("id {id} is out of range 0..{}", n.saturating_sub(1)),
-            ));
-        }
-        let v = [
-            decimal(path, no, f[1], "x")?,
-            decimal(path, no, f[2], "y")?,
-            decimal(path, no, f[3], "vx")?,
-            decimal(path, no, f[4], "vy")?,
-        ];
-        discs.push(DiscLine {
-            id: id as u32,
-            no,
-            v,
-        });
     }
     if discs.len() < n {
-        return Err(Error::parse(
-            path,
-            last_no,
-            format!(
-                "missing lines: the header says N = {n} discs, but the file has only {}",
-                discs.len()
-            ),
-        ));
+        return Err(missing_lines(path, n, discs.len(), last_no));
     }
     // Every id is below N and there are N lines, so the ids are 0..N exactly when none repeats;
     // of the repeats, the one met first in the file is reported. Files in id order (the
@@ -377,22 +341,125 @@ fn parse_body<B: std::io::BufRead>(lines: &mut Lines<B>, h: &Header) -> Result<S
     if !discs.iter().enumerate().all(|(k, d)| d.id as usize == k) {
         discs.sort_unstable_by_key(|d| (d.id, d.no));
     }
-    if let Some(w) = discs
-        .windows(2)
-        .filter(|w| w[0].id == w[1].id)
-        .min_by_key(|w| w[1].no)
-    {
-        return Err(Error::parse(
-            path,
-            w[1].no,
-            format!("id {} appears twice (first on line {})", w[1].id, w[0].no),
-        ));
+    if let Some(dup) = first_repeat(discs.iter().map(|d| (d.id, d.no))) {
+        return Err(repeated_id(path, dup));
     }
     let mut scene = Scene::new(l as f64, r as f64, s as u64);
     for d in &discs {
         scene.push(d.v[0], d.v[1], d.v[2], d.v[3]);
     }
     Ok(scene)
+}
+
+/// Line `no` of a body declaring `n` discs, after `before` disc lines and `blank` bytes of
+/// blank lines (which a blank line adds to): the disc it holds, None for a blank line, or
+/// what is wrong with it.
+pub(super) fn body_line(
+    path: &Path,
+    no: usize,
+    line: &str,
+    n: usize,
+    before: usize,
+    blank: &mut usize,
+) -> Result<Option<DiscLine>> {
+    if line.trim().is_empty() {
+        *blank += line.len() + 1;
+        if *blank > MAX_BLANK {
+            return Err(Error::parse(
+                path,
+                no,
+                format!("more than {MAX_BLANK} bytes of blank lines: not a scene file"),
+            ));
+        }
+        return Ok(None);
+    }
+    if before == n {
+        return Err(Error::parse(
+            path,
+            no,
+            format!(
+                "extra line: the header says N = {n} discs, but there is more after the last one"
+            ),
+        ));
+    }
+    disc_line(path, no, line, n).map(Some)
+}
+
+/// The error of a body that ends after `found` of its `n` disc lines, on line `last_no`.
+pub fn missing_lines(path: &Path, n: usize, found: usize, last_no: usize) -> Error {
+    Error::parse(
+        path,
+        last_no,
+        format!("missing lines: the header says N = {n} discs, but the file has only {found}"),
+    )
+}
+
+/// Of `(id, line)` pairs sorted by id and then line, the repeat the reader reports: the one
+/// whose second line comes first in the file, as (that line, the id, the line before it).
+pub fn first_repeat(sorted: impl Iterator<Item = (u32, usize)>) -> Option<(usize, u32, usize)> {
+    let mut prev: Option<(u32, usize)> = None;
+    let mut best: Option<(usize, u32, usize)> = None;
+    for (id, no) in sorted {
+        if let Some((pid, pno)) = prev
+            && pid == id
+            && best.is_none_or(|b| no < b.0)
+        {
+            best = Some((no, id, pno));
+        }
+        prev = Some((id, no));
+    }
+    best
+}
+
+/// The error of a repeat from [`first_repeat`].
+pub fn repeated_id(path: &Path, (no, id, first): (usize, u32, usize)) -> Error {
+    Error::parse(
+        path,
+        no,
+        format!("id {id} appears twice (first on line {first})"),
+    )
+}
+
+/// A disc line `id x y vx vy` (not blank) of a scene of `n` discs, checked: line `no` of
+/// `path` in messages.
+pub(super) fn disc_line(path: &Path, no: usize, line: &str, n: usize) -> Result<DiscLine> {
+    let mut toks = line.split_ascii_whitespace();
+    let mut f = [""; 5];
+    let mut k = 0;
+    for t in toks.by_ref() {
+        if k < 5 {
+            f[k] = t;
+        }
+        k += 1;
+    }
+    if k != 5 {
+        return Err(Error::parse(
+            path,
+            no,
+            format!("expected 5 values 'id x y vx vy', found {k}"),
+        ));
+    }
+    let id: i64 = f[0]
+        .parse()
+        .map_err(|_| Error::parse(path, no, format!("id: '{}' is not an integer", f[0])))?;
+    if id < 0 || id as u64 >= n as u64 {
+        return Err(Error::parse(
+            path,
+            no,
+            format!("id {id} is out of range 0..{}", n.saturating_sub(1)),
+        ));
+    }
+    let v = [
+        decimal(path, no, f[1], "x")?,
+        decimal(path, no, f[2], "y")?,
+        decimal(path, no, f[3], "vx")?,
+        decimal(path, no, f[4], "vy")?,
+    ];
+    Ok(DiscLine {
+        id: id as u32,
+        no,
+        v,
+    })
 }
 
 /// Reads a trace one step at a time, so a long trace of many discs never sits in memory whole.

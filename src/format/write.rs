@@ -13,11 +13,131 @@ use std::path::Path;
 /// Discs formatted per task when a state is formatted in parallel.
 const CHUNK: usize = 8192;
 
-/// Append the lines of chunk `c` (discs `c CHUNK` on) of `s` after `step` to `out`.
-fn format_chunk(out: &mut Vec<u8>, c: usize, step: u64, s: &Scene) {
+/// Append the lines of chunk `c` (discs `c CHUNK` on) of `s` after `step` to `out`; the
+/// disc at index `i` of `s` has id `first_id + i`.
+fn format_chunk(out: &mut Vec<u8>, c: usize, step: u64, s: &Scene, first_id: usize) {
     let step = StepText::new(step);
     for i in c * CHUNK..((c + 1) * CHUNK).min(s.n()) {
-        format_line_after(out, &step, i, [s.x[i], s.y[i], s.vx[i], s.vy[i]]);
+        format_line_after(out, &step, first_id + i, [s.x[i], s.y[i], s.vx[i], s.vy[i]]);
+    }
+}
+
+/// The bytes of a step of a trace of `format`, or of the final state (`Text`), for the discs
+/// of `s`, the disc at index `i` having id `first_id + i`: what a whole scene's trace holds
+/// for those ids, without a frame's header ([`frame_header`]). The distributed engine's rank
+/// formats its block of ids with it, to write at the block's offset.
+pub fn block_bytes(format: TraceFormat, step: u64, first_id: usize, s: &Scene) -> Vec<u8> {
+    let mut out = Vec::new();
+    match format {
+        TraceFormat::Text => {
+            super::par::for_each_in_order(
+                s.n().div_ceil(CHUNK),
+                |c| {
+                    let mut part = Vec::with_capacity(64 * CHUNK);
+                    format_chunk(&mut part, c, step, s, first_id);
+                    part
+                },
+                |part| {
+                    out.extend_from_slice(&part);
+                    Ok::<(), std::convert::Infallible>(())
+                },
+            )
+            .unwrap_or_else(|e| match e {});
+        }
+        TraceFormat::Npy => npy_records(&mut out, s),
+        TraceFormat::Xyz => xyz_lines(&mut out, first_id, s),
+    }
+    out
+}
+
+/// The length in bytes of the text [`block_bytes`] gives for `s` after `step` (`Text`),
+/// found without keeping the text: the distributed engine's rank learns its block's offset
+/// from it before formatting, and then streams the block ([`stream_block_text`]).
+pub fn block_text_len(step: u64, first_id: usize, s: &Scene) -> u64 {
+    let step = StepText::new(step);
+    super::par::map_with(s.n().div_ceil(CHUNK), Vec::new, |scratch, c| {
+        (c * CHUNK..((c + 1) * CHUNK).min(s.n()))
+            .map(|i| {
+                let v = [s.x[i], s.y[i], s.vx[i], s.vy[i]];
+                line_len(&step, first_id + i, v, scratch) as u64
+            })
+            .sum::<u64>()
+    })
+    .into_iter()
+    .sum()
+}
+
+/// The text of [`block_bytes`] (`Text`) passed to `sink` piece by piece, in order, as
+/// [`stream_state`] passes a whole state's.
+pub fn stream_block_text<E>(
+    step: u64,
+    first_id: usize,
+    s: &Scene,
+    mut sink: impl FnMut(&[u8]) -> std::result::Result<(), E>,
+) -> std::result::Result<(), E> {
+    let free = Pieces::new();
+    super::par::for_each_in_order(
+        s.n().div_ceil(CHUNK),
+        |c| {
+            let mut out = free.pop().unwrap_or_else(|| Vec::with_capacity(64 * CHUNK));
+            out.clear();
+            format_chunk(&mut out, c, step, s, first_id);
+            out
+        },
+        |part| {
+            let done = sink(&part);
+            free.push(part);
+            done
+        },
+    )
+}
+
+/// What a trace of `format` writes before a step's discs: an extended-XYZ frame's two lines
+/// (`n` discs in a box of side `l`), else nothing.
+pub fn frame_header(format: TraceFormat, step: u64, n: usize, l: f64) -> Vec<u8> {
+    let mut b = Vec::new();
+    if format == TraceFormat::Xyz {
+        // The third dimension is flat: OVITO and ASE want 3-vectors.
+        write!(
+            b,
+            "{n}\nLattice=\"{l} 0 0 0 {l} 0 0 0 1\" Properties=id:I:1:species:S:1:pos:R:3:velo:R:3:radius:R:1 \
+             Time={step} pbc=\"F F F\"\n"
+        )
+        .expect("writing to a Vec cannot fail");
+    }
+    b
+}
+
+/// The bytes a trace of `format` starts with, for a scene of `n` discs and `steps` steps.
+pub fn trace_preamble(format: TraceFormat, steps: u64, n: usize) -> Vec<u8> {
+    match format {
+        TraceFormat::Npy => npy_header(&[steps, n as u64, 4]),
+        _ => Vec::new(),
+    }
+}
+
+/// The NPY records of the discs of `s`: x, y, vx, vy as little-endian float64.
+fn npy_records(b: &mut Vec<u8>, s: &Scene) {
+    b.reserve(32 * s.n());
+    for i in 0..s.n() {
+        for v in [s.x[i], s.y[i], s.vx[i], s.vy[i]] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+}
+
+/// The extended-XYZ lines of the discs of `s`, ids from `first_id`.
+fn xyz_lines(b: &mut Vec<u8>, first_id: usize, s: &Scene) {
+    for i in 0..s.n() {
+        write!(b, "{} Ar ", first_id + i).expect("writing to a Vec cannot fail");
+        push_fixed8(b, s.x[i]);
+        b.push(b' ');
+        push_fixed8(b, s.y[i]);
+        b.extend_from_slice(b" 0 ");
+        push_fixed8(b, s.vx[i]);
+        b.push(b' ');
+        push_fixed8(b, s.vy[i]);
+        writeln!(b, " 0 {}", s.r).expect("writing to a Vec cannot fail");
     }
 }
 
@@ -68,7 +188,7 @@ fn stream_state_in<E>(
         |c| {
             let mut out = free.pop().unwrap_or_else(|| Vec::with_capacity(64 * CHUNK));
             out.clear();
-            format_chunk(&mut out, c, step, s);
+            format_chunk(&mut out, c, step, s, 0);
             out
         },
         |part| {
@@ -143,9 +263,7 @@ impl TraceWriter {
     pub fn create(path: &Path, scene: &Scene) -> Result<Self> {
         let format = TraceFormat::of(path);
         let mut file = AtomicFile::create(path)?;
-        if format == TraceFormat::Npy {
-            file.write_all(&npy_header(&[scene.steps, scene.n() as u64, 4]))?;
-        }
+        file.write_all(&trace_preamble(format, scene.steps, scene.n()))?;
         Ok(TraceWriter {
             file,
             format,
@@ -164,36 +282,11 @@ impl TraceWriter {
                 let file = &mut self.file;
                 return stream_state_in(&self.pieces, step, s, |p| file.write_all(p));
             }
-            TraceFormat::Npy => {
-                self.buf.reserve(32 * s.n());
-                for i in 0..s.n() {
-                    for v in [s.x[i], s.y[i], s.vx[i], s.vy[i]] {
-                        self.buf.extend_from_slice(&v.to_le_bytes());
-                    }
-                }
-            }
+            TraceFormat::Npy => npy_records(&mut self.buf, s),
             TraceFormat::Xyz => {
-                let b = &mut self.buf;
-                // The third dimension is flat: OVITO and ASE want 3-vectors.
-                write!(
-                    b,
-                    "{}\nLattice=\"{l} 0 0 0 {l} 0 0 0 1\" Properties=id:I:1:species:S:1:pos:R:3:velo:R:3:radius:R:1 \
-                     Time={step} pbc=\"F F F\"\n",
-                    s.n(),
-                    l = s.l
-                )
-                .expect("writing to a Vec cannot fail");
-                for i in 0..s.n() {
-                    write!(b, "{i} Ar ").expect("writing to a Vec cannot fail");
-                    push_fixed8(b, s.x[i]);
-                    b.push(b' ');
-                    push_fixed8(b, s.y[i]);
-                    b.extend_from_slice(b" 0 ");
-                    push_fixed8(b, s.vx[i]);
-                    b.push(b' ');
-                    push_fixed8(b, s.vy[i]);
-                    writeln!(b, " 0 {}", s.r).expect("writing to a Vec cannot fail");
-                }
+                self.buf
+                    .extend_from_slice(&frame_header(self.format, step, s.n(), s.l));
+                xyz_lines(&mut self.buf, 0, s);
             }
         }
         self.file.write_all(&self.buf)
@@ -219,6 +312,62 @@ mod tests {
         assert!(text.starts_with("{'descr': '<f8', 'fortran_order': False, 'shape': (3, 2, 4), }"));
         assert!(text.ends_with(" \n"));
         assert_eq!(u16::from_le_bytes([h[8], h[9]]) as usize, h.len() - 10);
+    }
+
+    /// A block's length is found without its text, exactly, for values of every kind: near
+    /// powers of ten (where rounding adds a digit), negatives that round to zero, huge and
+    /// non-finite ones (the slow path); and its streamed text is its bytes.
+    #[test]
+    #[cfg_attr(
+        miri,
+        ignore = "thousands of lines on helper threads; the arithmetic is tested apart"
+    )]
+    fn a_blocks_length_is_its_texts() {
+        let mut s = Scene::new(1e6, 1.0, 3);
+        let edge = [
+            0.0,
+            -0.0,
+            9.999999995,
+            9.999999994999,
+            99.999999996,
+            -0.000000004,
+            -0.000000005,
+            -0.000000006,
+            1e-300,
+            4.5e7,
+            4.5e7 - 1e-8,
+            1e11,
+            68719476735.99999,
+            68719476736.0,
+            1e20,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            123.456,
+            -999999.999999999,
+        ];
+        let mut k = 0u64;
+        for &a in &edge {
+            for &b in &edge {
+                k = k
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let c = (k >> 11) as f64 / (1u64 << 53) as f64 * 2e4 - 1e4;
+                s.push(a, b, c, -a);
+            }
+        }
+        for (step, first) in [(3u64, 0usize), (1_000_000, 987_654_321)] {
+            let want = block_bytes(TraceFormat::Text, step, first, &s);
+            assert_eq!(block_text_len(step, first, &s), want.len() as u64);
+            let mut got = Vec::new();
+            stream_block_text(step, first, &s, |p| {
+                got.extend_from_slice(p);
+                Ok::<(), ()>(())
+            })
+            .unwrap();
+            assert!(got == want);
+        }
     }
 
     /// A state of many chunks, streamed and written to a file, is its lines in id order.

@@ -13,7 +13,7 @@ mod wait;
 pub use barrier::Barrier;
 pub use claim::claim;
 use pin::CallerAffinity;
-pub use pin::{CpuInfo, Pinning, plan, topology, unpin_current, usable_cpus};
+pub use pin::{CpuInfo, Pinning, plan, plan_from, topology, unpin_current, usable_cpus};
 pub use progress::Progress;
 pub use shared::SharedSlice;
 pub use shares::{Shares, sharing};

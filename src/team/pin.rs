@@ -112,9 +112,16 @@ pub fn order(mode: &Pinning, mut cpus: Vec<CpuInfo>) -> Vec<usize> {
 
 /// The core for each of `threads` workers (None: not pinned). More workers than CPUs wrap round.
 pub fn plan(mode: &Pinning, threads: usize) -> Vec<Option<usize>> {
+    plan_from(mode, threads, 0)
+}
+
+/// [`plan`] starting `skip` places into the order of cores: the team of the `k`-th of several
+/// processes that share one CPU set (MPI ranks started unbound on one node) skips the cores
+/// of the `k` teams before it instead of stacking on theirs.
+pub fn plan_from(mode: &Pinning, threads: usize, skip: usize) -> Vec<Option<usize>> {
     let seq = order(mode, topology());
     (0..threads)
-        .map(|w| (!seq.is_empty()).then(|| seq[w % seq.len()]))
+        .map(|w| (!seq.is_empty()).then(|| seq[(skip + w) % seq.len()]))
         .collect()
 }
 

@@ -56,6 +56,8 @@ pub struct Comm {
     pub size: usize,
     /// Ranks on this rank's node (sharing its memory).
     pub node_ranks: usize,
+    /// This rank's place among them.
+    pub node_rank: usize,
     /// Counters and timings (histograms only with `--stats`).
     pub stats: CommStats,
     posted: Vec<Posted>,
@@ -65,7 +67,8 @@ impl Comm {
     /// The world communicator; `timed`: keep latency histograms.
     pub fn new(world: SimpleCommunicator, timed: bool) -> Self {
         let (rank, size) = (world.rank() as usize, world.size() as usize);
-        let node_ranks = world.split_shared(rank as i32).size() as usize;
+        let node = world.split_shared(rank as i32);
+        let (node_ranks, node_rank) = (node.size() as usize, node.rank() as usize);
         let stats = if timed {
             CommStats {
                 exchange_ns: hist(),
@@ -81,6 +84,7 @@ impl Comm {
             rank,
             size,
             node_ranks,
+            node_rank,
             stats,
             posted: Vec::new(),
         }
@@ -139,6 +143,96 @@ impl Comm {
                 recv[at..at + rcounts[q] as usize].to_vec()
             })
             .collect()
+    }
+
+    /// Send `send[at[q]..at[q + 1]]` to every rank `q` (`at` has `size + 1` offsets) and
+    /// return what every rank sent here, in one buffer, with its offsets likewise: the
+    /// all-to-all of the input's routing and the output's, where a copy of a part would cost
+    /// as much as the part (a tenth of a rank's memory on 10^7 discs).
+    pub fn all_to_all_flat(&mut self, send: &mut Vec<u8>, at: &[usize]) -> (Vec<u8>, Vec<usize>) {
+        let mut recv = Vec::new();
+        let rat = self.all_to_all_into(send, at, &mut recv);
+        (recv, rat)
+    }
+
+    /// [`Comm::all_to_all_flat`] into `recv` (whose room is reused: a trace routes every step),
+    /// returning the offsets of what each rank sent.
+    pub fn all_to_all_into(
+        &mut self,
+        send: &mut Vec<u8>,
+        at: &[usize],
+        recv: &mut Vec<u8>,
+    ) -> Vec<usize> {
+        let t0 = Instant::now();
+        let counts: Vec<i32> = at.windows(2).map(|w| count_i32(w[1] - w[0])).collect();
+        let mut rcounts = vec![0i32; self.size];
+        self.world.all_to_all_into(&counts[..], &mut rcounts[..]);
+        let displs: Vec<i32> = at[..self.size].iter().map(|&a| count_i32(a)).collect();
+        let rdispls = offsets(&rcounts);
+        let total: usize = rcounts.iter().map(|&c| c as usize).sum();
+        // One spare byte each, so that neither buffer is empty (see `addressed`).
+        let len = send.len();
+        send.push(0);
+        recv.clear();
+        recv.resize(total + 1, 0);
+        {
+            let sp = Partition::new(&send[..len], &counts[..], &displs[..]);
+            let mut rp = PartitionMut::new(&mut recv[..total], &rcounts[..], &rdispls[..]);
+            self.world.all_to_all_varcount_into(&sp, &mut rp);
+        }
+        send.truncate(len);
+        recv.truncate(total);
+        let peers = counts
+            .iter()
+            .enumerate()
+            .filter(|&(q, &c)| q != self.rank && c > 0)
+            .count();
+        self.count_sent(peers as u64, (len - counts[self.rank] as usize) as u64);
+        record(&mut self.stats.move_ns, t0);
+        let mut rat: Vec<usize> = rdispls.iter().map(|&d| d as usize).collect();
+        rat.push(total);
+        rat
+    }
+
+    /// Every rank's `mine`, on every rank, in rank order (small messages: verdicts, counts).
+    pub fn all_gather(&mut self, mine: &[u8]) -> Vec<Vec<u8>> {
+        let mut buf = Vec::new();
+        if let Some(all) = self.gather(mine) {
+            for part in &all {
+                buf.extend_from_slice(&(part.len() as u64).to_le_bytes());
+                buf.extend_from_slice(part);
+            }
+        }
+        self.broadcast(&mut buf);
+        let mut out = Vec::with_capacity(self.size);
+        let mut at = 0;
+        while at + 8 <= buf.len() {
+            let n = u64::from_le_bytes(buf[at..at + 8].try_into().expect("8 bytes")) as usize;
+            let end = (at + 8 + n).min(buf.len());
+            out.push(buf[at + 8..end].to_vec());
+            at = end;
+        }
+        out
+    }
+
+    /// Every rank's `v`, on every rank, in rank order.
+    pub fn all_gather_u64(&mut self, v: &[u64]) -> Vec<Vec<u64>> {
+        let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        self.all_gather(&bytes)
+            .iter()
+            .map(|b| {
+                b.chunks_exact(8)
+                    .map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes")))
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// Wait until every rank has come here.
+    pub fn barrier(&mut self) {
+        let t0 = Instant::now();
+        self.world.barrier();
+        record(&mut self.stats.count_ns, t0);
     }
 
     /// Exchange with the neighbours: send `up` to rank `above` and `down` to rank `below`, and
@@ -302,6 +396,14 @@ fn addressed(bytes: &[u8]) -> Vec<u8> {
     v.extend_from_slice(bytes);
     v.push(0);
     v
+}
+
+/// A message length as MPI counts it; more than 2^31 - 1 bytes in one message is more than
+/// MPI's `int` counts can say, so the run stops with that.
+fn count_i32(n: usize) -> i32 {
+    i32::try_from(n).unwrap_or_else(|_| {
+        panic!("a message of {n} bytes: MPI counts at most 2^31 - 1 bytes in one message; run on more ranks")
+    })
 }
 
 fn offsets(counts: &[i32]) -> Vec<i32> {

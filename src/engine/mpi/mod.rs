@@ -39,14 +39,18 @@
 
 mod comm;
 mod exchange;
+pub mod input;
 mod observe;
+pub mod output;
 mod setup;
 mod wire;
 
 use exchange::{halo, migrate, post_edges, take_edges};
 use observe::{gather_reports, rank_report};
 use setup::JOB;
-pub use setup::{agree, crowded, init, library_version, online_cpus, share_scene, with_comm};
+pub use setup::{
+    Io, agree, crowded, init, library_version, online_cpus, stage, unstage, with_comm,
+};
 
 pub use comm::{Comm, CommStats};
 
@@ -99,6 +103,7 @@ impl Engine for MpiEngine {
             )));
         }
         let (cfg, policy, start) = (self.cfg.clone(), self.cfg.strips, &self.start);
+        let staged = setup::take_stage();
         JOB.with(|job| {
             let mut job = job.borrow_mut();
             let Some((_, comm)) = job.as_mut() else {
@@ -106,10 +111,27 @@ impl Engine for MpiEngine {
                     "--engine mpi: MPI is not initialised in this process".into(),
                 ));
             };
-            match cfg.precision {
-                Precision::F64 => run_in::<f64>(&cfg, start, policy, comm, scene, obs),
-                Precision::F32 => run_in::<f32>(&cfg, start, policy, comm, scene, obs),
-            }
+            // Without a staged start (a caller in this process that gave every rank the whole
+            // scene), each rank takes its block of ids from the scene and writes no file.
+            let (holding, mut io) = staged.unwrap_or_else(|| {
+                let ids = input::Blocks::new(scene.n(), comm.size).ids(comm.rank);
+                let discs = ids
+                    .map(|i| (i as u32, [scene.x[i], scene.y[i], scene.vx[i], scene.vy[i]]))
+                    .collect();
+                let n = scene.n();
+                let h = input::Holding::new(comm, (scene.l, scene.r, scene.steps), n, discs);
+                (h, Io::default())
+            });
+            let run = match cfg.precision {
+                Precision::F64 => {
+                    run_in::<f64>(&cfg, start, policy, comm, scene, obs, holding, &mut io)
+                }
+                Precision::F32 => {
+                    run_in::<f32>(&cfg, start, policy, comm, scene, obs, holding, &mut io)
+                }
+            };
+            setup::stage_io(io);
+            run
         })
     }
 }
@@ -147,7 +169,15 @@ struct Ctx<'w, 'a, R: Real> {
     cfg: &'w RunConfig,
     threads: usize,
     steps: u64,
+    /// Rank 0's observer needs the whole state every step (a check, accuracy or
+    /// observables): the state is gathered there. Nothing else gathers.
     need_state: bool,
+    /// Discs in the scene.
+    n: usize,
+    /// The box's side and the discs' radius.
+    box_: (f64, f64),
+    /// Substeps per step (`--substeps`): the files get every k-th step, velocities times k.
+    k: u64,
     /// This rank.
     rank: usize,
     pub_: Published,
@@ -175,8 +205,11 @@ struct Lead<'o, 'c> {
     imbalance: (f64, u64),
     /// Rank 0, with `--stats`: the record of every step (`schedule::step_record`).
     records: Vec<crate::stats::StepRecord>,
+    /// The files every rank writes its part of.
+    io: &'c mut Io,
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run_in<R: Real>(
     cfg: &RunConfig,
     start: &Start,
@@ -184,43 +217,91 @@ fn run_in<R: Real>(
     comm: &mut Comm,
     scene: &mut Scene,
     obs: &mut dyn StepObserver,
+    holding: input::Holding,
+    io: &mut Io,
 ) -> Result<RunStats> {
     let threads = cfg.threads.max(1);
-    let n = scene.n();
-    let mut setup = Setup::<R>::new(scene, cfg, start, threads)?;
+    let n = holding.n;
+    let k = cfg.substeps.max(1);
+    let mut holding = holding;
+    if k > 1 {
+        // The sub-stepped scene (`run::simulate_from`): velocities divided by k, and its
+        // largest speed found again (the tolerance follows it).
+        let kf = k as f64;
+        for (_, v) in &mut holding.discs {
+            (v[2], v[3]) = (v[2] / kf, v[3] / kf);
+        }
+        holding = input::Holding::new(
+            comm,
+            (holding.l, holding.r, holding.steps),
+            n,
+            holding.discs,
+        );
+    }
+    let tol = match start.resume() {
+        Some(r) => r.tolerance,
+        None => crate::real::engine_tolerance_of::<R>(cfg.tolerance, holding.r, holding.vmax),
+    };
+    let mut setup = Setup::<R>::of_box((holding.l, holding.r, n, scene.steps), tol, cfg, threads)?;
     let steps = setup.steps;
-    // Rank 0 decides whether the state is needed every step (its observer, or checkpoints);
-    // the others follow.
-    let mut flag = vec![u8::from(obs.needs_state() || cfg.checkpoint.is_some())];
+    // Rank 0 decides whether the state is needed every step (its observer); the others follow.
+    let mut flag = vec![u8::from(obs.needs_state())];
     if comm.rank != 0 {
         flag[0] = 0;
     }
     comm.max_u8(&mut flag);
     let need_state = flag[0] != 0;
     let strips = Strips::equal(setup.lay.sdy, comm.size);
-    let (world, strategy) = setup.world(scene, cfg, start);
-    let lay = world.lay;
-    // Set 0 holds the whole scene in the order one process starts from (id order, or a
-    // checkpoint's); keep this strip's discs, in that order.
     let me = comm.rank;
-    let per_row = lay.group() * lay.sdx;
-    let mut own = 0;
+    // Each disc to its strip's owner, by the cell of its position in the engine's type.
+    let per_row = setup.lay.group() * setup.lay.sdx;
+    let discs = holding.discs;
+    let (bytes, _) = {
+        let lay = &setup.lay;
+        input::route(
+            comm,
+            discs,
+            input::DISC,
+            |(_, v)| strips.owner(lay.key_of(R::from_f64(v[0]), R::from_f64(v[1])) / per_row),
+            input::put_disc,
+        )
+    };
+    // The order one process starts from (id order, or a checkpoint's), restricted to the strip.
+    let start_rank = start.resume().map(|r| {
+        let mut rank = vec![0u32; n];
+        for (k, &id) in r.order.iter().enumerate() {
+            rank[id as usize] = k as u32;
+        }
+        rank
+    });
+    let rec = |k: usize| &bytes[k * input::DISC..(k + 1) * input::DISC];
+    let id_of = |k: usize| u32::from_le_bytes(rec(k)[..4].try_into().expect("4 bytes"));
+    let mut order: Vec<(u32, u32)> = (0..bytes.len() / input::DISC)
+        .map(|k| {
+            let id = id_of(k);
+            let key = start_rank.as_ref().map_or(id, |r| r[id as usize]);
+            (key, k as u32)
+        })
+        .collect();
+    order.sort_unstable();
+    let (world, strategy) = setup.world_over(scene, n, cfg, start);
+    let lay = world.lay;
+    let own = order.len();
     {
         let set = world.set(0);
-        for i in 0..n {
+        for (i, &(_, k)) in order.iter().enumerate() {
+            let c = rec(k as usize);
+            let f = |j: usize| f64::from_le_bytes(c[4 + 8 * j..12 + 8 * j].try_into().expect("8"));
             // SAFETY: no worker runs yet; this thread alone touches the world.
             unsafe {
-                let row = lay.key_of(set.x.get(i), set.y.get(i)) / per_row;
-                if strips.owner(row) == me {
-                    set.x.set(own, set.x.get(i));
-                    set.y.set(own, set.y.get(i));
-                    set.v.set(own, set.v.get(i));
-                    set.id.set(own, set.id.get(i));
-                    own += 1;
-                }
+                set.x.set(i, R::from_f64(f(0)));
+                set.y.set(i, R::from_f64(f(1)));
+                set.v.set(i, [R::from_f64(f(2)), R::from_f64(f(3))]);
+                set.id.set(i, id_of(k as usize));
             }
         }
     }
+    drop((order, bytes));
     let rows = strips.rows(me);
     let ctx = Ctx {
         w: &world,
@@ -230,6 +311,9 @@ fn run_in<R: Real>(
         threads,
         steps,
         need_state,
+        n,
+        box_: (holding.l, holding.r),
+        k,
         rank: me,
         pub_: Published {
             own: AtomicUsize::new(own),
@@ -251,13 +335,7 @@ fn run_in<R: Real>(
             .map(|_| AtomicUsize::new(team::NO_CORE))
             .collect(),
         first_step: start.first_step(),
-        start_rank: start.resume().map(|r| {
-            let mut rank = vec![0u32; n];
-            for (k, &id) in r.order.iter().enumerate() {
-                rank[id as usize] = k as u32;
-            }
-            rank
-        }),
+        start_rank,
     };
     let mut lead = Lead {
         comm,
@@ -268,8 +346,17 @@ fn run_in<R: Real>(
         rebalanced: 0,
         imbalance: (0.0, 0),
         records: Vec::new(),
+        io,
     };
-    let pin_plan = team::plan(&cfg.pin, threads);
+    // Ranks started unbound on one node all see every CPU: each team starts after the teams
+    // of the node's ranks before it, so that they do not all pin to the first cores.
+    let unbound = team::usable_cpus() >= online_cpus() && lead.comm.node_ranks > 1;
+    let skip = if unbound {
+        lead.comm.node_rank * threads
+    } else {
+        0
+    };
+    let pin_plan = team::plan_from(&cfg.pin, threads, skip);
     let (c0, rest, pinned) = team::run(
         &pin_plan,
         |core| worker(&ctx, 0, core, Some(&mut lead)),
@@ -506,8 +593,8 @@ fn worker<R: Real>(
         for row in my_rows.clone() {
             row_work[row].store(std::mem::take(&mut my_work[row]), Relaxed);
         }
-        // Rank 0's own discs go straight to the scene; the others' come in the gather.
-        if *rank == 0 && (*need_state || step == *steps || stop.is_some()) {
+        // Rank 0's own discs go straight to its whole scene; the others' come in the gather.
+        if *rank == 0 && *need_state {
             binning::write_back(w, dst, keys.clone());
         }
         if cfg.stats {

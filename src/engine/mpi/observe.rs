@@ -3,11 +3,13 @@
 //! each rank's report at the end of the run.
 
 use super::wire::{Pack, Unpack, pack_disc};
-use super::{Comm, Ctx, Lead, library_version};
+use super::{Comm, Ctx, Lead, library_version, output};
 use crate::decompose::{StripMode, Strips};
 use crate::engine::schedule::{checkpoint_done, step_record, stopped_early};
-use crate::engine::{PassGovernor, StepInfo, StopReason, colliding_discs};
+use crate::engine::{PassGovernor, StepInfo, StopReason};
 use crate::error::Error;
+use crate::format::TraceFormat;
+use crate::format::split::Disc;
 use crate::real::Real;
 use crate::team;
 use crate::world::DiscSet;
@@ -81,8 +83,7 @@ pub(super) unsafe fn observe<R: Real>(
     let me = lead.comm.rank;
     let own = p.own.load(Relaxed);
     let last = step == ctx.steps;
-    let gathered = ctx.need_state || last || stop.is_some();
-    if gathered {
+    if ctx.need_state {
         let mut mine = Pack::default();
         if me != 0 {
             for i in 0..own {
@@ -167,48 +168,6 @@ pub(super) unsafe fn observe<R: Real>(
             verdict[0] = 2;
         }
     }
-    if let Some(plan) = &ctx.cfg.checkpoint
-        && verdict[0] == 0
-    {
-        // An interrupt may reach only some ranks: any rank's is every rank's.
-        let mut asked = vec![u8::from(crate::interrupt::requested())];
-        lead.comm.max_u8(&mut asked);
-        if plan.every.is_some_and(|k| step.is_multiple_of(k)) || asked[0] != 0 {
-            // The global order: every rank's set, in rank order (strips follow key order).
-            let mut ids = Pack::default();
-            for i in 0..own {
-                // SAFETY: the function's contract.
-                ids.u32(unsafe { dst.id.get(i) });
-            }
-            if let Some(all) = lead.comm.gather(&ids.0) {
-                let order: Vec<u32> = all
-                    .iter()
-                    .flat_map(|b| b.chunks_exact(4))
-                    .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
-                    .collect();
-                // SAFETY: observe phase: the gathered scene is complete and nobody writes it.
-                let scene = unsafe { w.scene() };
-                let tol = w.tol.to_f64();
-                if let Err(e) = crate::format::checkpoint::write_checkpoint(
-                    &plan.path,
-                    scene,
-                    step,
-                    &order,
-                    tol,
-                    ctx.cfg.precision,
-                    Default::default(),
-                ) {
-                    lead.error = Some(e);
-                    verdict[0] = 2;
-                }
-            }
-            if asked[0] != 0 && verdict[0] == 0 {
-                let e = checkpoint_done(plan, step);
-                lead.error = Some(e);
-                verdict[0] = 1;
-            }
-        }
-    }
     lead.comm.max_u8(&mut verdict);
     if verdict[0] == 2 && lead.error.is_none() {
         lead.error = Some(Error::Rank {
@@ -220,6 +179,13 @@ pub(super) unsafe fn observe<R: Real>(
         p.abort.store(true, Relaxed);
         return;
     }
+    // The files: every rank writes its part, and a failure anywhere stops every rank alike.
+    // SAFETY: the function's contract.
+    if let Err(e) = unsafe { write_files(ctx, lead, dst, step) } {
+        lead.error = Some(e);
+        p.abort.store(true, Relaxed);
+        return;
+    }
     if !last
         && lead.policy.mode == StripMode::Balance
         && step.is_multiple_of(lead.policy.every.max(1))
@@ -228,37 +194,153 @@ pub(super) unsafe fn observe<R: Real>(
     }
 }
 
-/// Count the discs still colliding after a step that stopped early, as one process would:
-/// rank 0 gathers every strip's pairs (by id) and counts them on the gathered state.
+/// Count the discs still colliding after a step that stopped early, as one process would
+/// (`colliding_discs` on the whole state, in f64): each rank tests its own discs against the
+/// walls and its strip's pairs (a halo disc is the rank above's, with the velocities the edge
+/// exchanges gave it), and rank 0 counts the ids found, each once.
 pub(super) fn colliding_left<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, dst: &DiscSet<R>) -> usize {
     let (w, p) = (ctx.w, &ctx.pub_);
     let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
+    let (l, r) = ctx.box_;
+    let tol = w.tol.to_f64();
     let mut mine = Pack::default();
     // SAFETY: observe phase: the arenas and the set are only read.
     unsafe {
+        let at = |i: usize| {
+            let [vx, vy] = dst.v.get(i);
+            [dst.x.get(i), dst.y.get(i), vx, vy].map(|v| v.to_f64())
+        };
+        for i in 0..p.own.load(Relaxed) {
+            let [x, y, vx, vy] = at(i);
+            if crate::model::wall_collides(x, y, vx, vy, r, l) {
+                mine.u32(dst.id.get(i));
+            }
+        }
         for arena in w.rows.slice(lo..hi) {
             for pair in &arena.pairs {
-                mine.u32(dst.id.get(pair.a as usize));
-                mine.u32(dst.id.get(pair.b as usize));
+                let (a, b) = (pair.a as usize, pair.b as usize);
+                let ([xa, ya, vxa, vya], [xb, yb, vxb, vyb]) = (at(a), at(b));
+                let g = crate::model::PairGeom::new(xa, ya, xb, yb);
+                if crate::model::pair_collides(&g, vxa, vya, vxb, vyb, tol) {
+                    mine.u32(dst.id.get(a));
+                    mine.u32(dst.id.get(b));
+                }
             }
         }
     }
     let count = lead.comm.gather(&mine.0).map(|all| {
-        let pairs = all.iter().flat_map(|b| {
-            b.chunks_exact(8).map(|c| {
-                (
-                    u32::from_le_bytes(c[..4].try_into().expect("4 bytes")),
-                    u32::from_le_bytes(c[4..].try_into().expect("4 bytes")),
-                )
-            })
-        });
-        // SAFETY: observe phase: the gathered scene is complete and nobody writes it.
-        let scene = unsafe { w.scene() };
-        colliding_discs(scene, pairs.collect::<Vec<_>>().into_iter(), w.tol.to_f64())
+        let mut ids: Vec<u32> = all
+            .iter()
+            .flat_map(|b| b.chunks_exact(4))
+            .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        ids.len()
     });
     let mut v = [count.unwrap_or(0) as u64];
     lead.comm.sum(&mut v);
     v[0] as usize
+}
+
+/// Disc `i` of `dst` in f64, velocities times `k` (the sub-stepped scene's, scaled back as
+/// `run`'s observer scales them).
+///
+/// # Safety
+/// Observe phase: nobody writes the set.
+unsafe fn disc_at<R: Real>(dst: &DiscSet<R>, k: u64, i: usize) -> Disc {
+    // SAFETY: the function's contract.
+    unsafe {
+        let [vx, vy] = dst.v.get(i);
+        let (mut vx, mut vy) = (vx.to_f64(), vy.to_f64());
+        if k > 1 {
+            let kf = k as f64;
+            (vx, vy) = (vx * kf, vy * kf);
+        }
+        (
+            dst.id.get(i),
+            [dst.x.get(i).to_f64(), dst.y.get(i).to_f64(), vx, vy],
+        )
+    }
+}
+
+/// The files of step `step`, every rank its part: the trace's step, the final state after the
+/// last step, and a checkpoint when one is due or an interrupt asked for it.
+///
+/// # Safety
+/// Worker 0, while every other worker waits at a barrier; after the write-back.
+unsafe fn write_files<R: Real>(
+    ctx: &Ctx<R>,
+    lead: &mut Lead,
+    dst: &DiscSet<R>,
+    step: u64,
+) -> crate::error::Result<()> {
+    let (n, k) = (ctx.n, ctx.k);
+    let (l, r) = ctx.box_;
+    // Files hold the steps of the scene as given: every k-th sub-step.
+    if step.is_multiple_of(k) {
+        let own = ctx.pub_.own.load(Relaxed);
+        // SAFETY: the function's contract.
+        let disc = |i: usize| unsafe { disc_at(dst, k, i) };
+        let io = &mut *lead.io;
+        if let Some((file, format, at)) = &mut io.trace {
+            let (sc, f) = (&mut io.scratch, *format);
+            *at +=
+                output::write_state(lead.comm, sc, file, f, step / k, n, (l, r), *at, own, disc)?;
+        }
+        if step == ctx.steps
+            && let Some(file) = &io.out
+        {
+            // The last step's pair lists are done with: their memory holds the block the
+            // writing builds, instead of adding to the rank's peak.
+            let (lo, hi) = (ctx.pub_.lo.load(Relaxed), ctx.pub_.hi.load(Relaxed));
+            // SAFETY: observe phase after the last step: nothing reads the arenas again, and
+            // the other workers wait at a barrier.
+            for arena in unsafe { ctx.w.rows.slice_mut(lo..hi) } {
+                *arena = Default::default();
+            }
+            let t0 = std::time::Instant::now();
+            let sc = &mut io.scratch;
+            let text = TraceFormat::Text;
+            output::write_state(lead.comm, sc, file, text, step / k, n, (l, r), 0, own, disc)?;
+            io.written = t0.elapsed();
+        }
+    }
+    let Some(plan) = &ctx.cfg.checkpoint else {
+        return Ok(());
+    };
+    // An interrupt may reach only some ranks: any rank's is every rank's.
+    let mut asked = vec![u8::from(crate::interrupt::requested())];
+    lead.comm.max_u8(&mut asked);
+    if !(plan.every.is_some_and(|k| step.is_multiple_of(k)) || asked[0] != 0) {
+        return Ok(());
+    }
+    // The engine's order is every rank's set in rank order (strips follow key order): each
+    // rank writes its own discs where they are, after the ranks below.
+    let file = output::open_shared(lead.comm, &plan.path)?;
+    let mut text = if lead.comm.rank == 0 {
+        crate::format::checkpoint::checkpoint_head(
+            (n, l, r, ctx.steps),
+            step,
+            ctx.w.tol.to_f64(),
+            ctx.cfg.precision,
+            0.0,
+        )
+    } else {
+        String::new()
+    };
+    for i in 0..ctx.pub_.own.load(Relaxed) {
+        // SAFETY: the function's contract.
+        let (id, v) = unsafe { disc_at(dst, 1, i) };
+        crate::format::checkpoint::checkpoint_line(&mut text, id, v, None);
+    }
+    output::write_pieces(lead.comm, &file, 0, text.as_bytes())?;
+    drop(text);
+    output::commit_shared(lead.comm, file)?;
+    if asked[0] != 0 {
+        return Err(checkpoint_done(plan, step));
+    }
+    Ok(())
 }
 
 /// Move the cuts if the strips' loads drifted apart (LAMMPS's `balance shift`): every rank

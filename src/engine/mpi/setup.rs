@@ -3,10 +3,7 @@
 //! result each rank reached alone.
 
 use super::Comm;
-use super::wire::{Pack, Unpack};
 use crate::error::{Error, Result};
-use crate::format::checkpoint::Resume;
-use crate::scene::Scene;
 use crate::team;
 use std::cell::RefCell;
 
@@ -14,6 +11,47 @@ thread_local! {
     /// The MPI job of this process: initialised once, on the main thread, which is the thread
     /// that runs worker 0 of every team (MPI is initialised `Funneled`).
     pub(super) static JOB: RefCell<Option<(mpi::environment::Universe, Comm)>> = const { RefCell::new(None) };
+}
+
+/// The files a distributed run writes, every rank its part of each.
+#[derive(Default)]
+pub struct Io {
+    /// The final state (`--out`), written after the last step.
+    pub out: Option<crate::format::SharedFile>,
+    /// The trace, its format and the offset of its next step.
+    pub trace: Option<(crate::format::SharedFile, crate::format::TraceFormat, u64)>,
+    /// How long this rank took to write the final state.
+    pub written: std::time::Duration,
+    /// The buffers the writing reuses.
+    pub scratch: super::output::Scratch,
+}
+
+/// What the next run of the engine on this process starts from and writes (`stage`), and,
+/// after it, its files (`unstage`).
+type Staged = (Option<(super::input::Holding, Io)>, Option<Io>);
+
+thread_local! {
+    /// See [`Staged`].
+    static STAGE: RefCell<Staged> = const { RefCell::new((None, None)) };
+}
+
+/// Give the next run of the MPI engine on this process its share of the scene and its files
+/// (the command line's way: `run::simulate_from` makes the engine).
+pub fn stage(holding: super::input::Holding, io: Io) {
+    STAGE.with(|s| s.borrow_mut().0 = Some((holding, io)));
+}
+
+pub(super) fn take_stage() -> Option<(super::input::Holding, Io)> {
+    STAGE.with(|s| s.borrow_mut().0.take())
+}
+
+pub(super) fn stage_io(io: Io) {
+    STAGE.with(|s| s.borrow_mut().1 = Some(io));
+}
+
+/// The files of the last run, to commit (or drop, which removes them).
+pub fn unstage() -> Option<Io> {
+    STAGE.with(|s| s.borrow_mut().1.take())
 }
 
 /// Initialise MPI for this process (once; later calls do nothing) for a team of `threads`
@@ -113,82 +151,4 @@ pub fn agree(result: Result<()>) -> Result<()> {
             msg: String::from_utf8_lossy(&buf[4..]).into_owned(),
         })
     })?
-}
-
-/// Rank 0's scene (and the checkpoint it resumes, if any) on every rank: rank 0 reads it with
-/// `load`; a failure there is every rank's failure, with the same message and exit code.
-pub fn share_scene(
-    load: impl FnOnce() -> Result<(Scene, Option<Resume>)>,
-) -> Result<(Scene, Option<Resume>)> {
-    let rank = with_comm(|c| c.rank)?;
-    let mut loaded = None;
-    let read = if rank == 0 {
-        load()
-            .and_then(|(s, resume)| match resume {
-                // Refused here, on rank 0 before the others learn the scene, so that every
-                // rank fails alike.
-                Some(r) if r.skin > 0.0 => Err(Error::Usage(
-                    "--engine mpi: this checkpoint was written by a run with a Verlet skin, \
-                     which the MPI engine does not keep; continue it with --engine pinned or \
-                     rayon"
-                        .into(),
-                )),
-                resume => Ok((s, resume)),
-            })
-            .map(|s| loaded = Some(s))
-    } else {
-        Ok(())
-    };
-    agree(read)?;
-    with_comm(|c| {
-        let mut buf = Vec::new();
-        if let Some((s, resume)) = &loaded {
-            let mut p = Pack::default();
-            p.u64(s.n() as u64);
-            p.f64(s.l);
-            p.f64(s.r);
-            p.u64(s.steps);
-            for i in 0..s.n() {
-                p.f64(s.x[i]);
-                p.f64(s.y[i]);
-                p.f64(s.vx[i]);
-                p.f64(s.vy[i]);
-            }
-            if let Some(r) = resume {
-                p.u64(r.step);
-                p.f64(r.tolerance);
-                p.u32(u32::from(r.precision == crate::real::Precision::F32));
-                for &id in &r.order {
-                    p.u32(id);
-                }
-            }
-            buf = p.0;
-        }
-        c.broadcast(&mut buf);
-        if let Some(s) = loaded {
-            return s;
-        }
-        let mut u = Unpack::new(&buf);
-        let n = u.u64() as usize;
-        let (l, r, steps) = (u.f64(), u.f64(), u.u64());
-        let mut s = Scene::new(l, r, steps);
-        for _ in 0..n {
-            let (x, y, vx, vy) = (u.f64(), u.f64(), u.f64(), u.f64());
-            s.push(x, y, vx, vy);
-        }
-        let resume = (!u.done()).then(|| Resume {
-            step: u.u64(),
-            tolerance: u.f64(),
-            precision: if u.u32() == 1 {
-                crate::real::Precision::F32
-            } else {
-                crate::real::Precision::F64
-            },
-            order: (0..n).map(|_| u.u32()).collect(),
-            // Rank 0 refused a checkpoint with a skin (see `MpiEngine::new`).
-            skin: 0.0,
-            home: Vec::new(),
-        });
-        (s, resume)
-    })
 }
