@@ -5,13 +5,14 @@ run, medians of repeated interleaved runs.
 Configurations on the 100 000-disc corner rushes (densities 0.91 and 0.71, 100 steps): pinned
 at T = 2 (one process), and `--engine mpi` at P x T = 1x2, 2x1 and 2x2 (ranks x threads per
 rank). Each rank gets its own cores when P x T fits the machine (`--map-by slot:PE=T
---bind-to core`), else runs unbound and oversubscribed. Wall time is the simulation alone, as
-rank 0 reports it. After timing, every configuration runs once more with `--out`: the table
-gives a digest of each final state, and the bench exits non-zero unless all of them equal the
-pinned engine's (the MPI engine's promise is the same bytes at any P and T).
+--bind-to core`), else runs unbound and oversubscribed. Every run reads the scene from a file
+and writes its final state (`--out`); the table gives two times: the simulation alone, as rank
+0 reports it, and the whole process (`mpirun` and all, from start to exit: reading, the run,
+writing), with a digest of each final state; the bench exits non-zero unless all of them equal
+the pinned engine's (the MPI engine's promise is the same bytes at any P and T).
 
-The MPI engine's target on a 2-core machine: 2 ranks x 1 thread at most 1.3x the pinned engine at
-2 threads on both scenes.
+The MPI engine's target on a 2-core machine: the whole process of 2 ranks x 1 thread at most
+1.3x the pinned engine's at 2 threads on both scenes.
 
 Usage: experiments/bench_mpi.py [--reps 5] [--out notes/results/bench-mpi.md]
 """
@@ -35,20 +36,17 @@ def command(path, cfg, extra=()):
     return ["mpirun", "-n", str(ranks)] + bind + run + ["--engine", "mpi"]
 
 
-def timed(path, cfg):
-    p = subprocess.run(command(path, cfg), capture_output=True, text=True, env=ENV)
+def timed(path, cfg, out):
+    """(simulation s, whole process s, digest of the final state) of one run."""
+    cmd = command(path, cfg, ["--out", out])
+    t0 = time.monotonic()
+    p = subprocess.run(cmd, capture_output=True, text=True, env=ENV)
+    whole = time.monotonic() - t0
     if p.returncode != 0:
-        sys.exit(f"bench-mpi: {' '.join(command(path, cfg))} failed:\n{p.stderr}")
-    return float(re.search(r"wall time ([0-9.]+) s", p.stdout).group(1))
-
-
-def digest(path, cfg, tmp):
-    out = os.path.join(tmp, f"final-{cfg[0]}x{cfg[1]}.txt")
-    p = subprocess.run(command(path, cfg, ["--out", out, "-q"]), capture_output=True, text=True, env=ENV)
-    if p.returncode != 0:
-        sys.exit(f"bench-mpi: final-state run failed:\n{p.stderr}")
+        sys.exit(f"bench-mpi: {' '.join(cmd)} failed:\n{p.stderr}")
     with open(out, "rb") as f:
-        return hashlib.sha256(f.read()).hexdigest()[:12]
+        dig = hashlib.sha256(f.read()).hexdigest()[:12]
+    return float(re.search(r"wall time ([0-9.]+) s", p.stdout).group(1)), whole, dig
 
 
 def label(cfg):
@@ -67,24 +65,27 @@ def main():
     commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     lines = [f"machine: {cpu_model()}, {os.cpu_count()} CPUs; {version}; commit {commit}; "
              f"{time.strftime('%Y-%m-%d %H:%M')}; median of {a.reps} interleaved runs after a warm-up", "",
-             "| scene | configuration | median s | min s | max s | x pinned T=2 | final state |",
-             "|---|---|---|---|---|---|---|"]
+             "| scene | configuration | simulation, median s | x pinned T=2 | whole process, median s | min s | max s | x pinned T=2 | final state |",
+             "|---|---|---|---|---|---|---|---|---|"]
     failures = []
     for preset in a.presets.split(","):
         path = os.path.join(tmp, preset + ".in")
         subprocess.run([BIN, "gen", "--preset", preset, "--out", path], check=True)
-        walls = {c: [] for c in configs}
+        runs = {c: [] for c in configs}
         for rep in range(a.reps + 1):
-            for c in configs:
-                w = timed(path, c)
+            order = configs if rep % 2 == 0 else configs[::-1]
+            for c in order:
+                r = timed(path, c, os.path.join(tmp, f"final-{c[0]}x{c[1]}.txt"))
                 if rep > 0:
-                    walls[c].append(w)
-        digests = {c: digest(path, c, tmp) for c in configs}
-        base = statistics.median(walls[(0, 2)])
+                    runs[c].append(r)
+        digests = {c: {r[2] for r in runs[c]} for c in configs}
+        med = lambda c, k: statistics.median(r[k] for r in runs[c])
         for c in configs:
-            m = statistics.median(walls[c])
-            lines.append(f"| {preset} | {label(c)} | {m:.3f} | {min(walls[c]):.3f} | {max(walls[c]):.3f} | "
-                         f"{m / base:.2f} | {digests[c]} |")
+            whole = [r[1] for r in runs[c]]
+            lines.append(f"| {preset} | {label(c)} | {med(c, 0):.3f} | {med(c, 0) / med((0, 2), 0):.2f} | "
+                         f"{med(c, 1):.3f} | {min(whole):.3f} | {max(whole):.3f} | "
+                         f"{med(c, 1) / med((0, 2), 1):.2f} | {', '.join(sorted(digests[c]))} |")
+        digests = {c: ",".join(sorted(d)) for c, d in digests.items()}
         if len(set(digests.values())) != 1:
             failures.append(f"{preset}: the MPI engine's final state differs from the pinned engine's")
     text = "\n".join(lines) + "\n"

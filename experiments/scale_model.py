@@ -8,7 +8,12 @@ scale").
 
 Measured inputs (the command line says where each comes from):
   --bytes-disc    bytes a process holds per disc, one pinned process (make bench-mpi-memory)
-  --bytes-rank    bytes per disc of the whole scene that each rank holds today (same bench)
+  --bytes-rank    bytes per disc of the whole scene that each rank held before the distributed
+                  input and output (every rank held the scene; the bench at 897fa41)
+  --bytes-held    bytes a rank of the distributed engine holds per disc of its strip, its
+                  messages and output blocks included (the bench at P = 4: peak RSS less
+                  --rank-mb, over N / 4)
+  --rank-mb       what a rank holds whatever its discs: the program and the MPI library (MB)
   --line-bytes    bytes of one line of the course's text format (file size / discs)
   --parse-mbs     read rate of a scene file per core, MB/s (the bench's P = 1 read, a process
                   whose bulk reader uses every core of this machine, over its cores)
@@ -37,7 +42,7 @@ def memory(n, p, a):
     # A rank's strip is dim / p cell rows; its halo is one cell row on each side.
     cell_rows = dim / p
     halo = min(1.0, 2.0 / cell_rows) if p > 1 else 0.0
-    after = a.bytes_disc * n / p * (1 + halo)
+    after = a.bytes_held * n / p * (1 + halo) + a.rank_mb * 1e6
     return today, after, rows
 
 
@@ -76,6 +81,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--bytes-disc", type=float, required=True)
     ap.add_argument("--bytes-rank", type=float, required=True)
+    ap.add_argument("--bytes-held", type=float, required=True)
+    ap.add_argument("--rank-mb", type=float, required=True)
     ap.add_argument("--line-bytes", type=float, required=True)
     ap.add_argument("--parse-mbs", type=float, required=True)
     ap.add_argument("--format-mbs", type=float, required=True)
@@ -89,7 +96,8 @@ def main():
     cm = types.SimpleNamespace(**DENSE)
     gb = 1e9
     print(f"inputs: {a.bytes_disc:.0f} B per disc in one process, {a.bytes_rank:.0f} B per disc of the "
-          f"whole scene on every rank today, {a.line_bytes:.1f} B a line, read {a.parse_mbs:.0f} MB/s and "
+          f"whole scene on every rank before (\"today\" below), {a.bytes_held:.0f} B per disc a "
+          f"distributed rank holds plus {a.rank_mb:.0f} MB a rank, {a.line_bytes:.1f} B a line, read {a.parse_mbs:.0f} MB/s and "
           f"write {a.format_mbs:.0f} MB/s per process; assumed: {a.node_gbs:g} GB/s per node to the file "
           f"system, {a.fs_gbs:g} GB/s aggregate, {a.net_gbs:g} GB/s network per node, {a.ranks_node} ranks "
           f"per node, {a.node_gb:g} GB per node")
@@ -142,7 +150,7 @@ def main():
     cluster = a.nodes * a.node_gb * gb
     one_rank = a.node_gb * gb / a.bytes_rank
     all_ranks = a.node_gb * gb / (a.bytes_rank * a.ranks_node)
-    distributed = cluster / (a.bytes_disc * 1.05)
+    distributed = (cluster - a.nodes * a.ranks_node * a.rank_mb * 1e6) / (a.bytes_held * 1.05)
     print(f"**The largest scene on {a.nodes} nodes of {a.node_gb:g} GB:** today "
           f"{one_rank:.2e} discs with one rank per node (threads inside it), {all_ranks:.2e} with "
           f"{a.ranks_node} ranks per node; distributed {distributed:.2e} discs (a 5% halo and "

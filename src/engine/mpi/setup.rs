@@ -61,6 +61,7 @@ pub fn init(timed: bool, threads: usize) -> Result<(usize, usize)> {
         let mut job = job.borrow_mut();
         if job.is_none() {
             quiet_waits_if_crowded(threads);
+            shared_memory_if_one_node();
             let (universe, _level) = mpi::initialize_with_threading(mpi::Threading::Funneled)
                 .ok_or_else(|| Error::Usage("MPI could not be initialised".into()))?;
             let comm = Comm::new(universe.world(), timed);
@@ -105,6 +106,24 @@ pub(super) fn quiet_waits_if_crowded(threads: usize) {
     if crowded(local, threads) && std::env::var_os("OMPI_MCA_mpi_yield_when_idle").is_none() {
         // SAFETY: called once, before MPI starts and before this process spawns any thread.
         unsafe { std::env::set_var("OMPI_MCA_mpi_yield_when_idle", "1") };
+    }
+}
+
+/// A job whose ranks all share this node (`mpirun` reports the ranks in the job and on the
+/// node before MPI starts) talks through shared memory alone, which Open MPI's `ob1` layer
+/// does with its `vader` transport; without a choice, Open MPI first tries UCX, which is for
+/// networks: that try took 230 ms of each rank's `MPI_Init` on the AMD EPYC 2-vCPU guest, 25 ms
+/// without it (2026-12-20), as much as a 100 000-disc scene's whole run at density 0.7. The
+/// user's choice (`--mca pml ...`, `OMPI_MCA_pml`) stands.
+fn shared_memory_if_one_node() {
+    let count = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<usize>().ok());
+    let one_node = matches!(
+        (count("OMPI_COMM_WORLD_SIZE"), count("OMPI_COMM_WORLD_LOCAL_SIZE")),
+        (Some(all), Some(here)) if all == here
+    );
+    if one_node && std::env::var_os("OMPI_MCA_pml").is_none() {
+        // SAFETY: called once, before MPI starts and before this process spawns any thread.
+        unsafe { std::env::set_var("OMPI_MCA_pml", "ob1") };
     }
 }
 
