@@ -146,17 +146,7 @@ pub fn range_discs(body: Body<'_>, n: usize, a: usize, b: usize) -> Option<(Vec<
         || (Vec::new(), Marks::default()),
         |(buf, marks): &mut (Vec<u8>, Marks), k| {
             let (a, b) = ((a + k * BLOCK).min(b), (a + (k + 1) * BLOCK).min(b));
-            let w0 = a.saturating_sub(1);
-            let w1 = (b + MAX_LINE + 2).min(len);
-            let win = match &body {
-                Body::Mem(all) => &all[w0..w1],
-                Body::File { file, at, .. } => {
-                    use std::os::unix::fs::FileExt as _;
-                    buf.resize(w1 - w0, 0);
-                    file.read_exact_at(buf, at + w0 as u64).ok()?;
-                    &buf[..]
-                }
-            };
+            let (w0, win) = window(&body, buf, a, b)?;
             // About 80 bytes a line in the course's files.
             let mut sink = Listed {
                 n,
@@ -214,6 +204,28 @@ impl Columns {
     }
 }
 
+/// The window of a block whose lines are those starting in `a..b` of `body`: from the byte
+/// before (to tell whether a line starts at `a`) to room for the last line to end, with where
+/// it starts; read into `buf` from a file (None if the file is now shorter).
+fn window<'w>(
+    body: &'w Body<'_>,
+    buf: &'w mut Vec<u8>,
+    a: usize,
+    b: usize,
+) -> Option<(usize, &'w [u8])> {
+    let w0 = a.saturating_sub(1);
+    let w1 = (b + MAX_LINE + 2).min(body.len());
+    match body {
+        Body::Mem(all) => Some((w0, &all[w0..w1])),
+        Body::File { file, at, .. } => {
+            use std::os::unix::fs::FileExt as _;
+            buf.resize(w1 - w0, 0);
+            file.read_exact_at(buf, at + w0 as u64).ok()?;
+            Some((w0, &buf[..]))
+        }
+    }
+}
+
 /// [`discs`] in blocks of `block` bytes (small ones in tests, to put block edges everywhere).
 fn discs_in_blocks(body: Body<'_>, n: usize, block: usize) -> Option<[Vec<f64>; 4]> {
     let len = body.len();
@@ -235,19 +247,7 @@ fn discs_in_blocks(body: Body<'_>, n: usize, block: usize) -> Option<[Vec<f64>; 
         || (Vec::new(), Marks::default()),
         |(buf, marks): &mut (Vec<u8>, Marks), k| {
             let (a, b) = (k * block, ((k + 1) * block).min(len));
-            // The block's lines are those starting in a..b; the window adds the byte before (to
-            // tell whether a line starts at a) and room for the last line to end.
-            let w0 = a.saturating_sub(1);
-            let w1 = (b + MAX_LINE + 2).min(len);
-            let win = match &body {
-                Body::Mem(all) => &all[w0..w1],
-                Body::File { file, at, .. } => {
-                    use std::os::unix::fs::FileExt as _;
-                    buf.resize(w1 - w0, 0);
-                    file.read_exact_at(buf, at + w0 as u64).ok()?;
-                    &buf[..]
-                }
-            };
+            let (w0, win) = window(&body, buf, a, b)?;
             block_lines(win, w0, a, b, len, &mut &cols, marks)
         },
     );

@@ -328,5 +328,28 @@ mod tests {
         same(&text);
         same(&text.replace("\n17 ", "\n18 "));
         same(&text.replace("\n200 ", "\n\n200 "));
+        // Arbitrary damage: a byte changed, dropped or doubled anywhere in the body, into
+        // something a scene may hold or not (digits, signs, spaces, newlines, a NUL, non-ASCII).
+        let bytes = text.as_bytes();
+        let body = text.find("\n299 ").unwrap();
+        let mut k = 7u64;
+        for _ in 0..150 {
+            k = k
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let at = body + (k >> 33) as usize % (bytes.len() - body);
+            let pool = b"0123456789 -.\n\r\te+x\0\xc3";
+            let with = pool[(k >> 20) as usize % pool.len()];
+            let mut t = bytes.to_vec();
+            match (k >> 8) % 3 {
+                0 => t[at] = with,
+                1 => drop(t.remove(at)),
+                _ => t.insert(at, with),
+            }
+            // The serial reader takes bytes, not text: compare on what both can be given.
+            if let Ok(t) = String::from_utf8(t) {
+                same(&t);
+            }
+        }
     }
 }
