@@ -153,7 +153,7 @@ pub struct Parsed {
 
 /// Parse the lines from byte `a` to `b` of the body, the first of them numbered `first_no`,
 /// after `before` [`Share`]s of the ranges in front of it: line by line, with the serial
-/// reader's checks ([`body_line`]), stopping at the first line it refuses.
+/// reader's checks (`read::body_line`), stopping at the first line it refuses.
 pub fn parse(path: &Path, h: &Head, a: u64, b: u64, first_no: usize, before: Share) -> Parsed {
     let mut out = Parsed {
         discs: Vec::new(),

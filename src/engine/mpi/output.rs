@@ -1,6 +1,6 @@
 //! Output without a gather: the final state, the trace (text, NPY, extended XYZ) and the
 //! checkpoints are written by every rank at once into one file. For a state, each disc goes to
-//! the rank owning its block of ids ([`super::input::block`]), which formats the block; the
+//! the rank owning its block of ids ([`super::input::Blocks`]), which formats the block; the
 //! blocks' byte offsets are an exclusive prefix sum of their lengths, and each rank writes its
 //! block at its offset ([`SharedFile`]). A checkpoint keeps the engine's order, which is the
 //! strips' order, so each rank formats its own discs where they are. Rank 0 renames a file
