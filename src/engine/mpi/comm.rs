@@ -145,18 +145,10 @@ impl Comm {
             .collect()
     }
 
-    /// Send `send[at[q]..at[q + 1]]` to every rank `q` (`at` has `size + 1` offsets) and
-    /// return what every rank sent here, in one buffer, with its offsets likewise: the
-    /// all-to-all of the input's routing and the output's, where a copy of a part would cost
-    /// as much as the part (a tenth of a rank's memory on 10^7 discs).
-    pub fn all_to_all_flat(&mut self, send: &mut Vec<u8>, at: &[usize]) -> (Vec<u8>, Vec<usize>) {
-        let mut recv = Vec::new();
-        let rat = self.all_to_all_into(send, at, &mut recv);
-        (recv, rat)
-    }
-
-    /// [`Comm::all_to_all_flat`] into `recv` (whose room is reused: a trace routes every step),
-    /// returning the offsets of what each rank sent.
+    /// Send `send[at[q]..at[q + 1]]` to every rank `q` (`at` has `size + 1` offsets) and receive
+    /// what every rank sent here into `recv`, in rank order (its room reused: a trace routes
+    /// every step), returning the offsets of each rank's part: the routing of the input and
+    /// of the output, where a copy of a part would cost as much as the part.
     pub fn all_to_all_into(
         &mut self,
         send: &mut Vec<u8>,

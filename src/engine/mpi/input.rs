@@ -150,39 +150,74 @@ impl Blocks {
     }
 }
 
+/// Records a rank sends in one round of an all-to-all of `size`-byte records among `p` ranks:
+/// at most 2^18 (a few megabytes), and few enough that what one rank receives in a round,
+/// from all `p`, stays within MPI's `int` counts (2^31 - 1 bytes).
+pub fn round_len(size: usize, p: usize) -> usize {
+    (i32::MAX as usize / (size.max(1) * p.max(1))).clamp(1, 1 << 18)
+}
+
 /// Send every record of `items` (of `size` bytes each, written by `put`) to the rank `to`
-/// names, in one all-to-all; returns what every rank sent here, in rank order and, from each
-/// rank, in its order. `items` is consumed before the exchange, so a rank holds its records
-/// twice at most (packed to send, and received).
+/// names, and return what every rank sent here (in rounds of [`round_len`] records a rank, so
+/// the messages stay small and within MPI's counts whatever the scene; every caller sorts what
+/// it gets, so its order is the rounds', in rank order within each).
 pub fn route<T>(
     comm: &mut Comm,
     items: Vec<T>,
     size: usize,
     to: impl Fn(&T) -> usize,
     put: impl Fn(&T, &mut Vec<u8>),
-) -> (Vec<u8>, Vec<usize>) {
+) -> Vec<u8> {
     let p = comm.size;
+    let round = round_len(size, p);
     let dest: Vec<u32> = items.iter().map(|t| to(t) as u32).collect();
-    let mut at = vec![0usize; p + 1];
+    // What each rank will receive in all, so that it is received into room made once.
+    let mut counts = vec![0u8; 8 * p];
     for &q in &dest {
-        at[q as usize + 1] += size;
+        let c = &mut counts[8 * q as usize..8 * q as usize + 8];
+        let v = u64::from_le_bytes((&*c).try_into().expect("8 bytes")) + 1;
+        c.copy_from_slice(&v.to_le_bytes());
     }
-    for q in 0..p {
-        at[q + 1] += at[q];
-    }
-    let mut send = vec![0u8; at[p]];
-    let mut fill = at.clone();
+    let eights: Vec<usize> = (0..=p).map(|q| 8 * q).collect();
+    let mut incoming = Vec::new();
+    comm.all_to_all_into(&mut counts, &eights, &mut incoming);
+    let total: u64 = incoming
+        .chunks_exact(8)
+        .map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes")))
+        .sum();
+    let rounds = comm
+        .all_gather_u64(&[items.len().div_ceil(round) as u64])
+        .iter()
+        .map(|v| v[0])
+        .max()
+        .unwrap_or(0);
+    let mut got = Vec::with_capacity(total as usize * size);
+    let (mut send, mut recv) = (Vec::new(), Vec::new());
     let mut rec = Vec::with_capacity(size);
-    for (t, &q) in items.into_iter().zip(&dest) {
-        rec.clear();
-        put(&t, &mut rec);
-        debug_assert_eq!(rec.len(), size);
-        let q = q as usize;
-        send[fill[q]..fill[q] + size].copy_from_slice(&rec);
-        fill[q] += size;
+    for k in 0..rounds as usize {
+        let part = (k * round).min(items.len())..((k + 1) * round).min(items.len());
+        let mut at = vec![0usize; p + 1];
+        for &q in &dest[part.clone()] {
+            at[q as usize + 1] += size;
+        }
+        for q in 0..p {
+            at[q + 1] += at[q];
+        }
+        send.clear();
+        send.resize(at[p], 0);
+        let mut fill = at.clone();
+        for (t, &q) in items[part.clone()].iter().zip(&dest[part]) {
+            rec.clear();
+            put(t, &mut rec);
+            debug_assert_eq!(rec.len(), size);
+            let q = q as usize;
+            send[fill[q]..fill[q] + size].copy_from_slice(&rec);
+            fill[q] += size;
+        }
+        comm.all_to_all_into(&mut send, &at, &mut recv);
+        got.extend_from_slice(&recv);
     }
-    drop(dest);
-    comm.all_to_all_flat(&mut send, &at)
+    got
 }
 
 /// Bytes of a disc in the routing messages: id, then x, y, vx, vy.
@@ -315,7 +350,7 @@ pub fn read_file(comm: &mut Comm, path: &Path) -> Result<Option<Holding>> {
         .map(|&(id, no, _)| (id, no as u64))
         .collect();
     let blocks = Blocks::new(h.n, p);
-    let (bytes, _) = route(
+    let bytes = route(
         comm,
         lines,
         12,
@@ -441,7 +476,7 @@ fn repeats(comm: &mut Comm, discs: &[Disc], n: usize) -> bool {
     let (me, p) = (comm.rank, comm.size);
     let ids: Vec<u32> = discs.iter().map(|d| d.0).collect();
     let blocks = Blocks::new(n, p);
-    let (bytes, _) = route(
+    let bytes = route(
         comm,
         ids,
         4,

@@ -256,7 +256,7 @@ fn run_in<R: Real>(
     // Each disc to its strip's owner, by the cell of its position in the engine's type.
     let per_row = setup.lay.group() * setup.lay.sdx;
     let discs = holding.discs;
-    let (bytes, _) = {
+    let bytes = {
         let lay = &setup.lay;
         input::route(
             comm,

@@ -8,7 +8,7 @@
 //! error, and the temporary file goes.
 
 use super::Comm;
-use super::input::{Blocks, agreed};
+use super::input::{Blocks, agreed, round_len};
 use crate::error::Result;
 use crate::format::{SharedFile, TraceFormat};
 use crate::scene::Scene;
@@ -67,9 +67,6 @@ pub struct Scratch {
 /// Bytes of a disc on its way to its block: id, then x, y, vx, vy.
 const RECORD: usize = 36;
 
-/// Discs a rank sends in one round of a state's routing (9 MB of records).
-const ROUND: usize = 1 << 18;
-
 /// A state of every rank's `own` discs (`disc(i)` is the i-th: its id and `[x, y, vx, vy]`
 /// in f64) after `step`, of a scene of `n` discs in a box `(l, r)`, written in `format` at
 /// offset `base` of `file`: returns its length in bytes.
@@ -97,17 +94,18 @@ pub fn write_state(
     for col in [&mut s.x, &mut s.y, &mut s.vx, &mut s.vy] {
         col.resize(ids.len(), 0.0);
     }
-    // In rounds of at most ROUND discs a rank, so the messages stay a few megabytes whatever
-    // the scene: every rank takes part in as many rounds as the rank with the most discs.
+    // In rounds (`round_len`), so the messages stay a few megabytes whatever the scene: every
+    // rank takes part in as many rounds as the rank with the most discs.
+    let round = round_len(RECORD, p);
     let rounds = comm
-        .all_gather_u64(&[own.div_ceil(ROUND) as u64])
+        .all_gather_u64(&[own.div_ceil(round) as u64])
         .iter()
         .map(|v| v[0])
         .max()
         .unwrap_or(0);
     let dest = &mut scratch.dest;
-    for round in 0..rounds as usize {
-        let mine = (round * ROUND).min(own)..((round + 1) * ROUND).min(own);
+    for k in 0..rounds as usize {
+        let mine = (k * round).min(own)..((k + 1) * round).min(own);
         dest.clear();
         dest.extend(mine.clone().map(|i| blocks.owner(disc(i).0) as u32));
         let mut at = vec![0usize; p + 1];
