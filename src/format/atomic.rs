@@ -86,12 +86,7 @@ impl AtomicFile {
             .map_err(|e| Error::io(&self.target, e.into_error()))?;
         f.sync_all().map_err(|e| Error::io(&self.target, e))?;
         drop(f);
-        let done = std::fs::rename(&self.tmp, &self.target).map_err(|e| Error::io(&self.target, e));
-        if done.is_err() {
-            let _ = std::fs::remove_file(&self.tmp);
-        }
-        pending().retain(|p| p != &self.tmp);
-        done
+        rename_into_place(&self.tmp, &self.target)
     }
 }
 
@@ -102,6 +97,17 @@ impl Drop for AtomicFile {
             pending().retain(|p| p != &self.tmp);
         }
     }
+}
+
+/// Rename the complete temporary file `tmp` over `target` (removing it if that fails) and
+/// forget it as pending.
+fn rename_into_place(tmp: &Path, target: &Path) -> Result<()> {
+    let done = std::fs::rename(tmp, target).map_err(|e| Error::io(target, e));
+    if done.is_err() {
+        let _ = std::fs::remove_file(tmp);
+    }
+    pending().retain(|p| p != tmp);
+    done
 }
 
 /// Start the disk writing bytes `from..to` of `f`, without waiting for it. A hint only: where
@@ -201,12 +207,7 @@ impl SharedFile {
             return Ok(());
         }
         self.owner = false;
-        let done = std::fs::rename(&self.tmp, &self.target).map_err(|e| Error::io(&self.target, e));
-        if done.is_err() {
-            let _ = std::fs::remove_file(&self.tmp);
-        }
-        pending().retain(|p| p != &self.tmp);
-        done
+        rename_into_place(&self.tmp, &self.target)
     }
 }
 

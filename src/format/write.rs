@@ -29,21 +29,11 @@ fn format_chunk(out: &mut Vec<u8>, c: usize, step: u64, s: &Scene, first_id: usi
 pub fn block_bytes(format: TraceFormat, step: u64, first_id: usize, s: &Scene) -> Vec<u8> {
     let mut out = Vec::new();
     match format {
-        TraceFormat::Text => {
-            super::par::for_each_in_order(
-                s.n().div_ceil(CHUNK),
-                |c| {
-                    let mut part = Vec::with_capacity(64 * CHUNK);
-                    format_chunk(&mut part, c, step, s, first_id);
-                    part
-                },
-                |part| {
-                    out.extend_from_slice(&part);
-                    Ok::<(), std::convert::Infallible>(())
-                },
-            )
-            .unwrap_or_else(|e| match e {});
-        }
+        TraceFormat::Text => stream_block_text(step, first_id, s, |part| {
+            out.extend_from_slice(part);
+            Ok::<(), std::convert::Infallible>(())
+        })
+        .unwrap_or_else(|e| match e {}),
         TraceFormat::Npy => npy_records(&mut out, s),
         TraceFormat::Xyz => xyz_lines(&mut out, first_id, s),
     }
@@ -73,23 +63,9 @@ pub fn stream_block_text<E>(
     step: u64,
     first_id: usize,
     s: &Scene,
-    mut sink: impl FnMut(&[u8]) -> std::result::Result<(), E>,
+    sink: impl FnMut(&[u8]) -> std::result::Result<(), E>,
 ) -> std::result::Result<(), E> {
-    let free = Pieces::new();
-    super::par::for_each_in_order(
-        s.n().div_ceil(CHUNK),
-        |c| {
-            let mut out = free.pop().unwrap_or_else(|| Vec::with_capacity(64 * CHUNK));
-            out.clear();
-            format_chunk(&mut out, c, step, s, first_id);
-            out
-        },
-        |part| {
-            let done = sink(&part);
-            free.push(part);
-            done
-        },
-    )
+    stream_state_in(&Pieces::new(), step, s, first_id, sink)
 }
 
 /// What a trace of `format` writes before a step's discs: an extended-XYZ frame's two lines
@@ -169,18 +145,20 @@ pub fn stream_state<E>(
     s: &Scene,
     sink: impl FnMut(&[u8]) -> std::result::Result<(), E>,
 ) -> std::result::Result<(), E> {
-    stream_state_in(&Pieces::new(), step, s, sink)
+    stream_state_in(&Pieces::new(), step, s, 0, sink)
 }
 
 /// Spare buffers for the pieces of a state: a few of them, warm in the cache, instead of 6 MB
 /// of fresh pages for 100 000 discs (a trace keeps them from step to step).
 type Pieces = crossbeam::queue::SegQueue<Vec<u8>>;
 
-/// [`stream_state`] with its pieces' buffers taken from and given back to `free`.
+/// [`stream_state`] with its pieces' buffers taken from and given back to `free`, the disc at
+/// index `i` of `s` having id `first_id + i`.
 fn stream_state_in<E>(
     free: &Pieces,
     step: u64,
     s: &Scene,
+    first_id: usize,
     mut sink: impl FnMut(&[u8]) -> std::result::Result<(), E>,
 ) -> std::result::Result<(), E> {
     super::par::for_each_in_order(
@@ -188,7 +166,7 @@ fn stream_state_in<E>(
         |c| {
             let mut out = free.pop().unwrap_or_else(|| Vec::with_capacity(64 * CHUNK));
             out.clear();
-            format_chunk(&mut out, c, step, s, 0);
+            format_chunk(&mut out, c, step, s, first_id);
             out
         },
         |part| {
@@ -280,7 +258,7 @@ impl TraceWriter {
                 // Passed on piece by piece as formatted: joining 6 MB a step first cost a copy
                 // of each, and writing after the formatting left the helpers' cores idle.
                 let file = &mut self.file;
-                return stream_state_in(&self.pieces, step, s, |p| file.write_all(p));
+                return stream_state_in(&self.pieces, step, s, 0, |p| file.write_all(p));
             }
             TraceFormat::Npy => npy_records(&mut self.buf, s),
             TraceFormat::Xyz => {

@@ -157,27 +157,90 @@ pub fn round_len(size: usize, p: usize) -> usize {
     (i32::MAX as usize / (size.max(1) * p.max(1))).clamp(1, 1 << 18)
 }
 
+/// The buffers of an all-to-all of fixed-size records in rounds of [`round_len`] records a
+/// rank, so the messages stay a few megabytes and within MPI's counts whatever the scene. Kept
+/// from one routing to the next (a trace routes every step).
+#[derive(Default)]
+pub struct Rounds {
+    dest: Vec<u32>,
+    send: Vec<u8>,
+    recv: Vec<u8>,
+}
+
+impl Rounds {
+    /// Send `count` records of `size` bytes, record `i` (written by `put(i, slot)`) to rank
+    /// `to(i)`, and pass each round's receipt (what every rank sent here, in rank order) to
+    /// `take`. With `keep`, a record for this rank itself skips the messages: `keep(i)` gets
+    /// it. Every rank takes part in as many rounds as the rank with the most records.
+    #[allow(clippy::too_many_arguments)]
+    pub fn run(
+        &mut self,
+        comm: &mut Comm,
+        count: usize,
+        size: usize,
+        to: impl Fn(usize) -> usize,
+        put: impl Fn(usize, &mut [u8]),
+        mut keep: Option<&mut dyn FnMut(usize)>,
+        mut take: impl FnMut(&[u8]),
+    ) {
+        let (p, me) = (comm.size, comm.rank);
+        let round = round_len(size, p);
+        let rounds = comm
+            .all_gather_u64(&[count.div_ceil(round) as u64])
+            .iter()
+            .map(|v| v[0])
+            .max()
+            .unwrap_or(0);
+        for k in 0..rounds as usize {
+            let part = (k * round).min(count)..((k + 1) * round).min(count);
+            self.dest.clear();
+            self.dest.extend(part.clone().map(|i| to(i) as u32));
+            let kept = |q: usize| q == me && keep.is_some();
+            let mut at = vec![0usize; p + 1];
+            for &q in &self.dest {
+                if !kept(q as usize) {
+                    at[q as usize + 1] += size;
+                }
+            }
+            for q in 0..p {
+                at[q + 1] += at[q];
+            }
+            self.send.clear();
+            self.send.resize(at[p], 0);
+            let mut fill = at.clone();
+            for (i, &q) in part.zip(&self.dest) {
+                let q = q as usize;
+                match keep.as_deref_mut() {
+                    Some(keep) if q == me => keep(i),
+                    _ => {
+                        put(i, &mut self.send[fill[q]..fill[q] + size]);
+                        fill[q] += size;
+                    }
+                }
+            }
+            comm.all_to_all_into(&mut self.send, &at, &mut self.recv);
+            take(&self.recv);
+        }
+    }
+}
+
 /// Send every record of `items` (of `size` bytes each, written by `put`) to the rank `to`
-/// names, and return what every rank sent here (in rounds of [`round_len`] records a rank, so
-/// the messages stay small and within MPI's counts whatever the scene; every caller sorts what
-/// it gets, so its order is the rounds', in rank order within each).
+/// names, and return what every rank sent here ([`Rounds`]; every caller sorts what it gets,
+/// so its order is the rounds', in rank order within each).
 pub fn route<T>(
     comm: &mut Comm,
     items: Vec<T>,
     size: usize,
     to: impl Fn(&T) -> usize,
-    put: impl Fn(&T, &mut Vec<u8>),
+    put: impl Fn(&T, &mut [u8]),
 ) -> Vec<u8> {
     let p = comm.size;
-    let round = round_len(size, p);
-    let dest: Vec<u32> = items.iter().map(|t| to(t) as u32).collect();
     // What each rank will receive in all, so that it is received into room made once.
-    let mut counts = vec![0u8; 8 * p];
-    for &q in &dest {
-        let c = &mut counts[8 * q as usize..8 * q as usize + 8];
-        let v = u64::from_le_bytes((&*c).try_into().expect("8 bytes")) + 1;
-        c.copy_from_slice(&v.to_le_bytes());
+    let mut counts = vec![0u64; p];
+    for t in &items {
+        counts[to(t)] += 1;
     }
+    let mut counts: Vec<u8> = counts.iter().flat_map(|c| c.to_le_bytes()).collect();
     let eights: Vec<usize> = (0..=p).map(|q| 8 * q).collect();
     let mut incoming = Vec::new();
     comm.all_to_all_into(&mut counts, &eights, &mut incoming);
@@ -185,64 +248,37 @@ pub fn route<T>(
         .chunks_exact(8)
         .map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes")))
         .sum();
-    let rounds = comm
-        .all_gather_u64(&[items.len().div_ceil(round) as u64])
-        .iter()
-        .map(|v| v[0])
-        .max()
-        .unwrap_or(0);
     let mut got = Vec::with_capacity(total as usize * size);
-    let (mut send, mut recv) = (Vec::new(), Vec::new());
-    let mut rec = Vec::with_capacity(size);
-    for k in 0..rounds as usize {
-        let part = (k * round).min(items.len())..((k + 1) * round).min(items.len());
-        let mut at = vec![0usize; p + 1];
-        for &q in &dest[part.clone()] {
-            at[q as usize + 1] += size;
-        }
-        for q in 0..p {
-            at[q + 1] += at[q];
-        }
-        send.clear();
-        send.resize(at[p], 0);
-        let mut fill = at.clone();
-        for (t, &q) in items[part.clone()].iter().zip(&dest[part]) {
-            rec.clear();
-            put(t, &mut rec);
-            debug_assert_eq!(rec.len(), size);
-            let q = q as usize;
-            send[fill[q]..fill[q] + size].copy_from_slice(&rec);
-            fill[q] += size;
-        }
-        comm.all_to_all_into(&mut send, &at, &mut recv);
-        got.extend_from_slice(&recv);
-    }
+    Rounds::default().run(
+        comm,
+        items.len(),
+        size,
+        |i| to(&items[i]),
+        |i, slot| put(&items[i], slot),
+        None,
+        |bytes| got.extend_from_slice(bytes),
+    );
     got
 }
 
 /// Bytes of a disc in the routing messages: id, then x, y, vx, vy.
 pub const DISC: usize = 36;
 
-/// Put a disc's routing record.
-pub fn put_disc((id, v): &Disc, out: &mut Vec<u8>) {
-    out.extend_from_slice(&id.to_le_bytes());
-    for x in v {
-        out.extend_from_slice(&x.to_le_bytes());
+/// Write a disc's routing record into its slot of [`DISC`] bytes.
+pub fn put_disc((id, v): &Disc, slot: &mut [u8]) {
+    slot[..4].copy_from_slice(&id.to_le_bytes());
+    for (k, x) in v.iter().enumerate() {
+        slot[4 + 8 * k..12 + 8 * k].copy_from_slice(&x.to_le_bytes());
     }
 }
 
-/// The discs of a routing message.
-pub fn discs_of(bytes: &[u8]) -> Vec<Disc> {
-    bytes
-        .chunks_exact(DISC)
-        .map(|c| {
-            let f = |k: usize| f64::from_le_bytes(c[4 + 8 * k..12 + 8 * k].try_into().expect("8"));
-            (
-                u32::from_le_bytes(c[..4].try_into().expect("4 bytes")),
-                [f(0), f(1), f(2), f(3)],
-            )
-        })
-        .collect()
+/// The disc of a routing record.
+pub fn disc_of(c: &[u8]) -> Disc {
+    let f = |k: usize| f64::from_le_bytes(c[4 + 8 * k..12 + 8 * k].try_into().expect("8 bytes"));
+    (
+        u32::from_le_bytes(c[..4].try_into().expect("4 bytes")),
+        [f(0), f(1), f(2), f(3)],
+    )
 }
 
 /// Read the scene file at `path` on every rank at once (see the module documentation), or
@@ -355,9 +391,9 @@ pub fn read_file(comm: &mut Comm, path: &Path) -> Result<Option<Holding>> {
         lines,
         12,
         |&(id, _)| blocks.owner(id),
-        |&(id, no), out| {
-            out.extend_from_slice(&id.to_le_bytes());
-            out.extend_from_slice(&no.to_le_bytes());
+        |&(id, no), slot| {
+            slot[..4].copy_from_slice(&id.to_le_bytes());
+            slot[4..].copy_from_slice(&no.to_le_bytes());
         },
     );
     let mut mine: Vec<(u32, usize)> = bytes
@@ -455,15 +491,15 @@ pub fn read_whole(
 /// Every rank's discs of `h`, by id, in the columns of `scene` on rank 0 (which must have
 /// none yet): for the observers that need the whole state there.
 pub fn gather_scene(comm: &mut Comm, h: &Holding, scene: &mut Scene) {
-    let mut mine = Vec::with_capacity(DISC * h.discs.len());
-    for d in &h.discs {
-        put_disc(d, &mut mine);
+    let mut mine = vec![0u8; DISC * h.discs.len()];
+    for (d, slot) in h.discs.iter().zip(mine.chunks_exact_mut(DISC)) {
+        put_disc(d, slot);
     }
     if let Some(all) = comm.gather(&mine) {
         let n = h.n;
         (scene.x, scene.y, scene.vx, scene.vy) =
             (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-        for (id, [x, y, vx, vy]) in all.iter().flat_map(|b| discs_of(b)) {
+        for (id, [x, y, vx, vy]) in all.iter().flat_map(|b| b.chunks_exact(DISC)).map(disc_of) {
             let i = id as usize;
             (scene.x[i], scene.y[i], scene.vx[i], scene.vy[i]) = (x, y, vx, vy);
         }
@@ -481,7 +517,7 @@ fn repeats(comm: &mut Comm, discs: &[Disc], n: usize) -> bool {
         ids,
         4,
         |&id| blocks.owner(id),
-        |id, out| out.extend_from_slice(&id.to_le_bytes()),
+        |id, slot| slot.copy_from_slice(&id.to_le_bytes()),
     );
     let mine = blocks.ids(me);
     let mut seen = vec![false; mine.len()];

@@ -274,11 +274,10 @@ fn run_in<R: Real>(
         }
         rank
     });
-    let rec = |k: usize| &bytes[k * input::DISC..(k + 1) * input::DISC];
-    let id_of = |k: usize| u32::from_le_bytes(rec(k)[..4].try_into().expect("4 bytes"));
+    let rec = |k: usize| input::disc_of(&bytes[k * input::DISC..(k + 1) * input::DISC]);
     let mut order: Vec<(u32, u32)> = (0..bytes.len() / input::DISC)
         .map(|k| {
-            let id = id_of(k);
+            let id = rec(k).0;
             let key = start_rank.as_ref().map_or(id, |r| r[id as usize]);
             (key, k as u32)
         })
@@ -290,14 +289,13 @@ fn run_in<R: Real>(
     {
         let set = world.set(0);
         for (i, &(_, k)) in order.iter().enumerate() {
-            let c = rec(k as usize);
-            let f = |j: usize| f64::from_le_bytes(c[4 + 8 * j..12 + 8 * j].try_into().expect("8"));
+            let (id, [x, y, vx, vy]) = rec(k as usize);
             // SAFETY: no worker runs yet; this thread alone touches the world.
             unsafe {
-                set.x.set(i, R::from_f64(f(0)));
-                set.y.set(i, R::from_f64(f(1)));
-                set.v.set(i, [R::from_f64(f(2)), R::from_f64(f(3))]);
-                set.id.set(i, id_of(k as usize));
+                set.x.set(i, R::from_f64(x));
+                set.y.set(i, R::from_f64(y));
+                set.v.set(i, [R::from_f64(vx), R::from_f64(vy)]);
+                set.id.set(i, id);
             }
         }
     }

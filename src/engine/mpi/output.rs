@@ -8,8 +8,9 @@
 //! error, and the temporary file goes.
 
 use super::Comm;
-use super::input::{Blocks, agreed, round_len};
+use super::input::{Blocks, DISC, Rounds, agreed, disc_of, put_disc};
 use crate::error::Result;
+use crate::format::split::Disc;
 use crate::format::{SharedFile, TraceFormat};
 use crate::scene::Scene;
 use std::path::{Path, PathBuf};
@@ -36,12 +37,18 @@ pub fn open_shared(comm: &mut Comm, target: &Path) -> Result<SharedFile> {
 /// Write `bytes` at this rank's place after `base` (the ranks' pieces follow one another in
 /// rank order), then make sure every rank wrote: returns the length of all the pieces.
 pub fn write_pieces(comm: &mut Comm, file: &SharedFile, base: u64, bytes: &[u8]) -> Result<u64> {
-    let lens = comm.all_gather_u64(&[bytes.len() as u64]);
-    let before: u64 = lens[..comm.rank].iter().map(|v| v[0]).sum();
-    let total: u64 = lens.iter().map(|v| v[0]).sum();
+    let (before, total) = place_pieces(comm, bytes.len() as u64);
     let wrote = file.write_at(bytes, base + before);
     agreed(comm, wrote)?;
     Ok(total)
+}
+
+/// Where this rank's piece of `len` bytes goes among every rank's pieces, in rank order: the
+/// bytes of the pieces before it (an exclusive prefix sum), and of all of them.
+fn place_pieces(comm: &mut Comm, len: u64) -> (u64, u64) {
+    let lens = comm.all_gather_u64(&[len]);
+    let before = lens[..comm.rank].iter().map(|v| v[0]).sum();
+    (before, lens.iter().map(|v| v[0]).sum())
 }
 
 /// Flush every rank's writes and rename the file into place on rank 0; every rank learns
@@ -58,14 +65,9 @@ pub fn commit_shared(comm: &mut Comm, file: SharedFile) -> Result<()> {
 /// fresh pages cost more than the copies into them).
 #[derive(Default)]
 pub struct Scratch {
-    dest: Vec<u32>,
-    send: Vec<u8>,
-    recv: Vec<u8>,
+    rounds: Rounds,
     block: Option<Scene>,
 }
-
-/// Bytes of a disc on its way to its block: id, then x, y, vx, vy.
-const RECORD: usize = 36;
 
 /// A state of every rank's `own` discs (`disc(i)` is the i-th: its id and `[x, y, vx, vy]`
 /// in f64) after `step`, of a scene of `n` discs in a box `(l, r)`, written in `format` at
@@ -87,65 +89,29 @@ pub fn write_state(
     own: usize,
     disc: impl Fn(usize) -> (u32, [f64; 4]),
 ) -> Result<u64> {
-    let (p, me) = (comm.size, comm.rank);
-    let blocks = Blocks::new(n, p);
-    let ids = blocks.ids(me);
+    let blocks = Blocks::new(n, comm.size);
+    let ids = blocks.ids(comm.rank);
     let s = scratch.block.get_or_insert_with(|| Scene::new(l, r, 0));
     for col in [&mut s.x, &mut s.y, &mut s.vx, &mut s.vy] {
         col.resize(ids.len(), 0.0);
     }
-    // In rounds (`round_len`), so the messages stay a few megabytes whatever the scene: every
-    // rank takes part in as many rounds as the rank with the most discs.
-    let round = round_len(RECORD, p);
-    let rounds = comm
-        .all_gather_u64(&[own.div_ceil(round) as u64])
-        .iter()
-        .map(|v| v[0])
-        .max()
-        .unwrap_or(0);
-    let dest = &mut scratch.dest;
-    for k in 0..rounds as usize {
-        let mine = (k * round).min(own)..((k + 1) * round).min(own);
-        dest.clear();
-        dest.extend(mine.clone().map(|i| blocks.owner(disc(i).0) as u32));
-        let mut at = vec![0usize; p + 1];
-        for &q in dest.iter() {
-            if q as usize != me {
-                at[q as usize + 1] += RECORD;
-            }
-        }
-        for q in 0..p {
-            at[q + 1] += at[q];
-        }
-        let send = &mut scratch.send;
-        send.clear();
-        send.resize(at[p], 0);
-        let mut fill = at.clone();
-        for (i, &q) in mine.zip(dest.iter()) {
-            let (id, v) = disc(i);
-            let q = q as usize;
-            if q == me {
-                // This rank's own block: straight into its columns.
-                let k = id as usize - ids.start;
-                (s.x[k], s.y[k], s.vx[k], s.vy[k]) = (v[0], v[1], v[2], v[3]);
-                continue;
-            }
-            let rec = &mut send[fill[q]..fill[q] + RECORD];
-            rec[..4].copy_from_slice(&id.to_le_bytes());
-            for (k, x) in v.iter().enumerate() {
-                rec[4 + 8 * k..12 + 8 * k].copy_from_slice(&x.to_le_bytes());
-            }
-            fill[q] += RECORD;
-        }
-        comm.all_to_all_into(send, &at, &mut scratch.recv);
-        for c in scratch.recv.chunks_exact(RECORD) {
-            // Every id of the block arrives once: each disc is on one rank, which sends it
-            // once to the owner of its block.
-            let k = u32::from_le_bytes(c[..4].try_into().expect("4 bytes")) as usize - ids.start;
-            let f = |j: usize| f64::from_le_bytes(c[4 + 8 * j..12 + 8 * j].try_into().expect("8"));
-            (s.x[k], s.y[k], s.vx[k], s.vy[k]) = (f(0), f(1), f(2), f(3));
-        }
-    }
+    let s = std::cell::RefCell::new(s);
+    // Every id of the block arrives once: each disc is on one rank, which sends it once to the
+    // owner of its block; this rank's own block goes straight into its columns.
+    let place = |(id, [x, y, vx, vy]): Disc| {
+        let (s, k) = (&mut *s.borrow_mut(), id as usize - ids.start);
+        (s.x[k], s.y[k], s.vx[k], s.vy[k]) = (x, y, vx, vy);
+    };
+    scratch.rounds.run(
+        comm,
+        own,
+        DISC,
+        |i| blocks.owner(disc(i).0),
+        |i, slot| put_disc(&disc(i), slot),
+        Some(&mut |i| place(disc(i))),
+        |bytes| bytes.chunks_exact(DISC).map(disc_of).for_each(place),
+    );
+    let s = s.into_inner();
     if format != TraceFormat::Text {
         let mut bytes = if comm.rank == 0 {
             crate::format::frame_header(format, step, n, l)
@@ -156,8 +122,8 @@ pub fn write_state(
         return write_pieces(comm, file, base, &bytes);
     }
     let len = crate::format::block_text_len(step, ids.start, s);
-    let lens = comm.all_gather_u64(&[len]);
-    let mut offset = base + lens[..comm.rank].iter().map(|v| v[0]).sum::<u64>();
+    let (before, total) = place_pieces(comm, len);
+    let mut offset = base + before;
     let end = offset + len;
     let wrote = crate::format::stream_block_text(step, ids.start, s, |piece| {
         file.write_at(piece, offset)?;
@@ -175,5 +141,5 @@ pub fn write_state(
         }
     });
     agreed(comm, wrote)?;
-    Ok(lens.iter().map(|v| v[0]).sum())
+    Ok(total)
 }

@@ -152,22 +152,5 @@ pub fn library_version() -> String {
 /// or none, and every other rank returns the same error. Call at the points where only rank 0
 /// can have failed (reading the input, writing files).
 pub fn agree(result: Result<()>) -> Result<()> {
-    with_comm(|c| {
-        let mut buf = Vec::new();
-        if c.rank == 0
-            && let Err(e) = &result
-        {
-            buf.extend_from_slice(&e.exit_code().to_le_bytes());
-            buf.extend_from_slice(e.to_string().as_bytes());
-        }
-        c.broadcast(&mut buf);
-        if c.rank == 0 || buf.len() < 4 {
-            return result;
-        }
-        let code = i32::from_le_bytes(buf[..4].try_into().expect("4 bytes"));
-        Err(Error::Rank {
-            code,
-            msg: String::from_utf8_lossy(&buf[4..]).into_owned(),
-        })
-    })?
+    with_comm(|c| super::input::agreed(c, result))?
 }
