@@ -122,12 +122,29 @@ struct Sim<'s> {
     bins: Bins,
     head: Vec<u32>,
     tree: EventTree,
+    /// The step's first events, for the tree's rebuild: times and partners.
     times: Vec<f64>,
+    partners: Vec<u32>,
     sigma2: f64,
     events: EventCounts,
 }
 
 const NIL: u32 = u32::MAX;
+
+/// Ask the memory system for the cache line of `x` ahead of its use: a hint, no effect on
+/// any value.
+#[inline(always)]
+fn prefetch<T>(x: &T) {
+    #[cfg(all(target_arch = "x86_64", not(miri)))]
+    // SAFETY: a prefetch reads nothing into the program and cannot fault; the address comes
+    // from a live reference, and `_mm_prefetch` needs only SSE, which every x86_64 has.
+    unsafe {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        _mm_prefetch::<_MM_HINT_T0>((x as *const T).cast());
+    }
+    #[cfg(not(all(target_arch = "x86_64", not(miri))))]
+    let _ = x;
+}
 
 impl<'s> Sim<'s> {
     fn new(s: &'s mut Scene) -> Self {
@@ -143,6 +160,7 @@ impl<'s> Sim<'s> {
             bins: Bins::default(),
             tree: EventTree::default(),
             times: vec![0.0; n],
+            partners: vec![NIL; n],
             sigma2: 4.0 * s.r * s.r,
             events: EventCounts::default(),
             s,
@@ -219,8 +237,9 @@ impl<'s> Sim<'s> {
         }
         for k in 0..n {
             self.times[k] = self.predict(k, 0.0);
+            self.partners[k] = self.partner_of(k);
         }
-        self.tree.rebuild(&self.times, &self.id);
+        self.tree.rebuild(&self.times, &self.partners, &self.id);
     }
 
     /// Hand the state at the step's end back to the scene, in id order.
@@ -252,39 +271,51 @@ impl<'s> Sim<'s> {
         let (w, m) = (self.grid.cell, self.grid.dim);
         offer(predict::cell(x, vx, cx, w, m), Kind::CellX);
         offer(predict::cell(y, vy, cy, w, m), Kind::CellY);
-        let mut tests = 0;
+        // The first disc of each of the 3 x 3 cells is asked for at once, so the waits for
+        // their lines overlap instead of following one another down the lists.
+        let mut heads = [NIL; 9];
+        let mut found = 0;
         for ny in cy.saturating_sub(1)..=(cy + 1).min(m - 1) {
             for nx in cx.saturating_sub(1)..=(cx + 1).min(m - 1) {
-                let mut j = self.head[ny * m + nx];
-                while j != NIL {
-                    let ju = j as usize;
-                    let dj = &self.d[ju];
-                    if ju != i {
-                        tests += 1;
-                        let dt = now - dj.t;
-                        // A tie with the best so far must still be seen (ids decide it), so the
-                        // horizon is a hair past it.
-                        if let Some(dt) = predict::pair(
-                            dj.x + dj.vx * dt - x,
-                            dj.y + dj.vy * dt - y,
-                            dj.vx - vx,
-                            dj.vy - vy,
-                            self.sigma2,
-                            (best - now) * (1.0 + 1e-12) + 1e-300,
-                        ) {
-                            let te = now + dt;
-                            // Ties to the lower id, whatever the order of the lists.
-                            if te < best
-                                || (te == best
-                                    && kind == Kind::Pair
-                                    && self.id[ju] < self.id[partner as usize])
-                            {
-                                (best, kind, partner) = (te, Kind::Pair, j);
-                            }
+                let h = self.head[ny * m + nx];
+                if h != NIL {
+                    prefetch(&self.d[h as usize]);
+                    heads[found] = h;
+                    found += 1;
+                }
+            }
+        }
+        let mut tests = 0;
+        for &h in &heads[..found] {
+            let mut j = h;
+            while j != NIL {
+                let ju = j as usize;
+                let dj = &self.d[ju];
+                if ju != i {
+                    tests += 1;
+                    let dt = now - dj.t;
+                    // A tie with the best so far must still be seen (ids decide it), so the
+                    // horizon is a hair past it.
+                    if let Some(dt) = predict::pair(
+                        dj.x + dj.vx * dt - x,
+                        dj.y + dj.vy * dt - y,
+                        dj.vx - vx,
+                        dj.vy - vy,
+                        self.sigma2,
+                        (best - now) * (1.0 + 1e-12) + 1e-300,
+                    ) {
+                        let te = now + dt;
+                        // Ties to the lower id, whatever the order of the lists.
+                        if te < best
+                            || (te == best
+                                && kind == Kind::Pair
+                                && self.id[ju] < self.id[partner as usize])
+                        {
+                            (best, kind, partner) = (te, Kind::Pair, j);
                         }
                     }
-                    j = dj.next;
                 }
+                j = dj.next;
             }
         }
         self.events.pair_tests += tests;
@@ -296,18 +327,40 @@ impl<'s> Sim<'s> {
         best
     }
 
+    /// The partner of disc `i`'s pending event, if a collision (NIL if not): the tree's word.
+    #[inline]
+    fn partner_of(&self, i: usize) -> u32 {
+        if self.d[i].kind == Kind::Pair {
+            self.d[i].partner
+        } else {
+            NIL
+        }
+    }
+
     fn repredict(&mut self, i: usize, now: f64) {
         let t = self.predict(i, now);
-        self.tree.set(i, t);
+        self.tree.set(i, t, self.partner_of(i));
     }
 
     /// Run the events of one step (times in [0, 1)), then advance every disc to 1.
     fn step(&mut self, step: u64, imp: &mut Impulses) -> Result<()> {
         let mut still = (0u64, f64::NEG_INFINITY);
         loop {
-            let (i, now) = self.tree.next();
+            let (i, now, partner) = self.tree.next();
             if now >= 1.0 {
                 break;
+            }
+            // Both discs of a collision are at random places in memory: ask for the partner's
+            // line before the disc's own is read, so the two waits overlap.
+            if partner != NIL {
+                prefetch(&self.d[partner as usize]);
+            }
+            // The event after this one is most often the runner-up of the tree: its discs'
+            // lines are asked for now and arrive while this event is handled.
+            let (after, with) = self.tree.runner_up();
+            prefetch(&self.d[after]);
+            if with != NIL {
+                prefetch(&self.d[with as usize]);
             }
             if now > still.1 {
                 still = (0, now);
