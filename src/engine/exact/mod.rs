@@ -8,9 +8,9 @@
 //!   `now` as `x + v (now - t)`.
 //! - **One pending event per disc** (Smallenburg, EPJE 45 (2022) 22): the earliest of its
 //!   wall bounce, its crossing into the next cell of a grid at least a diameter wide, and its
-//!   collisions with the discs of the 3 x 3 cells around it. The events sit in a complete
-//!   binary tree over the discs ([`queue::EventTree`]): O(log N) a change, ties by (time,
-//!   id).
+//!   collisions with the discs of the 3 x 3 cells around it. The events sit in a calendar
+//!   of the step's time ([`calendar::Calendar`]): a small heap for the current bucket,
+//!   unsorted lists for the later ones, O(1) an insertion on average, ties by (time, id).
 //! - **Stale events are dropped by counters.** Each disc counts its velocity changes; a
 //!   predicted collision remembers its partner's count, and a partner that has changed since
 //!   makes the event stale: it is predicted anew when it comes up. A cell crossing changes no
@@ -31,14 +31,14 @@
 //! refuses them and names the first overlapping pair (`collide gen --preset gas-N-ETA` makes
 //! scenes that are).
 
+pub mod calendar;
 pub mod predict;
-pub mod queue;
 
 use super::{Engine, Impulses, RunConfig, RunStats, StepInfo, StepObserver};
 use crate::error::{Error, Result};
 use crate::grid::{Bins, Grid};
 use crate::scene::Scene;
-use queue::EventTree;
+use calendar::Calendar;
 
 /// See the module documentation.
 pub struct ExactEngine {
@@ -121,8 +121,8 @@ struct Sim<'s> {
     grid: Grid,
     bins: Bins,
     head: Vec<u32>,
-    tree: EventTree,
-    /// The step's first events, for the tree's rebuild: times and partners.
+    queue: Calendar,
+    /// The step's first events, for the queue's rebuild: times and partners.
     times: Vec<f64>,
     partners: Vec<u32>,
     sigma2: f64,
@@ -158,7 +158,7 @@ impl<'s> Sim<'s> {
             head: vec![NIL; grid.cells()],
             grid,
             bins: Bins::default(),
-            tree: EventTree::default(),
+            queue: Calendar::default(),
             times: vec![0.0; n],
             partners: vec![NIL; n],
             sigma2: 4.0 * s.r * s.r,
@@ -239,7 +239,7 @@ impl<'s> Sim<'s> {
             self.times[k] = self.predict(k, 0.0);
             self.partners[k] = self.partner_of(k);
         }
-        self.tree.rebuild(&self.times, &self.partners, &self.id);
+        self.queue.rebuild(&self.times, &self.partners, &self.id);
     }
 
     /// Hand the state at the step's end back to the scene, in id order.
@@ -327,7 +327,7 @@ impl<'s> Sim<'s> {
         best
     }
 
-    /// The partner of disc `i`'s pending event, if a collision (NIL if not): the tree's word.
+    /// The partner of disc `i`'s pending event, if a collision (NIL if not): the queue's word.
     #[inline]
     fn partner_of(&self, i: usize) -> u32 {
         if self.d[i].kind == Kind::Pair {
@@ -339,14 +339,14 @@ impl<'s> Sim<'s> {
 
     fn repredict(&mut self, i: usize, now: f64) {
         let t = self.predict(i, now);
-        self.tree.set(i, t, self.partner_of(i));
+        self.queue.set(i, t, self.partner_of(i));
     }
 
     /// Run the events of one step (times in [0, 1)), then advance every disc to 1.
     fn step(&mut self, step: u64, imp: &mut Impulses) -> Result<()> {
         let mut still = (0u64, f64::NEG_INFINITY);
         loop {
-            let (i, now, partner) = self.tree.next();
+            let (i, now, partner) = self.queue.take();
             if now >= 1.0 {
                 break;
             }
@@ -355,12 +355,13 @@ impl<'s> Sim<'s> {
             if partner != NIL {
                 prefetch(&self.d[partner as usize]);
             }
-            // The event after this one is most often the runner-up of the tree: its discs'
+            // The event after this one is most often the one the heap holds next: its discs'
             // lines are asked for now and arrive while this event is handled.
-            let (after, with) = self.tree.runner_up();
-            prefetch(&self.d[after]);
-            if with != NIL {
-                prefetch(&self.d[with as usize]);
+            if let Some((after, with)) = self.queue.runner_up() {
+                prefetch(&self.d[after]);
+                if with != NIL {
+                    prefetch(&self.d[with as usize]);
+                }
             }
             if now > still.1 {
                 still = (0, now);
