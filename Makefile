@@ -25,7 +25,7 @@ busy-diagnose: build
 # The exact engine: collisions per second on one core (gas-100k-0.5, gas-10k-0.3), events of
 # each kind, peak RSS (notes/results/exact/bench.md).
 bench-exact: build
-	python3 experiments/exact.py bench --reps 3
+	python3 experiments/exact.py bench --reps 5
 
 # The exact engine against the literature: Z at packing fractions 0.3 and 0.5 extrapolated in N
 # (Kolafa-Rottner), approach speeds, and the kurtosis relaxation (notes/results/exact/).

@@ -73,10 +73,10 @@ def head(path):
     return int(n), l, r
 
 
-def run(path, tmp, name):
+def run(path, tmp, name, binary=BIN):
     obs, js = os.path.join(tmp, f"{name}.csv"), os.path.join(tmp, f"{name}.json")
     timer = ["/usr/bin/time", "-f", "RSS %M"] if os.path.exists("/usr/bin/time") else []
-    p = subprocess.run(timer + [BIN, "run", path, "--engine", "exact", "--observe", obs,
+    p = subprocess.run(timer + [binary, "run", path, "--engine", "exact", "--observe", obs,
                                 "--stats-json", js], capture_output=True, text=True)
     if p.returncode != 0:
         sys.exit(f"{name}: {p.stderr}")
@@ -199,26 +199,42 @@ def kurtosis(a):
 
 def bench(a):
     os.makedirs(OUT, exist_ok=True)
+    bins = [("this", BIN)] + ([("against", a.against)] if a.against else [])
+    against = (f" `--against` is `{a.against}` ({a.against_label}), run interleaved with this "
+               "build on the same scenes." if a.against else "")
     lines = ["# `make bench-exact`: the exact engine's speed on one core", "",
-             f"Command: `python3 experiments/exact.py bench --reps {a.reps}`; commit {commit()}; "
-             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {machine()}. Medians of "
-             f"{a.reps} runs; the wall time is the simulation's (the summary's `wall time`).", "",
-             "| scene | kT | steps | collisions per disc per step | collisions/s (median) | runs | wall bounces | cell crossings | stale | pair tests per event | peak RSS |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             f"Command: `python3 experiments/exact.py bench --reps {a.reps}"
+             + (f" --against {a.against} --against-label '{a.against_label}'" if a.against else "")
+             + f"`; commit {commit()}; "
+             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {machine()}. "
+             f"{a.reps} runs of each build, interleaved; the wall time is the simulation's (the "
+             "summary's `wall time`). The machine's last-level cache is shared with other guests, "
+             "so a run's speed at 10^5 discs swings with their load: the median is the figure, "
+             "the best run shows the engine with the cache to itself." + against, "",
+             "| scene | build | kT | steps | collisions per disc per step | collisions/s (median) | best | runs | wall bounces | cell crossings | stale | pair tests per event | peak RSS |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     with tempfile.TemporaryDirectory() as tmp:
         for (n, eta, kt, steps) in [(100000, 0.5, a.kt, a.steps), (10000, 0.3, a.kt, a.steps * 4)]:
             path = gen(tmp, f"b{n}", n, eta, kt, steps)
-            rates, doc = [], None
+            rates = {k: [] for k, _ in bins}
+            docs = {}
             for _ in range(a.reps):
-                doc, _ = run(path, tmp, f"b{n}")
-                rates.append(doc["events"]["collisions"] / doc["wall_s"])
-            e = doc["events"]
-            events = e["collisions"] + e["walls"] + e["cells"] + e["stale"]
-            lines.append(
-                f"| gas-{n}-{eta} | {kt} | {steps} | {2 * e['collisions'] / steps / n:.2f} | "
-                f"{statistics.median(rates):.3e} | {', '.join(f'{r:.2e}' for r in rates)} | "
-                f"{e['walls']} | {e['cells']} | {e['stale']} | {e['pair_tests'] / events:.1f} | "
-                f"{doc['rss_kb'] / 1024:.0f} MB |")
+                for k, b in bins:
+                    docs[k], _ = run(path, tmp, f"b{n}", b)
+                    rates[k].append(docs[k]["events"]["collisions"] / docs[k]["wall_s"])
+            for k, _ in bins:
+                e, doc = docs[k]["events"], docs[k]
+                events = e["collisions"] + e["walls"] + e["cells"] + e["stale"]
+                label = "this" if k == "this" else a.against_label
+                lines.append(
+                    f"| gas-{n}-{eta} | {label} | {kt} | {steps} | {2 * e['collisions'] / steps / n:.2f} | "
+                    f"{statistics.median(rates[k]):.3e} | {max(rates[k]):.3e} | "
+                    f"{', '.join(f'{r:.2e}' for r in rates[k])} | "
+                    f"{e['walls']} | {e['cells']} | {e['stale']} | {e['pair_tests'] / events:.1f} | "
+                    f"{doc['rss_kb'] / 1024:.0f} MB |")
+            if a.against:
+                ratio = statistics.median(rates["this"]) / statistics.median(rates["against"])
+                lines.append(f"| gas-{n}-{eta} | this / {a.against_label}, medians | | | | {ratio:.2f}x | | | | | | | |")
     text = "\n".join(lines) + "\n"
     open(os.path.join(OUT, "bench.md"), "w").write(text)
     print(text)
@@ -238,7 +254,10 @@ def main():
     k.add_argument("--kt", type=float, default=1.0)
     k.add_argument("--steps", type=int, default=40)
     b = sub.add_parser("bench")
-    b.add_argument("--reps", type=int, default=3)
+    b.add_argument("--reps", type=int, default=5)
+    b.add_argument("--against", help="another collide binary (say, an older commit's) to run "
+                   "interleaved on the same scenes")
+    b.add_argument("--against-label", default="against", help="its name in the table")
     b.add_argument("--kt", type=float, default=1.0)
     b.add_argument("--steps", type=int, default=10)
     a = ap.parse_args()

@@ -21,6 +21,8 @@
 //! event of the buckets before it, and the heap orders each bucket. The number of buckets
 //! changes nothing but speed.
 
+use super::prefetch;
+
 /// One pending event: its time, disc, the disc's insertion count when made, and a word of
 /// the engine's (the partner of a collision, so both discs can be fetched together).
 #[derive(Clone, Copy, Debug)]
@@ -231,12 +233,23 @@ impl Calendar {
             // the buckets would add up to every insertion of a step, not O(n).
             let list = std::mem::take(&mut self.lists[self.now]);
             self.listed -= list.len();
+            // Each entry's check reads its disc's count, at a random place: all are asked
+            // for before the first is read.
+            for e in &list {
+                prefetch(&self.stamp[e.disc as usize]);
+            }
             for e in list {
                 if self.stamp[e.disc as usize] == e.stamp {
                     self.push(e);
                 }
             }
         }
+    }
+
+    /// Ask for the line of disc `i`'s count of insertions, which its next `set` reads.
+    #[inline]
+    pub fn warm(&self, i: usize) {
+        prefetch(&self.stamp[i]);
     }
 
     /// The event the heap holds next (it may have been replaced since): a hint for the

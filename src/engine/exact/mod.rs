@@ -38,6 +38,7 @@ use super::{Engine, Impulses, RunConfig, RunStats, StepInfo, StepObserver};
 use crate::error::{Error, Result};
 use crate::grid::{Bins, Grid};
 use crate::scene::Scene;
+use std::ops::RangeInclusive;
 use calendar::Calendar;
 
 /// See the module documentation.
@@ -327,6 +328,43 @@ impl<'s> Sim<'s> {
         best
     }
 
+    /// The cells of the 3 x 3 around disc `i`: its rows and its columns.
+    #[inline]
+    fn around(&self, i: usize) -> (RangeInclusive<usize>, RangeInclusive<usize>) {
+        let (cx, cy, m) = (self.d[i].cx as usize, self.d[i].cy as usize, self.grid.dim);
+        (
+            cy.saturating_sub(1)..=(cy + 1).min(m - 1),
+            cx.saturating_sub(1)..=(cx + 1).min(m - 1),
+        )
+    }
+
+    /// Ask for the lines of the list heads of the cells around disc `i`: each row's three
+    /// heads are side by side, in one line or two.
+    #[inline]
+    fn warm_heads(&self, i: usize) {
+        let (rows, cols) = self.around(i);
+        let m = self.grid.dim;
+        for ny in rows {
+            prefetch(&self.head[ny * m + cols.start()]);
+            prefetch(&self.head[ny * m + cols.end()]);
+        }
+    }
+
+    /// Ask for the first disc of each cell around disc `i`.
+    #[inline]
+    fn warm_discs(&self, i: usize) {
+        let (rows, cols) = self.around(i);
+        let m = self.grid.dim;
+        for ny in rows {
+            for nx in cols.clone() {
+                let h = self.head[ny * m + nx];
+                if h != NIL {
+                    prefetch(&self.d[h as usize]);
+                }
+            }
+        }
+    }
+
     /// The partner of disc `i`'s pending event, if a collision (NIL if not): the queue's word.
     #[inline]
     fn partner_of(&self, i: usize) -> u32 {
@@ -354,11 +392,13 @@ impl<'s> Sim<'s> {
             // line before the disc's own is read, so the two waits overlap.
             if partner != NIL {
                 prefetch(&self.d[partner as usize]);
+                self.queue.warm(partner as usize);
             }
             // The event after this one is most often the one the heap holds next: its discs'
             // lines are asked for now and arrive while this event is handled.
-            if let Some((after, with)) = self.queue.runner_up() {
-                prefetch(&self.d[after]);
+            let after = self.queue.runner_up();
+            if let Some((a, with)) = after {
+                prefetch(&self.d[a]);
                 if with != NIL {
                     prefetch(&self.d[with as usize]);
                 }
@@ -384,6 +424,13 @@ impl<'s> Sim<'s> {
                     if self.d[j].count != self.d[i].pcount {
                         self.events.stale += 1;
                     } else {
+                        // Both discs' predictions follow: their cells' lines are asked for
+                        // together, then the discs those cells start with, so the two
+                        // predictions' waits overlap instead of following one another.
+                        self.warm_heads(i);
+                        self.warm_heads(j);
+                        self.warm_discs(i);
+                        self.warm_discs(j);
                         self.collide(i, j, now, imp);
                         self.repredict(j, now);
                     }
@@ -417,6 +464,13 @@ impl<'s> Sim<'s> {
                 Kind::None => unreachable!("a disc with no event has an infinite time"),
             }
             self.repredict(i, now);
+            // By now the lines of the event after are in: ask for its cells' heads too.
+            if let Some((a, with)) = after {
+                self.warm_heads(a);
+                if with != NIL {
+                    self.warm_heads(with as usize);
+                }
+            }
         }
         for i in 0..self.d.len() {
             self.advance(i, 1.0);
