@@ -38,8 +38,8 @@ use super::{Engine, Impulses, RunConfig, RunStats, StepInfo, StepObserver};
 use crate::error::{Error, Result};
 use crate::grid::{Bins, Grid};
 use crate::scene::Scene;
-use std::ops::RangeInclusive;
 use calendar::Calendar;
+use std::ops::RangeInclusive;
 
 /// See the module documentation.
 pub struct ExactEngine {
@@ -147,6 +147,33 @@ fn prefetch<T>(x: &T) {
     let _ = x;
 }
 
+/// `n` default discs in memory the kernel is asked to back with huge pages: the engine reads
+/// discs at random, and with 4 KB pages a scene past a few MB misses the TLB on most of them.
+fn huge(n: usize) -> Vec<Disc> {
+    let mut v: Vec<Disc> = Vec::with_capacity(n);
+    #[cfg(all(target_os = "linux", not(miri)))]
+    if n > 0 {
+        let bytes = n * std::mem::size_of::<Disc>();
+        let start = v.as_mut_ptr() as usize;
+        // The 2 MB pages wholly inside the buffer.
+        let (lo, hi) = (
+            start.next_multiple_of(1 << 21),
+            (start + bytes) & !((1 << 21) - 1),
+        );
+        if hi > lo {
+            // SAFETY: the range lies inside the buffer this function owns and no one has
+            // touched yet; MADV_HUGEPAGE only changes how the kernel backs the pages, never
+            // their contents or who may use them. A refusal (an old kernel, THP off) is
+            // harmless and ignored.
+            unsafe {
+                libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE);
+            }
+        }
+    }
+    v.resize(n, Disc::default());
+    v
+}
+
 impl<'s> Sim<'s> {
     fn new(s: &'s mut Scene) -> Self {
         let n = s.n();
@@ -154,7 +181,7 @@ impl<'s> Sim<'s> {
         // in the 3 x 3 around it (the grid's margin); cell coordinates fit 16 bits.
         let grid = Grid::new(s.l, (2.0 * s.r).max(s.l / u16::MAX as f64), n);
         Sim {
-            d: vec![Disc::default(); n],
+            d: huge(n),
             id: vec![0; n],
             head: vec![NIL; grid.cells()],
             grid,
@@ -276,9 +303,9 @@ impl<'s> Sim<'s> {
         // their lines overlap instead of following one another down the lists.
         let mut heads = [NIL; 9];
         let mut found = 0;
-        for ny in cy.saturating_sub(1)..=(cy + 1).min(m - 1) {
-            for nx in cx.saturating_sub(1)..=(cx + 1).min(m - 1) {
-                let h = self.head[ny * m + nx];
+        let (rows, cols) = self.around(i);
+        for ny in rows {
+            for &h in &self.head[ny * m + cols.start()..=ny * m + cols.end()] {
                 if h != NIL {
                     prefetch(&self.d[h as usize]);
                     heads[found] = h;
@@ -286,6 +313,10 @@ impl<'s> Sim<'s> {
                 }
             }
         }
+        // A tie with the best so far must still be seen (ids decide it), so the horizon is
+        // a hair past it.
+        let reach = |best: f64| (best - now) * (1.0 + 1e-12) + 1e-300;
+        let mut horizon = reach(best);
         let mut tests = 0;
         for &h in &heads[..found] {
             let mut j = h;
@@ -295,15 +326,13 @@ impl<'s> Sim<'s> {
                 if ju != i {
                     tests += 1;
                     let dt = now - dj.t;
-                    // A tie with the best so far must still be seen (ids decide it), so the
-                    // horizon is a hair past it.
                     if let Some(dt) = predict::pair(
                         dj.x + dj.vx * dt - x,
                         dj.y + dj.vy * dt - y,
                         dj.vx - vx,
                         dj.vy - vy,
                         self.sigma2,
-                        (best - now) * (1.0 + 1e-12) + 1e-300,
+                        horizon,
                     ) {
                         let te = now + dt;
                         // Ties to the lower id, whatever the order of the lists.
@@ -313,6 +342,7 @@ impl<'s> Sim<'s> {
                                 && self.id[ju] < self.id[partner as usize])
                         {
                             (best, kind, partner) = (te, Kind::Pair, j);
+                            horizon = reach(best);
                         }
                     }
                 }
@@ -356,8 +386,7 @@ impl<'s> Sim<'s> {
         let (rows, cols) = self.around(i);
         let m = self.grid.dim;
         for ny in rows {
-            for nx in cols.clone() {
-                let h = self.head[ny * m + nx];
+            for &h in &self.head[ny * m + cols.start()..=ny * m + cols.end()] {
                 if h != NIL {
                     prefetch(&self.d[h as usize]);
                 }
