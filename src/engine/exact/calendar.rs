@@ -1,24 +1,26 @@
 //! The event queue of the exact engine: a calendar of a step's time (Paul, J. Comput. Phys.
 //! 221 (2007) 615; the near-future queue of Smallenburg, EPJE 45 (2022) 22). The step's
-//! interval [0, 1) is cut into buckets of equal width. Events of the current bucket sit in a
-//! small binary heap, ordered by (time, id); an event of a later bucket is appended to that
-//! bucket's list, unsorted, and joins the heap when its bucket comes up. Events at or after
-//! the step's end are not kept at all: the engine predicts every event afresh at each step.
+//! interval [0, 1) is cut into buckets of equal width. An event of a later bucket is appended
+//! to that bucket's list, unsorted; when its bucket comes up, the list is sorted by (time, id)
+//! (a few dozen entries) and the events are taken from its end, an event predicted into the
+//! current bucket being put in its place. Events at or after the step's end are not kept at
+//! all: the engine predicts every event afresh at each step.
 //!
 //! Why not the complete binary tree over the discs (Isobe, IJMPC 10 (1999) 1281) that the
 //! engine used before: at 10^5 discs the tree's 4 MB, updated at a random leaf's path on
 //! every prediction, pushed the discs out of the cache this machine gives one core
-//! (`notes/exact.md`, "Speed"). Here an insertion writes the tail of one list, the heap
-//! stays a few dozen entries, and a bucket's list is read once, in order.
+//! (`notes/exact.md`, "Speed"). Here an insertion writes the tail of one list, at most 8192
+//! lists are open, and a bucket's list is read once, in order.
 //!
 //! A disc's event is replaced by inserting the new one: each disc counts its insertions,
 //! each entry remembers the count it was made at, and an entry whose disc has counted on
 //! since is dropped when met. The buckets are compacted when dropped entries would make the
-//! lists longer than a few entries a disc, so memory stays O(N) whatever the events per step.
+//! lists longer than a few entries a disc, and a consumed list's room is kept for a new list
+//! only if small, so memory stays O(N) whatever the events per step.
 //!
 //! The order of events is exactly that of their (time, id): bucket indices are a monotone
 //! function of time (a product rounded down), so every event of a bucket comes after every
-//! event of the buckets before it, and the heap orders each bucket. The number of buckets
+//! event of the buckets before it, and the sort orders each bucket. The number of buckets
 //! changes nothing but speed.
 
 use super::prefetch;
@@ -36,11 +38,13 @@ struct Entry {
 /// See the module documentation.
 #[derive(Clone, Debug, Default)]
 pub struct Calendar {
-    /// The current bucket's events, a binary heap by (time, id), earliest at 0.
-    heap: Vec<Entry>,
+    /// The current bucket's events, sorted by (time, id), the earliest last.
+    near: Vec<Entry>,
     /// The later buckets' events, unsorted.
     lists: Vec<Vec<Entry>>,
-    /// The bucket whose events are in the heap.
+    /// The room of consumed buckets' lists, for new lists.
+    spare: Vec<Vec<Entry>>,
+    /// The bucket whose events are in `near`.
     now: usize,
     /// Buckets per unit of time (the step is [0, 1)).
     scale: f64,
@@ -48,7 +52,7 @@ pub struct Calendar {
     stamp: Vec<u32>,
     /// Each disc's id, for ties.
     id: Vec<u32>,
-    /// Entries in the lists, valid or not, and the bound past which they (or the heap's) are
+    /// Entries in the lists, valid or not, and the bound past which they (or `near`'s) are
     /// compacted.
     listed: usize,
     bound: usize,
@@ -57,9 +61,12 @@ pub struct Calendar {
 }
 
 /// Insertions a bucket gets in a step, on average, that the next step's bucket count aims
-/// at: enough to keep the heap's work small, few enough that the lists' tails (one line a
-/// bucket) are not themselves a cache's worth.
-const PER_BUCKET: usize = 64;
+/// at: few, so that sorting a bucket when it comes up is cheap.
+const PER_BUCKET: usize = 16;
+
+/// Buckets at most: each holds a list's tail (a line) and its header, and past this many
+/// those are themselves a cache's worth (at 10^5 discs, 16 a bucket would make 34 000).
+const MAX_BUCKETS: usize = 8192;
 
 impl Calendar {
     /// Start a step with these events (time, word) for discs `0..n` of these ids, O(n).
@@ -68,20 +75,20 @@ impl Calendar {
         debug_assert_eq!(n, ids.len());
         debug_assert_eq!(n, words.len());
         // As many buckets as the last step's insertions ask for (a first step guesses a
-        // few a disc), within [1, n]: the lists' room is at most twice their entries and a
-        // few entries a bucket.
+        // few a disc), within [1, n] and at most MAX_BUCKETS: the lists' room is at most
+        // twice their entries and a few entries a bucket.
         let guess = if self.inserted == 0 {
             4 * n
         } else {
             self.inserted
         };
-        let buckets = (guess / PER_BUCKET).clamp(1, n.max(1));
+        let buckets = (guess / PER_BUCKET).clamp(1, n.clamp(1, MAX_BUCKETS));
         self.lists.resize_with(buckets, Vec::new);
         self.lists.truncate(buckets);
         for l in &mut self.lists {
             l.clear();
         }
-        self.heap.clear();
+        self.near.clear();
         self.now = 0;
         self.scale = buckets as f64;
         self.stamp.clear();
@@ -131,7 +138,13 @@ impl Calendar {
         if b <= self.now {
             self.push(e);
         } else {
-            self.lists[b].push(e);
+            let list = &mut self.lists[b];
+            if list.capacity() == 0
+                && let Some(room) = self.spare.pop()
+            {
+                *list = room;
+            }
+            list.push(e);
             self.listed += 1;
             if self.listed > self.bound {
                 self.compact();
@@ -154,63 +167,31 @@ impl Calendar {
         self.bound = self.listed + 2 * self.stamp.len() + 64;
     }
 
+    /// Put `e` among the current bucket's events, in order.
     fn push(&mut self, e: Entry) {
-        if self.heap.len() >= self.bound {
-            self.compact_heap();
+        if self.near.len() >= self.bound {
+            self.compact_near();
         }
-        self.heap.push(e);
-        self.sift_up(self.heap.len() - 1);
+        let k = self.near.partition_point(|x| self.before(&e, x));
+        self.near.insert(k, e);
     }
 
-    /// Drop every replaced entry from the heap (with one bucket, or a bucket that gets most
-    /// of the insertions, the heap is where they pile up) and restore its order.
-    fn compact_heap(&mut self) {
+    /// Drop every replaced entry from the current bucket's (with one bucket, or a bucket
+    /// that gets most of the insertions, this is where they pile up); the order stands.
+    fn compact_near(&mut self) {
         let stamp = &self.stamp;
-        self.heap.retain(|e| stamp[e.disc as usize] == e.stamp);
-        for k in (0..self.heap.len() / 2).rev() {
-            self.sift_down(k);
-        }
-        self.bound = self.bound.max(self.heap.len() + 2 * self.stamp.len() + 64);
+        self.near.retain(|e| stamp[e.disc as usize] == e.stamp);
+        self.bound = self.bound.max(self.near.len() + 2 * self.stamp.len() + 64);
     }
 
-    fn sift_up(&mut self, mut k: usize) {
-        while k > 0 {
-            let up = (k - 1) / 2;
-            if !self.before(&self.heap[k], &self.heap[up]) {
-                break;
-            }
-            self.heap.swap(k, up);
-            k = up;
-        }
-    }
-
-    fn pop(&mut self) -> Option<Entry> {
-        let last = self.heap.pop()?;
-        if self.heap.is_empty() {
-            return Some(last);
-        }
-        let top = std::mem::replace(&mut self.heap[0], last);
-        self.sift_down(0);
-        Some(top)
-    }
-
-    fn sift_down(&mut self, mut k: usize) {
-        let n = self.heap.len();
-        loop {
-            let (a, b) = (2 * k + 1, 2 * k + 2);
-            if a >= n {
-                break;
-            }
-            let c = if b < n && self.before(&self.heap[b], &self.heap[a]) {
-                b
-            } else {
-                a
-            };
-            if !self.before(&self.heap[c], &self.heap[k]) {
-                break;
-            }
-            self.heap.swap(k, c);
-            k = c;
+    /// The order of `near`: later events first.
+    fn later_first(&self, a: &Entry, b: &Entry) -> std::cmp::Ordering {
+        if self.before(b, a) {
+            std::cmp::Ordering::Less
+        } else if self.before(a, b) {
+            std::cmp::Ordering::Greater
+        } else {
+            std::cmp::Ordering::Equal
         }
     }
 
@@ -218,7 +199,7 @@ impl Calendar {
     /// event left. The disc has no pending event until `set` gives it one.
     pub fn take(&mut self) -> (usize, f64, u32) {
         loop {
-            while let Some(e) = self.pop() {
+            while let Some(e) = self.near.pop() {
                 if self.stamp[e.disc as usize] == e.stamp {
                     // Taken: a later `set` of this disc must not find it valid again.
                     self.stamp[e.disc as usize] = e.stamp.wrapping_add(1);
@@ -229,20 +210,27 @@ impl Calendar {
                 return (0, f64::INFINITY, u32::MAX);
             }
             self.now += 1;
-            // The bucket's room is freed with it: kept for the next step, the rooms of all
-            // the buckets would add up to every insertion of a step, not O(n).
-            let list = std::mem::take(&mut self.lists[self.now]);
+            // The bucket's room goes to the spares, for the next bucket to start a list: kept
+            // with its bucket for the next step, the rooms of all the buckets would add up to
+            // every insertion of a step, not O(n); freed, every list would grow afresh.
+            let mut list = std::mem::take(&mut self.lists[self.now]);
             self.listed -= list.len();
             // Each entry's check reads its disc's count, at a random place: all are asked
             // for before the first is read.
             for e in &list {
                 prefetch(&self.stamp[e.disc as usize]);
             }
-            for e in list {
-                if self.stamp[e.disc as usize] == e.stamp {
-                    self.push(e);
-                }
+            let mut near = std::mem::take(&mut self.near);
+            near.extend(
+                list.drain(..)
+                    .filter(|e| self.stamp[e.disc as usize] == e.stamp),
+            );
+            // Only a small room is kept: a busy bucket's would make the spares a step's worth.
+            if list.capacity() <= 2 * PER_BUCKET {
+                self.spare.push(list);
             }
+            near.sort_unstable_by(|a, b| self.later_first(a, b));
+            self.near = near;
         }
     }
 
@@ -252,11 +240,11 @@ impl Calendar {
         prefetch(&self.stamp[i]);
     }
 
-    /// The event the heap holds next (it may have been replaced since): a hint for the
-    /// memory system, the disc and its word. None when the heap is empty.
+    /// The event the current bucket holds next (it may have been replaced since): a hint
+    /// for the memory system, the disc and its word. None when the bucket is spent.
     #[inline]
     pub fn runner_up(&self) -> Option<(usize, u32)> {
-        self.heap.first().map(|e| (e.disc as usize, e.word))
+        self.near.last().map(|e| (e.disc as usize, e.word))
     }
 }
 
@@ -326,8 +314,8 @@ mod tests {
     /// compaction keeps them, and the room they take, within O(n).
     #[test]
     fn replaced_entries_are_compacted_away() {
-        // One bucket (the heap takes all), and many.
-        for n in [10, 1000] {
+        // One bucket (the current bucket takes all), and many.
+        for n in [3, 1000] {
             compacted(n);
         }
     }
@@ -347,9 +335,15 @@ mod tests {
                 c.listed,
                 c.bound
             );
-            assert!(c.heap.len() <= c.bound, "{} {}", c.heap.len(), c.bound);
+            assert!(c.near.len() <= c.bound, "{} {}", c.near.len(), c.bound);
         }
-        let room: usize = c.lists.iter().map(|l| l.capacity()).sum::<usize>() + c.heap.capacity();
+        let room: usize = c
+            .lists
+            .iter()
+            .chain(&c.spare)
+            .map(|l| l.capacity())
+            .sum::<usize>()
+            + c.near.capacity();
         assert!(room <= 64 * n, "{room} entries of room for {n} discs");
         assert_eq!(c.lists.len() > 1, n > 100, "buckets: {}", c.lists.len());
         // Discs 2..n keep their first events, 0 and 1 their last ones.

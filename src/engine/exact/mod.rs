@@ -9,8 +9,8 @@
 //! - **One pending event per disc** (Smallenburg, EPJE 45 (2022) 22): the earliest of its
 //!   wall bounce, its crossing into the next cell of a grid at least a diameter wide, and its
 //!   collisions with the discs of the 3 x 3 cells around it. The events sit in a calendar
-//!   of the step's time ([`calendar::Calendar`]): a small heap for the current bucket,
-//!   unsorted lists for the later ones, O(1) an insertion on average, ties by (time, id).
+//!   of the step's time ([`calendar::Calendar`]): unsorted lists for later buckets, the
+//!   current one sorted when it comes up, O(1) an insertion on average, ties by (time, id).
 //! - **Stale events are dropped by counters.** Each disc counts its velocity changes; a
 //!   predicted collision remembers its partner's count, and a partner that has changed since
 //!   makes the event stale: it is predicted anew when it comes up. A cell crossing changes no
@@ -423,7 +423,7 @@ impl<'s> Sim<'s> {
                 prefetch(&self.d[partner as usize]);
                 self.queue.warm(partner as usize);
             }
-            // The event after this one is most often the one the heap holds next: its discs'
+            // The event after this one is most often the one the current bucket holds next: its discs'
             // lines are asked for now and arrive while this event is handled.
             let after = self.queue.runner_up();
             if let Some((a, with)) = after {
