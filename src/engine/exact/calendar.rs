@@ -240,11 +240,16 @@ impl Calendar {
         prefetch(&self.stamp[i]);
     }
 
-    /// The event the current bucket holds next (it may have been replaced since): a hint
-    /// for the memory system, the disc and its word. None when the bucket is spent.
+    /// The event the current bucket holds `k` events on (0: the next; it may have been
+    /// replaced since): a hint for the memory system, the disc and its word. None past the
+    /// bucket's end.
     #[inline]
-    pub fn runner_up(&self) -> Option<(usize, u32)> {
-        self.near.last().map(|e| (e.disc as usize, e.word))
+    pub fn ahead(&self, k: usize) -> Option<(usize, u32)> {
+        let n = self.near.len();
+        (k < n).then(|| {
+            let e = &self.near[n - 1 - k];
+            (e.disc as usize, e.word)
+        })
     }
 }
 

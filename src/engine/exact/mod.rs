@@ -27,9 +27,9 @@
 //!   `notes/exact.md`.
 //!
 //! The state must be one of hard discs: no two closer than a diameter, none across a wall.
-//! The course's inputs (`../shared/data/`) are not (their positions are uniform, so discs overlap); the engine
-//! refuses them and names the first overlapping pair (`collide gen --preset gas-N-ETA` makes
-//! scenes that are).
+//! The course's inputs (`../shared/data/`) are not (their positions are uniform, so discs
+//! overlap); the engine refuses them and names the first overlapping pair (`collide gen
+//! --preset gas-N-ETA` makes scenes that are).
 
 pub mod calendar;
 pub mod predict;
@@ -423,13 +423,21 @@ impl<'s> Sim<'s> {
                 prefetch(&self.d[partner as usize]);
                 self.queue.warm(partner as usize);
             }
-            // The event after this one is most often the one the current bucket holds next: its discs'
-            // lines are asked for now and arrive while this event is handled.
-            let after = self.queue.runner_up();
-            if let Some((a, with)) = after {
+            // The events to come are fetched in a pipeline, a stage an event: the discs of
+            // the one after next, the cell heads of the next (its discs came during the last
+            // event), and at this event's end the first discs of the next one's cells. What
+            // an event's own handling then waits for is mostly in the cache already.
+            let next = self.queue.ahead(0);
+            if let Some((a, with)) = self.queue.ahead(1) {
                 prefetch(&self.d[a]);
                 if with != NIL {
                     prefetch(&self.d[with as usize]);
+                }
+            }
+            if let Some((a, with)) = next {
+                self.warm_heads(a);
+                if with != NIL {
+                    self.warm_heads(with as usize);
                 }
             }
             if now > still.1 {
@@ -493,13 +501,6 @@ impl<'s> Sim<'s> {
                 Kind::None => unreachable!("a disc with no event has an infinite time"),
             }
             self.repredict(i, now);
-            // By now the lines of the event after are in: ask for its cells' heads too.
-            if let Some((a, with)) = after {
-                self.warm_heads(a);
-                if with != NIL {
-                    self.warm_heads(with as usize);
-                }
-            }
         }
         for i in 0..self.d.len() {
             self.advance(i, 1.0);
