@@ -303,16 +303,10 @@ impl<'s> Sim<'s> {
         // their lines overlap instead of following one another down the lists.
         let mut heads = [NIL; 9];
         let mut found = 0;
-        let (rows, cols) = self.around(i);
-        for ny in rows {
-            for &h in &self.head[ny * m + cols.start()..=ny * m + cols.end()] {
-                if h != NIL {
-                    prefetch(&self.d[h as usize]);
-                    heads[found] = h;
-                    found += 1;
-                }
-            }
-        }
+        self.warm_discs(i, |h| {
+            heads[found] = h;
+            found += 1;
+        });
         // A tie with the best so far must still be seen (ids decide it), so the horizon is
         // a hair past it.
         let reach = |best: f64| (best - now) * (1.0 + 1e-12) + 1e-300;
@@ -380,15 +374,16 @@ impl<'s> Sim<'s> {
         }
     }
 
-    /// Ask for the first disc of each cell around disc `i`.
-    #[inline]
-    fn warm_discs(&self, i: usize) {
+    /// Ask for the first disc of each cell around disc `i`, and hand each to `f`.
+    #[inline(always)]
+    fn warm_discs(&self, i: usize, mut f: impl FnMut(u32)) {
         let (rows, cols) = self.around(i);
         let m = self.grid.dim;
         for ny in rows {
             for &h in &self.head[ny * m + cols.start()..=ny * m + cols.end()] {
                 if h != NIL {
                     prefetch(&self.d[h as usize]);
+                    f(h);
                 }
             }
         }
@@ -424,17 +419,16 @@ impl<'s> Sim<'s> {
                 self.queue.warm(partner as usize);
             }
             // The events to come are fetched in a pipeline, a stage an event: the discs of
-            // the one after next, the cell heads of the next (its discs came during the last
-            // event), and at this event's end the first discs of the next one's cells. What
-            // an event's own handling then waits for is mostly in the cache already.
-            let next = self.queue.ahead(0);
+            // the one after next, and the cell heads of the next (its discs came during the
+            // last event). What an event's own handling then waits for is mostly in the
+            // cache already.
             if let Some((a, with)) = self.queue.ahead(1) {
                 prefetch(&self.d[a]);
                 if with != NIL {
                     prefetch(&self.d[with as usize]);
                 }
             }
-            if let Some((a, with)) = next {
+            if let Some((a, with)) = self.queue.ahead(0) {
                 self.warm_heads(a);
                 if with != NIL {
                     self.warm_heads(with as usize);
@@ -466,8 +460,8 @@ impl<'s> Sim<'s> {
                         // predictions' waits overlap instead of following one another.
                         self.warm_heads(i);
                         self.warm_heads(j);
-                        self.warm_discs(i);
-                        self.warm_discs(j);
+                        self.warm_discs(i, |_| ());
+                        self.warm_discs(j, |_| ());
                         self.collide(i, j, now, imp);
                         self.repredict(j, now);
                     }
