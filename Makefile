@@ -26,6 +26,7 @@ busy-diagnose: build
 # each kind, peak RSS (notes/results/exact/bench.md).
 bench-exact: build
 	python3 experiments/exact.py bench --reps 5
+	python3 experiments/exact.py regimes --reps 5
 
 # The exact engine against the literature: Z at packing fractions 0.3 and 0.5 extrapolated in N
 # (Kolafa-Rottner), approach speeds, and the kurtosis relaxation (notes/results/exact/).

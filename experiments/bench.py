@@ -18,7 +18,7 @@ import argparse, hashlib, os, platform, re, statistics, subprocess, sys, tempfil
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.path.join(ROOT, "target", "release", "collide")
-DATA = os.path.join(ROOT, "..", "shared", "data", "standard")
+DATA = os.path.join(ROOT, "tests", "data", "standard")
 
 
 def emit(lines, out):

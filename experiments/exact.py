@@ -9,6 +9,8 @@
                                 speeds against time in mean collision times, to 2N/(N+1).
   experiments/exact.py bench    `make bench-exact`: collisions per second on one core on
                                 gas-100k-0.5 and gas-10k-0.3, events of each kind, peak RSS.
+  experiments/exact.py regimes  collisions per second at 3, 0.2 and 0.02 collisions per disc
+                                per step on one N (`make bench-exact` runs it too).
 
 Each writes a Markdown table (and CSV / PNG beside it) under notes/results/exact/ and prints it.
 Every run is `collide run SCENE --engine exact --observe O.csv --stats-json S.json`; the Z and
@@ -73,10 +75,11 @@ def head(path):
     return int(n), l, r
 
 
-def run(path, tmp, name, binary=BIN):
+def run(path, tmp, name, binary=BIN, observe=True):
     obs, js = os.path.join(tmp, f"{name}.csv"), os.path.join(tmp, f"{name}.json")
     timer = ["/usr/bin/time", "-f", "RSS %M"] if os.path.exists("/usr/bin/time") else []
-    p = subprocess.run(timer + [binary, "run", path, "--engine", "exact", "--observe", obs,
+    watch = ["--observe", obs] if observe else []
+    p = subprocess.run(timer + [binary, "run", path, "--engine", "exact", *watch,
                                 "--stats-json", js], capture_output=True, text=True)
     if p.returncode != 0:
         sys.exit(f"{name}: {p.stderr}")
@@ -240,6 +243,49 @@ def bench(a):
     print(text)
 
 
+def regimes(a):
+    """Collisions/s on one N at three collision rates per disc per step (set by kT: the rate
+    goes as sqrt(kT)), the slow ones run for more steps so each run has about as many
+    collisions; the ratio of each rate to the fastest regime's is what keeping the queue
+    across steps is for (a restart at every step made slow regimes pay a prediction per disc
+    per step). No --observe: an observer reads the state at every step, O(N) a step."""
+    os.makedirs(OUT, exist_ok=True)
+    bins = [("this", BIN)] + ([("against", a.against)] if a.against else [])
+    n = a.n
+    cases = [(1.0, 10), (0.0035, 120), (4e-5, 1000)]
+    lines = ["# Collisions/s across collision rates: the exact engine on one core", "",
+             f"Command: `python3 experiments/exact.py regimes --n {n} --reps {a.reps}"
+             + (f" --against {a.against} --against-label '{a.against_label}'" if a.against else "")
+             + f"`; commit {commit()}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
+             f"{machine()}. gas-{n}-0.5 at three temperatures; {a.reps} runs of each build, "
+             "interleaved; wall time is the summary's (the simulation, its first predictions "
+             "included); no observer.", "",
+             "| build | kT | steps | collisions per disc per step | collisions/s (median) | runs | slowdown against the fastest regime |",
+             "|---|---|---|---|---|---|---|"]
+    with tempfile.TemporaryDirectory() as tmp:
+        rates = {k: {} for k, _ in bins}
+        per = {}
+        for kt, steps in cases:
+            path = gen(tmp, f"r{kt}", n, 0.5, kt, steps)
+            for k, _ in bins:
+                rates[k][kt] = []
+            for _ in range(a.reps):
+                for k, b in bins:
+                    doc, _ = run(path, tmp, f"r{kt}", b, observe=False)
+                    rates[k][kt].append(doc["events"]["collisions"] / doc["wall_s"])
+                    per[kt] = 2 * doc["events"]["collisions"] / steps / n
+        for k, _ in bins:
+            label = "this" if k == "this" else a.against_label
+            top = statistics.median(rates[k][cases[0][0]])
+            for kt, steps in cases:
+                med = statistics.median(rates[k][kt])
+                lines.append(f"| {label} | {kt} | {steps} | {per[kt]:.3f} | {med:.3e} | "
+                             f"{', '.join(f'{r:.2e}' for r in rates[k][kt])} | {top / med:.2f}x |")
+    text = "\n".join(lines) + "\n"
+    open(os.path.join(OUT, "regimes.md"), "w").write(text)
+    print(text)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -253,6 +299,11 @@ def main():
     k.add_argument("--eta", type=float, default=0.3)
     k.add_argument("--kt", type=float, default=1.0)
     k.add_argument("--steps", type=int, default=40)
+    g = sub.add_parser("regimes")
+    g.add_argument("--n", type=int, default=100000)
+    g.add_argument("--reps", type=int, default=5)
+    g.add_argument("--against", help="another collide binary to run interleaved")
+    g.add_argument("--against-label", default="against")
     b = sub.add_parser("bench")
     b.add_argument("--reps", type=int, default=5)
     b.add_argument("--against", help="another collide binary (say, an older commit's) to run "
@@ -263,7 +314,7 @@ def main():
     a = ap.parse_args()
     if not os.path.exists(BIN):
         sys.exit("build first: cargo build --release")
-    {"eos": eos, "kurtosis": kurtosis, "bench": bench}[a.cmd](a)
+    {"eos": eos, "kurtosis": kurtosis, "bench": bench, "regimes": regimes}[a.cmd](a)
 
 
 if __name__ == "__main__":

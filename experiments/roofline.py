@@ -27,7 +27,7 @@ from bench import cpu_model
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.path.join(ROOT, "target", "release", "collide")
 FLOORS = os.path.join(ROOT, "target", "release", "examples", "roofline")
-DATA = os.path.join(ROOT, "..", "shared", "data", "standard")
+DATA = os.path.join(ROOT, "tests", "data", "standard")
 
 
 def floors():

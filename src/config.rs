@@ -124,6 +124,55 @@ impl std::str::FromStr for TeamPolicy {
     }
 }
 
+/// The engines that can be chosen with `--engine`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum EngineKind {
+    /// Single-threaded yardstick.
+    Reference,
+    /// The pinned worker team (default).
+    Pinned,
+    /// The same schedule on rayon.
+    Rayon,
+    /// Strips of the box over MPI ranks, each run by a pinned team (cargo feature `mpi`, run
+    /// under `mpirun`).
+    Mpi,
+    /// Event-driven hard-disc dynamics in continuous time, one core: the ground truth for the
+    /// others' accuracy (hard-disc scenes only, such as `gas-N-ETA`).
+    Exact,
+}
+
+impl EngineKind {
+    /// The engine's name on the command line and in every output.
+    pub fn name(self) -> &'static str {
+        match self {
+            EngineKind::Reference => "reference",
+            EngineKind::Pinned => "pinned",
+            EngineKind::Rayon => "rayon",
+            EngineKind::Mpi => "mpi",
+            EngineKind::Exact => "exact",
+        }
+    }
+
+    /// The engine named `name` (as [`Self::name`] writes it).
+    pub fn from_name(name: &str) -> Option<Self> {
+        [
+            EngineKind::Reference,
+            EngineKind::Pinned,
+            EngineKind::Rayon,
+            EngineKind::Mpi,
+            EngineKind::Exact,
+        ]
+        .into_iter()
+        .find(|k| k.name() == name)
+    }
+
+    /// Whether the engine runs the time-stepped model of `MODEL.md` (every engine but the
+    /// exact one, which runs continuous time).
+    pub fn time_stepped(self) -> bool {
+        self != EngineKind::Exact
+    }
+}
+
 /// Where a run resumes: what a checkpoint holds beside the scene.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Resume {
@@ -141,6 +190,55 @@ pub struct Resume {
     /// With a skin, where each disc of `order` was when the discs were last binned (in the
     /// order of `order`); empty without.
     pub home: Vec<[f64; 2]>,
+    /// The engine that wrote the checkpoint (None: a checkpoint older than the line that
+    /// names it, written by a time-stepped engine).
+    pub engine: Option<EngineKind>,
+    /// The exact engine's own state, if it wrote the checkpoint.
+    pub exact: Option<ExactState>,
+}
+
+/// The exact engine's state after a step, as its checkpoints hold it: everything its later
+/// events depend on, bit for bit, so that a continued run makes the same events.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ExactState {
+    /// The step at the engine's time origin: its times are counted from there.
+    pub epoch: u64,
+    /// Events so far: collisions, wall bounces, cell crossings, stale predictions, pair tests.
+    pub counts: [u64; 5],
+    /// Insertions per unit of time in the queue (sizes its buckets: speed only).
+    pub rate: f64,
+    /// Every disc, in id order.
+    pub discs: Vec<ExactDisc>,
+}
+
+/// One disc of [`ExactState`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ExactDisc {
+    /// Position at the disc's own clock `t`, and velocity.
+    pub x: f64,
+    /// See `x`.
+    pub y: f64,
+    /// See `x`.
+    pub vx: f64,
+    /// See `x`.
+    pub vy: f64,
+    /// The disc's clock (from the epoch).
+    pub t: f64,
+    /// The time of its pending event (from the epoch; infinite: none).
+    pub time: f64,
+    /// Its count of velocity changes.
+    pub count: u32,
+    /// Its pending event's kind (the engine's code).
+    pub kind: u8,
+    /// The partner of a pending collision (an id; `u32::MAX`: none), and the partner's count
+    /// when it was predicted.
+    pub partner: u32,
+    /// See `partner`.
+    pub pcount: u32,
+    /// Its cell.
+    pub cx: u16,
+    /// See `cx`.
+    pub cy: u16,
 }
 
 /// Where and when checkpoints are written.
@@ -150,6 +248,8 @@ pub struct CheckpointPlan {
     pub path: std::path::PathBuf,
     /// Every this many steps, besides on an interrupt.
     pub every: Option<u64>,
+    /// The engine that writes it (named in the file, so a continued run keeps its physics).
+    pub engine: EngineKind,
 }
 
 impl CheckpointPlan {

@@ -123,15 +123,20 @@ impl Bins {
 
     /// Like [`Bins::build`], reusing the allocations.
     pub fn rebuild(&mut self, grid: &Grid, x: &[f64], y: &[f64]) {
-        let nc = grid.cells();
-        self.start.clear();
-        self.start.resize(nc + 1, 0);
         let cells: Vec<u32> = x
             .iter()
             .zip(y)
             .map(|(&x, &y)| grid.cell_of(x, y) as u32)
             .collect();
-        for &c in &cells {
+        self.rebuild_cells(grid.cells(), &cells);
+    }
+
+    /// Bin discs whose cells are known (`cells[i]` for disc `i`, each below `nc`): the same
+    /// stable counting sort.
+    pub fn rebuild_cells(&mut self, nc: usize, cells: &[u32]) {
+        self.start.clear();
+        self.start.resize(nc + 1, 0);
+        for &c in cells {
             self.start[c as usize + 1] += 1;
         }
         for c in 0..nc {
@@ -139,7 +144,7 @@ impl Bins {
         }
         let mut next = self.start.clone();
         self.order.clear();
-        self.order.resize(x.len(), 0);
+        self.order.resize(cells.len(), 0);
         for (i, &c) in cells.iter().enumerate() {
             let slot = &mut next[c as usize];
             self.order[*slot as usize] = i as u32;

@@ -404,3 +404,161 @@ fn every_engine_reports_the_same_observables() {
         assert!((z / pinned.0 - 1.0).abs() < 0.05, "{strategy:?}: {z}");
     }
 }
+
+/// `collide gen --preset NAME --kt KT --steps S --out DIR/NAME.in`, its path.
+fn gas_file(dir: &std::path::Path, preset: &str, kt: &str, steps: &str) -> String {
+    let p = dir.join(format!("{preset}-{kt}.in"));
+    let p = p.to_str().unwrap().to_string();
+    collide_ok(&[
+        "gen", "--preset", preset, "--kt", kt, "--steps", steps, "--out", &p,
+    ]);
+    p
+}
+
+/// The queue lives across steps, and a checkpoint holds it: continued from a checkpoint after
+/// any step (before, at and after the moves of the time origin, every 16 steps), with no
+/// `--engine` (the checkpoint names its writer), a run ends in the bytes of the run never
+/// stopped. On a dense gas, on a fast dilute one whose discs cross cells all the time, and on
+/// a slow one whose discs go many steps without an event (their clocks are moved with the
+/// origin).
+#[test]
+fn a_checkpoint_after_any_step_continues_to_the_same_bytes() {
+    let dir = tmpdir("exact-queue-kept");
+    let p = |n: &str| dir.join(n).to_str().unwrap().to_string();
+    for (preset, kt) in [
+        ("gas-1k-0.5", "2"),
+        ("gas-1k-0.1", "60"),
+        ("gas-1k-0.3", "1e-6"),
+    ] {
+        let input = gas_file(&dir, preset, kt, "40");
+        let full = p("full.out");
+        let o = collide_ok(&["run", &input, "--engine", "exact", "--out", &full]);
+        let summary = String::from_utf8_lossy(&o.stdout).to_string();
+        let want = std::fs::read(&full).unwrap();
+        // A trace asks for the state at every step; reading it must not touch the engine's.
+        let traced = p("traced.out");
+        collide_ok(&[
+            "run",
+            &input,
+            "--engine",
+            "exact",
+            "--out",
+            &traced,
+            "--trace",
+            &p("t.npy"),
+            "-q",
+        ]);
+        assert!(
+            std::fs::read(&traced).unwrap() == want,
+            "{preset} kT {kt}: a trace changed the run"
+        );
+        for k in ["1", "15", "16", "17", "33"] {
+            let ck = p(&format!("c{k}.ckpt"));
+            collide_ok(&[
+                "run",
+                &input,
+                "--engine",
+                "exact",
+                "--checkpoint",
+                &ck,
+                "--every",
+                k,
+                "-q",
+            ]);
+            let head = std::fs::read_to_string(&ck).unwrap();
+            assert!(head.lines().nth(3) == Some("engine exact"), "{head:.200}");
+            let cont = p(&format!("cont{k}.out"));
+            let o = collide_ok(&["run", &ck, "--out", &cont]);
+            let said = String::from_utf8_lossy(&o.stdout);
+            assert!(
+                said.contains("engine Exact"),
+                "continued under the writer's engine: {said}"
+            );
+            assert!(
+                std::fs::read(&cont).unwrap() == want,
+                "{preset} kT {kt}: continued after a checkpoint every {k} steps, the run differs"
+            );
+        }
+        assert!(summary.contains("pair collisions"), "{summary}");
+    }
+}
+
+/// A checkpoint remembers its physics: the exact engine's goes on under it, another engine
+/// named on the command line takes its state; a time-stepped run's overlapping state is
+/// refused by the exact engine, saying why.
+#[test]
+fn a_checkpoint_remembers_its_physics() {
+    let dir = tmpdir("exact-physics");
+    let p = |n: &str| dir.join(n).to_str().unwrap().to_string();
+    let gas = gas_file(&dir, "gas-1k-0.5", "1", "10");
+    collide_ok(&[
+        "run",
+        &gas,
+        "--engine",
+        "exact",
+        "--checkpoint",
+        &p("e.ckpt"),
+        "--every",
+        "5",
+        "-q",
+    ]);
+    let o = collide_ok(&["run", &p("e.ckpt"), "--engine", "pinned", "-t", "2"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("engine Pinned"));
+    // The course's form follows the checkpoint too: the exact engine's final state.
+    let o = collide_ok(&[&p("e.ckpt"), "1"]);
+    collide_ok(&["run", &gas, "--engine", "exact", "--out", &p("e.out"), "-q"]);
+    assert!(
+        o.stdout == std::fs::read(p("e.out")).unwrap(),
+        "the course form kept the physics"
+    );
+    // A time-stepped run of an overlapping scene: its checkpoint names its engine, and the
+    // exact engine refuses it.
+    collide_ok(&[
+        "gen",
+        "--preset",
+        "random-1k",
+        "--steps",
+        "6",
+        "--out",
+        &p("r.in"),
+    ]);
+    collide_ok(&[
+        "run",
+        &p("r.in"),
+        "--checkpoint",
+        &p("t.ckpt"),
+        "--every",
+        "3",
+        "-q",
+    ]);
+    let head = std::fs::read_to_string(p("t.ckpt")).unwrap();
+    assert_eq!(head.lines().nth(3), Some("engine pinned"));
+    let o = collide(&["run", &p("t.ckpt"), "--engine", "exact"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("written by the pinned engine")
+            && err.contains("cannot be continued by the exact engine")
+            && err.contains("overlap"),
+        "{err}"
+    );
+    // Without --engine it goes on under the time-stepped engine that wrote it.
+    let o = collide_ok(&["run", &p("t.ckpt")]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("engine Pinned"));
+}
+
+/// A stop of the exact engine says its time readably: speeds of 1e300 jam it at a time near
+/// 1e-298, which was once written with 90 decimals.
+#[test]
+fn a_stop_prints_its_time_readably() {
+    let dir = tmpdir("exact-stop");
+    let input = dir.join("fast.in");
+    std::fs::write(&input, "2\n100\n1\n3\n0 30 50 1e300 0\n1 70 50 -1e300 0\n").unwrap();
+    let o = collide(&["run", input.to_str().unwrap(), "--engine", "exact"]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let err = stderr(&o);
+    let at = err.split("at time ").nth(1).expect("the time is named");
+    let time = at.split_whitespace().next().unwrap();
+    assert!(time.len() <= 12, "the time '{time}' in: {err}");
+    assert!(time.parse::<f64>().is_ok_and(|t| t < 1e-200), "{err}");
+}

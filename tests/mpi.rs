@@ -967,3 +967,76 @@ fn a_failed_write_on_one_rank_leaves_nothing_and_every_rank_exits_1() {
             .all(|e| !e.unwrap().file_name().to_string_lossy().contains(".tmp"))
     );
 }
+
+/// A one-process engine under `mpirun -n 2`: rank 0 warns once and runs the scene alone, rank 1
+/// runs nothing and writes nothing, and the files are the one-process run's bytes.
+#[test]
+fn a_one_process_engine_under_mpirun_runs_once_on_rank_0() {
+    let dir = tmpdir("mpi-one-process");
+    let gas = dir.join("gas.in");
+    collide_ok(&[
+        "gen",
+        "--preset",
+        "gas-1k-0.5",
+        "--steps",
+        "5",
+        "--out",
+        gas.to_str().unwrap(),
+    ]);
+    let g = gas.to_str().unwrap();
+    for engine in ["pinned", "exact"] {
+        let (alone, launched) = (
+            dir.join(format!("{engine}-alone.out")),
+            dir.join(format!("{engine}-mpirun.out")),
+        );
+        collide_ok(&[
+            "run",
+            g,
+            "--engine",
+            engine,
+            "-t",
+            "1",
+            "--out",
+            alone.to_str().unwrap(),
+        ]);
+        let o = mpirun(
+            2,
+            &[
+                "run",
+                g,
+                "--engine",
+                engine,
+                "-t",
+                "1",
+                "--out",
+                launched.to_str().unwrap(),
+            ],
+        );
+        let (out, err) = (String::from_utf8_lossy(&o.stdout), stderr(&o));
+        assert!(o.status.success(), "{engine}: {err}");
+        assert_eq!(
+            err.matches("started as one of 2 ranks").count(),
+            1,
+            "{engine}: one warning, from rank 0: {err}"
+        );
+        assert!(
+            err.contains(&format!("the {engine} engine runs in one process"))
+                && err.contains("--engine mpi"),
+            "{engine}: {err}"
+        );
+        assert_eq!(
+            out.matches("wall time").count(),
+            1,
+            "{engine}: one summary, one run: {out}"
+        );
+        assert!(
+            std::fs::read(&launched).unwrap() == std::fs::read(&alone).unwrap(),
+            "{engine}: the launched run's state is the one-process run's"
+        );
+    }
+    // The course's form prints the final state once.
+    let o = mpirun(2, &[g, "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines = String::from_utf8_lossy(&o.stdout).lines().count();
+    assert_eq!(lines, 1000, "the course form's state, once");
+}

@@ -117,8 +117,11 @@ pub(super) struct RunArgs {
     /// `mpi` needs the build with `--features mpi` and runs under mpirun (README, "Beyond one
     /// machine"). `exact` runs hard-disc states only, such as `collide gen --preset gas-N-ETA`;
     /// the course's inputs overlap and are refused (README, "Exact dynamics").
-    #[arg(help_heading = "Engine and team", long, value_enum, default_value_t = EngineKind::Pinned)]
-    pub(super) engine: EngineKind,
+    ///
+    /// Default: pinned; for a checkpoint, the engine that wrote it, so a continued run keeps
+    /// its physics (naming another continues under that one, where the state allows it).
+    #[arg(help_heading = "Engine and team", long, value_enum)]
+    pub(super) engine: Option<EngineKind>,
     /// Write the final state here.
     ///
     /// One line per disc, `S i x y vx vy` with 8 decimals, in id order. Written under a
@@ -385,6 +388,12 @@ impl RunArgs {
         Only::try_parse_from(["run"]).expect("the defaults parse").a
     }
 
+    /// The engine to run: the one named, else pinned (a checkpoint's writer is filled in by
+    /// `simulate::with_checkpoint_engine` before this is asked).
+    pub(super) fn engine(&self) -> EngineKind {
+        self.engine.unwrap_or(EngineKind::Pinned)
+    }
+
     pub(super) fn config(&self) -> Result<RunConfig> {
         let threads = self.threads.unwrap_or_else(|| {
             std::thread::available_parallelism()
@@ -448,7 +457,7 @@ impl RunArgs {
                 "--checkpoint saves whole steps of the exact model; not with --substeps".into(),
             ));
         }
-        if self.engine == EngineKind::Exact {
+        if self.engine() == EngineKind::Exact {
             let why = if self.check {
                 Some(
                     "--check validates the time-stepped model (MODEL.md), whose discs move a whole step before they collide; the exact engine's do not (use --observe or --accuracy)",
@@ -464,7 +473,7 @@ impl RunArgs {
                 return Err(Error::Usage(format!("--engine exact: {why}")));
             }
         }
-        if self.precision != Precision::F64 && self.engine == EngineKind::Reference {
+        if self.precision != Precision::F64 && self.engine() == EngineKind::Reference {
             return Err(Error::Usage(
                 "--precision f32 runs the pinned and rayon engines; the reference engine is the f64 yardstick".into(),
             ));
@@ -508,6 +517,7 @@ impl RunArgs {
                 .map(|path| crate::config::CheckpointPlan {
                     path,
                     every: self.every,
+                    engine: self.engine(),
                 }),
             team: self.team.clone(),
         })

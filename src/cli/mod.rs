@@ -11,6 +11,7 @@ use std::path::PathBuf;
 
 mod args;
 mod generate;
+mod launch;
 mod simulate;
 
 use args::{ChartArgs, GenArgs, RenderArgs, RunArgs};

@@ -80,16 +80,53 @@ pub(super) fn resume_config(
     Ok((cfg, resume.map_or_else(Start::default, Start::resuming)))
 }
 
+/// `a` with the engine a checkpoint input names, where `--engine` names none: a continued
+/// run keeps its physics.
+fn with_checkpoint_engine(a: &RunArgs) -> Result<std::borrow::Cow<'_, RunArgs>> {
+    if a.engine.is_none()
+        && let Some(p) = &a.input
+        && crate::format::checkpoint::is_checkpoint(p)
+        && let Some(writer) = crate::format::checkpoint::writer_of(p)?
+    {
+        let mut b = a.clone();
+        b.engine = Some(writer);
+        return Ok(std::borrow::Cow::Owned(b));
+    }
+    Ok(std::borrow::Cow::Borrowed(a))
+}
+
+/// Refuse to continue a time-stepped run's checkpoint under the exact engine when its state
+/// is not one of hard discs: the physics would change, and cannot hold.
+fn check_physics(engine: EngineKind, scene: &Scene, resume: Option<&Resume>) -> Result<()> {
+    let Some(r) = resume.filter(|r| engine == EngineKind::Exact && r.exact.is_none()) else {
+        return Ok(());
+    };
+    match crate::engine::exact::refusal(scene) {
+        None => Ok(()),
+        Some(why) => Err(Error::Usage(format!(
+            "this checkpoint was written by the {} engine (the time-stepped model, whose discs \
+             may overlap after a step), and its state after step {} cannot be continued by \
+             the exact engine: {why}",
+            r.engine.map_or("time-stepped", EngineKind::name),
+            r.step
+        ))),
+    }
+}
+
 pub(super) fn cmd_run(a: &RunArgs) -> Result<()> {
+    let a = &*with_checkpoint_engine(a)?;
     let cfg = a.config()?;
-    if a.task_log.is_some() && a.engine != EngineKind::Pinned {
+    if a.task_log.is_some() && a.engine() != EngineKind::Pinned {
         return Err(Error::Usage(
             "--task-log records the pinned engine's tasks; use it with --engine pinned".into(),
         ));
     }
     #[cfg(feature = "mpi")]
-    if a.engine == EngineKind::Mpi {
+    if a.engine() == EngineKind::Mpi {
         return cmd_run_mpi(a, &cfg);
+    }
+    if a.engine() != EngineKind::Mpi && !one_rank_runs(a.engine()) {
+        return Ok(());
     }
     let t0 = std::time::Instant::now();
     let (mut scene, resume) = load_scene(a)?;
@@ -99,11 +136,18 @@ pub(super) fn cmd_run(a: &RunArgs) -> Result<()> {
     } else {
         std::time::Duration::ZERO
     };
+    check_physics(a.engine(), &scene, resume.as_ref())?;
     let (cfg, start) = resume_config(cfg, resume)?;
     warn_precision(&scene, &cfg)?;
     let (trace, check) = (a.trace.as_deref(), a.check);
-    let out = run::simulate_from(&mut scene, a.engine, &cfg, &start, trace, check)?;
+    let out = run::simulate_from(&mut scene, a.engine(), &cfg, &start, trace, check)?;
     write_run_files(a, &cfg, &scene, &out, read)
+}
+
+/// Whether this process runs a one-process `engine`'s scene: not if it is one of several MPI
+/// ranks other than rank 0 (`launch.rs` says why; rank 0 warns).
+fn one_rank_runs(engine: EngineKind) -> bool {
+    super::launch::runs_here(super::launch::launch().as_ref(), engine.name())
 }
 
 /// `collide run --engine mpi` on every rank. No rank reads or writes the whole scene: every
@@ -280,7 +324,7 @@ pub(super) fn write_reports(
     written: std::time::Duration,
 ) -> Result<()> {
     if !a.quiet {
-        say(run::summary(frame, a.engine, cfg, out))?;
+        say(run::summary(frame, a.engine(), cfg, out))?;
         let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
         match (read.is_zero(), &a.out) {
             (false, Some(_)) => say(format!(
@@ -300,7 +344,7 @@ pub(super) fn write_reports(
             eprintln!(
                 "collide: --observe: the {:?} engine does not measure collision impulses; the \
                  pressure and approach-speed columns are empty (every other engine measures them)",
-                a.engine
+                a.engine()
             );
         }
         let mut f = AtomicFile::create(path)?;
@@ -327,7 +371,7 @@ pub(super) fn write_reports(
             .phases
             .as_ref()
             .map_or_else(|| serde_json::json!({}), |ph| ph.to_json());
-        doc["summary"] = run::summary_json(frame, a.engine, cfg, out);
+        doc["summary"] = run::summary_json(frame, a.engine(), cfg, out);
         let mut f = AtomicFile::create(path)?;
         let text = serde_json::to_string_pretty(&doc).expect("statistics serialise");
         f.write_all(text.as_bytes())?;
@@ -345,9 +389,18 @@ pub(super) fn cmd_course(input: &str, threads: &str) -> Result<()> {
     })?;
     let mut a = RunArgs::defaults();
     a.threads = Some(threads);
+    if !one_rank_runs(EngineKind::Pinned) {
+        return Ok(());
+    }
     let (mut scene, resume) = read_input(std::path::Path::new(input))?;
+    // A checkpoint goes on under the engine that wrote it.
+    let engine = resume
+        .as_ref()
+        .and_then(|r| r.engine)
+        .unwrap_or(EngineKind::Pinned);
+    a.engine = Some(engine);
     let (cfg, start) = resume_config(a.config()?, resume)?;
-    run::simulate_from(&mut scene, EngineKind::Pinned, &cfg, &start, None, false)?;
+    run::simulate_from(&mut scene, engine, &cfg, &start, None, false)?;
     // Printed piece by piece as the pieces are formatted; every piece ends a line, so the
     // line-buffered stdout passes each on whole. A closed pipe is no error (see `say`).
     use std::io::Write;

@@ -154,22 +154,9 @@ pub struct RunStats {
     pub events: Option<exact::EventCounts>,
 }
 
-/// The engines that can be chosen with `--engine`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum EngineKind {
-    /// Single-threaded yardstick.
-    Reference,
-    /// The pinned worker team (default).
-    Pinned,
-    /// The same schedule on rayon.
-    Rayon,
-    /// Strips of the box over MPI ranks, each run by a pinned team (cargo feature `mpi`, run
-    /// under `mpirun`).
-    Mpi,
-    /// Event-driven hard-disc dynamics in continuous time, one core: the ground truth for the
-    /// others' accuracy (hard-disc scenes only, such as `gas-N-ETA`).
-    Exact,
-}
+/// The engines that can be chosen with `--engine`; defined with the run's settings, which a
+/// checkpoint carries.
+pub use crate::config::EngineKind;
 
 /// Build an engine that runs a scene from step 1.
 pub fn make(kind: EngineKind, cfg: &RunConfig) -> Box<dyn Engine> {

@@ -213,7 +213,14 @@ pub fn checkpoint(
     binned: crate::format::checkpoint::Binned,
 ) -> Result<()> {
     crate::format::checkpoint::write_checkpoint(
-        &plan.path, scene, step, order, tolerance, precision, binned,
+        &plan.path,
+        plan.engine,
+        scene,
+        step,
+        order,
+        tolerance,
+        precision,
+        binned,
     )?;
     if crate::interrupt::requested() {
         return Err(checkpoint_done(plan, step));

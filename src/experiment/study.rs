@@ -28,8 +28,10 @@ pub struct Study {
     /// What it shows.
     #[serde(default)]
     pub description: String,
-    /// Inputs: `preset:NAME` (generated), `data:REL` (under `$COLLIDE_DATA`, by default the
-    /// course's `shared/data` beside the checkout), or a path relative to the study file.
+    /// Inputs: `preset:NAME` (generated), `data:REL` (the course's inputs: under
+    /// `$COLLIDE_DATA`, by default the checkout's copy `tests/data` for a study in its
+    /// `experiments/`, else the course's `shared/data` beside the checkout), or a path
+    /// relative to the study file.
     pub inputs: Vec<String>,
     /// Override the number of steps of every input.
     pub steps: Option<u64>,
@@ -162,14 +164,18 @@ impl Study {
         if let Some(name) = input.strip_prefix("preset:") {
             InputSpec::Preset(name.to_string())
         } else if let Some(rel) = input.strip_prefix("data:") {
-            // $COLLIDE_DATA, or the course's folder beside the checkout holding `experiments/`.
+            // $COLLIDE_DATA; or the checkout's copy of the course's inputs (`tests/data`) for a
+            // study in its `experiments/`; or the course's own folder beside that checkout.
             let base = std::env::var_os("COLLIDE_DATA")
                 .map(PathBuf::from)
                 .unwrap_or_else(|| {
-                    study_file
-                        .parent()
-                        .unwrap_or(Path::new("."))
-                        .join("../../shared/data")
+                    let dir = study_file.parent().unwrap_or(Path::new("."));
+                    let ours = dir.join("../tests/data");
+                    if ours.is_dir() {
+                        ours
+                    } else {
+                        dir.join("../../shared/data")
+                    }
                 });
             InputSpec::File(base.join(rel))
         } else {

@@ -8,17 +8,19 @@ use collide::scenegen::{GenParams, generate};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-/// The course's public inputs.
+/// The course's public inputs, as the course published them, in the repository's own
+/// `tests/data/` (so a clone anywhere has them; `tests/course_data.rs` checks the copy against
+/// the course's folder `../shared/data` wherever that folder sits beside the checkout).
 pub fn data(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data")
+        .join("tests/data")
         .join(rel)
 }
 
 /// Every `.in` file of a data folder.
 pub fn inputs(dir: &str) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(data(dir))
-        .unwrap_or_else(|e| panic!("the shared inputs must be at ../shared/data/{dir}: {e}"))
+        .unwrap_or_else(|e| panic!("the course inputs must be at tests/data/{dir}: {e}"))
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|x| x == "in"))
         .collect();

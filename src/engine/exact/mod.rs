@@ -17,14 +17,24 @@
 //!   velocity, so it leaves the other discs' predictions valid.
 //! - **Stable roots** ([`predict`]), for approaching pairs only, clamped at "now" when rounding
 //!   has left a pair overlapping, so time never runs backwards.
-//! - **Whole steps are the model's time unit.** At every integer time all discs are advanced
-//!   to it, the states are handed to the observers (trace, checkpoint, `--observe`) in id
-//!   order, the time origin moves to it (so times stay in [0, 1] and keep their precision over
-//!   any run length), and the grid and every prediction are made afresh from those states.
-//!   A step's events are therefore a function of the state at its start alone: a checkpoint
-//!   continues to exactly the bytes of the run never stopped, and so does any thread count
-//!   (there is one). The price is one prediction per disc per step, measured in
-//!   `notes/exact.md`.
+//! - **The queue lives across steps.** Predictions, cells and clocks go on through integer
+//!   times; the state at step `k` is read for the observers (final state, traces,
+//!   `--observe`, checkpoints) as `x + v (k - t)` without touching the engine's own. The
+//!   discs stay in the order of their cells, sorted afresh when the time origin moves.
+//! - **Times count from a moving origin** (the epoch), moved every [`EPOCH`] steps so that
+//!   times stay below about `EPOCH + 1` and keep their precision over any run length. The
+//!   move subtracts a whole number of steps `W` from every time, and never rounds one: a
+//!   pending event's time is at least `W` (every earlier event has run), so `time - W` is
+//!   exact (for `time < 2^53`); every disc is first advanced to the new origin (its position
+//!   rounds once, as at any event: once per `EPOCH` steps at most), so its clock becomes 0.
+//!   The state read at that instant is the same bits before and after the move; the unit
+//!   test `the_origin_moves_without_rounding_a_time` checks both on a gas whose discs go many
+//!   steps without an event.
+//! - **Nothing depends on memory order**: ties go by (time, ids), a prediction's neighbours
+//!   may be visited in any order. So the order of the discs, the width of the queue's buckets
+//!   and the sort at each move change no bit, and a checkpoint, which holds every disc's
+//!   clock, velocity, cell, pending event and counts in hex bits, continues to exactly the
+//!   bytes of the run never stopped.
 //!
 //! The state must be one of hard discs: no two closer than a diameter, none across a wall.
 //! The course's inputs (`../shared/data/`) are not (their positions are uniform, so discs
@@ -35,11 +45,18 @@ pub mod calendar;
 pub mod predict;
 
 use super::{Engine, Impulses, RunConfig, RunStats, StepInfo, StepObserver};
+use crate::config::{ExactDisc, ExactState};
 use crate::error::{Error, Result};
 use crate::grid::{Bins, Grid};
 use crate::scene::Scene;
 use calendar::Calendar;
 use std::ops::RangeInclusive;
+
+/// Steps between moves of the time origin: times stay below about `EPOCH + 1`, whose spacing
+/// (2^-48 of a step at 16) is finer than a position's in any box wider than 100 (`L 2^-53`)
+/// moving at a speed of order one; a move costs a pass over the discs and the queue, so a
+/// step pays a sixteenth of one.
+pub const EPOCH: u64 = 16;
 
 /// See the module documentation.
 pub struct ExactEngine {
@@ -69,8 +86,31 @@ pub struct EventCounts {
     pub pair_tests: u64,
 }
 
-/// The kinds of a disc's pending event.
+impl EventCounts {
+    fn to_array(self) -> [u64; 5] {
+        [
+            self.collisions,
+            self.walls,
+            self.cells,
+            self.stale,
+            self.pair_tests,
+        ]
+    }
+
+    fn from_array(c: [u64; 5]) -> Self {
+        EventCounts {
+            collisions: c[0],
+            walls: c[1],
+            cells: c[2],
+            stale: c[3],
+            pair_tests: c[4],
+        }
+    }
+}
+
+/// The kinds of a disc's pending event; their codes are a checkpoint's.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[repr(u8)]
 enum Kind {
     #[default]
     None,
@@ -79,6 +119,17 @@ enum Kind {
     WallY,
     CellX,
     CellY,
+}
+
+impl Kind {
+    const ALL: [Kind; 6] = [
+        Kind::None,
+        Kind::Pair,
+        Kind::WallX,
+        Kind::WallY,
+        Kind::CellX,
+        Kind::CellY,
+    ];
 }
 
 /// Events at one instant before the engine calls the state jammed (time stopped advancing):
@@ -109,25 +160,33 @@ struct Disc {
     kind: Kind,
 }
 
-/// The simulation state between events. Discs are held in the order of their cells at the
-/// step's start (sorted afresh every step, ids breaking ties), so that a cell's neighbours
-/// lie close in memory; `id` maps back.
+/// The simulation state between events. Discs are held in the order of their cells when the
+/// time origin last moved (ids breaking ties), so that a cell's neighbours lie close in
+/// memory; `id` maps back.
 struct Sim<'s> {
     s: &'s mut Scene,
     d: Vec<Disc>,
     id: Vec<u32>,
     /// The cells (the project's grid: at least a diameter wide, with the margin that keeps a
     /// rounding from putting two touching discs two cells apart), each the head of a list;
-    /// `bins` sorts the discs by cell at the start of each step.
+    /// `bins` sorts the discs by cell at the start and whenever the origin moves.
     grid: Grid,
     bins: Bins,
     head: Vec<u32>,
     queue: Calendar,
-    /// The step's first events, for the queue's rebuild: times and partners.
+    /// Every disc's pending event, for the queue's rebuild: times and partners.
     times: Vec<f64>,
     partners: Vec<u32>,
     sigma2: f64,
     events: EventCounts,
+    /// The step at time 0.
+    epoch: u64,
+    /// The step at which the queue was last rebuilt, and the insertions per unit of time
+    /// before (its buckets' width follows them).
+    rebuilt: u64,
+    rate: f64,
+    /// The cell crossings counted when the discs were last sorted by cell.
+    sorted_at: u64,
 }
 
 const NIL: u32 = u32::MAX;
@@ -191,6 +250,10 @@ impl<'s> Sim<'s> {
             partners: vec![NIL; n],
             sigma2: 4.0 * s.r * s.r,
             events: EventCounts::default(),
+            epoch: 0,
+            rebuilt: 0,
+            rate: 0.0,
+            sorted_at: 0,
             s,
         }
     }
@@ -236,11 +299,12 @@ impl<'s> Sim<'s> {
         self.d[k].next = nx;
     }
 
-    /// The start of a step: the discs sorted by cell from the scene's state (the grid's
-    /// counting sort, stable in id; cells clamp a disc that rounding left a hair outside the
-    /// box), every clock at 0, every event predicted afresh.
-    fn restart(&mut self) {
+    /// The start of a run at step `epoch` from the scene's state: the discs sorted by cell
+    /// (the grid's counting sort, stable in id; cells clamp a disc that rounding left a hair
+    /// outside the box), every clock at 0, every event predicted.
+    fn start(&mut self, epoch: u64) {
         let n = self.s.n();
+        (self.epoch, self.rebuilt) = (epoch, epoch);
         self.bins.rebuild(&self.grid, &self.s.x, &self.s.y);
         for k in 0..n {
             let i = self.bins.order[k] as usize;
@@ -258,24 +322,218 @@ impl<'s> Sim<'s> {
                 ..Disc::default()
             };
         }
-        self.head.fill(NIL);
-        // Linked at the head in falling order, so every list runs in rising order.
-        for k in (0..n).rev() {
-            self.link(k);
-        }
+        self.relink();
         for k in 0..n {
             self.times[k] = self.predict(k, 0.0);
             self.partners[k] = self.partner_of(k);
         }
-        self.queue.rebuild(&self.times, &self.partners, &self.id);
+        self.rebuild_queue();
     }
 
-    /// Hand the state at the step's end back to the scene, in id order.
-    fn write_back(&mut self) {
-        for (k, d) in self.d.iter().enumerate() {
-            let i = self.id[k] as usize;
-            (self.s.x[i], self.s.y[i], self.s.vx[i], self.s.vy[i]) = (d.x, d.y, d.vx, d.vy);
+    /// Every cell's list made afresh from the discs' cells; linked at the head in falling
+    /// order, so every list runs in rising order.
+    fn relink(&mut self) {
+        self.head.fill(NIL);
+        for k in (0..self.d.len()).rev() {
+            self.link(k);
         }
+    }
+
+    /// The queue made afresh from `times` and `partners`, sized by the insertions since the
+    /// last rebuild.
+    fn rebuild_queue(&mut self) {
+        let steps = self.epoch.saturating_sub(self.rebuilt);
+        if steps > 0 {
+            self.rate = self.queue.inserted() as f64 / steps as f64;
+        }
+        self.rebuilt = self.epoch;
+        self.queue
+            .rebuild(&self.times, &self.partners, &self.id, self.rate);
+    }
+
+    /// The discs put in the order of their cells (ids breaking ties), with every index that
+    /// names a disc (partners, the queue's entries) carried over; the cells' lists are made
+    /// afresh.
+    fn reorder(&mut self) {
+        let n = self.d.len();
+        let mut cells = vec![0u32; n];
+        for k in 0..n {
+            cells[self.id[k] as usize] = self.cell_index(k) as u32;
+        }
+        self.bins.rebuild_cells(self.grid.cells(), &cells);
+        // Where each id's disc is now, then where each disc goes.
+        let mut at = vec![0u32; n];
+        for k in 0..n {
+            at[self.id[k] as usize] = k as u32;
+        }
+        let mut to = vec![0u32; n];
+        for (m, &i) in self.bins.order.iter().enumerate() {
+            to[at[i as usize] as usize] = m as u32;
+        }
+        let old = self.d.clone();
+        for k in 0..n {
+            let m = to[k] as usize;
+            let mut d = old[k];
+            if d.kind == Kind::Pair {
+                d.partner = to[d.partner as usize];
+            }
+            self.d[m] = d;
+            self.id[m] = self.bins.order[m];
+        }
+        self.relink();
+        self.queue.renumber(&to, &self.id);
+    }
+
+    /// Every disc's pending event from the queue into `times` and `partners`, its time less
+    /// `shift` (infinite: none).
+    fn collect_pending(&mut self, shift: f64) {
+        self.times.fill(f64::INFINITY);
+        self.partners.fill(NIL);
+        for (k, t, w) in self.queue.pending() {
+            self.times[k] = t - shift;
+            self.partners[k] = w;
+        }
+    }
+
+    /// Move the time origin to step `epoch` (every event before it has run): each time less
+    /// the whole steps between, exactly (the module documentation says why). The discs are
+    /// sorted by cell again once they have crossed about a cell each since the last sort,
+    /// and the queue is sized afresh when its buckets are far from the rate of insertions.
+    fn shift(&mut self, epoch: u64) {
+        let w = (epoch - self.epoch) as f64;
+        // Every clock is at or before `w`: each disc is advanced there, its clock then 0.
+        for k in 0..self.d.len() {
+            self.advance(k, w);
+            self.d[k].t = 0.0;
+        }
+        self.queue.shift(w);
+        self.epoch = epoch;
+        let n = self.d.len() as u64;
+        if self.events.cells - self.sorted_at >= n {
+            self.sorted_at = self.events.cells;
+            self.reorder();
+        }
+        let rate = self.queue.inserted() as f64 / (epoch - self.rebuilt).max(1) as f64;
+        if self.queue.wants_rebuild(rate) {
+            self.collect_pending(0.0);
+            self.rebuild_queue();
+        }
+    }
+
+    /// The state at `now` into the scene, in id order; the engine's own is left as it is.
+    fn read_state(&mut self, now: f64) {
+        for k in 0..self.d.len() {
+            let (x, y) = self.at(k, now);
+            let (i, d) = (self.id[k] as usize, &self.d[k]);
+            (self.s.x[i], self.s.y[i], self.s.vx[i], self.s.vy[i]) = (x, y, d.vx, d.vy);
+        }
+    }
+
+    /// The engine's state, as a checkpoint holds it.
+    fn saved(&mut self) -> ExactState {
+        self.collect_pending(0.0);
+        let mut discs = vec![ExactDisc::default(); self.d.len()];
+        for (k, d) in self.d.iter().enumerate() {
+            let partner = if d.kind == Kind::Pair {
+                self.id[d.partner as usize]
+            } else {
+                NIL
+            };
+            discs[self.id[k] as usize] = ExactDisc {
+                x: d.x,
+                y: d.y,
+                vx: d.vx,
+                vy: d.vy,
+                t: d.t,
+                time: self.times[k],
+                count: d.count,
+                kind: d.kind as u8,
+                partner,
+                pcount: d.pcount,
+                cx: d.cx,
+                cy: d.cy,
+            };
+        }
+        ExactState {
+            epoch: self.epoch,
+            counts: self.events.to_array(),
+            rate: self.rate,
+            discs,
+        }
+    }
+
+    /// The engine's state from a checkpoint written after step `step`; an error says what
+    /// does not fit this scene.
+    fn restore(&mut self, st: &ExactState, step: u64) -> Result<()> {
+        let n = self.d.len();
+        let bad = |what: String| Error::Usage(format!("the exact engine's checkpoint: {what}"));
+        if st.discs.len() != n || st.epoch > step {
+            return Err(bad(format!(
+                "{} discs from epoch {}, for a scene of {n} after step {step}",
+                st.discs.len(),
+                st.epoch
+            )));
+        }
+        let now = (step - st.epoch) as f64;
+        let m = self.grid.dim;
+        let mut cells = vec![0u32; n];
+        for (i, e) in st.discs.iter().enumerate() {
+            let kind = Kind::ALL.get(e.kind as usize).copied();
+            let partner_ok =
+                kind != Some(Kind::Pair) || (e.partner as usize) < n && e.partner as usize != i;
+            let ok = (e.cx as usize) < m
+                && (e.cy as usize) < m
+                && e.t <= now
+                && e.time >= now
+                && partner_ok
+                && kind.is_some_and(|k| (k == Kind::None) == (e.time == f64::INFINITY));
+            if !ok {
+                return Err(bad(format!(
+                    "disc {i}'s cell, clock or pending event does not fit this scene's grid \
+                     ({m} x {m} cells) after step {step}"
+                )));
+            }
+            cells[i] = e.cy as u32 * m as u32 + e.cx as u32;
+        }
+        self.bins.rebuild_cells(self.grid.cells(), &cells);
+        let mut at = vec![0u32; n];
+        for (k, &i) in self.bins.order.iter().enumerate() {
+            at[i as usize] = k as u32;
+        }
+        for k in 0..n {
+            let i = self.bins.order[k] as usize;
+            let e = &st.discs[i];
+            let kind = Kind::ALL[e.kind as usize];
+            let partner = if kind == Kind::Pair {
+                at[e.partner as usize]
+            } else {
+                NIL
+            };
+            self.id[k] = i as u32;
+            self.d[k] = Disc {
+                x: e.x,
+                y: e.y,
+                vx: e.vx,
+                vy: e.vy,
+                t: e.t,
+                count: e.count,
+                next: NIL,
+                partner,
+                pcount: e.pcount,
+                cx: e.cx,
+                cy: e.cy,
+                kind,
+            };
+            self.times[k] = e.time;
+            self.partners[k] = partner;
+        }
+        self.relink();
+        self.events = EventCounts::from_array(st.counts);
+        self.sorted_at = self.events.cells;
+        (self.epoch, self.rebuilt, self.rate) = (st.epoch, step, st.rate);
+        self.queue
+            .rebuild(&self.times, &self.partners, &self.id, self.rate);
+        Ok(())
     }
 
     /// Disc `i`'s earliest event from `now` on: records its kind and partner, returns its time.
@@ -404,14 +662,10 @@ impl<'s> Sim<'s> {
         self.queue.set(i, t, self.partner_of(i));
     }
 
-    /// Run the events of one step (times in [0, 1)), then advance every disc to 1.
-    fn step(&mut self, step: u64, imp: &mut Impulses) -> Result<()> {
+    /// Run the events of step `step`, those before `end` (the step's end from the epoch).
+    fn step(&mut self, step: u64, end: f64, imp: &mut Impulses) -> Result<()> {
         let mut still = (0u64, f64::NEG_INFINITY);
-        loop {
-            let (i, now, partner) = self.queue.take();
-            if now >= 1.0 {
-                break;
-            }
+        while let Some((i, now, partner)) = self.queue.take_before(end) {
             // Both discs of a collision are at random places in memory: ask for the partner's
             // line before the disc's own is read, so the two waits overlap.
             if partner != NIL {
@@ -443,7 +697,7 @@ impl<'s> Sim<'s> {
                         "exact engine, step {step}: {} events at time {} without time moving \
                          on (disc {}); the state is jammed",
                         still.0,
-                        step as f64 - 1.0 + now,
+                        readable_time(self.epoch, now),
                         self.id[i]
                     )));
                 }
@@ -496,9 +750,6 @@ impl<'s> Sim<'s> {
             }
             self.repredict(i, now);
         }
-        for i in 0..self.d.len() {
-            self.advance(i, 1.0);
-        }
         Ok(())
     }
 
@@ -541,21 +792,49 @@ pub fn refusal(s: &Scene) -> Option<String> {
     })
 }
 
+/// The time `now` steps after step `epoch`, for a message: a few significant digits, in
+/// scientific notation where plain decimals would be long (a stop at 1e-90 into a run).
+fn readable_time(epoch: u64, now: f64) -> String {
+    let t = epoch as f64 + now;
+    if t == 0.0 || (1e-3..1e9).contains(&t.abs()) {
+        let s = format!("{t:.6}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        format!("{t:.3e}")
+    }
+}
+
 impl Engine for ExactEngine {
     fn run(&mut self, s: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats> {
-        if let Some(why) = refusal(s) {
+        let first = self.start.first_step();
+        let saved = self.start.resume().and_then(|r| r.exact.as_ref());
+        if saved.is_none()
+            && let Some(why) = refusal(s)
+        {
             return Err(Error::Usage(why));
         }
-        let ids: Vec<u32> = (0..s.n() as u32).collect();
+        let steps = s.steps;
         let mut sim = Sim::new(s);
-        for step in self.start.first_step()..=sim.s.steps {
-            sim.restart();
+        match saved {
+            Some(st) => sim.restore(st, first - 1)?,
+            None => sim.start(first - 1),
+        }
+        // The state counts every event since step 1; the run reports its own.
+        let before = sim.events.to_array();
+        for step in first..=steps {
+            if step - 1 - sim.epoch >= EPOCH {
+                sim.shift(step - 1);
+            }
+            let end = (step - sim.epoch) as f64;
             let mut imp = Impulses {
                 measured: true,
                 ..Impulses::default()
             };
-            sim.step(step, &mut imp)?;
-            sim.write_back();
+            sim.step(step, end, &mut imp)?;
+            let plan = self.cfg.checkpoint.as_ref().filter(|p| p.due(step));
+            if obs.needs_state() || step == steps || plan.is_some() {
+                sim.read_state(end);
+            }
             let info = StepInfo {
                 step,
                 passes: 0,
@@ -565,21 +844,103 @@ impl Engine for ExactEngine {
                 ..StepInfo::default()
             };
             obs.after_step(sim.s, &info)?;
-            if let Some(plan) = self.cfg.checkpoint.as_ref().filter(|p| p.due(step)) {
-                super::schedule::checkpoint(
-                    plan,
+            if let Some(plan) = plan {
+                let state = sim.saved();
+                crate::format::checkpoint::write_exact_checkpoint(
+                    &plan.path,
                     sim.s,
                     step,
-                    &ids,
                     self.cfg.tolerance,
-                    crate::real::Precision::F64,
-                    Default::default(),
+                    &state,
                 )?;
+                if crate::interrupt::requested() {
+                    return Err(super::schedule::checkpoint_done(plan, step));
+                }
             }
         }
+        let mut ran = sim.events.to_array();
+        for (r, b) in ran.iter_mut().zip(before) {
+            *r -= b;
+        }
         Ok(RunStats {
-            events: Some(sim.events),
+            events: Some(EventCounts::from_array(ran)),
             ..RunStats::default()
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenegen::gas::{GasParams, Speeds, generate};
+
+    /// The move of the time origin rounds no time and changes no observed state: the state
+    /// read at the move's instant before it is the state read at time 0 after it, bit for
+    /// bit, and every pending event keeps its time less the steps moved, exactly. On a slow
+    /// gas, where most discs have had no event since long before the move, and a fast one.
+    #[test]
+    fn the_origin_moves_without_rounding_a_time() {
+        for kt in [1e-6, 4.0] {
+            let mut s = generate(&GasParams {
+                n: 400,
+                eta: 0.3,
+                kt: Some(kt),
+                steps: 40,
+                seed: 5,
+                speeds: Speeds::Maxwell,
+            })
+            .unwrap();
+            let mut sim = Sim::new(&mut s);
+            sim.start(0);
+            let mut imp = Impulses::default();
+            for step in 1..=EPOCH {
+                sim.step(step, step as f64, &mut imp).unwrap();
+            }
+            let w = EPOCH as f64;
+            sim.read_state(w);
+            let before = (sim.s.x.clone(), sim.s.y.clone(), sim.s.vx.clone());
+            let mut pending: Vec<(u32, u64)> = sim
+                .queue
+                .pending()
+                .into_iter()
+                .map(|(k, t, _)| (sim.id[k], (t - w).to_bits()))
+                .collect();
+            let stale_clocks = sim.d.iter().filter(|d| d.t < w / 2.0).count();
+            sim.shift(EPOCH);
+            sim.read_state(0.0);
+            let after = (sim.s.x.clone(), sim.s.y.clone(), sim.s.vx.clone());
+            let same =
+                |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits());
+            assert!(
+                same(&before.0, &after.0) && same(&before.1, &after.1) && same(&before.2, &after.2)
+            );
+            let mut now: Vec<(u32, u64)> = sim
+                .queue
+                .pending()
+                .into_iter()
+                .map(|(k, t, _)| (sim.id[k], t.to_bits()))
+                .collect();
+            pending.sort_unstable();
+            now.sort_unstable();
+            assert_eq!(pending, now, "kT {kt}: the pending events' times");
+            // Every clock was at or before the new origin, and is moved to it.
+            assert!(sim.d.iter().all(|d| d.t == 0.0));
+            if kt < 1e-3 {
+                assert!(
+                    stale_clocks > 100,
+                    "the slow gas has old clocks: {stale_clocks}"
+                );
+            }
+            // And the run goes on from there.
+            sim.step(EPOCH + 1, 1.0, &mut imp).unwrap();
+        }
+    }
+
+    #[test]
+    fn times_are_written_readably() {
+        assert_eq!(readable_time(3, 0.5), "3.5");
+        assert_eq!(readable_time(0, 0.0), "0");
+        assert_eq!(readable_time(0, 1.18e-298), "1.180e-298");
+        assert_eq!(readable_time(0, 1e12), "1.000e12");
     }
 }

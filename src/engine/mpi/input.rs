@@ -473,6 +473,10 @@ pub fn read_whole(
         // Rank 0 refused a checkpoint with a skin.
         skin: 0.0,
         home: Vec::new(),
+        // The command line chose the engine from the checkpoint; the time-stepped MPI engine
+        // continues any checkpoint's state, the exact engine's included, from its discs.
+        engine: None,
+        exact: None,
     });
     drop(buf);
     let discs = match loaded {

@@ -322,6 +322,7 @@ unsafe fn write_files<R: Real>(
         crate::format::checkpoint::checkpoint_head(
             (n, l, r, ctx.steps),
             step,
+            plan.engine,
             ctx.w.tol.to_f64(),
             ctx.cfg.precision,
             0.0,
