@@ -1,7 +1,7 @@
 # Targets for a fresh machine; `make test` is what CI runs (via .ci/run).
 CARGO ?= cargo
 
-.PHONY: build build-mpi test bench bench-mpi bench-mpi-memory bench-busy busy-diagnose bench-exact eos trade roofline fmt lint options-doc experiments-quick lab clean
+.PHONY: build build-mpi test bench bench-mpi bench-mpi-memory bench-busy busy-diagnose bench-exact bench-python python eos trade roofline fmt lint options-doc experiments-quick lab clean
 
 build:
 	$(CARGO) build --release
@@ -27,6 +27,17 @@ busy-diagnose: build
 bench-exact: build
 	python3 experiments/exact.py bench --reps 5
 	python3 experiments/exact.py regimes --reps 5
+
+# The Python module (python/), installed into this Python from the checkout's target folder.
+python: build
+	python3 -m pip install -q --root-user-action=ignore ./python
+
+# What the Python path costs against `collide run` on rush-100k-0.9 at T = 2, medians of
+# interleaved runs (notes/results/python/overhead.md).
+bench-python: python
+	mkdir -p notes/results/python
+	python3 experiments/python_overhead.py --reps 9 > notes/results/python/overhead.md
+	cat notes/results/python/overhead.md
 
 # The exact engine against the literature: Z at packing fractions 0.3 and 0.5 extrapolated in N
 # (Kolafa-Rottner), approach speeds, and the kurtosis relaxation (notes/results/exact/).

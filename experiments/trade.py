@@ -58,17 +58,14 @@ def sh(cmd):
     return p
 
 
-def read_checkpoint(path):
-    """Positions and velocities by id from a checkpoint (hex f64 bits)."""
-    lines = open(path).read().splitlines()
-    n = int(lines[1].split()[0])
-    start = next(i for i, l in enumerate(lines) if l.startswith("skin")) + 1
-    f = lambda h: struct.unpack(">d", bytes.fromhex(h))[0]
-    state = [None] * n
-    for l in lines[start:start + n]:
-        w = l.split()
-        state[int(w[0])] = [f(w[1]), f(w[2]), f(w[3]), f(w[4])]
-    return state
+def last_frame(path, n):
+    """The last step's state by id from a float64 `.npy` trace of (S, N, 4): the exact bits,
+    read without NumPy (the frame is the file's last N * 32 bytes, little-endian)."""
+    with open(path, "rb") as f:
+        f.seek(-32 * n, os.SEEK_END)
+        raw = f.read(32 * n)
+    vals = struct.unpack(f"<{4 * n}d", raw)
+    return [list(vals[4 * i:4 * i + 4]) for i in range(n)]
 
 
 def write_scene(path, n, l, r, steps, discs):
@@ -152,9 +149,9 @@ def main():
             rate1 = probe["collisions_mean"] * 2 / n  # pairs + walls per step, per disc
             eq_steps = max(4, math.ceil(60 / rate1))
             sh([BIN, "gen", "--preset", name, "--kt", "1", "--steps", str(eq_steps), "--out", g])
-            ck = os.path.join(tmp, "eq.ckpt")
-            sh([BIN, "run", g, "--engine", "exact", "--checkpoint", ck, "--every", str(eq_steps), "-q"])
-            eq = read_checkpoint(ck)
+            tr = os.path.join(tmp, "eq.npy")
+            sh([BIN, "run", g, "--engine", "exact", "--trace", tr, "-q"])
+            eq = last_frame(tr, n)
             for regime, rate in regimes:
                 kt = (rate / rate1) ** 2
                 steps = max(20, math.ceil(a.collision_times / rate))

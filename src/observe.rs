@@ -111,38 +111,47 @@ impl Recorder {
         });
     }
 
-    /// The CSV text of the rows (empty fields where not measured).
+    /// The rows as columns under the CSV's names, in its order: `t` and the two counts (whole
+    /// numbers, exact as f64 to 2^53), then the observables; NaN where not measured. The
+    /// CSV and the Python module's arrays both come from here.
+    pub fn columns(&self) -> Vec<(&'static str, Vec<f64>)> {
+        let counted = |r: &Row, v: u64| if r.imp.measured { v as f64 } else { f64::NAN };
+        let of = |f: &dyn Fn(&Row) -> f64| self.rows.iter().map(f).collect::<Vec<f64>>();
+        vec![
+            ("t", of(&|r| r.t as f64)),
+            ("collisions", of(&|r| counted(r, r.imp.pair_hits))),
+            ("wall_hits", of(&|r| counted(r, r.imp.wall_hits))),
+            ("Z_wall", of(&|r| r.z_wall)),
+            ("Z_virial", of(&|r| r.z_virial)),
+            ("approach_speed", of(&|r| r.approach_speed)),
+            ("kurtosis", of(&|r| r.kurtosis)),
+            ("msd", of(&|r| r.msd)),
+            ("kT", of(&|r| r.kt)),
+            ("Z_wall_step", of(&|r| r.z_wall_step)),
+            ("Z_virial_step", of(&|r| r.z_virial_step)),
+        ]
+    }
+
+    /// The CSV text of the rows (empty fields where not measured), every value written
+    /// exactly (shortest round-trip digits).
     pub fn csv(&self) -> String {
-        use std::fmt::Write;
-        let mut s = String::from(
-            "t,collisions,wall_hits,Z_wall,Z_virial,approach_speed,kurtosis,msd,kT,Z_wall_step,Z_virial_step\n",
-        );
-        let f = |v: f64| {
-            if v.is_finite() {
-                format!("{v:.10e}")
-            } else {
-                String::new()
-            }
-        };
-        for r in &self.rows {
-            let (c, w) = if r.imp.measured {
-                (r.imp.pair_hits.to_string(), r.imp.wall_hits.to_string())
-            } else {
-                (String::new(), String::new())
-            };
-            let _ = writeln!(
-                s,
-                "{},{c},{w},{},{},{},{},{},{},{},{}",
-                r.t,
-                f(r.z_wall),
-                f(r.z_virial),
-                f(r.approach_speed),
-                f(r.kurtosis),
-                f(r.msd),
-                f(r.kt),
-                f(r.z_wall_step),
-                f(r.z_virial_step)
-            );
+        let cols = self.columns();
+        let names: Vec<&str> = cols.iter().map(|c| c.0).collect();
+        let mut s = names.join(",") + "\n";
+        for k in 0..self.rows.len() {
+            let fields: Vec<String> = cols
+                .iter()
+                .enumerate()
+                .map(|(c, (_, v))| match v[k] {
+                    v if !v.is_finite() => String::new(),
+                    v if c < 3 => format!("{}", v as u64),
+                    // The shortest digits that read back to the same bits: the file is
+                    // the values, not a rounding of them.
+                    v => format!("{v:e}"),
+                })
+                .collect();
+            s += &fields.join(",");
+            s.push('\n');
         }
         s
     }
@@ -295,12 +304,21 @@ mod tests {
         assert!(
             csv.starts_with("t,collisions,wall_hits,Z_wall,Z_virial,approach_speed,kurtosis,msd")
         );
-        assert!(
-            csv.lines()
-                .nth(1)
-                .unwrap()
-                .starts_with("1,1,2,1.0000000000e1,3.0000000000e0,")
-        );
+        assert!(csv.lines().nth(1).unwrap().starts_with("1,1,2,1e1,3e0,"));
+        // Every value reads back to its bits.
+        let third = std::f64::consts::PI / 3.0;
+        let mut rows = rec.clone();
+        rows.rows[0].kt = third;
+        let field = rows
+            .csv()
+            .lines()
+            .nth(1)
+            .unwrap()
+            .split(',')
+            .nth(8)
+            .unwrap()
+            .to_string();
+        assert_eq!(field.parse::<f64>().unwrap().to_bits(), third.to_bits());
         // Unmeasured impulses leave their columns empty.
         rec.record(
             &s,
@@ -309,7 +327,7 @@ mod tests {
                 ..StepInfo::default()
             },
         );
-        assert!(rec.csv().lines().nth(2).unwrap().starts_with("2,,,,,,1.0"));
+        assert!(rec.csv().lines().nth(2).unwrap().starts_with("2,,,,,,1e0"));
     }
 
     #[test]

@@ -81,13 +81,15 @@ impl StepTotals {
 }
 
 /// Observers of a run: trace, validator and the per-step record.
-struct RunObserver {
+struct RunObserver<'w> {
     trace: Option<TraceWriter>,
     validator: Option<Validator>,
     infos: Vec<StepInfo>,
     totals: StepTotals,
     accuracy: Option<AccuracyLog>,
     observe: Option<crate::observe::Recorder>,
+    /// The caller's own observer, after the run's ([`simulate_from`]).
+    watch: Option<&'w mut dyn StepObserver>,
 }
 
 /// Initial energy and momentum, the run's tolerance, and one record per step.
@@ -98,7 +100,7 @@ struct AccuracyLog {
     steps: Vec<Accuracy>,
 }
 
-impl StepObserver for RunObserver {
+impl StepObserver for RunObserver<'_> {
     fn after_step(&mut self, scene: &Scene, info: &StepInfo) -> Result<()> {
         if let Some(t) = &mut self.trace {
             t.step(info.step, scene)?;
@@ -116,7 +118,10 @@ impl StepObserver for RunObserver {
             self.infos.push(*info);
         }
         self.totals.add(info);
-        Ok(())
+        match &mut self.watch {
+            Some(w) => w.after_step(scene, info),
+            None => Ok(()),
+        }
     }
 
     fn needs_state(&self) -> bool {
@@ -124,6 +129,7 @@ impl StepObserver for RunObserver {
             || self.validator.is_some()
             || self.accuracy.is_some()
             || self.observe.is_some()
+            || self.watch.as_ref().is_some_and(|w| w.needs_state())
     }
 }
 
@@ -201,11 +207,13 @@ pub fn simulate(
     trace: Option<&Path>,
     check: bool,
 ) -> Result<Outcome> {
-    simulate_from(scene, kind, cfg, &Start::default(), trace, check)
+    simulate_from(scene, kind, cfg, &Start::default(), trace, check, None)
 }
 
 /// [`simulate`] from `start`: the state of a checkpoint (`scene` is its state after its step),
-/// or step 1.
+/// or step 1; with the caller's observer `watch` called after every step, after the run's own
+/// (a trace, the validator, the observables), with the state at the model's step (sub-steps
+/// scaled back): an error from it ends the run with that error.
 pub fn simulate_from(
     scene: &mut Scene,
     kind: EngineKind,
@@ -213,6 +221,7 @@ pub fn simulate_from(
     start: &Start,
     trace: Option<&Path>,
     check: bool,
+    watch: Option<&mut dyn StepObserver>,
 ) -> Result<Outcome> {
     let k = cfg.substeps.max(1);
     if k > 1 && check {
@@ -236,6 +245,7 @@ pub fn simulate_from(
             steps: Vec::new(),
         }),
         observe: cfg.observe.then(|| crate::observe::Recorder::new(scene)),
+        watch,
     };
     let t0 = Instant::now();
     let stats = if k == 1 {

@@ -547,18 +547,31 @@ fn a_checkpoint_remembers_its_physics() {
     assert!(String::from_utf8_lossy(&o.stdout).contains("engine Pinned"));
 }
 
-/// A stop of the exact engine says its time readably: speeds of 1e300 jam it at a time near
-/// 1e-298, which was once written with 90 decimals.
+/// Speeds of 1e300 would make the exact engine bounce a disc 1e298 times a step: it says so
+/// at once (exit 3), with its figures written readably, instead of running for ever. The
+/// two-disc scene once jammed in time near 1e-298 and printed that time with 90 decimals.
 #[test]
-fn a_stop_prints_its_time_readably() {
+fn a_scene_too_fast_for_exact_dynamics_is_refused_at_once_readably() {
     let dir = tmpdir("exact-stop");
-    let input = dir.join("fast.in");
-    std::fs::write(&input, "2\n100\n1\n3\n0 30 50 1e300 0\n1 70 50 -1e300 0\n").unwrap();
-    let o = collide(&["run", input.to_str().unwrap(), "--engine", "exact"]);
-    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
-    let err = stderr(&o);
-    let at = err.split("at time ").nth(1).expect("the time is named");
-    let time = at.split_whitespace().next().unwrap();
-    assert!(time.len() <= 12, "the time '{time}' in: {err}");
-    assert!(time.parse::<f64>().is_ok_and(|t| t < 1e-200), "{err}");
+    for (name, text) in [
+        (
+            "two.in",
+            "2\n100\n1\n3\n0 30 50 1e300 0\n1 70 50 -1e300 0\n",
+        ),
+        ("one.in", "1\n10\n1\n2\n0 5 5 1e300 0\n"),
+    ] {
+        let input = dir.join(name);
+        std::fs::write(&input, text).unwrap();
+        let o = collide(&["run", input.to_str().unwrap(), "--engine", "exact"]);
+        assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+        let err = stderr(&o);
+        assert!(
+            err.contains("wall bounces") && err.contains("--engine pinned"),
+            "{err}"
+        );
+        let longest = err.split_whitespace().map(str::len).max().unwrap();
+        assert!(longest <= 16, "a figure of {longest} characters in: {err}");
+        // Under the time-stepped engine the same scene runs.
+        collide_ok(&["run", input.to_str().unwrap(), "-q", "-t", "1"]);
+    }
 }

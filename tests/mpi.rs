@@ -989,29 +989,16 @@ fn a_one_process_engine_under_mpirun_runs_once_on_rank_0() {
             dir.join(format!("{engine}-alone.out")),
             dir.join(format!("{engine}-mpirun.out")),
         );
-        collide_ok(&[
-            "run",
-            g,
-            "--engine",
-            engine,
-            "-t",
-            "1",
-            "--out",
-            alone.to_str().unwrap(),
-        ]);
-        let o = mpirun(
-            2,
-            &[
-                "run",
-                g,
-                "--engine",
-                engine,
-                "-t",
-                "1",
-                "--out",
-                launched.to_str().unwrap(),
-            ],
-        );
+        let args = |out: &Path| {
+            ["run", g, "--engine", engine, "-t", "1", "--out"]
+                .map(String::from)
+                .into_iter()
+                .chain([out.to_str().unwrap().to_string()])
+                .collect::<Vec<String>>()
+        };
+        let (a, b) = (args(&alone), args(&launched));
+        collide_ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
+        let o = mpirun(2, &b.iter().map(String::as_str).collect::<Vec<_>>());
         let (out, err) = (String::from_utf8_lossy(&o.stdout), stderr(&o));
         assert!(o.status.success(), "{engine}: {err}");
         assert_eq!(

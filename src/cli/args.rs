@@ -282,8 +282,9 @@ pub(super) struct RunArgs {
     /// Z_wall, Z_virial, approach_speed, kurtosis, msd, kT (every engine but MPI measures its
     /// collisions' impulses), with block averages in the summary.
     ///
-    /// The one-step pressures too. Block averages (last half of the run, 10 blocks) with error
-    /// bars go in the summary (`src/observe.rs`).
+    /// The one-step pressures too, every value in the shortest digits that read back to its
+    /// bits. Block averages (last half of the run, 10 blocks) with error bars go in the
+    /// summary (`src/observe.rs`).
     #[arg(help_heading = "Output", long)]
     pub(super) observe: Option<PathBuf>,
     /// Moves per step, each of v/k, with resolution after each (approaches true hard-disc

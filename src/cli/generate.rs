@@ -20,8 +20,15 @@ pub(super) fn cmd_gen(a: &GenArgs) -> Result<()> {
         )?;
         return Ok(());
     }
+    let scene = gen_scene(a, true)?;
+    write_scene_text(a, &scene)
+}
+
+/// The scene `collide gen` would write for these options; with `tell`, a gas scene's packing
+/// fraction and temperature on stderr.
+pub(super) fn gen_scene(a: &GenArgs, tell: bool) -> Result<Scene> {
     if let Some(scenegen::Recipe::Gas(g)) = a.preset.as_deref().map(preset_recipe).transpose()? {
-        return gen_gas(a, g);
+        return gen_gas(a, g, tell);
     }
     if a.kt.is_some() || a.speeds.is_some() {
         return Err(Error::Usage(
@@ -79,11 +86,11 @@ pub(super) fn cmd_gen(a: &GenArgs) -> Result<()> {
             p.vmin, p.vmax
         )));
     }
-    write_scene_text(a, &scenegen::generate(&p))
+    Ok(scenegen::generate(&p))
 }
 
 /// `collide gen --preset gas-N-ETA`: the gas, and on stderr the packing fraction it hit.
-fn gen_gas(a: &GenArgs, mut g: scenegen::GasParams) -> Result<()> {
+fn gen_gas(a: &GenArgs, mut g: scenegen::GasParams, tell: bool) -> Result<Scene> {
     if a.l.is_some() || a.r.is_some() || a.density.is_some() || a.vmin.is_some() || a.vmax.is_some()
     {
         return Err(Error::Usage(
@@ -109,6 +116,9 @@ fn gen_gas(a: &GenArgs, mut g: scenegen::GasParams) -> Result<()> {
         return Err(Error::Usage(format!("--n {} is too many discs", g.n)));
     }
     let scene = scenegen::gas::generate(&g).map_err(Error::Usage)?;
+    if !tell {
+        return Ok(scene);
+    }
     eprintln!(
         "collide: gas of {} discs, L {}, r {}: packing fraction {:.5} (asked {}), kT {:.6e}",
         scene.n(),
@@ -118,7 +128,7 @@ fn gen_gas(a: &GenArgs, mut g: scenegen::GasParams) -> Result<()> {
         g.eta,
         scene.energy() / (2.0 * scene.n() as f64)
     );
-    write_scene_text(a, &scene)
+    Ok(scene)
 }
 
 fn write_scene_text(a: &GenArgs, scene: &Scene) -> Result<()> {

@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 mod args;
+pub mod embed;
 mod generate;
 mod launch;
 mod simulate;

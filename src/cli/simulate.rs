@@ -140,7 +140,7 @@ pub(super) fn cmd_run(a: &RunArgs) -> Result<()> {
     let (cfg, start) = resume_config(cfg, resume)?;
     warn_precision(&scene, &cfg)?;
     let (trace, check) = (a.trace.as_deref(), a.check);
-    let out = run::simulate_from(&mut scene, a.engine(), &cfg, &start, trace, check)?;
+    let out = run::simulate_from(&mut scene, a.engine(), &cfg, &start, trace, check, None)?;
     write_run_files(a, &cfg, &scene, &out, read)
 }
 
@@ -230,7 +230,7 @@ pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
     }
     mpi::stage(holding, io);
     let check = a.check && rank == 0;
-    let done = run::simulate_from(&mut scene, EngineKind::Mpi, cfg, &start, None, check);
+    let done = run::simulate_from(&mut scene, EngineKind::Mpi, cfg, &start, None, check, None);
     let io = mpi::unstage();
     // Rank 0 alone validates: its verdict joins every rank's.
     let out = mpi::with_comm(|c| mpi::input::agreed(c, done))??;
@@ -400,7 +400,7 @@ pub(super) fn cmd_course(input: &str, threads: &str) -> Result<()> {
         .unwrap_or(EngineKind::Pinned);
     a.engine = Some(engine);
     let (cfg, start) = resume_config(a.config()?, resume)?;
-    run::simulate_from(&mut scene, engine, &cfg, &start, None, false)?;
+    run::simulate_from(&mut scene, engine, &cfg, &start, None, false, None)?;
     // Printed piece by piece as the pieces are formatted; every piece ends a line, so the
     // line-buffered stdout passes each on whole. A closed pipe is no error (see `say`).
     use std::io::Write;

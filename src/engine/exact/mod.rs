@@ -792,6 +792,34 @@ pub fn refusal(s: &Scene) -> Option<String> {
     })
 }
 
+/// Events beyond which the exact engine refuses a run up front: at its 10^6 events a second,
+/// ten days of work. Only the speeds of a scene can ask for that many (a disc of speed 1e300
+/// in a box of 10 bounces 1e299 times a step), and such a run would look like a hang.
+const EVENT_BUDGET: f64 = 1e12;
+
+/// Why the exact engine will not run `steps` steps of `s`: its wall bounces alone, about
+/// (|vx| + |vy|) / (L - 2r) a disc and step, would exceed [`EVENT_BUDGET`].
+fn too_fast(s: &Scene, steps: u64) -> Option<String> {
+    let span = s.l - 2.0 * s.r;
+    let (mut sum, mut top, mut who) = (0.0f64, 0.0f64, 0);
+    for i in 0..s.n() {
+        let c = (s.vx[i].abs() + s.vy[i].abs()) / span;
+        sum += c;
+        if c > top {
+            (top, who) = (c, i);
+        }
+    }
+    let total = sum * steps as f64;
+    (total > EVENT_BUDGET).then(|| {
+        format!(
+            "exact engine: these speeds ask for about {} wall bounces in {steps} step(s)              (disc {who} alone crosses the box {} times a step), more than the {:.0e} events              it takes on; a time-stepped engine (--engine pinned) runs this scene",
+            readable_time(0, total),
+            readable_time(0, top),
+            EVENT_BUDGET
+        )
+    })
+}
+
 /// The time `now` steps after step `epoch`, for a message: a few significant digits, in
 /// scientific notation where plain decimals would be long (a stop at 1e-90 into a run).
 fn readable_time(epoch: u64, now: f64) -> String {
@@ -814,6 +842,9 @@ impl Engine for ExactEngine {
             return Err(Error::Usage(why));
         }
         let steps = s.steps;
+        if let Some(why) = too_fast(s, (steps + 1).saturating_sub(first)) {
+            return Err(Error::TooDense(why));
+        }
         let mut sim = Sim::new(s);
         match saved {
             Some(st) => sim.restore(st, first - 1)?,
