@@ -77,6 +77,7 @@ experiments-quick: build
 # notes/results/<machine>/ (MACHINE=name to choose the folder; hours on a 2-core machine).
 MACHINE ?= $(shell hostname)
 lab: build
+	mkdir -p notes/results/$(MACHINE)
 	./target/release/collide sweep experiments/scaling.toml --out notes/results/$(MACHINE)/scaling --plot
 	./target/release/collide sweep experiments/strategies.toml --out notes/results/$(MACHINE)/strategies --plot
 	./target/release/collide sweep experiments/cellsize.toml --out notes/results/$(MACHINE)/cellsize --plot

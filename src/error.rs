@@ -30,6 +30,9 @@ pub enum Error {
     Invalid(String),
     /// A bad combination of options or settings.
     Usage(String),
+    /// An output path that cannot be written, found before any work
+    /// (`format::destination`): an I/O error, named by its option.
+    Unwritable(String),
     /// The run was interrupted (SIGINT, SIGTERM); the message says what was saved.
     Interrupted(String),
     /// The error another MPI rank stopped with (every rank ends with the same message and
@@ -65,7 +68,7 @@ impl Error {
     /// 1 for I/O.
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Io { .. } => 1,
+            Error::Io { .. } | Error::Unwritable(_) => 1,
             Error::Parse { .. } | Error::Usage(_) => 2,
             Error::NonConvergence(_) | Error::TooDense(_) => 3,
             Error::Invalid(_) => 4,
@@ -78,14 +81,33 @@ impl Error {
 impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Error::Io { path, source } => write!(f, "{}: {}", path.display(), source),
+            Error::Io { path, source } => write!(f, "{}: {}", path.display(), io_text(source)),
             Error::Parse { path, line, msg } => write!(f, "{}:{}: {}", path.display(), line, msg),
             Error::NonConvergence(nc) => write!(f, "{nc}"),
             Error::TooDense(msg) => write!(f, "{msg}"),
             Error::Invalid(msg) => write!(f, "validation failed: {msg}"),
-            Error::Usage(msg) => write!(f, "{msg}"),
+            Error::Usage(msg) | Error::Unwritable(msg) => write!(f, "{msg}"),
             Error::Rank { msg, .. } => write!(f, "{msg}"),
             Error::Interrupted(msg) => write!(f, "interrupted: {msg}"),
+        }
+    }
+}
+
+/// What an I/O error means to a user, without the operating system's error number.
+fn io_text(e: &std::io::Error) -> String {
+    use std::io::ErrorKind as K;
+    match e.kind() {
+        K::NotFound => "no such file or folder".into(),
+        K::PermissionDenied => "permission denied".into(),
+        K::IsADirectory => "is a folder, not a file".into(),
+        K::NotADirectory => "a part of the path is a file, not a folder".into(),
+        K::StorageFull => "no space left on the device".into(),
+        _ => {
+            let s = e.to_string();
+            match s.find(" (os error") {
+                Some(i) => s[..i].to_string(),
+                None => s,
+            }
         }
     }
 }

@@ -410,6 +410,10 @@ pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
         ));
     }
     s.push_str(match &o.validation {
+        // The validator checks the time-stepped model, which the exact engine does not run.
+        None if kind == EngineKind::Exact => {
+            "validation: does not apply (exact dynamics; --observe measures the physics)\n"
+        }
         None => "validation: not checked (add --check)\n",
         Some(None) => "validation: every step valid\n",
         Some(Some(_)) => "validation: FAILED\n",

@@ -223,6 +223,79 @@ fn bad_options_are_usage_errors() {
     assert!(stderr(&collide(&["run", p, "--group-width", "0"])).contains("--group-width"));
 }
 
+/// Hints point the right way: each mistake a new user makes gets a message that says what
+/// to type instead, not a parser's tip that fails when followed.
+#[test]
+fn hints_point_the_right_way() {
+    let input = data("correctness/corner.in");
+    let p = input.to_str().unwrap();
+    let err = |args: &[&str]| {
+        let o = collide(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        stderr(&o)
+    };
+    // Any thread count reaches the range check.
+    for t in [
+        &["-t", "-1"][..],
+        &["--threads=-1"],
+        &["-t", "0"],
+        &["-t", "5000"],
+    ] {
+        let mut args = vec!["run", p];
+        args.extend_from_slice(t);
+        let e = err(&args);
+        assert!(e.contains("must be between 1 and 1024"), "{t:?}: {e}");
+        assert!(
+            !e.contains("-- -1") && !e.contains("invalid digit"),
+            "{t:?}: {e}"
+        );
+    }
+    assert!(err(&["run", p, "-t", "two"]).contains("not a whole number"));
+    // The course's form: no options, and its own message for every bad count.
+    let e = err(&[p, "2", "-q"]);
+    assert!(
+        e.contains("takes no options") && e.contains(&format!("collide run {p} -t 2 -q")),
+        "{e}"
+    );
+    for t in ["0", "-2", "x"] {
+        let e = err(&[p, t]);
+        assert!(
+            e.contains("NUM_THREADS must be a whole number between 1 and 1024"),
+            "{e}"
+        );
+    }
+    // An unknown preset names the families too.
+    let e = err(&["run", "--preset", "rush-10"]);
+    assert!(e.contains("rush-N-D") && e.contains("gas-N-ETA"), "{e}");
+    // A missing file says so in words.
+    let o = collide(&["run", "/nonexistent/scene.in"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("/nonexistent/scene.in: no such file or folder")
+            && !stderr(&o).contains("os error"),
+        "{}",
+        stderr(&o)
+    );
+    // An exact run's summary does not offer --check, which that engine refuses.
+    let dir = tmpdir("hints");
+    let gas = dir.join("gas.in");
+    collide_ok(&[
+        "gen",
+        "--preset",
+        "gas-1k-0.3",
+        "--steps",
+        "2",
+        "--out",
+        gas.to_str().unwrap(),
+    ]);
+    let o = collide_ok(&["run", gas.to_str().unwrap(), "--engine", "exact"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("validation: does not apply") && !out.contains("add --check"),
+        "{out}"
+    );
+}
+
 #[test]
 fn a_refused_pin_is_reported_and_the_run_still_succeeds() {
     let input = data("correctness/corner.in");

@@ -68,10 +68,64 @@ fn a_tiny_sweep_writes_rows_charts_and_a_fit() {
     ] {
         assert!(is_png(&out.join(name)), "{name} is not a PNG");
     }
+    // A fit per input and engine; where no thread count beat one thread (tiny scenes on a
+    // busy machine), it says so instead of predicting a speed-up of 1.00.
     let fit = std::fs::read_to_string(out.join("fit.txt")).unwrap();
+    let lines: Vec<&str> = fit.lines().filter(|l| l.contains(" / ")).collect();
+    assert!(!lines.is_empty(), "{fit}");
+    for l in lines {
+        assert!(
+            (l.contains("Amdahl serial fraction") && l.contains("PREDICTED"))
+                || l.contains("no speed-up on 1.."),
+            "{l}"
+        );
+    }
+}
+
+/// A sweep into the folder of an older one replaces its results and removes the charts and
+/// report drawn from them, saying so: no chart stands beside a CSV it was not drawn from.
+#[test]
+fn a_sweep_over_an_older_one_removes_its_charts() {
+    let dir = tmpdir("sweep-again");
+    let out = dir.join("out");
+    std::fs::create_dir_all(out.join("runs")).unwrap();
+    for old in [
+        "summary.csv",
+        "old-chart.png",
+        "report.html",
+        "runs/old.json",
+    ] {
+        std::fs::write(out.join(old), "older").unwrap();
+    }
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    let study = dir.join("s.toml");
+    std::fs::write(
+        &study,
+        "name = \"again\"\ninputs = [\"preset:random-1k\"]\nsteps = 2\nengines = [\"reference\"]\nthreads = [1]\nreps = 1\nwarmup = 0\n",
+    )
+    .unwrap();
+    let o = collide_ok(&[
+        "sweep",
+        study.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(stderr(&o).contains("held an older sweep"), "{}", stderr(&o));
+    for gone in ["old-chart.png", "report.html", "runs/old.json"] {
+        assert!(!out.join(gone).exists(), "{gone}");
+    }
+    assert!(std::fs::read_to_string(out.join("summary.csv")).unwrap() != "older");
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).unwrap(),
+        "mine"
+    );
+    // The report is titled by the study's name, not the folder's.
+    collide_ok(&["report", out.to_str().unwrap()]);
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     assert!(
-        fit.contains("Amdahl serial fraction") && fit.contains("PREDICTED"),
-        "{fit}"
+        html.contains("<title>collide lab report: again</title>"),
+        "title"
     );
 }
 
@@ -105,7 +159,7 @@ fn render_writes_frames_and_a_gif() {
                 .is_some_and(|x| x == "png")
         })
         .count();
-    assert_eq!(pngs, 3, "frames at steps 1, 5 and 10");
+    assert_eq!(pngs, 2, "as many frames as asked: steps 1 and 10");
 }
 
 #[test]
@@ -138,6 +192,8 @@ fn the_lab_report_embeds_every_chart_and_table_of_a_sweep() {
     .unwrap();
     // Two sweeps in one folder, as `make lab` leaves them: one page with a section each. The
     // second ran without --plot: the report draws its charts.
+    // An output folder is made, but not its parent (one rule for every output).
+    std::fs::create_dir_all(dir.join("lab")).unwrap();
     for (name, plot) in [("a", true), ("b", false)] {
         let out = dir.join("lab").join(name);
         let out = out.to_str().unwrap();

@@ -310,6 +310,13 @@ fn every_failure_ends_every_rank_with_the_same_message_and_code() {
         "{}",
         stderr(&o)
     );
+    // Each rank's line is written whole: ranks' pieces once interleaved into
+    // "collide: error: collide: error: ...".
+    assert!(
+        !stderr(&o).contains("error: collide: error"),
+        "{}",
+        stderr(&o)
+    );
     // An output that cannot be written: refused before any rank starts (exit 1).
     let s = generate(&GenParams {
         n: 500,
@@ -896,8 +903,12 @@ fn every_file_every_rank_writes_is_the_pinned_engines_bytes() {
         ],
     );
     assert!(o.status.success(), "{}", stderr(&o));
+    // ... but for the engine it names, which a continuation without --engine runs under.
+    let mpi = String::from_utf8(std::fs::read(&mc).unwrap()).unwrap();
+    let pinned = String::from_utf8(std::fs::read(&pc).unwrap()).unwrap();
+    assert!(mpi.contains("\nengine mpi\n") && pinned.contains("\nengine pinned\n"));
     assert!(
-        std::fs::read(&mc).unwrap() == std::fs::read(&pc).unwrap(),
+        mpi.replacen("\nengine mpi\n", "\nengine pinned\n", 1) == pinned,
         "checkpoint"
     );
 }

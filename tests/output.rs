@@ -340,3 +340,120 @@ fn a_closed_stdout_is_no_error_and_the_files_are_still_written() {
         10_000
     );
 }
+
+/// Every output path of every subcommand is checked before any work, with one rule: the
+/// folder that will hold it must exist (and take files), and a file output is not a folder.
+/// A 100k-disc run with a typo in `--out` (or `--checkpoint`) fails at once, not at its end.
+#[test]
+fn every_output_path_is_checked_before_the_run() {
+    let dir = tmpdir("out-paths");
+    let d = |p: &str| dir.join(p).to_str().unwrap().to_string();
+    let missing = d("nofolder/x");
+    let scene = d("s.in");
+    collide_ok(&[
+        "gen",
+        "--preset",
+        "random-1k",
+        "--steps",
+        "2",
+        "--out",
+        &scene,
+    ]);
+    for option in [
+        "--out",
+        "--trace",
+        "--observe",
+        "--stats-json",
+        "--task-log",
+        "--checkpoint",
+    ] {
+        let args = [
+            "run",
+            "--preset",
+            "rush-100k-0.9",
+            "-t",
+            "1",
+            option,
+            &missing,
+        ];
+        let t0 = std::time::Instant::now();
+        let o = collide(&args);
+        assert_eq!(o.status.code(), Some(1), "{option}: {}", stderr(&o));
+        assert_eq!(
+            stderr(&o).trim(),
+            format!(
+                "collide: error: cannot write {option} {missing}: the folder {} does not exist",
+                d("nofolder")
+            )
+        );
+        assert!(o.stdout.is_empty(), "{option}: no run, no summary");
+        // Refused before the 100k scene is even made (the run itself takes seconds).
+        assert!(
+            t0.elapsed().as_secs_f64() < 1.0,
+            "{option}: {:?}",
+            t0.elapsed()
+        );
+        // Onto a folder.
+        let o = collide(&["run", &scene, "-q", option, dir.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(1), "{option}");
+        assert!(
+            stderr(&o).contains("it is a folder; name a file in it"),
+            "{}",
+            stderr(&o)
+        );
+    }
+    // The other subcommands, by the same rule and message.
+    let chart_csv = d("c.csv");
+    std::fs::write(&chart_csv, "a,b\n1,2\n2,3\n").unwrap();
+    let refused: [&[&str]; 5] = [
+        &["gen", "--preset", "random-1k", "--out", &missing],
+        &[
+            "render",
+            &scene,
+            "--out",
+            &d("nofolder/frames"),
+            "--frames",
+            "2",
+        ],
+        &[
+            "sweep",
+            "experiments/quick.toml",
+            "--out",
+            &d("nofolder/study"),
+        ],
+        &[
+            "chart",
+            &chart_csv,
+            "--x",
+            "a",
+            "--y",
+            "b",
+            "--out",
+            &d("nofolder/c.png"),
+        ],
+        &["plot", &chart_csv, "--out", &d("nofolder/charts")],
+    ];
+    for args in refused {
+        let o = collide(args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        let err = stderr(&o);
+        assert!(
+            err.contains("cannot write --out") && err.contains("nofolder does not exist"),
+            "{args:?}: {err}"
+        );
+    }
+    // A folder output may be made, one level: render's frames in a new folder of `dir`.
+    collide_ok(&[
+        "render",
+        &scene,
+        "--out",
+        &d("frames"),
+        "--frames",
+        "2",
+        "--size",
+        "64",
+    ]);
+    assert!(dir.join("frames/run.gif").exists());
+    // Nothing was made for the refused ones.
+    assert!(!dir.join("nofolder").exists());
+}

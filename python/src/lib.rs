@@ -21,7 +21,7 @@ use std::time::Duration;
 /// The exception of the Python package that stands for `e`, with the command line's message.
 fn to_py(py: Python<'_>, e: Error) -> PyErr {
     let name = match &e {
-        Error::Io { .. } => "IOError",
+        Error::Io { .. } | Error::Unwritable(_) => "IOError",
         Error::Parse { .. } => "InputError",
         Error::Usage(_) => "UsageError",
         Error::NonConvergence(_) | Error::TooDense(_) => "JamError",

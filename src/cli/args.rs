@@ -110,7 +110,8 @@ pub(super) struct RunArgs {
     ///
     /// With the pinned engine under `--team adapt` (the default) no step runs more workers than
     /// the machine has cores; `--team fixed` runs them all.
-    #[arg(help_heading = "Engine and team", long, short = 't')]
+    #[arg(help_heading = "Engine and team", long, short = 't', value_parser = thread_count,
+          allow_negative_numbers = true)]
     pub(super) threads: Option<usize>,
     /// Engine.
     ///
@@ -379,7 +380,40 @@ pub(super) struct GenArgs {
     pub(super) out: Option<PathBuf>,
 }
 
+/// Most worker threads a run takes.
+pub(super) const MAX_THREADS: usize = 1024;
+
+/// `--threads N`: any integer reaches the range check, so `-t -1` and `-t 0` get the same
+/// message as `-t 5000`, not a parser's.
+fn thread_count(s: &str) -> std::result::Result<usize, String> {
+    let range = format!("must be between 1 and {MAX_THREADS}");
+    match s.trim().parse::<i128>() {
+        Ok(n) if (1..=MAX_THREADS as i128).contains(&n) => Ok(n as usize),
+        Ok(_) => Err(range),
+        Err(_) => Err(format!("not a whole number; {range}")),
+    }
+}
+
 impl RunArgs {
+    /// Every file this run will write, with its option: checked before the run
+    /// (`format::destination`).
+    pub(super) fn check_outputs(&self) -> Result<()> {
+        let files = [
+            ("--out", &self.out),
+            ("--trace", &self.trace),
+            ("--observe", &self.observe),
+            ("--stats-json", &self.stats_json),
+            ("--task-log", &self.task_log),
+            ("--checkpoint", &self.checkpoint),
+        ];
+        for (option, path) in files {
+            if let Some(p) = path {
+                crate::format::destination::check_file(option, p)?;
+            }
+        }
+        Ok(())
+    }
+
     pub(super) fn defaults() -> Self {
         #[derive(Parser)]
         struct Only {
@@ -401,9 +435,9 @@ impl RunArgs {
                 .map(|n| n.get())
                 .unwrap_or(1)
         });
-        if threads == 0 || threads > 1024 {
+        if threads == 0 || threads > MAX_THREADS {
             return Err(Error::Usage(format!(
-                "--threads must be between 1 and 1024, not {threads}"
+                "--threads must be between 1 and {MAX_THREADS}, not {threads}"
             )));
         }
         if self.supercell == 0 {

@@ -20,6 +20,9 @@ pub(super) fn cmd_gen(a: &GenArgs) -> Result<()> {
         )?;
         return Ok(());
     }
+    if let Some(out) = &a.out {
+        crate::format::destination::check_file("--out", out)?;
+    }
     let scene = gen_scene(a, true)?;
     write_scene_text(a, &scene)
 }

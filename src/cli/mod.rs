@@ -4,6 +4,7 @@
 //! (and the MPI job around it), `generate.rs` writes scenes.
 
 use crate::error::{Error, Result};
+use crate::format::destination::{check_file, check_folder};
 use crate::format::{read_scene, read_trace};
 use crate::validate::{Validator, check_ids};
 use clap::{Parser, Subcommand};
@@ -102,6 +103,7 @@ fn cmd_sweep(
     plot: bool,
     quiet: bool,
 ) -> Result<()> {
+    check_folder("--out", out)?;
     let s = crate::experiment::study::Study::load(study)?;
     let t0 = std::time::Instant::now();
     let summary = crate::experiment::sweep::sweep(study, &s, out, !quiet && !cfg!(test))?;
@@ -119,6 +121,12 @@ fn cmd_sweep(
 
 fn cmd_plot(summary: &std::path::Path, out: Option<&std::path::Path>) -> Result<()> {
     let out = out.unwrap_or_else(|| summary.parent().unwrap_or(std::path::Path::new(".")));
+    let out = if out.as_os_str().is_empty() {
+        std::path::Path::new(".")
+    } else {
+        out
+    };
+    check_folder("--out", out)?;
     let (files, fits) = crate::experiment::plot::plot_summary(summary, out)?;
     for f in &files {
         say(format!("wrote {}\n", f.display()))?;
@@ -128,6 +136,7 @@ fn cmd_plot(summary: &std::path::Path, out: Option<&std::path::Path>) -> Result<
 
 fn cmd_chart(a: &ChartArgs) -> Result<()> {
     use crate::experiment::plot::{Extras, line_chart, read_csv};
+    check_file("--out", &a.out)?;
     let (csv, x, y, series) = (&a.csv, a.x.as_str(), a.y.as_str(), a.series.as_deref());
     let rows = read_csv(csv)?;
     for c in [
@@ -221,6 +230,20 @@ pub fn main() -> i32 {
             .and_then(|()| cmd_run(&a))
         }
         3 if is_course_input(&args[1]) => cmd_course(&args[1], &args[2]),
+        n if n > 3 && is_course_input(&args[1]) && std::path::Path::new(&args[1]).is_file() => {
+            // `collide FILE 2 -q` becomes `collide run FILE -t 2 -q`; `collide FILE -q`,
+            // `collide run FILE -q`.
+            let rest = if args[2].parse::<i64>().is_ok() {
+                format!("-t {}", args[2..].join(" "))
+            } else {
+                args[2..].join(" ")
+            };
+            Err(Error::Usage(format!(
+                "the course's form `collide INPUT NUM_THREADS` takes no options; with options, \
+                 run `collide run {} {rest}` (see `collide run --help`)",
+                args[1]
+            )))
+        }
         2 if is_course_input(&args[1]) => Err(Error::Usage(format!(
             "the course's form needs a thread count: `collide {0} NUM_THREADS`; \
              or `collide run {0}` for a summary (see `collide --help`)",
@@ -238,19 +261,21 @@ pub fn main() -> i32 {
                     quiet,
                 } => cmd_sweep(study, out, *plot, *quiet),
                 Command::Plot { summary, out } => cmd_plot(summary, out.as_deref()),
-                Command::Render(a) => crate::render::render(&a.job()).and_then(|r| {
-                    say(format!(
-                        "wrote {} frames and {} to {}\n",
-                        r.frames,
-                        r.gif.display(),
-                        r.dir.display()
-                    ))
-                }),
-                Command::Report { dir } => {
-                    crate::experiment::report::report(dir).and_then(|(path, charts)| {
+                Command::Render(a) => check_folder("--out", &a.out)
+                    .and_then(|()| crate::render::render(&a.job()))
+                    .and_then(|r| {
+                        say(format!(
+                            "wrote {} frames and {} to {}\n",
+                            r.frames,
+                            r.gif.display(),
+                            r.dir.display()
+                        ))
+                    }),
+                Command::Report { dir } => check_file("report", &dir.join("report.html"))
+                    .and_then(|()| crate::experiment::report::report(dir))
+                    .and_then(|(path, charts)| {
                         say(format!("wrote {} ({charts} charts)\n", path.display()))
-                    })
-                }
+                    }),
                 Command::Chart(a) => cmd_chart(a),
             },
             Err(e) => {
@@ -262,7 +287,11 @@ pub fn main() -> i32 {
     match result {
         Ok(()) => 0,
         Err(e) => {
-            eprintln!("collide: error: {e}");
+            // One write for the whole line: `eprintln!` writes its pieces one by one, and
+            // under mpirun the ranks' pieces interleaved ("collide: error: collide: error: ...").
+            use std::io::Write;
+            let line = format!("collide: error: {e}\n");
+            let _ = std::io::stderr().lock().write_all(line.as_bytes());
             e.exit_code()
         }
     }

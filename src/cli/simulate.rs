@@ -31,7 +31,8 @@ pub(super) fn preset_recipe(name: &str) -> Result<scenegen::Recipe> {
     scenegen::recipe(name).ok_or_else(|| {
         let names: Vec<&str> = scenegen::PRESETS.iter().map(|p| p.name).collect();
         Error::Usage(format!(
-            "unknown preset '{name}'; the presets are: {}",
+            "unknown preset '{name}'; the presets are: {}, and the families rush-N-D, \
+             random-N-D and gas-N-ETA (e.g. rush-10k-0.9, gas-10k-0.5; `collide gen --list`)",
             names.join(", ")
         ))
     })
@@ -116,6 +117,7 @@ fn check_physics(engine: EngineKind, scene: &Scene, resume: Option<&Resume>) -> 
 pub(super) fn cmd_run(a: &RunArgs) -> Result<()> {
     let a = &*with_checkpoint_engine(a)?;
     let cfg = a.config()?;
+    a.check_outputs()?;
     if a.task_log.is_some() && a.engine() != EngineKind::Pinned {
         return Err(Error::Usage(
             "--task-log records the pinned engine's tasks; use it with --engine pinned".into(),
@@ -382,11 +384,16 @@ pub(super) fn write_reports(
 
 /// The course's form: `collide INPUT NUM_THREADS`, printing the final state.
 pub(super) fn cmd_course(input: &str, threads: &str) -> Result<()> {
-    let threads: usize = threads.parse().map_err(|_| {
-        Error::Usage(format!(
-            "NUM_THREADS must be a positive integer, not '{threads}'"
-        ))
-    })?;
+    let max = super::args::MAX_THREADS;
+    let threads: usize = threads
+        .parse()
+        .ok()
+        .filter(|n| (1..=max).contains(n))
+        .ok_or_else(|| {
+            Error::Usage(format!(
+                "NUM_THREADS must be a whole number between 1 and {max}, not '{threads}'"
+            ))
+        })?;
     let mut a = RunArgs::defaults();
     a.threads = Some(threads);
     if !one_rank_runs(EngineKind::Pinned) {

@@ -740,7 +740,15 @@ pub fn plot_summary(summary: &Path, out: &Path) -> Result<(Vec<PathBuf>, String)
                     .filter(|r| f(r, "threads") as usize <= hw)
                     .map(|r| (f(r, "threads") as usize, f(r, "speedup")))
                     .collect();
-                if let Some(fit) = Fit::new(&pts) {
+                let best = pts.iter().map(|p| p.1).fold(0.0, f64::max);
+                if pts.len() > 1 && best <= 1.0 {
+                    // No thread count beat one thread: Amdahl's serial fraction is 1 and its
+                    // "predictions" would be 1.00 everywhere, which reads as a finding.
+                    fits.push_str(&format!(
+                        "{input} / {k}: no speed-up on 1..{hw} threads (the best is {best:.2}x \
+                         its one-thread time), so no Amdahl fit or prediction\n"
+                    ));
+                } else if let Some(fit) = Fit::new(&pts) {
                     fits.push_str(&format!(
                         "{input} / {k}: Amdahl serial fraction {:.3} (fitted on 1..{hw} threads measured here); Karp-Flatt e(p): {}; \
                          PREDICTED (Amdahl, not measured) speed-up on 8 / 16 / 20 cores: {:.2} / {:.2} / {:.2}\n",

@@ -31,6 +31,21 @@ fn sweeps(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(v)
 }
 
+/// The name of the study a sweep folder holds (its `machine.txt` says it), else the folder's.
+fn study_name(d: &Path) -> String {
+    let named = std::fs::read_to_string(d.join("machine.txt"))
+        .ok()
+        .and_then(|text| {
+            let line = text.lines().find_map(|l| l.strip_prefix("study: "))?;
+            let name = line.split(" (").next()?.trim().to_string();
+            (!name.is_empty()).then_some(name)
+        });
+    named.unwrap_or_else(|| {
+        d.file_name()
+            .map_or(String::new(), |n| n.to_string_lossy().into_owned())
+    })
+}
+
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
@@ -202,9 +217,7 @@ pub fn report(dir: &Path) -> Result<(PathBuf, usize)> {
     let title = format!(
         "collide lab report: {}",
         dirs.iter()
-            .map(|d| d
-                .file_name()
-                .map_or(String::new(), |n| n.to_string_lossy().into_owned()))
+            .map(|d| study_name(d))
             .collect::<Vec<_>>()
             .join(", ")
     );

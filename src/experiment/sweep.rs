@@ -289,10 +289,50 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
+/// Remove what an older sweep in `out` drew from its results (its charts and report), so that
+/// no chart stands beside a CSV it was not drawn from; the files a sweep writes are replaced
+/// anyway. Says so on stderr. A folder without a `summary.csv` is left as it is.
+fn clear_older_sweep(out: &Path) -> Result<()> {
+    if !out.join("summary.csv").is_file() {
+        return Ok(());
+    }
+    let mut removed = 0;
+    for e in std::fs::read_dir(out)
+        .map_err(|e| Error::io(out, e))?
+        .flatten()
+    {
+        let p = e.path();
+        let drawn = p.extension().is_some_and(|x| x == "png")
+            || p.file_name().is_some_and(|n| n == "report.html");
+        if drawn && p.is_file() {
+            std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
+            removed += 1;
+        }
+    }
+    let runs = out.join("runs");
+    if runs.is_dir() {
+        for e in std::fs::read_dir(&runs)
+            .map_err(|e| Error::io(&runs, e))?
+            .flatten()
+        {
+            if e.path().extension().is_some_and(|x| x == "json") {
+                std::fs::remove_file(e.path()).map_err(|err| Error::io(&e.path(), err))?;
+            }
+        }
+    }
+    eprintln!(
+        "collide: {} held an older sweep: its results are replaced, and its {removed} charts \
+         and report removed",
+        out.display()
+    );
+    Ok(())
+}
+
 /// Run `study` (read from `file`), writing `runs.csv`, `summary.csv` and the median run's
 /// statistics per configuration (`runs/*.json`) into `out`. Returns the summary path.
 pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<PathBuf> {
     let exe = std::env::current_exe().map_err(|e| Error::io(Path::new("collide"), e))?;
+    clear_older_sweep(out)?;
     std::fs::create_dir_all(out.join("runs")).map_err(|e| Error::io(out, e))?;
     let m = Machine::probe();
     let inputs = prepare_inputs(study, file, out)?;

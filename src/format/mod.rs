@@ -5,6 +5,7 @@ mod bulk;
 pub mod checkpoint;
 mod course;
 mod decimal;
+pub mod destination;
 mod fixed8;
 mod limits;
 mod par;
