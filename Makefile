@@ -1,7 +1,7 @@
 # Targets for a fresh machine; `make test` is what CI runs (via .ci/run).
 CARGO ?= cargo
 
-.PHONY: build build-mpi test bench bench-mpi bench-mpi-memory bench-busy busy-diagnose bench-exact bench-python python eos trade roofline fmt lint options-doc experiments-quick lab clean
+.PHONY: build build-mpi test bench bench-mpi bench-mpi-memory bench-busy busy-diagnose bench-exact bench-python python eos trade redraw roofline fmt lint options-doc experiments-quick lab clean
 
 build:
 	$(CARGO) build --release
@@ -38,6 +38,10 @@ bench-python: python
 	mkdir -p notes/results/python
 	python3 experiments/python_overhead.py --reps 9 > notes/results/python/overhead.md
 	cat notes/results/python/overhead.md
+
+# Every committed chart redrawn from the data beside it, with today's chart code (seconds).
+redraw: build
+	experiments/redraw.sh
 
 # The exact engine against the literature: Z at packing fractions 0.3 and 0.5 extrapolated in N
 # (Kolafa-Rottner), approach speeds, and the kurtosis relaxation (notes/results/exact/).
@@ -90,9 +94,13 @@ fmt:
 options-doc:
 	COLLIDE_BLESS=1 $(CARGO) test --release --test options_doc
 
+# The lint steps of .ci/run: formatting, and clippy on the simulator (with and without MPI)
+# and on the Python module's crate.
 lint:
 	$(CARGO) fmt --all -- --check
-	$(CARGO) clippy --all-targets -- -D warnings
+	$(CARGO) clippy --release --all-targets -- -D warnings
+	$(CARGO) clippy --release --all-targets --features mpi -- -D warnings
+	cd python && $(CARGO) clippy --release --all-targets -- -D warnings
 
 clean:
 	$(CARGO) clean

@@ -558,6 +558,17 @@ pub enum StrategyKind {
 }
 
 impl StrategyKind {
+    /// The name `--strategy` takes (`graph-color`), for every output that names a strategy.
+    pub fn name(self) -> &'static str {
+        match self {
+            StrategyKind::Cell => "cell",
+            StrategyKind::Supercell => "supercell",
+            StrategyKind::Rows => "rows",
+            StrategyKind::Components => "components",
+            StrategyKind::GraphColor => "graph-color",
+        }
+    }
+
     /// The group shape `(kx, ky)` in cells for supercell side `k` (and width `width`, when
     /// given, for rectangular supercells) on a grid `dim` cells wide.
     pub fn group(self, k: usize, width: Option<usize>, dim: usize) -> (usize, usize) {
@@ -636,4 +647,19 @@ pub enum SubpassSync {
     /// Falls back to barriers for strategies that are not by rows and for the dynamic row
     /// schedule.
     Neighbours,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::StrategyKind;
+    use clap::ValueEnum as _;
+
+    /// The names outputs write are the ones `--strategy` takes.
+    #[test]
+    fn strategy_names_are_the_command_line_s() {
+        for s in StrategyKind::value_variants() {
+            let v = s.to_possible_value().expect("a command-line name");
+            assert_eq!(s.name(), v.get_name());
+        }
+    }
 }

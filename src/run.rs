@@ -541,7 +541,7 @@ pub fn summary_json(
         "density": scene.density(),
         "steps": t.steps,
         "engine": format!("{kind:?}").to_lowercase(),
-        "strategy": format!("{:?}", cfg.strategy).to_lowercase(),
+        "strategy": cfg.strategy.name(),
         "threads": if matches!(kind, EngineKind::Reference | EngineKind::Exact) { 1 } else { cfg.threads },
         "pin": cfg.pin.to_string(),
         "pinned_to": o.stats.pinned_to,

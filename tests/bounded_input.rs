@@ -86,7 +86,17 @@ fn endless_and_huge_inputs_end_with_an_error_in_little_memory() {
     for (args, msg) in cases {
         let (o, kb) = peak_kb(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
-        assert!(stderr(&o).contains(msg), "{args:?}: {}", stderr(&o));
+        // Random bytes start with a newline one time in 256: then the first line is empty,
+        // and saying so is as right as "not text".
+        let random_blank = args.contains(&"/dev/urandom")
+            && stderr(&o).contains(
+                "/dev/urandom:1: expected N, the number of discs (an integer), found an empty line",
+            );
+        assert!(
+            stderr(&o).contains(msg) || random_blank,
+            "{args:?}: {}",
+            stderr(&o)
+        );
         // A few MB for the program itself; nothing that grows with the input.
         if let Some(kb) = kb {
             assert!(kb < 64 * 1024, "{args:?} peaked at {kb} KB");

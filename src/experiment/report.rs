@@ -111,69 +111,186 @@ fn pinning(dir: &Path) -> Vec<(String, String)> {
     seen
 }
 
+/// `x` in plain notation to 3 significant digits (0.0282, 12.3, 1234), "—" where it is
+/// not a number; times (`secs`) in the unit of their size (1.41 s, 12.0 ms, 350 µs).
+fn plain(x: f64, secs: bool) -> String {
+    if !x.is_finite() {
+        return "—".into();
+    }
+    let (x, unit) = match (secs, x.abs()) {
+        (false, _) => (x, ""),
+        (true, a) if a >= 1.0 || a == 0.0 => (x, " s"),
+        (true, a) if a >= 1e-3 => (x * 1e3, " ms"),
+        (true, _) => (x * 1e6, " µs"),
+    };
+    let a = x.abs();
+    let digits = if a == 0.0 || a >= 100.0 {
+        0
+    } else {
+        (2 - a.log10().floor() as i32).max(0) as usize
+    };
+    if a != 0.0 && a < 1e-6 {
+        return format!("{x:.2e}{unit}");
+    }
+    format!("{x:.digits$}{unit}")
+}
+
+/// A cell of the results table: numbers in plain notation, "—" for an empty or NaN field.
+fn cell(col: &str, v: &str) -> String {
+    match v.trim() {
+        "" | "NaN" | "nan" => "—".into(),
+        s => match s.parse::<f64>() {
+            Ok(x) if col.starts_with("wall") => plain(x, true),
+            Ok(x) if s.contains(['.', 'e', 'E']) => plain(x, false),
+            _ => s.to_string(),
+        },
+    }
+}
+
+/// One paragraph of findings, computed from the rows: the fastest configuration of each
+/// input, the best speed-up at the largest thread count, and where the summary measures
+/// an error against the exact engine, the Pareto front of error against wall time.
+fn findings(rows: &[super::plot::Row]) -> String {
+    let num = |r: &super::plot::Row, k: &str| {
+        r.get(k)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
+    let what = |r: &super::plot::Row| {
+        let get = |k: &str| r.get(k).map_or("", |s| s.as_str());
+        let mut s = match r.get("config") {
+            Some(c) if !c.is_empty() => c.clone(),
+            _ => format!("{} {}", get("engine"), get("strategy")),
+        };
+        if let Some(t) = r.get("threads").filter(|t| !t.is_empty()) {
+            s.push_str(&format!(" at T = {t}"));
+        }
+        s
+    };
+    let mut inputs: Vec<&str> = rows
+        .iter()
+        .filter_map(|r| r.get("input"))
+        .map(|s| s.as_str())
+        .collect();
+    inputs.sort();
+    inputs.dedup();
+    let mut items = Vec::new();
+    for input in inputs {
+        let mine: Vec<_> = rows
+            .iter()
+            .filter(|r| r.get("input").map(|s| s.as_str()) == Some(input))
+            .collect();
+        let mut line = format!("<b>{}</b>: ", esc(input));
+        // A trade's front starts with its fastest setting; a sweep names its fastest.
+        let trade = mine.iter().any(|r| num(r, "z_error").is_finite());
+        if !trade
+            && let Some(best) = mine
+                .iter()
+                .filter(|r| num(r, "wall_median_s").is_finite())
+                .min_by(|a, b| num(a, "wall_median_s").total_cmp(&num(b, "wall_median_s")))
+        {
+            line += &format!(
+                "fastest {} ({})",
+                esc(&what(best)),
+                plain(num(best, "wall_median_s"), true)
+            );
+        }
+        let tmax = mine
+            .iter()
+            .map(|r| num(r, "threads"))
+            .filter(|t| t.is_finite())
+            .fold(0.0, f64::max);
+        if tmax > 1.0
+            && let Some(top) = mine
+                .iter()
+                .filter(|r| num(r, "threads") == tmax && num(r, "speedup").is_finite())
+                .max_by(|a, b| num(a, "speedup").total_cmp(&num(b, "speedup")))
+        {
+            line += &format!(
+                "; at T = {tmax} (the most measured) the best speed-up is {}x, {} (efficiency {})",
+                plain(num(top, "speedup"), false),
+                esc(&what(top)),
+                plain(num(top, "efficiency"), false)
+            );
+        }
+        if trade {
+            // A trade: the settings on the front, the most accurate time-stepped one, and the
+            // exact engine's cost.
+            let label = |r: &super::plot::Row| r.get("config").cloned().unwrap_or_default();
+            let pts: Vec<(f64, f64)> = mine
+                .iter()
+                .map(|r| (num(r, "wall_median_s"), num(r, "z_error").abs()))
+                .collect();
+            let front: Vec<String> = super::plot::pareto_front(&pts)
+                .iter()
+                .filter_map(|p| mine.iter().zip(&pts).find(|(_, q)| *q == p))
+                .map(|(r, _)| esc(&label(r)))
+                .collect();
+            line += &format!("Pareto front (Z error against time): {}", front.join(", "));
+            let stepped = mine
+                .iter()
+                .filter(|r| r.get("engine").is_some_and(|e| e != "exact"))
+                .filter(|r| num(r, "z_error").is_finite())
+                .min_by(|a, b| num(a, "z_error").abs().total_cmp(&num(b, "z_error").abs()));
+            if let Some(r) = stepped {
+                line += &format!(
+                    "; most accurate time-stepped: {} (Z error {}, {})",
+                    esc(&label(r)),
+                    plain(num(r, "z_error").abs(), false),
+                    plain(num(r, "wall_median_s"), true)
+                );
+            }
+            if let Some(r) = mine
+                .iter()
+                .find(|r| r.get("engine").is_some_and(|e| e == "exact"))
+            {
+                line += &format!("; exact {}", plain(num(r, "wall_median_s"), true));
+            }
+        }
+        items.push(format!("<li>{line}.</li>"));
+    }
+    format!(
+        "<h3>Findings</h3><ul class=\"findings\">{}</ul>\n",
+        items.join("")
+    )
+}
+
+/// The charts of a sweep in reading order: the comparison and the trade-off charts first,
+/// then speed-up, time, efficiency, latency and phases.
+fn chart_order(p: &Path) -> (usize, String) {
+    let name = p
+        .file_name()
+        .map_or(String::new(), |n| n.to_string_lossy().into_owned());
+    let rank = [
+        "comparison",
+        "z_error",
+        "speedup",
+        "approach_error",
+        "time_vs_threads",
+        "efficiency",
+        "latency",
+        "kurtosis",
+        "phases",
+    ]
+    .iter()
+    .position(|k| name.starts_with(k))
+    .unwrap_or(9);
+    (rank, name)
+}
+
 fn section(out: &mut String, dir: &Path) -> Result<usize> {
     let name = dir
         .file_name()
         .map_or("sweep".into(), |n| n.to_string_lossy().into_owned());
-    let _ = writeln!(out, "<h2 id=\"{0}\">{0}</h2>", esc(&name));
-    if let Some(m) = read(&dir.join("machine.txt")) {
-        let _ = writeln!(out, "<h3>Machine</h3><pre>{}</pre>", esc(m.trim()));
-    }
-    let pins = pinning(dir);
-    if !pins.is_empty() {
-        out.push_str("<details><summary>Pinning obtained (CPU of each worker, per configuration)</summary><table><tr><th>configuration</th><th>workers on CPUs</th></tr>");
-        for (k, g) in &pins {
-            let _ = write!(out, "<tr><td>{}</td><td>{}</td></tr>", esc(k), esc(g));
-        }
-        out.push_str("</table></details>\n");
-    }
-    out.push_str("<h3>Commands</h3>");
-    match read(&dir.join("command.txt")) {
-        Some(c) => {
-            let _ = write!(out, "<pre>{}</pre>", esc(c.trim()));
-        }
-        None => out.push_str("<p>(the sweep recorded no command)</p>"),
-    }
-    if let Some(study) = read(&dir.join("study.toml")) {
-        let _ = write!(
-            out,
-            "<details><summary>Study file</summary><pre>{}</pre></details>",
-            esc(&study)
-        );
-    }
+    let _ = writeln!(
+        out,
+        "<h2 id=\"{0}\">{1}</h2>",
+        esc(&name),
+        esc(&study_name(dir))
+    );
     let rows = read_csv(&dir.join("summary.csv"))?;
-    let cols: Vec<&str> = COLUMNS
-        .iter()
-        .copied()
-        .filter(|c| rows.first().is_some_and(|r| r.contains_key(*c)))
-        .collect();
-    out.push_str("<h3>Results (medians of the repetitions)</h3><table><tr>");
-    for c in &cols {
-        let _ = write!(out, "<th>{}</th>", esc(c));
-    }
-    out.push_str("</tr>");
-    for r in &rows {
-        out.push_str("<tr>");
-        for c in &cols {
-            let v = r.get(*c).map_or("", |s| s.as_str());
-            let cell = match v.parse::<f64>() {
-                Ok(x) if c.starts_with("wall") => format!("{x:.4}"),
-                Ok(x) if *c == "speedup" || *c == "efficiency" => format!("{x:.2}"),
-                Ok(x) if c.ends_with("error") || *c == "kurtosis_rms" => format!("{x:.2e}"),
-                _ => v.to_string(),
-            };
-            let _ = write!(out, "<td>{}</td>", esc(&cell));
-        }
-        out.push_str("</tr>");
-    }
-    out.push_str("</table>\n");
-    if let Some(fit) = read(&dir.join("fit.txt")) {
-        let _ = write!(
-            out,
-            "<h3>Amdahl and Karp-Flatt fits</h3><pre>{}</pre>",
-            esc(fit.trim())
-        );
-    }
+    // Findings first, then the charts, then the tables and records, folded.
+    out.push_str(&findings(&rows));
     let list = || -> Result<Vec<PathBuf>> {
         Ok(std::fs::read_dir(dir)
             .map_err(|e| Error::io(dir, e))?
@@ -187,10 +304,7 @@ fn section(out: &mut String, dir: &Path) -> Result<usize> {
         super::plot::plot_summary(&dir.join("summary.csv"), dir)?;
         pngs = list()?;
     }
-    pngs.sort();
-    if !pngs.is_empty() {
-        out.push_str("<h3>Charts</h3>");
-    }
+    pngs.sort_by_key(|p| chart_order(p));
     for p in &pngs {
         let bytes = std::fs::read(p).map_err(|e| Error::io(p, e))?;
         let title = p
@@ -201,6 +315,64 @@ fn section(out: &mut String, dir: &Path) -> Result<usize> {
             "<figure><img alt=\"{0}\" src=\"data:image/png;base64,{1}\"><figcaption>{0}</figcaption></figure>",
             esc(&title),
             base64::engine::general_purpose::STANDARD.encode(bytes)
+        );
+    }
+    let cols: Vec<&str> = COLUMNS
+        .iter()
+        .copied()
+        .filter(|c| rows.first().is_some_and(|r| r.contains_key(*c)))
+        .collect();
+    out.push_str("<details><summary>Results (medians of the repetitions)</summary><table><tr>");
+    for c in &cols {
+        let _ = write!(out, "<th>{}</th>", esc(c));
+    }
+    out.push_str("</tr>");
+    for r in &rows {
+        out.push_str("<tr>");
+        for c in &cols {
+            let v = r.get(*c).map_or("", |s| s.as_str());
+            let _ = write!(out, "<td>{}</td>", esc(&cell(c, v)));
+        }
+        out.push_str("</tr>");
+    }
+    out.push_str("</table></details>\n");
+    if let Some(fit) = read(&dir.join("fit.txt")) {
+        let _ = write!(
+            out,
+            "<details><summary>Amdahl and Karp-Flatt fits</summary><pre>{}</pre></details>",
+            esc(fit.trim())
+        );
+    }
+    if let Some(m) = read(&dir.join("machine.txt")) {
+        let _ = writeln!(
+            out,
+            "<details><summary>Machine</summary><pre>{}</pre></details>",
+            esc(m.trim())
+        );
+    }
+    let pins = pinning(dir);
+    if !pins.is_empty() {
+        out.push_str("<details><summary>Pinning obtained (CPU of each worker, per configuration)</summary><table><tr><th>configuration</th><th>workers on CPUs</th></tr>");
+        for (k, g) in &pins {
+            let _ = write!(out, "<tr><td>{}</td><td>{}</td></tr>", esc(k), esc(g));
+        }
+        out.push_str("</table></details>\n");
+    }
+    match read(&dir.join("command.txt")) {
+        Some(c) => {
+            let _ = write!(
+                out,
+                "<details><summary>Commands</summary><pre>{}</pre></details>",
+                esc(c.trim())
+            );
+        }
+        None => out.push_str("<p>(the sweep recorded no command)</p>"),
+    }
+    if let Some(study) = read(&dir.join("study.toml")) {
+        let _ = write!(
+            out,
+            "<details><summary>Study file</summary><pre>{}</pre></details>",
+            esc(&study)
         );
     }
     Ok(pngs.len())
@@ -221,18 +393,30 @@ pub fn report(dir: &Path) -> Result<(PathBuf, usize)> {
             .collect::<Vec<_>>()
             .join(", ")
     );
-    let toc: String = dirs
-        .iter()
-        .filter_map(|d| d.file_name())
-        .map(|n| format!("<a href=\"#{0}\">{0}</a> ", esc(&n.to_string_lossy())))
-        .collect();
+    let toc: String = if dirs.len() > 1 {
+        let links: String = dirs
+            .iter()
+            .filter_map(|d| d.file_name().map(|n| (d, n)))
+            .map(|(d, n)| {
+                format!(
+                    "<li><a href=\"#{}\">{}</a></li>",
+                    esc(&n.to_string_lossy()),
+                    esc(&study_name(d))
+                )
+            })
+            .collect();
+        format!("<nav><b>Contents</b><ul class=\"toc\">{links}</ul></nav>")
+    } else {
+        String::new()
+    };
     let html = format!(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title>\n<style>\
          body{{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}}\
          table{{border-collapse:collapse;font-size:13px;margin:.5em 0}}td,th{{border:1px solid #bbb;padding:2px 6px;text-align:right}}\
          th{{background:#eee}}pre{{background:#f6f6f6;padding:.6em;overflow-x:auto}}\
          figure{{margin:1em 0}}img{{max-width:100%;border:1px solid #ddd}}figcaption{{font-size:13px;color:#555}}\
-         </style></head><body>\n<h1>{t}</h1>\n<p>Made by <code>collide report {d}</code> ({v}). Sections: {toc}</p>\n{body}\n</body></html>\n",
+         ul.toc li{{display:inline;margin-right:1.2em}}ul.findings{{font-size:14px}}details{{margin:.4em 0}}\
+         </style></head><body>\n<h1>{t}</h1>\n<p>Made by <code>collide report {d}</code> ({v}).</p>{toc}\n{body}\n</body></html>\n",
         t = esc(&title),
         d = esc(&dir.display().to_string()),
         v = concat!("collide ", env!("CARGO_PKG_VERSION")),

@@ -289,6 +289,29 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
+/// The time now as `2026-12-22 07:40 UTC` (days to a civil date: Hinnant's algorithm), so a
+/// results folder says when it was made without a date crate.
+fn utc_now() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs() as i64);
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y}-{m:02}-{d:02} {:02}:{:02} UTC",
+        rem / 3600,
+        rem % 3600 / 60
+    )
+}
+
 /// Remove what an older sweep in `out` drew from its results (its charts and report), so that
 /// no chart stands beside a CSV it was not drawn from; the files a sweep writes are replaced
 /// anyway. Says so on stderr. A folder without a `summary.csv` is left as it is.
@@ -471,13 +494,15 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
     write(
         "machine.txt",
         &format!(
-            "cpu: {}\nphysical cores: {}\nhardware threads: {}\ncommit: {}\nstudy: {} ({})\n",
+            "cpu: {}\nphysical cores: {}\nhardware threads: {}\ncommit: {}\nstudy: {} ({})\n\
+             finished: {}\n",
             m.cpu,
             m.cores,
             m.threads,
             m.commit,
             study.name,
-            file.display()
+            file.display(),
+            utc_now()
         ),
     )?;
     write("summary.csv", &summary)

@@ -179,6 +179,11 @@ impl SharedFile {
         })
     }
 
+    /// The file it becomes at the commit.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
     /// The temporary name (for the other ranks to [`SharedFile::open`]).
     pub fn tmp(&self) -> &Path {
         &self.tmp

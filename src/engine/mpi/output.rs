@@ -134,10 +134,15 @@ pub fn write_state(
         if offset == end {
             Ok(())
         } else {
-            Err(crate::error::Error::Usage(format!(
-                "internal error: a block of the state took {} bytes where {len} were measured",
-                offset + len - end
-            )))
+            // A bug, not a user's mistake: reported as an I/O failure of the file (exit 1).
+            Err(crate::error::Error::io(
+                file.target(),
+                std::io::Error::other(format!(
+                    "internal error: a block of the state took {} bytes where {len} were \
+                     measured",
+                    offset + len - end
+                )),
+            ))
         }
     });
     agreed(comm, wrote)?;

@@ -1,0 +1,193 @@
+//! Charts drawn from a sweep's `summary.csv` (and the per-configuration statistics beside it),
+//! rendered to PNG by `plotters` with an embedded font, so they look the same everywhere.
+//! By kind of chart: `line.rs` (lines, trade-offs, percentiles), `bars.rs` (stacked and single
+//! bars), `summary.rs` (every chart a sweep supports); `axes.rs` places the ticks.
+
+mod axes;
+mod bars;
+mod line;
+mod summary;
+
+pub use axes::XAxis;
+pub use bars::stacked_bars;
+pub use line::{Extras, line_chart};
+pub use summary::plot_summary;
+
+use crate::error::{Error, Result};
+use plotters::prelude::*;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// One row of `summary.csv`, by column name.
+pub type Row = BTreeMap<String, String>;
+
+/// Read a CSV written by the sweep (no quoting: the sweep writes no commas inside fields).
+pub fn read_csv(path: &Path) -> Result<Vec<Row>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines
+        .next()
+        .ok_or_else(|| Error::parse(path, 1, "empty CSV"))?
+        .split(',')
+        .collect();
+    let mut rows = Vec::new();
+    for (i, l) in lines.enumerate() {
+        let f: Vec<&str> = l.split(',').collect();
+        if f.len() != head.len() {
+            return Err(Error::parse(
+                path,
+                i + 2,
+                format!("{} fields, the header has {}", f.len(), head.len()),
+            ));
+        }
+        rows.push(
+            head.iter()
+                .zip(f)
+                .map(|(h, v)| (h.to_string(), v.to_string()))
+                .collect(),
+        );
+    }
+    Ok(rows)
+}
+
+pub(super) fn f(r: &Row, k: &str) -> f64 {
+    r.get(k).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN)
+}
+
+pub(super) fn plot_err(e: impl std::fmt::Display) -> Error {
+    Error::Usage(format!("drawing a chart failed: {e}"))
+}
+
+/// Make the embedded font available to every chart and picture.
+pub fn font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let bytes: &'static [u8] = include_bytes!("../../../assets/DejaVuSans.ttf");
+        // The font is part of the binary, so this cannot fail at run time in practice.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, bytes);
+    });
+}
+
+/// A tick label with as many digits as its size needs, and no trailing zeros (5, 2.5, 250).
+pub(super) fn tick(v: f64) -> String {
+    let a = v.abs();
+    let trim = |t: String| {
+        if t.contains('.') {
+            t.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            t
+        }
+    };
+    if a >= 1000.0 || a == 0.0 {
+        format!("{v:.0}")
+    } else if a >= 10.0 {
+        trim(format!("{v:.1}"))
+    } else if a >= 0.1 {
+        trim(format!("{v:.2}"))
+    } else if a >= 1e-4 {
+        // Plain decimals to two significant digits (0.09, 0.0035), not 9.00e-2.
+        let d = (-a.log10()).ceil() as usize + 1;
+        trim(format!("{v:.d$}"))
+    } else {
+        format!("{v:.1e}")
+    }
+}
+
+/// Ten colours that stay apart on white and for most colour-blind readers (matplotlib's
+/// "tab10"); a chart with more series cycles through them.
+pub fn colour(i: usize) -> RGBAColor {
+    const TAB10: [(u8, u8, u8); 10] = [
+        (31, 119, 180),
+        (255, 127, 14),
+        (44, 160, 44),
+        (214, 39, 40),
+        (148, 103, 189),
+        (140, 86, 75),
+        (227, 119, 194),
+        (127, 127, 127),
+        (188, 189, 34),
+        (23, 190, 207),
+    ];
+    let (r, g, b) = TAB10[i % TAB10.len()];
+    RGBColor(r, g, b).to_rgba()
+}
+
+/// A series: a label and its points.
+pub type Series = (String, Vec<(f64, f64)>);
+
+/// Times in seconds shown in the unit that gives plain numbers for the largest, `max_s`:
+/// the factor to multiply by and the unit's name.
+pub fn time_unit(max_s: f64) -> (f64, &'static str) {
+    if max_s >= 1.0 || max_s.is_nan() {
+        (1.0, "s")
+    } else if max_s >= 1e-3 {
+        (1e3, "ms")
+    } else {
+        (1e6, "µs")
+    }
+}
+
+/// `series` with every y (in seconds) in the unit [`time_unit`] picks for the largest; the
+/// unit's name.
+pub fn in_time_unit(series: &mut [Series]) -> &'static str {
+    let max = series
+        .iter()
+        .flat_map(|s| s.1.iter().map(|p| p.1))
+        .filter(|y| y.is_finite())
+        .fold(0.0, f64::max);
+    let (k, unit) = time_unit(max);
+    for p in series.iter_mut().flat_map(|s| s.1.iter_mut()) {
+        p.1 *= k;
+    }
+    unit
+}
+
+/// `bars` (values in seconds) in the unit [`time_unit`] picks for the longest bar; the unit's
+/// name.
+pub(super) fn bars_in_time_unit(bars: &mut [(String, Vec<(String, f64)>)]) -> &'static str {
+    let longest = bars
+        .iter()
+        .map(|b| b.1.iter().map(|s| s.1.max(0.0)).sum::<f64>())
+        .fold(0.0, f64::max);
+    let (k, unit) = time_unit(longest);
+    for v in bars.iter_mut().flat_map(|b| b.1.iter_mut()) {
+        v.1 *= k;
+    }
+    unit
+}
+
+/// The points of `pts` on the Pareto front (lower x and lower y are better), by x.
+pub fn pareto_front(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let mut v: Vec<(f64, f64)> = pts
+        .iter()
+        .copied()
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
+        .collect();
+    v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    let mut front: Vec<(f64, f64)> = Vec::new();
+    for p in v {
+        if front.last().is_none_or(|q| p.1 < q.1) {
+            front.push(p);
+        }
+    }
+    front
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn times_are_shown_in_the_unit_of_their_size_with_plain_numbers() {
+        assert_eq!(time_unit(2.5), (1.0, "s"));
+        assert_eq!(time_unit(0.02), (1e3, "ms"));
+        assert_eq!(time_unit(4e-4), (1e6, "µs"));
+        let mut s: Vec<Series> = vec![("a".into(), vec![(1.0, 0.005), (2.0, 0.02)])];
+        assert_eq!(in_time_unit(&mut s), "ms");
+        assert_eq!(s[0].1, vec![(1.0, 5.0), (2.0, 20.0)]);
+        assert_eq!(tick(5.0), "5");
+        assert_eq!(tick(2.5), "2.5");
+        assert_eq!(tick(250.0), "250");
+        assert_eq!(tick(0.005), "0.005");
+    }
+}
