@@ -6,7 +6,9 @@ stale when a speed epoch of notes/results/epochs.txt (a commit that changed the 
 bench figure) came after that commit. The rule, and why refactors never trip it, is written
 at the top of epochs.txt and in notes/benchmarks.md.
 
-Needs the git history (a shallow clone that lacks a commit is an error, not a pass).
+With the git history it asks git which epochs came after a folder's commit; without it (a
+shallow clone) it compares the epochs' times with the `finished:` time of the folder's
+machine.txt, and a folder with neither is an error, not a pass.
 Usage: experiments/check_stale.py
 """
 import os, re, subprocess, sys
@@ -24,9 +26,19 @@ def epochs():
     for line in open(os.path.join(ROOT, "notes", "results", "epochs.txt")):
         line = line.strip()
         if line and not line.startswith("#"):
-            commit, date, what = line.split(None, 2)
-            out.append((commit, date, what))
+            commit, day, hour, what = line.split(None, 3)
+            out.append((commit, f"{day} {hour}", what))
     return out
+
+
+def folder_finished(folder):
+    """When a sweep finished (`finished: 2026-12-22 07:50 UTC` in its machine.txt), or None."""
+    m = os.path.join(folder, "machine.txt")
+    if os.path.exists(m):
+        for line in open(m):
+            if line.startswith("finished:"):
+                return line.split(":", 1)[1].replace("UTC", "").strip()
+    return None
 
 
 def folder_commit(folder):
@@ -66,34 +78,37 @@ def after(epoch, commit):
 
 def main():
     eps = epochs()
-    missing = [e for e, _, _ in eps if not known(e)]
-    if missing:
-        sys.exit(f"check_stale: the history lacks epoch commits {missing} (a shallow clone? "
-                 "fetch the history: git fetch --unshallow)")
+    history = all(known(e) for e, _, _ in eps)
     bad = 0
     seen = set()
     for page, chart, folder in charts():
+        if (page, chart) in seen:
+            continue
+        seen.add((page, chart))
         if not os.path.exists(os.path.join(ROOT, chart)):
             print(f"{page}: {chart} does not exist")
             bad += 1
             continue
-        commit = folder_commit(folder)
-        if commit is None or not known(commit):
-            print(f"{page}: {chart}: its folder names no commit this history has ({commit})")
+        commit, finished = folder_commit(folder), folder_finished(folder)
+        if history and commit and known(commit):
+            newer = [(e, d, w) for e, d, w in eps if after(e, commit)]
+            made = f"at {commit}"
+        elif finished:
+            # No history here (a shallow clone): the times decide ("YYYY-MM-DD HH:MM" sorts).
+            newer = [(e, d, w) for e, d, w in eps if d > finished]
+            made = f"at {commit}, finished {finished}"
+        else:
+            print(f"{page}: {chart}: its folder names no commit this history has ({commit}) "
+                  "and no finishing time")
             bad += 1
             continue
-        newer = [(e, d, w) for e, d, w in eps if after(e, commit)]
-        key = (page, chart)
-        if key in seen:
-            continue
-        seen.add(key)
         if newer:
             e, d, w = newer[-1]
-            print(f"{page}: {chart} was made at {commit}, before the speed epoch {e} ({d}: {w}); "
+            print(f"{page}: {chart} was made {made}, before the speed epoch {e} ({d}: {w}); "
                   f"rerun its study")
             bad += 1
         else:
-            print(f"{page}: {chart}: fresh (made at {commit}, no speed epoch since)")
+            print(f"{page}: {chart}: fresh (made {made}, no speed epoch since)")
     sys.exit(1 if bad else 0)
 
 
