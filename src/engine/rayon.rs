@@ -76,7 +76,13 @@ impl RayonEngine {
                     need_state || step == steps,
                 )
             });
-            let Some((gov, stop, examined, sorted)) = outcome else {
+            let Some(PoolStep {
+                gov,
+                stop,
+                examined,
+                sorted,
+            }) = outcome
+            else {
                 lead.error = Some(super::too_dense(step, w.max_pairs));
                 break;
             };
@@ -116,12 +122,22 @@ impl RayonEngine {
     }
 }
 
+/// What one step on the pool ends with, for the lead's bookkeeping.
+pub struct PoolStep {
+    /// The pass governor after the step's passes (how many ran, and why they stopped).
+    pub gov: PassGovernor,
+    /// Why the step stopped early, if it did.
+    pub stop: Option<super::StopReason>,
+    /// Candidates examined in all passes.
+    pub examined: u64,
+    /// Whether the step sorted the discs (false: it reused the previous step's binning).
+    pub sorted: bool,
+}
+
 /// One step of the schedule on the current rayon pool (`chunks` tasks per streaming phase),
 /// the set holding the current order being `order`'s: move, bin, detect, resolve, and the
-/// write-back when `write_back` (or the step stopped early). None if the step was too dense.
-/// It returns the step's governor, why it stopped early (if it did), the candidates examined
-/// and whether it sorted; the caller advances its [`Order`].
-#[allow(clippy::type_complexity)]
+/// write-back when `write_back` (or the step stopped early). None if the step was too dense;
+/// the caller advances its [`Order`] by the step's `sorted`.
 pub fn step_on_pool<R: Real>(
     w: &World<R>,
     strategy: &dyn crate::resolve::Strategy<R>,
@@ -130,7 +146,7 @@ pub fn step_on_pool<R: Real>(
     order: Order,
     chunks: usize,
     write_back: bool,
-) -> Option<(PassGovernor, Option<super::StopReason>, u64, bool)> {
+) -> Option<PoolStep> {
     let threads = rayon::current_num_threads();
     let (n, nkeys, sd) = (w.n, w.lay.keys(), w.lay.sdy);
     w.begin_step(step);
@@ -249,5 +265,10 @@ pub fn step_on_pool<R: Real>(
         w.ctl.energy.store(e, Relaxed);
         w.ctl.max_speed.store(vmax, Relaxed);
     }
-    Some((gov, stop, examined, sorted))
+    Some(PoolStep {
+        gov,
+        stop,
+        examined,
+        sorted,
+    })
 }

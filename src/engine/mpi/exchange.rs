@@ -5,7 +5,7 @@
 use super::wire::{
     DISC_BYTES, Pack, Unpack, apply_changes, edge_keys, pack_changes, pack_disc, unpack_disc,
 };
-use super::{Ctx, Lead};
+use super::{RankCtx, RankLead};
 use crate::real::Real;
 use crate::world::DiscSet;
 use std::sync::atomic::Ordering::Relaxed;
@@ -18,8 +18,8 @@ use std::sync::atomic::Ordering::Relaxed;
 /// # Safety
 /// Worker 0, while every other worker waits at a barrier.
 pub(super) unsafe fn migrate<R: Real>(
-    ctx: &Ctx<R>,
-    lead: &mut Lead,
+    ctx: &RankCtx<R>,
+    lead: &mut RankLead,
     src: &DiscSet<R>,
     first: bool,
 ) {
@@ -116,7 +116,7 @@ pub(super) unsafe fn migrate<R: Real>(
 ///
 /// # Safety
 /// Worker 0, while every other worker waits at a barrier, after the gather.
-pub(super) unsafe fn halo<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, dst: &DiscSet<R>) {
+pub(super) unsafe fn halo<R: Real>(ctx: &RankCtx<R>, lead: &mut RankLead, dst: &DiscSet<R>) {
     let (w, p) = (ctx.w, &ctx.pub_);
     let (sdx, kk) = (w.lay.sdx, w.lay.group());
     let per_row = kk * sdx;
@@ -172,8 +172,8 @@ pub(super) unsafe fn halo<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, dst: &DiscSet<
 /// # Safety
 /// Worker 0, while no other worker touches the edge rows (they run interior rows or wait).
 pub(super) unsafe fn post_edges<R: Real>(
-    ctx: &Ctx<R>,
-    lead: &mut Lead,
+    ctx: &RankCtx<R>,
+    lead: &mut RankLead,
     dst: &DiscSet<R>,
     from: u32,
 ) {
@@ -203,7 +203,7 @@ pub(super) unsafe fn post_edges<R: Real>(
 ///
 /// # Safety
 /// Worker 0, while no other worker touches the edge rows (they run interior rows or wait).
-pub(super) unsafe fn take_edges<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, dst: &DiscSet<R>) {
+pub(super) unsafe fn take_edges<R: Real>(ctx: &RankCtx<R>, lead: &mut RankLead, dst: &DiscSet<R>) {
     let (w, p) = (ctx.w, &ctx.pub_);
     let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
     let me = lead.comm.rank;

@@ -162,7 +162,10 @@ struct Published {
     abort: AtomicBool,
 }
 
-struct Ctx<'w, 'a, R: Real> {
+/// What every worker of this rank's team reads during a run: the rank's world and settings,
+/// the values the lead publishes each step, and the rows' costs (the MPI engine's own
+/// context; the pinned team's is `pinned::Ctx`).
+struct RankCtx<'w, 'a, R: Real> {
     w: &'w World<'a, R>,
     barrier: Barrier,
     strategy: &'w dyn Strategy<R>,
@@ -192,8 +195,9 @@ struct Ctx<'w, 'a, R: Real> {
     first_step: u64,
 }
 
-/// What rank 0's worker 0 keeps across steps, and its messages.
-struct Lead<'o, 'c> {
+/// What this rank's worker 0 keeps across steps, and its messages (the MPI engine's lead;
+/// one-process engines use `schedule::Lead`).
+struct RankLead<'o, 'c> {
     comm: &'c mut Comm,
     obs: Option<&'o mut dyn StepObserver>,
     strips: Strips,
@@ -301,7 +305,7 @@ fn run_in<R: Real>(
     }
     drop((order, bytes));
     let rows = strips.rows(me);
-    let ctx = Ctx {
+    let ctx = RankCtx {
         w: &world,
         barrier: Barrier::for_load(threads, crowded(comm.node_ranks, threads)),
         strategy: &*strategy,
@@ -335,7 +339,7 @@ fn run_in<R: Real>(
         first_step: start.first_step(),
         start_rank,
     };
-    let mut lead = Lead {
+    let mut lead = RankLead {
         comm,
         obs: (me == 0).then_some(obs),
         strips,
@@ -383,12 +387,12 @@ fn run_in<R: Real>(
 }
 
 fn worker<R: Real>(
-    ctx: &Ctx<R>,
+    ctx: &RankCtx<R>,
     wid: usize,
     core: Option<usize>,
-    mut lead: Option<&mut Lead>,
+    mut lead: Option<&mut RankLead>,
 ) -> Clock {
-    let Ctx {
+    let RankCtx {
         w,
         barrier,
         strategy,

@@ -3,7 +3,7 @@
 //! each rank's report at the end of the run.
 
 use super::wire::{Pack, Unpack, pack_disc};
-use super::{Comm, Ctx, Lead, library_version, output};
+use super::{Comm, RankCtx, RankLead, library_version, output};
 use crate::decompose::{StripMode, Strips};
 use crate::engine::schedule::{checkpoint_done, step_record, stopped_early};
 use crate::engine::{PassGovernor, StepInfo, StopReason};
@@ -17,8 +17,8 @@ use std::sync::atomic::Ordering::Relaxed;
 
 /// What one rank reports at the end (gathered on rank 0 for the summary and `--stats-json`).
 pub(super) fn rank_report<R: Real>(
-    ctx: &Ctx<R>,
-    lead: &Lead,
+    ctx: &RankCtx<R>,
+    lead: &RankLead,
     pinned: &[Option<usize>],
     steps: u64,
 ) -> serde_json::Value {
@@ -72,8 +72,8 @@ pub(super) fn gather_reports(comm: &mut Comm, mine: &serde_json::Value) -> Vec<s
 /// # Safety
 /// Worker 0, while every other worker waits at a barrier; after the write-back.
 pub(super) unsafe fn observe<R: Real>(
-    ctx: &Ctx<R>,
-    lead: &mut Lead,
+    ctx: &RankCtx<R>,
+    lead: &mut RankLead,
     dst: &DiscSet<R>,
     step: u64,
     gov: &PassGovernor,
@@ -198,7 +198,11 @@ pub(super) unsafe fn observe<R: Real>(
 /// (`colliding_discs` on the whole state, in f64): each rank tests its own discs against the
 /// walls and its strip's pairs (a halo disc is the rank above's, with the velocities the edge
 /// exchanges gave it), and rank 0 counts the ids found, each once.
-pub(super) fn colliding_left<R: Real>(ctx: &Ctx<R>, lead: &mut Lead, dst: &DiscSet<R>) -> usize {
+pub(super) fn colliding_left<R: Real>(
+    ctx: &RankCtx<R>,
+    lead: &mut RankLead,
+    dst: &DiscSet<R>,
+) -> usize {
     let (w, p) = (ctx.w, &ctx.pub_);
     let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
     let (l, r) = ctx.box_;
@@ -270,8 +274,8 @@ unsafe fn disc_at<R: Real>(dst: &DiscSet<R>, k: u64, i: usize) -> Disc {
 /// # Safety
 /// Worker 0, while every other worker waits at a barrier; after the write-back.
 unsafe fn write_files<R: Real>(
-    ctx: &Ctx<R>,
-    lead: &mut Lead,
+    ctx: &RankCtx<R>,
+    lead: &mut RankLead,
     dst: &DiscSet<R>,
     step: u64,
 ) -> crate::error::Result<()> {
@@ -346,7 +350,7 @@ unsafe fn write_files<R: Real>(
 
 /// Move the cuts if the strips' loads drifted apart (LAMMPS's `balance shift`): every rank
 /// sums the same row loads and takes the same decision.
-pub(super) fn rebalance<R: Real>(ctx: &Ctx<R>, lead: &mut Lead) {
+pub(super) fn rebalance<R: Real>(ctx: &RankCtx<R>, lead: &mut RankLead) {
     let (w, p) = (ctx.w, &ctx.pub_);
     let lay = w.lay;
     let per_row = lay.group() * lay.sdx;
