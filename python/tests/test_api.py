@@ -166,12 +166,14 @@ def test_stats_and_summary_are_the_command_line_s(rush, tmp_path):
         if k not in timing:
             assert r.stats["summary"][k] == v, k
     assert r.stats["phases"]["move"]["busy"]["p50_us"] > 0
-    # The summary is the command line's text; only its timings differ, and it reads and
-    # writes no file (no "I/O:" line).
-    def shape(text):
-        return [line.split()[0] for line in text.splitlines() if not line.startswith("I/O:")]
-    assert shape(r.summary) == shape(p.stdout)
-    assert r.summary.splitlines()[0] == p.stdout.splitlines()[0]
+    # The summary is the command line's text. Lines that hold timings, or that only appear
+    # when the machine was busy (the adaptive team's "team:", "rows helped:"), may differ;
+    # the run's own figures may not.
+    def fixed(text):
+        keep = ("collide:", "per step:", "validation:", "passes per step:")
+        return [line for line in text.splitlines() if line.startswith(keep)]
+    assert fixed(r.summary) == fixed(p.stdout) and len(fixed(p.stdout)) == 4, p.stdout
+    assert "per-phase time per step" in r.summary
     plain = collide.run(collide.Scene.load(rush), threads=2)
     assert list(plain.stats) == ["summary"]
 
