@@ -31,22 +31,26 @@ def epochs():
     return out
 
 
-def folder_finished(folder):
-    """When a sweep finished (`finished: 2026-12-22 07:50 UTC` in its machine.txt), or None."""
+def machine_field(folder, key):
+    """The value of `key:` in the folder's machine.txt (what a sweep writes), or None."""
     m = os.path.join(folder, "machine.txt")
     if os.path.exists(m):
         for line in open(m):
-            if line.startswith("finished:"):
-                return line.split(":", 1)[1].replace("UTC", "").strip()
+            if line.startswith(key + ":"):
+                return line.split(":", 1)[1].strip()
     return None
 
 
+def folder_finished(folder):
+    """When a sweep finished (`finished: 2026-12-22 07:50 UTC`), or None."""
+    finished = machine_field(folder, "finished")
+    return finished.replace("UTC", "").strip() if finished else None
+
+
 def folder_commit(folder):
-    m = os.path.join(folder, "machine.txt")
-    if os.path.exists(m):
-        for line in open(m):
-            if line.startswith("commit:"):
-                return line.split(":", 1)[1].strip()
+    commit = machine_field(folder, "commit")
+    if commit:
+        return commit
     for name in sorted(os.listdir(folder)):
         if name.endswith(".md"):
             hit = re.search(r"\b(?:commit|at) ([0-9a-f]{7,40})\b", open(os.path.join(folder, name)).read())

@@ -85,13 +85,18 @@ fn scene_of(
     Ok(s)
 }
 
-/// The (N, 4) state of a scene, as a new array.
-fn state_of<'py>(py: Python<'py>, s: &Scene) -> Bound<'py, PyArray2<f64>> {
+/// The state of `s` as N rows of x, y, vx, vy, in id order.
+fn interleaved(s: &Scene) -> Vec<f64> {
     let mut v = Vec::with_capacity(4 * s.n());
     for i in 0..s.n() {
         v.extend_from_slice(&[s.x[i], s.y[i], s.vx[i], s.vy[i]]);
     }
-    PyArray1::from_vec(py, v)
+    v
+}
+
+/// The (N, 4) state of a scene, as a new array.
+fn state_of<'py>(py: Python<'py>, s: &Scene) -> Bound<'py, PyArray2<f64>> {
+    PyArray1::from_vec(py, interleaved(s))
         .reshape([s.n(), 4])
         .expect("N x 4 values make an (N, 4) array")
 }
@@ -242,12 +247,8 @@ struct Sender {
 
 impl StepObserver for Sender {
     fn after_step(&mut self, s: &Scene, info: &StepInfo) -> collide::error::Result<()> {
-        let mut v = Vec::with_capacity(4 * s.n());
-        for i in 0..s.n() {
-            v.extend_from_slice(&[s.x[i], s.y[i], s.vx[i], s.vy[i]]);
-        }
         self.tx
-            .send((info.step, v))
+            .send((info.step, interleaved(s)))
             .map_err(|_| Error::Interrupted("the stream was closed".into()))
     }
 }

@@ -1,5 +1,5 @@
 //! Where a chart's ticks go: counts at the values measured, percentiles at their nines, and
-//! the custom linear axis that carries them.
+//! the custom axis (linear or 1-2-5 logarithmic) that carries them.
 
 use super::tick;
 
@@ -16,11 +16,64 @@ pub enum XAxis {
     Nines,
 }
 
-/// A linear axis with ticks exactly at `keys` (plotters' own `with_key_points` keeps its
-/// float axis's formatting rules, which accept no formatter of ours).
+/// An axis with ticks exactly at `keys`, linear or (`log`) logarithmic (plotters' own
+/// `with_key_points` keeps its float axis's formatting rules, which accept no formatter of
+/// ours, and its log axis labels every mantissa).
 pub(super) struct Keyed {
     pub(super) range: std::ops::Range<f64>,
     pub(super) keys: Vec<f64>,
+    pub(super) log: bool,
+}
+
+impl Keyed {
+    /// A linear axis over `range` with ticks at `keys`.
+    pub(super) fn linear(range: std::ops::Range<f64>, keys: Vec<f64>) -> Self {
+        Keyed {
+            range,
+            keys,
+            log: false,
+        }
+    }
+
+    /// A log axis over `a..b` (both positive) with ticks at 1, 2 and 5 of every decade (the
+    /// decades alone past six of them), labelled where [`Keyed::labelled`] has room.
+    pub(super) fn log(a: f64, b: f64) -> Self {
+        Keyed {
+            range: a..b,
+            keys: log_keys(a, b),
+            log: true,
+        }
+    }
+
+    /// Where `v` falls along the axis, from 0 (start) to 1 (end).
+    fn at(&self, v: f64) -> f64 {
+        let (a, b, v) = if self.log {
+            if v <= 0.0 {
+                return -1.0;
+            }
+            (self.range.start.log10(), self.range.end.log10(), v.log10())
+        } else {
+            (self.range.start, self.range.end, v)
+        };
+        if b > a { (v - a) / (b - a) } else { 0.5 }
+    }
+
+    /// The ticks of a log axis to label on `pixels` whose labels need `gap` pixels each: the
+    /// decades first, then the 2s and 5s wherever they keep `gap` from every labelled tick.
+    pub(super) fn labelled(&self, pixels: f64, gap: f64) -> Vec<f64> {
+        let pos = |v: f64| self.at(v) * pixels;
+        let decade = |v: f64| (v.log10().round() - v.log10()).abs() < 1e-9;
+        let mut chosen: Vec<f64> = Vec::new();
+        for pass in [true, false] {
+            for &k in self.keys.iter().filter(|k| decade(**k) == pass) {
+                if chosen.iter().all(|c| (pos(*c) - pos(k)).abs() >= gap) {
+                    chosen.push(k);
+                }
+            }
+        }
+        chosen.sort_by(f64::total_cmp);
+        chosen
+    }
 }
 
 impl plotters::coord::ranged1d::Ranged for Keyed {
@@ -32,13 +85,7 @@ impl plotters::coord::ranged1d::Ranged for Keyed {
     }
 
     fn map(&self, v: &f64, limit: (i32, i32)) -> i32 {
-        let span = self.range.end - self.range.start;
-        let t = if span > 0.0 {
-            (v - self.range.start) / span
-        } else {
-            0.5
-        };
-        limit.0 + (t * (limit.1 - limit.0) as f64).round() as i32
+        limit.0 + (self.at(*v) * (limit.1 - limit.0) as f64).round() as i32
     }
 
     fn key_points<H: plotters::coord::ranged1d::KeyPointHint>(&self, hint: H) -> Vec<f64> {
@@ -95,73 +142,6 @@ pub(super) fn x_tick(kind: XAxis, v: f64) -> String {
     }
 }
 
-/// A log axis with ticks at 1, 2 and 5 of every decade (the decades alone past six of them),
-/// grid lines at those ticks only, and labels where [`LogKeyed::labelled`] has room for them.
-pub(super) struct LogKeyed {
-    pub(super) range: std::ops::Range<f64>,
-    pub(super) keys: Vec<f64>,
-}
-
-impl LogKeyed {
-    /// The axis over `a..b` (both positive).
-    pub(super) fn new(a: f64, b: f64) -> Self {
-        LogKeyed {
-            range: a..b,
-            keys: log_keys(a, b),
-        }
-    }
-
-    /// Where `v` falls along the axis, from 0 (start) to 1 (end).
-    fn at(&self, v: f64) -> f64 {
-        let (a, b) = (self.range.start.log10(), self.range.end.log10());
-        if b > a {
-            (v.log10() - a) / (b - a)
-        } else {
-            0.5
-        }
-    }
-
-    /// The ticks to label on an axis `pixels` long whose labels need `gap` pixels each: the
-    /// decades first, then the 2s and 5s wherever they keep `gap` from every labelled tick.
-    pub(super) fn labelled(&self, pixels: f64, gap: f64) -> Vec<f64> {
-        let pos = |v: f64| self.at(v) * pixels;
-        let decade = |v: f64| (v.log10().round() - v.log10()).abs() < 1e-9;
-        let mut chosen: Vec<f64> = Vec::new();
-        for pass in [true, false] {
-            for &k in self.keys.iter().filter(|k| decade(**k) == pass) {
-                if chosen.iter().all(|c| (pos(*c) - pos(k)).abs() >= gap) {
-                    chosen.push(k);
-                }
-            }
-        }
-        // An axis with no decade inside it still labels its ends' ticks where room allows.
-        chosen.sort_by(f64::total_cmp);
-        chosen
-    }
-}
-
-impl plotters::coord::ranged1d::Ranged for LogKeyed {
-    type ValueType = f64;
-    type FormatOption = plotters::coord::ranged1d::DefaultFormatting;
-
-    fn range(&self) -> std::ops::Range<f64> {
-        self.range.clone()
-    }
-
-    fn map(&self, v: &f64, limit: (i32, i32)) -> i32 {
-        let t = if *v > 0.0 { self.at(*v) } else { -1.0 };
-        limit.0 + (t * (limit.1 - limit.0) as f64).round() as i32
-    }
-
-    fn key_points<H: plotters::coord::ranged1d::KeyPointHint>(&self, hint: H) -> Vec<f64> {
-        if hint.weight().allow_light_points() {
-            Vec::new()
-        } else {
-            self.keys.clone()
-        }
-    }
-}
-
 /// The 1-2-5 ticks of every decade inside `a..=b` (positive), or the decades alone where
 /// there are more than six of them.
 pub(super) fn log_keys(a: f64, b: f64) -> Vec<f64> {
@@ -211,13 +191,13 @@ mod tests {
         assert_eq!(log_keys(0.03, 0.3), vec![0.05, 0.1, 0.2]);
         assert_eq!(log_keys(1.0, 10.0), vec![1.0, 2.0, 5.0, 10.0]);
         assert_eq!(log_keys(1e-8, 1.0).len(), 9, "decades alone past six");
-        let ax = LogKeyed::new(0.01, 1.0);
+        let ax = Keyed::log(0.01, 1.0);
         // Room for all: every tick labelled.
         assert_eq!(ax.labelled(800.0, 30.0), ax.keys);
         // Little room: the decades first.
         assert_eq!(ax.labelled(100.0, 30.0), vec![0.01, 0.1, 1.0]);
         // Below 0.1 s on a time axis gets labels too (0.02, 0.05 between the decades).
-        let t = LogKeyed::new(0.015, 0.4);
+        let t = Keyed::log(0.015, 0.4);
         let l = t.labelled(700.0, 40.0);
         assert!(
             l.contains(&0.02) && l.contains(&0.05) && l.contains(&0.1),

@@ -41,13 +41,7 @@ pub fn stacked_bars(
         .margin(16)
         .x_label_area_size(44)
         .y_label_area_size(300)
-        .build_cartesian_2d(
-            0.0..xmax,
-            Keyed {
-                range: 0.0..n as f64,
-                keys: centers,
-            },
-        )
+        .build_cartesian_2d(0.0..xmax, Keyed::linear(0.0..n as f64, centers))
         .map_err(plot_err)?;
     let labels: Vec<String> = bars.iter().map(|b| b.0.clone()).collect();
     chart

@@ -1,7 +1,7 @@
 //! Line charts: one line a series, with the options of a trade-off chart (labels, error bars,
 //! the Pareto front), an ideal, and plain, count, percentile or log axes.
 
-use super::axes::{Keyed, LogKeyed, XAxis, x_keys, x_tick};
+use super::axes::{Keyed, XAxis, x_keys, x_tick};
 use super::{Series, colour, font, pareto_front, plot_err, tick};
 use crate::error::Result;
 use plotters::coord::ranged1d::{Ranged, ValueFormatter};
@@ -163,28 +163,25 @@ pub fn line_chart(
         .collect();
     let keys = x_keys(extras.x_axis, fr.x0, fr.x1, &xs).filter(|_| !fr.logx);
     let (x, y) = (fr.xa..fr.xb, fr.ya..fr.yb);
-    let keyed = |keys| Keyed {
-        range: x.clone(),
-        keys,
-    };
+    let keyed = |keys| Keyed::linear(x.clone(), keys);
     let err = plot_err;
     match (keys, fr.logx, fr.logy) {
         (Some(k), _, false) => draw_on(b.build_cartesian_2d(keyed(k), y).map_err(err)?, &spec),
         (Some(k), _, true) => {
-            let ly = LogKeyed::new(y.start, y.end);
+            let ly = Keyed::log(y.start, y.end);
             draw_on(b.build_cartesian_2d(keyed(k), ly).map_err(err)?, &spec)
         }
         (None, false, false) => draw_on(b.build_cartesian_2d(x, y).map_err(err)?, &spec),
         (None, true, false) => {
-            let lx = LogKeyed::new(x.start, x.end);
+            let lx = Keyed::log(x.start, x.end);
             draw_on(b.build_cartesian_2d(lx, y).map_err(err)?, &spec)
         }
         (None, false, true) => {
-            let ly = LogKeyed::new(y.start, y.end);
+            let ly = Keyed::log(y.start, y.end);
             draw_on(b.build_cartesian_2d(x, ly).map_err(err)?, &spec)
         }
         (None, true, true) => {
-            let (lx, ly) = (LogKeyed::new(x.start, x.end), LogKeyed::new(y.start, y.end));
+            let (lx, ly) = (Keyed::log(x.start, x.end), Keyed::log(y.start, y.end));
             draw_on(b.build_cartesian_2d(lx, ly).map_err(err)?, &spec)
         }
     }?;
@@ -195,7 +192,6 @@ pub fn line_chart(
 trait Axis: Ranged<ValueType = f64> + ValueFormatter<f64> {}
 impl Axis for RangedCoordf64 {}
 impl Axis for Keyed {}
-impl Axis for LogKeyed {}
 
 type Chart<'a, X, Y> = ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>;
 
@@ -209,8 +205,8 @@ fn draw_on<X: Axis, Y: Axis>(mut chart: Chart<'_, X, Y>, s: &Spec<'_>) -> Result
     let fr = s.frame;
     let (w, h) = chart.plotting_area().dim_in_pixel();
     // The ticks of a log axis that get a label: decades first, then 2s and 5s with room.
-    let xl = LogKeyed::new(fr.xa, fr.xb).labelled(w as f64, 56.0);
-    let yl = LogKeyed::new(fr.ya, fr.yb).labelled(h as f64, 22.0);
+    let xl = Keyed::log(fr.xa, fr.xb).labelled(w as f64, 56.0);
+    let yl = Keyed::log(fr.ya, fr.yb).labelled(h as f64, 22.0);
     let x_label = |v: &f64| {
         if fr.logx && !among(&xl, *v) {
             String::new()
