@@ -23,10 +23,12 @@ busy-diagnose: build
 	python3 experiments/busy.py diagnose --out notes/results/busy/diagnose.md
 
 # The exact engine: collisions per second on one core (gas-100k-0.5, gas-10k-0.3), events of
-# each kind, peak RSS (notes/results/exact/bench.md).
+# each kind, peak RSS (notes/results/exact/bench.md), across collision rates (regimes.md), and
+# on the team at T = 1 and 2 (team.md).
 bench-exact: build
 	python3 experiments/exact.py bench --reps 5
 	python3 experiments/exact.py regimes --reps 5
+	python3 experiments/exact.py team --reps 5
 
 # The Python module (python/), installed into this Python from the checkout's target folder.
 python: build

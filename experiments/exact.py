@@ -11,6 +11,9 @@
                                 gas-100k-0.5 and gas-10k-0.3, events of each kind, peak RSS.
   experiments/exact.py regimes  collisions per second at 3, 0.2 and 0.02 collisions per disc
                                 per step on one N (`make bench-exact` runs it too).
+  experiments/exact.py team     `make bench-exact` too: the engine on the team, T = 1 and 2,
+                                on gas-100k-0.5, gas-1m-0.5 and a small-step regime, with the
+                                share of border events, roll-backs and waits of each run.
 
 Each writes a Markdown table (and CSV / PNG beside it) under notes/results/exact/ and prints it.
 Every run is `collide run SCENE --engine exact --observe O.csv --stats-json S.json`; the Z and
@@ -75,12 +78,15 @@ def head(path):
     return int(n), l, r
 
 
-def run(path, tmp, name, binary=BIN, observe=True):
+def run(path, tmp, name, binary=BIN, observe=True, threads=1, extra=()):
+    """One exact run, on `threads` workers (1: the serial engine, which the physics and
+    one-core figures use)."""
     obs, js = os.path.join(tmp, f"{name}.csv"), os.path.join(tmp, f"{name}.json")
     timer = ["/usr/bin/time", "-f", "RSS %M"] if os.path.exists("/usr/bin/time") else []
     watch = ["--observe", obs] if observe else []
-    p = subprocess.run(timer + [binary, "run", path, "--engine", "exact", *watch,
-                                "--stats-json", js], capture_output=True, text=True)
+    p = subprocess.run(timer + [binary, "run", path, "--engine", "exact", "-t", str(threads),
+                                *extra, *watch, "--stats-json", js],
+                       capture_output=True, text=True)
     if p.returncode != 0:
         sys.exit(f"{name}: {p.stderr}")
     rss = re.search(r"RSS (\d+)", p.stderr)
@@ -286,6 +292,63 @@ def regimes(a):
     print(text)
 
 
+def team(a):
+    """Collisions/s of the exact engine on the team against its serial run, interleaved:
+    `-t 1` (one region: the serial engine), `-t 1 --regions 2` (the regions' bookkeeping on
+    one worker: two calendars merged, border events inline) and `-t 2 --team fixed` (two
+    regions on two workers). Each run's share of events at borders (run by the lead alone),
+    rolled back, and seconds waiting at the window's barrier (summed over workers) and in the
+    lead's phase come from its --stats-json; the CSV beside the table feeds schedsim.py."""
+    os.makedirs(OUT, exist_ok=True)
+    configs = [("T=1", 1, ()), ("T=1, 2 regions", 1, ("--regions", "2")),
+               ("T=2", 2, ("--team", "fixed"))]
+    scenes = [("gas-100k-0.5", 100000, 1.0, a.steps), ("gas-1m-0.5", 1000000, 1.0, max(2, a.steps // 3)),
+              ("gas-100k-0.5 small steps", 100000, 4e-5, 1000)]
+    lines = ["# The exact engine on the team: collisions/s at T = 1 and 2", "",
+             f"Command: `python3 experiments/exact.py team --reps {a.reps} --steps {a.steps}`; "
+             f"commit {commit()}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {machine()}. "
+             f"{a.reps} runs of each configuration, interleaved (T=1, T=1 with 2 regions, T=2, "
+             "again); the wall time is the summary's (the simulation); no observer. Borders: "
+             "events the lead ran alone, as a share of all events; rolled back: events the "
+             "regions ran past the window's first border event and the lead undid; waiting: "
+             "seconds at the window's barriers summed over the workers, and of them the lead's "
+             "phase (the other worker waits through it).", "",
+             "| scene | collisions per disc per step | run | collisions/s (median) | runs | against T=1 | windows | at borders | rolled back | waiting (s) | lead's phase (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    csv = ["scene,n,per_disc_step,config,threads,median_rate,windows,events,border_events,rolled_back,wait_s,lead_s,wall_s"]
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, n, kt, steps in scenes:
+            path = gen(tmp, f"t{n}-{kt}", n, 0.5, kt, steps)
+            rates = {c: [] for c, _, _ in configs}
+            docs = {}
+            for _ in range(a.reps):
+                for c, t, extra in configs:
+                    doc, _ = run(path, tmp, "t", observe=False, threads=t, extra=extra)
+                    docs[c] = doc
+                    rates[c].append(doc["events"]["collisions"] / doc["wall_s"])
+            base = statistics.median(rates["T=1"])
+            for c, t, _ in configs:
+                doc, e = docs[c], docs[c]["events"]
+                x = doc.get("exact_team") or {}
+                events = e["collisions"] + e["walls"] + e["cells"] + e["stale"]
+                per = 2 * e["collisions"] / steps / n
+                med = statistics.median(rates[c])
+                pct = lambda k: f"{100 * x[k] / events:.2f}%" if x else "—"
+                lines.append(
+                    f"| {name} | {per:.3f} | {c} | {med:.3e} | "
+                    f"{', '.join(f'{r:.2e}' for r in rates[c])} | {med / base:.2f}x | "
+                    f"{x.get('windows', '—')} | {pct('border_events')} | {pct('rolled_back')} | "
+                    + (f"{x['wait_seconds']:.3f} | {x['lead_seconds']:.3f} |" if x else "— | — |"))
+                csv.append(",".join(str(v) for v in [
+                    name, n, f"{per:.4f}", c, t, f"{med:.4e}", x.get("windows", 0), events,
+                    x.get("border_events", 0), x.get("rolled_back", 0),
+                    x.get("wait_seconds", 0), x.get("lead_seconds", 0), doc["wall_s"]]))
+    text = "\n".join(lines) + "\n"
+    open(os.path.join(OUT, "team.md"), "w").write(text)
+    open(os.path.join(OUT, "team.csv"), "w").write("\n".join(csv) + "\n")
+    print(text)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -304,6 +367,9 @@ def main():
     g.add_argument("--reps", type=int, default=5)
     g.add_argument("--against", help="another collide binary to run interleaved")
     g.add_argument("--against-label", default="against")
+    t = sub.add_parser("team")
+    t.add_argument("--reps", type=int, default=5)
+    t.add_argument("--steps", type=int, default=10)
     b = sub.add_parser("bench")
     b.add_argument("--reps", type=int, default=5)
     b.add_argument("--against", help="another collide binary (say, an older commit's) to run "
@@ -314,7 +380,7 @@ def main():
     a = ap.parse_args()
     if not os.path.exists(BIN):
         sys.exit("build first: cargo build --release")
-    {"eos": eos, "kurtosis": kurtosis, "bench": bench, "regimes": regimes}[a.cmd](a)
+    {"eos": eos, "kurtosis": kurtosis, "bench": bench, "regimes": regimes, "team": team}[a.cmd](a)
 
 
 if __name__ == "__main__":

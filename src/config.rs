@@ -86,6 +86,9 @@ pub struct RunConfig {
     pub checkpoint: Option<CheckpointPlan>,
     /// How the pinned engine sizes its team from step to step.
     pub team: TeamPolicy,
+    /// The exact engine's regions: strips of cell rows whose interior events run in
+    /// parallel (0: one a worker).
+    pub regions: usize,
 }
 
 /// How the pinned engine sizes its team from step to step. Every step gives the same bits at
@@ -529,6 +532,7 @@ impl Default for RunConfig {
             strips: crate::decompose::StripPolicy::default(),
             checkpoint: None,
             team: TeamPolicy::Adapt,
+            regions: 0,
         }
     }
 }

@@ -292,7 +292,7 @@ pub fn simulate_from(
 pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) -> String {
     let t = &o.totals;
     let secs = o.wall.as_secs_f64();
-    let threads = if matches!(kind, EngineKind::Reference | EngineKind::Exact) {
+    let threads = if kind == EngineKind::Reference {
         1
     } else {
         cfg.threads
@@ -332,6 +332,20 @@ pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             e.stale,
             2.0 * t.mean(e.collisions) / scene.n.max(1) as f64
         ));
+        if let Some(x) = &o.stats.exact_team {
+            let all = (e.collisions + e.walls + e.cells + e.stale).max(1) as f64;
+            s.push_str(&format!(
+                "regions: {} on {} worker(s), {} windows; {:.2}% of events at borders (run by \
+                 the lead alone), {:.2}% rolled back; {:.3} s waiting, {:.3} s in the lead's phase\n",
+                x.regions,
+                x.workers,
+                x.windows,
+                100.0 * x.border_events as f64 / all,
+                100.0 * x.rolled_back as f64 / all,
+                x.wait_seconds,
+                x.lead_seconds
+            ));
+        }
     } else {
         s.push_str(&format!(
             "per step: {:.1} passes (max {}), {:.0} overlapping pairs, {:.0} wall discs, {:.0} collisions resolved\n",
@@ -542,7 +556,7 @@ pub fn summary_json(
         "steps": t.steps,
         "engine": format!("{kind:?}").to_lowercase(),
         "strategy": cfg.strategy.name(),
-        "threads": if matches!(kind, EngineKind::Reference | EngineKind::Exact) { 1 } else { cfg.threads },
+        "threads": if kind == EngineKind::Reference { 1 } else { cfg.threads },
         "pin": cfg.pin.to_string(),
         "pinned_to": o.stats.pinned_to,
         "supercell": cfg.supercell,
@@ -563,6 +577,7 @@ pub fn summary_json(
         "max_passes": cfg.max_passes,
         "ranks": o.stats.ranks,
         "events": o.stats.events,
+        "exact_team": o.stats.exact_team,
         "observables": o.observed.as_ref().and_then(|r| r.summary(scene.n)),
         "accuracy": (!o.accuracy.is_empty()).then(|| serde_json::json!({
             "colliding_definite_max": o.accuracy.iter().map(|a| a.colliding_definite).max(),

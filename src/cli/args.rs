@@ -332,6 +332,18 @@ pub(super) struct RunArgs {
     /// free. Same bits at any size; the summary says how many steps ran at each size.
     #[arg(help_heading = "Engine and team", long, default_value = "adapt")]
     pub(super) team: crate::config::TeamPolicy,
+    /// Exact engine: strips of cell rows the box is cut into (default: one a worker).
+    ///
+    /// Each strip runs the events inside it on its own worker, up to the first event at a
+    /// strip's border, which the lead runs alone (notes/exact.md, "On the team"). Same bits at
+    /// any count and any -t; more strips than workers (up to one a cell row) are for tests.
+    #[arg(
+        help_heading = "Engine and team",
+        long,
+        default_value_t = 0,
+        hide_default_value = true
+    )]
+    pub(super) regions: usize,
     /// Print no summary.
     #[arg(help_heading = "Output", long, short = 'q')]
     pub(super) quiet: bool,
@@ -555,6 +567,7 @@ impl RunArgs {
                     engine: self.engine(),
                 }),
             team: self.team.clone(),
+            regions: self.regions,
         })
     }
 }

@@ -152,6 +152,8 @@ pub struct RunStats {
     pub team_steps: Vec<u64>,
     /// The exact engine's event counts (None for the time-stepped engines).
     pub events: Option<exact::EventCounts>,
+    /// What the exact engine's regions did, when it ran on a team or in several regions.
+    pub exact_team: Option<exact::TeamCounts>,
 }
 
 /// The engines that can be chosen with `--engine`; defined with the run's settings, which a

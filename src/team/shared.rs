@@ -79,6 +79,30 @@ impl<'a, T> SharedSlice<'a, T> {
         unsafe { *self.ptr.add(i) = v }
     }
 
+    /// A shared reference to element `i`.
+    ///
+    /// # Safety
+    /// No other thread writes `i` while the reference lives.
+    #[inline(always)]
+    pub unsafe fn at(&self, i: usize) -> &T {
+        debug_assert!(i < self.len);
+        // SAFETY: in bounds (checked in debug builds); the caller rules out concurrent writes.
+        unsafe { &*self.ptr.add(i) }
+    }
+
+    /// A mutable reference to element `i`.
+    ///
+    /// # Safety
+    /// No other thread reads or writes `i`, and no other reference to it is used, while the
+    /// reference lives.
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)]
+    pub unsafe fn at_mut(&self, i: usize) -> &mut T {
+        debug_assert!(i < self.len);
+        // SAFETY: in bounds; the caller guarantees exclusive access to `i` while it lives.
+        unsafe { &mut *self.ptr.add(i) }
+    }
+
     /// A mutable sub-slice.
     ///
     /// # Safety

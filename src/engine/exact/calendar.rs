@@ -304,7 +304,17 @@ impl Calendar {
     /// Take the next event if it comes before `end`: its disc, time and word. The disc has
     /// no pending event until `set` gives it one. None (the event left in place) if the next
     /// event is at or after `end`, or there is none.
+    #[inline]
     pub fn take_before(&mut self, end: f64) -> Option<(usize, f64, u32)> {
+        let next = self.peek_before(end)?;
+        self.take();
+        Some(next)
+    }
+
+    /// The next event if it comes before `end`, left in place: what [`Self::take_before`]
+    /// would take. The team's regions look at an event before they decide it is theirs.
+    #[inline]
+    pub fn peek_before(&mut self, end: f64) -> Option<(usize, f64, u32)> {
         loop {
             while let Some(e) = self.near.last() {
                 if self.stamp[e.disc as usize] != e.stamp {
@@ -314,9 +324,6 @@ impl Calendar {
                 if e.time >= end {
                     return None;
                 }
-                let e = self.near.pop().expect("just seen");
-                // Taken: a later `set` of this disc must not find it valid again.
-                self.stamp[e.disc as usize] = e.stamp.wrapping_add(1);
                 return Some((e.disc as usize, e.time, e.word));
             }
             // The next bucket can hold nothing before `end` if it starts at or after it.
@@ -324,6 +331,14 @@ impl Calendar {
                 return None;
             }
         }
+    }
+
+    /// Take the event [`Self::peek_before`] just returned.
+    #[inline]
+    pub fn take(&mut self) {
+        let e = self.near.pop().expect("an event peeked at");
+        // Taken: a later `set` of this disc must not find it valid again.
+        self.stamp[e.disc as usize] = e.stamp.wrapping_add(1);
     }
 
     /// Move to the next bucket that holds entries and sort it into `near`; false if none is

@@ -1,0 +1,486 @@
+//! One event of the exact engine, on the views of [`Space`]: its prediction, its collision
+//! or bounce or crossing, and (in a regions' phase) its log entry and roll-back; and the two
+//! loops that run events, a region's and the lead's.
+
+use super::space::{Space, Tally, Undo};
+use super::{Disc, Kind, NIL, predict, prefetch, readable_time, stuck_limit};
+use crate::error::{Error, Result};
+use std::ops::RangeInclusive;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+impl Space<'_> {
+    #[inline]
+    fn at(&self, i: usize, now: f64) -> (f64, f64) {
+        let d = self.d(i);
+        let dt = now - d.t;
+        (d.x + d.vx * dt, d.y + d.vy * dt)
+    }
+
+    /// Move disc `i`'s stored position and clock to `now`.
+    #[inline]
+    pub fn advance(&self, i: usize, now: f64) {
+        let (x, y) = self.at(i, now);
+        let d = self.dm(i);
+        (d.x, d.y, d.t) = (x, y, now);
+    }
+
+    #[inline]
+    pub fn cell_index(&self, i: usize) -> usize {
+        let d = self.d(i);
+        d.cy as usize * self.grid.dim + d.cx as usize
+    }
+
+    pub fn link(&self, i: usize) {
+        let c = self.cell_index(i);
+        self.dm(i).next = self.head(c);
+        self.set_head(c, i as u32);
+    }
+
+    /// Take disc `i` out of its cell's list: a walk, but a cell holds a few discs at most
+    /// (it is about a diameter wide), and a back link would cost a cache line per disc.
+    pub fn unlink(&self, i: usize) {
+        let c = self.cell_index(i);
+        let nx = self.d(i).next;
+        if self.head(c) == i as u32 {
+            self.set_head(c, nx);
+            return;
+        }
+        let mut k = self.head(c) as usize;
+        while self.d(k).next != i as u32 {
+            k = self.d(k).next as usize;
+        }
+        self.dm(k).next = nx;
+    }
+
+    /// The cells of the 3 x 3 around disc `i`: its rows and its columns.
+    #[inline]
+    fn around(&self, i: usize) -> (RangeInclusive<usize>, RangeInclusive<usize>) {
+        let d = self.d(i);
+        let (cx, cy, m) = (d.cx as usize, d.cy as usize, self.grid.dim);
+        (
+            cy.saturating_sub(1)..=(cy + 1).min(m - 1),
+            cx.saturating_sub(1)..=(cx + 1).min(m - 1),
+        )
+    }
+
+    /// Ask for the lines of the list heads of the cells around disc `i`: each row's three
+    /// heads are side by side, in one line or two.
+    #[inline]
+    fn warm_heads(&self, i: usize) {
+        let (rows, cols) = self.around(i);
+        let m = self.grid.dim;
+        for ny in rows {
+            prefetch(self.head_ref(ny * m + cols.start()));
+            prefetch(self.head_ref(ny * m + cols.end()));
+        }
+    }
+
+    /// Ask for the first disc of each cell around disc `i`, and hand each to `f`.
+    #[inline(always)]
+    fn warm_discs(&self, i: usize, mut f: impl FnMut(u32)) {
+        let (rows, cols) = self.around(i);
+        let m = self.grid.dim;
+        for ny in rows {
+            for c in ny * m + cols.start()..=ny * m + cols.end() {
+                let h = self.head(c);
+                if h != NIL {
+                    prefetch(self.d(h as usize));
+                    f(h);
+                }
+            }
+        }
+    }
+
+    /// The partner of disc `i`'s pending event, if a collision (NIL if not): the queue's word.
+    #[inline]
+    pub fn partner_of(&self, i: usize) -> u32 {
+        let d = self.d(i);
+        if d.kind == Kind::Pair { d.partner } else { NIL }
+    }
+
+    /// Disc `i`'s earliest event from `now` on: records its kind and partner, returns its time.
+    pub fn predict(&self, i: usize, now: f64, tally: &mut Tally) -> f64 {
+        let (x, y) = self.at(i, now);
+        let Disc { vx, vy, cx, cy, .. } = *self.d(i);
+        let (r, l) = (self.r, self.l);
+        let mut best = f64::INFINITY;
+        let mut kind = Kind::None;
+        let mut partner = NIL;
+        let mut offer = |dt: Option<f64>, k: Kind| {
+            if let Some(dt) = dt
+                && now + dt < best
+            {
+                (best, kind) = (now + dt, k);
+            }
+        };
+        offer(predict::wall(x, vx, r, l), Kind::WallX);
+        offer(predict::wall(y, vy, r, l), Kind::WallY);
+        let (cx, cy) = (cx as usize, cy as usize);
+        let (w, m) = (self.grid.cell, self.grid.dim);
+        offer(predict::cell(x, vx, cx, w, m), Kind::CellX);
+        offer(predict::cell(y, vy, cy, w, m), Kind::CellY);
+        // The first disc of each of the 3 x 3 cells is asked for at once, so the waits for
+        // their lines overlap instead of following one another down the lists.
+        let mut heads = [NIL; 9];
+        let mut found = 0;
+        self.warm_discs(i, |h| {
+            heads[found] = h;
+            found += 1;
+        });
+        // A tie with the best so far must still be seen (ids decide it), so the horizon is
+        // a hair past it.
+        let reach = |best: f64| (best - now) * (1.0 + 1e-12) + 1e-300;
+        let mut horizon = reach(best);
+        let mut tests = 0;
+        for &h in &heads[..found] {
+            let mut j = h;
+            while j != NIL {
+                let ju = j as usize;
+                let dj = self.d(ju);
+                if ju != i {
+                    tests += 1;
+                    let dt = now - dj.t;
+                    if let Some(dt) = predict::pair(
+                        dj.x + dj.vx * dt - x,
+                        dj.y + dj.vy * dt - y,
+                        dj.vx - vx,
+                        dj.vy - vy,
+                        self.sigma2,
+                        horizon,
+                    ) {
+                        let te = now + dt;
+                        // Ties to the lower id, whatever the order of the lists.
+                        if te < best
+                            || (te == best
+                                && kind == Kind::Pair
+                                && self.id(ju) < self.id(partner as usize))
+                        {
+                            (best, kind, partner) = (te, Kind::Pair, j);
+                            horizon = reach(best);
+                        }
+                    }
+                }
+                j = dj.next;
+            }
+        }
+        tally.events.pair_tests += tests;
+        if kind == Kind::Pair {
+            let pcount = self.d(partner as usize).count;
+            let d = self.dm(i);
+            (d.pcount, d.partner) = (pcount, partner);
+        }
+        self.dm(i).kind = kind;
+        best
+    }
+
+    fn repredict(&self, i: usize, now: f64, tally: &mut Tally) {
+        let t = self.predict(i, now, tally);
+        self.set(i, t, self.partner_of(i));
+    }
+
+    /// Whether the event of disc `i` (taken from region `r`'s calendar) is a border event:
+    /// one that a regions' phase may not run, because it touches a disc of a border row or
+    /// of another region, or moves a disc into a border row.
+    #[inline]
+    pub fn border_event(&self, r: usize, i: usize) -> bool {
+        let d = self.d(i);
+        let row = d.cy as usize;
+        if self.row_border[row] {
+            return true;
+        }
+        match d.kind {
+            Kind::Pair => {
+                let j = d.partner as usize;
+                // A partner that has left the region since the prediction may be another
+                // worker's now: its record is not read, the lead runs the event.
+                if self.home(j) != r {
+                    return true;
+                }
+                let dj = self.d(j);
+                dj.count == d.pcount && self.row_border[dj.cy as usize]
+            }
+            Kind::CellY => {
+                let next = if d.vy > 0.0 { row + 1 } else { row - 1 };
+                self.row_border[next] || self.row_region[next] as usize != r
+            }
+            Kind::WallX | Kind::WallY | Kind::CellX | Kind::None => false,
+        }
+    }
+
+    /// The jam guard: too many events at one time.
+    fn watch(&self, tally: &mut Tally, step: u64, epoch: u64, now: f64, i: usize) -> Result<()> {
+        if now > tally.still.1 {
+            tally.still = (0, now);
+            return Ok(());
+        }
+        tally.still.0 += 1;
+        if tally.still.0 > stuck_limit(self.n) {
+            return Err(Error::TooDense(format!(
+                "exact engine, step {step}: {} events at time {} without time moving on (disc \
+                 {}); the state is jammed",
+                tally.still.0,
+                readable_time(epoch, now),
+                self.id(i)
+            )));
+        }
+        Ok(())
+    }
+
+    /// The earliest event before `end` of the calendars of `regions`, left in place: its
+    /// region, disc, time and word.
+    #[inline]
+    fn next_event(
+        &self,
+        regions: std::ops::Range<usize>,
+        end: f64,
+    ) -> Option<(usize, usize, f64, u32)> {
+        let mut next: Option<(usize, usize, f64, u32)> = None;
+        for r in regions {
+            if let Some((i, t, w)) = self.queue(r).peek_before(end) {
+                let earlier =
+                    next.is_none_or(|(_, k, tk, _)| t < tk || (t == tk && self.id(i) < self.id(k)));
+                if earlier {
+                    next = Some((r, i, t, w));
+                }
+            }
+        }
+        next
+    }
+
+    /// Run the events of the regions `block` before `end`, in their (time, id) order, into
+    /// each region's tally. With one region (`!live`) that is every event; otherwise the loop
+    /// stops before the block's first border event (recording it in its region's `stop` and
+    /// lowering `stop`, the earliest stop time of any region, as f64 bits) or before an
+    /// event later than `stop`, and logs every event it runs. A block of several regions
+    /// (fewer workers than regions) runs them merged, so none runs ahead of the others; a
+    /// block of every region (a team of one) runs every event itself, border events too, and
+    /// logs none: no one else can touch its discs.
+    pub fn run_regions(
+        &self,
+        block: std::ops::Range<usize>,
+        end: f64,
+        stop: &AtomicU64,
+        (step, epoch): (u64, u64),
+    ) -> Result<()> {
+        let live = self.live && block.len() < self.regions;
+        loop {
+            let Some((r, i, now, partner)) = self.next_event(block.clone(), end) else {
+                return Ok(());
+            };
+            let tally = self.tally(r);
+            if live {
+                if now > f64::from_bits(stop.load(Ordering::Relaxed)) {
+                    return Ok(());
+                }
+                if self.border_event(r, i) {
+                    tally.stop = Some((now, self.id(i)));
+                    // Times are at least 0, where the bits of an f64 order as its values.
+                    stop.fetch_min((now + 0.0).to_bits(), Ordering::Relaxed);
+                    return Ok(());
+                }
+            }
+            let q = self.queue(r);
+            q.take();
+            // Both discs of a collision are at random places in memory: ask for the partner's
+            // line before the disc's own is read, so the two waits overlap.
+            if partner != NIL {
+                prefetch(self.d(partner as usize));
+                q.warm(partner as usize);
+            }
+            // The events to come are fetched in a pipeline, a stage an event: the discs of
+            // the one after next, and the cell heads of the next (its discs came during the
+            // last event). What an event's own handling then waits for is mostly in the
+            // cache already.
+            if let Some((a, with)) = q.ahead(1) {
+                prefetch(self.d(a));
+                if with != NIL {
+                    prefetch(self.d(with as usize));
+                }
+            }
+            if let Some((a, with)) = q.ahead(0) {
+                self.warm_heads(a);
+                if with != NIL {
+                    self.warm_heads(with as usize);
+                }
+            }
+            self.watch(tally, step, epoch, now, i)?;
+            self.run_event(i, now, partner, tally, live);
+        }
+    }
+
+    /// The lead's phase: run the border events before `end`, in the order of all regions'
+    /// calendars, until the next event is one a region may run (or none is left). Returns
+    /// how many it ran.
+    pub fn run_borders(&self, end: f64, tally: &mut Tally, at: (u64, u64)) -> Result<u64> {
+        let mut ran = 0;
+        loop {
+            let Some((r, i, now, partner)) = self.next_event(0..self.regions, end) else {
+                return Ok(ran);
+            };
+            if ran > 0 && !self.border_event(r, i) {
+                return Ok(ran);
+            }
+            self.queue(r).take();
+            self.watch(tally, at.0, at.1, now, i)?;
+            self.run_event(i, now, partner, tally, false);
+            ran += 1;
+        }
+    }
+
+    /// Run disc `i`'s event at `now` (taken from its calendar, with its word `partner`),
+    /// logging what it changes if `log`.
+    #[inline]
+    fn run_event(&self, i: usize, now: f64, partner: u32, tally: &mut Tally, log: bool) {
+        let mut undo = log.then(|| Undo {
+            i: i as u32,
+            time: now,
+            word: partner,
+            di: *self.d(i),
+            j: NIL,
+            dj: Disc::default(),
+            jtime: f64::INFINITY,
+            jword: NIL,
+            counts: tally.events,
+            terms: [0.0; 3],
+            pair_hit: false,
+            wall_hit: false,
+            crossed: false,
+        });
+        let kind = self.d(i).kind;
+        match kind {
+            Kind::Pair => {
+                let j = self.d(i).partner as usize;
+                if self.d(j).count != self.d(i).pcount {
+                    tally.events.stale += 1;
+                } else {
+                    // Both discs' predictions follow: their cells' lines are asked for
+                    // together, then the discs those cells start with, so the two
+                    // predictions' waits overlap instead of following one another.
+                    self.warm_heads(i);
+                    self.warm_heads(j);
+                    self.warm_discs(i, |_| ());
+                    self.warm_discs(j, |_| ());
+                    if let Some(u) = &mut undo {
+                        (u.j, u.dj) = (j as u32, *self.d(j));
+                        (u.jtime, u.jword) = self.pending_of(j);
+                    }
+                    self.collide(i, j, now, tally, undo.as_mut());
+                    self.repredict(j, now, tally);
+                }
+            }
+            Kind::WallX | Kind::WallY => {
+                self.advance(i, now);
+                let half = 0.5 * self.l;
+                let d = self.dm(i);
+                let (p, v) = if kind == Kind::WallX {
+                    (d.x, &mut d.vx)
+                } else {
+                    (d.y, &mut d.vy)
+                };
+                let term = 2.0 * v.abs();
+                *v = if p < half { v.abs() } else { -v.abs() };
+                d.count = d.count.wrapping_add(1);
+                tally.sums.wall.add(term);
+                tally.sums.wall_hits += 1;
+                tally.events.walls += 1;
+                if let Some(u) = &mut undo {
+                    (u.terms[2], u.wall_hit) = (term, true);
+                }
+            }
+            Kind::CellX | Kind::CellY => {
+                self.unlink(i);
+                let d = self.dm(i);
+                if kind == Kind::CellX {
+                    d.cx = if d.vx > 0.0 { d.cx + 1 } else { d.cx - 1 };
+                } else {
+                    d.cy = if d.vy > 0.0 { d.cy + 1 } else { d.cy - 1 };
+                }
+                let region = self.row_region[d.cy as usize] as usize;
+                self.link(i);
+                // Into another region (only in the lead's phase): its calendar from now on.
+                if region != self.home(i) {
+                    self.set_home(i, region);
+                }
+                tally.events.cells += 1;
+                if let Some(u) = &mut undo {
+                    u.crossed = true;
+                }
+            }
+            Kind::None => unreachable!("a disc with no event has an infinite time"),
+        }
+        self.repredict(i, now, tally);
+        if let Some(u) = undo {
+            tally.log.push(u);
+        }
+    }
+
+    /// The elastic collision of discs `i` and `j` at `now`.
+    fn collide(&self, i: usize, j: usize, now: f64, tally: &mut Tally, undo: Option<&mut Undo>) {
+        self.advance(i, now);
+        self.advance(j, now);
+        let (a, b) = (*self.d(i), *self.d(j));
+        let (dx, dy) = (b.x - a.x, b.y - a.y);
+        let dot = dx * (b.vx - a.vx) + dy * (b.vy - a.vy);
+        // Approaching when predicted; rounding may have made a grazing pair part already.
+        if dot < 0.0 {
+            let d2 = dx * dx + dy * dy;
+            let k = dot / d2;
+            let a = self.dm(i);
+            a.vx += k * dx;
+            a.vy += k * dy;
+            let c = self.dm(j);
+            c.vx -= k * dx;
+            c.vy -= k * dy;
+            // r_ij . dp_i with r_ij = r_i - r_j: -(d . k d) = -dot.
+            let approach = -dot / d2.sqrt();
+            tally.sums.virial.add(-dot);
+            tally.sums.approach.add(approach);
+            tally.sums.pair_hits += 1;
+            tally.events.collisions += 1;
+            if let Some(u) = undo {
+                (u.terms[0], u.terms[1], u.pair_hit) = (-dot, approach, true);
+            }
+        }
+        let a = self.dm(i);
+        a.count = a.count.wrapping_add(1);
+        let c = self.dm(j);
+        c.count = c.count.wrapping_add(1);
+    }
+
+    /// Take back the logged event `u` of `tally`'s region (the lead's phase, newest first):
+    /// its discs, cells, pending events, counts and impulses as they were before it.
+    pub fn roll_back(&self, u: &Undo, tally: &mut Tally) {
+        let i = u.i as usize;
+        if u.crossed {
+            // Out of the list it was put at the head of, and back into its old cell's (at
+            // the head: the order of a list changes no result).
+            self.unlink(i);
+            *self.dm(i) = u.di;
+            self.link(i);
+        } else {
+            // The disc as it was, but in its list as it is now: the roll-back of a later
+            // crossing may have put another disc at the head of this one's cell.
+            self.restore_in_place(i, u.di);
+        }
+        self.set(i, u.time, u.word);
+        if u.j != NIL {
+            let j = u.j as usize;
+            self.restore_in_place(j, u.dj);
+            self.set(j, u.jtime, u.jword);
+        }
+        tally.events = u.counts;
+        let s = &mut tally.sums;
+        s.virial.sub(u.terms[0]);
+        s.approach.sub(u.terms[1]);
+        s.wall.sub(u.terms[2]);
+        s.pair_hits -= u.pair_hit as u64;
+        s.wall_hits -= u.wall_hit as u64;
+        tally.rolled_back += 1;
+    }
+
+    /// Disc `k` set to `was`, keeping its link in its cell's list.
+    fn restore_in_place(&self, k: usize, was: Disc) {
+        let next = self.d(k).next;
+        *self.dm(k) = Disc { next, ..was };
+    }
+}

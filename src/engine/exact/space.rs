@@ -1,0 +1,305 @@
+//! The exact engine's state as its team shares it: the discs, the cells' lists, each disc's
+//! region and pending event, one calendar a region, and each region's tally, all in vectors
+//! the team reaches through views ([`Space`]).
+//!
+//! **Who touches what.** The box is cut into regions of whole cell rows
+//! ([`crate::decompose::Strips`]). A row is a *border* row if the 3 x 3 cells around one of
+//! its cells reach a row of another region. A disc belongs to the region of its cell's row
+//! (`home`), and its pending event lies in that region's calendar. Work alternates between
+//! two kinds of phase, separated by the team's barrier:
+//!
+//! - **regions' phase:** each region is run by one worker, and runs only *interior* events:
+//!   events whose discs are in its own rows but not in a border row, and stay so
+//!   ([`Space::border_event`] says which are not). Such an event writes only its region's
+//!   non-border discs, the heads of its non-border rows, its calendar and tally, and the
+//!   pending records of its discs; it reads only its region's discs (those of its border rows
+//!   included, which no event of this phase writes) and `home`, `id`, which no one writes in
+//!   this phase. So no two workers ever touch the same element, and no worker reads an
+//!   element another writes.
+//! - **the lead's phase:** the other workers wait at the barrier; the lead alone reads and
+//!   writes everything (border events, roll-backs, the moves of the time origin, the
+//!   observers' reads).
+//!
+//! Every accessor below is an `unsafe` view of one element, and each use rests on this
+//! argument; the accessors say so once instead of at each of the engine's few hundred reads.
+
+use super::calendar::Calendar;
+use super::sum::ExactSum;
+use super::{Disc, EventCounts, NIL};
+use crate::error::Error;
+use crate::grid::Grid;
+use crate::team::SharedSlice;
+use crossbeam::utils::CachePadded;
+
+/// The impulses of a region's events since the step began, summed exactly
+/// ([`ExactSum`]), so that any split of the events between regions gives the same bits.
+#[derive(Clone, Debug, Default)]
+pub(super) struct Sums {
+    pub virial: ExactSum,
+    pub approach: ExactSum,
+    pub wall: ExactSum,
+    pub pair_hits: u64,
+    pub wall_hits: u64,
+}
+
+impl Sums {
+    /// Add `o` into these sums.
+    pub fn merge(&mut self, o: &Sums) {
+        self.virial.merge(&o.virial);
+        self.approach.merge(&o.approach);
+        self.wall.merge(&o.wall);
+        self.pair_hits += o.pair_hits;
+        self.wall_hits += o.wall_hits;
+    }
+}
+
+/// What an event of a regions' phase changed, for its roll-back: the discs as they were,
+/// the pending events they had, the counts before, and the impulses it added.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Undo {
+    /// The disc whose event it was, and the event (its time and word).
+    pub i: u32,
+    pub time: f64,
+    pub word: u32,
+    pub di: Disc,
+    /// The partner of a collision (NIL if none), as it was, and its pending event.
+    pub j: u32,
+    pub dj: Disc,
+    pub jtime: f64,
+    pub jword: u32,
+    pub counts: EventCounts,
+    /// The impulses added (virial, approach, wall momentum) and which hit was counted.
+    pub terms: [f64; 3],
+    pub pair_hit: bool,
+    pub wall_hit: bool,
+    /// Whether the event moved disc `i` to another cell.
+    pub crossed: bool,
+}
+
+/// A region's counts and sums, the log of its events in the current regions' phase, and
+/// where it stopped; one more tally holds the lead's border events.
+#[derive(Debug, Default)]
+pub(super) struct Tally {
+    pub events: EventCounts,
+    pub sums: Sums,
+    /// Events in a row at one time, and that time: a jam guard.
+    pub still: (u64, f64),
+    pub log: Vec<Undo>,
+    /// The (time, id) of the border event the region stopped at in this phase.
+    pub stop: Option<(f64, u32)>,
+    pub error: Option<Error>,
+    /// Events rolled back, over the run.
+    pub rolled_back: u64,
+}
+
+/// The vectors behind a [`Space`].
+pub(super) struct Store {
+    pub d: Vec<Disc>,
+    pub id: Vec<u32>,
+    pub head: Vec<u32>,
+    pub home: Vec<u16>,
+    pub times: Vec<f64>,
+    pub partners: Vec<u32>,
+    /// Padded: each region's worker writes its calendar's and tally's counters at every
+    /// event, and two of them in one cache line would make the workers take turns at it.
+    pub queues: Vec<CachePadded<Calendar>>,
+    pub tallies: Vec<CachePadded<Tally>>,
+}
+
+impl Store {
+    /// Room for `n` discs on `cells` cells in `regions` regions.
+    pub fn new(n: usize, cells: usize, regions: usize) -> Self {
+        Store {
+            d: super::huge(n),
+            id: vec![0; n],
+            head: vec![NIL; cells],
+            home: vec![0; n],
+            times: vec![f64::INFINITY; n],
+            partners: vec![NIL; n],
+            queues: (0..regions).map(|_| CachePadded::default()).collect(),
+            tallies: (0..=regions).map(|_| CachePadded::default()).collect(),
+        }
+    }
+}
+
+/// Views of a [`Store`] shared by the team, and the geometry (see the module documentation).
+pub(super) struct Space<'a> {
+    d: SharedSlice<'a, Disc>,
+    id: SharedSlice<'a, u32>,
+    head: SharedSlice<'a, u32>,
+    home: SharedSlice<'a, u16>,
+    times: SharedSlice<'a, f64>,
+    partners: SharedSlice<'a, u32>,
+    queues: SharedSlice<'a, CachePadded<Calendar>>,
+    tallies: SharedSlice<'a, CachePadded<Tally>>,
+    pub grid: Grid,
+    pub r: f64,
+    pub l: f64,
+    pub sigma2: f64,
+    /// Each cell row's region, and whether it is a border row.
+    pub row_region: Vec<u16>,
+    pub row_border: Vec<bool>,
+    pub regions: usize,
+    /// Whether regions' phases may roll back: then each disc's pending event is kept in
+    /// `times` and `partners` as it changes, and events are logged. Off with one region.
+    pub live: bool,
+    pub n: usize,
+}
+
+impl<'a> Space<'a> {
+    /// Views of `st` for a box of side `l` and discs of radius `r`, on `grid`, cut into the
+    /// regions `rows` gives (each region's cell rows).
+    pub fn new(
+        st: &'a mut Store,
+        grid: Grid,
+        r: f64,
+        l: f64,
+        rows: &[std::ops::Range<usize>],
+    ) -> Self {
+        let regions = st.queues.len();
+        let mut row_region = vec![0u16; grid.dim];
+        for (k, range) in rows.iter().enumerate() {
+            for row in range.clone() {
+                row_region[row] = k as u16;
+            }
+        }
+        let row_border = (0..grid.dim)
+            .map(|y| {
+                let other = |z: usize| row_region[z] != row_region[y];
+                (y > 0 && other(y - 1)) || (y + 1 < grid.dim && other(y + 1))
+            })
+            .collect();
+        Space {
+            n: st.d.len(),
+            d: SharedSlice::from_vec(&mut st.d),
+            id: SharedSlice::from_vec(&mut st.id),
+            head: SharedSlice::from_vec(&mut st.head),
+            home: SharedSlice::from_vec(&mut st.home),
+            times: SharedSlice::from_vec(&mut st.times),
+            partners: SharedSlice::from_vec(&mut st.partners),
+            queues: SharedSlice::from_vec(&mut st.queues),
+            tallies: SharedSlice::from_vec(&mut st.tallies),
+            grid,
+            r,
+            l,
+            sigma2: 4.0 * r * r,
+            row_region,
+            row_border,
+            live: regions > 1,
+            regions,
+        }
+    }
+
+    /// Disc `i`.
+    #[inline(always)]
+    pub fn d(&self, i: usize) -> &Disc {
+        // SAFETY: the module documentation: in a regions' phase, `i` is a disc of the
+        // caller's region, which no other worker touches; in the lead's, only the lead runs.
+        unsafe { self.d.at(i) }
+    }
+
+    /// Disc `i`, to change.
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)]
+    pub fn dm(&self, i: usize) -> &mut Disc {
+        // SAFETY: as for `d`; in a regions' phase `i` is moreover not in a border row (an
+        // interior event's disc), which only its own region reads. The callers hold no other
+        // reference to disc `i` while this one is used.
+        unsafe { self.d.at_mut(i) }
+    }
+
+    /// Disc `k`'s id (its index in the scene).
+    #[inline(always)]
+    pub fn id(&self, k: usize) -> u32 {
+        // SAFETY: ids change only in the lead's phase (a new order of the discs).
+        unsafe { self.id.get(k) }
+    }
+
+    /// Set disc `k`'s id (the lead's phase only).
+    pub fn set_id(&self, k: usize, v: u32) {
+        // SAFETY: called by the lead while the team waits.
+        unsafe { self.id.set(k, v) }
+    }
+
+    /// The head of cell `c`'s list.
+    #[inline(always)]
+    pub fn head(&self, c: usize) -> u32 {
+        // SAFETY: a regions' phase reads the heads of its own rows only, and writes those of
+        // its non-border rows only (crossings between them).
+        unsafe { self.head.get(c) }
+    }
+
+    /// Set the head of cell `c`'s list.
+    #[inline(always)]
+    pub fn set_head(&self, c: usize, v: u32) {
+        // SAFETY: as for `head`.
+        unsafe { self.head.set(c, v) }
+    }
+
+    /// A reference to the head of cell `c`, for a prefetch.
+    #[inline(always)]
+    pub fn head_ref(&self, c: usize) -> &u32 {
+        // SAFETY: as for `head`; a prefetch reads nothing into the program.
+        unsafe { self.head.at(c) }
+    }
+
+    /// Disc `k`'s region.
+    #[inline(always)]
+    pub fn home(&self, k: usize) -> usize {
+        if self.regions == 1 {
+            return 0;
+        }
+        // SAFETY: `home` is written in the lead's phase only.
+        unsafe { self.home.get(k) as usize }
+    }
+
+    /// Set disc `k`'s region (the lead's phase only).
+    pub fn set_home(&self, k: usize, r: usize) {
+        // SAFETY: called by the lead while the team waits.
+        unsafe { self.home.set(k, r as u16) }
+    }
+
+    /// Disc `k`'s pending event as last set (time, word), while `live`.
+    #[inline]
+    pub fn pending_of(&self, k: usize) -> (f64, u32) {
+        // SAFETY: disc `k`'s records are written with its events, by whoever may run them.
+        unsafe { (self.times.get(k), self.partners.get(k)) }
+    }
+
+    /// Record disc `k`'s pending event (time, word).
+    #[inline]
+    pub fn record(&self, k: usize, t: f64, w: u32) {
+        // SAFETY: as for `pending_of`.
+        unsafe {
+            self.times.set(k, t);
+            self.partners.set(k, w);
+        }
+    }
+
+    /// Region `r`'s calendar.
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)]
+    pub fn queue(&self, r: usize) -> &mut Calendar {
+        // SAFETY: a regions' phase uses its own region's calendar only, the lead's phase any;
+        // the callers use one calendar reference at a time.
+        unsafe { self.queues.at_mut(r) }
+    }
+
+    /// Tally `k` (regions `0..regions`, then the lead's).
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)]
+    pub fn tally(&self, k: usize) -> &mut Tally {
+        // SAFETY: a region's tally is used by the worker running the region in a regions'
+        // phase, and by the lead in its own phase; the lead's tally by the lead alone.
+        unsafe { self.tallies.at_mut(k) }
+    }
+
+    /// Give disc `k` the pending event (time `t`, word `w`), in its region's calendar.
+    #[inline]
+    pub fn set(&self, k: usize, t: f64, w: u32) {
+        self.queue(self.home(k)).set(k, t, w);
+        if self.live {
+            self.record(k, t, w);
+        }
+    }
+}
