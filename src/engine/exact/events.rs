@@ -293,8 +293,10 @@ impl Space<'_> {
             // cache already.
             if let Some((a, with)) = q.ahead(1) {
                 prefetch(self.d(a));
+                self.warm_records(a);
                 if with != NIL {
                     prefetch(self.d(with as usize));
+                    self.warm_records(with as usize);
                 }
             }
             if let Some((a, with)) = q.ahead(0) {

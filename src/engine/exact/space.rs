@@ -98,8 +98,9 @@ pub(super) struct Store {
     pub id: Vec<u32>,
     pub head: Vec<u32>,
     pub home: Vec<u16>,
-    pub times: Vec<f64>,
-    pub partners: Vec<u32>,
+    /// Each disc's pending event as last set (time, word), side by side: a set writes one
+    /// line, not two.
+    pub pending: Vec<(f64, u32)>,
     /// Padded: each region's worker writes its calendar's and tally's counters at every
     /// event, and two of them in one cache line would make the workers take turns at it.
     pub queues: Vec<CachePadded<Calendar>>,
@@ -114,8 +115,7 @@ impl Store {
             id: vec![0; n],
             head: vec![NIL; cells],
             home: vec![0; n],
-            times: vec![f64::INFINITY; n],
-            partners: vec![NIL; n],
+            pending: vec![(f64::INFINITY, NIL); n],
             queues: (0..regions).map(|_| CachePadded::default()).collect(),
             tallies: (0..=regions).map(|_| CachePadded::default()).collect(),
         }
@@ -128,8 +128,7 @@ pub(super) struct Space<'a> {
     id: SharedSlice<'a, u32>,
     head: SharedSlice<'a, u32>,
     home: SharedSlice<'a, u16>,
-    times: SharedSlice<'a, f64>,
-    partners: SharedSlice<'a, u32>,
+    pending: SharedSlice<'a, (f64, u32)>,
     queues: SharedSlice<'a, CachePadded<Calendar>>,
     tallies: SharedSlice<'a, CachePadded<Tally>>,
     pub grid: Grid,
@@ -141,7 +140,7 @@ pub(super) struct Space<'a> {
     pub row_border: Vec<bool>,
     pub regions: usize,
     /// Whether regions' phases may roll back: then each disc's pending event is kept in
-    /// `times` and `partners` as it changes, and events are logged. Off with one region.
+    /// `pending` as it changes, and events are logged. Off with one region.
     pub live: bool,
     pub n: usize,
 }
@@ -175,8 +174,7 @@ impl<'a> Space<'a> {
             id: SharedSlice::from_vec(&mut st.id),
             head: SharedSlice::from_vec(&mut st.head),
             home: SharedSlice::from_vec(&mut st.home),
-            times: SharedSlice::from_vec(&mut st.times),
-            partners: SharedSlice::from_vec(&mut st.partners),
+            pending: SharedSlice::from_vec(&mut st.pending),
             queues: SharedSlice::from_vec(&mut st.queues),
             tallies: SharedSlice::from_vec(&mut st.tallies),
             grid,
@@ -263,16 +261,26 @@ impl<'a> Space<'a> {
     #[inline]
     pub fn pending_of(&self, k: usize) -> (f64, u32) {
         // SAFETY: disc `k`'s records are written with its events, by whoever may run them.
-        unsafe { (self.times.get(k), self.partners.get(k)) }
+        unsafe { self.pending.get(k) }
     }
 
     /// Record disc `k`'s pending event (time, word).
     #[inline]
     pub fn record(&self, k: usize, t: f64, w: u32) {
         // SAFETY: as for `pending_of`.
-        unsafe {
-            self.times.set(k, t);
-            self.partners.set(k, w);
+        unsafe { self.pending.set(k, (t, w)) }
+    }
+
+    /// Ask for the lines of disc `k`'s region and pending record, which the regions' loop
+    /// reads and writes at its events (none with one region).
+    #[inline(always)]
+    pub fn warm_records(&self, k: usize) {
+        if self.live {
+            // SAFETY: a prefetch reads nothing into the program; `at` is only a place here.
+            unsafe {
+                super::prefetch(self.home.at(k));
+                super::prefetch(self.pending.at(k));
+            }
         }
     }
 
@@ -294,10 +302,17 @@ impl<'a> Space<'a> {
         unsafe { self.tallies.at_mut(k) }
     }
 
-    /// Give disc `k` the pending event (time `t`, word `w`), in its region's calendar.
+    /// Give disc `k` the pending event (time `t`, word `w`), in its region's calendar (the
+    /// region of its row, which is `home` but in a line the event has just read).
     #[inline]
     pub fn set(&self, k: usize, t: f64, w: u32) {
-        self.queue(self.home(k)).set(k, t, w);
+        let r = if self.regions == 1 {
+            0
+        } else {
+            self.row_region[self.d(k).cy as usize] as usize
+        };
+        debug_assert_eq!(r, self.home(k));
+        self.queue(r).set(k, t, w);
         if self.live {
             self.record(k, t, w);
         }
