@@ -315,7 +315,8 @@ def team(a):
              "phase (the other worker waits through it).", "",
              "| scene | collisions per disc per step | run | collisions/s (median) | runs | against T=1 | windows | at borders | rolled back | waiting (s) | lead's phase (s) |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    csv = ["scene,n,per_disc_step,config,threads,median_rate,windows,events,border_events,rolled_back,wait_s,lead_s,wall_s"]
+    csv = [["scene", "n", "per_disc_step", "config", "threads", "median_rate", "windows", "events",
+            "border_events", "rolled_back", "wait_s", "lead_s", "wall_s"]]
     with tempfile.TemporaryDirectory() as tmp:
         for name, n, kt, steps in scenes:
             path = gen(tmp, f"t{n}-{kt}", n, 0.5, kt, steps)
@@ -339,13 +340,14 @@ def team(a):
                     f"{', '.join(f'{r:.2e}' for r in rates[c])} | {med / base:.2f}x | "
                     f"{x.get('windows', '—')} | {pct('border_events')} | {pct('rolled_back')} | "
                     + (f"{x['wait_seconds']:.3f} | {x['lead_seconds']:.3f} |" if x else "— | — |"))
-                csv.append(",".join(str(v) for v in [
-                    name, n, f"{per:.4f}", c, t, f"{med:.4e}", x.get("windows", 0), events,
-                    x.get("border_events", 0), x.get("rolled_back", 0),
-                    x.get("wait_seconds", 0), x.get("lead_seconds", 0), doc["wall_s"]]))
+                csv.append([name, n, f"{per:.4f}", c, t, f"{med:.4e}", x.get("windows", 0), events,
+                            x.get("border_events", 0), x.get("rolled_back", 0),
+                            x.get("wait_seconds", 0), x.get("lead_seconds", 0), doc["wall_s"]])
     text = "\n".join(lines) + "\n"
     open(os.path.join(OUT, "team.md"), "w").write(text)
-    open(os.path.join(OUT, "team.csv"), "w").write("\n".join(csv) + "\n")
+    import csv as csvmod
+    with open(os.path.join(OUT, "team.csv"), "w", newline="") as f:
+        csvmod.writer(f).writerows(csv)
     print(text)
 
 

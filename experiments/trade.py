@@ -10,9 +10,10 @@ free time: 0.02, 0.2 and 2 collisions per disc per step):
    lattice start), and take its positions; give every disc the same speed in the direction
    its equilibrated velocity had, at the regime's kT (kurtosis 1: the start whose relaxation
    to Maxwell-Boltzmann is the kurtosis curve);
-2. run that start for 40 mean collision times with the exact engine and with each
+2. run that start for 40 mean collision times with the exact engine (one core) and with each
    time-stepped setting (pinned engine at 2 threads unless said: substeps k, f32, tolerance,
-   pass cap with --on-cap continue, strategy; the reference engine), all with --observe;
+   pass cap with --on-cap continue, strategy; the reference engine), and with the exact
+   engine on a team of 2, all with --observe;
 3. errors against the exact run: Z_virial and the approach speed (block averages over the
    last half, relative; error bars from both runs' block errors), the kurtosis curve (RMS of
    the difference over every step); cost: the run's wall time (the summary's).
@@ -47,6 +48,9 @@ SETTINGS = [
     ("graph-color", "strategy", "pinned", ["--strategy", "graph-color"]),
     ("cell", "strategy", "pinned", ["--strategy", "cell"]),
     ("reference", "reference", "reference", []),
+    # The exact engine on the team: the same bits as the serial run (its errors are the
+    # serial run's own), at its own cost.
+    ("exact T=2", "exact", "exact", ["-t", "2", "--team", "fixed"]),
 ]
 REGIMES = [("small", 0.02), ("medium", 0.2), ("large", 2.0)]
 
@@ -78,7 +82,8 @@ def write_scene(path, n, l, r, steps, discs):
 def run(scene, tmp, name, engine, extra):
     """One run of a setting: its summary and its kurtosis curve."""
     obs, js = os.path.join(tmp, name + ".csv"), os.path.join(tmp, name + ".json")
-    threads = [] if engine in ("exact", "reference") else ["-t", "2"]
+    # The time-stepped engines at 2 threads; the exact engine serial unless a setting says.
+    threads = [] if engine == "reference" or "-t" in extra else ["-t", "1" if engine == "exact" else "2"]
     sh([BIN, "run", scene, "--engine", engine, *threads, *extra, "--observe", obs,
         "--stats-json", js, "-q"])
     doc = json.load(open(js))["summary"]
@@ -102,7 +107,7 @@ def draw(out, name, eta, regime, rate, csv):
         png = os.path.join(out, f"{metric}-{name}-{regime}.png")
         args = [BIN, "chart", csv, "--x", "wall_median_s", "--y", metric, "--series", "series",
                 "--labels", "config", "--front", "--logx", "--logy", "--out", png,
-                "--xdesc", "wall time of the run (s; time-stepped: pinned engine at 2 threads)",
+                "--xdesc", "wall time of the run (s; time-stepped: pinned engine at 2 threads; exact: 1 or 2)",
                 "--ydesc", ydesc,
                 "--title", f"{what}, {name}, {rate} collisions/disc/step"]
         if metric != "kurtosis_rms":
@@ -126,7 +131,7 @@ def main():
     if a.quick:
         a.reps = 1
     os.makedirs(out, exist_ok=True)
-    settings = SETTINGS if not a.quick else [SETTINGS[0], SETTINGS[1], SETTINGS[5]]
+    settings = SETTINGS if not a.quick else [SETTINGS[0], SETTINGS[1], SETTINGS[5], SETTINGS[-1]]
     if a.charts:
         for eta in a.etas:
             for regime, rate in REGIMES:
@@ -163,10 +168,10 @@ def main():
                 scene = os.path.join(tmp, f"{name}-{regime}.in")
                 write_scene(scene, n, l, r, steps, discs)
                 ex, kex = run(scene, tmp, "exact", "exact", [])
-                walls = {"exact": [ex["wall_s"]]}
-                done = [("exact", "exact", [])]
+                walls = {"exact T=1": [ex["wall_s"]]}
+                done = [("exact T=1", "exact", [])]
                 oz, oa = ex["observables"]["z_virial"], ex["observables"]["approach"]
-                rows = [dict(input=f"{name}-{regime}", regime=regime, config="exact", series="exact", engine="exact",
+                rows = [dict(input=f"{name}-{regime}", regime=regime, config="exact T=1", series="exact", engine="exact",
                              strategy="-", threads=1, steps=steps, kt=kt, wall_median_s=ex["wall_s"],
                              z=oz["mean"], z_error=oz["err"] / oz["mean"], z_error_err=0.0,
                              approach_error=oa["err"] / oa["mean"], approach_error_err=0.0,
@@ -179,6 +184,14 @@ def main():
                     walls[label] = [doc["wall_s"]]
                     done.append((label, engine, extra))
                     o = doc["observables"]
+                    if engine == "exact":
+                        # The same bits as the serial run: its point sits at the statistical
+                        # error, as the serial one's does.
+                        if o != ex["observables"]:
+                            sys.exit(f"{name} {regime}: {label} observed other values than T=1")
+                        rows.append(dict(rows[0], config=label, threads=doc["threads"],
+                                         wall_median_s=doc["wall_s"]))
+                        continue
                     z, ap_ = o["z_virial"], o["approach"]
                     m = min(len(kts), len(kex))
                     rows.append(dict(

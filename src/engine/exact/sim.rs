@@ -214,7 +214,11 @@ impl<'s, 'a> Sim<'s, 'a> {
             sp.queue(r).shift(w);
         }
         if sp.live {
-            self.collect_pending(0.0);
+            // The records follow the queues' entries: their times less `w`, exactly.
+            for k in 0..sp.n {
+                let (t, word) = sp.pending_of(k);
+                sp.record(k, t - w, word);
+            }
         }
         self.epoch = epoch;
         let cells = self.total().cells;
