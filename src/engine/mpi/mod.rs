@@ -383,6 +383,7 @@ fn run_in<R: Real>(
         team_steps: Vec::new(),
         skin: 0.0,
         events: None,
+        exact_team: None,
     })
 }
 
