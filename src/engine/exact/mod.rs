@@ -493,6 +493,56 @@ mod tests {
         }
     }
 
+    /// The team's protocol at odd thread counts and strips of a row or two, against the
+    /// serial engine: the same final bits. Small enough for Miri, which checks the views'
+    /// accesses (Stacked Borrows, data races) along the way.
+    #[test]
+    fn the_team_runs_the_serial_engines_events() {
+        let (n, steps) = if cfg!(miri) { (40, 2) } else { (400, 6) };
+        let s = generate(&GasParams {
+            n,
+            eta: 0.3,
+            kt: Some(30.0),
+            steps,
+            seed: 3,
+            speeds: Speeds::Maxwell,
+        })
+        .unwrap();
+        let run = |threads: usize, regions: usize| {
+            let mut s = s.clone();
+            let cfg = RunConfig {
+                threads,
+                regions,
+                pin: crate::team::Pinning::None,
+                team: crate::config::TeamPolicy::Fixed,
+                ..RunConfig::default()
+            };
+            let stats = ExactEngine::new(cfg, crate::config::Start::default())
+                .run(&mut s, &mut crate::engine::NoObserver)
+                .unwrap();
+            (s, stats.events.unwrap(), stats.exact_team)
+        };
+        let (serial, events, _) = run(1, 1);
+        let rows = Grid::new(s.l, 2.0 * s.r, s.n()).dim;
+        for (threads, regions) in [(2, 2), (3, rows), (3, rows.div_ceil(3)), (5, 5)] {
+            let (got, e, team) = run(threads, regions);
+            let bits = |s: &Scene| -> Vec<u64> {
+                s.x.iter()
+                    .chain(&s.y)
+                    .chain(&s.vx)
+                    .chain(&s.vy)
+                    .map(|v| v.to_bits())
+                    .collect()
+            };
+            assert!(
+                bits(&got) == bits(&serial),
+                "T {threads}, {regions} regions"
+            );
+            assert_eq!(e, events, "T {threads}, {regions} regions");
+            assert!(team.unwrap().border_events > 0);
+        }
+    }
+
     #[test]
     fn times_are_written_readably() {
         assert_eq!(readable_time(3, 0.5), "3.5");
