@@ -231,7 +231,9 @@ def test_errors_carry_the_command_line_s_messages(tmp_path):
 
 
 def test_the_gil_is_released_while_an_engine_runs():
-    s = collide.gen("rush-10k-0.9", steps=60)
+    # Long enough (about 0.15 s on one core) that the ticks below measure the GIL, not the
+    # thread's start: 60 steps once took 0.049 s and missed the floor.
+    s = collide.gen("rush-10k-0.9", steps=200)
     ticks = [0]
     done = threading.Event()
 

@@ -79,6 +79,14 @@ impl<'a, T> SharedSlice<'a, T> {
         unsafe { *self.ptr.add(i) = v }
     }
 
+    /// The address of element `i` (in bounds, checked in debug builds), for a prefetch: no
+    /// reference is made, so it says nothing about who may touch the element.
+    #[inline(always)]
+    pub fn place(&self, i: usize) -> *const T {
+        debug_assert!(i < self.len);
+        self.ptr.wrapping_add(i)
+    }
+
     /// A shared reference to element `i`.
     ///
     /// # Safety

@@ -3,7 +3,7 @@
 //! loops that run events, a region's and the lead's.
 
 use super::space::{Space, Tally, Undo};
-use super::{Disc, Kind, NIL, predict, prefetch, readable_time, stuck_limit};
+use super::{Disc, Kind, NIL, predict, readable_time, stuck_limit};
 use crate::error::{Error, Result};
 use std::ops::RangeInclusive;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -70,8 +70,8 @@ impl Space<'_> {
         let (rows, cols) = self.around(i);
         let m = self.grid.dim;
         for ny in rows {
-            prefetch(self.head_ref(ny * m + cols.start()));
-            prefetch(self.head_ref(ny * m + cols.end()));
+            self.warm_head(ny * m + cols.start());
+            self.warm_head(ny * m + cols.end());
         }
     }
 
@@ -84,7 +84,7 @@ impl Space<'_> {
             for c in ny * m + cols.start()..=ny * m + cols.end() {
                 let h = self.head(c);
                 if h != NIL {
-                    prefetch(self.d(h as usize));
+                    self.warm_disc(h as usize);
                     f(h);
                 }
             }
@@ -284,7 +284,7 @@ impl Space<'_> {
             // Both discs of a collision are at random places in memory: ask for the partner's
             // line before the disc's own is read, so the two waits overlap.
             if partner != NIL {
-                prefetch(self.d(partner as usize));
+                self.warm_disc(partner as usize);
                 q.warm(partner as usize);
             }
             // The events to come are fetched in a pipeline, a stage an event: the discs of
@@ -292,10 +292,10 @@ impl Space<'_> {
             // last event). What an event's own handling then waits for is mostly in the
             // cache already.
             if let Some((a, with)) = q.ahead(1) {
-                prefetch(self.d(a));
+                self.warm_disc(a);
                 self.warm_records(a);
                 if with != NIL {
-                    prefetch(self.d(with as usize));
+                    self.warm_disc(with as usize);
                     self.warm_records(with as usize);
                 }
             }

@@ -172,15 +172,22 @@ pub(super) const NIL: u32 = u32::MAX;
 /// any value.
 #[inline(always)]
 pub(super) fn prefetch<T>(x: &T) {
+    prefetch_at(x as *const T);
+}
+
+/// [`prefetch`] by address: for an element another worker may be writing, to which no
+/// reference may be made.
+#[inline(always)]
+pub(super) fn prefetch_at<T>(p: *const T) {
     #[cfg(all(target_arch = "x86_64", not(miri)))]
-    // SAFETY: a prefetch reads nothing into the program and cannot fault; the address comes
-    // from a live reference, and `_mm_prefetch` needs only SSE, which every x86_64 has.
+    // SAFETY: a prefetch reads nothing into the program and cannot fault, whatever the
+    // address; `_mm_prefetch` needs only SSE, which every x86_64 has.
     unsafe {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        _mm_prefetch::<_MM_HINT_T0>((x as *const T).cast());
+        _mm_prefetch::<_MM_HINT_T0>(p.cast());
     }
     #[cfg(not(all(target_arch = "x86_64", not(miri))))]
-    let _ = x;
+    let _ = p;
 }
 
 /// `n` default discs in memory the kernel is asked to back with huge pages: the engine reads

@@ -234,11 +234,17 @@ impl<'a> Space<'a> {
         unsafe { self.head.set(c, v) }
     }
 
-    /// A reference to the head of cell `c`, for a prefetch.
+    /// Ask for the line of cell `c`'s head.
     #[inline(always)]
-    pub fn head_ref(&self, c: usize) -> &u32 {
-        // SAFETY: as for `head`; a prefetch reads nothing into the program.
-        unsafe { self.head.at(c) }
+    pub fn warm_head(&self, c: usize) {
+        super::prefetch_at(self.head.place(c));
+    }
+
+    /// Ask for the line of disc `k`: by address, for it may be another worker's (the partner
+    /// of a collision the next border event will stop at).
+    #[inline(always)]
+    pub fn warm_disc(&self, k: usize) {
+        super::prefetch_at(self.d.place(k));
     }
 
     /// Disc `k`'s region.
@@ -276,11 +282,8 @@ impl<'a> Space<'a> {
     #[inline(always)]
     pub fn warm_records(&self, k: usize) {
         if self.live {
-            // SAFETY: a prefetch reads nothing into the program; `at` is only a place here.
-            unsafe {
-                super::prefetch(self.home.at(k));
-                super::prefetch(self.pending.at(k));
-            }
+            super::prefetch_at(self.home.place(k));
+            super::prefetch_at(self.pending.place(k));
         }
     }
 

@@ -302,8 +302,8 @@ impl Sim<'_, '_> {
                 if let Some(e) = t.error.take() {
                     return Err(e);
                 }
-                if let Some(k) = t.stop.take() {
-                    first = Some(first.map_or(k, |f| if before(k, f) { k } else { f }));
+                if let Some(at) = t.stop.take() {
+                    first = Some(first.map_or(at, |f| if before(at, f) { at } else { f }));
                 }
             }
             let lead_phase = Instant::now();
