@@ -20,7 +20,7 @@ Every run is `collide run SCENE --engine exact --observe O.csv --stats-json S.js
 approach-speed figures are the summary's block averages over the last half of the run (10
 blocks; error = standard error of the block means).
 """
-import argparse, json, math, os, platform, re, statistics, subprocess, sys, tempfile, time
+import argparse, csv, json, math, os, platform, re, statistics, subprocess, sys, tempfile, time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.path.join(ROOT, "target", "release", "collide")
@@ -315,7 +315,7 @@ def team(a):
              "phase (the other worker waits through it).", "",
              "| scene | collisions per disc per step | run | collisions/s (median) | runs | against T=1 | windows | at borders | rolled back | waiting (s) | lead's phase (s) |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    csv = [["scene", "n", "per_disc_step", "config", "threads", "median_rate", "windows", "events",
+    table = [["scene", "n", "per_disc_step", "config", "threads", "median_rate", "windows", "events",
             "border_events", "rolled_back", "wait_s", "lead_s", "wall_s"]]
     with tempfile.TemporaryDirectory() as tmp:
         for name, n, kt, steps in scenes:
@@ -340,14 +340,13 @@ def team(a):
                     f"{', '.join(f'{r:.2e}' for r in rates[c])} | {med / base:.2f}x | "
                     f"{x.get('windows', '—')} | {pct('border_events')} | {pct('rolled_back')} | "
                     + (f"{x['wait_seconds']:.3f} | {x['lead_seconds']:.3f} |" if x else "— | — |"))
-                csv.append([name, n, f"{per:.4f}", c, t, f"{med:.4e}", x.get("windows", 0), events,
+                table.append([name, n, f"{per:.4f}", c, t, f"{med:.4e}", x.get("windows", 0), events,
                             x.get("border_events", 0), x.get("rolled_back", 0),
                             x.get("wait_seconds", 0), x.get("lead_seconds", 0), doc["wall_s"]])
     text = "\n".join(lines) + "\n"
     open(os.path.join(OUT, "team.md"), "w").write(text)
-    import csv as csvmod
     with open(os.path.join(OUT, "team.csv"), "w", newline="") as f:
-        csvmod.writer(f).writerows(csv)
+        csv.writer(f).writerows(table)
     print(text)
 
 

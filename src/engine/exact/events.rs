@@ -392,16 +392,18 @@ impl Space<'_> {
             Kind::CellX | Kind::CellY => {
                 self.unlink(i);
                 let d = self.dm(i);
+                let from = self.row_region[d.cy as usize];
                 if kind == Kind::CellX {
                     d.cx = if d.vx > 0.0 { d.cx + 1 } else { d.cx - 1 };
                 } else {
                     d.cy = if d.vy > 0.0 { d.cy + 1 } else { d.cy - 1 };
                 }
-                let region = self.row_region[d.cy as usize] as usize;
+                let to = self.row_region[d.cy as usize];
                 self.link(i);
                 // Into another region (only in the lead's phase): its calendar from now on.
-                if region != self.home(i) {
-                    self.set_home(i, region);
+                // The rows say so; `home` is written, never read, on this path.
+                if to != from {
+                    self.set_home(i, to as usize);
                 }
                 tally.events.cells += 1;
                 if let Some(u) = &mut undo {

@@ -51,7 +51,7 @@ mod team;
 
 pub use team::TeamCounts;
 
-use super::{Engine, Impulses, RunConfig, RunStats, StepInfo, StepObserver};
+use super::{Engine, RunConfig, RunStats, StepInfo, StepObserver};
 use crate::error::{Error, Result};
 use crate::grid::Grid;
 use crate::scene::Scene;
@@ -306,15 +306,7 @@ impl ExactEngine {
             }
             let end = (step - sim.epoch) as f64;
             let (began, k) = (std::time::Instant::now(), ctl.roster.next().team);
-            let sums = sim.step(step, end, ctl, counts)?;
-            let imp = Impulses {
-                measured: true,
-                pair_hits: sums.pair_hits,
-                wall_hits: sums.wall_hits,
-                virial: sums.virial.value(),
-                wall_momentum: sums.wall.value(),
-                approach: sums.approach.value(),
-            };
+            let imp = sim.step(step, end, ctl, counts)?.impulses();
             let plan = self.cfg.checkpoint.as_ref().filter(|p| p.due(step));
             if obs.needs_state() || step == steps || plan.is_some() {
                 sim.read_state(end);

@@ -183,16 +183,19 @@ impl<'s, 'a> Sim<'s, 'a> {
         }
     }
 
-    /// Every disc's pending event from the queues into the records, its time less `shift`
-    /// (infinite: none).
-    fn collect_pending(&mut self, shift: f64) {
+    /// Every disc's pending event in the records. With several regions they are kept as
+    /// the events go; with one they are collected from the queue.
+    fn collect_pending(&mut self) {
         let sp = self.sp;
+        if sp.live {
+            return;
+        }
         for k in 0..sp.n {
             sp.record(k, f64::INFINITY, NIL);
         }
         for r in 0..sp.regions {
             for (k, t, w) in sp.queue(r).pending() {
-                sp.record(k, t - shift, w);
+                sp.record(k, t, w);
             }
         }
     }
@@ -230,7 +233,7 @@ impl<'s, 'a> Sim<'s, 'a> {
         let rate = (self.insertions() - self.inserted_at) as f64 / steps;
         let wants = (0..sp.regions).any(|r| sp.queue(r).wants_rebuild(rate / sp.regions as f64));
         if wants {
-            self.collect_pending(0.0);
+            self.collect_pending();
             self.rebuild_queues();
         }
     }
@@ -250,7 +253,7 @@ impl<'s, 'a> Sim<'s, 'a> {
     /// The engine's state, as a checkpoint holds it.
     pub fn saved(&mut self) -> ExactState {
         let sp = self.sp;
-        self.collect_pending(0.0);
+        self.collect_pending();
         let mut discs = vec![ExactDisc::default(); sp.n];
         for k in 0..sp.n {
             let d = *sp.d(k);

@@ -43,6 +43,18 @@ pub(super) struct Sums {
 }
 
 impl Sums {
+    /// The step's impulses, each sum rounded once.
+    pub fn impulses(&self) -> crate::model::Impulses {
+        crate::model::Impulses {
+            measured: true,
+            pair_hits: self.pair_hits,
+            wall_hits: self.wall_hits,
+            virial: self.virial.value(),
+            wall_momentum: self.wall.value(),
+            approach: self.approach.value(),
+        }
+    }
+
     /// Add `o` into these sums.
     pub fn merge(&mut self, o: &Sums) {
         self.virial.merge(&o.virial);
