@@ -32,7 +32,12 @@ pub enum Counting {
 
 /// The move of step `step` over indices `ids` of `src`: with the counts ([`move_and_count`]),
 /// or, under a skin, with the check of whether the step must bin ([`move_and_check`]).
-pub fn move_step<R: Real>(
+///
+/// # Safety
+/// Move phase: no other thread touches indices `ids` of `src`, `key_of`, `rank`, `home` or
+/// `strays` until the next barrier, and `how` is this block's (under [`Counting::Zoned`] no
+/// other block counts into its zone; under [`Counting::Alone`] no other thread counts).
+pub unsafe fn move_step<R: Real>(
     w: &World<R>,
     src: &DiscSet<R>,
     ids: Range<usize>,
@@ -40,9 +45,11 @@ pub fn move_step<R: Real>(
     how: &Counting,
 ) {
     if w.skin > 0.0 {
-        move_and_check(w, src, ids, step);
+        // SAFETY: the function's contract.
+        unsafe { move_and_check(w, src, ids, step) };
     } else {
-        move_and_count(w, src, ids, step, how);
+        // SAFETY: the function's contract.
+        unsafe { move_and_count(w, src, ids, step, how) };
     }
 }
 
@@ -103,7 +110,12 @@ pub unsafe fn zone<R: Real>(
 /// and their total count. Under [`Counting::Zoned`] that is its zone, once it has counted the
 /// strays that landed there (`count_strays`; `starts` and `blocks` as in [`zone`]), and the
 /// total needs no pass over the keys; otherwise the block `keys` of a static split.
-pub fn prefix_part<R: Real>(
+///
+/// # Safety
+/// After the move (and count) barrier of a step that sorts: under [`Counting::Zoned`]
+/// `how` is this block's, and no other thread counts into its zone; the strays, keys and
+/// ranks the move wrote are no longer written.
+pub unsafe fn prefix_part<R: Real>(
     w: &World<R>,
     how: &Counting,
     starts: impl Fn(usize) -> usize,
@@ -148,24 +160,6 @@ fn count_strays<R: Real>(
     counted
 }
 
-/// After the move barrier of a step that bins (`sorted`): under a skin, count the keys the move
-/// did not ([`count_keys`]). Whether it counted (the caller then needs a barrier before the
-/// prefix sum).
-pub fn count_deferred<R: Real>(
-    w: &World<R>,
-    src: &DiscSet<R>,
-    ids: Range<usize>,
-    step: u64,
-    alone: bool,
-    sorted: bool,
-) -> bool {
-    let due = sorted && w.skin > 0.0;
-    if due {
-        count_keys(w, src, ids, step, alone, false);
-    }
-    due
-}
-
 /// Whether detection in step `step` lists the pairs anew: whenever the discs were binned (and
 /// in the first step of a run, which may resume a binning without its list).
 pub fn relists<R: Real>(w: &World<R>, step: u64, sorted: bool) -> bool {
@@ -183,7 +177,10 @@ pub fn relists<R: Real>(w: &World<R>, step: u64, sorted: bool) -> bool {
 /// A plain load and store give the same counts and ranks as `fetch_add`, without its locked
 /// read-modify-write, where no other thread counts into the key: the move fell from 833 to
 /// 580 µs per step on 100k-0.9 at one thread.
-pub fn move_and_count<R: Real>(
+///
+/// # Safety
+/// As [`move_step`].
+pub unsafe fn move_and_count<R: Real>(
     w: &World<R>,
     src: &DiscSet<R>,
     ids: Range<usize>,
@@ -227,7 +224,15 @@ pub fn move_and_count<R: Real>(
 /// skin from where it was binned (its home): move the discs at indices `ids` of `src` and set
 /// `ctl.moved[step % 2]` if one of them has (always in the run's first step, unless it resumes
 /// a binning). The counting is left to [`count_keys`], in the steps that bin.
-pub fn move_and_check<R: Real>(w: &World<R>, src: &DiscSet<R>, ids: Range<usize>, step: u64) {
+///
+/// # Safety
+/// As [`move_step`] (the caller's block of `home` is its own).
+pub unsafe fn move_and_check<R: Real>(
+    w: &World<R>,
+    src: &DiscSet<R>,
+    ids: Range<usize>,
+    step: u64,
+) {
     let h2 = w.half_skin2;
     let far = move_with(src, ids, |i, x, y| {
         // SAFETY: move phase: the caller's block of `home` (the current order's) is its own.
@@ -266,14 +271,21 @@ fn move_with<R: Real>(
 
 /// The move alone, for a driver that must see where the discs went before it counts them
 /// (the MPI engine migrates the discs that left its strip in between).
-pub fn move_discs<R: Real>(src: &DiscSet<R>, ids: Range<usize>) {
+///
+/// # Safety
+/// Move phase: no other thread reads or writes indices `ids` of `src` until the next barrier.
+pub unsafe fn move_discs<R: Real>(src: &DiscSet<R>, ids: Range<usize>) {
     move_with(src, ids, |_, _, _| false);
 }
 
 /// The counting half of [`move_and_count`], on discs already moved. `fresh`: the indices of
 /// `src` no longer match the previous order (discs arrived or left), so every disc counts as
 /// having changed cell.
-pub fn count_keys<R: Real>(
+///
+/// # Safety
+/// Count phase, after the move barrier: no other thread touches indices `ids` of `src`,
+/// `key_of` or `rank`; with `alone`, no other thread counts at all.
+pub unsafe fn count_keys<R: Real>(
     w: &World<R>,
     src: &DiscSet<R>,
     ids: Range<usize>,
@@ -359,7 +371,16 @@ pub fn count_sum<R: Real>(w: &World<R>, keys: Range<usize>) -> u64 {
 /// Second half: write `start` for `keys`, beginning at `base`, and zero their counts for the
 /// next step. The worker owning the last block also writes the end marker, `start[end]` (the
 /// number of keys in a whole box; the end of its strip's keys for an MPI rank).
-pub fn write_starts<R: Real>(w: &World<R>, keys: Range<usize>, base: u64, end: Option<usize>) {
+///
+/// # Safety
+/// Prefix phase: no other thread writes `start` for `keys` (or, with `end`, the end
+/// marker) or reads it before the next barrier.
+pub unsafe fn write_starts<R: Real>(
+    w: &World<R>,
+    keys: Range<usize>,
+    base: u64,
+    end: Option<usize>,
+) {
     let mut acc = base as u32;
     for k in keys.clone() {
         let c = w.counts[k].load(Relaxed);
@@ -375,7 +396,11 @@ pub fn write_starts<R: Real>(w: &World<R>, keys: Range<usize>, base: u64, end: O
 }
 
 /// Scatter the source indices `ids` to their slots in `order`.
-pub fn scatter<R: Real>(w: &World<R>, ids: Range<usize>) {
+///
+/// # Safety
+/// Scatter phase, after the prefix barrier: `key_of`, `rank` and `start` are no longer
+/// written, and the callers' `ids` are disjoint.
+pub unsafe fn scatter<R: Real>(w: &World<R>, ids: Range<usize>) {
     for i in ids {
         // SAFETY: scatter phase: `key_of`, `rank` and `start` are read-only now; the ranks
         // of one key are distinct (each came from one `fetch_add`) and below its count, so
@@ -396,7 +421,12 @@ pub fn scatter<R: Real>(w: &World<R>, ids: Range<usize>) {
 /// cachegrind). A key is out of order only where a descent in `order` falls inside it, which
 /// happens only where two workers' discs met in one key; the scan for descents is taken about
 /// once per disc that changed cell, and sorts only the keys that need it.
-pub fn sort_and_gather<R: Real>(
+///
+/// # Safety
+/// Gather phase, after the scatter barrier: no other thread touches the sorted positions of
+/// `keys` (in `order`, `cell_key`, `home` and `dst`), and nobody writes `src`, `key_of` or
+/// `start`.
+pub unsafe fn sort_and_gather<R: Real>(
     w: &World<R>,
     src: &DiscSet<R>,
     dst: &DiscSet<R>,
@@ -438,7 +468,11 @@ pub fn sort_and_gather<R: Real>(
 }
 
 /// Write the state of `dst` at sorted positions of `keys` to the scene, in id order.
-pub fn write_back<R: Real>(w: &World<R>, dst: &DiscSet<R>, keys: Range<usize>) {
+///
+/// # Safety
+/// Write-back phase, after resolution: nobody writes `dst` until the next step's move,
+/// and no other thread writes back the sorted positions of `keys`.
+pub unsafe fn write_back<R: Real>(w: &World<R>, dst: &DiscSet<R>, keys: Range<usize>) {
     // SAFETY: write-back phase: the worker owning `keys` reads their sorted positions, and
     // each id appears at exactly one position, so no two workers write one id of the scene.
     unsafe {
@@ -454,7 +488,14 @@ pub fn write_back<R: Real>(w: &World<R>, dst: &DiscSet<R>, keys: Range<usize>) {
 }
 
 /// Energy and largest speed of the discs at sorted positions of `keys` (diagnostics).
-pub fn velocity_sums<R: Real>(w: &World<R>, dst: &DiscSet<R>, keys: Range<usize>) -> (f64, f64) {
+///
+/// # Safety
+/// After resolution: nobody writes the velocities of `dst` until the next step's move.
+pub unsafe fn velocity_sums<R: Real>(
+    w: &World<R>,
+    dst: &DiscSet<R>,
+    keys: Range<usize>,
+) -> (f64, f64) {
     let (mut e, mut vmax2) = (0.0f64, 0.0f64);
     // SAFETY: after resolution velocities are only read until the next step's move.
     unsafe {

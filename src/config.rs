@@ -144,35 +144,111 @@ pub enum EngineKind {
     Exact,
 }
 
+/// What an engine can do: the one place the command line, the run driver and the outputs
+/// ask, so a new engine is a variant, a row of [`EngineKind::caps`] and its constructor in
+/// `engine::make` (notes/design.md, "Adding an engine, a strategy, an output").
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EngineCaps {
+    /// The engine's name on the command line and in every output.
+    pub name: &'static str,
+    /// Whether it runs more than one thread (`-t`); the others run one whatever `-t` says.
+    pub threads: bool,
+    /// Whether it runs over MPI ranks (under `mpirun`, each rank a part of the box).
+    pub ranks: bool,
+    /// Whether it runs the time-stepped model of `MODEL.md`, which `--check` validates and
+    /// `--substeps` refines (the exact engine runs continuous time).
+    pub time_stepped: bool,
+    /// Whether it can store and compute in f32 (`--precision f32`).
+    pub f32: bool,
+    /// Whether it measures the physics of its collisions (`--observe`).
+    pub observe: bool,
+    /// Whether it writes checkpoints (`--checkpoint`) and continues them.
+    pub checkpoints: bool,
+    /// Whether its checkpoints hold its own state beside the scene (a run continued by
+    /// another engine then starts that engine's state afresh from the scene).
+    pub own_state: bool,
+    /// Whether it records its resolve tasks (`--task-log`).
+    pub task_log: bool,
+    /// Whether its workers' shares of the work follow their shares of their cores (two
+    /// workers on one core get half a block each), which the summary then shows.
+    pub core_shares: bool,
+}
+
 impl EngineKind {
+    /// Every engine, in the order `--engine` lists them.
+    pub const ALL: [EngineKind; 5] = [
+        EngineKind::Reference,
+        EngineKind::Pinned,
+        EngineKind::Rayon,
+        EngineKind::Mpi,
+        EngineKind::Exact,
+    ];
+
+    /// What the engine can do.
+    pub const fn caps(self) -> EngineCaps {
+        const STEPPED: EngineCaps = EngineCaps {
+            name: "",
+            threads: true,
+            ranks: false,
+            time_stepped: true,
+            f32: true,
+            observe: true,
+            checkpoints: true,
+            own_state: false,
+            task_log: false,
+            core_shares: false,
+        };
+        match self {
+            EngineKind::Reference => EngineCaps {
+                name: "reference",
+                threads: false,
+                f32: false,
+                ..STEPPED
+            },
+            EngineKind::Pinned => EngineCaps {
+                name: "pinned",
+                task_log: true,
+                core_shares: true,
+                ..STEPPED
+            },
+            EngineKind::Rayon => EngineCaps {
+                name: "rayon",
+                ..STEPPED
+            },
+            EngineKind::Mpi => EngineCaps {
+                name: "mpi",
+                ranks: true,
+                ..STEPPED
+            },
+            EngineKind::Exact => EngineCaps {
+                name: "exact",
+                time_stepped: false,
+                f32: false,
+                own_state: true,
+                ..STEPPED
+            },
+        }
+    }
+
     /// The engine's name on the command line and in every output.
     pub fn name(self) -> &'static str {
-        match self {
-            EngineKind::Reference => "reference",
-            EngineKind::Pinned => "pinned",
-            EngineKind::Rayon => "rayon",
-            EngineKind::Mpi => "mpi",
-            EngineKind::Exact => "exact",
-        }
+        self.caps().name
     }
 
     /// The engine named `name` (as [`Self::name`] writes it).
     pub fn from_name(name: &str) -> Option<Self> {
-        [
-            EngineKind::Reference,
-            EngineKind::Pinned,
-            EngineKind::Rayon,
-            EngineKind::Mpi,
-            EngineKind::Exact,
-        ]
-        .into_iter()
-        .find(|k| k.name() == name)
+        Self::ALL.into_iter().find(|k| k.name() == name)
     }
 
     /// Whether the engine runs the time-stepped model of `MODEL.md` (every engine but the
     /// exact one, which runs continuous time).
     pub fn time_stepped(self) -> bool {
-        self != EngineKind::Exact
+        self.caps().time_stepped
+    }
+
+    /// The threads it runs with `-t threads`.
+    pub fn threads(self, threads: usize) -> usize {
+        if self.caps().threads { threads } else { 1 }
     }
 }
 
@@ -561,16 +637,62 @@ pub enum StrategyKind {
     GraphColor,
 }
 
+/// What a resolution strategy is and can do: the one place the layout, the engines and the
+/// outputs ask, so a new strategy is a variant, a row of [`StrategyKind::caps`] and its
+/// constructor in `resolve::make`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StrategyCaps {
+    /// The name `--strategy` takes (`graph-color`), for every output that names a strategy.
+    pub name: &'static str,
+    /// Whether it resolves by supercell rows, so the rows can be split into tiles
+    /// (`--tiles`) and handed out by the row schedules.
+    pub by_rows: bool,
+    /// Whether a strip of whole supercell rows can resolve its own discs with only its edge
+    /// rows exchanged (MPI ranks own strips); not so for a strategy that builds a graph of
+    /// the whole step first.
+    pub strip_local: bool,
+}
+
 impl StrategyKind {
+    /// What the strategy is and can do.
+    pub const fn caps(self) -> StrategyCaps {
+        const ROWS: StrategyCaps = StrategyCaps {
+            name: "",
+            by_rows: true,
+            strip_local: true,
+        };
+        const GRAPH: StrategyCaps = StrategyCaps {
+            name: "",
+            by_rows: false,
+            strip_local: false,
+        };
+        match self {
+            StrategyKind::Cell => StrategyCaps {
+                name: "cell",
+                ..ROWS
+            },
+            StrategyKind::Supercell => StrategyCaps {
+                name: "supercell",
+                ..ROWS
+            },
+            StrategyKind::Rows => StrategyCaps {
+                name: "rows",
+                ..ROWS
+            },
+            StrategyKind::Components => StrategyCaps {
+                name: "components",
+                ..GRAPH
+            },
+            StrategyKind::GraphColor => StrategyCaps {
+                name: "graph-color",
+                ..GRAPH
+            },
+        }
+    }
+
     /// The name `--strategy` takes (`graph-color`), for every output that names a strategy.
     pub fn name(self) -> &'static str {
-        match self {
-            StrategyKind::Cell => "cell",
-            StrategyKind::Supercell => "supercell",
-            StrategyKind::Rows => "rows",
-            StrategyKind::Components => "components",
-            StrategyKind::GraphColor => "graph-color",
-        }
+        self.caps().name
     }
 
     /// The group shape `(kx, ky)` in cells for supercell side `k` (and width `width`, when

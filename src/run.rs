@@ -292,11 +292,7 @@ pub fn simulate_from(
 pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) -> String {
     let t = &o.totals;
     let secs = o.wall.as_secs_f64();
-    let threads = if kind == EngineKind::Reference {
-        1
-    } else {
-        cfg.threads
-    };
+    let threads = kind.threads(cfg.threads);
     let mut s = format!(
         "collide: {} discs, L {}, r {}, density {:.3}, {} steps; engine {:?}, {} thread(s), {}\n",
         scene.n,
@@ -425,7 +421,7 @@ pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
     }
     s.push_str(match &o.validation {
         // The validator checks the time-stepped model, which the exact engine does not run.
-        None if kind == EngineKind::Exact => {
+        None if !kind.time_stepped() => {
             "validation: does not apply (exact dynamics; --observe measures the physics)\n"
         }
         None => "validation: not checked (add --check)\n",
@@ -444,7 +440,7 @@ pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             .collect();
         s.push_str(&format!("workers pinned to cores: {}\n", cores.join(" ")));
         let p = &o.stats.pinned_to;
-        if kind == EngineKind::Pinned && !crate::team::Shares::from_cores(p).is_equal() {
+        if kind.caps().core_shares && !crate::team::Shares::from_cores(p).is_equal() {
             let of_core: Vec<String> = crate::team::sharing(p)
                 .into_iter()
                 .map(|k| match k {
@@ -554,9 +550,9 @@ pub fn summary_json(
         "r": scene.r,
         "density": scene.density(),
         "steps": t.steps,
-        "engine": format!("{kind:?}").to_lowercase(),
+        "engine": kind.name(),
         "strategy": cfg.strategy.name(),
-        "threads": if kind == EngineKind::Reference { 1 } else { cfg.threads },
+        "threads": kind.threads(cfg.threads),
         "pin": cfg.pin.to_string(),
         "pinned_to": o.stats.pinned_to,
         "supercell": cfg.supercell,

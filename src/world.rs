@@ -186,12 +186,7 @@ impl Layout {
         lay.skin = skin;
         lay.streams = cfg.pair_streams;
         // Only the supercell schedules resolve by rows, so only they can split them.
-        if matches!(
-            cfg.strategy,
-            crate::config::StrategyKind::Supercell
-                | crate::config::StrategyKind::Cell
-                | crate::config::StrategyKind::Rows
-        ) {
+        if cfg.strategy.caps().by_rows {
             let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
             lay.set_tiles(
                 cfg.tiles
@@ -518,7 +513,7 @@ pub struct World<'a, R = f64> {
     /// step sorts only if a disc has moved too far, as the run that was stopped would have.
     pub binned_at_start: bool,
 
-    scene: *const Scene,
+    scene: SceneRef,
     /// Scene arrays, by id.
     pub x: SharedSlice<'a, f64>,
     /// See `x`.
@@ -576,9 +571,18 @@ pub struct World<'a, R = f64> {
     pub ctl: Control,
 }
 
-// SAFETY: `scene` is only dereferenced in phases where no worker writes the scene (see
-// `World::scene`); everything else is atomics or `SharedSlice`, which are Sync.
-unsafe impl<R: Real> Sync for World<'_, R> {}
+/// The whole scene behind a world, for the phases that read it in one piece (the observe
+/// phase: the lead's observer, checkpoint and validator). The workers write the scene only
+/// through the world's columns (`x`, `y`, `vx`, `vy`), in the write-back.
+struct SceneRef(*const Scene);
+
+// SAFETY: the pointer is dereferenced only by `World::scene`, whose contract confines it to
+// phases in which no thread writes the scene (between the write-back barrier and the next
+// move): shared between threads, it gives only reads that no write races. Every other field
+// of `World` is Sync by its own argument: atomics, shared references, and `SharedSlice`s
+// (`team::shared`: each phase's kernels write disjoint parts, their `# Safety` sections say
+// which).
+unsafe impl Sync for SceneRef {}
 
 impl Control {
     /// Add one worker's impulses of this step.
@@ -684,7 +688,7 @@ impl<'a, R: Real> World<'a, R> {
             max_pairs,
             shortcuts,
             first_step: start.first_step(),
-            scene: sp,
+            scene: SceneRef(sp),
             // SAFETY: `sp` is the `&mut Scene` borrowed for 'a; each `&mut` below lives only
             // for the call and touches one field's header.
             x: SharedSlice::from_vec(unsafe { &mut (*sp).x }),
@@ -734,16 +738,19 @@ impl<'a, R: Real> World<'a, R> {
     pub unsafe fn scene(&self) -> &Scene {
         // SAFETY: the pointer came from a live `&mut Scene` borrowed for 'a; the caller
         // guarantees no concurrent writes, and the SharedSlices hold no references.
-        unsafe { &*self.scene }
+        unsafe { &*self.scene.0 }
     }
 
     /// The range of sorted positions holding keys `keys`.
     ///
     /// # Safety
-    /// Only after the prefix-sum phase of this step (when `start` is written and stable).
+    /// Only after the prefix-sum phase of this step (and, on an MPI rank, after the halo
+    /// phase, which writes the halo rows' `start`), when nobody writes `start` again until
+    /// the next step's prefix.
     #[inline]
     pub unsafe fn sorted_range(&self, keys: std::ops::Range<usize>) -> std::ops::Range<usize> {
-        // SAFETY: `start` is written only in the prefix phase, before the caller's phase.
+        // SAFETY: `start` is written only in the prefix phase and the MPI halo phase, each
+        // ended by a barrier before the caller's phase (the function's contract).
         unsafe { self.start.get(keys.start) as usize..self.start.get(keys.end) as usize }
     }
 

@@ -504,26 +504,36 @@ impl RunArgs {
                 "--checkpoint saves whole steps of the exact model; not with --substeps".into(),
             ));
         }
-        if self.engine() == EngineKind::Exact {
-            let why = if self.check {
-                Some(
-                    "--check validates the time-stepped model (MODEL.md), whose discs move a whole step before they collide; the exact engine's do not (use --observe or --accuracy)",
-                )
-            } else if self.substeps > 1 {
-                Some("--substeps refines the time-stepped engines' step; the exact engine has none")
-            } else if self.precision != Precision::F64 {
-                Some("--precision f32: the exact engine computes in f64")
-            } else {
-                None
-            };
-            if let Some(why) = why {
-                return Err(Error::Usage(format!("--engine exact: {why}")));
-            }
-        }
-        if self.precision != Precision::F64 && self.engine() == EngineKind::Reference {
-            return Err(Error::Usage(
-                "--precision f32 runs the pinned and rayon engines; the reference engine is the f64 yardstick".into(),
-            ));
+        // What the engine cannot do, from its capabilities (`EngineKind::caps`).
+        let (engine, caps) = (self.engine(), self.engine().caps());
+        let refusals = [
+            (
+                self.check && !caps.time_stepped,
+                "--check validates the time-stepped model (MODEL.md), whose discs move a whole step before they collide; this engine's do not (use --observe or --accuracy)",
+            ),
+            (
+                self.substeps > 1 && !caps.time_stepped,
+                "--substeps refines the time-stepped engines' step; this engine has none",
+            ),
+            (
+                self.precision != Precision::F64 && !caps.f32,
+                "--precision f32: this engine computes in f64 (the f64 yardstick)",
+            ),
+            (
+                self.observe.is_some() && !caps.observe,
+                "--observe: this engine does not measure its collisions",
+            ),
+            (
+                self.checkpoint.is_some() && !caps.checkpoints,
+                "--checkpoint: this engine writes no checkpoints",
+            ),
+            (
+                self.task_log.is_some() && !caps.task_log,
+                "--task-log records the pinned engine's tasks; use it with --engine pinned",
+            ),
+        ];
+        if let Some((_, why)) = refusals.iter().find(|(refused, _)| *refused) {
+            return Err(Error::Usage(format!("--engine {}: {why}", engine.name())));
         }
         Ok(RunConfig {
             threads,

@@ -59,10 +59,11 @@ pub fn run_request(args: &[String]) -> Result<RunRequest> {
              returns the state, observables and statistics as values"
         )));
     }
-    if a.engine() == EngineKind::Mpi {
-        return Err(Error::Usage(
-            "the mpi engine runs under mpirun, from the command line".into(),
-        ));
+    if a.engine().caps().ranks {
+        return Err(Error::Usage(format!(
+            "the {} engine runs under mpirun, from the command line",
+            a.engine().name()
+        )));
     }
     Ok(RunRequest {
         engine: a.engine(),

@@ -99,7 +99,7 @@ fn with_checkpoint_engine(a: &RunArgs) -> Result<std::borrow::Cow<'_, RunArgs>> 
 /// Refuse to continue a time-stepped run's checkpoint under the exact engine when its state
 /// is not one of hard discs: the physics would change, and cannot hold.
 fn check_physics(engine: EngineKind, scene: &Scene, resume: Option<&Resume>) -> Result<()> {
-    let Some(r) = resume.filter(|r| engine == EngineKind::Exact && r.exact.is_none()) else {
+    let Some(r) = resume.filter(|r| !engine.time_stepped() && r.exact.is_none()) else {
         return Ok(());
     };
     match crate::engine::exact::refusal(scene) {
@@ -118,16 +118,11 @@ pub(super) fn cmd_run(a: &RunArgs) -> Result<()> {
     let a = &*with_checkpoint_engine(a)?;
     let cfg = a.config()?;
     a.check_outputs()?;
-    if a.task_log.is_some() && a.engine() != EngineKind::Pinned {
-        return Err(Error::Usage(
-            "--task-log records the pinned engine's tasks; use it with --engine pinned".into(),
-        ));
-    }
     #[cfg(feature = "mpi")]
-    if a.engine() == EngineKind::Mpi {
+    if a.engine().caps().ranks {
         return cmd_run_mpi(a, &cfg);
     }
-    if a.engine() != EngineKind::Mpi && !one_rank_runs(a.engine()) {
+    if !a.engine().caps().ranks && !one_rank_runs(a.engine()) {
         return Ok(());
     }
     let t0 = std::time::Instant::now();

@@ -13,6 +13,7 @@ pub mod pinned;
 pub mod rayon;
 pub mod reference;
 pub mod schedule;
+pub mod step;
 
 use crate::error::Result;
 pub use crate::model::Impulses;

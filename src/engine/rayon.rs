@@ -1,20 +1,20 @@
-//! The rayon baseline: the same phases, kernels and schedule as the pinned engine, driven by
-//! rayon's fork-join parallel iterators instead of a pinned team and barriers. It gives the
+//! The rayon baseline: the same step as the pinned engine (`engine::step`), run by an executor
+//! of rayon's fork-join parallel iterators instead of a pinned team and barriers. It gives the
 //! bit-identical result (the schedule, not the executor, fixes the order of resolution), so
 //! the benchmark compares executors alone.
 
-use super::schedule::{Lead, Setup, StepEnd, groups, pass_end};
-use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver};
-use crate::binning;
-use crate::detect::detect;
+use super::schedule::{Lead, Setup, StepEnd};
+use super::step::{Executor, StepIn, StepOut, Subpass, run_step};
+use super::{Engine, RunConfig, RunStats, StepObserver};
 use crate::error::{Error, Result};
 use crate::real::{Precision, Real};
-use crate::resolve::{SubpassWork, subpass_stamp};
+use crate::resolve::SubpassWork;
 use crate::scene::Scene;
-use crate::stats::PhaseReport;
+use crate::stats::{Phase, PhaseReport};
 use crate::team::block;
-use crate::world::{Order, World};
+use crate::world::{DiscSet, Order, World};
 use rayon::prelude::*;
+use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 
 /// See the module documentation.
@@ -70,19 +70,12 @@ impl RayonEngine {
                     &w,
                     strategy,
                     cfg,
-                    step,
-                    order,
+                    (step, order),
                     chunks,
                     need_state || step == steps,
                 )
             });
-            let Some(PoolStep {
-                gov,
-                stop,
-                examined,
-                sorted,
-            }) = outcome
-            else {
+            let Some(StepOut { gov, stop, sorted }) = outcome else {
                 lead.error = Some(super::too_dense(step, w.max_pairs));
                 break;
             };
@@ -96,7 +89,7 @@ impl RayonEngine {
                     StepEnd {
                         gov: &gov,
                         stop,
-                        examined,
+                        examined: w.ctl.examined.load(Relaxed),
                         note: strategy.note(),
                         set: order.moved(),
                         sorted,
@@ -122,153 +115,141 @@ impl RayonEngine {
     }
 }
 
-/// What one step on the pool ends with, for the lead's bookkeeping.
-pub struct PoolStep {
-    /// The pass governor after the step's passes (how many ran, and why they stopped).
-    pub gov: PassGovernor,
-    /// Why the step stopped early, if it did.
-    pub stop: Option<super::StopReason>,
-    /// Candidates examined in all passes.
-    pub examined: u64,
-    /// Whether the step sorted the discs (false: it reused the previous step's binning).
-    pub sorted: bool,
+/// The rayon executor of one step ([`run_step`]): one caller, the thread that installed the
+/// pool, which runs each phase's pieces as parallel iterators; every phase has joined by the
+/// time `each` returns, so there is nothing to wait for at a sync.
+struct Pool<'s, R: Real> {
+    w: &'s World<'s, R>,
+    /// Pieces of each streaming phase (several per thread, so rayon can balance them).
+    chunks: usize,
+    /// Whether the pool has one thread.
+    alone: bool,
+    /// Whether the step writes the state back whatever happens (the observer needs it, or it
+    /// is the last step).
+    write_back: bool,
+    _r: std::marker::PhantomData<R>,
 }
 
-/// One step of the schedule on the current rayon pool (`chunks` tasks per streaming phase),
-/// the set holding the current order being `order`'s: move, bin, detect, resolve, and the
-/// write-back when `write_back` (or the step stopped early). None if the step was too dense;
-/// the caller advances its [`Order`] by the step's `sorted`.
+// SAFETY: the one caller runs every piece, row and task itself, each once, through parallel
+// iterators that have joined when a call returns: every phase is over before the next starts.
+// Within a group, a task runs its sub-passes back to back, which the step allows only where
+// the strategy keeps a task's units inside it (`groups` with `fuse`).
+unsafe impl<R: Real> Executor<R> for Pool<'_, R> {
+    fn pieces(&self) -> usize {
+        self.chunks
+    }
+
+    fn mine(&self) -> Range<usize> {
+        0..self.chunks
+    }
+
+    fn alone(&self) -> bool {
+        self.alone
+    }
+
+    fn disc_bounds(&self) -> Vec<usize> {
+        (0..=self.chunks)
+            .map(|c| block(self.w.n, self.chunks, c).start)
+            .collect()
+    }
+
+    fn key_bounds(&self) -> Vec<usize> {
+        let keys = self.w.lay.keys();
+        (0..=self.chunks)
+            .map(|c| block(keys, self.chunks, c).start)
+            .collect()
+    }
+
+    fn lead(&self) -> bool {
+        true
+    }
+
+    fn each<T: Send, F: Fn(usize) -> T + Sync + Send>(&mut self, f: F) -> Vec<T> {
+        (0..self.chunks).into_par_iter().map(f).collect()
+    }
+
+    fn sync(&mut self, _phase: Phase) {}
+
+    fn scan(&mut self, totals: Vec<u64>) -> Vec<u64> {
+        let mut acc = 0;
+        totals
+            .iter()
+            .map(|t| {
+                let base = acc;
+                acc += t;
+                base
+            })
+            .collect()
+    }
+
+    fn begin(&mut self, _step: u64) {}
+
+    fn rows<F: Fn(usize) -> u64 + Sync + Send>(&mut self, f: F) -> u64 {
+        (0..self.w.lay.sdy).into_par_iter().map(f).sum()
+    }
+
+    fn detected(&mut self, candidates: u64) -> Option<u64> {
+        (!self.w.ctl.too_dense.load(Relaxed)).then_some(candidates)
+    }
+
+    fn fuses(&self) -> bool {
+        true
+    }
+
+    fn run_group<F: Fn(&Subpass, usize) -> SubpassWork + Sync + Send>(
+        &mut self,
+        _pass: usize,
+        subs: &[Subpass],
+        _dst: &DiscSet<R>,
+        run: F,
+    ) -> SubpassWork {
+        // A group's sub-passes run back to back inside one task, with no join between them.
+        (0..subs[0].tasks)
+            .into_par_iter()
+            .map(|task| {
+                subs.iter()
+                    .map(|s| run(s, task))
+                    .fold(SubpassWork::default(), |a, b| a + b)
+            })
+            .reduce(SubpassWork::default, |a, b| a + b)
+    }
+
+    fn end_group(&mut self, _pass: usize, _last: bool, _hits: u64) {}
+
+    fn pass_total(&mut self, _pass: usize, hits: u64, _dst: &DiscSet<R>) -> u64 {
+        hits
+    }
+
+    fn writes_back(&self, stopped: bool) -> bool {
+        self.write_back || stopped
+    }
+}
+
+/// One step of the schedule on the current rayon pool (`chunks` pieces per streaming phase),
+/// the set holding the current order being `order`'s, writing the state back when
+/// `write_back` (or the step stopped early). None if the step was too dense; the caller
+/// advances its [`Order`] by the step's `sorted`.
 pub fn step_on_pool<R: Real>(
     w: &World<R>,
     strategy: &dyn crate::resolve::Strategy<R>,
     cfg: &RunConfig,
-    step: u64,
-    order: Order,
+    (step, order): (u64, Order),
     chunks: usize,
     write_back: bool,
-) -> Option<PoolStep> {
-    let threads = rayon::current_num_threads();
-    let (n, nkeys, sd) = (w.n, w.lay.keys(), w.lay.sdy);
-    w.begin_step(step);
-    let src = w.set(order.moved());
-    // The pinned engine's counting, by chunk (see `binning::Counting`).
-    let counting: Vec<_> = (0..chunks)
-        // SAFETY: before the move: `cell_key` is written in the gather.
-        .map(|c| unsafe {
-            binning::counting(w, |j| block(n, chunks, j).start, c, chunks, threads == 1)
-        })
-        .collect();
-    (0..chunks).into_par_iter().for_each(|c| {
-        binning::move_step(w, src, block(n, chunks, c), step, &counting[c]);
-    });
-    let sorted = binning::must_sort(w, step);
-    binning::reset_moved(w, step);
-    let dst = w.set(order.resolved(sorted));
-    (0..chunks).into_par_iter().for_each(|c| {
-        binning::count_deferred(w, src, block(n, chunks, c), step, threads == 1, sorted);
-    });
-    if sorted {
-        let parts: Vec<(std::ops::Range<usize>, u64)> = (0..chunks)
-            .into_par_iter()
-            .map(|c| {
-                let starts = |j| block(n, chunks, j).start;
-                binning::prefix_part(w, &counting[c], starts, chunks, block(nkeys, chunks, c))
-            })
-            .collect();
-        let mut base = vec![0u64; chunks];
-        for c in 1..chunks {
-            base[c] = base[c - 1] + parts[c - 1].1;
-        }
-        (0..chunks).into_par_iter().for_each(|c| {
-            binning::write_starts(
-                w,
-                parts[c].0.clone(),
-                base[c],
-                (c == chunks - 1).then_some(nkeys),
-            )
-        });
-        (0..chunks)
-            .into_par_iter()
-            .for_each(|c| binning::scatter(w, block(n, chunks, c)));
-        (0..chunks)
-            .into_par_iter()
-            .for_each(|c| binning::sort_and_gather(w, src, dst, block(nkeys, chunks, c)));
-    } else {
-        (0..chunks)
-            .into_par_iter()
-            .for_each(|c| binning::clear_counts(w, block(nkeys, chunks, c)));
-    }
-    let rebinned = binning::relists(w, step, sorted);
-    // SAFETY: detection phase: each row is detected by exactly one task.
-    let cand: u64 = (0..sd)
-        .into_par_iter()
-        .map(|row| unsafe {
-            let c = detect(w, dst, row, rebinned);
-            strategy.after_detect(w, dst, row..row + 1);
-            c
-        })
-        .sum();
-    if w.ctl.too_dense.load(Relaxed) {
-        return None;
-    }
-    if strategy.has_prepare() {
-        // SAFETY: no task is running; this thread alone touches the world.
-        unsafe { strategy.prepare(w, dst) };
-    }
-    let mut gov = PassGovernor::new(cfg, cand);
-    let mut stop = None;
-    let mut examined = 0;
-    for pass in 0usize.. {
-        let mut hits = 0;
-        let subs = strategy.subpasses();
-        // A group's sub-passes run back to back inside one task, with no join between them.
-        for group in groups(strategy, w, cfg.sweep, pass, true) {
-            let tasks = strategy.tasks(w, cfg.sweep.order(pass, group.start, subs).0);
-            let work = (0..tasks)
-                .into_par_iter()
-                .map(|task| {
-                    group
-                        .clone()
-                        .map(|k| {
-                            let (sub, backward) = cfg.sweep.order(pass, k, subs);
-                            let stamp = subpass_stamp(pass, k, subs);
-                            // SAFETY: resolve phase: each row is run by one task;
-                            // the strategy makes the units of one sub-pass disjoint
-                            // across rows, and those of a task-local group disjoint
-                            // across tasks.
-                            unsafe { strategy.run_task(w, dst, sub, task, stamp, backward) }
-                        })
-                        .fold(SubpassWork::default(), |a, b| a + b)
-                })
-                .reduce(SubpassWork::default, |a, b| a + b);
-            hits += work.hits;
-            examined += work.examined;
-            if w.observe {
-                w.ctl.add_impulses(&work.imp);
-            }
-        }
-        if let Some(end) = pass_end(strategy, &mut gov, hits) {
-            stop = end;
-            break;
-        }
-    }
-    if write_back || stop.is_some() {
-        (0..chunks)
-            .into_par_iter()
-            .for_each(|c| binning::write_back(w, dst, block(nkeys, chunks, c)));
-    }
-    if cfg.stats {
-        let (e, vmax) = (0..chunks)
-            .into_par_iter()
-            .map(|c| binning::velocity_sums(w, dst, block(nkeys, chunks, c)))
-            .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1.max(b.1)));
-        w.ctl.energy.store(e, Relaxed);
-        w.ctl.max_speed.store(vmax, Relaxed);
-    }
-    Some(PoolStep {
-        gov,
-        stop,
-        examined,
-        sorted,
-    })
+) -> Option<StepOut> {
+    let mut pool = Pool {
+        w,
+        chunks,
+        alone: rayon::current_num_threads() == 1,
+        write_back,
+        _r: std::marker::PhantomData,
+    };
+    let input = StepIn {
+        w,
+        strategy,
+        cfg,
+        step,
+        order,
+    };
+    run_step(&mut pool, &input)
 }

@@ -260,7 +260,9 @@ impl Lead<'_> {
         } = end;
         // SAFETY: observe phase; see the function's contract.
         let scene = unsafe { w.scene() };
-        // SAFETY: arenas are written only in detection, which is over for this step.
+        // SAFETY: observe phase: the arenas' pair and wall lists are written only in
+        // detection, and their flags (`clean`, `row_clean`, `sparse`) in resolution; both are
+        // over, and every other worker waits at the barrier after this call (the contract).
         let rows = unsafe { w.rows.slice(0..w.rows.len()) };
         let pairs: u64 = rows.iter().map(|a| a.pairs.len() as u64).sum();
         let walls: u64 = rows.iter().map(|a| a.walls.len() as u64).sum();

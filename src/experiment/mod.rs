@@ -7,3 +7,30 @@ pub mod plot;
 pub mod report;
 pub mod study;
 pub mod sweep;
+
+use crate::config::{EngineCaps, EngineKind};
+
+/// The capabilities of the engine a study or a results row names (by its command-line name).
+fn caps(engine: &str) -> Option<EngineCaps> {
+    EngineKind::from_name(engine).map(EngineKind::caps)
+}
+
+/// Whether the engine named `engine` runs over MPI ranks (started under `mpirun`).
+pub fn runs_ranks(engine: &str) -> bool {
+    caps(engine).is_some_and(|c| c.ranks)
+}
+
+/// Whether the engine named `engine` runs one thread whatever `-t` says (the yardstick).
+pub fn one_thread(engine: &str) -> bool {
+    caps(engine).is_some_and(|c| !c.threads)
+}
+
+/// Whether the engine named `engine` runs the time-stepped model (not the exact engine).
+pub fn time_stepped(engine: &str) -> bool {
+    caps(engine).is_none_or(|c| c.time_stepped)
+}
+
+/// Whether `engine` names the pinned team, the engine the scaling charts follow.
+pub fn is_pinned(engine: &str) -> bool {
+    engine == EngineKind::Pinned.name()
+}

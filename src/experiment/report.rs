@@ -88,7 +88,7 @@ fn pinning(dir: &Path) -> Vec<(String, String)> {
     let mut seen: Vec<(String, String)> = Vec::new();
     for r in rows {
         let get = |k: &str| r.get(k).cloned().unwrap_or_default();
-        if get("engine") == "reference" {
+        if super::one_thread(&get("engine")) {
             continue;
         }
         let key = format!(
@@ -229,7 +229,7 @@ fn findings(rows: &[super::plot::Row]) -> String {
             line += &format!("Pareto front (Z error against time): {}", front.join(", "));
             let stepped = mine
                 .iter()
-                .filter(|r| r.get("engine").is_some_and(|e| e != "exact"))
+                .filter(|r| r.get("engine").is_some_and(|e| super::time_stepped(e)))
                 .filter(|r| num(r, "z_error").is_finite())
                 .min_by(|a, b| num(a, "z_error").abs().total_cmp(&num(b, "z_error").abs()));
             if let Some(r) = stepped {
@@ -242,7 +242,7 @@ fn findings(rows: &[super::plot::Row]) -> String {
             }
             if let Some(r) = mine
                 .iter()
-                .find(|r| r.get("engine").is_some_and(|e| e == "exact"))
+                .find(|r| r.get("engine").is_some_and(|e| !super::time_stepped(e)))
             {
                 line += &format!("; exact {}", plain(num(r, "wall_median_s"), true));
             }

@@ -73,7 +73,7 @@ pub struct Study {
 }
 
 fn default_engines() -> Vec<String> {
-    vec!["pinned".into()]
+    vec![crate::config::EngineKind::Pinned.name().into()]
 }
 fn default_strategies() -> Vec<String> {
     vec!["supercell".into()]

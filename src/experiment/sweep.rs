@@ -75,7 +75,7 @@ struct Config {
 
 impl Config {
     fn key(&self) -> String {
-        let ranks = if self.ranks > 1 || self.engine == "mpi" {
+        let ranks = if self.ranks > 1 || super::runs_ranks(&self.engine) {
             format!("p{}", self.ranks)
         } else {
             String::new()
@@ -145,7 +145,7 @@ fn configs(study: &Study, inputs: &[(String, PathBuf)], hw: usize) -> Vec<Config
     let mut v = Vec::new();
     for (input, path) in inputs {
         for engine in &study.engines {
-            let reference = engine == "reference";
+            let reference = super::one_thread(engine);
             let strategies = if reference {
                 vec!["supercell".to_string()]
             } else {
@@ -161,7 +161,7 @@ fn configs(study: &Study, inputs: &[(String, PathBuf)], hw: usize) -> Vec<Config
             } else {
                 study.pins.clone()
             };
-            let ranks = if engine == "mpi" {
+            let ranks = if super::runs_ranks(engine) {
                 study.ranks.clone()
             } else {
                 vec![1]
@@ -217,7 +217,7 @@ fn mpirun_args(c: &Config, study_args: Option<&[String]>, hw: usize) -> Vec<Stri
 
 fn run_once(exe: &Path, c: &Config, study: &Study, hw: usize, json: &Path) -> Result<Value> {
     let extra = &study.args;
-    let mut cmd = if c.engine == "mpi" {
+    let mut cmd = if super::runs_ranks(&c.engine) {
         let mut m = Command::new("mpirun");
         m.args(mpirun_args(c, study.mpirun_args.as_deref(), hw))
             .arg(exe);
@@ -244,7 +244,7 @@ fn run_once(exe: &Path, c: &Config, study: &Study, hw: usize, json: &Path) -> Re
     }
     cmd.args(extra);
     let out = cmd.output().map_err(|e| {
-        let what = if c.engine == "mpi" {
+        let what = if super::runs_ranks(&c.engine) {
             Path::new("mpirun")
         } else {
             exe

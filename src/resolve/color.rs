@@ -84,7 +84,8 @@ impl<R: Real> Strategy<R> for GraphColor<R> {
     unsafe fn prepare(&self, w: &World<R>, _set: &DiscSet<R>) {
         // SAFETY: one thread, everyone else at a barrier (the function's contract).
         let plan = unsafe { &mut *self.plan.get() };
-        // SAFETY: as above; the arenas are read-only after detection.
+        // SAFETY: as above: detection, which writes the pair lists, is over, and no worker
+        // resolves (writing the arenas' flags) until the barrier after this call.
         let rows = unsafe { w.rows.slice(0..w.rows.len()) };
         let all: Vec<SPair<R>> = rows.iter().flat_map(|a| a.pairs.iter().copied()).collect();
         plan.walls.clear();

@@ -59,6 +59,16 @@ impl Shares {
         at(self.cum[k])..at(self.cum[k + 1])
     }
 
+    /// The bounds of every worker's block of `0..len` ([`Self::range`]): `parts() + 1` values,
+    /// worker `k`'s block `b[k]..b[k + 1]`.
+    pub fn bounds(&self, len: usize) -> Vec<usize> {
+        let mut b: Vec<usize> = (0..self.parts())
+            .map(|k| self.range(len, k).start)
+            .collect();
+        b.push(len);
+        b
+    }
+
     /// Boundaries `b[0] = 0 <= b[1] <= ... <= b[parts] = len` splitting `weight` into blocks
     /// whose sums follow the shares: worker `k` gets `weight[b[k]..b[k + 1]]`.
     pub fn split(&self, weight: &[u64]) -> Vec<usize> {

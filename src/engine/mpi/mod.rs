@@ -55,18 +55,18 @@ pub use setup::{
 pub use comm::{Comm, CommStats};
 
 use super::Start;
-use super::schedule::{Setup, groups, pass_end};
-use super::{Engine, PassGovernor, RunConfig, RunStats, StepObserver};
-use crate::binning;
+use super::schedule::Setup;
+use super::step::{Executor, StepIn, Subpass, run_step};
+use super::{Engine, RunConfig, RunStats, StepObserver};
 use crate::decompose::{StripPolicy, Strips};
-use crate::detect::detect_row;
 use crate::error::{Error, Result};
 use crate::real::{Precision, Real};
-use crate::resolve::{Strategy, StrategyKind, subpass_stamp};
+use crate::resolve::{Strategy, StrategyKind, SubpassWork};
 use crate::scene::Scene;
 use crate::stats::{Clock, Phase, PhaseReport};
 use crate::team::{self, Barrier};
-use crate::world::{Order, World};
+use crate::world::{DiscSet, Order, World};
+use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize};
 
@@ -92,14 +92,17 @@ impl MpiEngine {
 
 impl Engine for MpiEngine {
     fn run(&mut self, scene: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats> {
-        if matches!(
-            self.cfg.strategy,
-            StrategyKind::Components | StrategyKind::GraphColor
-        ) {
+        if !self.cfg.strategy.caps().strip_local {
+            let local: Vec<&str> = <StrategyKind as clap::ValueEnum>::value_variants()
+                .iter()
+                .filter(|s| s.caps().strip_local)
+                .map(|s| s.name())
+                .collect();
             return Err(Error::Usage(format!(
-                "--engine mpi runs the supercell schedule (strategies supercell, cell, rows); \
-                 {:?} builds a graph of the whole step before resolving, which no strip holds",
-                self.cfg.strategy
+                "--engine mpi resolves each strip of rows on its own rank (strategies {}); \
+                 {} builds a graph of the whole step before resolving, which no strip holds",
+                local.join(", "),
+                self.cfg.strategy.name()
             )));
         }
         let (cfg, policy, start) = (self.cfg.clone(), self.cfg.strips, &self.start);
@@ -391,116 +394,206 @@ fn worker<R: Real>(
     ctx: &RankCtx<R>,
     wid: usize,
     core: Option<usize>,
-    mut lead: Option<&mut RankLead>,
+    lead: Option<&mut RankLead>,
 ) -> Clock {
-    let RankCtx {
-        w,
-        barrier,
-        strategy,
-        cfg,
-        threads: t,
-        steps,
-        need_state,
-        rank,
-        pub_: p,
-        row_work,
-        cores,
-        ..
-    } = ctx;
-    let (t, lay) = (*t, w.lay);
-    let per_row = lay.group() * lay.sdx;
-    let shares = team::shares_after(cores, wid, core, barrier);
-    let mut clock = Clock::new(cfg.stats);
-    let sync = |clock: &mut Clock, phase: Phase| {
-        clock.arrive(phase);
-        barrier.wait();
-        clock.depart(phase);
+    let (w, cfg) = (ctx.w, ctx.cfg);
+    let shares = team::shares_after(&ctx.cores, wid, core, &ctx.barrier);
+    let mut ex = Rank {
+        ctx,
+        wid,
+        lead,
+        shares,
+        clock: Clock::new(cfg.stats),
+        my_work: vec![0u64; w.lay.sdy],
+        step: 0,
+        cur: 0,
+        strip: 0..0,
+        my_rows: 0..0,
+        edges: (false, false),
+        group: 0,
     };
-    let subs = strategy.subpasses();
     let mut order = Order::default();
-    let mut my_work = vec![0u64; lay.sdy];
-    for step in ctx.first_step..=*steps {
-        clock.restart();
-        let cur = (step % 2) as usize;
-        if wid == 0 {
-            // Nobody reads them until after the move barrier; last step's values were read
-            // before the observe barrier.
-            w.begin_step(step);
-        }
-        let src = w.set(order.moved());
-        let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
-        let own_keys = lo * per_row..hi * per_row;
-        let keys = {
-            let r = shares.range(own_keys.len(), wid);
-            own_keys.start + r.start..own_keys.start + r.end
+    for step in ctx.first_step..=ctx.steps {
+        let input = StepIn {
+            w,
+            strategy: ctx.strategy,
+            cfg,
+            step,
+            order,
         };
-        binning::move_discs(src, shares.range(p.own.load(Relaxed), wid));
-        sync(&mut clock, Phase::Move);
-        if let Some(lead) = lead.as_deref_mut() {
-            // SAFETY: migrate phase: every other worker waits at the barrier below.
-            unsafe { migrate(ctx, lead, src, step == ctx.first_step) };
+        let Some(out) = run_step(&mut ex, &input) else {
+            break;
+        };
+        order.advance(out.sorted);
+        if let Some(lead) = ex.lead.as_deref_mut() {
+            // SAFETY: observe phase: every other worker waits at the barrier below.
+            unsafe { observe::observe(ctx, lead, w.set(order.moved()), step, &out.gov, out.stop) };
         }
-        sync(&mut clock, Phase::Move);
-        let own = p.own.load(Relaxed);
-        let ids = shares.range(own, wid);
-        binning::count_keys(w, src, ids.clone(), step, t == 1, p.fresh.load(Relaxed));
-        sync(&mut clock, Phase::Move);
-        if let Some(lead) = lead.as_deref_mut() {
-            let mut moved = vec![u8::from(binning::must_sort(w, step))];
+        ex.sync(Phase::Observe);
+        ex.clock.end_step();
+        if ctx.pub_.abort.load(Relaxed) {
+            break;
+        }
+    }
+    ex.clock.end_run();
+    ex.clock
+}
+
+/// One worker's executor of a rank's steps ([`run_step`]): the rank's pinned team over its
+/// strip of rows, with worker 0 (the lead) exchanging discs and counters with the other
+/// ranks between the phases.
+struct Rank<'x, 'w, 'a, 'o, 'c, R: Real> {
+    ctx: &'x RankCtx<'w, 'a, R>,
+    wid: usize,
+    lead: Option<&'x mut RankLead<'o, 'c>>,
+    shares: team::Shares,
+    clock: Clock,
+    /// Candidates this worker examined per row in the step (the strips' balance).
+    my_work: Vec<u64>,
+    /// The step being run.
+    step: u64,
+    /// The slot of this step's per-step counters.
+    cur: usize,
+    /// The rank's strip of supercell rows in this step.
+    strip: Range<usize>,
+    /// This worker's rows of the strip in this step's detection and resolution.
+    my_rows: Range<usize>,
+    /// Whether a rank lies above, and below.
+    edges: (bool, bool),
+    /// The group of the pass being run.
+    group: usize,
+}
+
+impl<R: Real> Rank<'_, '_, '_, '_, '_, R> {
+    /// The strip's edge rows: the first when a rank lies below (its units share row `lo` with
+    /// that rank's), the last when one lies above (its units reach the halo row).
+    fn edge(&self, row: usize) -> bool {
+        let ((above, below), s) = (self.edges, &self.strip);
+        (below && row == s.start) || (above && row + 1 == s.end)
+    }
+}
+
+// SAFETY: a worker's pieces are its shares of the rank's discs and of its strip's keys, which
+// cover them once over the team; its rows are its block of the strip's split; `sync` is the
+// rank's barrier; worker 0 alone is the lead, and alone runs the edge rows, which within a
+// group share no supercell with the interior rows the others run.
+unsafe impl<R: Real> Executor<R> for Rank<'_, '_, '_, '_, '_, R> {
+    fn pieces(&self) -> usize {
+        self.ctx.threads
+    }
+
+    fn mine(&self) -> Range<usize> {
+        self.wid..self.wid + 1
+    }
+
+    fn alone(&self) -> bool {
+        self.ctx.threads == 1
+    }
+
+    fn disc_bounds(&self) -> Vec<usize> {
+        self.shares.bounds(self.ctx.pub_.own.load(Relaxed))
+    }
+
+    fn key_bounds(&self) -> Vec<usize> {
+        let per_row = self.ctx.w.lay.group() * self.ctx.w.lay.sdx;
+        let (lo, hi) = (self.strip.start * per_row, self.strip.end * per_row);
+        self.shares.bounds(hi - lo).iter().map(|k| lo + k).collect()
+    }
+
+    fn lead(&self) -> bool {
+        self.wid == 0
+    }
+
+    fn each<T: Send, F: Fn(usize) -> T + Sync + Send>(&mut self, f: F) -> Vec<T> {
+        vec![f(self.wid)]
+    }
+
+    fn sync(&mut self, phase: Phase) {
+        self.clock.arrive(phase);
+        self.ctx.barrier.wait();
+        self.clock.depart(phase);
+    }
+
+    fn scan(&mut self, totals: Vec<u64>) -> Vec<u64> {
+        let (w, wid) = (self.ctx.w, self.wid);
+        w.chunk_sum[wid].store(totals[0], Relaxed);
+        self.sync(Phase::Prefix);
+        vec![(0..wid).map(|j| w.chunk_sum[j].load(Relaxed)).sum()]
+    }
+
+    fn begin(&mut self, step: u64) {
+        self.clock.restart();
+        self.step = step;
+        self.cur = (step % 2) as usize;
+        let p = &self.ctx.pub_;
+        self.strip = p.lo.load(Relaxed)..p.hi.load(Relaxed);
+        self.edges = (p.above.load(Relaxed), p.below.load(Relaxed));
+    }
+
+    fn migrates(&self) -> bool {
+        true
+    }
+
+    unsafe fn migrate(&mut self, src: &DiscSet<R>) -> bool {
+        let (ctx, first) = (self.ctx, self.step == self.ctx.first_step);
+        if let Some(lead) = self.lead.as_deref_mut() {
+            // SAFETY: migrate phase: every other worker waits at the barrier below.
+            unsafe { migrate(ctx, lead, src, first) };
+        }
+        self.sync(Phase::Move);
+        ctx.pub_.fresh.load(Relaxed)
+    }
+
+    fn agree_sort(&mut self, sorted: bool) -> bool {
+        let p = &self.ctx.pub_;
+        if let Some(lead) = self.lead.as_deref_mut() {
+            let mut moved = vec![u8::from(sorted)];
             lead.comm.max_u8(&mut moved);
             p.sorted.store(moved[0] != 0, Relaxed);
-            binning::reset_moved(w, step);
         }
-        sync(&mut clock, Phase::Move);
-        let sorted = p.sorted.load(Relaxed);
-        let dst = w.set(order.resolved(sorted));
-        if sorted {
-            w.chunk_sum[wid].store(binning::count_sum(w, keys.clone()), Relaxed);
-            sync(&mut clock, Phase::Prefix);
-            let base: u64 = (0..wid).map(|j| w.chunk_sum[j].load(Relaxed)).sum();
-            binning::write_starts(
-                w,
-                keys.clone(),
-                base,
-                (wid == t - 1).then_some(own_keys.end),
-            );
-            sync(&mut clock, Phase::Prefix);
-            binning::scatter(w, ids.clone());
-            sync(&mut clock, Phase::Scatter);
-            binning::sort_and_gather(w, src, dst, keys.clone());
-            sync(&mut clock, Phase::Gather);
-        } else {
-            binning::clear_counts(w, keys.clone());
-        }
-        order.advance(sorted);
-        if let Some(lead) = lead.as_deref_mut() {
+        self.sync(Phase::Move);
+        p.sorted.load(Relaxed)
+    }
+
+    unsafe fn after_gather(&mut self, dst: &DiscSet<R>) {
+        let ctx = self.ctx;
+        if let Some(lead) = self.lead.as_deref_mut() {
             // SAFETY: halo phase: every other worker waits at the barrier below.
             unsafe { halo(ctx, lead, dst) };
         }
-        sync(&mut clock, Phase::Gather);
+        self.sync(Phase::Gather);
+    }
 
+    fn rows<F: Fn(usize) -> u64 + Sync + Send>(&mut self, f: F) -> u64 {
         // Detection and resolution share one split of the strip's rows per step, by the discs
         // of each row and what it cost to resolve in the step before.
-        let weight: Vec<u64> = (lo..hi)
+        let (w, lo) = (self.ctx.w, self.strip.start);
+        let per_row = w.lay.group() * w.lay.sdx;
+        let weight: Vec<u64> = self
+            .strip
+            .clone()
             .map(|row| {
                 // SAFETY: after the prefix phase `start` is stable.
                 let discs =
                     unsafe { w.sorted_range(row * per_row..(row + 1) * per_row) }.len() as u64;
-                discs + row_work[row].load(Relaxed)
+                discs + self.ctx.row_work[row].load(Relaxed)
             })
             .collect();
-        let bounds = shares.split(&weight);
-        let my_rows = lo + bounds[wid]..lo + bounds[wid + 1];
-        let mut cand = 0;
-        for row in my_rows.clone() {
-            // SAFETY: detection phase: the split gives every row of the strip to one worker.
-            cand += unsafe { detect_row(w, dst, row) };
-        }
-        w.ctl.candidates[cur].fetch_add(cand, Relaxed);
-        sync(&mut clock, Phase::Detect);
-        if let Some(lead) = lead.as_deref_mut() {
-            // SAFETY: after detection the arenas are only read.
-            let rows = unsafe { w.rows.slice(lo..hi) };
+        let bounds = self.shares.split(&weight);
+        self.my_rows = lo + bounds[self.wid]..lo + bounds[self.wid + 1];
+        self.my_rows.clone().map(f).sum()
+    }
+
+    fn detected(&mut self, candidates: u64) -> Option<u64> {
+        let (w, p, cur) = (self.ctx.w, &self.ctx.pub_, self.cur);
+        w.ctl.candidates[cur].fetch_add(candidates, Relaxed);
+        self.sync(Phase::Detect);
+        let strip = self.strip.clone();
+        if let Some(lead) = self.lead.as_deref_mut() {
+            // SAFETY: between the two detection barriers: the pair and wall lists are written
+            // only in detection, which is over, and resolution (which writes the arenas'
+            // flags) starts only after the barrier below; the other workers wait at it.
+            let rows = unsafe { w.rows.slice(strip) };
             let mut v = [
                 w.ctl.candidates[cur].load(Relaxed),
                 rows.iter().map(|a| a.pairs.len() as u64).sum(),
@@ -511,112 +604,103 @@ fn worker<R: Real>(
             p.candidates.store(v[0], Relaxed);
             p.pairs.store(v[1], Relaxed);
             p.walls.store(v[2], Relaxed);
-            p.too_dense.store(v[3] > 0 || v[1] > w.max_pairs, Relaxed);
-            if v[3] > 0 || v[1] > w.max_pairs {
-                lead.error = Some(super::too_dense(step, w.max_pairs));
+            let dense = v[3] > 0 || v[1] > w.max_pairs;
+            p.too_dense.store(dense, Relaxed);
+            if dense {
+                lead.error = Some(super::too_dense(self.step, w.max_pairs));
             }
         }
-        sync(&mut clock, Phase::Detect);
-        if p.too_dense.load(Relaxed) {
-            break;
-        }
+        self.sync(Phase::Detect);
+        (!p.too_dense.load(Relaxed)).then(|| p.candidates.load(Relaxed))
+    }
 
-        let (above, below) = (p.above.load(Relaxed), p.below.load(Relaxed));
-        // The strip's edge rows: the first when a rank lies below (its units share row `lo`
-        // with that rank's), the last when one lies above (its units reach the halo row).
-        let edge = |row: usize| (below && row == lo) || (above && row + 1 == hi);
-        let mut gov = PassGovernor::new(cfg, p.candidates.load(Relaxed));
-        let mut stop = None;
-        for pass in 0usize.. {
-            if wid == 0 {
-                // Slot (pass + 1) % 3 was last read after pass - 2, two barriers ago at least.
-                w.ctl.pass_hits[(pass + 1) % 3].store(0, Relaxed);
+    fn fuses(&self) -> bool {
+        true
+    }
+
+    fn begin_pass(&mut self, _pass: usize) {
+        self.group = 0;
+    }
+
+    fn run_group<F: Fn(&Subpass, usize) -> SubpassWork + Sync + Send>(
+        &mut self,
+        _pass: usize,
+        subs: &[Subpass],
+        dst: &DiscSet<R>,
+        run: F,
+    ) -> SubpassWork {
+        let first = self.group == 0;
+        self.group += 1;
+        let mut done = SubpassWork::default();
+        let mut run_row = |row: usize, my_work: &mut Vec<u64>| {
+            for s in subs {
+                let work = run(s, row);
+                my_work[row] += work.examined;
+                done = done + work;
             }
-            let mut hits = 0;
-            // The groups of the pinned engine's barrier schedule: a group's sub-passes run
-            // back to back, with no barrier between them.
-            for (g, group) in groups(*strategy, w, cfg.sweep, pass, true).enumerate() {
-                let (first, i) = (g == 0, group.start);
-                let mut run = |row: usize, hits: &mut u64| {
-                    for k in group.clone() {
-                        let (sub, backward) = cfg.sweep.order(pass, k, subs);
-                        let stamp = subpass_stamp(pass, k, subs);
-                        // SAFETY: resolve phase: one worker runs a row in a sub-pass; the
-                        // strategy makes the units of one sub-pass disjoint, and the edge rows'
-                        // other units run on the neighbouring rank, on other supercells.
-                        let work = unsafe { strategy.run_task(w, dst, sub, row, stamp, backward) };
-                        *hits += work.hits;
-                        my_work[row] += work.examined;
-                    }
-                };
-                // The interior rows first: they need nothing from the neighbours, so a
-                // neighbour still busy with the previous group costs no wait here. (Rows of
-                // one sub-pass are independent, so their order changes no bit.)
-                for row in my_rows.clone().filter(|&r| !edge(r)) {
-                    run(row, &mut hits);
+        };
+        // The interior rows first: they need nothing from the neighbours, so a neighbour
+        // still busy with the previous group costs no wait here. (Rows of one sub-pass are
+        // independent, so their order changes no bit.)
+        let interior: Vec<usize> = self.my_rows.clone().filter(|&r| !self.edge(r)).collect();
+        for row in interior {
+            run_row(row, &mut self.my_work);
+        }
+        // No barrier before the edge rows: within one group they share no supercell with the
+        // interior rows, and the messages touch the edge rows' alone.
+        let (above, below) = self.edges;
+        let edge_rows: Vec<usize> = self.strip.clone().filter(|&r| self.edge(r)).collect();
+        let ctx = self.ctx;
+        if let Some(lead) = self.lead.as_deref_mut()
+            && (above || below)
+        {
+            // SAFETY: exchange phase: the other workers run interior rows only, which share
+            // no supercell with the edge rows (see above).
+            unsafe {
+                if !first {
+                    take_edges(ctx, lead, dst);
                 }
-                // No barrier before the edge rows: within one group they share no supercell
-                // with the interior rows, and the messages touch the edge rows' alone.
-                if let Some(lead) = lead.as_deref_mut()
-                    && (above || below)
-                {
-                    // SAFETY: exchange phase: the other workers run interior rows only, which
-                    // share no supercell with the edge rows (see above).
-                    unsafe {
-                        if !first {
-                            take_edges(ctx, lead, dst);
-                        }
-                        for row in (lo..hi).filter(|&r| edge(r)) {
-                            run(row, &mut hits);
-                        }
-                        post_edges(ctx, lead, dst, subpass_stamp(pass, i, subs));
-                    }
+                for row in edge_rows {
+                    run_row(row, &mut self.my_work);
                 }
-                sync(&mut clock, Phase::Resolve);
-            }
-            if let Some(lead) = lead.as_deref_mut()
-                && (above || below)
-            {
-                // SAFETY: as above; the pass's last group's messages complete here.
-                unsafe { take_edges(ctx, lead, dst) };
-            }
-            w.ctl.pass_hits[pass % 3].fetch_add(hits, Relaxed);
-            sync(&mut clock, Phase::Resolve);
-            if let Some(lead) = lead.as_deref_mut() {
-                let mut v = [w.ctl.pass_hits[pass % 3].load(Relaxed)];
-                lead.comm.sum(&mut v);
-                p.hits.store(v[0], Relaxed);
-            }
-            sync(&mut clock, Phase::Resolve);
-            if let Some(end) = pass_end(*strategy, &mut gov, p.hits.load(Relaxed)) {
-                stop = end;
-                break;
+                post_edges(ctx, lead, dst, subs[0].stamp);
             }
         }
-        for row in my_rows.clone() {
-            row_work[row].store(std::mem::take(&mut my_work[row]), Relaxed);
+        done
+    }
+
+    fn end_group(&mut self, _pass: usize, _last: bool, _hits: u64) {
+        self.sync(Phase::Resolve);
+    }
+
+    fn pass_total(&mut self, pass: usize, hits: u64, dst: &DiscSet<R>) -> u64 {
+        let (ctx, (above, below)) = (self.ctx, self.edges);
+        if let Some(lead) = self.lead.as_deref_mut()
+            && (above || below)
+        {
+            // SAFETY: as in the groups; the pass's last group's messages complete here.
+            unsafe { take_edges(ctx, lead, dst) };
         }
-        // Rank 0's own discs go straight to its whole scene; the others' come in the gather.
-        if *rank == 0 && *need_state {
-            binning::write_back(w, dst, keys.clone());
+        let w = ctx.w;
+        w.ctl.pass_hits[pass % 3].fetch_add(hits, Relaxed);
+        self.sync(Phase::Resolve);
+        if let Some(lead) = self.lead.as_deref_mut() {
+            let mut v = [w.ctl.pass_hits[pass % 3].load(Relaxed)];
+            lead.comm.sum(&mut v);
+            ctx.pub_.hits.store(v[0], Relaxed);
         }
-        if cfg.stats {
-            // Each worker its own keys, as in the pinned engine; the lead sends the sums on.
-            let (e, vmax) = binning::velocity_sums(w, dst, keys.clone());
-            w.ctl.energy.fetch_add(e, Relaxed);
-            w.ctl.max_speed.fetch_max(vmax, Relaxed);
-        }
-        sync(&mut clock, Phase::WriteBack);
-        if let Some(lead) = lead.as_deref_mut() {
-            // SAFETY: observe phase: every other worker waits at the barrier below.
-            unsafe { observe::observe(ctx, lead, dst, step, &gov, stop) };
-        }
-        sync(&mut clock, Phase::Observe);
-        clock.end_step();
-        if p.abort.load(Relaxed) {
-            break;
+        self.sync(Phase::Resolve);
+        ctx.pub_.hits.load(Relaxed)
+    }
+
+    fn end_resolve(&mut self) {
+        for row in self.my_rows.clone() {
+            self.ctx.row_work[row].store(std::mem::take(&mut self.my_work[row]), Relaxed);
         }
     }
-    clock.end_run();
-    clock
+
+    fn writes_back(&self, _stopped: bool) -> bool {
+        // Rank 0's own discs go straight to its whole scene; the others' come in the gather.
+        self.ctx.rank == 0 && self.ctx.need_state
+    }
 }

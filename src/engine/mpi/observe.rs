@@ -208,7 +208,8 @@ pub(super) fn colliding_left<R: Real>(
     let (l, r) = ctx.box_;
     let tol = w.tol.to_f64();
     let mut mine = Pack::default();
-    // SAFETY: observe phase: the arenas and the set are only read.
+    // SAFETY: observe phase: the other workers wait at the observe barrier, so nothing
+    // writes the arenas or the set while the lead reads them.
     unsafe {
         let at = |i: usize| {
             let [vx, vy] = dst.v.get(i);

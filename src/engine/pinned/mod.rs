@@ -187,10 +187,10 @@ fn pattern_team(sizes: &[usize], step: u64, full: usize) -> usize {
 /// One worker's share of the static splits in a team of `k`.
 struct Part {
     shares: Shares,
-    /// Its discs in the move and the scatter.
-    ids: std::ops::Range<usize>,
-    /// Its cells in the prefix sum and the write-back.
-    keys: std::ops::Range<usize>,
+    /// The team's blocks of discs in the move and the scatter (`Shares::bounds`).
+    disc_bounds: Vec<usize>,
+    /// The team's blocks of keys in the prefix sum and the write-back.
+    key_bounds: Vec<usize>,
     /// Under the cyclic row schedules, the chunks of rows it gathers, detects and resolves.
     local_rows: Option<Vec<(usize, usize)>>,
 }
@@ -220,8 +220,8 @@ impl Part {
                 .collect()
         });
         Part {
-            ids: shares.range(w.n, wid),
-            keys: shares.range(w.lay.keys(), wid),
+            disc_bounds: shares.bounds(w.n),
+            key_bounds: shares.bounds(w.lay.keys()),
             local_rows,
             shares,
         }

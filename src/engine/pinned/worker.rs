@@ -4,18 +4,17 @@
 //! shared counters, read after the same barrier, so no one has to broadcast them.
 
 use super::{Ctx, Part, ROW_FLOOR, View, pattern_team};
-use crate::binning;
 use crate::config::TeamPolicy;
-use crate::detect::detect;
 use crate::engine::flow::Flow;
 use crate::engine::schedule::{Lead, StepEnd};
-use crate::model::Impulses;
+use crate::engine::step::{Executor, StepIn, Subpass, run_step};
 use crate::real::Real;
-use crate::resolve::{Distribution, RowSchedule};
+use crate::resolve::{Distribution, RowSchedule, SubpassWork};
 use crate::stats::{Clock, Phase, TaskRecord};
 use crate::team::adapt::{Adapt, Rejoin, RunDelay};
 use crate::team::{self, Shares};
 use crate::world::{DiscSet, Order, RowPhase, World, claim_tag};
+use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::Instant;
 
@@ -29,14 +28,12 @@ pub(super) struct Worker<'c, 'w, 'a, R: Real> {
     pub(super) row_work: Vec<u64>,
     /// Under `RowSchedule::Rebalance`, the work of each task in the current pass.
     pub(super) pass_row_work: Vec<u64>,
-    /// Candidates examined in this step by tasks that are not rows.
-    pub(super) other_work: u64,
-    /// This step's collision impulses (`--observe`), added to the shared sums once a step.
-    pub(super) imp: Impulses,
     /// `--task-log`: one record per task run.
     pub(super) task_log: Vec<TaskRecord>,
     /// Whether rows are claimed in gathering and detection (`steal`, `rebalance`).
     claims: bool,
+    /// Whether a worker gets the same tasks in every sub-pass (not so when self-scheduled).
+    pub(super) static_tasks: bool,
     /// Whether the resolve blocks are split anew every pass (`rebalance`).
     pub(super) rebalance: bool,
     /// What a task costs beyond its candidates (visiting its supercells in every sub-pass),
@@ -45,7 +42,7 @@ pub(super) struct Worker<'c, 'w, 'a, R: Real> {
     /// the split of many small tiles nearly even, whatever their work).
     pub(super) row_floor: u64,
     /// The run-queue wait of this thread (only where the team adapts).
-    delay: Option<RunDelay>,
+    pub(super) delay: Option<RunDelay>,
     /// The team size decisions (worker 0, where the team adapts).
     adapt: Option<Adapt>,
     /// When the lead started the step (for the adaptive team's decision).
@@ -53,6 +50,7 @@ pub(super) struct Worker<'c, 'w, 'a, R: Real> {
 }
 
 /// The step a worker is in, and the team it runs it with.
+#[derive(Clone, Copy)]
 pub(super) struct Turn<'v> {
     pub(super) step: u64,
     /// The team size of this step.
@@ -120,28 +118,31 @@ pub(super) fn worker<R: Real>(
             view: &ctx.views[t - 1],
         };
         let mut order = Order::at(next.set);
-        me.begin(&turn);
-        let (dst, sorted, rebinned) = me.bin(&turn, order);
-        order.advance(sorted);
-        let Some(bounds) = me.detect(&turn, dst, rebinned) else {
+        let input = StepIn {
+            w,
+            strategy: ctx.strategy,
+            cfg: ctx.cfg,
+            step: turn.step,
+            order,
+        };
+        let out = run_step(&mut Stepper::new(&mut me, turn, flows[t].as_mut()), &input);
+        let Some(out) = out else {
             // Every worker sees the flag after the same barrier and leaves; no one waits again.
             if let Some(lead) = lead.as_deref_mut() {
                 lead.error = Some(crate::engine::too_dense(turn.step, w.max_pairs));
             }
             break;
         };
-        me.prepare(&turn, dst);
-        let (gov, stop) = me.resolve(&turn, dst, &bounds, flows[t].as_mut());
-        me.write_back(&turn, dst, stop.is_some());
+        order.advance(out.sorted);
         match lead.as_deref_mut() {
             Some(lead) => {
                 let end = StepEnd {
-                    gov: &gov,
-                    stop,
+                    gov: &out.gov,
+                    stop: out.stop,
                     examined: w.ctl.examined.load(Relaxed),
                     note: ctx.strategy.note(),
                     set: order.moved(),
-                    sorted,
+                    sorted: out.sorted,
                 };
                 me.lead(lead, &turn, end);
             }
@@ -163,6 +164,188 @@ pub(super) fn worker<R: Real>(
     me.clock
 }
 
+/// One worker's executor of one step ([`run_step`]): the worker, the step's team, and what
+/// the step decides as it goes (the blocks of rows, the neighbour sync of its passes).
+pub(super) struct Stepper<'x, 'c, 'w, 'a, R: Real> {
+    pub(super) me: &'x mut Worker<'c, 'w, 'a, R>,
+    pub(super) turn: Turn<'x>,
+    /// This worker's side of the neighbour sync in a team of this size (None until the
+    /// first pass finds the sync applies, and where it does not).
+    pub(super) flow: Option<&'x mut Flow>,
+    /// The step's split of the rows into blocks (one per worker), from the balance in
+    /// detection.
+    pub(super) bounds: Vec<usize>,
+    /// Under `RowSchedule::Rebalance`, this pass's blocks.
+    pub(super) pass_bounds: Vec<usize>,
+    /// Under neighbour sync, what each sub-pass's tasks wait for, for even and odd passes.
+    pub(super) deps: Option<[Vec<[Option<usize>; 8]>; 2]>,
+}
+
+impl<'x, 'c, 'w, 'a, R: Real> Stepper<'x, 'c, 'w, 'a, R> {
+    fn new(me: &'x mut Worker<'c, 'w, 'a, R>, turn: Turn<'x>, flow: Option<&'x mut Flow>) -> Self {
+        Stepper {
+            me,
+            turn,
+            flow,
+            bounds: Vec::new(),
+            pass_bounds: Vec::new(),
+            deps: None,
+        }
+    }
+}
+
+// SAFETY: a worker's pieces are its own shares of the static splits (`Part`), which cover
+// every index once over the team; its rows are its block of the step's balance, its cyclic
+// chunks, or rows it won a claim on (each claimed once a phase); `sync` is the team's
+// barrier; worker 0 alone is the lead. The resolve tasks are handed out in `passes.rs`.
+unsafe impl<R: Real> Executor<R> for Stepper<'_, '_, '_, '_, R> {
+    fn pieces(&self) -> usize {
+        self.turn.t
+    }
+
+    fn mine(&self) -> Range<usize> {
+        self.me.wid..self.me.wid + 1
+    }
+
+    fn alone(&self) -> bool {
+        self.turn.t == 1
+    }
+
+    fn disc_bounds(&self) -> Vec<usize> {
+        self.turn.part.disc_bounds.clone()
+    }
+
+    fn key_bounds(&self) -> Vec<usize> {
+        self.turn.part.key_bounds.clone()
+    }
+
+    fn lead(&self) -> bool {
+        self.me.wid == 0
+    }
+
+    fn each<T: Send, F: Fn(usize) -> T + Sync + Send>(&mut self, f: F) -> Vec<T> {
+        vec![f(self.me.wid)]
+    }
+
+    fn sync(&mut self, phase: Phase) {
+        self.me.sync(&self.turn, phase);
+    }
+
+    fn scan(&mut self, totals: Vec<u64>) -> Vec<u64> {
+        let (w, wid) = (self.me.w, self.me.wid);
+        w.chunk_sum[wid].store(totals[0], Relaxed);
+        self.sync(Phase::Prefix);
+        vec![(0..wid).map(|j| w.chunk_sum[j].load(Relaxed)).sum()]
+    }
+
+    fn begin(&mut self, _step: u64) {
+        self.me.begin();
+    }
+
+    fn gather<F: Fn(Range<usize>) + Sync + Send>(&mut self, keys: &[usize], f: F) {
+        let (w, wid) = (self.me.w, self.me.wid);
+        if let Some(rows) = &self.turn.part.local_rows {
+            // The keys of a supercell row are contiguous, so gather by the rows this worker
+            // detects and resolves: their discs land in its own cache.
+            let per_row = w.lay.group() * w.lay.sdx;
+            let tag = claim_tag(self.turn.step, RowPhase::Gather);
+            own_then_unclaimed(w, self.me.claims, rows, tag, &mut |row| {
+                f(row * per_row..(row + 1) * per_row)
+            });
+        } else {
+            f(keys[wid]..keys[wid + 1]);
+        }
+    }
+
+    fn rows<F: Fn(usize) -> u64 + Sync + Send>(&mut self, f: F) -> u64 {
+        let (w, wid, step) = (self.me.w, self.me.wid, self.turn.step);
+        // SAFETY: detect phase, after the prefix and scatter barriers: `balance` reads the
+        // cells' `start`, which the prefix phase wrote and nobody writes again until the
+        // next step's prefix, behind the barriers to come.
+        self.bounds = unsafe { w.balance(step, &self.turn.part.shares) };
+        let block = [(self.bounds[wid], self.bounds[wid + 1])];
+        let rows: &[(usize, usize)] = self.turn.part.local_rows.as_deref().unwrap_or(&block);
+        let (tiles, rebalance, row_floor) = (w.lay.tiles, self.me.rebalance, self.me.row_floor);
+        let mut cand = 0;
+        let tag = claim_tag(step, RowPhase::Detect);
+        own_then_unclaimed(w, self.me.claims, rows, tag, &mut |row| {
+            cand += f(row);
+            if rebalance {
+                // Pass 0 examines every candidate of the row once.
+                for task in row * tiles..(row + 1) * tiles {
+                    // SAFETY: detection phase: this worker owns row `row`, and its arenas.
+                    let a = unsafe { &w.rows.slice(task..task + 1)[0] };
+                    let found = (a.pairs.len() + a.walls.len()) as u64;
+                    w.pass_work[task].store(found + row_floor, Relaxed);
+                }
+            }
+        });
+        cand
+    }
+
+    fn detected(&mut self, candidates: u64) -> Option<u64> {
+        let (w, cur) = (self.me.w, self.turn.cur);
+        w.ctl.candidates[cur].fetch_add(candidates, Relaxed);
+        self.sync(Phase::Detect);
+        (!w.ctl.too_dense.load(Relaxed)).then(|| w.ctl.candidates[cur].load(Relaxed))
+    }
+
+    fn fuses(&self) -> bool {
+        self.me.static_tasks
+    }
+
+    fn begin_pass(&mut self, pass: usize) {
+        self.start_pass(pass);
+    }
+
+    fn run_group<F: Fn(&Subpass, usize) -> SubpassWork + Sync + Send>(
+        &mut self,
+        pass: usize,
+        subs: &[Subpass],
+        _dst: &DiscSet<R>,
+        run: F,
+    ) -> SubpassWork {
+        self.group(pass, subs, &run)
+    }
+
+    fn end_group(&mut self, pass: usize, last: bool, hits: u64) {
+        if last && hits > 0 {
+            self.me.w.ctl.pass_hits[pass % 3].fetch_add(hits, Relaxed);
+        }
+        // Under neighbour sync the tasks wait for their neighbours, and only the pass ends
+        // with a barrier.
+        if self.flow.is_none() || last {
+            self.sync(Phase::Resolve);
+        }
+    }
+
+    fn pass_total(&mut self, pass: usize, _hits: u64, _dst: &DiscSet<R>) -> u64 {
+        self.me.w.ctl.pass_hits[pass % 3].load(Relaxed)
+    }
+
+    fn end_resolve(&mut self) {
+        let (w, cur) = (self.me.w, self.turn.cur);
+        let (tiles, sd) = (w.lay.tiles, w.lay.sdy);
+        for (task, work) in self.me.row_work.iter_mut().enumerate() {
+            if *work > 0 {
+                w.work[cur * sd + task / tiles].fetch_add(std::mem::take(work), Relaxed);
+            }
+        }
+    }
+
+    fn writes_back(&self, stopped: bool) -> bool {
+        // Every worker takes the same decision: `stopped` comes from the shared pass counters.
+        let ctx = self.me.ctx;
+        ctx.need_state || self.turn.step == ctx.steps || stopped
+    }
+
+    fn end_step(&mut self) {
+        if let Some(d) = self.me.delay.as_mut() {
+            self.me.ctx.waits[self.me.wid].store(d.take(), Relaxed);
+        }
+    }
+}
+
 impl<'c, 'w, 'a, R: Real> Worker<'c, 'w, 'a, R> {
     fn new(ctx: &'c Ctx<'w, 'a, R>, wid: usize, by_rows: bool) -> Self {
         let (w, cfg) = (ctx.w, ctx.cfg);
@@ -178,13 +361,15 @@ impl<'c, 'w, 'a, R: Real> Worker<'c, 'w, 'a, R> {
             clock: Clock::new(cfg.stats),
             row_work: vec![0; ntasks],
             pass_row_work: vec![0; ntasks],
-            other_work: 0,
-            imp: Impulses::default(),
             task_log: Vec::new(),
             // Under the cyclic row schedules a worker gathers and detects the rows it
             // resolves, so each row's discs and pairs are written where they are used.
             claims: by_rows && matches!(cfg.rows, RowSchedule::Steal | RowSchedule::Rebalance),
             rebalance: by_rows && cfg.rows == RowSchedule::Rebalance,
+            static_tasks: match (ctx.strategy.distribution(), cfg.rows) {
+                (Distribution::Rows, RowSchedule::Dynamic) | (Distribution::Dynamic, _) => false,
+                (Distribution::Rows, _) | (Distribution::Cyclic, _) => true,
+            },
             row_floor: (ROW_FLOOR * ctx.strategy.subpasses() as u64 / w.lay.tiles as u64).max(1),
             delay: adapting.then(RunDelay::open),
             adapt: ctx
@@ -202,8 +387,8 @@ impl<'c, 'w, 'a, R: Real> Worker<'c, 'w, 'a, R> {
         self.clock.depart(phase);
     }
 
-    /// The start of a step: the clocks, and (the lead) the step's counters.
-    fn begin(&mut self, turn: &Turn) {
+    /// The start of a step: the clocks.
+    fn begin(&mut self) {
         if self.wid == 0 {
             self.step_start = Instant::now();
         }
@@ -214,148 +399,6 @@ impl<'c, 'w, 'a, R: Real> Worker<'c, 'w, 'a, R> {
             d.take();
         }
         self.clock.restart();
-        if self.wid == 0 {
-            // Nobody reads them until after the move barrier; last step's values were read
-            // before the observe barrier.
-            self.w.begin_step(turn.step);
-        }
-    }
-
-    /// Move the discs of set `order.moved()` and, if some disc changed cell, sort them into
-    /// the other set by cell: count, prefix sum, scatter, gather. Returns the set detection
-    /// and resolution use, whether the step sorted, and whether the pair lists are rebuilt.
-    fn bin(&mut self, turn: &Turn, order: Order) -> (&'w DiscSet<'a, R>, bool, bool) {
-        let (w, wid, t, step, part) = (self.w, self.wid, turn.t, turn.step, turn.part);
-        let src = w.set(order.moved());
-        let starts = |j: usize| part.shares.range(w.n, j).start;
-        // SAFETY: move phase, before its barrier: `counting` reads the cells' keys
-        // (`cell_key`), which only the gather phase writes, and every worker is here or
-        // still before the gather of this step.
-        let counting = unsafe { binning::counting(w, starts, wid, t, t == 1) };
-        binning::move_step(w, src, part.ids.clone(), step, &counting);
-        self.sync(turn, Phase::Move);
-        let sorted = binning::must_sort(w, step);
-        if wid == 0 {
-            binning::reset_moved(w, step);
-        }
-        let dst = w.set(order.resolved(sorted));
-        if binning::count_deferred(w, src, part.ids.clone(), step, t == 1, sorted) {
-            self.sync(turn, Phase::Move);
-        }
-        if sorted {
-            // Under zoned counting each worker's prefix block is its zone, whose counts it
-            // alone has written (the strays it counts now included): no barrier in between.
-            let (block, total) = binning::prefix_part(w, &counting, starts, t, part.keys.clone());
-            w.chunk_sum[wid].store(total, Relaxed);
-            self.sync(turn, Phase::Prefix);
-            let base: u64 = (0..wid).map(|j| w.chunk_sum[j].load(Relaxed)).sum();
-            binning::write_starts(w, block, base, (wid == t - 1).then(|| w.lay.keys()));
-            self.sync(turn, Phase::Prefix);
-            binning::scatter(w, part.ids.clone());
-            self.sync(turn, Phase::Scatter);
-            if let Some(rows) = &part.local_rows {
-                // The keys of a supercell row are contiguous, so gather by the rows this
-                // worker detects and resolves: their discs land in its own cache.
-                let per_row = w.lay.group() * w.lay.sdx;
-                let tag = claim_tag(step, RowPhase::Gather);
-                own_then_unclaimed(w, self.claims, rows, tag, &mut |row| {
-                    binning::sort_and_gather(w, src, dst, row * per_row..(row + 1) * per_row)
-                });
-            } else {
-                binning::sort_and_gather(w, src, dst, part.keys.clone());
-            }
-            self.sync(turn, Phase::Gather);
-        } else {
-            // No disc changed cell: the sort would be the identity. The counts are zeroed
-            // before the detection barrier, long before the next move adds to them.
-            binning::clear_counts(w, part.keys.clone());
-        }
-        (dst, sorted, binning::relists(w, step, sorted))
-    }
-
-    /// Find the overlapping pairs of this worker's rows. Returns the step's split of the rows
-    /// into blocks (one per worker), or None if the step found more pairs than the budget.
-    fn detect(
-        &mut self,
-        turn: &Turn,
-        dst: &'w DiscSet<'a, R>,
-        rebinned: bool,
-    ) -> Option<Vec<usize>> {
-        let (w, wid, step, strategy) = (self.w, self.wid, turn.step, self.ctx.strategy);
-        // SAFETY: detect phase, after the prefix and scatter barriers: `balance` reads the
-        // cells' `start`, which the prefix phase wrote and nobody writes again until the
-        // next step's prefix, behind the barriers to come.
-        let bounds = unsafe { w.balance(step, &turn.part.shares) };
-        let block = [(bounds[wid], bounds[wid + 1])];
-        let rows: &[(usize, usize)] = turn.part.local_rows.as_deref().unwrap_or(&block);
-        let (tiles, rebalance, row_floor) = (w.lay.tiles, self.rebalance, self.row_floor);
-        let mut cand = 0;
-        let tag = claim_tag(step, RowPhase::Detect);
-        own_then_unclaimed(w, self.claims, rows, tag, &mut |row| {
-            // SAFETY: detection phase: `balance`, the cyclic schedule or the claim gives every
-            // row to exactly one worker.
-            cand += unsafe { detect(w, dst, row, rebinned) };
-            if rebalance {
-                // Pass 0 examines every candidate of the row once.
-                for task in row * tiles..(row + 1) * tiles {
-                    // SAFETY: detection phase: this worker owns row `row`, and its arenas.
-                    let a = unsafe { &w.rows.slice(task..task + 1)[0] };
-                    let found = (a.pairs.len() + a.walls.len()) as u64;
-                    w.pass_work[task].store(found + row_floor, Relaxed);
-                }
-            }
-            // SAFETY: detection phase: as above, this worker owns row `row`.
-            unsafe { strategy.after_detect(w, dst, row..row + 1) };
-        });
-        w.ctl.candidates[turn.cur].fetch_add(cand, Relaxed);
-        self.sync(turn, Phase::Detect);
-        (!w.ctl.too_dense.load(Relaxed)).then_some(bounds)
-    }
-
-    /// The strategy's step-wide preparation (its conflict graph), on worker 0.
-    fn prepare(&mut self, turn: &Turn, dst: &'w DiscSet<'a, R>) {
-        let strategy = self.ctx.strategy;
-        if strategy.has_prepare() {
-            if self.wid == 0 {
-                // SAFETY: prepare phase: only worker 0 runs it; the others wait at the barrier
-                // below.
-                unsafe { strategy.prepare(self.w, dst) };
-            }
-            self.sync(turn, Phase::Prepare);
-        }
-    }
-
-    /// The end of the step's work: the counters of what it examined and resolved, the state
-    /// written back in id order where it is needed, and the diagnostics.
-    fn write_back(&mut self, turn: &Turn, dst: &'w DiscSet<'a, R>, stopped: bool) {
-        let (w, ctx, keys) = (self.w, self.ctx, turn.part.keys.clone());
-        let (tiles, sd) = (w.lay.tiles, w.lay.sdy);
-        let mut examined = std::mem::take(&mut self.other_work);
-        for (task, work) in self.row_work.iter_mut().enumerate() {
-            if *work > 0 {
-                w.work[turn.cur * sd + task / tiles].fetch_add(*work, Relaxed);
-                examined += std::mem::take(work);
-            }
-        }
-        w.ctl.examined.fetch_add(examined, Relaxed);
-        let imp = std::mem::take(&mut self.imp);
-        if w.observe {
-            // Once a step a worker; the lead reads them after the write-back barrier.
-            w.ctl.add_impulses(&imp);
-        }
-        // Every worker takes the same decision: `stopped` comes from the shared pass counters.
-        if ctx.need_state || turn.step == ctx.steps || stopped {
-            binning::write_back(w, dst, keys.clone());
-        }
-        if ctx.cfg.stats {
-            let (e, vmax) = binning::velocity_sums(w, dst, keys);
-            w.ctl.energy.fetch_add(e, Relaxed);
-            w.ctl.max_speed.fetch_max(vmax, Relaxed);
-        }
-        if let Some(d) = self.delay.as_mut() {
-            ctx.waits[self.wid].store(d.take(), Relaxed);
-        }
-        self.sync(turn, Phase::WriteBack);
     }
 
     /// Worker 0, with every other worker of the step waiting at the observe barrier: the

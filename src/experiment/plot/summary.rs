@@ -8,6 +8,7 @@ use super::{
 };
 use crate::error::{Error, Result};
 use crate::experiment::fit::Fit;
+use crate::experiment::{is_pinned, one_thread, runs_ranks};
 use plotters::prelude::SeriesLabelPosition;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -24,7 +25,7 @@ impl Varies {
         let many = |k: &str| {
             let mut v: Vec<&str> = rows
                 .iter()
-                .filter(|r| r["engine"] != "reference")
+                .filter(|r| !one_thread(&r["engine"]))
                 .map(|r| r[k].as_str())
                 .collect();
             v.sort();
@@ -40,13 +41,13 @@ impl Varies {
 
     fn key(&self, r: &Row) -> String {
         let mut k = format!("{} {}", r["engine"], r["strategy"]);
-        if r.get("ranks").is_some_and(|p| p != "1") || r["engine"] == "mpi" {
+        if r.get("ranks").is_some_and(|p| p != "1") || runs_ranks(&r["engine"]) {
             k.push_str(&format!(
                 " P={}",
                 r.get("ranks").map_or("1", |p| p.as_str())
             ));
         }
-        if r["engine"] != "reference" {
+        if !one_thread(&r["engine"]) {
             if self.pin {
                 k.push_str(&format!(" pin {}", r["pin"]));
             }
@@ -97,7 +98,7 @@ pub fn plot_summary(summary: &Path, out: &Path) -> Result<(Vec<PathBuf>, String)
     for input in &inputs {
         let mine: Vec<&Row> = rows
             .iter()
-            .filter(|r| &r["input"] == input && r["engine"] != "reference")
+            .filter(|r| &r["input"] == input && !one_thread(&r["engine"]))
             .collect();
         let mut by: BTreeMap<String, Vec<&Row>> = BTreeMap::new();
         for r in &mine {
@@ -228,7 +229,7 @@ impl Sweep<'_> {
     /// thread count, from the median runs' statistics.
     fn latency(&mut self, input: &str, mine: &[&Row]) -> Result<()> {
         let mut curves: Vec<Series> = Vec::new();
-        for r in mine.iter().filter(|r| r["engine"] == "pinned") {
+        for r in mine.iter().filter(|r| is_pinned(&r["engine"])) {
             let Ok(text) = std::fs::read_to_string(self.dir.join("runs").join(&r["json"])) else {
                 continue;
             };
@@ -282,7 +283,7 @@ impl Sweep<'_> {
             .collect();
         let mut bars: Vec<(String, Vec<(String, f64)>)> = mine
             .iter()
-            .filter(|r| r["engine"] == "pinned")
+            .filter(|r| is_pinned(&r["engine"]))
             .map(|r| {
                 (
                     format!("{} T={}", self.varies.key(r), r["threads"]),
@@ -359,7 +360,7 @@ impl Sweep<'_> {
         for r in self
             .rows
             .iter()
-            .filter(|r| f(r, "threads") as usize == tmax && r["engine"] == "pinned")
+            .filter(|r| f(r, "threads") as usize == tmax && is_pinned(&r["engine"]))
         {
             size.entry(format!(
                 "{} density {:.1}",
