@@ -1,7 +1,7 @@
 # Targets for a fresh machine; `make test` is what CI runs (via .ci/run).
 CARGO ?= cargo
 
-.PHONY: build build-mpi test bench bench-mpi bench-mpi-memory bench-busy busy-diagnose bench-exact bench-python python eos trade redraw roofline fmt lint options-doc experiments-quick lab clean
+.PHONY: build build-mpi test bench bench-mpi bench-mpi-memory bench-busy busy-diagnose bench-exact bench-python python eos trade redraw roofline fmt lint ci options-doc experiments-quick lab clean
 
 build:
 	$(CARGO) build --release
@@ -96,13 +96,19 @@ fmt:
 options-doc:
 	COLLIDE_BLESS=1 $(CARGO) test --release --test options_doc
 
-# The lint steps of .ci/run: formatting, and clippy on the simulator (with and without MPI)
-# and on the Python module's crate.
+# The lint steps, as .ci/run runs them (it calls this target): formatting, clippy on the
+# workspace (with and without MPI) and on the Python module's crate, and the documentation
+# without a warning.
 lint:
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --release --all-targets -- -D warnings
 	$(CARGO) clippy --release --all-targets --features mpi -- -D warnings
-	cd python && $(CARGO) clippy --release --all-targets -- -D warnings
+	cd python && $(CARGO) fmt -- --check && $(CARGO) clippy --release --all-targets --quiet -- -D warnings
+	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --no-deps --quiet
+
+# What CI runs on a clean machine, here (installs what is missing; about 15 minutes on 2 cores).
+ci:
+	bash .ci/run
 
 clean:
 	$(CARGO) clean

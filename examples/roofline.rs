@@ -92,7 +92,7 @@ fn independent_ns(n: usize) -> f64 {
 
 fn main() {
     let threads = std::thread::available_parallelism().map_or(1, |c| c.get());
-    let model = collide::experiment::sweep::Machine::probe().cpu;
+    let model = collide_lab::experiment::sweep::Machine::probe().cpu;
     println!("machine: {model}, {threads} CPUs; medians of 7 runs");
     println!(
         "copy bandwidth, 1 thread: {:.2} GB/s (read + write)",

@@ -16,7 +16,7 @@ Inputs (all on the command line, so every figure in the notes has its command):
 Writes a markdown table on stdout and, with --csv, the points for `collide chart`.
 
 Per step, for a rank with two neighbours (strips of whole supercell rows; one row of cells is
-the halo, see src/engine/mpi/mod.rs):
+the halo, see core/src/engine/mpi/mod.rs):
   halo        2 messages, one cell row of discs (36 B each) each way
   exchanges   7 per pass, 2 messages each (one per edge); each carries the active supercells'
               discs of one cell row (16 B each) plus 8 B per supercell

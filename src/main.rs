@@ -1,5 +1,9 @@
-//! The `collide` command. All logic lives in the library; see `collide --help`.
+//! The `collide` command: the core's runs (`collide run`, `gen`, `check`, the course's form)
+//! and the lab's subcommands (`sweep`, `plot`, `chart`, `render`, `report`); see
+//! `collide --help`.
+
+mod cli;
 
 fn main() {
-    std::process::exit(collide::cli::main());
+    std::process::exit(cli::main());
 }

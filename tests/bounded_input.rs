@@ -230,7 +230,7 @@ proptest! {
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join(format!("s{}.toml", text.len()));
         std::fs::write(&p, &text).unwrap();
-        if let Err(e) = collide::experiment::study::Study::load(&p) {
+        if let Err(e) = collide_lab::experiment::study::Study::load(&p) {
             prop_assert!(e.to_string().contains(".toml"), "{}", e);
         }
     }

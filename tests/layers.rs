@@ -1,14 +1,17 @@
-//! The crate's files import in layers, with no circle between them: this test reads every
-//! `crate::` and `super::` path in `src/` (comments and unit-test modules left out), maps each
-//! to the file of the module it names, and fails on any cycle among files, naming it. A module
-//! and its own submodules (a `mod.rs` and the files beneath it) may use each other: that is
-//! one unit, not a circle.
+//! Each crate's files import in layers, with no circle between them: this test reads every
+//! `crate::` and `super::` path in a crate's sources (comments and unit-test modules left out),
+//! maps each to the file of the module it names, and fails on any cycle among files, naming
+//! it. A module and its own submodules (a `mod.rs` and the files beneath it) may use each
+//! other: that is one unit, not a circle. The crates are the core (`core/src`), the lab
+//! (`lab/src`) and the command line (`src`); the core depends on neither of the others, and
+//! takes none of the lab's crates (plotting, the report's encodings, progress bars).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-/// Every module of `src/` (as `a::b`) and its source without comments and unit tests.
-fn modules() -> BTreeMap<String, String> {
+/// Every module of the crate whose sources are in `src` (a folder of the workspace, as
+/// `a::b`) and its source without comments and unit tests.
+fn modules(src: &str) -> BTreeMap<String, String> {
     fn walk(dir: &Path, root: &Path, out: &mut BTreeMap<String, String>) {
         for e in std::fs::read_dir(dir).unwrap() {
             let p = e.unwrap().path();
@@ -45,7 +48,7 @@ fn modules() -> BTreeMap<String, String> {
             }
         }
     }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join(src);
     let mut out = BTreeMap::new();
     walk(&root, &root, &mut out);
     out
@@ -158,27 +161,71 @@ fn cycle(g: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>> {
     None
 }
 
-#[test]
-fn no_file_of_the_crate_imports_in_a_circle() {
-    let mods = modules();
-    assert!(mods.len() > 40, "found only {} modules", mods.len());
+/// The crate in `src` has no import circle; it has at least `least` modules.
+fn no_circle(src: &str, least: usize) -> BTreeMap<String, BTreeSet<String>> {
+    let mods = modules(src);
+    assert!(
+        mods.len() >= least,
+        "{src}: found only {} modules",
+        mods.len()
+    );
     let g = edges(&mods);
-    // The reader sees what it must: the engine uses the model, the CLI the engines.
+    if let Some(c) = cycle(&g) {
+        panic!(
+            "{src}: an import circle between files: {} (move what both need beneath both)",
+            c.join(" -> ")
+        );
+    }
+    g
+}
+
+#[test]
+fn no_file_of_a_crate_imports_in_a_circle() {
+    let g = no_circle("core/src", 70);
+    // The reader sees what it must: the engine uses the model, the step its kernels.
     assert!(
         g["engine::reference"].contains("model"),
         "{:?}",
         g["engine::reference"]
     );
     assert!(
-        g["cli::simulate"].contains("run"),
+        g["engine::step"].contains("binning"),
         "{:?}",
-        g["cli::simulate"]
+        g["engine::step"]
     );
-    if let Some(c) = cycle(&g) {
-        panic!(
-            "an import circle between files: {} (move what both need beneath both)",
-            c.join(" -> ")
+    no_circle("lab/src", 8);
+    no_circle("src", 4);
+}
+
+/// The core builds without the lab: none of the lab's crates among its dependencies, and no
+/// path into the lab or the command line in its sources.
+#[test]
+fn the_core_takes_nothing_of_the_lab() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let manifest = std::fs::read_to_string(root.join("core/Cargo.toml")).unwrap();
+    let deps = manifest
+        .split("[dependencies]")
+        .nth(1)
+        .and_then(|rest| rest.split("\n[").next())
+        .expect("core/Cargo.toml has a [dependencies] table");
+    for lab in [
+        "plotters",
+        "base64",
+        "indicatif",
+        "csv",
+        "toml",
+        "collide-lab",
+        "ab_glyph",
+    ] {
+        assert!(
+            !deps.lines().any(|l| l.trim_start().starts_with(lab)),
+            "the core depends on {lab}, a crate of the lab's"
         );
+    }
+    for (name, code) in modules("core/src") {
+        for lab in ["collide_lab", "plotters::", "include_bytes!(\"../../lab"] {
+            assert!(!code.contains(lab), "core/src {name} names {lab}");
+        }
     }
 }
 

@@ -137,7 +137,7 @@ fn save(
 #[pyfunction]
 fn generate(py: Python<'_>, args: Vec<String>) -> PyResult<Parts<'_>> {
     let s = py
-        .detach(|| collide::cli::embed::gen_scene(&args))
+        .detach(|| collide::options::embed::gen_scene(&args))
         .map_err(|e| to_py(py, e))?;
     Ok((s.l, s.r, s.steps, state_of(py, &s)))
 }
@@ -186,7 +186,7 @@ fn observables<'py>(
 /// The run `req` asks for, of `scene`, with `watch` after every step.
 fn simulate(
     scene: &mut Scene,
-    req: &collide::cli::embed::RunRequest,
+    req: &collide::options::embed::RunRequest,
     watch: &mut dyn StepObserver,
 ) -> collide::error::Result<collide::run::Outcome> {
     let start = Start::default();
@@ -211,7 +211,7 @@ fn run<'py>(
     String,
     String,
 )> {
-    let req = collide::cli::embed::run_request(&args).map_err(|e| to_py(py, e))?;
+    let req = collide::options::embed::run_request(&args).map_err(|e| to_py(py, e))?;
     let mut scene = scene_of(py, l, r, steps, &state)?;
     drop(state);
     let mut signals = Signals { raised: None };
@@ -295,7 +295,7 @@ impl Stream {
         state: PyReadonlyArray2<'_, f64>,
         args: Vec<String>,
     ) -> PyResult<Self> {
-        let req = collide::cli::embed::run_request(&args).map_err(|e| to_py(py, e))?;
+        let req = collide::options::embed::run_request(&args).map_err(|e| to_py(py, e))?;
         let mut scene = scene_of(py, l, r, steps, &state)?;
         let n = scene.n();
         let (tx, rx) = crossbeam::channel::bounded(1);

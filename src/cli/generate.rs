@@ -1,12 +1,12 @@
 //! `collide gen`: a scene file from a preset or from options (uniform random rushes, or
 //! hard-disc gases at a packing fraction).
 
-use super::args::GenArgs;
-use super::simulate::{preset_params, preset_recipe, say};
-use crate::error::{Error, Result};
-use crate::format::AtomicFile;
-use crate::scene::Scene;
-use crate::scenegen::{self};
+use super::simulate::say;
+use collide::error::Result;
+use collide::format::AtomicFile;
+use collide::options::{GenArgs, gen_scene};
+use collide::scene::Scene;
+use collide::scenegen::{self};
 
 pub(super) fn cmd_gen(a: &GenArgs) -> Result<()> {
     if a.list {
@@ -21,117 +21,10 @@ pub(super) fn cmd_gen(a: &GenArgs) -> Result<()> {
         return Ok(());
     }
     if let Some(out) = &a.out {
-        crate::format::destination::check_file("--out", out)?;
+        collide::format::destination::check_file("--out", out)?;
     }
     let scene = gen_scene(a, true)?;
     write_scene_text(a, &scene)
-}
-
-/// The scene `collide gen` would write for these options; with `tell`, a gas scene's packing
-/// fraction and temperature on stderr.
-pub(super) fn gen_scene(a: &GenArgs, tell: bool) -> Result<Scene> {
-    if let Some(scenegen::Recipe::Gas(g)) = a.preset.as_deref().map(preset_recipe).transpose()? {
-        return gen_gas(a, g, tell);
-    }
-    if a.kt.is_some() || a.speeds.is_some() {
-        return Err(Error::Usage(
-            "--kt and --speeds are for gas scenes (--preset gas-N-ETA)".into(),
-        ));
-    }
-    let mut p = match &a.preset {
-        Some(name) => preset_params(name)?,
-        None => scenegen::preset("random-1k")
-            .expect("built-in preset")
-            .params
-            .clone(),
-    };
-    if let Some(v) = a.n {
-        p.n = v;
-    }
-    if let Some(v) = a.r {
-        p.r = v;
-    }
-    if let Some(v) = a.l {
-        p.l = v;
-    }
-    if let Some(d) = a.density {
-        if !(d > 0.0 && d.is_finite()) {
-            return Err(Error::Usage(format!("--density must be positive, not {d}")));
-        }
-        p.l = scenegen::side_for_density(p.n, p.r, d);
-    }
-    if let Some(v) = a.steps {
-        p.steps = v;
-    }
-    if let Some(v) = a.vmin {
-        p.vmin = v;
-    }
-    if let Some(v) = a.vmax {
-        p.vmax = v;
-    }
-    if let Some(v) = a.seed {
-        p.seed = v;
-    }
-    if p.l == 0 || p.r == 0 {
-        return Err(Error::Usage("L and r must be positive".into()));
-    }
-    // The reader's limit, so that a generated scene can always be read back.
-    if p.n > (u32::MAX / 2) as usize {
-        return Err(Error::Usage(format!(
-            "--n {} is more discs than collide supports ({})",
-            p.n,
-            u32::MAX / 2
-        )));
-    }
-    if !(p.vmin.is_finite() && p.vmax.is_finite() && p.vmin <= p.vmax) {
-        return Err(Error::Usage(format!(
-            "need finite --vmin <= --vmax, not {} and {}",
-            p.vmin, p.vmax
-        )));
-    }
-    Ok(scenegen::generate(&p))
-}
-
-/// `collide gen --preset gas-N-ETA`: the gas, and on stderr the packing fraction it hit.
-fn gen_gas(a: &GenArgs, mut g: scenegen::GasParams, tell: bool) -> Result<Scene> {
-    if a.l.is_some() || a.r.is_some() || a.density.is_some() || a.vmin.is_some() || a.vmax.is_some()
-    {
-        return Err(Error::Usage(
-            "a gas scene sets L and r from N and its packing fraction, and its velocities from \
-             --kt: --l, --r, --density, --vmin and --vmax do not apply"
-                .into(),
-        ));
-    }
-    if let Some(v) = a.n {
-        g.n = v;
-    }
-    if let Some(v) = a.steps {
-        g.steps = v;
-    }
-    if let Some(v) = a.seed {
-        g.seed = v;
-    }
-    if let Some(v) = a.speeds {
-        g.speeds = v;
-    }
-    g.kt = a.kt.or(g.kt);
-    if g.n > (u32::MAX / 2) as usize {
-        return Err(Error::Usage(format!("--n {} is too many discs", g.n)));
-    }
-    let scene = scenegen::gas::generate(&g).map_err(Error::Usage)?;
-    if !tell {
-        return Ok(scene);
-    }
-    eprintln!(
-        "collide: gas of {} discs, L {}, r {}: packing fraction {:.5} (asked {}), kT {:.6e}",
-        scene.n(),
-        scene.l,
-        scene.r,
-        scene.density(),
-        g.eta,
-        scene.energy() / (2.0 * scene.n() as f64)
-    );
-    Ok(scene)
 }
 
 fn write_scene_text(a: &GenArgs, scene: &Scene) -> Result<()> {

@@ -3,20 +3,20 @@
 //! This file parses and dispatches; `args.rs` holds the options, `simulate.rs` runs a scene
 //! (and the MPI job around it), `generate.rs` writes scenes.
 
-use crate::error::{Error, Result};
-use crate::format::destination::{check_file, check_folder};
-use crate::format::{read_scene, read_trace};
-use crate::validate::{Validator, check_ids};
 use clap::{Parser, Subcommand};
+use collide::error::{Error, Result};
+use collide::format::destination::{check_file, check_folder};
+use collide::format::{read_scene, read_trace};
+use collide::validate::{Validator, check_ids};
 use std::path::PathBuf;
 
 mod args;
-pub mod embed;
 mod generate;
 mod launch;
 mod simulate;
 
-use args::{ChartArgs, GenArgs, RenderArgs, RunArgs};
+use args::{ChartArgs, RenderArgs};
+use collide::options::{GenArgs, RunArgs};
 use generate::cmd_gen;
 pub(crate) use simulate::say;
 use simulate::{cmd_course, cmd_run};
@@ -104,9 +104,9 @@ fn cmd_sweep(
     quiet: bool,
 ) -> Result<()> {
     check_folder("--out", out)?;
-    let s = crate::experiment::study::Study::load(study)?;
+    let s = collide_lab::experiment::study::Study::load(study)?;
     let t0 = std::time::Instant::now();
-    let summary = crate::experiment::sweep::sweep(study, &s, out, !quiet && !cfg!(test))?;
+    let summary = collide_lab::experiment::sweep::sweep(study, &s, out, !quiet && !cfg!(test))?;
     say(format!(
         "sweep '{}': {} in {:.1} s\n",
         s.name,
@@ -127,7 +127,7 @@ fn cmd_plot(summary: &std::path::Path, out: Option<&std::path::Path>) -> Result<
         out
     };
     check_folder("--out", out)?;
-    let (files, fits) = crate::experiment::plot::plot_summary(summary, out)?;
+    let (files, fits) = collide_lab::experiment::plot::plot_summary(summary, out)?;
     for f in &files {
         say(format!("wrote {}\n", f.display()))?;
     }
@@ -135,7 +135,7 @@ fn cmd_plot(summary: &std::path::Path, out: Option<&std::path::Path>) -> Result<
 }
 
 fn cmd_chart(a: &ChartArgs) -> Result<()> {
-    use crate::experiment::plot::{Extras, line_chart, read_csv};
+    use collide_lab::experiment::plot::{Extras, line_chart, read_csv};
     check_file("--out", &a.out)?;
     let (csv, x, y, series) = (&a.csv, a.x.as_str(), a.y.as_str(), a.series.as_deref());
     let rows = read_csv(csv)?;
@@ -207,15 +207,15 @@ pub fn main() -> i32 {
     // An interrupted run leaves no temporary output behind (exit 130, as shells expect).
     let _ = ctrlc::set_handler(|| {
         // With --checkpoint the run stops at the end of its step, after saving it.
-        if crate::interrupt::on_signal() {
-            crate::format::remove_pending();
+        if collide::interrupt::on_signal() {
+            collide::format::remove_pending();
             eprintln!("collide: interrupted; no output written");
             std::process::exit(130);
         }
     });
     // A worker's panic (a bug) ends the run as a main-thread panic would, output removed.
-    crate::team::set_on_panic(|| {
-        crate::format::remove_pending();
+    collide::team::set_on_panic(|| {
+        collide::format::remove_pending();
         std::process::exit(101)
     });
     let args: Vec<String> = std::env::args().collect();
@@ -262,7 +262,7 @@ pub fn main() -> i32 {
                 } => cmd_sweep(study, out, *plot, *quiet),
                 Command::Plot { summary, out } => cmd_plot(summary, out.as_deref()),
                 Command::Render(a) => check_folder("--out", &a.out)
-                    .and_then(|()| crate::render::render(&a.job()))
+                    .and_then(|()| collide_lab::render::render(&a.job()))
                     .and_then(|r| {
                         say(format!(
                             "wrote {} frames and {} to {}\n",
@@ -272,7 +272,7 @@ pub fn main() -> i32 {
                         ))
                     }),
                 Command::Report { dir } => check_file("report", &dir.join("report.html"))
-                    .and_then(|()| crate::experiment::report::report(dir))
+                    .and_then(|()| collide_lab::experiment::report::report(dir))
                     .and_then(|(path, charts)| {
                         say(format!("wrote {} ({charts} charts)\n", path.display()))
                     }),

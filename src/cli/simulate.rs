@@ -3,40 +3,14 @@
 //! the files it leaves (final state, statistics, task log); and stdout as the summary and the
 //! course form write it.
 
-use super::args::RunArgs;
-use crate::engine::{EngineKind, RunConfig, Start};
-use crate::error::{Error, Result};
-use crate::format::checkpoint::Resume;
-use crate::format::{AtomicFile, read_scene, write_state};
-use crate::real::Precision;
-use crate::run;
-use crate::scene::{Frame, Scene};
-use crate::scenegen::{self, GenParams};
-
-pub(super) fn preset_params(name: &str) -> Result<GenParams> {
-    match preset_recipe(name)? {
-        scenegen::Recipe::Uniform(p) => Ok(p),
-        scenegen::Recipe::Gas(_) => Err(Error::Usage(format!(
-            "'{name}' is a gas scene; it takes --n, --kt, --speeds, --steps and --seed"
-        ))),
-    }
-}
-
-/// The scene of a recipe named `name`; an error if it cannot be made.
-pub(super) fn recipe_scene(r: &scenegen::Recipe, name: &str) -> Result<Scene> {
-    r.scene().map_err(|e| Error::Usage(format!("{name}: {e}")))
-}
-
-pub(super) fn preset_recipe(name: &str) -> Result<scenegen::Recipe> {
-    scenegen::recipe(name).ok_or_else(|| {
-        let names: Vec<&str> = scenegen::PRESETS.iter().map(|p| p.name).collect();
-        Error::Usage(format!(
-            "unknown preset '{name}'; the presets are: {}, and the families rush-N-D, \
-             random-N-D and gas-N-ETA (e.g. rush-10k-0.9, gas-10k-0.5; `collide gen --list`)",
-            names.join(", ")
-        ))
-    })
-}
+use collide::engine::{EngineKind, RunConfig, Start};
+use collide::error::{Error, Result};
+use collide::format::checkpoint::Resume;
+use collide::format::{AtomicFile, read_scene, write_state};
+use collide::options::{RunArgs, preset_recipe, recipe_scene};
+use collide::real::Precision;
+use collide::run;
+use collide::scene::{Frame, Scene};
 
 /// The scene to run: an input file, a checkpoint (with where to resume), or a preset.
 pub(super) fn load_scene(a: &RunArgs) -> Result<(Scene, Option<Resume>)> {
@@ -51,8 +25,8 @@ pub(super) fn load_scene(a: &RunArgs) -> Result<(Scene, Option<Resume>)> {
 
 /// An input file or a checkpoint (told apart by its first line).
 pub(super) fn read_input(p: &std::path::Path) -> Result<(Scene, Option<Resume>)> {
-    if crate::format::checkpoint::is_checkpoint(p) {
-        let (scene, resume) = crate::format::checkpoint::read_checkpoint(p)?;
+    if collide::format::checkpoint::is_checkpoint(p) {
+        let (scene, resume) = collide::format::checkpoint::read_checkpoint(p)?;
         Ok((scene, Some(resume)))
     } else {
         Ok((read_scene(p)?, None))
@@ -76,7 +50,7 @@ pub(super) fn resume_config(
         cfg.precision = r.precision;
     }
     if cfg.checkpoint.is_some() {
-        crate::interrupt::defer();
+        collide::interrupt::defer();
     }
     Ok((cfg, resume.map_or_else(Start::default, Start::resuming)))
 }
@@ -86,8 +60,8 @@ pub(super) fn resume_config(
 fn with_checkpoint_engine(a: &RunArgs) -> Result<std::borrow::Cow<'_, RunArgs>> {
     if a.engine.is_none()
         && let Some(p) = &a.input
-        && crate::format::checkpoint::is_checkpoint(p)
-        && let Some(writer) = crate::format::checkpoint::writer_of(p)?
+        && collide::format::checkpoint::is_checkpoint(p)
+        && let Some(writer) = collide::format::checkpoint::writer_of(p)?
     {
         let mut b = a.clone();
         b.engine = Some(writer);
@@ -102,7 +76,7 @@ fn check_physics(engine: EngineKind, scene: &Scene, resume: Option<&Resume>) -> 
     let Some(r) = resume.filter(|r| !engine.time_stepped() && r.exact.is_none()) else {
         return Ok(());
     };
-    match crate::engine::exact::refusal(scene) {
+    match collide::engine::exact::refusal(scene) {
         None => Ok(()),
         Some(why) => Err(Error::Usage(format!(
             "this checkpoint was written by the {} engine (the time-stepped model, whose discs \
@@ -153,10 +127,10 @@ fn one_rank_runs(engine: EngineKind) -> bool {
 /// message and exit code, and leaves no output behind.
 #[cfg(feature = "mpi")]
 pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
-    use crate::engine::mpi;
+    use collide::engine::mpi;
     let (rank, ranks) = mpi::init(cfg.stats, cfg.threads)?;
     // A rank's readers and writers use its team's threads, not the whole node.
-    crate::format::limit_io_threads(cfg.threads.max(1));
+    collide::format::limit_io_threads(cfg.threads.max(1));
     // The input's cost to the job: every rank's read, and the checks over them.
     let t0 = std::time::Instant::now();
     let (holding, resume) = mpi::with_comm(|c| mpi_input(a, c))??;
@@ -168,7 +142,7 @@ pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
     };
     // Every rank finds the same; rank 0 says it.
     let warnings =
-        crate::accuracy::precision_check_of(holding.r, holding.top, holding.vmax, cfg.precision)
+        collide::accuracy::precision_check_of(holding.r, holding.top, holding.vmax, cfg.precision)
             .map_err(Error::Usage)?;
     if rank == 0 {
         for w in warnings {
@@ -178,7 +152,7 @@ pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
     let (cfg, start) = resume_config(cfg.clone(), resume)?;
     let cfg = &cfg;
     if rank == 0 {
-        let lay = crate::world::Layout::of_box(frame.l, frame.r, frame.n, 0.0, cfg)?;
+        let lay = collide::world::Layout::of_box(frame.l, frame.r, frame.n, 0.0, cfg)?;
         if ranks > lay.sdy {
             eprintln!(
                 "collide: {ranks} ranks but only {} supercell rows: ranks {}..{} stay idle \
@@ -198,8 +172,8 @@ pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
         }
         if let Some(p) = &a.trace {
             let file = mpi::output::open_shared(c, p)?;
-            let format = crate::format::TraceFormat::of(p);
-            let pre = crate::format::trace_preamble(format, holding.steps, holding.n);
+            let format = collide::format::TraceFormat::of(p);
+            let pre = collide::format::trace_preamble(format, holding.steps, holding.n);
             let at = if c.rank == 0 { pre.as_slice() } else { &[] };
             let len = mpi::output::write_pieces(c, &file, 0, at)?;
             io.trace = Some((file, format, len));
@@ -256,14 +230,14 @@ pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
 #[cfg(feature = "mpi")]
 fn mpi_input(
     a: &RunArgs,
-    c: &mut crate::engine::mpi::Comm,
-) -> Result<(crate::engine::mpi::input::Holding, Option<Resume>)> {
-    use crate::engine::mpi::input;
+    c: &mut collide::engine::mpi::Comm,
+) -> Result<(collide::engine::mpi::input::Holding, Option<Resume>)> {
+    use collide::engine::mpi::input;
     let mut split = vec![0u8];
     if c.rank == 0
         && let Some(p) = &a.input
     {
-        split[0] = u8::from(!crate::format::checkpoint::is_checkpoint(p));
+        split[0] = u8::from(!collide::format::checkpoint::is_checkpoint(p));
     }
     c.max_u8(&mut split);
     if split[0] != 0
@@ -276,11 +250,11 @@ fn mpi_input(
 }
 
 pub(super) fn warn_precision(scene: &Scene, cfg: &RunConfig) -> Result<()> {
-    for w in crate::accuracy::precision_check(scene, cfg.precision).map_err(Error::Usage)? {
+    for w in collide::accuracy::precision_check(scene, cfg.precision).map_err(Error::Usage)? {
         eprintln!("collide: {w}");
     }
     if cfg.precision == Precision::F32 {
-        let tol = crate::real::engine_tolerance::<f32>(cfg.tolerance, scene);
+        let tol = collide::real::engine_tolerance::<f32>(cfg.tolerance, scene);
         if tol > cfg.tolerance {
             eprintln!(
                 "collide: f32: approach tolerance raised from {:e} to {tol:.2e} (f32 spacing x radius x largest speed), \
@@ -379,7 +353,7 @@ pub(super) fn write_reports(
 
 /// The course's form: `collide INPUT NUM_THREADS`, printing the final state.
 pub(super) fn cmd_course(input: &str, threads: &str) -> Result<()> {
-    let max = super::args::MAX_THREADS;
+    let max = collide::options::MAX_THREADS;
     let threads: usize = threads
         .parse()
         .ok()
@@ -407,7 +381,7 @@ pub(super) fn cmd_course(input: &str, threads: &str) -> Result<()> {
     // line-buffered stdout passes each on whole. A closed pipe is no error (see `say`).
     use std::io::Write;
     let mut out = std::io::stdout().lock();
-    stdout_result(crate::format::stream_state(scene.steps, &scene, |p| {
+    stdout_result(collide::format::stream_state(scene.steps, &scene, |p| {
         out.write_all(p)
     }))
 }

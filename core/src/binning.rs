@@ -55,7 +55,7 @@ pub unsafe fn move_step<R: Real>(
 
 /// How block `block` of `blocks` counts in this step's move (`starts` as in [`zone`]): alone
 /// when it is the only one (`alone`); with `fetch_add` under a skin, whose counting is deferred
-/// to the steps that bin ([`count_deferred`]); else zoned.
+/// to the steps that bin ([`count_keys`], from the step); else zoned.
 ///
 /// # Safety
 /// Move phase, or before it (`cell_key` is written only in the gather phase).

@@ -5,8 +5,8 @@
 //! pastes from: it opens anywhere, with nothing beside it.
 
 use super::plot::read_csv;
-use crate::error::{Error, Result};
 use base64::Engine as _;
+use collide::error::{Error, Result};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -422,7 +422,7 @@ pub fn report(dir: &Path) -> Result<(PathBuf, usize)> {
         v = concat!("collide ", env!("CARGO_PKG_VERSION")),
     );
     let path = dir.join("report.html");
-    let mut f = crate::format::AtomicFile::create(&path)?;
+    let mut f = collide::format::AtomicFile::create(&path)?;
     f.write_all(html.as_bytes())?;
     f.commit()?;
     Ok((path, charts))

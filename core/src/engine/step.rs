@@ -20,7 +20,6 @@ use super::schedule::{groups, pass_end};
 use super::{PassGovernor, RunConfig, StopReason};
 use crate::binning::{self, Counting};
 use crate::detect::detect;
-use crate::model::Impulses;
 use crate::real::Real;
 use crate::resolve::{Strategy, SubpassWork, subpass_stamp};
 use crate::stats::Phase;
@@ -146,14 +145,17 @@ pub unsafe trait Executor<R: Real> {
     fn begin_pass(&mut self, _pass: usize) {}
 
     /// Run this caller's tasks of the group's sub-passes `subs` of pass `pass`, `run(s,
-    /// task)` for each; the work they did.
+    /// task)` for each, adding the work they did to `done` (this caller's work in the step so
+    /// far) in the order they ran: the impulses are floating-point sums, so the order of
+    /// adding them is part of the result.
     fn run_group<F: Fn(&Subpass, usize) -> SubpassWork + Sync + Send>(
         &mut self,
         pass: usize,
         subs: &[Subpass],
         dst: &DiscSet<R>,
         run: F,
-    ) -> SubpassWork;
+        done: &mut SubpassWork,
+    );
 
     /// After a group: `last` if it ended the pass, `hits` the pass's collisions on this
     /// caller so far. Waits for the others where the next group needs it.
@@ -324,7 +326,8 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     // Resolution passes, until a pass resolves nothing (or the governor or strategy stops).
     let mut gov = PassGovernor::new(cfg, candidates);
     let (subs, fuse) = (strategy.subpasses(), ex.fuses());
-    let (mut examined, mut imp) = (0, Impulses::default());
+    // This caller's work over the step's passes (collisions, candidates examined, impulses).
+    let mut done = SubpassWork::default();
     let stop = 'passes: {
         for pass in 0usize.. {
             if ex.lead() {
@@ -332,7 +335,7 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
                 w.ctl.pass_hits[(pass + 1) % 3].store(0, Relaxed);
             }
             ex.begin_pass(pass);
-            let mut hits = 0;
+            let before = done.hits;
             // Every caller takes the same groups from the same settings.
             for group in groups(strategy, w, cfg.sweep, pass, fuse) {
                 let plan: Vec<Subpass> = group
@@ -348,18 +351,16 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
                         }
                     })
                     .collect();
-                let work = ex.run_group(pass, &plan, dst, |p: &Subpass, task| {
+                let run = |p: &Subpass, task| {
                     // SAFETY: resolve phase: the executor runs each task of a sub-pass once
                     // and keeps tasks that share a supercell apart; the strategy makes the
                     // tasks of one sub-pass disjoint.
                     unsafe { strategy.run_task(w, dst, p.sub, task, p.stamp, p.backward) }
-                });
-                hits += work.hits;
-                examined += work.examined;
-                imp += work.imp;
-                ex.end_group(pass, group.end == subs, hits);
+                };
+                ex.run_group(pass, &plan, dst, run, &mut done);
+                ex.end_group(pass, group.end == subs, done.hits - before);
             }
-            let total = ex.pass_total(pass, hits, dst);
+            let total = ex.pass_total(pass, done.hits - before, dst);
             if let Some(end) = pass_end(strategy, &mut gov, total) {
                 break 'passes end;
             }
@@ -369,10 +370,10 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     ex.end_resolve();
 
     // The step's counters, and the state in id order where it is needed.
-    w.ctl.examined.fetch_add(examined, Relaxed);
+    w.ctl.examined.fetch_add(done.examined, Relaxed);
     if w.observe {
         // Once a step a caller; the lead reads them after the write-back barrier.
-        w.ctl.add_impulses(&imp);
+        w.ctl.add_impulses(&done.imp);
     }
     if ex.writes_back(stop.is_some()) {
         // SAFETY: write-back phase, after the last pass's barrier: disjoint pieces of keys;

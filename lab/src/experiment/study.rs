@@ -1,7 +1,7 @@
 //! A study: which inputs, engines, strategies, thread counts, pinnings, cell and supercell sizes
 //! to run, how often. Written in TOML under `experiments/`.
 
-use crate::error::{Error, Result};
+use collide::error::{Error, Result};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -73,7 +73,7 @@ pub struct Study {
 }
 
 fn default_engines() -> Vec<String> {
-    vec![crate::config::EngineKind::Pinned.name().into()]
+    vec![collide::config::EngineKind::Pinned.name().into()]
 }
 fn default_strategies() -> Vec<String> {
     vec!["supercell".into()]

@@ -202,16 +202,18 @@ unsafe impl<R: Real> Executor<R> for Pool<'_, R> {
         subs: &[Subpass],
         _dst: &DiscSet<R>,
         run: F,
-    ) -> SubpassWork {
+        done: &mut SubpassWork,
+    ) {
         // A group's sub-passes run back to back inside one task, with no join between them.
-        (0..subs[0].tasks)
+        let group = (0..subs[0].tasks)
             .into_par_iter()
             .map(|task| {
                 subs.iter()
                     .map(|s| run(s, task))
                     .fold(SubpassWork::default(), |a, b| a + b)
             })
-            .reduce(SubpassWork::default, |a, b| a + b)
+            .reduce(SubpassWork::default, |a, b| a + b);
+        *done = *done + group;
     }
 
     fn end_group(&mut self, _pass: usize, _last: bool, _hits: u64) {}

@@ -1,11 +1,18 @@
-//! `collide`: a lock-free, explicit-thread simulator of elastic hard discs in a square box, as a
-//! command (`collide --help`) and as a library.
+//! `collide`: a lock-free, explicit-thread simulator of elastic hard discs in a square box:
+//! the core library. The command (`collide --help`) is the workspace's root crate,
+//! `collide-cli`; the lab around it (sweeps, fits, charts, the report, rendering) is
+//! `collide-lab`; the Python module wraps this crate alone.
 //!
-//! The crate is layered like a step: the shared state and settings ([`world`], [`config`],
-//! [`governor`]) beneath the phase kernels ([`binning`]: move and the atomic counting sort,
-//! [`detect`]: overlapping pairs, [`resolve`]: race-free resolution strategies), and the
-//! drivers on top ([`engine`]: the serial reference, the pinned [`team`], rayon, MPI). The
-//! physics is in [`model`], the file formats in [`mod@format`], the validator in [`validate`].
+//! The crate is layered like a step:
+//! - the physics and the scene: [`model`], [`scene`], [`scenegen`], [`real`];
+//! - the shared state and settings: [`world`], [`config`], [`governor`], [`grid`];
+//! - the phase kernels: [`binning`] (move and the atomic counting sort), [`detect`]
+//!   (overlapping pairs), [`resolve`] (race-free resolution strategies, one file each);
+//! - the drivers on top: [`engine`] (the step written once in [`engine::step`], its executors
+//!   the pinned [`team`], rayon and MPI; the serial reference; the exact event-driven engine);
+//! - around them: the file formats ([`mod@format`]), the validator ([`validate`]), the
+//!   observables ([`observe`], [`accuracy`], [`stats`]), the run driver ([`run`]) and the
+//!   run's options as words ([`options`]).
 //!
 //! Two sources are named throughout. "The course" is the parallel-programming course this
 //! problem comes from: its model, validity rules and file formats are `MODEL.md`, and its
@@ -68,22 +75,20 @@
 
 pub mod accuracy;
 pub mod binning;
-pub mod cli;
 pub mod config;
 pub mod decompose;
 pub mod detect;
 pub mod engine;
 pub mod error;
-pub mod experiment;
 pub mod format;
 pub mod governor;
 pub mod grid;
 pub mod interrupt;
 pub mod model;
 pub mod observe;
+pub mod options;
 pub mod reach;
 pub mod real;
-pub mod render;
 pub mod resolve;
 pub mod run;
 pub mod scene;

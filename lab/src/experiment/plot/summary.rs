@@ -6,9 +6,9 @@ use super::axes::XAxis;
 use super::{
     Extras, Row, Series, bars_in_time_unit, f, in_time_unit, line_chart, read_csv, stacked_bars,
 };
-use crate::error::{Error, Result};
 use crate::experiment::fit::Fit;
 use crate::experiment::{is_pinned, one_thread, runs_ranks};
+use collide::error::{Error, Result};
 use plotters::prelude::SeriesLabelPosition;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -276,7 +276,7 @@ impl Sweep<'_> {
     /// The phases of a step, stacked, every pinned configuration of this input.
     fn phases(&mut self, input: &str, mine: &[&Row]) -> Result<()> {
         // Every phase but the observer's bookkeeping.
-        let phases: Vec<&str> = crate::stats::PHASE_NAMES
+        let phases: Vec<&str> = collide::stats::PHASE_NAMES
             .iter()
             .copied()
             .filter(|p| *p != "observe")

@@ -104,7 +104,8 @@ impl<R: Real> Stepper<'_, '_, '_, '_, R> {
         pass: usize,
         subs: &[Subpass],
         run: &(dyn Fn(&Subpass, usize) -> SubpassWork + Sync),
-    ) -> SubpassWork {
+        done: &mut SubpassWork,
+    ) {
         let wid = self.me.wid;
         let total = self.me.ctx.strategy.subpasses();
         let rows = Rows {
@@ -116,9 +117,8 @@ impl<R: Real> Stepper<'_, '_, '_, '_, R> {
                 .map_or(0..0, |b| b[0]..b[1]),
             local: self.turn.part.local_rows.as_deref(),
         };
-        let mut done = SubpassWork::default();
         for s in subs {
-            done = done + self.subpass(pass, s, &rows, run);
+            self.subpass(pass, s, &rows, run, done);
         }
         if self.me.rebalance && subs.last().is_some_and(|s| s.index + 1 == total) {
             // Slot (pass + 1) % 2 was last read at the start of pass - 1, before the barrier
@@ -131,7 +131,6 @@ impl<R: Real> Stepper<'_, '_, '_, '_, R> {
                 w.pass_work[slot + row].store(work + self.me.row_floor, Relaxed);
             }
         }
-        done
     }
 
     /// Run this worker's tasks of sub-pass `s` of pass `pass`. Under neighbour sync each task
@@ -142,7 +141,8 @@ impl<R: Real> Stepper<'_, '_, '_, '_, R> {
         s: &Subpass,
         rows: &Rows,
         run_task: &(dyn Fn(&Subpass, usize) -> SubpassWork + Sync),
-    ) -> SubpassWork {
+        done: &mut SubpassWork,
+    ) {
         let cfg = self.me.ctx.cfg;
         let (wid, t, step) = (self.me.wid, self.turn.t, self.turn.step);
         let strategy = self.me.ctx.strategy;
@@ -161,7 +161,6 @@ impl<R: Real> Stepper<'_, '_, '_, '_, R> {
         let table = self.deps.as_ref().map(|d| &d[pass % 2][i]);
         let view = self.turn.view;
         let progress = &view.progress;
-        let mut done = SubpassWork::default();
         let Worker {
             clock,
             task_log,
@@ -187,7 +186,9 @@ impl<R: Real> Stepper<'_, '_, '_, '_, R> {
                 row_work[task] += work.examined;
                 pass_row_work[task] += work.examined;
             }
-            done = done + work;
+            done.hits += work.hits;
+            done.examined += work.examined;
+            done.imp += work.imp;
         };
         if let Some((table, f)) = table.zip(self.flow.as_deref_mut()) {
             // A task of row k touches rows k and k + 1 at most, and under tiles at most one
@@ -254,7 +255,6 @@ impl<R: Real> Stepper<'_, '_, '_, '_, R> {
                 (Distribution::Cyclic, _) => (wid..tasks).step_by(t).for_each(&mut run),
             }
         }
-        done
     }
 }
 

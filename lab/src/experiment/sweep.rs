@@ -3,10 +3,10 @@
 //! write one CSV row per run plus a summary with median, min and max.
 
 use super::study::{InputSpec, Study};
-use crate::error::{Error, Result};
-use crate::format::{AtomicFile, read_scene};
-use crate::scenegen;
-use crate::team::topology;
+use collide::error::{Error, Result};
+use collide::format::{AtomicFile, read_scene};
+use collide::scenegen;
+use collide::team::topology;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -373,7 +373,7 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
         .expect("a valid template")
         .progress_chars("=> "),
     );
-    let phases = crate::stats::PHASE_NAMES;
+    let phases = collide::stats::PHASE_NAMES;
     let mut head = HEAD.to_string();
     for p in phases {
         head.push_str(&format!(",{p}_p50_us"));
@@ -408,22 +408,40 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
                         .join(" ")
                 })
                 .unwrap_or_default();
-            runs.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{:.4},{},{},{},{},{},{},{},{},{},{},{:.6},{:.2},{:.1},{:.1},{:.4}",
-                study.name, m.commit, m.cpu, m.cores, m.threads, mpi_library(s), c.input, s["n"], num(s, &["density"]), s["steps"], c.engine, c.strategy, c.ranks, c.threads,
-                c.pin.replace(',', " "), pinned, s["supercell"], s["cell_radii"], rep, num(s, &["wall_s"]), num(s, &["passes_mean"]),
-                num(s, &["pairs_mean"]), num(s, &["collisions_mean"]), num(s, &["largest_share_mean"])
-            ));
+            let mut fields: Vec<String> = vec![
+                study.name.to_string(),
+                m.commit.to_string(),
+                m.cpu.to_string(),
+                m.cores.to_string(),
+                m.threads.to_string(),
+                mpi_library(s).to_string(),
+                c.input.to_string(),
+                s["n"].to_string(),
+                format!("{:.4}", num(s, &["density"])),
+                s["steps"].to_string(),
+                c.engine.to_string(),
+                c.strategy.to_string(),
+                c.ranks.to_string(),
+                c.threads.to_string(),
+                c.pin.replace(',', " ").to_string(),
+                pinned.to_string(),
+                s["supercell"].to_string(),
+                s["cell_radii"].to_string(),
+                rep.to_string(),
+                format!("{:.6}", num(s, &["wall_s"])),
+                format!("{:.2}", num(s, &["passes_mean"])),
+                format!("{:.1}", num(s, &["pairs_mean"])),
+                format!("{:.1}", num(s, &["collisions_mean"])),
+                format!("{:.4}", num(s, &["largest_share_mean"])),
+            ];
             for p in phases {
-                runs.push_str(&format!(
-                    ",{:.1}",
-                    num(&d, &["phases", p, "busy", "p50_us"])
-                ));
+                fields.push(format!("{:.1}", num(&d, &["phases", p, "busy", "p50_us"])));
             }
-            runs.push_str(&format!(
-                ",{:.1}\n",
+            fields.push(format!(
+                "{:.1}",
                 num(&d, &["phases", "resolve", "barrier_wait", "p50_us"])
             ));
+            runs.push_str(&csv_record(&fields));
             docs.push(d);
             bar.inc(1);
         }
@@ -461,19 +479,41 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
         }
         let t1 = one_thread.get(&base_key).copied().unwrap_or(f64::NAN);
         let s = &pick["summary"];
-        summary.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{:.4},{},{},{},{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.4},{:.4},{:.2},{:.4}",
-            study.name, m.commit, m.cpu, m.cores, m.threads, mpi_library(s), c.input, s["n"], num(s, &["density"]), s["steps"], c.engine, c.strategy, c.ranks, c.threads,
-            c.pin.replace(',', " "), s["supercell"], s["cell_radii"], study.reps, med, lo, hi, t1 / med, t1 / med / (c.threads * c.ranks) as f64,
-            num(s, &["passes_mean"]), num(s, &["largest_share_mean"])
-        ));
+        let mut fields: Vec<String> = vec![
+            study.name.to_string(),
+            m.commit.to_string(),
+            m.cpu.to_string(),
+            m.cores.to_string(),
+            m.threads.to_string(),
+            mpi_library(s).to_string(),
+            c.input.to_string(),
+            s["n"].to_string(),
+            format!("{:.4}", num(s, &["density"])),
+            s["steps"].to_string(),
+            c.engine.to_string(),
+            c.strategy.to_string(),
+            c.ranks.to_string(),
+            c.threads.to_string(),
+            c.pin.replace(',', " ").to_string(),
+            s["supercell"].to_string(),
+            s["cell_radii"].to_string(),
+            study.reps.to_string(),
+            format!("{:.6}", med),
+            format!("{:.6}", lo),
+            format!("{:.6}", hi),
+            format!("{:.4}", t1 / med),
+            format!("{:.4}", t1 / med / (c.threads * c.ranks) as f64),
+            format!("{:.2}", num(s, &["passes_mean"])),
+            format!("{:.4}", num(s, &["largest_share_mean"])),
+        ];
         for p in phases {
-            summary.push_str(&format!(
-                ",{:.1}",
+            fields.push(format!(
+                "{:.1}",
                 num(pick, &["phases", p, "busy", "p50_us"])
             ));
         }
-        summary.push_str(&format!(",{json_name}\n"));
+        fields.push(json_name);
+        summary.push_str(&csv_record(&fields));
     }
     bar.finish_and_clear();
     let _ = std::fs::remove_file(&tmp);
@@ -506,4 +546,14 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
         ),
     )?;
     write("summary.csv", &summary)
+}
+
+/// One record of a results table, as the `csv` crate writes it: a field holding a comma, a
+/// quote or a line break (a CPU's name, a label) is quoted, so every reader splits it back.
+fn csv_record(fields: &[String]) -> String {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(fields)
+        .expect("writing to memory cannot fail");
+    String::from_utf8(w.into_inner().expect("writing to memory cannot fail"))
+        .expect("the fields are UTF-8")
 }

@@ -2,7 +2,7 @@
 //! parser, checks and messages as `collide run` and `collide gen`, without a process around
 //! them, so an embedded run is the command line's run.
 
-use super::args::{GenArgs, RunArgs};
+use super::{GenArgs, RunArgs};
 use crate::engine::{EngineKind, RunConfig};
 use crate::error::{Error, Result};
 use crate::scene::Scene;
@@ -89,7 +89,7 @@ pub fn gen_scene(args: &[String]) -> Result<Scene> {
             "--out and --list are the command line's; the scene is the value returned".into(),
         ));
     }
-    super::generate::gen_scene(&parsed.a, false)
+    super::gen_scene(&parsed.a, false)
 }
 
 #[cfg(test)]

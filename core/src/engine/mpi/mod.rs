@@ -628,15 +628,15 @@ unsafe impl<R: Real> Executor<R> for Rank<'_, '_, '_, '_, '_, R> {
         subs: &[Subpass],
         dst: &DiscSet<R>,
         run: F,
-    ) -> SubpassWork {
+        done: &mut SubpassWork,
+    ) {
         let first = self.group == 0;
         self.group += 1;
-        let mut done = SubpassWork::default();
         let mut run_row = |row: usize, my_work: &mut Vec<u64>| {
             for s in subs {
                 let work = run(s, row);
                 my_work[row] += work.examined;
-                done = done + work;
+                *done = *done + work;
             }
         };
         // The interior rows first: they need nothing from the neighbours, so a neighbour
@@ -666,7 +666,6 @@ unsafe impl<R: Real> Executor<R> for Rank<'_, '_, '_, '_, '_, R> {
                 post_edges(ctx, lead, dst, subs[0].stamp);
             }
         }
-        done
     }
 
     fn end_group(&mut self, _pass: usize, _last: bool, _hits: u64) {

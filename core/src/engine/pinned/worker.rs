@@ -304,8 +304,9 @@ unsafe impl<R: Real> Executor<R> for Stepper<'_, '_, '_, '_, R> {
         subs: &[Subpass],
         _dst: &DiscSet<R>,
         run: F,
-    ) -> SubpassWork {
-        self.group(pass, subs, &run)
+        done: &mut SubpassWork,
+    ) {
+        self.group(pass, subs, &run, done);
     }
 
     fn end_group(&mut self, pass: usize, last: bool, hits: u64) {

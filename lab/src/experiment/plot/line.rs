@@ -3,7 +3,7 @@
 
 use super::axes::{Keyed, XAxis, x_keys, x_tick};
 use super::{Series, colour, font, pareto_front, plot_err, tick};
-use crate::error::Result;
+use collide::error::Result;
 use plotters::coord::ranged1d::{Ranged, ValueFormatter};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;

@@ -13,7 +13,7 @@ pub use bars::stacked_bars;
 pub use line::{Extras, line_chart};
 pub use summary::plot_summary;
 
-use crate::error::{Error, Result};
+use collide::error::{Error, Result};
 use plotters::prelude::*;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -21,33 +21,50 @@ use std::path::Path;
 /// One row of `summary.csv`, by column name.
 pub type Row = BTreeMap<String, String>;
 
-/// Read a CSV written by the sweep (no quoting: the sweep writes no commas inside fields).
+/// Read a CSV with a header row (the sweep's, or any other: fields may be quoted, as the
+/// `csv` crate reads them). A row with more or fewer fields than the header is an error that
+/// names its line.
 pub fn read_csv(path: &Path) -> Result<Vec<Row>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let mut lines = text.lines();
-    let head: Vec<&str> = lines
-        .next()
-        .ok_or_else(|| Error::parse(path, 1, "empty CSV"))?
-        .split(',')
+    let mut reader = csv::ReaderBuilder::new()
+        .from_path(path)
+        .map_err(|e| csv_error(path, e))?;
+    let head: Vec<String> = reader
+        .headers()
+        .map_err(|e| csv_error(path, e))?
+        .iter()
+        .map(str::to_string)
         .collect();
+    if head.is_empty() {
+        return Err(Error::parse(path, 1, "empty CSV"));
+    }
     let mut rows = Vec::new();
-    for (i, l) in lines.enumerate() {
-        let f: Vec<&str> = l.split(',').collect();
-        if f.len() != head.len() {
-            return Err(Error::parse(
-                path,
-                i + 2,
-                format!("{} fields, the header has {}", f.len(), head.len()),
-            ));
-        }
+    for record in reader.records() {
+        let record = record.map_err(|e| csv_error(path, e))?;
         rows.push(
             head.iter()
-                .zip(f)
-                .map(|(h, v)| (h.to_string(), v.to_string()))
+                .zip(record.iter())
+                .map(|(h, v)| (h.clone(), v.to_string()))
                 .collect(),
         );
     }
     Ok(rows)
+}
+
+/// A `csv` error as ours: the file and line, and what was wrong there.
+fn csv_error(path: &Path, e: csv::Error) -> Error {
+    let line = e.position().map_or(1, |p| p.line() as usize);
+    match e.into_kind() {
+        csv::ErrorKind::Io(e) => Error::io(path, e),
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => Error::parse(
+            path,
+            line,
+            format!("{len} fields, the header has {expected_len}"),
+        ),
+        csv::ErrorKind::Utf8 { err, .. } => Error::parse(path, line, format!("not UTF-8: {err}")),
+        other => Error::parse(path, line, format!("{other:?}")),
+    }
 }
 
 pub(super) fn f(r: &Row, k: &str) -> f64 {

@@ -2,7 +2,7 @@
 
 use super::axes::Keyed;
 use super::{colour, font, plot_err, tick};
-use crate::error::Result;
+use collide::error::Result;
 use plotters::prelude::*;
 use std::path::Path;
 
