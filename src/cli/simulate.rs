@@ -73,7 +73,7 @@ fn with_checkpoint_engine(a: &RunArgs) -> Result<std::borrow::Cow<'_, RunArgs>> 
 /// Refuse to continue a time-stepped run's checkpoint under the exact engine when its state
 /// is not one of hard discs: the physics would change, and cannot hold.
 fn check_physics(engine: EngineKind, scene: &Scene, resume: Option<&Resume>) -> Result<()> {
-    let Some(r) = resume.filter(|r| !engine.time_stepped() && r.exact.is_none()) else {
+    let Some(r) = resume.filter(|r| engine.caps().own_state && r.exact.is_none()) else {
         return Ok(());
     };
     match collide::engine::exact::refusal(scene) {

@@ -504,3 +504,67 @@ impl RunArgs {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The options of `collide run ARGS...`.
+    fn parse(args: &[&str]) -> RunArgs {
+        #[derive(Parser)]
+        struct Only {
+            #[command(flatten)]
+            a: RunArgs,
+        }
+        Only::try_parse_from(std::iter::once("run").chain(args.iter().copied()))
+            .expect("the options parse")
+            .a
+    }
+
+    /// Every engine is refused exactly what its capabilities say it cannot do, by name.
+    #[test]
+    fn the_capabilities_decide_what_an_engine_refuses() {
+        let mut refused = 0;
+        for kind in EngineKind::ALL {
+            let (name, caps) = (kind.name(), kind.caps());
+            for (args, can) in [
+                (vec!["--check"], caps.time_stepped),
+                (vec!["--substeps", "2"], caps.time_stepped),
+                (vec!["--precision", "f32"], caps.f32),
+                (vec!["--observe", "o.csv"], caps.observe),
+                (vec!["--checkpoint", "c.txt"], caps.checkpoints),
+                (vec!["--task-log", "t.csv"], caps.task_log),
+            ] {
+                let mut all = vec!["--engine", name];
+                all.extend(&args);
+                match parse(&all).config() {
+                    Ok(_) => assert!(can, "--engine {name} {args:?} was not refused"),
+                    Err(e) => {
+                        assert!(!can, "--engine {name} {args:?}: {e}");
+                        assert!(e.to_string().contains(&format!("--engine {name}")), "{e}");
+                        refused += 1;
+                    }
+                }
+            }
+            let threads = parse(&["--engine", name, "-t", "3"]).config().unwrap().threads;
+            assert_eq!(kind.threads(threads), if caps.threads { 3 } else { 1 });
+        }
+        // The reference engine's f32, the exact engine's --check, --substeps and f32, and
+        // --task-log for every engine but the pinned one.
+        assert_eq!(refused, 1 + 3 + 4);
+    }
+
+    /// The names are the command line's, in every direction.
+    #[test]
+    fn names_are_the_command_lines() {
+        for kind in EngineKind::ALL {
+            assert_eq!(EngineKind::from_name(kind.name()), Some(kind));
+            let value = <EngineKind as clap::ValueEnum>::to_possible_value(&kind).unwrap();
+            assert_eq!(value.get_name(), kind.name());
+        }
+        for s in <StrategyKind as clap::ValueEnum>::value_variants() {
+            let value = clap::ValueEnum::to_possible_value(s).unwrap();
+            assert_eq!(value.get_name(), s.name());
+        }
+    }
+}
