@@ -6,8 +6,8 @@
 
 use collide::engine::{self, EngineKind, RunConfig, StepInfo, StepObserver};
 use collide::error::Result;
-use collide::scene::Scene;
-use collide::validate::Validator;
+use collide::measure::validate::Validator;
+use collide::physics::scene::Scene;
 
 /// Logs what a user of the library might want per step, and validates as it goes.
 struct Log {

@@ -10,7 +10,7 @@
 //!
 //! `cargo run --release --example roofline` prints one line per floor (medians of 7 runs).
 
-use collide::model::{PairGeom, resolve_pair};
+use collide::physics::model::{PairGeom, resolve_pair};
 use std::hint::black_box;
 use std::time::Instant;
 

@@ -5,7 +5,7 @@
 
 mod common;
 use collide::format::{parse_scene, parse_scene_by_lines, read_trace};
-use collide::scene::Scene;
+use collide::physics::scene::Scene;
 use common::*;
 use proptest::prelude::*;
 use std::path::Path;
@@ -170,7 +170,7 @@ proptest! {
         let (a, b) = (parse_scene(Path::new("f.in"), &text), parse_scene_by_lines(Path::new("f.in"), &text));
         match (a, b) {
             (Ok(a), Ok(b)) => {
-                let bits = |s: &collide::scene::Scene| -> Vec<u64> {
+                let bits = |s: &collide::physics::scene::Scene| -> Vec<u64> {
                     s.x.iter().chain(&s.y).chain(&s.vx).chain(&s.vy).map(|v| v.to_bits()).collect()
                 };
                 prop_assert_eq!((a.l, a.r, a.steps), (b.l, b.r, b.steps));

@@ -2,8 +2,8 @@
 //! (`--team adapt`, the default) and still computes the bits of a fixed team.
 
 mod common;
-use collide::config::TeamPolicy;
 use collide::engine::{EngineKind, RunConfig};
+use collide::state::config::TeamPolicy;
 use common::*;
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 

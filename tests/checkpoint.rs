@@ -3,7 +3,7 @@
 //! of the trace), whatever thread count either part ran with, on every engine, in f32 too.
 
 mod common;
-use collide::scenegen::{GenParams, generate, scene_text};
+use collide::physics::scenegen::{GenParams, generate, scene_text};
 use common::*;
 use std::path::Path;
 use std::process::Command;
@@ -43,7 +43,7 @@ fn a_run_continued_from_every_k_steps_matches_the_one_never_stopped() {
     // Under a skin the binning is part of the state: check that step 21 (the first after the
     // checkpoint) is one that keeps the list, so the checkpoint must carry it.
     let skin_cfg = collide::engine::RunConfig {
-        skin: collide::config::SkinSize::Radii(4.0),
+        skin: collide::state::config::SkinSize::Radii(4.0),
         ..cfg(2)
     };
     let mut scene = load(&input);

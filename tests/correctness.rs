@@ -4,7 +4,7 @@
 mod common;
 use collide::engine::{EngineKind, NoObserver, StepInfo, StepObserver};
 use collide::error::Result;
-use collide::scene::Scene;
+use collide::physics::scene::Scene;
 use common::*;
 
 const ENGINES: [EngineKind; 3] = [EngineKind::Reference, EngineKind::Pinned, EngineKind::Rayon];
@@ -182,7 +182,7 @@ fn empty_and_single_disc_scenes() {
 
 #[test]
 fn every_strategy_validates_every_shared_input() {
-    use collide::resolve::StrategyKind;
+    use collide::kernels::resolve::StrategyKind;
     let strategies = [
         StrategyKind::Cell,
         StrategyKind::Supercell,

@@ -4,11 +4,11 @@
 //! candidate runs (more than a disc's fixed slots) and its spill of candidates in pieces.
 
 mod common;
-use collide::config::SkinSize;
 use collide::engine::{EngineKind, StepInfo, StepObserver};
 use collide::error::Result;
-use collide::model;
-use collide::scene::Scene;
+use collide::physics::model;
+use collide::physics::scene::Scene;
+use collide::state::config::SkinSize;
 use common::*;
 
 /// Keeps the first step's counts.

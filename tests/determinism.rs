@@ -4,8 +4,8 @@
 
 mod common;
 use collide::engine::{EngineKind, RunConfig};
-use collide::resolve::{RowSchedule, StrategyKind, SubpassSync, Sweep};
-use collide::scene::Scene;
+use collide::kernels::resolve::{RowSchedule, StrategyKind, SubpassSync, Sweep};
+use collide::physics::scene::Scene;
 use collide::team::Pinning;
 use common::*;
 
@@ -188,7 +188,7 @@ fn every_row_schedule_gives_the_same_result() {
 /// one thread and never hang (the sizes run from 1 to more threads than cores).
 #[test]
 fn a_team_that_changes_size_between_steps_gives_the_same_result() {
-    use collide::config::TeamPolicy;
+    use collide::state::config::TeamPolicy;
     let s = dense();
     let forward = run(&s, EngineKind::Pinned, &cfg(1));
     let patterns: [&[usize]; 4] = [&[1, 2], &[2, 1, 1, 3], &[5, 1, 3, 2], &[3, 5, 5, 1, 8]];
@@ -267,10 +267,10 @@ fn a_team_that_changes_size_between_steps_gives_the_same_result() {
 
 #[test]
 fn rows_cut_into_tiles_give_the_same_bits_at_every_thread_count() {
-    use collide::config::Tiles;
+    use collide::state::config::Tiles;
     // A dense rush (the jam in a corner: tiles that wait on each other for hundreds of
     // passes), a wide sparse one, and the course's random scene.
-    let wide = collide::scenegen::generate(&collide::scenegen::GenParams {
+    let wide = collide::physics::scenegen::generate(&collide::physics::scenegen::GenParams {
         n: 6000,
         l: 6000,
         r: 20,
@@ -297,7 +297,7 @@ fn rows_cut_into_tiles_give_the_same_bits_at_every_thread_count() {
                 tiles: Tiles::Fixed(tiles),
                 ..cfg(2)
             };
-            collide::world::Layout::new(&s, &c).unwrap().tiles
+            collide::state::world::Layout::new(&s, &c).unwrap().tiles
         };
         assert!(
             lay(2) == 2 && lay(99) >= 3,
@@ -358,7 +358,7 @@ fn rows_cut_into_tiles_give_the_same_bits_at_every_thread_count() {
 
 #[test]
 fn tiles_follow_the_team_and_the_row() {
-    use collide::config::{RowSchedule as R, Tiles};
+    use collide::state::config::{RowSchedule as R, Tiles};
     // Whole rows for small teams, for teams larger than the machine, and for schedules that
     // own whole rows; never tiles narrower than two supercells.
     assert_eq!(Tiles::Auto.count(4, 64, 13, R::Rebalance), 1);

@@ -4,8 +4,8 @@
 
 mod common;
 use collide::engine::{EngineKind, NoObserver, StepInfo, StepObserver};
-use collide::scene::Scene;
-use collide::scenegen::gas::{self, GasParams, Speeds};
+use collide::physics::scene::Scene;
+use collide::physics::scenegen::gas::{self, GasParams, Speeds};
 use common::*;
 
 /// Run `s` with the exact engine; the final state.
@@ -102,8 +102,8 @@ fn three_in_a_row() {
 /// The closest two discs of a state, as a fraction of the diameter (the project's grid: every
 /// pair within a diameter is a candidate).
 fn closest(s: &Scene) -> f64 {
-    let grid = collide::grid::Grid::new(s.l, 2.0 * s.r, s.n());
-    let bins = collide::grid::Bins::build(&grid, &s.x, &s.y);
+    let grid = collide::geometry::grid::Grid::new(s.l, 2.0 * s.r, s.n());
+    let bins = collide::geometry::grid::Bins::build(&grid, &s.x, &s.y);
     let mut best = f64::INFINITY;
     bins.for_each_candidate(&grid, |a, b| {
         let (a, b) = (a as usize, b as usize);
@@ -392,8 +392,8 @@ fn every_engine_reports_the_same_observables() {
     );
     // The other strategies measure theirs too.
     for strategy in [
-        collide::resolve::StrategyKind::Components,
-        collide::resolve::StrategyKind::GraphColor,
+        collide::kernels::resolve::StrategyKind::Components,
+        collide::kernels::resolve::StrategyKind::GraphColor,
     ] {
         let mut c = cfg(2);
         c.observe = true;

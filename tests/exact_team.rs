@@ -7,11 +7,11 @@
 //! and the counts of collisions, wall bounces, crossings, stale predictions and pair tests.
 
 mod common;
-use collide::config::TeamPolicy;
 use collide::engine::exact::{EventCounts, TeamCounts};
 use collide::engine::{EngineKind, StepInfo, StepObserver};
-use collide::scene::Scene;
-use collide::scenegen::gas::{self, GasParams, Speeds};
+use collide::physics::scene::Scene;
+use collide::physics::scenegen::gas::{self, GasParams, Speeds};
+use collide::state::config::TeamPolicy;
 use common::*;
 
 /// Every step's impulses, as bits.
@@ -42,7 +42,7 @@ struct Ran {
 
 fn exact(s: &Scene, threads: usize, regions: usize, team: TeamPolicy) -> Ran {
     let mut s = s.clone();
-    let cfg = collide::config::RunConfig {
+    let cfg = collide::state::config::RunConfig {
         regions,
         team,
         ..cfg(threads)
@@ -139,7 +139,7 @@ fn every_team_size_runs_the_serial_engines_events_bit_for_bit() {
 fn regions_of_a_few_rows_change_no_bit() {
     for (name, s) in scenes().into_iter().take(3) {
         let serial = exact(&s, 1, 1, TeamPolicy::Fixed);
-        let rows = collide::grid::Grid::new(s.l, 2.0 * s.r, s.n()).dim;
+        let rows = collide::geometry::grid::Grid::new(s.l, 2.0 * s.r, s.n()).dim;
         for per in [1, 2, 3] {
             for t in [1, 2, 3, 5] {
                 let regions = rows.div_ceil(per);

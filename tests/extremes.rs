@@ -3,7 +3,7 @@
 
 mod common;
 use collide::engine::EngineKind;
-use collide::scene::Scene;
+use collide::physics::scene::Scene;
 use common::*;
 
 const ENGINES: [EngineKind; 3] = [EngineKind::Reference, EngineKind::Pinned, EngineKind::Rayon];
@@ -94,7 +94,7 @@ fn huge_sparse_box_stays_small() {
 
 #[test]
 fn many_discs_of_tiny_radius() {
-    let s = collide::scenegen::generate(&collide::scenegen::GenParams {
+    let s = collide::physics::scenegen::generate(&collide::physics::scenegen::GenParams {
         n: 20_000,
         l: 1000,
         r: 1,
@@ -114,12 +114,14 @@ fn coordinates_near_1e15_run_and_warn() {
         3,
         &[[1e15 - 10.0, 5.0, 1.0, 0.0], [1e15 - 8.0, 5.0, -1.0, 0.0]],
     );
-    let warnings = collide::accuracy::precision_check(&s, collide::real::Precision::F64).unwrap();
+    let warnings =
+        collide::measure::accuracy::precision_check(&s, collide::physics::real::Precision::F64)
+            .unwrap();
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     all_valid(&s);
     let dir = tmpdir("e15");
     let p = dir.join("e15.in");
-    std::fs::write(&p, collide::scenegen::scene_text(&s)).unwrap();
+    std::fs::write(&p, collide::physics::scenegen::scene_text(&s)).unwrap();
     let o = collide_ok(&["run", p.to_str().unwrap(), "-q"]);
     assert!(stderr(&o).contains("f64 values are"), "{}", stderr(&o));
 }
@@ -147,7 +149,7 @@ fn substeps_keep_energy_and_approach_finer_dynamics() {
             .map(|x| x.energy_drift.abs())
             .fold(0.0, f64::max);
         assert!(drift < 1e-12, "k = {k}: energy drift {drift}");
-        let deep = |acc: &[collide::accuracy::Accuracy]| {
+        let deep = |acc: &[collide::measure::accuracy::Accuracy]| {
             acc.iter().map(|x| x.deepest_overlap).fold(0.0, f64::max)
         };
         assert!(
@@ -178,7 +180,8 @@ fn a_long_run_keeps_bounded_step_records_and_exact_totals() {
         // The totals count the steps past the kept records too.
         let kept: u64 = o.steps.iter().map(|i| i.collisions).sum();
         assert!(o.totals.collisions > kept, "{kind:?}");
-        let text = collide::run::summary(&collide::scene::Frame::of(&e), kind, &cfg(2), &o);
+        let text =
+            collide::run::summary(&collide::physics::scene::Frame::of(&e), kind, &cfg(2), &o);
         assert!(text.contains(&format!("{steps} steps")), "{text}");
     }
 }

@@ -184,17 +184,58 @@ fn no_file_of_a_crate_imports_in_a_circle() {
     let g = no_circle("core/src", 70);
     // The reader sees what it must: the engine uses the model, the step its kernels.
     assert!(
-        g["engine::reference"].contains("model"),
+        g["engine::reference"].contains("physics::model"),
         "{:?}",
         g["engine::reference"]
     );
     assert!(
-        g["engine::step"].contains("binning"),
+        g["engine::step"].contains("kernels::binning"),
         "{:?}",
         g["engine::step"]
     );
     no_circle("lab/src", 8);
     no_circle("src", 4);
+}
+
+/// The core's folders are its layers, in the order its `lib.rs` lists them (`//! - [`a`],
+/// [`b`]: ...`): a file of one folder uses only the folders listed before its own.
+#[test]
+fn the_cores_folders_are_layers_in_the_order_lib_rs_lists() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let lib = std::fs::read_to_string(root.join("core/src/lib.rs")).unwrap();
+    let mut order: Vec<String> = Vec::new();
+    for line in lib.lines().filter_map(|l| l.strip_prefix("//! - ")) {
+        let names = line.split(':').next().unwrap_or("");
+        for part in names.split("[`").skip(1) {
+            let name = part.split('`').next().unwrap().trim_start_matches("mod@");
+            order.push(name.to_string());
+        }
+    }
+    let declared: BTreeSet<String> = lib
+        .lines()
+        .filter_map(|l| l.strip_prefix("pub mod "))
+        .map(|l| l.trim_end_matches(';').to_string())
+        .collect();
+    assert_eq!(
+        order.iter().cloned().collect::<BTreeSet<_>>(),
+        declared,
+        "lib.rs's list of layers names every public module once"
+    );
+    let top = |m: &str| m.split("::").next().unwrap().to_string();
+    let rank = |m: &str| order.iter().position(|o| *o == top(m));
+    for (file, uses) in no_circle("core/src", 70) {
+        let Some(mine) = rank(&file) else { continue };
+        for used in uses {
+            if let Some(theirs) = rank(&used) {
+                assert!(
+                    theirs <= mine,
+                    "core/src {file} uses {used}: the layer {} is listed after {} in lib.rs",
+                    top(&used),
+                    top(&file)
+                );
+            }
+        }
+    }
 }
 
 /// The core builds without the lab: none of the lab's crates among its dependencies, and no

@@ -7,8 +7,8 @@
 #![cfg(feature = "mpi")]
 
 mod common;
-use collide::scene::Scene;
-use collide::scenegen::{GenParams, generate, scene_text};
+use collide::physics::scene::Scene;
+use collide::physics::scenegen::{GenParams, generate, scene_text};
 use common::*;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

@@ -3,11 +3,11 @@
 mod common;
 use collide::engine::{EngineKind, OnCap, RunConfig, StopReason};
 use collide::error::Error;
-use collide::scenegen::{GenParams, generate};
+use collide::physics::scenegen::{GenParams, generate};
 use common::*;
 
 /// 300 discs of radius 2 in a 10 x 10 box: far beyond the packing limit, every pair overlaps.
-fn stacked() -> collide::scene::Scene {
+fn stacked() -> collide::physics::scene::Scene {
     generate(&GenParams {
         n: 300,
         l: 10,
@@ -78,7 +78,7 @@ fn on_cap_continue_finishes_and_counts_what_is_left() {
 fn discs_on_one_spot_beyond_the_pair_budget_are_refused_not_swallowed() {
     // 20 000 discs on one point would need 2e8 pairs; the budget (64 per disc + 4 000 000) stops
     // detection early with a message, in every engine, without taking the memory.
-    let mut s = collide::scene::Scene::new(100.0, 1.0, 3);
+    let mut s = collide::physics::scene::Scene::new(100.0, 1.0, 3);
     for i in 0..20_000 {
         s.push(50.0, 50.0, 1e-3 * (i % 7) as f64, -1e-3 * (i % 5) as f64);
     }
@@ -94,7 +94,7 @@ fn discs_on_one_spot_beyond_the_pair_budget_are_refused_not_swallowed() {
         assert_eq!(err.exit_code(), 3);
     }
     // With a budget large enough it runs, and stays valid.
-    let mut small = collide::scene::Scene::new(100.0, 1.0, 3);
+    let mut small = collide::physics::scene::Scene::new(100.0, 1.0, 3);
     for i in 0..300 {
         small.push(50.0, 50.0, 1e-3 * (i % 7) as f64, -1e-3 * (i % 5) as f64);
     }
@@ -107,7 +107,7 @@ fn discs_on_one_spot_beyond_the_pair_budget_are_refused_not_swallowed() {
 
 #[test]
 fn every_strategy_reports_the_jam() {
-    use collide::resolve::StrategyKind;
+    use collide::kernels::resolve::StrategyKind;
     for strategy in [
         StrategyKind::Cell,
         StrategyKind::Rows,

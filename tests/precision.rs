@@ -3,8 +3,8 @@
 
 mod common;
 use collide::engine::{EngineKind, RunConfig};
-use collide::real::Precision;
-use collide::resolve::StrategyKind;
+use collide::kernels::resolve::StrategyKind;
+use collide::physics::real::Precision;
 use common::*;
 
 fn f32_cfg(threads: usize) -> RunConfig {

@@ -3,8 +3,8 @@
 
 mod common;
 use collide::engine::{EngineKind, RunConfig, Shortcut, Shortcuts};
-use collide::scene::Scene;
-use collide::scenegen::{GenParams, generate};
+use collide::physics::scene::Scene;
+use collide::physics::scenegen::{GenParams, generate};
 use common::*;
 
 const ALL: [Shortcut; 4] = [

@@ -3,16 +3,16 @@
 //! gives the same bits at every thread count, team size and on rayon.
 
 mod common;
-use collide::config::TeamPolicy;
 use collide::engine::{EngineKind, RunConfig, Shortcut, Shortcuts};
+use collide::physics::scene::Scene;
+use collide::physics::scenegen::{GenParams, generate};
 use collide::run::simulate;
-use collide::scene::Scene;
-use collide::scenegen::{GenParams, generate};
+use collide::state::config::TeamPolicy;
 use common::*;
 
 fn skin(radii: f64, threads: usize) -> RunConfig {
     RunConfig {
-        skin: collide::config::SkinSize::Radii(radii),
+        skin: collide::state::config::SkinSize::Radii(radii),
         ..cfg(threads)
     }
 }
@@ -66,7 +66,7 @@ fn a_skin_gives_the_same_bits_at_every_thread_count_and_on_rayon() {
         let got = run_checked(&s, EngineKind::Pinned, &team);
         assert_same(&base, &got, &format!("{name}: team 3,1,2"));
         let f32 = RunConfig {
-            precision: collide::real::Precision::F32,
+            precision: collide::physics::real::Precision::F32,
             ..skin(radii, 1)
         };
         let a = run_checked(&s, EngineKind::Pinned, &f32);
@@ -182,7 +182,7 @@ fn the_skin_can_be_switched_off() {
     // The command line names it in its summary.
     let dir = tmpdir("skin-cli");
     let input = dir.join("rush.in");
-    std::fs::write(&input, collide::scenegen::scene_text(&s)).unwrap();
+    std::fs::write(&input, collide::physics::scenegen::scene_text(&s)).unwrap();
     let o = collide_ok(&["run", input.to_str().unwrap(), "-t", "2", "--skin", "2"]);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(
@@ -203,7 +203,7 @@ fn an_automatic_skin_follows_the_fastest_disc_and_stays_off_for_fast_scenes() {
         .fold(0.0f64, f64::max)
         .sqrt();
     let auto = RunConfig {
-        skin: collide::config::SkinSize::Auto,
+        skin: collide::state::config::SkinSize::Auto,
         ..cfg(2)
     };
     assert_eq!(auto.skin(&s), (8.0 * v).max(0.25 * s.r));

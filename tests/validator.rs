@@ -3,8 +3,8 @@
 mod common;
 use collide::engine::{EngineKind, StepInfo, StepObserver};
 use collide::error::Result;
-use collide::scene::Scene;
-use collide::validate::{Rule, check_ids, check_step};
+use collide::measure::validate::{Rule, check_ids, check_step};
+use collide::physics::scene::Scene;
 use common::*;
 
 /// A valid pair of consecutive states from a real run of a small scene.

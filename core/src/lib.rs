@@ -3,16 +3,24 @@
 //! `collide-cli`; the lab around it (sweeps, fits, charts, the report, rendering) is
 //! `collide-lab`; the Python module wraps this crate alone.
 //!
-//! The crate is layered like a step:
-//! - the physics and the scene: [`model`], [`scene`], [`scenegen`], [`real`];
-//! - the shared state and settings: [`world`], [`config`], [`governor`], [`grid`];
-//! - the phase kernels: [`binning`] (move and the atomic counting sort), [`detect`]
-//!   (overlapping pairs), [`resolve`] (race-free resolution strategies, one file each);
-//! - the drivers on top: [`engine`] (the step written once in [`engine::step`], its executors
-//!   the pinned [`team`], rayon and MPI; the serial reference; the exact event-driven engine);
-//! - around them: the file formats ([`mod@format`]), the validator ([`validate`]), the
-//!   observables ([`observe`], [`accuracy`], [`stats`]), the run driver ([`run`]) and the
-//!   run's options as words ([`options`]).
+//! The crate is layered like a step, one folder a layer, each using only those above it in
+//! this list:
+//! - [`error`], [`interrupt`]: errors as values; SIGINT and SIGTERM;
+//! - [`geometry`]: the grid of cells, the reach of a supercell, strips of rows for MPI ranks;
+//! - [`physics`]: the collision rules ([`physics::model`]), the float type, the scene as
+//!   columns, generated scenes;
+//! - [`team`]: the pinned worker team: barrier, pins, shared slices, neighbour progress;
+//! - [`state`]: a step's shared state ([`state::world`]), the settings and what each engine
+//!   and strategy can do ([`state::config`]), when a step's passes stop;
+//! - [`kernels`]: the phase kernels, move and counting sort ([`kernels::binning`]),
+//!   overlapping pairs ([`kernels::detect`]), the resolution strategies
+//!   ([`kernels::resolve`]);
+//! - [`mod@format`]: readers, writers, checkpoints;
+//! - [`engine`]: the drivers, the step written once ([`engine::step`]) and its executors (the
+//!   pinned team, rayon, MPI), the serial reference, the exact event-driven engine, and their
+//!   per-phase statistics ([`engine::stats`]);
+//! - [`measure`]: the validator, the observables, accuracy;
+//! - [`run`], [`options`]: the run driver with its observers; the run's options as words.
 //!
 //! Two sources are named throughout. "The course" is the parallel-programming course this
 //! problem comes from: its model, validity rules and file formats are `MODEL.md`, and its
@@ -25,8 +33,8 @@
 //!
 //! ```
 //! use collide::engine::{self, EngineKind, RunConfig, StepInfo, StepObserver};
-//! use collide::scene::Scene;
-//! use collide::validate::Validator;
+//! use collide::physics::scene::Scene;
+//! use collide::measure::validate::Validator;
 //!
 //! // Two discs of radius 1 in a 20 x 20 box, heading for each other, for 10 steps.
 //! let mut scene = Scene::new(20.0, 1.0, 10);
@@ -54,11 +62,11 @@
 //! # Generated scenes, the run driver and its observers
 //!
 //! [`run::simulate`] attaches the trace writer and the validator for you, and the generator
-//! ([`scenegen`]) makes the course's kinds of scene:
+//! ([`physics::scenegen`]) makes the course's kinds of scene:
 //!
 //! ```
 //! use collide::engine::{EngineKind, RunConfig};
-//! use collide::scenegen::{generate, GenParams};
+//! use collide::physics::scenegen::{generate, GenParams};
 //!
 //! // 500 discs rushing to a corner, validated at every step by the library's own validator.
 //! let mut scene = generate(&GenParams { n: 500, l: 300, r: 5, steps: 20, vmin: 2.0, vmax: 5.0, seed: 7 });
@@ -73,29 +81,17 @@
 
 #![warn(missing_docs)]
 
-pub mod accuracy;
-pub mod binning;
-pub mod config;
-pub mod decompose;
-pub mod detect;
 pub mod engine;
 pub mod error;
 pub mod format;
-pub mod governor;
-pub mod grid;
+pub mod geometry;
 pub mod interrupt;
-pub mod model;
-pub mod observe;
+pub mod kernels;
+pub mod measure;
 pub mod options;
-pub mod reach;
-pub mod real;
-pub mod resolve;
+pub mod physics;
 pub mod run;
-pub mod scene;
-pub mod scenegen;
-pub mod stats;
+pub mod state;
 pub mod team;
 #[cfg(test)]
 mod testing;
-pub mod validate;
-pub mod world;

@@ -1,12 +1,12 @@
 //! Running a scene: pick the engine, attach the observers the user asked for (trace, in-memory
 //! validation), time the run and summarise it.
 
-use crate::accuracy::{self, Accuracy};
 use crate::engine::{self, EngineKind, RunConfig, RunStats, Start, StepInfo, StepObserver};
 use crate::error::{Error, Result};
 use crate::format::TraceWriter;
-use crate::scene::{Frame, Scene};
-use crate::validate::Validator;
+use crate::measure::accuracy::{self, Accuracy};
+use crate::measure::validate::Validator;
+use crate::physics::scene::{Frame, Scene};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -87,7 +87,7 @@ struct RunObserver<'w> {
     infos: Vec<StepInfo>,
     totals: StepTotals,
     accuracy: Option<AccuracyLog>,
-    observe: Option<crate::observe::Recorder>,
+    observe: Option<crate::measure::observe::Recorder>,
     /// The caller's own observer, after the run's ([`simulate_from`]).
     watch: Option<&'w mut dyn StepObserver>,
 }
@@ -195,7 +195,7 @@ pub struct Outcome {
     /// Per-step accuracy (with `--accuracy`), else empty.
     pub accuracy: Vec<Accuracy>,
     /// Per-step observables (when `RunConfig::observe`).
-    pub observed: Option<crate::observe::Recorder>,
+    pub observed: Option<crate::measure::observe::Recorder>,
 }
 
 /// Run `scene` in place with `kind`, from step 1. With `trace`, writes every step there
@@ -241,10 +241,12 @@ pub fn simulate_from(
             e0: scene.energy(),
             p0,
             // The model's tight test, whatever tolerance the run resolves with.
-            tol: crate::model::APPROACH_TOL,
+            tol: crate::physics::model::APPROACH_TOL,
             steps: Vec::new(),
         }),
-        observe: cfg.observe.then(|| crate::observe::Recorder::new(scene)),
+        observe: cfg
+            .observe
+            .then(|| crate::measure::observe::Recorder::new(scene)),
         watch,
     };
     let t0 = Instant::now();
@@ -379,7 +381,7 @@ pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             .map(|(k, n)| format!("{n} at {}", k + 1))
             .collect();
         let why = match cfg.team {
-            crate::config::TeamPolicy::Pattern(_) => "the sizes --team lists, in turn",
+            crate::state::config::TeamPolicy::Pattern(_) => "the sizes --team lists, in turn",
             _ => "no more than the cores; fewer while other programs took cores",
         };
         s.push_str(&format!(

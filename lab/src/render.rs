@@ -5,8 +5,8 @@
 use collide::engine::{self, EngineKind, RunConfig, StepInfo, StepObserver};
 use collide::error::{Error, Result};
 use collide::format::read_scene;
-use collide::scene::Scene;
-use collide::validate::{group_of, touching_groups};
+use collide::measure::validate::{group_of, touching_groups};
+use collide::physics::scene::Scene;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::PathBuf;
@@ -190,7 +190,7 @@ pub fn render(a: &RenderJob) -> Result<Rendered> {
     crate::experiment::plot::font();
     let mut scene = match (&a.input, &a.preset) {
         (Some(p), _) => read_scene(p)?,
-        (None, Some(name)) => collide::scenegen::recipe(name)
+        (None, Some(name)) => collide::physics::scenegen::recipe(name)
             .ok_or_else(|| Error::Usage(format!("unknown preset '{name}'")))?
             .scene()
             .map_err(|e| Error::Usage(format!("{name}: {e}")))?,

@@ -9,7 +9,7 @@
 
 use collide::engine::{Start, StepInfo, StepObserver};
 use collide::error::Error;
-use collide::scene::{Frame, Scene};
+use collide::physics::scene::{Frame, Scene};
 use crossbeam::channel::{Receiver, RecvTimeoutError, Sender as Channel};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2};
 use pyo3::exceptions::PyKeyboardInterrupt;
@@ -124,7 +124,7 @@ fn save(
     state: PyReadonlyArray2<'_, f64>,
 ) -> PyResult<()> {
     let s = scene_of(py, l, r, steps, &state)?;
-    let text = collide::scenegen::scene_text(&s);
+    let text = collide::physics::scenegen::scene_text(&s);
     let written = (|| {
         let mut f = collide::format::AtomicFile::create(&path)?;
         f.write_all(text.as_bytes())?;
@@ -145,7 +145,7 @@ fn generate(py: Python<'_>, args: Vec<String>) -> PyResult<Parts<'_>> {
 /// The presets of `collide gen --list`: (name, what it is).
 #[pyfunction]
 fn presets() -> Vec<(String, String)> {
-    collide::scenegen::PRESETS
+    collide::physics::scenegen::PRESETS
         .iter()
         .map(|p| (p.name.to_string(), p.about.to_string()))
         .collect()
@@ -174,7 +174,7 @@ impl StepObserver for Signals {
 /// columns, from the same function, with the values the CSV rounds to 10 digits whole.
 fn observables<'py>(
     py: Python<'py>,
-    rec: &collide::observe::Recorder,
+    rec: &collide::measure::observe::Recorder,
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     for (name, col) in rec.columns() {

@@ -5,8 +5,8 @@ use super::simulate::say;
 use collide::error::Result;
 use collide::format::AtomicFile;
 use collide::options::{GenArgs, gen_scene};
-use collide::scene::Scene;
-use collide::scenegen::{self};
+use collide::physics::scene::Scene;
+use collide::physics::scenegen::{self};
 
 pub(super) fn cmd_gen(a: &GenArgs) -> Result<()> {
     if a.list {

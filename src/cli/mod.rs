@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand};
 use collide::error::{Error, Result};
 use collide::format::destination::{check_file, check_folder};
 use collide::format::{read_scene, read_trace};
-use collide::validate::{Validator, check_ids};
+use collide::measure::validate::{Validator, check_ids};
 use std::path::PathBuf;
 
 mod args;

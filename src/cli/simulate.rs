@@ -8,9 +8,9 @@ use collide::error::{Error, Result};
 use collide::format::checkpoint::Resume;
 use collide::format::{AtomicFile, read_scene, write_state};
 use collide::options::{RunArgs, preset_recipe, recipe_scene};
-use collide::real::Precision;
+use collide::physics::real::Precision;
+use collide::physics::scene::{Frame, Scene};
 use collide::run;
-use collide::scene::{Frame, Scene};
 
 /// The scene to run: an input file, a checkpoint (with where to resume), or a preset.
 pub(super) fn load_scene(a: &RunArgs) -> Result<(Scene, Option<Resume>)> {
@@ -141,9 +141,13 @@ pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
         r: holding.r,
     };
     // Every rank finds the same; rank 0 says it.
-    let warnings =
-        collide::accuracy::precision_check_of(holding.r, holding.top, holding.vmax, cfg.precision)
-            .map_err(Error::Usage)?;
+    let warnings = collide::measure::accuracy::precision_check_of(
+        holding.r,
+        holding.top,
+        holding.vmax,
+        cfg.precision,
+    )
+    .map_err(Error::Usage)?;
     if rank == 0 {
         for w in warnings {
             eprintln!("collide: {w}");
@@ -152,7 +156,7 @@ pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
     let (cfg, start) = resume_config(cfg.clone(), resume)?;
     let cfg = &cfg;
     if rank == 0 {
-        let lay = collide::world::Layout::of_box(frame.l, frame.r, frame.n, 0.0, cfg)?;
+        let lay = collide::state::world::Layout::of_box(frame.l, frame.r, frame.n, 0.0, cfg)?;
         if ranks > lay.sdy {
             eprintln!(
                 "collide: {ranks} ranks but only {} supercell rows: ranks {}..{} stay idle \
@@ -250,11 +254,13 @@ fn mpi_input(
 }
 
 pub(super) fn warn_precision(scene: &Scene, cfg: &RunConfig) -> Result<()> {
-    for w in collide::accuracy::precision_check(scene, cfg.precision).map_err(Error::Usage)? {
+    for w in
+        collide::measure::accuracy::precision_check(scene, cfg.precision).map_err(Error::Usage)?
+    {
         eprintln!("collide: {w}");
     }
     if cfg.precision == Precision::F32 {
-        let tol = collide::real::engine_tolerance::<f32>(cfg.tolerance, scene);
+        let tol = collide::physics::real::engine_tolerance::<f32>(cfg.tolerance, scene);
         if tol > cfg.tolerance {
             eprintln!(
                 "collide: f32: approach tolerance raised from {:e} to {tol:.2e} (f32 spacing x radius x largest speed), \

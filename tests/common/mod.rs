@@ -3,8 +3,8 @@
 
 use collide::engine::{EngineKind, RunConfig};
 use collide::format::read_scene;
-use collide::scene::Scene;
-use collide::scenegen::{GenParams, generate};
+use collide::physics::scene::Scene;
+use collide::physics::scenegen::{GenParams, generate};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -74,7 +74,7 @@ pub fn cfg(threads: usize) -> RunConfig {
     RunConfig {
         threads,
         pin: collide::team::Pinning::None,
-        team: collide::config::TeamPolicy::Fixed,
+        team: collide::state::config::TeamPolicy::Fixed,
         ..RunConfig::default()
     }
 }

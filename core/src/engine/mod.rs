@@ -1,9 +1,11 @@
-//! The drivers: each engine is one schedule of the same phase kernels ([`crate::binning`],
-//! [`crate::detect`], [`crate::resolve`]) over the shared state of a step ([`crate::world`]).
-//! The reference engine is the serial yardstick, [`pinned`] the pinned worker team, [`rayon`]
-//! the same schedule on rayon, and `mpi` (cargo feature `mpi`) strips of the box over MPI ranks,
-//! each run by a pinned team. All of them share the model, the pass governor
-//! ([`crate::governor`]) and the observer interface (trace, validation) below.
+//! The drivers: the step written once ([`step`]) over the phase kernels
+//! ([`crate::kernels::binning`], [`crate::kernels::detect`], [`crate::kernels::resolve`]) and
+//! the shared state of a step ([`crate::state::world`]), and the engines that run it: the
+//! pinned worker team ([`pinned`]), rayon ([`rayon`]) and `mpi` (cargo feature `mpi`: strips
+//! of the box over MPI ranks, each run by a pinned team) are its executors; the reference
+//! engine is the serial yardstick and [`exact`] the event-driven one, each with its own loop.
+//! All of them share the model, the pass governor ([`crate::state::governor`]), the per-phase
+//! statistics ([`stats`]) and the observer interface (trace, validation) below.
 
 pub mod exact;
 mod flow;
@@ -13,18 +15,19 @@ pub mod pinned;
 pub mod rayon;
 pub mod reference;
 pub mod schedule;
+pub mod stats;
 pub mod step;
 
 use crate::error::Result;
-pub use crate::model::Impulses;
-use crate::scene::Scene;
+pub use crate::physics::model::Impulses;
+use crate::physics::scene::Scene;
 
-pub use crate::config::{OnCap, RunConfig, Shortcut, Shortcuts, Start};
-pub use crate::governor::{
+pub use crate::state::config::{OnCap, RunConfig, Shortcut, Shortcuts, Start};
+pub use crate::state::governor::{
     NonConvergence, PassGovernor, StopReason, Verdict, colliding_discs, too_dense,
 };
-/// The shared state of a step; it lives beneath the kernels, in [`crate::world`].
-pub use crate::world;
+/// The shared state of a step; it lives beneath the kernels, in [`crate::state::world`].
+pub use crate::state::world;
 
 /// What happened in one step.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -60,7 +63,7 @@ pub struct StepInfo {
 ///
 /// ```
 /// use collide::engine::{self, EngineKind, RunConfig, StepInfo, StepObserver};
-/// use collide::scene::Scene;
+/// use collide::physics::scene::Scene;
 ///
 /// /// Passes per step, and no need for the state: engines may then skip the write-back.
 /// struct Passes(Vec<u64>);
@@ -73,7 +76,7 @@ pub struct StepInfo {
 ///         false
 ///     }
 /// }
-/// let mut s = collide::scenegen::generate(&collide::scenegen::GenParams {
+/// let mut s = collide::physics::scenegen::generate(&collide::physics::scenegen::GenParams {
 ///     n: 200, l: 200, r: 4, steps: 5, vmin: -1.0, vmax: 1.0, seed: 1,
 /// });
 /// let mut obs = Passes(Vec::new());
@@ -114,7 +117,7 @@ impl StepObserver for NoObserver {
 ///
 /// ```
 /// use collide::engine::{self, EngineKind, NoObserver, RunConfig};
-/// let scene = collide::scenegen::generate(&collide::scenegen::GenParams {
+/// let scene = collide::physics::scenegen::generate(&collide::physics::scenegen::GenParams {
 ///     n: 400, l: 250, r: 5, steps: 10, vmin: 2.0, vmax: 5.0, seed: 3,
 /// });
 /// let run = |kind, threads| {
@@ -137,14 +140,14 @@ pub struct RunStats {
     /// The Verlet skin the run detected with (0: none).
     pub skin: f64,
     /// Per-phase statistics, when `--stats` was asked for.
-    pub phases: Option<crate::stats::PhaseReport>,
+    pub phases: Option<crate::engine::stats::PhaseReport>,
     /// Which core each worker was pinned to (None: not pinned).
     pub pinned_to: Vec<Option<usize>>,
     /// Which core each worker was to be pinned to (the pinning's plan; empty for rayon).
     pub pin_plan: Vec<Option<usize>>,
     /// Every resolve task of the run in run order (step, pass, sub-pass, row), when
     /// `RunConfig::task_log` asked for it (pinned engine, row strategies).
-    pub tasks: Vec<crate::stats::TaskRecord>,
+    pub tasks: Vec<crate::engine::stats::TaskRecord>,
     /// What each MPI rank reported (on rank 0; empty for the other engines): its CPU set and
     /// pinning, strip, messages and bytes per step, exchange and global-count latencies.
     pub ranks: Vec<serde_json::Value>,
@@ -159,7 +162,7 @@ pub struct RunStats {
 
 /// The engines that can be chosen with `--engine`; defined with the run's settings, which a
 /// checkpoint carries.
-pub use crate::config::EngineKind;
+pub use crate::state::config::EngineKind;
 
 /// Build an engine that runs a scene from step 1.
 pub fn make(kind: EngineKind, cfg: &RunConfig) -> Box<dyn Engine> {
@@ -199,9 +202,9 @@ impl Engine for NoMpi {
 
 #[cfg(test)]
 mod tests {
-    use crate::config::{StrategyKind, TeamPolicy};
     use crate::engine::{EngineKind, RunConfig};
-    use crate::scenegen::{GenParams, generate};
+    use crate::physics::scenegen::{GenParams, generate};
+    use crate::state::config::{StrategyKind, TeamPolicy};
     use crate::team::Pinning;
 
     /// The whole pipeline on a small dense scene (every phase's unsafe code: the move, the
@@ -221,7 +224,7 @@ mod tests {
             seed: 11,
         });
         assert!(scene.density() > 0.5, "density {}", scene.density());
-        let bits = |s: &crate::scene::Scene| -> Vec<u64> {
+        let bits = |s: &crate::physics::scene::Scene| -> Vec<u64> {
             (0..s.n())
                 .flat_map(|i| [s.x[i], s.y[i], s.vx[i], s.vy[i]])
                 .map(f64::to_bits)

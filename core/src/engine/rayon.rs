@@ -6,13 +6,13 @@
 use super::schedule::{Lead, Setup, StepEnd};
 use super::step::{Executor, StepIn, StepOut, Subpass, run_step};
 use super::{Engine, RunConfig, RunStats, StepObserver};
+use crate::engine::stats::{Phase, PhaseReport};
 use crate::error::{Error, Result};
-use crate::real::{Precision, Real};
-use crate::resolve::SubpassWork;
-use crate::scene::Scene;
-use crate::stats::{Phase, PhaseReport};
+use crate::kernels::resolve::SubpassWork;
+use crate::physics::real::{Precision, Real};
+use crate::physics::scene::Scene;
+use crate::state::world::{DiscSet, Order, World};
 use crate::team::block;
-use crate::world::{DiscSet, Order, World};
 use rayon::prelude::*;
 use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
@@ -20,12 +20,12 @@ use std::sync::atomic::Ordering::Relaxed;
 /// See the module documentation.
 pub struct RayonEngine {
     cfg: RunConfig,
-    start: crate::config::Start,
+    start: crate::state::config::Start,
 }
 
 impl RayonEngine {
     /// An engine with these settings (pinning is rayon's business and is ignored).
-    pub fn new(cfg: RunConfig, start: crate::config::Start) -> Self {
+    pub fn new(cfg: RunConfig, start: crate::state::config::Start) -> Self {
         RayonEngine { cfg, start }
     }
 }
@@ -233,7 +233,7 @@ unsafe impl<R: Real> Executor<R> for Pool<'_, R> {
 /// advances its [`Order`] by the step's `sorted`.
 pub fn step_on_pool<R: Real>(
     w: &World<R>,
-    strategy: &dyn crate::resolve::Strategy<R>,
+    strategy: &dyn crate::kernels::resolve::Strategy<R>,
     cfg: &RunConfig,
     (step, order): (u64, Order),
     chunks: usize,

@@ -10,19 +10,19 @@ use super::{
     Engine, PassGovernor, RunConfig, RunStats, StepInfo, StepObserver, Verdict, colliding_discs,
 };
 use crate::error::Result;
-use crate::grid::{Bins, Grid};
-use crate::model::{self, PairGeom};
-use crate::scene::Scene;
+use crate::geometry::grid::{Bins, Grid};
+use crate::physics::model::{self, PairGeom};
+use crate::physics::scene::Scene;
 
 /// See the module documentation.
 pub struct ReferenceEngine {
     cfg: RunConfig,
-    start: crate::config::Start,
+    start: crate::state::config::Start,
 }
 
 impl ReferenceEngine {
     /// A reference engine with these settings (threads, supercells and pinning are ignored).
-    pub fn new(cfg: RunConfig, start: crate::config::Start) -> Self {
+    pub fn new(cfg: RunConfig, start: crate::state::config::Start) -> Self {
         ReferenceEngine { cfg, start }
     }
 }

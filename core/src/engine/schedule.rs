@@ -13,13 +13,13 @@
 use super::{
     OnCap, PassGovernor, RunConfig, StepInfo, StepObserver, StopReason, Verdict, colliding_discs,
 };
-use crate::config::{Start, Sweep};
+use crate::engine::stats::StepRecord;
 use crate::error::{Error, Result};
-use crate::real::Real;
-use crate::resolve::{Strategy, runs_on};
-use crate::scene::Scene;
-use crate::stats::StepRecord;
-use crate::world::{Buffers, Layout, World};
+use crate::kernels::resolve::{Strategy, runs_on};
+use crate::physics::real::Real;
+use crate::physics::scene::Scene;
+use crate::state::config::{Start, Sweep};
+use crate::state::world::{Buffers, Layout, World};
 use std::sync::atomic::Ordering::Relaxed;
 
 /// What every driver builds before its first step: the layout of cells and supercells, the
@@ -74,7 +74,7 @@ impl<R: Real> Setup<R> {
         cfg: &RunConfig,
         start: &Start,
     ) -> (World<'s, R>, Box<dyn Strategy<R>>) {
-        let strategy = crate::resolve::make::<R>(cfg, n);
+        let strategy = crate::kernels::resolve::make::<R>(cfg, n);
         (
             World::over(scene, n, &mut self.buf, &self.lay, cfg, start, self.tol),
             strategy,
@@ -89,7 +89,7 @@ impl<R: Real> Setup<R> {
         cfg: &RunConfig,
         start: &Start,
     ) -> (World<'s, R>, Box<dyn Strategy<R>>) {
-        let strategy = crate::resolve::make::<R>(cfg, scene.n());
+        let strategy = crate::kernels::resolve::make::<R>(cfg, scene.n());
         (
             World::new(scene, &mut self.buf, &self.lay, cfg, start, self.tol),
             strategy,
@@ -106,7 +106,7 @@ pub struct StepEnd<'g> {
     /// Candidates examined in all passes.
     pub examined: u64,
     /// The strategy's report.
-    pub note: crate::resolve::StepNote,
+    pub note: crate::kernels::resolve::StepNote,
     /// The disc set holding this step's order.
     pub set: usize,
     /// Whether the step sorted the discs (false: it reused the previous step's binning).
@@ -204,12 +204,12 @@ pub fn step_record(info: &StepInfo, examined: u64, energy: f64, max_speed: f64) 
 /// Write the checkpoint of `plan` after `step`; an interrupt that asked for it then ends the
 /// run (as an error, so every driver stops the same way).
 pub fn checkpoint(
-    plan: &crate::config::CheckpointPlan,
-    scene: &crate::scene::Scene,
+    plan: &crate::state::config::CheckpointPlan,
+    scene: &crate::physics::scene::Scene,
     step: u64,
     order: &[u32],
     tolerance: f64,
-    precision: crate::real::Precision,
+    precision: crate::physics::real::Precision,
     binned: crate::format::checkpoint::Binned,
 ) -> Result<()> {
     crate::format::checkpoint::write_checkpoint(
@@ -229,7 +229,7 @@ pub fn checkpoint(
 }
 
 /// The error that ends a run interrupted after its checkpoint of `step` was written.
-pub fn checkpoint_done(plan: &crate::config::CheckpointPlan, step: u64) -> Error {
+pub fn checkpoint_done(plan: &crate::state::config::CheckpointPlan, step: u64) -> Error {
     Error::Interrupted(format!(
         "the state after step {step} is in {} (continue with `collide run {}`)",
         plan.path.display(),

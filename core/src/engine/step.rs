@@ -18,12 +18,12 @@
 
 use super::schedule::{groups, pass_end};
 use super::{PassGovernor, RunConfig, StopReason};
-use crate::binning::{self, Counting};
-use crate::detect::detect;
-use crate::real::Real;
-use crate::resolve::{Strategy, SubpassWork, subpass_stamp};
-use crate::stats::Phase;
-use crate::world::{DiscSet, Order, World};
+use crate::engine::stats::Phase;
+use crate::kernels::binning::{self, Counting};
+use crate::kernels::detect::detect;
+use crate::kernels::resolve::{Strategy, SubpassWork, subpass_stamp};
+use crate::physics::real::Real;
+use crate::state::world::{DiscSet, Order, World};
 use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 
@@ -211,6 +211,8 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     }
     let (pieces, mine, alone) = (ex.pieces(), ex.mine(), ex.alone());
     let keys = ex.key_bounds();
+    // Each binning phase gets its view of the world, and reaches nothing else.
+    let (mv, sv, ov) = (&w.move_view(), &w.sort_view(), &w.out_view());
     let key = |j: usize| keys[j]..keys[j + 1];
 
     // Move, and count into keys.
@@ -227,7 +229,7 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
         let d = &discs;
         // SAFETY: count phase, after the migration's barrier: disjoint pieces of discs, and
         // `alone` only where one thread runs the step.
-        ex.each(|j| unsafe { binning::count_keys(w, src, d[j]..d[j + 1], step, alone, fresh) });
+        ex.each(|j| unsafe { binning::count_keys(mv, src, d[j]..d[j + 1], step, alone, fresh) });
         ex.sync(Phase::Move);
         vec![
             if alone {
@@ -242,27 +244,27 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
         let counting: Vec<Counting> = (0..pieces)
             // SAFETY: before the move: `counting` reads the cells' keys (`cell_key`), which
             // only the gather phase writes, and every caller is here or still before it.
-            .map(|j| unsafe { binning::counting(w, |j| d[j], j, pieces, alone) })
+            .map(|j| unsafe { binning::counting(mv, |j| d[j], j, pieces, alone) })
             .collect();
         let c = &counting;
         // SAFETY: move phase: disjoint pieces of discs, each counted as its own `counting`
         // says (its zone is its own: `binning::zone`); the barrier below ends the phase.
-        ex.each(|j| unsafe { binning::move_step(w, src, d[j]..d[j + 1], step, &c[j]) });
+        ex.each(|j| unsafe { binning::move_step(mv, src, d[j]..d[j + 1], step, &c[j]) });
         ex.sync(Phase::Move);
         counting
     };
     let disc = |j: usize| discs[j]..discs[j + 1];
-    let moved = binning::must_sort(w, step);
+    let moved = binning::must_sort(mv, step);
     if ex.lead() {
         // The flag of the next step; every caller reads this step's, in the other slot.
-        binning::reset_moved(w, step);
+        binning::reset_moved(mv, step);
     }
     let sorted = ex.agree_sort(moved);
     let dst = w.set(s.order.resolved(sorted));
     if sorted && w.skin > 0.0 {
         // Under a skin the move counts nothing; a step that bins counts now.
         // SAFETY: count phase, after the move barrier: disjoint pieces of discs.
-        ex.each(|j| unsafe { binning::count_keys(w, src, disc(j), step, alone, false) });
+        ex.each(|j| unsafe { binning::count_keys(mv, src, disc(j), step, alone, false) });
         ex.sync(Phase::Move);
     }
 
@@ -272,7 +274,7 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
         // SAFETY: after the move and count barriers: piece `j` counts the strays into its
         // own zone alone; nobody writes keys, ranks or strays any more this step.
         let parts =
-            ex.each(|j| unsafe { binning::prefix_part(w, &counting[j], starts, pieces, key(j)) });
+            ex.each(|j| unsafe { binning::prefix_part(mv, &counting[j], starts, pieces, key(j)) });
         let bases = ex.scan(parts.iter().map(|p| p.1).collect());
         let end = keys[pieces];
         let (parts, bases) = (&parts, &bases);
@@ -282,29 +284,29 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
             // SAFETY: prefix phase: the pieces' blocks of keys are disjoint (zones or static
             // blocks), only the last piece writes the end marker, and nobody reads `start`
             // before the barrier below.
-            unsafe { binning::write_starts(w, parts[at].0.clone(), bases[at], last) }
+            unsafe { binning::write_starts(sv, parts[at].0.clone(), bases[at], last) }
         });
         ex.sync(Phase::Prefix);
         // SAFETY: scatter phase, after the prefix barrier: disjoint pieces of discs; every
         // disc's slot is distinct.
-        ex.each(|j| unsafe { binning::scatter(w, disc(j)) });
+        ex.each(|j| unsafe { binning::scatter(sv, disc(j)) });
         ex.sync(Phase::Scatter);
         // SAFETY: gather phase, after the scatter barrier: the executor gathers every key
         // once, so the sorted positions of one range are one caller's.
         ex.gather(&keys, |k| unsafe {
-            binning::sort_and_gather(w, src, dst, k)
+            binning::sort_and_gather(sv, src, dst, k)
         });
         ex.sync(Phase::Gather);
     } else {
         // The sort would be the identity. The counts are zeroed before the detection
         // barrier, long before the next move adds to them.
-        ex.each(|j| binning::clear_counts(w, key(j)));
+        ex.each(|j| binning::clear_counts(sv, key(j)));
     }
     // SAFETY: after the gather barrier, every caller here (the hook's contract).
     unsafe { ex.after_gather(dst) };
 
     // Detection: the overlapping pairs, once per step.
-    let rebinned = binning::relists(w, step, sorted);
+    let rebinned = binning::relists(mv, step, sorted);
     let found = ex.rows(|row| {
         // SAFETY: detection phase: the executor gives every row to exactly one caller.
         unsafe {
@@ -378,11 +380,11 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     if ex.writes_back(stop.is_some()) {
         // SAFETY: write-back phase, after the last pass's barrier: disjoint pieces of keys;
         // nobody writes `dst` until the next step's move.
-        ex.each(|j| unsafe { binning::write_back(w, dst, key(j)) });
+        ex.each(|j| unsafe { binning::write_back(ov, dst, key(j)) });
     }
     if cfg.stats {
         // SAFETY: after the last pass's barrier the velocities are only read.
-        for (e, vmax) in ex.each(|j| unsafe { binning::velocity_sums(w, dst, key(j)) }) {
+        for (e, vmax) in ex.each(|j| unsafe { binning::velocity_sums(ov, dst, key(j)) }) {
             w.ctl.energy.fetch_add(e, Relaxed);
             w.ctl.max_speed.fetch_max(vmax, Relaxed);
         }

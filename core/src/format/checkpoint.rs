@@ -27,9 +27,9 @@
 //! Versions 1 (no skin line) and 2 (no engine line: a time-stepped engine's) are still read.
 
 use super::read::Lines;
-use crate::config::{EngineKind, ExactDisc, ExactState};
 use crate::error::{Error, Result};
-use crate::scene::Scene;
+use crate::physics::scene::Scene;
+use crate::state::config::{EngineKind, ExactDisc, ExactState};
 use std::path::Path;
 
 /// The first line of a checkpoint.
@@ -45,7 +45,7 @@ const MAGIC_V1: &str = "collide-checkpoint 1";
 const MAGIC_STEM: &str = "collide-checkpoint ";
 
 /// Where a run resumes; defined with the run's settings, which carry it.
-pub use crate::config::Resume;
+pub use crate::state::config::Resume;
 
 /// What a checkpoint keeps of an engine's binning: its skin and, with one, where each disc
 /// (in the engine's order) was binned.
@@ -66,7 +66,7 @@ pub fn write_checkpoint(
     step: u64,
     order: &[u32],
     tolerance: f64,
-    precision: crate::real::Precision,
+    precision: crate::physics::real::Precision,
     binned: Binned,
 ) -> Result<()> {
     let mut text = String::with_capacity(80 * scene.n() + 128);
@@ -97,7 +97,7 @@ pub fn checkpoint_head(
     step: u64,
     engine: EngineKind,
     tolerance: f64,
-    precision: crate::real::Precision,
+    precision: crate::physics::real::Precision,
     skin: f64,
 ) -> String {
     format!(
@@ -125,7 +125,7 @@ pub fn write_exact_checkpoint(
         step,
         EngineKind::Exact,
         tolerance,
-        crate::real::Precision::F64,
+        crate::physics::real::Precision::F64,
         0.0,
     );
     let c = state.counts;
@@ -284,8 +284,8 @@ pub fn read_checkpoint(path: &Path) -> Result<(Scene, Resume)> {
         .ok_or_else(|| bad(no, "expected 'tolerance HEXBITS'".into()))?;
     let (no, prec) = next("the precision line")?;
     let precision = match prec.strip_prefix("precision ").map(str::trim) {
-        Some("f64") => crate::real::Precision::F64,
-        Some("f32") => crate::real::Precision::F32,
+        Some("f64") => crate::physics::real::Precision::F64,
+        Some("f32") => crate::physics::real::Precision::F32,
         _ => {
             return Err(bad(
                 no,

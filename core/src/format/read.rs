@@ -2,7 +2,7 @@
 //! names the file, the line and what was wrong; nothing here panics on bad input.
 
 use crate::error::{Error, Result};
-use crate::scene::Scene;
+use crate::physics::scene::Scene;
 use std::path::Path;
 
 use super::limits::MAX_BLANK;

@@ -6,7 +6,7 @@
 use super::atomic::AtomicFile;
 use super::fixed8::*;
 use crate::error::Result;
-use crate::scene::Scene;
+use crate::physics::scene::Scene;
 use std::io::Write;
 use std::path::Path;
 

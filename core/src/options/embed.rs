@@ -5,7 +5,7 @@
 use super::{GenArgs, RunArgs};
 use crate::engine::{EngineKind, RunConfig};
 use crate::error::{Error, Result};
-use crate::scene::Scene;
+use crate::physics::scene::Scene;
 use clap::Parser;
 
 /// A run as `collide run SCENE ARGS...` would make it.

@@ -3,8 +3,8 @@
 
 use super::GenArgs;
 use crate::error::{Error, Result};
-use crate::scene::Scene;
-use crate::scenegen::{self, GenParams};
+use crate::physics::scene::Scene;
+use crate::physics::scenegen::{self, GenParams};
 
 /// The parameters of uniform preset `name`; an error for a gas preset or an unknown name.
 pub fn preset_params(name: &str) -> Result<GenParams> {

@@ -11,9 +11,9 @@ pub use generate::{gen_scene, preset_params, preset_recipe, recipe_scene};
 
 use crate::engine::{EngineKind, OnCap, RunConfig, Shortcut, Shortcuts};
 use crate::error::{Error, Result};
-use crate::real::Precision;
-use crate::resolve::{RowSchedule, StrategyKind, SubpassSync, Sweep};
-use crate::scenegen;
+use crate::kernels::resolve::{RowSchedule, StrategyKind, SubpassSync, Sweep};
+use crate::physics::real::Precision;
+use crate::physics::scenegen;
 use crate::team::Pinning;
 use clap::{Args, Parser};
 use std::path::PathBuf;
@@ -110,7 +110,7 @@ pub struct RunArgs {
     /// Same bits at every thread count and on rayon, but not those without a skin
     /// (`notes/experiments.md`, "The detection skin").
     #[arg(help_heading = "Detection", long, default_value = "0")]
-    pub skin: crate::config::SkinSize,
+    pub skin: crate::state::config::SkinSize,
     /// Resolve tasks per supercell row: column tiles with neighbour sync on all sides, for
     /// many threads on few rows (auto: whole rows up to 8 threads and with more threads than
     /// cores, then one more tile for every 8 threads, at most 3). Same bits at any count.
@@ -122,7 +122,7 @@ pub struct RunArgs {
         long,
         default_value = "auto"
     )]
-    pub tiles: crate::config::Tiles,
+    pub tiles: crate::state::config::Tiles,
     /// Sub-pass order from pass to pass (parallel engines).
     #[arg(help_heading = "Resolution", long, value_enum, default_value_t = Sweep::Forward)]
     pub sweep: Sweep,
@@ -131,7 +131,7 @@ pub struct RunArgs {
     /// the same way at every thread count (parallel engines).
     ///
     /// 1-64, default 4 (`notes/design.md`, "Pairs in streams").
-    #[arg(help_heading = "Resolution", long, default_value_t = crate::config::PAIR_STREAMS as u64, value_parser = clap::value_parser!(u64).range(1..=64))]
+    #[arg(help_heading = "Resolution", long, default_value_t = crate::state::config::PAIR_STREAMS as u64, value_parser = clap::value_parser!(u64).range(1..=64))]
     pub pair_streams: u64,
     /// How supercell rows are shared among workers in a sub-pass (pinned engine).
     ///
@@ -183,7 +183,7 @@ pub struct RunArgs {
     #[arg(help_heading = "Engine and team", long, value_enum, default_value_t = Precision::F64)]
     pub precision: Precision,
     /// Approach tolerance of the pair rule (the model's is 1e-7).
-    #[arg(help_heading = "Validation and accuracy", long, default_value_t = crate::model::APPROACH_TOL)]
+    #[arg(help_heading = "Validation and accuracy", long, default_value_t = crate::physics::model::APPROACH_TOL)]
     pub tolerance: f64,
     /// Print per-phase latency percentiles.
     ///
@@ -235,8 +235,8 @@ pub struct RunArgs {
     ///
     /// With balance, the cuts move every `--balance-every` steps when the largest strip's load
     /// exceeds the mean by `--balance-threshold`.
-    #[arg(help_heading = "MPI engine", long, value_enum, default_value_t = crate::decompose::StripMode::Balance)]
-    pub strips: crate::decompose::StripMode,
+    #[arg(help_heading = "MPI engine", long, value_enum, default_value_t = crate::geometry::decompose::StripMode::Balance)]
+    pub strips: crate::geometry::decompose::StripMode,
     /// MPI engine: steps between balance checks.
     #[arg(help_heading = "MPI engine", long, default_value_t = 10)]
     pub balance_every: u64,
@@ -251,7 +251,7 @@ pub struct RunArgs {
     /// /proc/thread-self/schedstat) is left out and let back once /proc/loadavg shows the core
     /// free. Same bits at any size; the summary says how many steps ran at each size.
     #[arg(help_heading = "Engine and team", long, default_value = "adapt")]
-    pub team: crate::config::TeamPolicy,
+    pub team: crate::state::config::TeamPolicy,
     /// Exact engine: strips of cell rows the box is cut into (default: one a worker).
     ///
     /// Each strip runs the events inside it on its own worker, up to the first event at a
@@ -486,7 +486,7 @@ impl RunArgs {
             show_pinning: self.show_pinning,
             precision: self.precision,
             shortcuts: Shortcuts::without(&self.no_shortcut),
-            strips: crate::decompose::StripPolicy {
+            strips: crate::geometry::decompose::StripPolicy {
                 mode: self.strips,
                 every: self.balance_every,
                 threshold: self.balance_threshold,
@@ -494,7 +494,7 @@ impl RunArgs {
             checkpoint: self
                 .checkpoint
                 .clone()
-                .map(|path| crate::config::CheckpointPlan {
+                .map(|path| crate::state::config::CheckpointPlan {
                     path,
                     every: self.every,
                     engine: self.engine(),
@@ -546,7 +546,10 @@ mod tests {
                     }
                 }
             }
-            let threads = parse(&["--engine", name, "-t", "3"]).config().unwrap().threads;
+            let threads = parse(&["--engine", name, "-t", "3"])
+                .config()
+                .unwrap()
+                .threads;
             assert_eq!(kind.threads(threads), if caps.threads { 3 } else { 1 });
         }
         // The reference engine's f32, the exact engine's --check, --substeps and f32, and

@@ -8,7 +8,7 @@ pub mod report;
 pub mod study;
 pub mod sweep;
 
-use collide::config::{EngineCaps, EngineKind};
+use collide::state::config::{EngineCaps, EngineKind};
 
 /// The capabilities of the engine a study or a results row names (by its command-line name).
 fn caps(engine: &str) -> Option<EngineCaps> {

@@ -73,7 +73,7 @@ pub struct Study {
 }
 
 fn default_engines() -> Vec<String> {
-    vec![collide::config::EngineKind::Pinned.name().into()]
+    vec![collide::state::config::EngineKind::Pinned.name().into()]
 }
 fn default_strategies() -> Vec<String> {
     vec!["supercell".into()]

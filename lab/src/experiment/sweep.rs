@@ -5,7 +5,7 @@
 use super::study::{InputSpec, Study};
 use collide::error::{Error, Result};
 use collide::format::{AtomicFile, read_scene};
-use collide::scenegen;
+use collide::physics::scenegen;
 use collide::team::topology;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
@@ -373,7 +373,7 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
         .expect("a valid template")
         .progress_chars("=> "),
     );
-    let phases = collide::stats::PHASE_NAMES;
+    let phases = collide::engine::stats::PHASE_NAMES;
     let mut head = HEAD.to_string();
     for p in phases {
         head.push_str(&format!(",{p}_p50_us"));

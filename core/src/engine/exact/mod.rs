@@ -53,8 +53,8 @@ pub use team::TeamCounts;
 
 use super::{Engine, RunConfig, RunStats, StepInfo, StepObserver};
 use crate::error::{Error, Result};
-use crate::grid::Grid;
-use crate::scene::Scene;
+use crate::geometry::grid::Grid;
+use crate::physics::scene::Scene;
 use sim::Sim;
 use space::{Space, Store};
 
@@ -67,12 +67,12 @@ pub const EPOCH: u64 = 16;
 /// See the module documentation.
 pub struct ExactEngine {
     cfg: RunConfig,
-    start: crate::config::Start,
+    start: crate::state::config::Start,
 }
 
 impl ExactEngine {
     /// An exact engine; of the settings it uses only the checkpoint plan and the resume step.
-    pub fn new(cfg: RunConfig, start: crate::config::Start) -> Self {
+    pub fn new(cfg: RunConfig, start: crate::state::config::Start) -> Self {
         ExactEngine { cfg, start }
     }
 }
@@ -219,7 +219,7 @@ pub(super) fn huge(n: usize) -> Vec<Disc> {
 
 /// Why `s` cannot be run by the exact engine, if it cannot.
 pub fn refusal(s: &Scene) -> Option<String> {
-    crate::scenegen::gas::first_violation(s).map(|why| {
+    crate::physics::scenegen::gas::first_violation(s).map(|why| {
         format!(
             "the exact engine runs hard discs, and this scene is not a state of them: {why}. \
              Hard-disc scenes come from `collide gen --preset gas-N-ETA` (e.g. gas-10k-0.5; \
@@ -368,7 +368,7 @@ impl Engine for ExactEngine {
         // in the 3 x 3 around it (the grid's margin); cell coordinates fit 16 bits.
         let grid = Grid::new(s.l, (2.0 * s.r).max(s.l / u16::MAX as f64), s.n());
         let (regions, workers) = self.split(grid.dim);
-        let strips = crate::decompose::Strips::equal(grid.dim, regions);
+        let strips = crate::geometry::decompose::Strips::equal(grid.dim, regions);
         let rows: Vec<_> = (0..regions).map(|p| strips.rows(p)).collect();
         let mut store = Store::new(s.n(), grid.cells(), regions);
         let (r, l) = (s.r, s.l);
@@ -420,7 +420,7 @@ impl Engine for ExactEngine {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenegen::gas::{GasParams, Speeds, generate};
+    use crate::physics::scenegen::gas::{GasParams, Speeds, generate};
 
     /// The move of the time origin rounds no time and changes no observed state: the state
     /// read at the move's instant before it is the state read at time 0 after it, bit for
@@ -449,12 +449,13 @@ mod tests {
             })
             .unwrap();
             let grid = Grid::new(s.l, 2.0 * s.r, s.n());
-            let strips = crate::decompose::Strips::equal(grid.dim, regions);
+            let strips = crate::geometry::decompose::Strips::equal(grid.dim, regions);
             let rows: Vec<_> = (0..regions).map(|p| strips.rows(p)).collect();
             let mut store = Store::new(s.n(), grid.cells(), regions);
             let (r, l) = (s.r, s.l);
             let sp = Space::new(&mut store, grid, r, l, &rows);
-            let (ctl, _) = team::Control::new(1, regions, 1, &crate::config::TeamPolicy::Fixed);
+            let (ctl, _) =
+                team::Control::new(1, regions, 1, &crate::state::config::TeamPolicy::Fixed);
             let mut counts = TeamCounts::default();
             let mut sim = Sim::new(&mut s, &sp);
             sim.start(0);
@@ -513,10 +514,10 @@ mod tests {
                 threads,
                 regions,
                 pin: crate::team::Pinning::None,
-                team: crate::config::TeamPolicy::Fixed,
+                team: crate::state::config::TeamPolicy::Fixed,
                 ..RunConfig::default()
             };
-            let stats = ExactEngine::new(cfg, crate::config::Start::default())
+            let stats = ExactEngine::new(cfg, crate::state::config::Start::default())
                 .run(&mut s, &mut crate::engine::NoObserver)
                 .unwrap();
             (s, stats.events.unwrap(), stats.exact_team)

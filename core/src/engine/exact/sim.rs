@@ -4,10 +4,10 @@
 
 use super::space::Space;
 use super::{Disc, EventCounts, Kind, NIL};
-use crate::config::{ExactDisc, ExactState};
 use crate::error::{Error, Result};
-use crate::grid::Bins;
-use crate::scene::Scene;
+use crate::geometry::grid::Bins;
+use crate::physics::scene::Scene;
+use crate::state::config::{ExactDisc, ExactState};
 
 /// The lead's side of the engine: the scene the state is read into, and the clocks and
 /// counts of the state's upkeep.

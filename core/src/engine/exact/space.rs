@@ -3,7 +3,7 @@
 //! the team reaches through views ([`Space`]).
 //!
 //! **Who touches what.** The box is cut into regions of whole cell rows
-//! ([`crate::decompose::Strips`]). A row is a *border* row if the 3 x 3 cells around one of
+//! ([`crate::geometry::decompose::Strips`]). A row is a *border* row if the 3 x 3 cells around one of
 //! its cells reach a row of another region. A disc belongs to the region of its cell's row
 //! (`home`), and its pending event lies in that region's calendar. Work alternates between
 //! two kinds of phase, separated by the team's barrier:
@@ -27,7 +27,7 @@ use super::calendar::Calendar;
 use super::sum::ExactSum;
 use super::{Disc, EventCounts, NIL};
 use crate::error::Error;
-use crate::grid::Grid;
+use crate::geometry::grid::Grid;
 use crate::team::SharedSlice;
 use crossbeam::utils::CachePadded;
 
@@ -44,8 +44,8 @@ pub(super) struct Sums {
 
 impl Sums {
     /// The step's impulses, each sum rounded once.
-    pub fn impulses(&self) -> crate::model::Impulses {
-        crate::model::Impulses {
+    pub fn impulses(&self) -> crate::physics::model::Impulses {
+        crate::physics::model::Impulses {
             measured: true,
             pair_hits: self.pair_hits,
             wall_hits: self.wall_hits,

@@ -24,8 +24,8 @@
 
 use super::sim::Sim;
 use super::space::{Space, Sums};
-use crate::config::TeamPolicy;
 use crate::error::Result;
+use crate::state::config::TeamPolicy;
 use crate::team::Barrier;
 use crate::team::adapt::{Adapt, Rejoin, Roster, RunDelay};
 use crossbeam::utils::CachePadded;

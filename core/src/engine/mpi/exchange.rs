@@ -6,8 +6,8 @@ use super::wire::{
     DISC_BYTES, Pack, Unpack, apply_changes, edge_keys, pack_changes, pack_disc, unpack_disc,
 };
 use super::{RankCtx, RankLead};
-use crate::real::Real;
-use crate::world::DiscSet;
+use crate::physics::real::Real;
+use crate::state::world::DiscSet;
 use std::sync::atomic::Ordering::Relaxed;
 
 /// Send the discs that left the strip to their new ranks and rebuild the moved set as

@@ -10,11 +10,11 @@
 
 use super::Comm;
 use super::wire::{Pack, Unpack};
-use crate::config::Resume;
 use crate::error::{Error, Result};
 use crate::format::split::{self, Disc, Head, Part, Share};
-use crate::real::Precision;
-use crate::scene::Scene;
+use crate::physics::real::Precision;
+use crate::physics::scene::Scene;
+use crate::state::config::Resume;
 use std::path::Path;
 
 /// What a rank starts with: the box and its share of the discs.

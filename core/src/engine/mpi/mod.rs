@@ -1,5 +1,5 @@
 //! The distributed engine: `mpirun -n P collide run INPUT --engine mpi -t T`. The box is cut
-//! into strips of whole supercell rows ([`crate::decompose`]), one per rank, and each rank runs
+//! into strips of whole supercell rows ([`crate::geometry::decompose`]), one per rank, and each rank runs
 //! a pinned team of T workers over its strip with the same kernels as the pinned engine. It is
 //! a driver like the others: the kernels never call MPI; this file orders the phases and the
 //! messages around them (the schedule), `setup.rs` starts the job and shares the scene,
@@ -58,14 +58,14 @@ use super::Start;
 use super::schedule::Setup;
 use super::step::{Executor, StepIn, Subpass, run_step};
 use super::{Engine, RunConfig, RunStats, StepObserver};
-use crate::decompose::{StripPolicy, Strips};
+use crate::engine::stats::{Clock, Phase, PhaseReport};
 use crate::error::{Error, Result};
-use crate::real::{Precision, Real};
-use crate::resolve::{Strategy, StrategyKind, SubpassWork};
-use crate::scene::Scene;
-use crate::stats::{Clock, Phase, PhaseReport};
+use crate::geometry::decompose::{StripPolicy, Strips};
+use crate::kernels::resolve::{Strategy, StrategyKind, SubpassWork};
+use crate::physics::real::{Precision, Real};
+use crate::physics::scene::Scene;
+use crate::state::world::{DiscSet, Order, World};
 use crate::team::{self, Barrier};
-use crate::world::{DiscSet, Order, World};
 use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize};
@@ -73,19 +73,19 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize};
 /// See the module documentation.
 pub struct MpiEngine {
     cfg: RunConfig,
-    start: crate::config::Start,
+    start: crate::state::config::Start,
 }
 
 impl MpiEngine {
     /// An engine with these settings (the strips' policy is `cfg.strips`); [`init`] must have
     /// run.
-    pub fn new(mut cfg: RunConfig, start: crate::config::Start) -> Self {
+    pub fn new(mut cfg: RunConfig, start: crate::state::config::Start) -> Self {
         // The strips detect afresh every step: the Verlet skin would keep discs binned (and
         // owned) where they were, across strip borders the halo exchange does not follow.
         cfg.shortcuts.skin = false;
         // Ranks own whole rows, and their halo exchange follows rows: no tiles (which change
         // no bits).
-        cfg.tiles = crate::config::Tiles::Fixed(1);
+        cfg.tiles = crate::state::config::Tiles::Fixed(1);
         MpiEngine { cfg, start }
     }
 }
@@ -211,7 +211,7 @@ struct RankLead<'o, 'c> {
     /// Sum of the strips' imbalance at every check, and checks made.
     imbalance: (f64, u64),
     /// Rank 0, with `--stats`: the record of every step (`schedule::step_record`).
-    records: Vec<crate::stats::StepRecord>,
+    records: Vec<crate::engine::stats::StepRecord>,
     /// The files every rank writes its part of.
     io: &'c mut Io,
 }
@@ -247,7 +247,9 @@ fn run_in<R: Real>(
     }
     let tol = match start.resume() {
         Some(r) => r.tolerance,
-        None => crate::real::engine_tolerance_of::<R>(cfg.tolerance, holding.r, holding.vmax),
+        None => {
+            crate::physics::real::engine_tolerance_of::<R>(cfg.tolerance, holding.r, holding.vmax)
+        }
     };
     let mut setup = Setup::<R>::of_box((holding.l, holding.r, n, scene.steps), tol, cfg, threads)?;
     let steps = setup.steps;

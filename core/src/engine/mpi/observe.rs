@@ -4,15 +4,15 @@
 
 use super::wire::{Pack, Unpack, pack_disc};
 use super::{Comm, RankCtx, RankLead, library_version, output};
-use crate::decompose::{StripMode, Strips};
 use crate::engine::schedule::{checkpoint_done, step_record, stopped_early};
 use crate::engine::{PassGovernor, StepInfo, StopReason};
 use crate::error::Error;
 use crate::format::TraceFormat;
 use crate::format::split::Disc;
-use crate::real::Real;
+use crate::geometry::decompose::{StripMode, Strips};
+use crate::physics::real::Real;
+use crate::state::world::DiscSet;
 use crate::team;
-use crate::world::DiscSet;
 use std::sync::atomic::Ordering::Relaxed;
 
 /// What one rank reports at the end (gathered on rank 0 for the summary and `--stats-json`).
@@ -217,7 +217,7 @@ pub(super) fn colliding_left<R: Real>(
         };
         for i in 0..p.own.load(Relaxed) {
             let [x, y, vx, vy] = at(i);
-            if crate::model::wall_collides(x, y, vx, vy, r, l) {
+            if crate::physics::model::wall_collides(x, y, vx, vy, r, l) {
                 mine.u32(dst.id.get(i));
             }
         }
@@ -225,8 +225,8 @@ pub(super) fn colliding_left<R: Real>(
             for pair in &arena.pairs {
                 let (a, b) = (pair.a as usize, pair.b as usize);
                 let ([xa, ya, vxa, vya], [xb, yb, vxb, vyb]) = (at(a), at(b));
-                let g = crate::model::PairGeom::new(xa, ya, xb, yb);
-                if crate::model::pair_collides(&g, vxa, vya, vxb, vyb, tol) {
+                let g = crate::physics::model::PairGeom::new(xa, ya, xb, yb);
+                if crate::physics::model::pair_collides(&g, vxa, vya, vxb, vyb, tol) {
                     mine.u32(dst.id.get(a));
                     mine.u32(dst.id.get(b));
                 }

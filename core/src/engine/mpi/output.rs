@@ -12,7 +12,7 @@ use super::input::{Blocks, DISC, Rounds, agreed, disc_of, put_disc};
 use crate::error::Result;
 use crate::format::split::Disc;
 use crate::format::{SharedFile, TraceFormat};
-use crate::scene::Scene;
+use crate::physics::scene::Scene;
 use std::path::{Path, PathBuf};
 
 /// A file the ranks write together: rank 0 creates it (under a temporary name) and every

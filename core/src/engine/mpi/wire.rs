@@ -3,8 +3,8 @@
 //! in every build before the unsafe write it feeds ([`Unpack::index`], [`check_slot`]); a short
 //! message ends the run in [`Unpack`]'s reads.
 
-use crate::real::Real;
-use crate::world::{DiscSet, World};
+use crate::physics::real::Real;
+use crate::state::world::{DiscSet, World};
 use std::sync::atomic::Ordering::Relaxed;
 
 /// Little-endian packing of the messages.

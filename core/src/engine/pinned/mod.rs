@@ -12,15 +12,15 @@ mod worker;
 
 use super::schedule::{Lead, Setup};
 use super::{Engine, RunConfig, RunStats, StepObserver};
-use crate::config::TeamPolicy;
+use crate::engine::stats::PhaseReport;
 use crate::error::Result;
-use crate::real::{Precision, Real};
-use crate::resolve::{RowSchedule, Strategy};
-use crate::scene::Scene;
-use crate::stats::PhaseReport;
+use crate::kernels::resolve::{RowSchedule, Strategy};
+use crate::physics::real::{Precision, Real};
+use crate::physics::scene::Scene;
+use crate::state::config::TeamPolicy;
+use crate::state::world::World;
 use crate::team::adapt::Roster;
 use crate::team::{self, Barrier, Progress, Shares};
-use crate::world::World;
 use crossbeam::utils::CachePadded;
 use std::sync::atomic::{AtomicU64, AtomicUsize};
 
@@ -31,12 +31,12 @@ const ROW_FLOOR: u64 = 25;
 /// See the module documentation.
 pub struct PinnedEngine {
     cfg: RunConfig,
-    start: crate::config::Start,
+    start: crate::state::config::Start,
 }
 
 impl PinnedEngine {
     /// An engine with these settings.
-    pub fn new(cfg: RunConfig, start: crate::config::Start) -> Self {
+    pub fn new(cfg: RunConfig, start: crate::state::config::Start) -> Self {
         PinnedEngine { cfg, start }
     }
 }

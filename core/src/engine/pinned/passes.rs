@@ -6,12 +6,12 @@
 use super::worker::{Stepper, Worker};
 use crate::engine::RunConfig;
 use crate::engine::flow::Owners;
+use crate::engine::stats::{Phase, TaskRecord};
 use crate::engine::step::Subpass;
-use crate::real::Real;
-use crate::resolve::{
+use crate::kernels::resolve::{
     Distribution, NEIGHBOURS, RowSchedule, SubpassSync, SubpassWork, neighbour_deps,
 };
-use crate::stats::{Phase, TaskRecord};
+use crate::physics::real::Real;
 use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 

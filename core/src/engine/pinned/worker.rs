@@ -4,16 +4,16 @@
 //! shared counters, read after the same barrier, so no one has to broadcast them.
 
 use super::{Ctx, Part, ROW_FLOOR, View, pattern_team};
-use crate::config::TeamPolicy;
 use crate::engine::flow::Flow;
 use crate::engine::schedule::{Lead, StepEnd};
+use crate::engine::stats::{Clock, Phase, TaskRecord};
 use crate::engine::step::{Executor, StepIn, Subpass, run_step};
-use crate::real::Real;
-use crate::resolve::{Distribution, RowSchedule, SubpassWork};
-use crate::stats::{Clock, Phase, TaskRecord};
+use crate::kernels::resolve::{Distribution, RowSchedule, SubpassWork};
+use crate::physics::real::Real;
+use crate::state::config::TeamPolicy;
+use crate::state::world::{DiscSet, Order, RowPhase, World, claim_tag};
 use crate::team::adapt::{Adapt, Rejoin, RunDelay};
 use crate::team::{self, Shares};
-use crate::world::{DiscSet, Order, RowPhase, World, claim_tag};
 use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::Instant;

@@ -276,7 +276,7 @@ impl Sweep<'_> {
     /// The phases of a step, stacked, every pinned configuration of this input.
     fn phases(&mut self, input: &str, mine: &[&Row]) -> Result<()> {
         // Every phase but the observer's bookkeeping.
-        let phases: Vec<&str> = collide::stats::PHASE_NAMES
+        let phases: Vec<&str> = collide::engine::stats::PHASE_NAMES
             .iter()
             .copied()
             .filter(|p| *p != "observe")

@@ -6,7 +6,7 @@
 /// A square box `[0, l] x [0, l]` with `n` discs of radius `r`, run for `steps` steps.
 ///
 /// ```
-/// use collide::scene::Scene;
+/// use collide::physics::scene::Scene;
 /// let mut s = Scene::new(100.0, 2.0, 50); // box side 100, radius 2, 50 steps
 /// s.push(10.0, 10.0, 1.5, 0.0); // disc 0 at (10, 10) moving right
 /// s.push(50.0, 50.0, 0.0, -1.0); // disc 1

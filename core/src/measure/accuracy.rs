@@ -2,10 +2,10 @@
 //! conserved quantities drifted. Computed on one thread from the state in id order (only with
 //! `--stats`), so they cost nothing otherwise.
 
-use crate::model;
-use crate::real::Precision;
-use crate::scene::Scene;
-use crate::validate::{definite_pair, definite_wall, for_each_near_pair};
+use crate::measure::validate::{definite_pair, definite_wall, for_each_near_pair};
+use crate::physics::model;
+use crate::physics::real::Precision;
+use crate::physics::scene::Scene;
 
 /// Accuracy of one state.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]

@@ -3,11 +3,11 @@
 //! its four forward neighbours. A unit's pairs sit contiguously with their geometry computed
 //! once, since positions do not change while resolving.
 
-use crate::grid::FORWARD;
-use crate::model::{self, PairGeom};
-use crate::real::Real;
-use crate::world::{DiscSet, World};
-pub use crate::world::{RowArena, SPair, UNITS};
+use crate::geometry::grid::FORWARD;
+use crate::physics::model::{self, PairGeom};
+use crate::physics::real::Real;
+use crate::state::world::{DiscSet, World};
+pub use crate::state::world::{RowArena, SPair, UNITS};
 use std::sync::atomic::Ordering::Relaxed;
 
 /// Candidate slots each disc writes inside its supercell ([`Filer::span`]): enough for most
@@ -71,7 +71,7 @@ unsafe fn write_span(out: *mut [u32; 2], a: u32, lo1: u32, n1: u32, lo2: u32) {
 }
 
 /// Detection for the step: afresh from the cells, or, under the Verlet skin
-/// ([`crate::config::Shortcuts::skin`]), from the row's list, which is first rebuilt if
+/// ([`crate::state::config::Shortcuts::skin`]), from the row's list, which is first rebuilt if
 /// `rebinned` (the discs were binned this step, or the run starts with a binning but no list).
 /// Returns the number of candidates (pairs + wall discs); see [`detect_row`].
 ///

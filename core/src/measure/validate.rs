@@ -1,8 +1,8 @@
 //! The validator: applies the rules of MODEL.md ("What a validator checks after every step") to
 //! a step, given the state one step before. Tolerances are part of the definition and live here.
 
-use crate::grid::{Bins, Grid};
-use crate::scene::Scene;
+use crate::geometry::grid::{Bins, Grid};
+use crate::physics::scene::Scene;
 use std::fmt;
 
 /// Absolute and relative tolerance of `exceeds`.
@@ -243,8 +243,8 @@ pub fn check_step(step: u64, before: &Scene, now: &Scene) -> Vec<Violation> {
 /// Validates a run step by step, keeping the previous state.
 ///
 /// ```
-/// use collide::scene::Scene;
-/// use collide::validate::Validator;
+/// use collide::physics::scene::Scene;
+/// use collide::measure::validate::Validator;
 /// let mut before = Scene::new(10.0, 1.0, 1);
 /// before.push(5.0, 5.0, 1.0, 0.0);
 /// let mut v = Validator::new(&before, 5);

@@ -17,7 +17,7 @@
 //! ([`crate::engine::Impulses`]); engines that do not measure them leave their columns empty.
 
 use crate::engine::{Impulses, StepInfo};
-use crate::scene::Scene;
+use crate::physics::scene::Scene;
 
 /// One step's row.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]

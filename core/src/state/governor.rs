@@ -1,10 +1,10 @@
 //! When a step's resolution stops: the pass governor every driver consults after each pass,
 //! so cap and stall mean the same for the reference engine, the pinned team, rayon and MPI.
 
-use crate::config::RunConfig;
 /// The stop reasons live with the errors (beneath every layer); the governor decides them.
 pub use crate::error::{NonConvergence, StopReason};
-use crate::scene::Scene;
+use crate::physics::scene::Scene;
+use crate::state::config::RunConfig;
 
 /// The error for a step whose overlapping pairs exceed the budget.
 pub fn too_dense(step: u64, limit: u64) -> crate::error::Error {
@@ -105,7 +105,7 @@ impl PassGovernor {
 /// Count the discs that still collide (wall, or a pair in `pairs`), serially. Used only when a
 /// step is cut off, so it is not on the hot path.
 pub fn colliding_discs(scene: &Scene, pairs: impl Iterator<Item = (u32, u32)>, tol: f64) -> usize {
-    use crate::model;
+    use crate::physics::model;
     let mut hit: Vec<bool> = (0..scene.n())
         .map(|i| {
             model::wall_collides(

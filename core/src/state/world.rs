@@ -2,18 +2,18 @@
 //! per-row pair arenas and the flags of the resolve loop. Allocated once per run; every phase
 //! kernel (`binning`, `detect`, `resolve`) works on a [`World`] and a range it owns.
 
-use crate::config::{RunConfig, Shortcuts, Start};
-use crate::grid::{FORWARD, Grid};
-use crate::model::PairGeom;
-use crate::real::Real;
-use crate::scene::Scene;
+use crate::geometry::grid::{FORWARD, Grid};
+use crate::physics::model::PairGeom;
+use crate::physics::real::Real;
+use crate::physics::scene::Scene;
+use crate::state::config::{RunConfig, Shortcuts, Start};
 use crate::team::{SharedSlice, Shares};
 use atomic_float::AtomicF64;
 use crossbeam::utils::CachePadded;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64};
 
 /// Sub-passes of the supercell schedule: inside, then the four forward directions in two
-/// parities (`crate::resolve::supercell`); the arenas keep one flag per sub-pass.
+/// parities (`crate::kernels::resolve::supercell`); the arenas keep one flag per sub-pass.
 pub const SUBPASSES: usize = 1 + 2 * FORWARD.len();
 
 /// Units per supercell: inside, then the four forward directions of [`FORWARD`].
@@ -130,7 +130,7 @@ pub struct Layout {
     pub sdx: usize,
     /// Supercells down (rows of supercells).
     pub sdy: usize,
-    /// Resolve tiles per supercell row ([`crate::config::Tiles`]); tile `k` holds supercell
+    /// Resolve tiles per supercell row ([`crate::state::config::Tiles`]); tile `k` holds supercell
     /// columns `tile_start[k]..tile_start[k + 1]`, and task `row * tiles + k` is its arena.
     pub tiles: usize,
     /// See `tiles` (`tiles + 1` entries).
@@ -144,9 +144,9 @@ pub struct Layout {
     col_key: Vec<u32>,
     /// Key contribution of a row: `(row / ky) * sdx kx ky + (row % ky) * kx`.
     row_key: Vec<u32>,
-    /// [`crate::reach::inner_reach`] of the supercell shape.
+    /// [`crate::geometry::reach::inner_reach`] of the supercell shape.
     inner: Vec<[u32; 3]>,
-    /// [`crate::reach::border_reach`] of the supercell shape.
+    /// [`crate::geometry::reach::border_reach`] of the supercell shape.
     border: [Vec<[u32; 5]>; 4],
 }
 
@@ -197,7 +197,7 @@ impl Layout {
     }
 
     /// Cut each supercell row into `tiles` column tiles as even as can be (`tiles` from
-    /// [`crate::config::Tiles::count`], which keeps every tile two supercells wide).
+    /// [`crate::state::config::Tiles::count`], which keeps every tile two supercells wide).
     fn set_tiles(&mut self, tiles: usize) {
         debug_assert!(tiles >= 1 && (tiles == 1 || 2 * tiles <= self.sdx));
         self.tiles = tiles;
@@ -236,20 +236,20 @@ impl Layout {
             streams: 1,
             col_key,
             row_key,
-            inner: crate::reach::inner_reach(kx, ky),
-            border: crate::reach::border_reach(kx, ky),
+            inner: crate::geometry::reach::inner_reach(kx, ky),
+            border: crate::geometry::reach::border_reach(kx, ky),
         }
     }
 
     /// The border cells towards forward direction `di` with the runs of cells they touch
-    /// across it ([`crate::reach::border_reach`]).
+    /// across it ([`crate::geometry::reach::border_reach`]).
     #[inline(always)]
     pub fn border(&self, di: usize) -> &[[u32; 5]] {
         &self.border[di]
     }
 
     /// The keys bounding the forward candidates of a disc in local cell `lk` inside its
-    /// supercell ([`crate::reach::inner_reach`]).
+    /// supercell ([`crate::geometry::reach::inner_reach`]).
     #[inline(always)]
     pub fn inner_reach(&self, lk: usize) -> [u32; 3] {
         self.inner[lk]
@@ -559,7 +559,7 @@ pub struct World<'a, R = f64> {
     pub claimed: &'a [AtomicU64],
     /// Per-worker partial sums of the prefix-sum phase.
     pub chunk_sum: &'a [CachePadded<AtomicU64>],
-    /// Under [`crate::binning::Counting::Zoned`]: the indices of the discs each counting block
+    /// Under [`crate::kernels::binning::Counting::Zoned`]: the indices of the discs each counting block
     /// moved out of its zone, in the block's own range of indices (written in the move, read
     /// in the count phase after it).
     pub strays: SharedSlice<'a, u32>,
@@ -586,7 +586,7 @@ unsafe impl Sync for SceneRef {}
 
 impl Control {
     /// Add one worker's impulses of this step.
-    pub fn add_impulses(&self, imp: &crate::model::Impulses) {
+    pub fn add_impulses(&self, imp: &crate::physics::model::Impulses) {
         use std::sync::atomic::Ordering::Relaxed;
         for (a, v) in self
             .impulse
@@ -602,11 +602,11 @@ impl Control {
     }
 
     /// The step's impulses so far, and reset them for the next step.
-    pub fn take_impulses(&self, measured: bool) -> crate::model::Impulses {
+    pub fn take_impulses(&self, measured: bool) -> crate::physics::model::Impulses {
         use std::sync::atomic::Ordering::Relaxed;
         let f = |k: usize| self.impulse[k].swap(0.0, Relaxed);
         let h = |k: usize| self.impulse_hits[k].swap(0, Relaxed);
-        crate::model::Impulses {
+        crate::physics::model::Impulses {
             measured,
             virial: f(0),
             wall_momentum: f(1),

@@ -11,12 +11,12 @@
 //! most of the pairs; `largest_group` reports its size every step).
 
 use super::{Distribution, StepNote, Strategy, SubpassWork};
-use crate::config::RunConfig;
-use crate::detect::SPair;
-use crate::governor::{PassGovernor, StopReason, Verdict};
-use crate::model;
-use crate::real::Real;
-use crate::world::{DiscSet, World};
+use crate::kernels::detect::SPair;
+use crate::physics::model;
+use crate::physics::real::Real;
+use crate::state::config::RunConfig;
+use crate::state::governor::{PassGovernor, StopReason, Verdict};
+use crate::state::world::{DiscSet, World};
 use std::cell::UnsafeCell;
 use std::sync::atomic::Ordering::{AcqRel, Acquire, Relaxed};
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU32};

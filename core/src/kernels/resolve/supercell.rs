@@ -13,11 +13,11 @@
 //! almost all of them touching a small active front, so this is most of the speed.
 
 use super::{Distribution, Strategy, SubpassWork};
-use crate::detect::UNITS;
-use crate::grid::FORWARD;
-use crate::model;
-use crate::real::Real;
-use crate::world::{DiscSet, World};
+use crate::geometry::grid::FORWARD;
+use crate::kernels::detect::UNITS;
+use crate::physics::model;
+use crate::physics::real::Real;
+use crate::state::world::{DiscSet, World};
 use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 
@@ -26,7 +26,7 @@ use std::sync::atomic::Ordering::Relaxed;
 pub struct Supercell;
 
 /// Sub-passes per pass: inside, then the four forward directions in two parities.
-pub const SUBPASSES: usize = crate::world::SUBPASSES;
+pub const SUBPASSES: usize = crate::state::world::SUBPASSES;
 
 /// Sub-passes `0..ROW_LOCAL` (inside, then +x in both parities) stay within a supercell row.
 const ROW_LOCAL: usize = 3;
@@ -126,7 +126,7 @@ impl Supercell {
         }
         let mut jobs = Batch::new();
         // SAFETY: the caller's contract (this row, this sub-pass), passed on to each batch.
-        let run = |arena: &mut crate::detect::RowArena<R>,
+        let run = |arena: &mut crate::kernels::detect::RowArena<R>,
                    jobs: &mut [Job],
                    work: &mut SubpassWork| unsafe {
             flush(w, set, arena, jobs, row, sub, stamp, backward, work)
@@ -236,7 +236,7 @@ struct Job {
 ///
 /// Each unit's pairs run in a plain loop over their contiguous geometry. The core's
 /// out-of-order window overlaps pairs that share no disc, so detection stores a unit's pairs
-/// already interleaved ([`crate::detect::stream_order`]); interleaving units here instead
+/// already interleaved ([`crate::kernels::detect::stream_order`]); interleaving units here instead
 /// cost a third more instructions per pair for the bookkeeping (`notes/design.md`).
 ///
 /// # Safety
@@ -245,7 +245,7 @@ struct Job {
 unsafe fn flush<R: Real>(
     w: &World<R>,
     set: &DiscSet<R>,
-    arena: &mut crate::detect::RowArena<R>,
+    arena: &mut crate::kernels::detect::RowArena<R>,
     jobs: &mut [Job],
     row: usize,
     sub: usize,
@@ -263,7 +263,7 @@ unsafe fn flush<R: Real>(
     // other worker, and no other job, reads or writes their velocities; positions are
     // read-only while resolving.
     let observe = w.observe;
-    let mut imp = crate::model::Impulses::default();
+    let mut imp = crate::physics::model::Impulses::default();
     // SAFETY: resolve phase, as the paragraph above says: disc `a` is a wall disc of this
     // job's supercells, which no other job touches in this sub-pass.
     let mut wall = |a: u32| unsafe {
@@ -296,7 +296,7 @@ unsafe fn flush<R: Real>(
     if !backward {
         walls(jobs);
     }
-    let mut pair_imp = crate::model::Impulses::default();
+    let mut pair_imp = crate::physics::model::Impulses::default();
     for j in jobs.iter_mut() {
         let ps = &pairs[j.pairs.clone()];
         // SAFETY: as for `set` above: these pairs' discs belong to this job alone.
@@ -345,9 +345,9 @@ unsafe fn flush<R: Real>(
 #[inline(always)]
 unsafe fn sweep<'p, R: Real, const MASKED: bool, const OBSERVE: bool>(
     set: &DiscSet<R>,
-    pairs: impl Iterator<Item = &'p crate::detect::SPair<R>>,
+    pairs: impl Iterator<Item = &'p crate::kernels::detect::SPair<R>>,
     tol: R,
-    imp: &mut crate::model::Impulses,
+    imp: &mut crate::physics::model::Impulses,
 ) -> u64 {
     let mut hits = 0;
     for p in pairs {

@@ -7,7 +7,7 @@
 //! momentum, or all of one speed.
 
 use super::SplitMix;
-use crate::scene::Scene;
+use crate::physics::scene::Scene;
 
 /// The velocity distribution of a gas scene.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -296,8 +296,8 @@ fn equal(s: &mut Scene, kt: f64, rng: &mut SplitMix) {
 /// is one. O(N) with a grid of cells at least a diameter wide.
 pub fn first_violation(s: &Scene) -> Option<String> {
     let (r, l) = (s.r, s.l);
-    let grid = crate::grid::Grid::new(l, 2.0 * r, s.n());
-    let bins = crate::grid::Bins::build(&grid, &s.x, &s.y);
+    let grid = crate::geometry::grid::Grid::new(l, 2.0 * r, s.n());
+    let bins = crate::geometry::grid::Bins::build(&grid, &s.x, &s.y);
     let m = grid.dim;
     let mut first: Option<(usize, usize)> = None;
     let d2min = 4.0 * r * r;

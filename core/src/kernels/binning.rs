@@ -7,10 +7,147 @@
 //! sort each key's few ids so the order no longer depends on which thread won which
 //! `fetch_add` (the results must not depend on the number of threads).
 
-use crate::real::Real;
-use crate::world::{DiscSet, World};
+use crate::physics::real::Real;
+use crate::state::world::{DiscSet, Layout, World};
+use crate::team::SharedSlice;
+use crossbeam::utils::CachePadded;
 use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64};
+
+/// The move and count phases' view of the world (the first half of the prefix sum included):
+/// the layout, the moved set's keys, ranks and strays, the counts, the current order's cells
+/// and homes (read), and the step's moved flags. Nothing of the sorted order's, detection's or
+/// resolution's: a kernel of these phases cannot reach them.
+pub struct MoveView<'w, R: Real> {
+    /// Cells, supercells and keys.
+    pub lay: &'w Layout,
+    /// Discs in the scene.
+    pub n: usize,
+    /// The run's first step (it always counts every disc as moved, unless resuming a binning).
+    pub first_step: u64,
+    /// The Verlet skin (0: none).
+    pub skin: f64,
+    /// `(skin / 2)^2`.
+    pub half_skin2: f64,
+    /// Whether the run resumed a binning.
+    pub binned_at_start: bool,
+    /// Whether a step with no disc out of its cell reuses the binning.
+    pub reuse_bins: bool,
+    /// Each disc's key, by index in the moved set (written).
+    pub key_of: &'w SharedSlice<'w, u32>,
+    /// Each disc's rank in its key (written).
+    pub rank: &'w SharedSlice<'w, u32>,
+    /// The current order's cells (read: written in the gather).
+    pub cell_key: &'w SharedSlice<'w, u32>,
+    /// The current order's homes under a skin (read: written in the gather).
+    pub home: &'w SharedSlice<'w, [R; 2]>,
+    /// Discs that left their block's zone (written in the move, read in the count).
+    pub strays: &'w SharedSlice<'w, u32>,
+    /// Strays per counting block.
+    pub stray_count: &'w [CachePadded<AtomicU64>],
+    /// Discs counted in their own zone per counting block.
+    pub zone_count: &'w [CachePadded<AtomicU64>],
+    /// Per-key counts.
+    pub counts: &'w [AtomicU32],
+    /// Whether some disc left its cell, slot `step % 2`.
+    pub moved: &'w [AtomicBool; 2],
+}
+
+/// The sort's view of the world (the second half of the prefix sum, the scatter, the gather):
+/// the counts, the keys' starts, the moved set's keys and ranks (read), the sorted order, and
+/// the new order's cells and homes (written in the gather).
+pub struct SortView<'w, R: Real> {
+    /// The Verlet skin (0: none; under one the gather writes the homes).
+    pub skin: f64,
+    /// Per-key counts (read, and zeroed for the next step).
+    pub counts: &'w [AtomicU32],
+    /// Each key's first sorted position (`keys + 1` entries).
+    pub start: &'w SharedSlice<'w, u32>,
+    /// Each disc's key (read).
+    pub key_of: &'w SharedSlice<'w, u32>,
+    /// Each disc's rank in its key (read).
+    pub rank: &'w SharedSlice<'w, u32>,
+    /// The source index of each sorted position.
+    pub order: &'w SharedSlice<'w, u32>,
+    /// The new order's cells.
+    pub cell_key: &'w SharedSlice<'w, u32>,
+    /// The new order's homes.
+    pub home: &'w SharedSlice<'w, [R; 2]>,
+}
+
+/// The write-back's view: the keys' starts (read) and the scene's columns, by id (written).
+pub struct OutView<'w> {
+    /// Each key's first sorted position (read).
+    pub start: &'w SharedSlice<'w, u32>,
+    /// The scene's columns.
+    pub x: &'w SharedSlice<'w, f64>,
+    /// See `x`.
+    pub y: &'w SharedSlice<'w, f64>,
+    /// See `x`.
+    pub vx: &'w SharedSlice<'w, f64>,
+    /// See `x`.
+    pub vy: &'w SharedSlice<'w, f64>,
+}
+
+impl<'a, R: Real> World<'a, R> {
+    /// The move and count phases' view ([`MoveView`]).
+    pub fn move_view(&self) -> MoveView<'_, R> {
+        MoveView {
+            lay: self.lay,
+            n: self.n,
+            first_step: self.first_step,
+            skin: self.skin,
+            half_skin2: self.half_skin2,
+            binned_at_start: self.binned_at_start,
+            reuse_bins: self.shortcuts.reuse_bins,
+            key_of: &self.key_of,
+            rank: &self.rank,
+            cell_key: &self.cell_key,
+            home: &self.home,
+            strays: &self.strays,
+            stray_count: self.stray_count,
+            zone_count: self.zone_count,
+            counts: self.counts,
+            moved: &self.ctl.moved,
+        }
+    }
+
+    /// The sort's view ([`SortView`]).
+    pub fn sort_view(&self) -> SortView<'_, R> {
+        SortView {
+            skin: self.skin,
+            counts: self.counts,
+            start: &self.start,
+            key_of: &self.key_of,
+            rank: &self.rank,
+            order: &self.order,
+            cell_key: &self.cell_key,
+            home: &self.home,
+        }
+    }
+
+    /// The write-back's view ([`OutView`]).
+    pub fn out_view(&self) -> OutView<'_> {
+        OutView {
+            start: &self.start,
+            x: &self.x,
+            y: &self.y,
+            vx: &self.vx,
+            vy: &self.vy,
+        }
+    }
+}
+
+/// The range of sorted positions holding keys `keys`.
+///
+/// # Safety
+/// As [`World::sorted_range`]: after the prefix phase (and the MPI halo), before the next.
+#[inline]
+unsafe fn sorted_range(start: &SharedSlice<u32>, keys: Range<usize>) -> Range<usize> {
+    // SAFETY: the function's contract.
+    unsafe { start.get(keys.start) as usize..start.get(keys.end) as usize }
+}
 
 /// How the move counts its discs into their keys.
 #[derive(Clone, Debug)]
@@ -38,7 +175,7 @@ pub enum Counting {
 /// `strays` until the next barrier, and `how` is this block's (under [`Counting::Zoned`] no
 /// other block counts into its zone; under [`Counting::Alone`] no other thread counts).
 pub unsafe fn move_step<R: Real>(
-    w: &World<R>,
+    w: &MoveView<R>,
     src: &DiscSet<R>,
     ids: Range<usize>,
     step: u64,
@@ -60,7 +197,7 @@ pub unsafe fn move_step<R: Real>(
 /// # Safety
 /// Move phase, or before it (`cell_key` is written only in the gather phase).
 pub unsafe fn counting<R: Real>(
-    w: &World<R>,
+    w: &MoveView<R>,
     starts: impl Fn(usize) -> usize,
     block: usize,
     blocks: usize,
@@ -89,7 +226,7 @@ pub unsafe fn counting<R: Real>(
 /// # Safety
 /// Move phase (`cell_key` is written only in the gather phase).
 pub unsafe fn zone<R: Real>(
-    w: &World<R>,
+    w: &MoveView<R>,
     starts: impl Fn(usize) -> usize,
     j: usize,
     blocks: usize,
@@ -116,7 +253,7 @@ pub unsafe fn zone<R: Real>(
 /// `how` is this block's, and no other thread counts into its zone; the strays, keys and
 /// ranks the move wrote are no longer written.
 pub unsafe fn prefix_part<R: Real>(
-    w: &World<R>,
+    w: &MoveView<R>,
     how: &Counting,
     starts: impl Fn(usize) -> usize,
     blocks: usize,
@@ -135,7 +272,7 @@ pub unsafe fn prefix_part<R: Real>(
 /// block's; how many. Each key is in one zone, so each stray is counted once, by the zone's
 /// block alone.
 fn count_strays<R: Real>(
-    w: &World<R>,
+    w: &MoveView<R>,
     starts: impl Fn(usize) -> usize,
     blocks: usize,
     zone: &Range<usize>,
@@ -162,7 +299,7 @@ fn count_strays<R: Real>(
 
 /// Whether detection in step `step` lists the pairs anew: whenever the discs were binned (and
 /// in the first step of a run, which may resume a binning without its list).
-pub fn relists<R: Real>(w: &World<R>, step: u64, sorted: bool) -> bool {
+pub fn relists<R: Real>(w: &MoveView<R>, step: u64, sorted: bool) -> bool {
     sorted || step == w.first_step
 }
 
@@ -181,7 +318,7 @@ pub fn relists<R: Real>(w: &World<R>, step: u64, sorted: bool) -> bool {
 /// # Safety
 /// As [`move_step`].
 pub unsafe fn move_and_count<R: Real>(
-    w: &World<R>,
+    w: &MoveView<R>,
     src: &DiscSet<R>,
     ids: Range<usize>,
     step: u64,
@@ -216,7 +353,7 @@ pub unsafe fn move_and_count<R: Real>(
         }
     };
     if left || step == w.first_step {
-        w.ctl.moved[(step % 2) as usize].store(true, Relaxed);
+        w.moved[(step % 2) as usize].store(true, Relaxed);
     }
 }
 
@@ -228,7 +365,7 @@ pub unsafe fn move_and_count<R: Real>(
 /// # Safety
 /// As [`move_step`] (the caller's block of `home` is its own).
 pub unsafe fn move_and_check<R: Real>(
-    w: &World<R>,
+    w: &MoveView<R>,
     src: &DiscSet<R>,
     ids: Range<usize>,
     step: u64,
@@ -241,7 +378,7 @@ pub unsafe fn move_and_check<R: Real>(
         dx * dx + dy * dy > h2
     });
     if far || (step == w.first_step && !w.binned_at_start) {
-        w.ctl.moved[(step % 2) as usize].store(true, Relaxed);
+        w.moved[(step % 2) as usize].store(true, Relaxed);
     }
 }
 
@@ -286,7 +423,7 @@ pub unsafe fn move_discs<R: Real>(src: &DiscSet<R>, ids: Range<usize>) {
 /// Count phase, after the move barrier: no other thread touches indices `ids` of `src`,
 /// `key_of` or `rank`; with `alone`, no other thread counts at all.
 pub unsafe fn count_keys<R: Real>(
-    w: &World<R>,
+    w: &MoveView<R>,
     src: &DiscSet<R>,
     ids: Range<usize>,
     step: u64,
@@ -301,7 +438,7 @@ pub unsafe fn count_keys<R: Real>(
         }
     }
     if left {
-        w.ctl.moved[(step % 2) as usize].store(true, Relaxed);
+        w.moved[(step % 2) as usize].store(true, Relaxed);
     }
 }
 
@@ -313,7 +450,7 @@ pub unsafe fn count_keys<R: Real>(
 /// `alone` the caller is the only thread counting, so its load-then-store on `counts` loses no
 /// increment.
 #[inline(always)]
-unsafe fn count_one<R: Real>(w: &World<R>, i: usize, x: R, y: R, alone: bool) -> bool {
+unsafe fn count_one<R: Real>(w: &MoveView<R>, i: usize, x: R, y: R, alone: bool) -> bool {
     let k = w.lay.key_of(x, y);
     // SAFETY: the function's contract; `cell_key` is written only in the gather phase.
     unsafe {
@@ -332,7 +469,7 @@ unsafe fn count_one<R: Real>(w: &World<R>, i: usize, x: R, y: R, alone: bool) ->
 /// # Safety
 /// No other thread counts into key `k` in this phase, and the caller owns index `i` of `rank`.
 #[inline(always)]
-unsafe fn count_plain<R: Real>(w: &World<R>, i: usize, k: usize) {
+unsafe fn count_plain<R: Real>(w: &MoveView<R>, i: usize, k: usize) {
     let c = w.counts[k].load(Relaxed);
     w.counts[k].store(c + 1, Relaxed);
     // SAFETY: the function's contract.
@@ -341,19 +478,19 @@ unsafe fn count_plain<R: Real>(w: &World<R>, i: usize, k: usize) {
 
 /// Whether step `step` must sort: some disc changed cell, or the shortcut is off. Read after
 /// the move barrier, so every worker gets the same answer.
-pub fn must_sort<R: Real>(w: &World<R>, step: u64) -> bool {
-    !w.shortcuts.reuse_bins || w.ctl.moved[(step % 2) as usize].load(Relaxed)
+pub fn must_sort<R: Real>(w: &MoveView<R>, step: u64) -> bool {
+    !w.reuse_bins || w.moved[(step % 2) as usize].load(Relaxed)
 }
 
 /// Reset the flag of step `step + 1`. Call after the move barrier of step `step`: the flag's
 /// slot was last read after the move barrier of step `step - 1`, which everyone has passed.
-pub fn reset_moved<R: Real>(w: &World<R>, step: u64) {
-    w.ctl.moved[((step + 1) % 2) as usize].store(false, Relaxed);
+pub fn reset_moved<R: Real>(w: &MoveView<R>, step: u64) {
+    w.moved[((step + 1) % 2) as usize].store(false, Relaxed);
 }
 
 /// In a step that reuses the binning: zero the counts of `keys` that the move added, for the
 /// next step (the sort would have done it).
-pub fn clear_counts<R: Real>(w: &World<R>, keys: Range<usize>) {
+pub fn clear_counts<R: Real>(w: &SortView<R>, keys: Range<usize>) {
     if w.skin > 0.0 {
         // Under a skin the move counts nothing: the counts are still zero.
         return;
@@ -364,7 +501,7 @@ pub fn clear_counts<R: Real>(w: &World<R>, keys: Range<usize>) {
 }
 
 /// First half of the prefix sum: the total count of keys `keys`.
-pub fn count_sum<R: Real>(w: &World<R>, keys: Range<usize>) -> u64 {
+pub fn count_sum<R: Real>(w: &MoveView<R>, keys: Range<usize>) -> u64 {
     w.counts[keys].iter().map(|c| c.load(Relaxed) as u64).sum()
 }
 
@@ -376,7 +513,7 @@ pub fn count_sum<R: Real>(w: &World<R>, keys: Range<usize>) -> u64 {
 /// Prefix phase: no other thread writes `start` for `keys` (or, with `end`, the end
 /// marker) or reads it before the next barrier.
 pub unsafe fn write_starts<R: Real>(
-    w: &World<R>,
+    w: &SortView<R>,
     keys: Range<usize>,
     base: u64,
     end: Option<usize>,
@@ -400,7 +537,7 @@ pub unsafe fn write_starts<R: Real>(
 /// # Safety
 /// Scatter phase, after the prefix barrier: `key_of`, `rank` and `start` are no longer
 /// written, and the callers' `ids` are disjoint.
-pub unsafe fn scatter<R: Real>(w: &World<R>, ids: Range<usize>) {
+pub unsafe fn scatter<R: Real>(w: &SortView<R>, ids: Range<usize>) {
     for i in ids {
         // SAFETY: scatter phase: `key_of`, `rank` and `start` are read-only now; the ranks
         // of one key are distinct (each came from one `fetch_add`) and below its count, so
@@ -427,7 +564,7 @@ pub unsafe fn scatter<R: Real>(w: &World<R>, ids: Range<usize>) {
 /// `keys` (in `order`, `cell_key`, `home` and `dst`), and nobody writes `src`, `key_of` or
 /// `start`.
 pub unsafe fn sort_and_gather<R: Real>(
-    w: &World<R>,
+    w: &SortView<R>,
     src: &DiscSet<R>,
     dst: &DiscSet<R>,
     keys: Range<usize>,
@@ -437,14 +574,14 @@ pub unsafe fn sort_and_gather<R: Real>(
     // `cell_key`, `home` and `dst` (`start` is fixed since the prefix phase); `src` and
     // `key_of` (written in the move or count phase) are only read in this phase.
     unsafe {
-        let range = w.sorted_range(keys);
+        let range = sorted_range(w.start, keys);
         let mut prev = u32::MAX;
         for p in range.clone() {
             let i = w.order.get(p);
             if i < prev && p > range.start {
                 let k = w.key_of.get(i as usize);
                 if w.key_of.get(prev as usize) == k {
-                    let cell = w.sorted_range(k as usize..k as usize + 1);
+                    let cell = sorted_range(w.start, k as usize..k as usize + 1);
                     w.order.slice_mut(cell).sort_unstable();
                 }
             }
@@ -472,11 +609,11 @@ pub unsafe fn sort_and_gather<R: Real>(
 /// # Safety
 /// Write-back phase, after resolution: nobody writes `dst` until the next step's move,
 /// and no other thread writes back the sorted positions of `keys`.
-pub unsafe fn write_back<R: Real>(w: &World<R>, dst: &DiscSet<R>, keys: Range<usize>) {
+pub unsafe fn write_back<R: Real>(w: &OutView, dst: &DiscSet<R>, keys: Range<usize>) {
     // SAFETY: write-back phase: the worker owning `keys` reads their sorted positions, and
     // each id appears at exactly one position, so no two workers write one id of the scene.
     unsafe {
-        for p in w.sorted_range(keys) {
+        for p in sorted_range(w.start, keys) {
             let i = dst.id.get(p) as usize;
             let [vx, vy] = dst.v.get(p);
             w.x.set(i, dst.x.get(p).to_f64());
@@ -492,14 +629,14 @@ pub unsafe fn write_back<R: Real>(w: &World<R>, dst: &DiscSet<R>, keys: Range<us
 /// # Safety
 /// After resolution: nobody writes the velocities of `dst` until the next step's move.
 pub unsafe fn velocity_sums<R: Real>(
-    w: &World<R>,
+    w: &OutView,
     dst: &DiscSet<R>,
     keys: Range<usize>,
 ) -> (f64, f64) {
     let (mut e, mut vmax2) = (0.0f64, 0.0f64);
     // SAFETY: after resolution velocities are only read until the next step's move.
     unsafe {
-        for p in w.sorted_range(keys) {
+        for p in sorted_range(w.start, keys) {
             let [vx, vy] = dst.v.get(p);
             let (vx, vy) = (vx.to_f64(), vy.to_f64());
             let s2 = vx * vx + vy * vy;

@@ -1,7 +1,7 @@
 //! The floating-point type the engines store and compute in (`--precision f64|f32`).
 //!
 //! Every kernel of the parallel engines (move, binning, detection, every resolution strategy)
-//! and the collision rules in [`crate::model`] are written once, generic over [`Real`], and
+//! and the collision rules in [`crate::physics::model`] are written once, generic over [`Real`], and
 //! compiled for both types; single precision is not a copy of the engine. The scene, the file
 //! formats and the validator stay in f64: the engine converts at its edges (once when it starts,
 //! and when it writes the state back in id order).
@@ -162,7 +162,7 @@ impl Precision {
 /// loop never settles and the jam detector ends the run at step 80; from 1e-6 up it converges).
 /// The floor `eps * r * vmax` (vmax: the scene's largest initial speed) is 2.9e-5 there. f64
 /// keeps the asked-for tolerance: the exact model.
-pub fn engine_tolerance<R: Real>(tol: f64, scene: &crate::scene::Scene) -> f64 {
+pub fn engine_tolerance<R: Real>(tol: f64, scene: &crate::physics::scene::Scene) -> f64 {
     engine_tolerance_of::<R>(tol, scene.r, scene.max_speed())
 }
 

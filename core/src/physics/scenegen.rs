@@ -1,7 +1,7 @@
 //! Scene generator: the course's recipes (`../shared/MODEL.md`, "The inputs in data/") as presets, plus free parameters. The same parameters
 //! and seed give the same scene on every machine (a fixed SplitMix64 stream, no platform RNG).
 
-use crate::scene::Scene;
+use crate::physics::scene::Scene;
 
 pub mod gas;
 pub use gas::{GasParams, Speeds};

@@ -10,10 +10,10 @@
 //! last found quiet (a stamp per disc and per pair), so quiet regions cost a comparison.
 
 use super::{Distribution, StepNote, Strategy, SubpassWork};
-use crate::detect::SPair;
-use crate::model;
-use crate::real::Real;
-use crate::world::{DiscSet, World};
+use crate::kernels::detect::SPair;
+use crate::physics::model;
+use crate::physics::real::Real;
+use crate::state::world::{DiscSet, World};
 use std::cell::UnsafeCell;
 use std::sync::atomic::AtomicPtr;
 use std::sync::atomic::Ordering::Relaxed;
@@ -50,7 +50,7 @@ unsafe impl<R: Real> Sync for GraphColor<R> {}
 
 impl<R: Real> GraphColor<R> {
     /// For `n` discs.
-    pub fn new(_cfg: &crate::config::RunConfig, n: usize) -> Self {
+    pub fn new(_cfg: &crate::state::config::RunConfig, n: usize) -> Self {
         GraphColor {
             plan: UnsafeCell::new(Plan {
                 start: Vec::new(),

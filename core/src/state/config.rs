@@ -58,7 +58,7 @@ pub struct RunConfig {
     pub task_log: bool,
     /// Sub-pass order from pass to pass.
     pub sweep: Sweep,
-    /// Streams the pairs of a unit are interleaved from ([`crate::detect::stream_order`]; 1:
+    /// Streams the pairs of a unit are interleaved from ([`crate::kernels::detect::stream_order`]; 1:
     /// detection's order). It changes the order of resolution, so the bits, the same way at
     /// every thread count and in every engine but the reference.
     pub pair_streams: usize,
@@ -66,7 +66,7 @@ pub struct RunConfig {
     pub pin: crate::team::Pinning,
     /// Record per-phase latency histograms.
     pub stats: bool,
-    /// Measure accuracy after every step (`crate::accuracy`).
+    /// Measure accuracy after every step (`crate::measure::accuracy`).
     pub accuracy: bool,
     /// Measure the impulses of every collision ([`crate::engine::Impulses`]) for
     /// `--observe`: the reference engine then adds a few operations per collision (the exact
@@ -77,11 +77,11 @@ pub struct RunConfig {
     /// Print which core each worker got.
     pub show_pinning: bool,
     /// Floating-point type the engine stores and computes in.
-    pub precision: crate::real::Precision,
+    pub precision: crate::physics::real::Precision,
     /// Work the parallel engines skip because the scene cannot need it.
     pub shortcuts: Shortcuts,
     /// How the MPI engine keeps its strips.
-    pub strips: crate::decompose::StripPolicy,
+    pub strips: crate::geometry::decompose::StripPolicy,
     /// Write checkpoints (on interrupt, and every K steps).
     pub checkpoint: Option<CheckpointPlan>,
     /// How the pinned engine sizes its team from step to step.
@@ -263,7 +263,7 @@ pub struct Resume {
     /// speeds at the start; the continued run must use the same one).
     pub tolerance: f64,
     /// The type the engine stored and computed in.
-    pub precision: crate::real::Precision,
+    pub precision: crate::physics::real::Precision,
     /// The Verlet skin the engine detected with (0: none); the continued run keeps it.
     pub skin: f64,
     /// With a skin, where each disc of `order` was when the discs were last binned (in the
@@ -431,7 +431,7 @@ impl std::str::FromStr for SkinSize {
 }
 
 /// The skin [`SkinSize::Auto`] gives `scene` (0: none).
-pub fn auto_skin(scene: &crate::scene::Scene) -> f64 {
+pub fn auto_skin(scene: &crate::physics::scene::Scene) -> f64 {
     let v2 = (0..scene.n())
         .map(|i| scene.vx[i] * scene.vx[i] + scene.vy[i] * scene.vy[i])
         .fold(0.0f64, f64::max);
@@ -447,7 +447,7 @@ pub fn auto_skin(scene: &crate::scene::Scene) -> f64 {
 impl RunConfig {
     /// The Verlet skin `s` for `scene` in a run from step 1 (0: detection afresh every step);
     /// a resumed run keeps its checkpoint's ([`Start::skin`]).
-    pub fn skin(&self, scene: &crate::scene::Scene) -> f64 {
+    pub fn skin(&self, scene: &crate::physics::scene::Scene) -> f64 {
         match self.skin {
             _ if !self.shortcuts.skin => 0.0,
             SkinSize::Radii(k) => k * scene.r,
@@ -482,7 +482,7 @@ impl Start {
     /// The Verlet skin `s` for `scene` at the start of the run under `cfg` (0: detection
     /// afresh every step). A resumed run keeps the skin it was checkpointed with, since its
     /// binning is part of the state.
-    pub fn skin(&self, cfg: &RunConfig, scene: &crate::scene::Scene) -> f64 {
+    pub fn skin(&self, cfg: &RunConfig, scene: &crate::physics::scene::Scene) -> f64 {
         match self.resume() {
             Some(res) => res.skin,
             None => cfg.skin(scene),
@@ -492,14 +492,14 @@ impl Start {
     /// The approach tolerance an engine in `R` resolves `scene` with under `cfg`: the
     /// checkpoint's, when resuming (f32 derives it from the speeds at the start of the whole
     /// run).
-    pub fn tolerance<R: crate::real::Real>(
+    pub fn tolerance<R: crate::physics::real::Real>(
         &self,
         cfg: &RunConfig,
-        scene: &crate::scene::Scene,
+        scene: &crate::physics::scene::Scene,
     ) -> f64 {
         match self.resume() {
             Some(r) => r.tolerance,
-            None => crate::real::engine_tolerance::<R>(cfg.tolerance, scene),
+            None => crate::physics::real::engine_tolerance::<R>(cfg.tolerance, scene),
         }
     }
 }
@@ -583,7 +583,7 @@ impl Default for RunConfig {
             stall_factor: 10,
             stall_window: 1_000,
             on_cap: OnCap::Fail,
-            tolerance: crate::model::APPROACH_TOL,
+            tolerance: crate::physics::model::APPROACH_TOL,
             strategy: StrategyKind::Supercell,
             supercell: 8,
             group_width: None,
@@ -603,9 +603,9 @@ impl Default for RunConfig {
             observe: false,
             substeps: 1,
             show_pinning: false,
-            precision: crate::real::Precision::F64,
+            precision: crate::physics::real::Precision::F64,
             shortcuts: Shortcuts::default(),
-            strips: crate::decompose::StripPolicy::default(),
+            strips: crate::geometry::decompose::StripPolicy::default(),
             checkpoint: None,
             team: TeamPolicy::Adapt,
             regions: 0,
@@ -768,7 +768,7 @@ pub enum SubpassSync {
     Barrier,
     /// Each supercell row publishes how many sub-passes it has finished, and a row's task
     /// waits only for the neighbouring rows its units share discs with (see
-    /// [`crate::resolve::neighbour_deps`]); one barrier per pass, for the pass's collision count. Same
+    /// [`crate::kernels::resolve::neighbour_deps`]); one barrier per pass, for the pass's collision count. Same
     /// bits as the barriers: every task still runs after every earlier task it conflicts with.
     /// Falls back to barriers for strategies that are not by rows and for the dynamic row
     /// schedule.

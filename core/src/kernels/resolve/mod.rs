@@ -5,9 +5,9 @@ pub mod color;
 pub mod components;
 pub mod supercell;
 
-pub use crate::config::{RowSchedule, StrategyKind, SubpassSync, Sweep};
-use crate::real::Real;
-use crate::world::{DiscSet, World};
+use crate::physics::real::Real;
+pub use crate::state::config::{RowSchedule, StrategyKind, SubpassSync, Sweep};
+use crate::state::world::{DiscSet, World};
 
 /// What one worker did in one sub-pass.
 #[derive(Clone, Copy, Debug, Default)]
@@ -17,7 +17,7 @@ pub struct SubpassWork {
     /// Candidates examined (pairs and wall discs), for load balancing and statistics.
     pub examined: u64,
     /// The collisions' impulses, when the world observes them ([`World::observe`]).
-    pub imp: crate::model::Impulses,
+    pub imp: crate::physics::model::Impulses,
 }
 
 impl std::ops::Add for SubpassWork {
@@ -61,7 +61,7 @@ pub fn runs_on<R: Real>(
 }
 
 /// The strategy for `cfg` and `n` discs.
-pub fn make<R: Real>(cfg: &crate::config::RunConfig, n: usize) -> Box<dyn Strategy<R>> {
+pub fn make<R: Real>(cfg: &crate::state::config::RunConfig, n: usize) -> Box<dyn Strategy<R>> {
     match cfg.strategy {
         StrategyKind::Cell | StrategyKind::Supercell | StrategyKind::Rows => {
             Box::new(supercell::Supercell)
@@ -136,7 +136,7 @@ pub trait Strategy<R: Real>: Sync {
     }
 
     /// For strategies whose tasks are supercell rows ([`Distribution::Rows`]), or tiles of
-    /// them ([`crate::world::Layout::tiles`]): the direction `(dc, dr)` of the units of
+    /// them ([`crate::state::world::Layout::tiles`]): the direction `(dc, dr)` of the units of
     /// sub-pass `sub` ((0, 0): inside a supercell). A task then touches its own row and, when
     /// `dr = 1`, the row above, and in them at most one supercell column beyond its tile on
     /// either side, so it conflicts with no task more than one row or one tile away, and a
@@ -163,7 +163,7 @@ pub trait Strategy<R: Real>: Sync {
     ) -> SubpassWork;
 
     /// A stop the strategy decided inside a task (a component that did not converge).
-    fn stopped(&self) -> Option<crate::governor::StopReason> {
+    fn stopped(&self) -> Option<crate::state::governor::StopReason> {
         None
     }
 
@@ -177,7 +177,7 @@ pub trait Strategy<R: Real>: Sync {
 }
 
 /// What a task of each sub-pass of a pass must wait for under neighbour sync, when supercell
-/// rows are cut into tiles ([`crate::world::Layout::tiles`]; whole rows are one tile each):
+/// rows are cut into tiles ([`crate::state::world::Layout::tiles`]; whole rows are one tile each):
 /// `table[i][n]` is the latest earlier sub-pass (index in the pass) whose task at neighbour
 /// offset `NEIGHBOURS[n]` (row, tile) shares a supercell with this one's, if any. `dirs[i]`
 /// is the unit direction `(dc, dr)` of the pass's `i`-th sub-pass ((0, 0): inside a
@@ -241,7 +241,7 @@ mod tests {
     /// two parities each.
     fn forward_dirs() -> Vec<(isize, isize)> {
         let mut d = vec![(0, 0)];
-        for f in crate::grid::FORWARD {
+        for f in crate::geometry::grid::FORWARD {
             d.extend([f, f]);
         }
         d

@@ -5,7 +5,7 @@
 //! The rules are generic over the engine's [`Real`] type, so `--precision f32` runs these same
 //! functions in single precision.
 
-use crate::real::Real;
+use crate::physics::real::Real;
 
 /// A pair "moves closer" only when its approach speed `dot` is below `-APPROACH_TOL`.
 pub const APPROACH_TOL: f64 = 1e-7;
@@ -238,7 +238,7 @@ mod tests {
 }
 
 /// The impulses of collisions, summed: what pressure and collision statistics are made of
-/// (`crate::observe`). Every engine but MPI measures them when `RunConfig::observe` asks (the
+/// (`crate::measure::observe`). Every engine but MPI measures them when `RunConfig::observe` asks (the
 /// parallel ones add them per worker, so their last bits may depend on the thread count);
 /// the exact engine always does.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]

@@ -1,0 +1,7 @@
+//! A step's shared state and the run's settings: the world every phase works on
+//! ([`world`]), the settings and what each engine and strategy can do ([`config`]), and when
+//! a step's passes stop ([`governor`]).
+
+pub mod config;
+pub mod governor;
+pub mod world;
