@@ -408,22 +408,8 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
                         .join(" ")
                 })
                 .unwrap_or_default();
-            let mut fields: Vec<String> = vec![
-                study.name.to_string(),
-                m.commit.to_string(),
-                m.cpu.to_string(),
-                m.cores.to_string(),
-                m.threads.to_string(),
-                mpi_library(s).to_string(),
-                c.input.to_string(),
-                s["n"].to_string(),
-                format!("{:.4}", num(s, &["density"])),
-                s["steps"].to_string(),
-                c.engine.to_string(),
-                c.strategy.to_string(),
-                c.ranks.to_string(),
-                c.threads.to_string(),
-                c.pin.replace(',', " ").to_string(),
+            let mut fields = run_fields(&study.name, &m, c, s);
+            fields.extend([
                 pinned.to_string(),
                 s["supercell"].to_string(),
                 s["cell_radii"].to_string(),
@@ -433,7 +419,7 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
                 format!("{:.1}", num(s, &["pairs_mean"])),
                 format!("{:.1}", num(s, &["collisions_mean"])),
                 format!("{:.4}", num(s, &["largest_share_mean"])),
-            ];
+            ]);
             for p in phases {
                 fields.push(format!("{:.1}", num(&d, &["phases", p, "busy", "p50_us"])));
             }
@@ -479,22 +465,8 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
         }
         let t1 = one_thread.get(&base_key).copied().unwrap_or(f64::NAN);
         let s = &pick["summary"];
-        let mut fields: Vec<String> = vec![
-            study.name.to_string(),
-            m.commit.to_string(),
-            m.cpu.to_string(),
-            m.cores.to_string(),
-            m.threads.to_string(),
-            mpi_library(s).to_string(),
-            c.input.to_string(),
-            s["n"].to_string(),
-            format!("{:.4}", num(s, &["density"])),
-            s["steps"].to_string(),
-            c.engine.to_string(),
-            c.strategy.to_string(),
-            c.ranks.to_string(),
-            c.threads.to_string(),
-            c.pin.replace(',', " ").to_string(),
+        let mut fields = run_fields(&study.name, &m, c, s);
+        fields.extend([
             s["supercell"].to_string(),
             s["cell_radii"].to_string(),
             study.reps.to_string(),
@@ -505,7 +477,7 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
             format!("{:.4}", t1 / med / (c.threads * c.ranks) as f64),
             format!("{:.2}", num(s, &["passes_mean"])),
             format!("{:.4}", num(s, &["largest_share_mean"])),
-        ];
+        ]);
         for p in phases {
             fields.push(format!(
                 "{:.1}",
@@ -546,6 +518,29 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
         ),
     )?;
     write("summary.csv", &summary)
+}
+
+/// The fields every row of `runs.csv` and `summary.csv` opens with: the study, the machine,
+/// the scene and the configuration (its pin list with spaces, as the tables have always had
+/// it). `s` is the run's `--stats-json` summary.
+fn run_fields(study: &str, m: &Machine, c: &Config, s: &Value) -> Vec<String> {
+    vec![
+        study.to_string(),
+        m.commit.to_string(),
+        m.cpu.to_string(),
+        m.cores.to_string(),
+        m.threads.to_string(),
+        mpi_library(s).to_string(),
+        c.input.to_string(),
+        s["n"].to_string(),
+        format!("{:.4}", num(s, &["density"])),
+        s["steps"].to_string(),
+        c.engine.to_string(),
+        c.strategy.to_string(),
+        c.ranks.to_string(),
+        c.threads.to_string(),
+        c.pin.replace(',', " "),
+    ]
 }
 
 /// One record of a results table, as the `csv` crate writes it: a field holding a comma, a
