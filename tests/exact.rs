@@ -471,7 +471,7 @@ fn a_checkpoint_after_any_step_continues_to_the_same_bytes() {
             let o = collide_ok(&["run", &ck, "--out", &cont]);
             let said = String::from_utf8_lossy(&o.stdout);
             assert!(
-                said.contains("engine Exact"),
+                said.contains("engine exact"),
                 "continued under the writer's engine: {said}"
             );
             assert!(
@@ -503,7 +503,7 @@ fn a_checkpoint_remembers_its_physics() {
         "-q",
     ]);
     let o = collide_ok(&["run", &p("e.ckpt"), "--engine", "pinned", "-t", "2"]);
-    assert!(String::from_utf8_lossy(&o.stdout).contains("engine Pinned"));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("engine pinned"));
     // The course's form follows the checkpoint too: the exact engine's final state.
     let o = collide_ok(&[&p("e.ckpt"), "1"]);
     collide_ok(&["run", &gas, "--engine", "exact", "--out", &p("e.out"), "-q"]);
@@ -544,7 +544,7 @@ fn a_checkpoint_remembers_its_physics() {
     );
     // Without --engine it goes on under the time-stepped engine that wrote it.
     let o = collide_ok(&["run", &p("t.ckpt")]);
-    assert!(String::from_utf8_lossy(&o.stdout).contains("engine Pinned"));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("engine pinned"));
 }
 
 /// Speeds of 1e300 would make the exact engine bounce a disc 1e298 times a step: it says so

@@ -296,13 +296,13 @@ pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
     let secs = o.wall.as_secs_f64();
     let threads = kind.threads(cfg.threads);
     let mut s = format!(
-        "collide: {} discs, L {}, r {}, density {:.3}, {} steps; engine {:?}, {} thread(s), {}\n",
+        "collide: {} discs, L {}, r {}, density {:.3}, {} steps; engine {}, {} thread(s), {}\n",
         scene.n,
         scene.l,
         scene.r,
         scene.density(),
         t.steps,
-        kind,
+        kind.name(),
         threads,
         cfg.precision.name()
     );

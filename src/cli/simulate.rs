@@ -319,9 +319,9 @@ pub(super) fn write_reports(
     if let (Some(path), Some(rec)) = (&a.observe, &out.observed) {
         if !rec.rows.first().is_none_or(|r| r.imp.measured) {
             eprintln!(
-                "collide: --observe: the {:?} engine does not measure collision impulses; the \
+                "collide: --observe: the {} engine does not measure collision impulses; the \
                  pressure and approach-speed columns are empty (every other engine measures them)",
-                a.engine()
+                a.engine().name()
             );
         }
         let mut f = AtomicFile::create(path)?;
