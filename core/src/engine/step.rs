@@ -307,10 +307,12 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
 
     // Detection: the overlapping pairs, once per step.
     let rebinned = binning::relists(mv, step, sorted);
+    // Detection gets its view of the world (the strategy's hook after it, the world).
+    let dv = &w.detect_view();
     let found = ex.rows(|row| {
         // SAFETY: detection phase: the executor gives every row to exactly one caller.
         unsafe {
-            let c = detect(w, dst, row, rebinned);
+            let c = detect(dv, dst, row, rebinned);
             strategy.after_detect(w, dst, row..row + 1);
             c
         }
@@ -328,6 +330,8 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     // Resolution passes, until a pass resolves nothing (or the governor or strategy stops).
     let mut gov = PassGovernor::new(cfg, candidates);
     let (subs, fuse) = (strategy.subpasses(), ex.fuses());
+    // A strategy's tasks get resolution's view of the world, and reach nothing else.
+    let rv = &w.resolve_view();
     // This caller's work over the step's passes (collisions, candidates examined, impulses).
     let mut done = SubpassWork::default();
     let stop = 'passes: {
@@ -357,7 +361,7 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
                     // SAFETY: resolve phase: the executor runs each task of a sub-pass once
                     // and keeps tasks that share a supercell apart; the strategy makes the
                     // tasks of one sub-pass disjoint.
-                    unsafe { strategy.run_task(w, dst, p.sub, task, p.stamp, p.backward) }
+                    unsafe { strategy.run_task(rv, dst, p.sub, task, p.stamp, p.backward) }
                 };
                 ex.run_group(pass, &plan, dst, run, &mut done);
                 ex.end_group(pass, group.end == subs, done.hits - before);

@@ -6,9 +6,87 @@
 use crate::geometry::grid::FORWARD;
 use crate::physics::model::{self, PairGeom};
 use crate::physics::real::Real;
-use crate::state::world::{DiscSet, World};
+use crate::state::config::Shortcuts;
+use crate::state::world::{DiscSet, Layout, World};
 pub use crate::state::world::{RowArena, SPair, UNITS};
+use crate::team::SharedSlice;
 use std::sync::atomic::Ordering::Relaxed;
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64};
+
+/// Detection's view of the world: the layout, the box and radius, the budget, the sorted
+/// order's cells, starts and homes (read), the pair arenas and lists of the rows a caller
+/// detects, the supercells' stamps, and the step's pair budget counters. Nothing of the
+/// binning's scratch or the scene.
+pub struct DetectView<'w, R: Real> {
+    /// Cells, supercells, tiles and their reach.
+    pub lay: &'w Layout,
+    /// Radius.
+    pub r: R,
+    /// Side of the box.
+    pub l: R,
+    /// The Verlet skin (0: detection afresh).
+    pub skin: f64,
+    /// The squared distance at home within which a pair is listed.
+    pub list_reach2: f64,
+    /// The step's pair budget.
+    pub max_pairs: u64,
+    /// The shortcuts in force.
+    pub shortcuts: Shortcuts,
+    /// The sorted order's cells (read).
+    pub cell_key: &'w SharedSlice<'w, u32>,
+    /// Each key's first sorted position (read).
+    pub start: &'w SharedSlice<'w, u32>,
+    /// The homes of the sorted order under a skin (read).
+    pub home: &'w SharedSlice<'w, [R; 2]>,
+    /// One pair arena per resolve task (a caller's rows').
+    pub rows: &'w SharedSlice<'w, RowArena<R>>,
+    /// Stamp of the last sub-pass that changed a velocity in each supercell.
+    pub changed: &'w [AtomicU32],
+    /// Largest `changed` stamp in each supercell row.
+    pub row_changed: &'w [AtomicU32],
+    /// Pairs found so far in the step, against the budget.
+    pub pairs_total: &'w AtomicU64,
+    /// Pairs listed so far under a skin, against the budget.
+    pub list_total: &'w AtomicU64,
+    /// Set when the step found more pairs than its budget.
+    pub too_dense: &'w AtomicBool,
+}
+
+impl<R: Real> DetectView<'_, R> {
+    /// The range of sorted positions holding keys `keys`.
+    ///
+    /// # Safety
+    /// As [`World::sorted_range`].
+    #[inline]
+    unsafe fn sorted_range(&self, keys: std::ops::Range<usize>) -> std::ops::Range<usize> {
+        // SAFETY: the function's contract.
+        unsafe { self.start.get(keys.start) as usize..self.start.get(keys.end) as usize }
+    }
+}
+
+impl<'a, R: Real> World<'a, R> {
+    /// Detection's view ([`DetectView`]).
+    pub fn detect_view(&self) -> DetectView<'_, R> {
+        DetectView {
+            lay: self.lay,
+            r: self.r,
+            l: self.l,
+            skin: self.skin,
+            list_reach2: self.list_reach2,
+            max_pairs: self.max_pairs,
+            shortcuts: self.shortcuts,
+            cell_key: &self.cell_key,
+            start: &self.start,
+            home: &self.home,
+            rows: &self.rows,
+            changed: self.changed,
+            row_changed: self.row_changed,
+            pairs_total: &self.ctl.pairs_total,
+            list_total: &self.ctl.list_total,
+            too_dense: &self.ctl.too_dense,
+        }
+    }
+}
 
 /// Candidate slots each disc writes inside its supercell ([`Filer::span`]): enough for most
 /// discs (about 4 candidates at density 0.7, 5 at 0.9), few enough to write cheaply.
@@ -77,7 +155,12 @@ unsafe fn write_span(out: *mut [u32; 2], a: u32, lo1: u32, n1: u32, lo2: u32) {
 ///
 /// # Safety
 /// As [`detect_row`]; with a skin, the caller also owns row `row`'s list.
-pub unsafe fn detect<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize, rebinned: bool) -> u64 {
+pub unsafe fn detect<R: Real>(
+    w: &DetectView<R>,
+    set: &DiscSet<R>,
+    row: usize,
+    rebinned: bool,
+) -> u64 {
     if w.skin == 0.0 {
         // SAFETY: the caller's contract.
         return unsafe { detect_row(w, set, row) };
@@ -185,7 +268,7 @@ impl<T: Copy, F: FnMut(usize, usize) -> (T, bool)> Filer<'_, T, F> {
 /// Detection phase: `start` is stable (after the prefix phase of the binning in force).
 #[inline(always)]
 unsafe fn walk_supercell<R: Real, T: Copy, F: FnMut(usize, usize) -> (T, bool)>(
-    w: &World<R>,
+    w: &DetectView<R>,
     row: usize,
     sc: usize,
     sink: &mut Filer<T, F>,
@@ -320,7 +403,7 @@ unsafe fn gap<R: Real>(set: &DiscSet<R>, a: usize, b: usize) -> (f64, f64, f64) 
 /// # Safety
 /// Detection phase: the caller owns the task's supercell row.
 #[allow(clippy::mut_from_ref)]
-unsafe fn arena_of<'w, R: Real>(w: &'w World<'_, R>, task: usize) -> &'w mut RowArena<R> {
+unsafe fn arena_of<'w, R: Real>(w: &DetectView<'w, R>, task: usize) -> &'w mut RowArena<R> {
     // SAFETY: the caller owns this task's row, and with it the arena, in the detection phase.
     unsafe { &mut w.rows.slice_mut(task..task + 1)[0] }
 }
@@ -332,7 +415,7 @@ unsafe fn arena_of<'w, R: Real>(w: &'w World<'_, R>, task: usize) -> &'w mut Row
 /// Detection phase: the caller owns row `row` of the arenas.
 #[allow(clippy::mut_from_ref)]
 unsafe fn open_task<'w, R: Real>(
-    w: &'w World<'_, R>,
+    w: &DetectView<'w, R>,
     row: usize,
     task: usize,
 ) -> &'w mut RowArena<R> {
@@ -356,7 +439,7 @@ unsafe fn open_task<'w, R: Real>(
 /// Detection phase: `start` is stable, `set` read-only.
 #[inline]
 unsafe fn walls_of<R: Real>(
-    w: &World<R>,
+    w: &DetectView<R>,
     set: &DiscSet<R>,
     arena: &mut RowArena<R>,
     row: usize,
@@ -385,13 +468,13 @@ unsafe fn walls_of<R: Real>(
 
 /// Count `added` pairs into the step's total; false (setting `ctl.too_dense`) past `max`.
 fn within_budget<R: Real>(
-    w: &World<R>,
+    w: &DetectView<R>,
     total: &std::sync::atomic::AtomicU64,
     added: u64,
     max: u64,
 ) -> bool {
     if total.fetch_add(added, Relaxed) + added > max {
-        w.ctl.too_dense.store(true, Relaxed);
+        w.too_dense.store(true, Relaxed);
         return false;
     }
     true
@@ -475,7 +558,7 @@ unsafe fn finish_pairs<R: Real>(
 /// # Safety
 /// Detection phase, after gather into `set`: the calling worker owns row `row` of the arenas
 /// and of `changed`; `set` is read-only.
-pub unsafe fn detect_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
+pub unsafe fn detect_row<R: Real>(w: &DetectView<R>, set: &DiscSet<R>, row: usize) -> u64 {
     let contact = model::contact_d2(w.r.to_f64());
     // SAFETY: the function's contract.
     unsafe {
@@ -503,7 +586,7 @@ pub unsafe fn detect_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) ->
 /// As [`detect_row`].
 #[inline(always)]
 unsafe fn fill_row<R: Real>(
-    w: &World<R>,
+    w: &DetectView<R>,
     set: &DiscSet<R>,
     row: usize,
     mut pairs: impl FnMut(&mut RowArena<R>, usize, usize) -> bool,
@@ -521,11 +604,11 @@ unsafe fn fill_row<R: Real>(
             // SAFETY: the function's contract.
             unsafe { walls_of(w, set, arena, row, sc, local) };
             if !pairs(arena, sc, local) {
-                w.ctl.too_dense.store(true, Relaxed);
+                w.too_dense.store(true, Relaxed);
                 return 0;
             }
             let added = (arena.kept.len() - before) as u64;
-            if !within_budget(w, &w.ctl.pairs_total, added, w.max_pairs) {
+            if !within_budget(w, w.pairs_total, added, w.max_pairs) {
                 return 0;
             }
         }
@@ -543,7 +626,7 @@ unsafe fn fill_row<R: Real>(
 /// # Safety
 /// Detection phase of a step that binned (or the first step of a resumed run): the caller owns
 /// row `row`'s list; `start` and the home positions are read-only.
-unsafe fn list_row<R: Real>(w: &World<R>, row: usize) -> bool {
+unsafe fn list_row<R: Real>(w: &DetectView<R>, row: usize) -> bool {
     let max = w.max_pairs.saturating_mul(4);
     let lay = w.lay;
     for k in 0..lay.tiles {
@@ -571,15 +654,10 @@ unsafe fn list_row<R: Real>(w: &World<R>, row: usize) -> bool {
             };
             // SAFETY: the function's contract.
             if !unsafe { walk_supercell(w, row, sc, &mut sink) } {
-                w.ctl.too_dense.store(true, Relaxed);
+                w.too_dense.store(true, Relaxed);
                 return false;
             }
-            if !within_budget(
-                w,
-                &w.ctl.list_total,
-                (arena.list.len() - before) as u64,
-                max,
-            ) {
+            if !within_budget(w, w.list_total, (arena.list.len() - before) as u64, max) {
                 return false;
             }
         }
@@ -592,7 +670,7 @@ unsafe fn list_row<R: Real>(w: &World<R>, row: usize) -> bool {
 ///
 /// # Safety
 /// As [`detect_row`], with the row's list built since the discs were last binned.
-unsafe fn scan_row<R: Real>(w: &World<R>, set: &DiscSet<R>, row: usize) -> u64 {
+unsafe fn scan_row<R: Real>(w: &DetectView<R>, set: &DiscSet<R>, row: usize) -> u64 {
     let contact = model::contact_d2(w.r.to_f64());
     // SAFETY: the function's contract.
     unsafe {

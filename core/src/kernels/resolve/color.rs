@@ -9,7 +9,7 @@
 //! pass over the pairs). A pair is examined again only if one of its discs changed since it was
 //! last found quiet (a stamp per disc and per pair), so quiet regions cost a comparison.
 
-use super::{Distribution, StepNote, Strategy, SubpassWork};
+use super::{Distribution, ResolveView, StepNote, Strategy, SubpassWork};
 use crate::kernels::detect::SPair;
 use crate::physics::model;
 use crate::physics::real::Real;
@@ -179,7 +179,7 @@ impl<R: Real> Strategy<R> for GraphColor<R> {
 
     unsafe fn run_task(
         &self,
-        w: &World<R>,
+        w: &ResolveView<R>,
         set: &DiscSet<R>,
         sub: usize,
         task: usize,

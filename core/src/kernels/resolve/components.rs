@@ -10,7 +10,7 @@
 //! largest component are what the seed found to lose on dense scenes, where one component holds
 //! most of the pairs; `largest_group` reports its size every step).
 
-use super::{Distribution, StepNote, Strategy, SubpassWork};
+use super::{Distribution, ResolveView, StepNote, Strategy, SubpassWork};
 use crate::kernels::detect::SPair;
 use crate::physics::model;
 use crate::physics::real::Real;
@@ -205,7 +205,7 @@ impl<R: Real> Strategy<R> for Components<R> {
 
     unsafe fn run_task(
         &self,
-        w: &World<R>,
+        w: &ResolveView<R>,
         set: &DiscSet<R>,
         _sub: usize,
         task: usize,

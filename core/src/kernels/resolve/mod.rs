@@ -5,9 +5,53 @@ pub mod color;
 pub mod components;
 pub mod supercell;
 
+use crate::kernels::detect::RowArena;
 use crate::physics::real::Real;
-pub use crate::state::config::{RowSchedule, StrategyKind, SubpassSync, Sweep};
-use crate::state::world::{DiscSet, World};
+pub use crate::state::config::{RowSchedule, Shortcuts, StrategyKind, SubpassSync, Sweep};
+use crate::state::world::{DiscSet, Layout, World};
+use crate::team::SharedSlice;
+use std::sync::atomic::AtomicU32;
+
+/// Resolution's view of the world: the layout, the box and the discs' radius, the tolerance,
+/// the pair arenas and the supercells' stamps. Nothing of the binning's scratch or the scene:
+/// a strategy's task cannot reach them.
+pub struct ResolveView<'w, R: Real> {
+    /// Cells, supercells, tiles.
+    pub lay: &'w Layout,
+    /// Radius.
+    pub r: R,
+    /// Side of the box.
+    pub l: R,
+    /// Approach tolerance.
+    pub tol: R,
+    /// Whether the tasks add up the collisions' impulses.
+    pub observe: bool,
+    /// The shortcuts in force.
+    pub shortcuts: Shortcuts,
+    /// One pair arena per resolve task.
+    pub rows: &'w SharedSlice<'w, RowArena<R>>,
+    /// Stamp of the last sub-pass that changed a velocity in each supercell.
+    pub changed: &'w [AtomicU32],
+    /// Largest `changed` stamp in each supercell row.
+    pub row_changed: &'w [AtomicU32],
+}
+
+impl<'a, R: Real> World<'a, R> {
+    /// Resolution's view ([`ResolveView`]).
+    pub fn resolve_view(&self) -> ResolveView<'_, R> {
+        ResolveView {
+            lay: self.lay,
+            r: self.r,
+            l: self.l,
+            tol: self.tol,
+            observe: self.observe,
+            shortcuts: self.shortcuts,
+            rows: &self.rows,
+            changed: self.changed,
+            row_changed: self.row_changed,
+        }
+    }
+}
 
 /// What one worker did in one sub-pass.
 #[derive(Clone, Copy, Debug, Default)]
@@ -154,7 +198,7 @@ pub trait Strategy<R: Real>: Sync {
     /// Resolve phase: the calling worker alone runs `task` in this sub-pass.
     unsafe fn run_task(
         &self,
-        w: &World<R>,
+        w: &ResolveView<R>,
         set: &DiscSet<R>,
         sub: usize,
         task: usize,

@@ -12,7 +12,7 @@
 //! examining it again could only find the same nothing. Dense scenes need hundreds of passes,
 //! almost all of them touching a small active front, so this is most of the speed.
 
-use super::{Distribution, Strategy, SubpassWork};
+use super::{Distribution, ResolveView, Strategy, SubpassWork};
 use crate::geometry::grid::FORWARD;
 use crate::kernels::detect::UNITS;
 use crate::physics::model;
@@ -66,7 +66,7 @@ impl<R: Real> Strategy<R> for Supercell {
 
     unsafe fn run_task(
         &self,
-        w: &World<R>,
+        w: &ResolveView<R>,
         set: &DiscSet<R>,
         sub: usize,
         task: usize,
@@ -88,7 +88,7 @@ impl Supercell {
     /// task of the sub-pass is run by at most one worker.
     unsafe fn run_row<R: Real>(
         &self,
-        w: &World<R>,
+        w: &ResolveView<R>,
         set: &DiscSet<R>,
         task: usize,
         sub: usize,
@@ -243,7 +243,7 @@ struct Job {
 /// As [`Strategy::run_row`]: the caller owns this row for the sub-pass.
 #[allow(clippy::too_many_arguments)]
 unsafe fn flush<R: Real>(
-    w: &World<R>,
+    w: &ResolveView<R>,
     set: &DiscSet<R>,
     arena: &mut crate::kernels::detect::RowArena<R>,
     jobs: &mut [Job],
