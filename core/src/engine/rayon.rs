@@ -127,7 +127,6 @@ struct Pool<'s, R: Real> {
     /// Whether the step writes the state back whatever happens (the observer needs it, or it
     /// is the last step).
     write_back: bool,
-    _r: std::marker::PhantomData<R>,
 }
 
 // SAFETY: the one caller runs every piece, row and task itself, each once, through parallel
@@ -213,7 +212,7 @@ unsafe impl<R: Real> Executor<R> for Pool<'_, R> {
                     .fold(SubpassWork::default(), |a, b| a + b)
             })
             .reduce(SubpassWork::default, |a, b| a + b);
-        *done = *done + group;
+        *done += group;
     }
 
     fn end_group(&mut self, _pass: usize, _last: bool, _hits: u64) {}
@@ -244,7 +243,6 @@ pub fn step_on_pool<R: Real>(
         chunks,
         alone: rayon::current_num_threads() == 1,
         write_back,
-        _r: std::marker::PhantomData,
     };
     let input = StepIn {
         w,

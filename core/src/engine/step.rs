@@ -174,6 +174,20 @@ pub unsafe trait Executor<R: Real> {
     fn end_step(&mut self) {}
 }
 
+/// [`Executor::scan`] for a team whose worker `wid` runs the one piece `wid`: each worker
+/// publishes its piece's `total` in the world's chunk sums, waits at `sync` (a barrier), and
+/// adds up the totals of the workers before it.
+pub fn scan_over_team<R: Real>(
+    w: &World<R>,
+    wid: usize,
+    total: u64,
+    sync: impl FnOnce(),
+) -> Vec<u64> {
+    w.chunk_sum[wid].store(total, Relaxed);
+    sync();
+    vec![(0..wid).map(|j| w.chunk_sum[j].load(Relaxed)).sum()]
+}
+
 /// What a step needs besides its executor.
 pub struct StepIn<'s, R: Real> {
     /// The world the step runs on.
@@ -332,6 +346,8 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     let (subs, fuse) = (strategy.subpasses(), ex.fuses());
     // A strategy's tasks get resolution's view of the world, and reach nothing else.
     let rv = &w.resolve_view();
+    // A group's sub-passes, kept from group to group (a group holds at most every sub-pass).
+    let mut plan: Vec<Subpass> = Vec::with_capacity(subs);
     // This caller's work over the step's passes (collisions, candidates examined, impulses).
     let mut done = SubpassWork::default();
     let stop = 'passes: {
@@ -344,19 +360,17 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
             let before = done.hits;
             // Every caller takes the same groups from the same settings.
             for group in groups(strategy, w, cfg.sweep, pass, fuse) {
-                let plan: Vec<Subpass> = group
-                    .clone()
-                    .map(|index| {
-                        let (sub, backward) = cfg.sweep.order(pass, index, subs);
-                        Subpass {
-                            index,
-                            sub,
-                            backward,
-                            stamp: subpass_stamp(pass, index, subs),
-                            tasks: strategy.tasks(w, sub),
-                        }
-                    })
-                    .collect();
+                plan.clear();
+                plan.extend(group.clone().map(|index| {
+                    let (sub, backward) = cfg.sweep.order(pass, index, subs);
+                    Subpass {
+                        index,
+                        sub,
+                        backward,
+                        stamp: subpass_stamp(pass, index, subs),
+                        tasks: strategy.tasks(w, sub),
+                    }
+                }));
                 let run = |p: &Subpass, task| {
                     // SAFETY: resolve phase: the executor runs each task of a sub-pass once
                     // and keeps tasks that share a supercell apart; the strategy makes the

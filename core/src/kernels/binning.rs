@@ -8,7 +8,7 @@
 //! `fetch_add` (the results must not depend on the number of threads).
 
 use crate::physics::real::Real;
-use crate::state::world::{DiscSet, Layout, World};
+use crate::state::world::{DiscSet, Layout, World, sorted_range};
 use crate::team::SharedSlice;
 use crossbeam::utils::CachePadded;
 use std::ops::Range;
@@ -137,16 +137,6 @@ impl<'a, R: Real> World<'a, R> {
             vy: &self.vy,
         }
     }
-}
-
-/// The range of sorted positions holding keys `keys`.
-///
-/// # Safety
-/// As [`World::sorted_range`]: after the prefix phase (and the MPI halo), before the next.
-#[inline]
-unsafe fn sorted_range(start: &SharedSlice<u32>, keys: Range<usize>) -> Range<usize> {
-    // SAFETY: the function's contract.
-    unsafe { start.get(keys.start) as usize..start.get(keys.end) as usize }
 }
 
 /// How the move counts its discs into their keys.

@@ -7,7 +7,7 @@ use crate::geometry::grid::FORWARD;
 use crate::physics::model::{self, PairGeom};
 use crate::physics::real::Real;
 use crate::state::config::Shortcuts;
-use crate::state::world::{DiscSet, Layout, World};
+use crate::state::world::{DiscSet, Layout, World, sorted_range};
 pub use crate::state::world::{RowArena, SPair, UNITS};
 use crate::team::SharedSlice;
 use std::sync::atomic::Ordering::Relaxed;
@@ -50,18 +50,6 @@ pub struct DetectView<'w, R: Real> {
     pub list_total: &'w AtomicU64,
     /// Set when the step found more pairs than its budget.
     pub too_dense: &'w AtomicBool,
-}
-
-impl<R: Real> DetectView<'_, R> {
-    /// The range of sorted positions holding keys `keys`.
-    ///
-    /// # Safety
-    /// As [`World::sorted_range`].
-    #[inline]
-    unsafe fn sorted_range(&self, keys: std::ops::Range<usize>) -> std::ops::Range<usize> {
-        // SAFETY: the function's contract.
-        unsafe { self.start.get(keys.start) as usize..self.start.get(keys.end) as usize }
-    }
 }
 
 impl<'a, R: Real> World<'a, R> {
@@ -280,12 +268,12 @@ unsafe fn walk_supercell<R: Real, T: Copy, F: FnMut(usize, usize) -> (T, bool)>(
         // SAFETY: detection phase (the function's contract): the sorted arrays and `start`
         // were written by the prefix and scatter phases before their barriers and are only
         // read until the next step's binning.
-        unsafe { w.sorted_range(key..key + 1) }
+        unsafe { sorted_range(w.start, key..key + 1) }
     };
     let s = row * sdx + sc;
     let base = s * kk;
     // SAFETY: as above.
-    let discs = unsafe { w.sorted_range(base..base + kk) };
+    let discs = unsafe { sorted_range(w.start, base..base + kk) };
     // Inside the supercell: pairs in a cell and with the forward neighbours inside it.
     // Keys run row by row inside a supercell, so "the rest of this cell and the cell to
     // the right" is one contiguous range of sorted positions, and so are the three cells
@@ -455,7 +443,7 @@ unsafe fn walls_of<R: Real>(
     let on_edge = row == 0 || row + 1 == lay.sdy || sc == 0 || sc + 1 == lay.sdx;
     if on_edge || !w.shortcuts.edge_walls {
         // SAFETY: the function's contract.
-        for a in unsafe { w.sorted_range(base..base + lay.group()) } {
+        for a in unsafe { sorted_range(w.start, base..base + lay.group()) } {
             // SAFETY: as above.
             let (x, y) = unsafe { (set.x.get(a), set.y.get(a)) };
             if model::overlaps_wall(x, y, w.r, w.l) {

@@ -525,7 +525,7 @@ mod tests {
     #[test]
     fn the_capabilities_decide_what_an_engine_refuses() {
         let mut refused = 0;
-        for kind in EngineKind::ALL {
+        for &kind in EngineKind::all() {
             let (name, caps) = (kind.name(), kind.caps());
             for (args, can) in [
                 (vec!["--check"], caps.time_stepped),
@@ -560,7 +560,7 @@ mod tests {
     /// The names are the command line's, in every direction.
     #[test]
     fn names_are_the_command_lines() {
-        for kind in EngineKind::ALL {
+        for &kind in EngineKind::all() {
             assert_eq!(EngineKind::from_name(kind.name()), Some(kind));
             let value = <EngineKind as clap::ValueEnum>::to_possible_value(&kind).unwrap();
             assert_eq!(value.get_name(), kind.name());

@@ -175,14 +175,10 @@ pub struct EngineCaps {
 }
 
 impl EngineKind {
-    /// Every engine, in the order `--engine` lists them.
-    pub const ALL: [EngineKind; 5] = [
-        EngineKind::Reference,
-        EngineKind::Pinned,
-        EngineKind::Rayon,
-        EngineKind::Mpi,
-        EngineKind::Exact,
-    ];
+    /// Every engine, in the order `--engine` lists them (clap's list of the variants).
+    pub fn all() -> &'static [EngineKind] {
+        <Self as clap::ValueEnum>::value_variants()
+    }
 
     /// What the engine can do.
     pub const fn caps(self) -> EngineCaps {
@@ -237,7 +233,7 @@ impl EngineKind {
 
     /// The engine named `name` (as [`Self::name`] writes it).
     pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|k| k.name() == name)
+        Self::all().iter().copied().find(|k| k.name() == name)
     }
 
     /// Whether the engine runs the time-stepped model of `MODEL.md` (every engine but the

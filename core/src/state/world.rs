@@ -749,9 +749,8 @@ impl<'a, R: Real> World<'a, R> {
     /// the next step's prefix.
     #[inline]
     pub unsafe fn sorted_range(&self, keys: std::ops::Range<usize>) -> std::ops::Range<usize> {
-        // SAFETY: `start` is written only in the prefix phase and the MPI halo phase, each
-        // ended by a barrier before the caller's phase (the function's contract).
-        unsafe { self.start.get(keys.start) as usize..self.start.get(keys.end) as usize }
+        // SAFETY: the function's contract.
+        unsafe { sorted_range(&self.start, keys) }
     }
 
     /// Zero what step `step` adds up: the pass and candidate counters, the pair budgets, the
@@ -843,6 +842,21 @@ fn bin_homes<R: Real>(
         start[key] = home.len() as u32;
     }
     true
+}
+
+/// The range of sorted positions holding keys `keys`, from the keys' starts `start` (the
+/// world's, or a phase view's copy of the same reference).
+///
+/// # Safety
+/// As [`World::sorted_range`].
+#[inline]
+pub unsafe fn sorted_range(
+    start: &SharedSlice<u32>,
+    keys: std::ops::Range<usize>,
+) -> std::ops::Range<usize> {
+    // SAFETY: `start` is written only in the prefix phase and the MPI halo phase, each ended
+    // by a barrier before the caller's phase (the function's contract).
+    unsafe { start.get(keys.start) as usize..start.get(keys.end) as usize }
 }
 
 /// Which disc set holds the current order, as every worker (or the rayon driver) tracks it

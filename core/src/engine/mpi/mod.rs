@@ -56,7 +56,7 @@ pub use comm::{Comm, CommStats};
 
 use super::Start;
 use super::schedule::Setup;
-use super::step::{Executor, StepIn, Subpass, run_step};
+use super::step::{Executor, StepIn, Subpass, run_step, scan_over_team};
 use super::{Engine, RunConfig, RunStats, StepObserver};
 use crate::engine::stats::{Clock, Phase, PhaseReport};
 use crate::error::{Error, Result};
@@ -466,13 +466,11 @@ struct Rank<'x, 'w, 'a, 'o, 'c, R: Real> {
     group: usize,
 }
 
-impl<R: Real> Rank<'_, '_, '_, '_, '_, R> {
-    /// The strip's edge rows: the first when a rank lies below (its units share row `lo` with
-    /// that rank's), the last when one lies above (its units reach the halo row).
-    fn edge(&self, row: usize) -> bool {
-        let ((above, below), s) = (self.edges, &self.strip);
-        (below && row == s.start) || (above && row + 1 == s.end)
-    }
+/// Whether `row` is an edge row of `strip`, with a rank above and below as `edges` says: the
+/// first row when a rank lies below (its units share row `lo` with that rank's), the last when
+/// one lies above (its units reach the halo row).
+fn is_edge((above, below): (bool, bool), strip: &Range<usize>, row: usize) -> bool {
+    (below && row == strip.start) || (above && row + 1 == strip.end)
 }
 
 // SAFETY: a worker's pieces are its shares of the rank's discs and of its strip's keys, which
@@ -518,9 +516,7 @@ unsafe impl<R: Real> Executor<R> for Rank<'_, '_, '_, '_, '_, R> {
 
     fn scan(&mut self, totals: Vec<u64>) -> Vec<u64> {
         let (w, wid) = (self.ctx.w, self.wid);
-        w.chunk_sum[wid].store(totals[0], Relaxed);
-        self.sync(Phase::Prefix);
-        vec![(0..wid).map(|j| w.chunk_sum[j].load(Relaxed)).sum()]
+        scan_over_team(w, wid, totals[0], || self.sync(Phase::Prefix))
     }
 
     fn begin(&mut self, step: u64) {
@@ -634,24 +630,25 @@ unsafe impl<R: Real> Executor<R> for Rank<'_, '_, '_, '_, '_, R> {
     ) {
         let first = self.group == 0;
         self.group += 1;
-        let mut run_row = |row: usize, my_work: &mut Vec<u64>| {
+        let (edges, strip) = (self.edges, self.strip.clone());
+        let edge = |row: usize| is_edge(edges, &strip, row);
+        let my_work = &mut self.my_work;
+        let mut run_row = |row: usize| {
             for s in subs {
                 let work = run(s, row);
                 my_work[row] += work.examined;
-                *done = *done + work;
+                *done += work;
             }
         };
         // The interior rows first: they need nothing from the neighbours, so a neighbour
         // still busy with the previous group costs no wait here. (Rows of one sub-pass are
         // independent, so their order changes no bit.)
-        let interior: Vec<usize> = self.my_rows.clone().filter(|&r| !self.edge(r)).collect();
-        for row in interior {
-            run_row(row, &mut self.my_work);
+        for row in self.my_rows.clone().filter(|&r| !edge(r)) {
+            run_row(row);
         }
         // No barrier before the edge rows: within one group they share no supercell with the
         // interior rows, and the messages touch the edge rows' alone.
-        let (above, below) = self.edges;
-        let edge_rows: Vec<usize> = self.strip.clone().filter(|&r| self.edge(r)).collect();
+        let (above, below) = edges;
         let ctx = self.ctx;
         if let Some(lead) = self.lead.as_deref_mut()
             && (above || below)
@@ -662,8 +659,8 @@ unsafe impl<R: Real> Executor<R> for Rank<'_, '_, '_, '_, '_, R> {
                 if !first {
                     take_edges(ctx, lead, dst);
                 }
-                for row in edge_rows {
-                    run_row(row, &mut self.my_work);
+                for row in strip.clone().filter(|&r| edge(r)) {
+                    run_row(row);
                 }
                 post_edges(ctx, lead, dst, subs[0].stamp);
             }

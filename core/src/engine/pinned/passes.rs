@@ -186,9 +186,7 @@ impl<R: Real> Stepper<'_, '_, '_, '_, R> {
                 row_work[task] += work.examined;
                 pass_row_work[task] += work.examined;
             }
-            done.hits += work.hits;
-            done.examined += work.examined;
-            done.imp += work.imp;
+            *done += work;
         };
         if let Some((table, f)) = table.zip(self.flow.as_deref_mut()) {
             // A task of row k touches rows k and k + 1 at most, and under tiles at most one

@@ -7,7 +7,7 @@ use super::{Ctx, Part, ROW_FLOOR, View, pattern_team};
 use crate::engine::flow::Flow;
 use crate::engine::schedule::{Lead, StepEnd};
 use crate::engine::stats::{Clock, Phase, TaskRecord};
-use crate::engine::step::{Executor, StepIn, Subpass, run_step};
+use crate::engine::step::{Executor, StepIn, Subpass, run_step, scan_over_team};
 use crate::kernels::resolve::{Distribution, RowSchedule, SubpassWork};
 use crate::physics::real::Real;
 use crate::state::config::TeamPolicy;
@@ -233,9 +233,7 @@ unsafe impl<R: Real> Executor<R> for Stepper<'_, '_, '_, '_, R> {
 
     fn scan(&mut self, totals: Vec<u64>) -> Vec<u64> {
         let (w, wid) = (self.me.w, self.me.wid);
-        w.chunk_sum[wid].store(totals[0], Relaxed);
-        self.sync(Phase::Prefix);
-        vec![(0..wid).map(|j| w.chunk_sum[j].load(Relaxed)).sum()]
+        scan_over_team(w, wid, totals[0], || self.sync(Phase::Prefix))
     }
 
     fn begin(&mut self, _step: u64) {

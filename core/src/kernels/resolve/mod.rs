@@ -64,16 +64,19 @@ pub struct SubpassWork {
     pub imp: crate::physics::model::Impulses,
 }
 
+impl std::ops::AddAssign for SubpassWork {
+    fn add_assign(&mut self, o: Self) {
+        self.hits += o.hits;
+        self.examined += o.examined;
+        self.imp += o.imp;
+    }
+}
+
 impl std::ops::Add for SubpassWork {
     type Output = Self;
-    fn add(self, o: Self) -> Self {
-        let mut imp = self.imp;
-        imp += o.imp;
-        SubpassWork {
-            hits: self.hits + o.hits,
-            examined: self.examined + o.examined,
-            imp,
-        }
+    fn add(mut self, o: Self) -> Self {
+        self += o;
+        self
     }
 }
 
