@@ -297,7 +297,7 @@ fn hints_point_the_right_way() {
 }
 
 #[test]
-fn a_refused_pin_is_reported_and_the_run_still_succeeds() {
+fn a_pin_list_naming_a_cpu_past_linux_s_ids_is_refused() {
     let input = data("correctness/corner.in");
     let o = collide(&[
         "run",
@@ -306,14 +306,12 @@ fn a_refused_pin_is_reported_and_the_run_still_succeeds() {
         "2",
         "--pin",
         "0,100000",
-        "--show-pinning",
     ]);
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(
-        stderr(&o).contains("worker 1 could not be pinned to core 100000"),
+        stderr(&o).contains("CPU 100000 is past the largest CPU id Linux allows"),
         "{}",
         stderr(&o)
     );
-    let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("workers pinned to cores: 0 -"), "{out}");
+    assert!(o.stdout.is_empty());
 }

@@ -68,6 +68,82 @@ fn a_tiny_sweep_writes_rows_charts_and_a_fit() {
     ] {
         assert!(is_png(&out.join(name)), "{name} is not a PNG");
     }
+    // The machine's shape, in machine.txt and on every row; each worker's place in runs.csv.
+    let machine = std::fs::read_to_string(out.join("machine.txt")).unwrap();
+    for field in [
+        "packages: ",
+        "numa nodes: ",
+        "l3 domains: ",
+        "p-cores: ",
+        "e-cores: ",
+        "smt: ",
+        "cpu quota: ",
+        "kernel: ",
+        "governor: ",
+        "shape: ",
+    ] {
+        assert!(
+            machine.contains(field),
+            "machine.txt lacks {field}: {machine}"
+        );
+    }
+    for col in [
+        "packages",
+        "numa_nodes",
+        "l3s",
+        "p_cores",
+        "e_cores",
+        "smt",
+        "quota_cpus",
+        "kernel",
+        "governor",
+    ] {
+        assert!(head.contains(&col), "summary lacks {col}");
+    }
+    assert!(runs.lines().next().unwrap().contains(",pinned_places,"));
+    assert!(runs.contains("L3 #"), "{runs}");
+    // Two machines side by side: the same sweep as if another machine had run it.
+    let other = dir.join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    for f in ["summary.csv", "runs.csv"] {
+        std::fs::copy(out.join(f), other.join(f)).unwrap();
+    }
+    std::fs::write(
+        other.join("machine.txt"),
+        machine.replace(machine.lines().next().unwrap(), "cpu: Another CPU"),
+    )
+    .unwrap();
+    let page = dir.join("side.html");
+    let o = collide_ok(&[
+        "report",
+        out.to_str().unwrap(),
+        other.to_str().unwrap(),
+        "--out",
+        page.to_str().unwrap(),
+    ]);
+    let said = String::from_utf8_lossy(&o.stdout);
+    let html = std::fs::read_to_string(&page).unwrap();
+    let charts = html.matches("src=\"data:image/png;base64,").count();
+    // Two scenes, each run by pinned and rayon at 1..3 threads: a speed-up and a time chart each.
+    assert_eq!(charts, 2 * 2 * 2, "{said}");
+    assert!(said.contains(&format!("{charts} charts")), "{said}");
+    assert!(
+        html.contains("Another CPU") && html.contains("against"),
+        "{html}"
+    );
+    assert!(html.matches("<tr><td>").count() >= 2);
+    // A folder that is not a sweep is refused, and nothing is written.
+    let page2 = dir.join("none.html");
+    let o = collide(&[
+        "report",
+        out.to_str().unwrap(),
+        dir.to_str().unwrap(),
+        "--out",
+        page2.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("no summary.csv"), "{}", stderr(&o));
+    assert!(!page2.exists());
     // A fit per input and engine; where no thread count beat one thread (tiny scenes on a
     // busy machine), it says so instead of predicting a speed-up of 1.00.
     let fit = std::fs::read_to_string(out.join("fit.txt")).unwrap();

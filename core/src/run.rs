@@ -389,6 +389,9 @@ pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             sizes.join(", ")
         ));
     }
+    if kind.caps().threads {
+        s.push_str(&quota_line(cfg.threads));
+    }
     if t.helped > 0 {
         s.push_str(&format!(
             "rows helped: {:.1} per step (gathered or detected by a worker other than the owner)\n",
@@ -441,6 +444,12 @@ pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             .map(|c| c.map_or("-".into(), |c| c.to_string()))
             .collect();
         s.push_str(&format!("workers pinned to cores: {}\n", cores.join(" ")));
+        let topo = crate::team::Topology::live();
+        for (w, c) in o.stats.pinned_to.iter().enumerate() {
+            if let Some(c) = c {
+                s.push_str(&format!("  worker {w}: CPU {c} ({})\n", topo.place(*c)));
+            }
+        }
         let p = &o.stats.pinned_to;
         if kind.caps().core_shares && !crate::team::Shares::from_cores(p).is_equal() {
             let of_core: Vec<String> = crate::team::sharing(p)
@@ -457,6 +466,29 @@ pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
         }
     }
     s
+}
+
+/// The summary's word on a CPU quota that bounds the team (the cgroup's `cpu.max` or CFS
+/// quota below the usable CPUs), or nothing.
+fn quota_line(threads: usize) -> String {
+    let topo = crate::team::Topology::live();
+    let usable = topo.usable().count();
+    match &topo.quota {
+        Some(q) if topo.parallelism() < usable => format!(
+            "CPU quota: {:.2} CPUs ({}) of {usable} usable: the default team is {} worker(s), \
+             and --team adapt runs at most that many a step ({threads} asked)\n",
+            q.cpus,
+            q.file,
+            topo.parallelism()
+        ),
+        _ => String::new(),
+    }
+}
+
+/// Where each pinned worker sits (kind, L3, node), for `--stats-json` and the lab's records.
+fn pinned_places(pinned: &[Option<usize>]) -> Vec<Option<String>> {
+    let topo = crate::team::Topology::live();
+    pinned.iter().map(|c| c.map(|c| topo.place(c))).collect()
 }
 
 /// One MPI rank's line of the summary, from its report (see `engine::mpi`); `detail` adds its
@@ -557,6 +589,7 @@ pub fn summary_json(
         "threads": kind.threads(cfg.threads),
         "pin": cfg.pin.to_string(),
         "pinned_to": o.stats.pinned_to,
+        "pinned_places": pinned_places(&o.stats.pinned_to),
         "supercell": cfg.supercell,
         "cell_radii": cfg.cell_radii,
         "skin": o.stats.skin,

@@ -90,3 +90,22 @@ pub(super) struct ChartArgs {
     #[arg(long)]
     pub(super) logy: bool,
 }
+
+/// Options of `collide topology`.
+#[derive(Args, Debug, Clone)]
+pub(super) struct TopologyArgs {
+    /// Read the machine under DIR instead of this one: DIR/sys/devices/system/cpu/...,
+    /// DIR/sys/devices/system/node/..., DIR/sys/fs/cgroup/..., DIR/proc/self/{status,cgroup}
+    /// and DIR/proc/cpuinfo, in Linux's own layout (a copy of another machine's files).
+    #[arg(long, value_name = "DIR")]
+    pub(super) sysroot: Option<PathBuf>,
+    /// One JSON object for scripts instead of the tree.
+    #[arg(long)]
+    pub(super) json: bool,
+    /// The pinning whose plan to show: compact, spread, none, or a list of CPU ids.
+    #[arg(long, default_value = "compact", allow_negative_numbers = true)]
+    pub(super) pin: collide::team::Pinning,
+    /// Workers of the plan (default: the team `collide run` would start here).
+    #[arg(long, short = 't', allow_negative_numbers = true)]
+    pub(super) threads: Option<usize>,
+}

@@ -14,8 +14,9 @@ mod args;
 mod generate;
 mod launch;
 mod simulate;
+mod topology;
 
-use args::{ChartArgs, RenderArgs};
+use args::{ChartArgs, RenderArgs, TopologyArgs};
 use collide::options::{GenArgs, RunArgs};
 use generate::cmd_gen;
 pub(crate) use simulate::say;
@@ -69,11 +70,22 @@ enum Command {
     /// Render a run as PNG snapshots and an animated GIF.
     Render(RenderArgs),
     /// Turn a sweep's results (or a folder of sweeps) into one self-contained HTML page,
-    /// DIR/report.html: machine, pinning, commands, tables, charts and fits.
+    /// DIR/report.html: machine, pinning, commands, tables, charts and fits. Given two or more
+    /// sweeps (an i7's and a Xeon's), one page puts them side by side: each machine's shape,
+    /// and the speed-up and time of every configuration they share, a line per machine.
     Report {
-        /// A sweep's output folder, or a folder of them (what `make lab` writes).
-        dir: PathBuf,
+        /// A sweep's output folder, or a folder of them (what `make lab` writes); or several
+        /// sweeps to compare.
+        #[arg(required = true, num_args = 1..)]
+        dirs: Vec<PathBuf>,
+        /// Where the page goes (default: DIR/report.html for one, comparison.html for several).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
+    /// The machine as the team sees it: packages, NUMA nodes, L3s, L2 clusters, cores with
+    /// their kind (P/E) and threads, the usable CPUs and the CPU quota, and the CPUs a team
+    /// pinned by `--pin` would get (`--sysroot DIR` reads another machine's copied files).
+    Topology(TopologyArgs),
     /// Validate a trace against its input, step by step.
     Check {
         /// The input scene.
@@ -132,6 +144,23 @@ fn cmd_plot(summary: &std::path::Path, out: Option<&std::path::Path>) -> Result<
         say(format!("wrote {}\n", f.display()))?;
     }
     say(&fits)
+}
+
+fn cmd_report(dirs: &[PathBuf], out: Option<&std::path::Path>) -> Result<()> {
+    if let [dir] = dirs {
+        let path = out.map_or_else(|| dir.join("report.html"), |o| o.to_path_buf());
+        check_file("--out", &path)?;
+        let (path, charts) = collide_lab::experiment::report::report(dir, &path)?;
+        return say(format!("wrote {} ({charts} charts)\n", path.display()));
+    }
+    let path = out.unwrap_or(std::path::Path::new("comparison.html"));
+    check_file("--out", path)?;
+    let charts = collide_lab::experiment::compare::compare(dirs, path)?;
+    say(format!(
+        "wrote {} ({} sweeps side by side, {charts} charts)\n",
+        path.display(),
+        dirs.len()
+    ))
 }
 
 fn cmd_chart(a: &ChartArgs) -> Result<()> {
@@ -196,8 +225,8 @@ fn cmd_chart(a: &ChartArgs) -> Result<()> {
 /// Whether `arg`, the first argument, is the course form's INPUT rather than a subcommand
 /// or an option.
 fn is_course_input(arg: &str) -> bool {
-    const COMMANDS: [&str; 9] = [
-        "run", "gen", "check", "help", "sweep", "plot", "render", "chart", "report",
+    const COMMANDS: [&str; 10] = [
+        "run", "gen", "check", "help", "sweep", "plot", "render", "chart", "report", "topology",
     ];
     !arg.starts_with('-') && !COMMANDS.contains(&arg)
 }
@@ -271,12 +300,9 @@ pub fn main() -> i32 {
                             r.dir.display()
                         ))
                     }),
-                Command::Report { dir } => check_file("report", &dir.join("report.html"))
-                    .and_then(|()| collide_lab::experiment::report::report(dir))
-                    .and_then(|(path, charts)| {
-                        say(format!("wrote {} ({charts} charts)\n", path.display()))
-                    }),
+                Command::Report { dirs, out } => cmd_report(dirs, out.as_deref()),
                 Command::Chart(a) => cmd_chart(a),
+                Command::Topology(a) => topology::cmd_topology(a),
             },
             Err(e) => {
                 let _ = e.print();

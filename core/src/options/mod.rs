@@ -164,8 +164,19 @@ pub struct RunArgs {
     pub max_pairs: Option<u64>,
     /// Core pinning: compact, spread, none, or a list of CPU ids like 0,2,4.
     ///
-    /// The topology comes from sysfs; `--show-pinning` prints it.
-    #[arg(help_heading = "Engine and team", long, default_value = "compact")]
+    /// compact starts on the fastest kind of core and puts each next worker on the free CPU
+    /// closest to the last: its core's other thread, then its L2 cluster, L3, node, package.
+    /// spread puts each next worker on a free core in the package, node and L3 with the fewest
+    /// workers, P-cores before E-cores, and second threads only once every core has one. Only
+    /// CPUs this process may use count (online, affinity mask, cgroup cpuset); a list naming
+    /// another is refused. `collide topology` shows the machine and the plan; `--show-pinning`
+    /// where each worker ran.
+    #[arg(
+        help_heading = "Engine and team",
+        long,
+        default_value = "compact",
+        allow_negative_numbers = true
+    )]
     pub pin: Pinning,
     /// Print which core each worker got.
     #[arg(help_heading = "Engine and team", long)]
@@ -374,6 +385,9 @@ impl RunArgs {
             return Err(Error::Usage(format!(
                 "--threads must be between 1 and {MAX_THREADS}, not {threads}"
             )));
+        }
+        if let Pinning::List(ids) = &self.pin {
+            crate::team::check_list(ids, &crate::team::Topology::live()).map_err(Error::Usage)?;
         }
         if self.supercell == 0 {
             return Err(Error::Usage("--supercell must be at least 1".into()));

@@ -8,15 +8,17 @@ mod pin;
 mod progress;
 mod shared;
 mod shares;
+pub mod topology;
 mod wait;
 
 pub use barrier::Barrier;
 pub use claim::claim;
 use pin::CallerAffinity;
-pub use pin::{CpuInfo, Pinning, plan, plan_from, topology, unpin_current, usable_cpus};
+pub use pin::{Pinning, check_list, plan, plan_from, plan_on, unpin_current, usable_cpus};
 pub use progress::Progress;
 pub use shared::SharedSlice;
 pub use shares::{Shares, sharing};
+pub use topology::{TeamPlan, Topology};
 
 /// Run a team of one worker per entry of `cores` (the [`plan`] of a pinning: the core each
 /// worker is to be pinned to, None for none). Worker 0 is the calling thread
@@ -136,6 +138,15 @@ const CPU_SET_SIZE: usize = 1024;
 /// give their core up at once instead of spinning).
 pub fn oversubscribed(threads: usize) -> bool {
     threads > std::thread::available_parallelism().map_or(1, |c| c.get())
+}
+
+/// The most workers a step of `--team adapt` runs on a machine of `cores` CPUs (its
+/// parallelism), given the team's pin `plan`: `min(plan.len(), cores)`, or None where the
+/// first workers of the plan share a core (then the team cannot adapt and runs them all).
+/// Equal shares are not enough: two workers planned on one core have equal halves.
+pub fn adapt_cap(plan: &[Option<usize>], cores: usize) -> Option<usize> {
+    let cap = plan.len().min(cores);
+    sharing(&plan[..cap]).iter().all(|&k| k == 1).then_some(cap)
 }
 
 /// The `k`-th of `parts` equal static blocks of `0..len`.

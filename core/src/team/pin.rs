@@ -1,7 +1,9 @@
-//! Which core each worker is pinned to. Topology comes from
-//! `/sys/devices/system/cpu/cpu*/topology`, so "compact" and "spread" mean the same on an i7 with
-//! hyper-threads, a two-socket Xeon and a VM without them.
+//! Which CPU each worker is pinned to. The places come from the machine's topology
+//! ([`super::topology`]): cores and their threads, L2 clusters, L3s, NUMA nodes, packages and
+//! core kinds, so "compact" and "spread" mean the same on a hybrid i7, a two-socket Xeon with
+//! sub-NUMA clusters, a chiplet EPYC and a VM that shows none of them.
 
+use super::topology::{Cpu, Kind, Topology};
 use std::str::FromStr;
 
 /// How the team is placed on cores.
@@ -25,14 +27,25 @@ impl FromStr for Pinning {
             "spread" => Ok(Pinning::Spread),
             "none" => Ok(Pinning::None),
             list => {
-                let ids: Result<Vec<usize>, _> =
-                    list.split(',').map(|t| t.trim().parse::<usize>()).collect();
-                match ids {
-                    Ok(v) if !v.is_empty() => Ok(Pinning::List(v)),
-                    _ => Err(format!(
-                        "'{s}' is not compact, spread, none or a list of CPU ids like 0,2,4"
-                    )),
+                let mut ids = Vec::new();
+                for t in list.split(',').map(str::trim) {
+                    match t.parse::<usize>() {
+                        Ok(id) if id <= super::topology::cpulist::MAX_CPU_ID => ids.push(id),
+                        _ if !t.is_empty() && t.bytes().all(|b| b.is_ascii_digit()) => {
+                            return Err(format!(
+                                "CPU {t} is past the largest CPU id Linux allows ({})",
+                                super::topology::cpulist::MAX_CPU_ID
+                            ));
+                        }
+                        _ => {
+                            return Err(format!(
+                                "'{s}' is not compact, spread, none or a list of CPU ids like \
+                                 0,2,4 ('{t}' is not a CPU id: ids are whole numbers from 0)"
+                            ));
+                        }
+                    }
                 }
+                Ok(Pinning::List(ids))
             }
         }
     }
@@ -52,74 +65,157 @@ impl std::fmt::Display for Pinning {
     }
 }
 
-/// One logical CPU we may run on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
-pub struct CpuInfo {
-    /// Socket.
-    pub package: usize,
-    /// Physical core within the socket.
-    pub core: usize,
-    /// Logical CPU id (what affinity calls take).
-    pub cpu: usize,
+/// A CPU's rank for "fastest kind first": P-cores (or one kind) before E-cores, then higher
+/// capacity, then lower id.
+fn speed_rank(c: &Cpu) -> (u8, std::cmp::Reverse<u64>, usize) {
+    let kind = u8::from(c.kind == Some(Kind::E));
+    let cap = (c.capacity.unwrap_or(1.0) * 1e6) as u64;
+    (kind, std::cmp::Reverse(cap), c.cpu)
 }
 
-fn read_num(path: String) -> Option<usize> {
-    std::fs::read_to_string(path).ok()?.trim().parse().ok()
-}
-
-/// The logical CPUs this process may use, with their socket and core from sysfs (a CPU whose
-/// topology cannot be read counts as a core of its own).
-pub fn topology() -> Vec<CpuInfo> {
-    let ids: Vec<usize> = core_affinity::get_core_ids()
-        .map(|v| v.into_iter().map(|c| c.id).collect())
-        .unwrap_or_default();
-    ids.into_iter()
-        .map(|cpu| {
-            let base = format!("/sys/devices/system/cpu/cpu{cpu}/topology");
-            CpuInfo {
-                package: read_num(format!("{base}/physical_package_id")).unwrap_or(0),
-                core: read_num(format!("{base}/core_id")).unwrap_or(cpu),
-                cpu,
-            }
-        })
-        .collect()
-}
-
-/// Order CPUs for a mode: compact walks cores keeping siblings together; spread takes the first
-/// hardware thread of every core, then the second of every core, and so on.
-pub fn order(mode: &Pinning, mut cpus: Vec<CpuInfo>) -> Vec<usize> {
-    cpus.sort();
+/// The usable CPUs in the order a mode places workers on them (empty for `none`; a list as
+/// given).
+///
+/// - `compact`: start on the fastest kind of core, lowest id; each next worker takes the free
+///   CPU closest to the previous one ([`Topology::distance`]: the same core, then the same L2
+///   cluster, L3, node, die, package, whichever domain is smallest), ties to the same kind of
+///   core, then the lowest id.
+/// - `spread`: each next worker takes a free physical core as far as can be from those taken:
+///   in the package with the fewest workers, then the node and the L3 with the fewest, P-cores
+///   before E-cores, then the L2 cluster with the fewest, the higher capacity, the lowest id. Second hardware threads come only once
+///   every core has one, in the same order of cores, so an E-core comes before a P-core's
+///   second thread (as oneTBB and Intel advise for hybrid parts).
+pub fn order(mode: &Pinning, topo: &Topology) -> Vec<usize> {
+    let cpus: Vec<&Cpu> = topo.usable().collect();
+    if cpus.is_empty() {
+        return Vec::new();
+    }
+    let levels = topo.levels();
+    let lv = |c: &Cpu| &levels[topo.index(c.cpu)];
     match mode {
-        Pinning::Compact => cpus.iter().map(|c| c.cpu).collect(),
-        Pinning::Spread => {
-            let mut rank = Vec::with_capacity(cpus.len());
-            let mut k = 0;
-            for (i, c) in cpus.iter().enumerate() {
-                if i > 0 && (cpus[i - 1].package, cpus[i - 1].core) == (c.package, c.core) {
-                    k += 1;
-                } else {
-                    k = 0;
-                }
-                rank.push((k, c.package, c.core, c.cpu));
+        Pinning::Compact => {
+            let mut free = cpus.clone();
+            let first = (0..free.len())
+                .min_by_key(|&i| speed_rank(free[i]))
+                .expect("not empty");
+            let mut prev = free.swap_remove(first);
+            let mut seq = vec![prev.cpu];
+            while !free.is_empty() {
+                let i = (0..free.len())
+                    .min_by_key(|&i| {
+                        let c = free[i];
+                        (
+                            Topology::apart(lv(prev), lv(c), topo.cpus.len()),
+                            c.kind != prev.kind,
+                            c.cpu,
+                        )
+                    })
+                    .expect("not empty");
+                prev = free.swap_remove(i);
+                seq.push(prev.cpu);
             }
-            rank.sort();
-            rank.into_iter().map(|r| r.3).collect()
+            seq
+        }
+        Pinning::Spread => {
+            // The usable threads of each physical core, named by its first usable one.
+            let mut cores: Vec<Vec<&Cpu>> = Vec::new();
+            for c in &cpus {
+                let key = Topology::core_key(c);
+                match cores.iter_mut().find(|k| Topology::core_key(k[0]) == key) {
+                    Some(k) => k.push(c),
+                    None => cores.push(vec![c]),
+                }
+            }
+            // Workers so far in each domain: package, node, L3, L2 cluster (levels 6, 4, 3, 2
+            // and 1 of `Topology::levels`).
+            let mut count: std::collections::HashMap<(usize, usize), usize> = Default::default();
+            let in_level =
+                |count: &std::collections::HashMap<(usize, usize), usize>, c: &Cpu, l: usize| {
+                    lv(c)[l].map_or(0, |(id, _)| count.get(&(l, id)).copied().unwrap_or(0))
+                };
+            let mut picked: Vec<Vec<&Cpu>> = Vec::new();
+            while !cores.is_empty() {
+                let i = (0..cores.len())
+                    .min_by_key(|&i| {
+                        let c = cores[i][0];
+                        let l2 = if lv(c)[1].is_some() { 1 } else { 2 };
+                        let (kind, cap, id) = speed_rank(c);
+                        (
+                            in_level(&count, c, 6),
+                            in_level(&count, c, 4),
+                            in_level(&count, c, 3),
+                            kind,
+                            in_level(&count, c, l2),
+                            cap,
+                            id,
+                        )
+                    })
+                    .expect("not empty");
+                let core = cores.swap_remove(i);
+                for l in [1, 2, 3, 4, 6] {
+                    if let Some((id, _)) = lv(core[0])[l] {
+                        *count.entry((l, id)).or_default() += 1;
+                    }
+                }
+                picked.push(core);
+            }
+            let most = picked.iter().map(Vec::len).max().unwrap_or(0);
+            (0..most)
+                .flat_map(|k| {
+                    picked
+                        .iter()
+                        .filter_map(move |core| core.get(k).map(|c| c.cpu))
+                })
+                .collect()
         }
         Pinning::None => Vec::new(),
         Pinning::List(v) => v.clone(),
     }
 }
 
-/// The core for each of `threads` workers (None: not pinned). More workers than CPUs wrap round.
+/// Why a `--pin` list cannot be used on `topo`, naming the first CPU that is not there for
+/// this process: past Linux's ids, not a CPU of the machine, offline, outside the affinity
+/// mask, or outside the cgroup's cpuset.
+pub fn check_list(ids: &[usize], topo: &Topology) -> Result<(), String> {
+    use super::topology::cpulist::{MAX_CPU_ID, format};
+    for &id in ids {
+        let why = if id > MAX_CPU_ID {
+            format!("is past the largest CPU id Linux allows ({MAX_CPU_ID})")
+        } else if topo.offline.contains(&id) {
+            "is offline".to_string()
+        } else if topo.get(id).is_none() {
+            let online: Vec<usize> = topo.cpus.iter().map(|c| c.cpu).collect();
+            format!("is not a CPU of this machine (online: {})", format(&online))
+        } else if let Some(a) = topo.allowed.as_ref().filter(|a| !a.contains(&id)) {
+            format!("is outside this process's affinity mask ({})", format(a))
+        } else if let Some(s) = topo.cpuset.as_ref().filter(|s| !s.contains(&id)) {
+            format!("is outside the cgroup's cpuset ({})", format(s))
+        } else {
+            continue;
+        };
+        return Err(format!(
+            "--pin: CPU {id} {why}; `collide topology` lists the CPUs this process may use"
+        ));
+    }
+    Ok(())
+}
+
+/// The CPU for each of `threads` workers on this machine (None: not pinned). More workers
+/// than usable CPUs wrap round.
 pub fn plan(mode: &Pinning, threads: usize) -> Vec<Option<usize>> {
-    plan_from(mode, threads, 0)
+    plan_on(mode, threads, 0, &Topology::live())
 }
 
 /// [`plan`] starting `skip` places into the order of cores: the team of the `k`-th of several
 /// processes that share one CPU set (MPI ranks started unbound on one node) skips the cores
 /// of the `k` teams before it instead of stacking on theirs.
 pub fn plan_from(mode: &Pinning, threads: usize, skip: usize) -> Vec<Option<usize>> {
-    let seq = order(mode, topology());
+    plan_on(mode, threads, skip, &Topology::live())
+}
+
+/// [`plan_from`] on a given machine.
+pub fn plan_on(mode: &Pinning, threads: usize, skip: usize, topo: &Topology) -> Vec<Option<usize>> {
+    let seq = order(mode, topo);
     (0..threads)
         .map(|w| (!seq.is_empty()).then(|| seq[(skip + w) % seq.len()]))
         .collect()
@@ -213,27 +309,6 @@ pub fn unpin_current() {
 mod tests {
     use super::*;
 
-    fn i7() -> Vec<CpuInfo> {
-        // 4 cores, 2 hardware threads each: Linux numbers siblings cpu k and k + 4.
-        (0..8)
-            .map(|cpu| CpuInfo {
-                package: 0,
-                core: cpu % 4,
-                cpu,
-            })
-            .collect()
-    }
-
-    #[test]
-    fn compact_keeps_siblings_together() {
-        assert_eq!(order(&Pinning::Compact, i7()), vec![0, 4, 1, 5, 2, 6, 3, 7]);
-    }
-
-    #[test]
-    fn spread_takes_one_thread_per_core_first() {
-        assert_eq!(order(&Pinning::Spread, i7()), vec![0, 1, 2, 3, 4, 5, 6, 7]);
-    }
-
     #[test]
     fn parses_lists() {
         assert_eq!(
@@ -241,5 +316,7 @@ mod tests {
             Pinning::List(vec![0, 2, 3])
         );
         assert!("fast".parse::<Pinning>().is_err());
+        assert!("-1".parse::<Pinning>().is_err());
+        assert!("0,,1".parse::<Pinning>().is_err());
     }
 }

@@ -2,6 +2,7 @@
 //! drawn from its CSV, the Amdahl / Karp-Flatt fit of measured speed-ups, and the HTML lab
 //! report that gathers them.
 
+pub mod compare;
 pub mod fit;
 pub mod plot;
 pub mod report;

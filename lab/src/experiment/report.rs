@@ -378,8 +378,38 @@ fn section(out: &mut String, dir: &Path) -> Result<usize> {
     Ok(pngs.len())
 }
 
-/// Write `dir/report.html`; returns its path and how many charts it embeds.
-pub fn report(dir: &Path) -> Result<(PathBuf, usize)> {
+/// A sweep's machine in one line: its CPU, its shape (or, for sweeps recorded before shapes
+/// were, its cores and threads), the quota where there was one, and the commit.
+fn machine_line(text: &str) -> String {
+    let field = |k: &str| {
+        text.lines()
+            .find_map(|l| l.strip_prefix(k).and_then(|v| v.strip_prefix(": ")))
+            .map(|v| v.trim().to_string())
+    };
+    let mut parts = vec![field("cpu").unwrap_or_else(|| "unknown CPU".into())];
+    match field("shape") {
+        Some(s) => parts.push(s),
+        None => parts.push(format!(
+            "{} cores, {} hardware threads",
+            field("physical cores").unwrap_or_else(|| "?".into()),
+            field("hardware threads").unwrap_or_else(|| "?".into())
+        )),
+    }
+    if let Some(q) = field("cpu quota").filter(|q| q != "none" && q != "unknown") {
+        parts.push(format!("CPU quota {q}"));
+    }
+    if let Some(k) = field("kernel") {
+        parts.push(format!("kernel {k}"));
+    }
+    if let Some(c) = field("commit") {
+        parts.push(format!("commit {c}"));
+    }
+    parts.join(" · ")
+}
+
+/// Write the report of the sweeps under `dir` to `path` (the command line's default is
+/// `dir/report.html`); returns its path and how many charts it embeds.
+pub fn report(dir: &Path, path: &Path) -> Result<(PathBuf, usize)> {
     let dirs = sweeps(dir)?;
     let mut body = String::new();
     let mut charts = 0;
@@ -409,6 +439,17 @@ pub fn report(dir: &Path) -> Result<(PathBuf, usize)> {
     } else {
         String::new()
     };
+    // The machine under the title, where a reader of a scaling chart looks first.
+    let mut machines: Vec<String> = dirs
+        .iter()
+        .filter_map(|d| read(&d.join("machine.txt")))
+        .map(|m| machine_line(&m))
+        .collect();
+    machines.dedup();
+    let machine = machines
+        .iter()
+        .map(|m| format!("<p class=\"machine\"><b>Machine:</b> {}</p>", esc(m)))
+        .collect::<String>();
     let html = format!(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title>\n<style>\
          body{{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}}\
@@ -416,14 +457,13 @@ pub fn report(dir: &Path) -> Result<(PathBuf, usize)> {
          th{{background:#eee}}pre{{background:#f6f6f6;padding:.6em;overflow-x:auto}}\
          figure{{margin:1em 0}}img{{max-width:100%;border:1px solid #ddd}}figcaption{{font-size:13px;color:#555}}\
          ul.toc li{{display:inline;margin-right:1.2em}}ul.findings{{font-size:14px}}details{{margin:.4em 0}}\
-         </style></head><body>\n<h1>{t}</h1>\n<p>Made by <code>collide report {d}</code> ({v}).</p>{toc}\n{body}\n</body></html>\n",
+         </style></head><body>\n<h1>{t}</h1>\n{machine}<p>Made by <code>collide report {d}</code> ({v}).</p>{toc}\n{body}\n</body></html>\n",
         t = esc(&title),
         d = esc(&dir.display().to_string()),
         v = concat!("collide ", env!("CARGO_PKG_VERSION")),
     );
-    let path = dir.join("report.html");
-    let mut f = collide::format::AtomicFile::create(&path)?;
+    let mut f = collide::format::AtomicFile::create(path)?;
     f.write_all(html.as_bytes())?;
     f.commit()?;
-    Ok((path, charts))
+    Ok((path.to_path_buf(), charts))
 }

@@ -6,22 +6,43 @@ use super::study::{InputSpec, Study};
 use collide::error::{Error, Result};
 use collide::format::{AtomicFile, read_scene};
 use collide::physics::scenegen;
-use collide::team::topology;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// What the machine is, for every row.
+/// What the machine is, for every row: the part, its shape (packages, NUMA nodes, L3
+/// domains, cores by kind, SMT), the quota the runs ran under, the kernel and governor, and
+/// the commit.
 #[derive(Clone, Debug)]
 pub struct Machine {
     /// CPU model name.
     pub cpu: String,
-    /// Physical cores.
+    /// Physical cores (with a usable thread).
     pub cores: usize,
-    /// Hardware threads.
+    /// Hardware threads (usable).
     pub threads: usize,
+    /// Packages ("?" where unknown), NUMA nodes, L3 domains.
+    pub packages: String,
+    /// NUMA nodes.
+    pub nodes: String,
+    /// L3 domains.
+    pub l3s: String,
+    /// P-cores and E-cores (both 0 on a part of one kind or where unknown).
+    pub p_cores: usize,
+    /// E-cores.
+    pub e_cores: usize,
+    /// Whether some core runs more than one usable hardware thread.
+    pub smt: bool,
+    /// The CPU quota in CPUs ("none", "unknown").
+    pub quota: String,
+    /// Kernel release.
+    pub kernel: String,
+    /// Frequency governor.
+    pub governor: String,
+    /// The machine's shape in one line ([`collide::team::Topology::shape`]).
+    pub shape: String,
     /// Short git commit of the checkout (or "unknown").
     pub commit: String,
 }
@@ -29,18 +50,7 @@ pub struct Machine {
 impl Machine {
     /// Read it off this machine.
     pub fn probe() -> Self {
-        let cpu = std::fs::read_to_string("/proc/cpuinfo")
-            .ok()
-            .and_then(|t| {
-                t.lines()
-                    .find(|l| l.starts_with("model name"))
-                    .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-            })
-            .unwrap_or_else(|| "unknown".into());
-        let topo = topology();
-        let mut cores: Vec<(usize, usize)> = topo.iter().map(|c| (c.package, c.core)).collect();
-        cores.sort();
-        cores.dedup();
+        let topo = collide::team::Topology::live();
         let commit = Command::new("git")
             .args(["rev-parse", "--short", "HEAD"])
             .current_dir(env!("CARGO_MANIFEST_DIR"))
@@ -49,12 +59,75 @@ impl Machine {
             .filter(|o| o.status.success())
             .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
             .unwrap_or_else(|| "unknown".into());
+        let count = |f: &dyn Fn(&collide::team::topology::Cpu) -> Option<usize>| -> String {
+            let mut v = Vec::new();
+            for c in topo.usable() {
+                match f(c) {
+                    Some(x) => v.push(x),
+                    None => return "?".into(),
+                }
+            }
+            v.sort_unstable();
+            v.dedup();
+            v.len().to_string()
+        };
+        let of_kind = |k| {
+            let mut v: Vec<usize> = topo
+                .usable()
+                .filter(|c| c.kind == Some(k))
+                .map(collide::team::Topology::core_key)
+                .collect();
+            v.sort_unstable();
+            v.dedup();
+            v.len()
+        };
+        use collide::team::topology::Kind;
+        let cores = topo.usable_cores().max(1);
+        let threads = topo.usable().count().max(1);
+        let text = |o: &Option<String>| o.clone().unwrap_or_else(|| "unknown".into());
         Machine {
-            cpu: cpu.replace(',', " "),
-            cores: cores.len().max(1),
-            threads: topo.len().max(1),
+            cpu: text(&topo.model).replace(',', " "),
+            cores,
+            threads,
+            packages: count(&|c| c.package),
+            nodes: count(&|c| c.node),
+            l3s: count(&|c| c.l3),
+            p_cores: of_kind(Kind::P),
+            e_cores: of_kind(Kind::E),
+            smt: threads > cores,
+            quota: match &topo.quota {
+                Some(q) => format!("{}", q.cpus),
+                None if topo.cgroup_known => "none".into(),
+                None => "unknown".into(),
+            },
+            kernel: text(&topo.kernel),
+            governor: text(&topo.governor),
+            shape: topo.shape(),
             commit,
         }
+    }
+
+    /// The lines of `machine.txt` that describe the machine (the sweep adds the study's).
+    pub fn lines(&self) -> String {
+        format!(
+            "cpu: {}\nphysical cores: {}\nhardware threads: {}\npackages: {}\nnuma nodes: {}\n\
+             l3 domains: {}\np-cores: {}\ne-cores: {}\nsmt: {}\ncpu quota: {}\nkernel: {}\n\
+             governor: {}\nshape: {}\ncommit: {}\n",
+            self.cpu,
+            self.cores,
+            self.threads,
+            self.packages,
+            self.nodes,
+            self.l3s,
+            self.p_cores,
+            self.e_cores,
+            if self.smt { "on" } else { "off" },
+            self.quota,
+            self.kernel,
+            self.governor,
+            self.shape,
+            self.commit
+        )
     }
 }
 
@@ -95,7 +168,7 @@ impl Config {
 }
 
 /// Columns of `runs.csv` before the per-phase ones.
-const HEAD: &str = "study,commit,cpu,cores,hw_threads,mpi_library,input,n,density,steps,engine,strategy,ranks,threads,pin,pinned_to,supercell,cell_radii,rep,wall_s,passes_mean,pairs_mean,collisions_mean,largest_share_mean";
+const HEAD: &str = "study,commit,cpu,cores,hw_threads,packages,numa_nodes,l3s,p_cores,e_cores,smt,quota_cpus,kernel,governor,mpi_library,input,n,density,steps,engine,strategy,ranks,threads,pin,pinned_to,pinned_places,supercell,cell_radii,rep,wall_s,passes_mean,pairs_mean,collisions_mean,largest_share_mean";
 
 fn prepare_inputs(study: &Study, file: &Path, out: &Path) -> Result<Vec<(String, PathBuf)>> {
     let dir = out.join("inputs");
@@ -381,7 +454,7 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
     head.push_str(",resolve_wait_p50_us\n");
     let mut runs = head.clone();
     let mut summary = String::from(
-        "study,commit,cpu,cores,hw_threads,mpi_library,input,n,density,steps,engine,strategy,ranks,threads,pin,supercell,cell_radii,reps,wall_median_s,wall_min_s,wall_max_s,speedup,efficiency,passes_mean,largest_share_mean",
+        "study,commit,cpu,cores,hw_threads,packages,numa_nodes,l3s,p_cores,e_cores,smt,quota_cpus,kernel,governor,mpi_library,input,n,density,steps,engine,strategy,ranks,threads,pin,supercell,cell_radii,reps,wall_median_s,wall_min_s,wall_max_s,speedup,efficiency,passes_mean,largest_share_mean",
     );
     for p in phases {
         summary.push_str(&format!(",{p}_p50_us"));
@@ -408,9 +481,20 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
                         .join(" ")
                 })
                 .unwrap_or_default();
+            // Each worker's kind, L3 and node: "P-core, L3 #0, node 0 | ...".
+            let places = s["pinned_places"]
+                .as_array()
+                .map(|v| {
+                    v.iter()
+                        .map(|x| x.as_str().unwrap_or("-").to_string())
+                        .collect::<Vec<_>>()
+                        .join(" | ")
+                })
+                .unwrap_or_default();
             let mut fields = run_fields(&study.name, &m, c, s);
             fields.extend([
                 pinned.to_string(),
+                places,
                 s["supercell"].to_string(),
                 s["cell_radii"].to_string(),
                 rep.to_string(),
@@ -506,12 +590,8 @@ pub fn sweep(file: &Path, study: &Study, out: &Path, progress: bool) -> Result<P
     write(
         "machine.txt",
         &format!(
-            "cpu: {}\nphysical cores: {}\nhardware threads: {}\ncommit: {}\nstudy: {} ({})\n\
-             finished: {}\n",
-            m.cpu,
-            m.cores,
-            m.threads,
-            m.commit,
+            "{}study: {} ({})\nfinished: {}\n",
+            m.lines(),
             study.name,
             file.display(),
             utc_now()
@@ -530,6 +610,15 @@ fn run_fields(study: &str, m: &Machine, c: &Config, s: &Value) -> Vec<String> {
         m.cpu.to_string(),
         m.cores.to_string(),
         m.threads.to_string(),
+        m.packages.clone(),
+        m.nodes.clone(),
+        m.l3s.clone(),
+        m.p_cores.to_string(),
+        m.e_cores.to_string(),
+        if m.smt { "on" } else { "off" }.to_string(),
+        m.quota.clone(),
+        m.kernel.clone(),
+        m.governor.clone(),
         mpi_library(s).to_string(),
         c.input.to_string(),
         s["n"].to_string(),

@@ -35,7 +35,7 @@ pub(super) fn rank_report<R: Real>(
             })
         })
     };
-    let cpus: Vec<usize> = team::topology().iter().map(|c| c.cpu).collect();
+    let cpus: Vec<usize> = team::Topology::live().usable_ids();
     let p = &ctx.pub_;
     serde_json::json!({
         "rank": lead.comm.rank,

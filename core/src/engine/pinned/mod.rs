@@ -93,12 +93,7 @@ impl PinnedEngine {
         // A refused pin only makes a worker float (a whole share), so the workers get a core
         // each wherever the plan gives them one, and the team adapts exactly when it does.
         let pin_plan_all = team::plan(&self.cfg.pin, asked);
-        // Equal shares are not enough: two workers planned on one core have equal halves.
-        let machine_cores = machine_cores.filter(|&c| {
-            team::sharing(&pin_plan_all[..asked.min(c)])
-                .iter()
-                .all(|&k| k == 1)
-        });
+        let machine_cores = machine_cores.filter(|&c| team::adapt_cap(&pin_plan_all, c).is_some());
         let threads = machine_cores.map_or(asked, |c| asked.min(c));
         let mut setup = Setup::<R>::new(scene, &self.cfg, &self.start, threads)?;
         let steps = setup.steps;
