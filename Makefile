@@ -1,7 +1,7 @@
 # Targets for a fresh machine; `make test` is what CI runs (via .ci/run).
 CARGO ?= cargo
 
-.PHONY: build build-mpi test bench bench-mpi bench-mpi-memory bench-busy busy-diagnose bench-exact bench-python python eos trade redraw roofline fmt lint ci options-doc experiments-quick lab clean
+.PHONY: build build-mpi test bench bench-mpi bench-mpi-memory bench-busy busy-diagnose bench-exact bench-python python eos trade redraw roofline fmt lint ci options-doc experiments-quick lab parts-model clean
 
 build:
 	$(CARGO) build --release
@@ -93,6 +93,16 @@ fmt:
 	$(CARGO) fmt --all
 
 # notes/options.md from `collide run --help` and `collide gen --help` (tests/options_doc.rs checks it).
+# The pinned team on an i7-13700, a two-socket SNC2 Xeon and a 64-core NPS4 EPYC, under compact
+# and spread, equal and speed-weighted splits: a model calibrated on this machine's phase costs
+# (rush-100k-0.9 at T = 1 and 2), with collide's own plans on fixture trees of those parts.
+parts-model: build
+	mkdir -p notes/results/parts
+	./target/release/collide run --preset rush-100k-0.9 -t 1 -q --stats-json notes/results/parts/calib-t1.json
+	./target/release/collide run --preset rush-100k-0.9 -t 2 -q --stats-json notes/results/parts/calib-t2.json
+	python3 experiments/parts_model.py --calib notes/results/parts/calib-t1.json notes/results/parts/calib-t2.json > notes/results/parts/model.md
+	cat notes/results/parts/model.md
+
 options-doc:
 	COLLIDE_BLESS=1 $(CARGO) test --release --test options_doc
 

@@ -20,15 +20,18 @@ The step, for a scene of N discs (default 10^6, dense as rush-100k-0.9, its work
   run at the pace of the slowest worker: max over workers of (its share of the work) / (its
   speed); equal splits give every worker 1/T, speed shares give worker w s_w / sum(s);
 - gather and detect hand unstarted rows to idle workers (`--rows rebalance`): work / sum(s);
-- splitting costs work: phase work x (1 + c (T - 1) / R), c calibrated so that T = 2 on this
-  machine's 36 supercell rows gives the measured excess, R the scene's supercell rows;
+- splitting costs work: each phase's busy time in all grows by what it grew by from T = 1 to
+  T = 2 here, whatever T (the excess is not border work: 36 supercell rows have one or two
+  borders between two workers, far too few for it; it is caches and coherence);
+- resolve waits, sub-pass by sub-pass, for its slowest block: the measured wait at T = 2 as a
+  share of a worker's work per sync, times 1 + ln(T / 2) (the expected largest of T delays);
 - memory-bound phases (move, prefix, scatter, gather, write-back) also take at least their
   bytes (roofline notes: 52, 80 and 68 B a disc for move, sort and write-back) over the
   bandwidth of the nodes their workers are on (each node's share of the bytes over its
   bandwidth, pages first written by their owners);
-- every sync (9 sub-passes a pass, 10 phase barriers a step) costs the measured wait at T = 2,
-  growing as ln T for the largest of T delays, plus the handover latency of the farthest pair
-  of neighbouring workers (same L3, across L3s, across packages).
+- every sub-pass (9 a pass) hands over to a neighbour and every phase barrier (10 a step)
+  climbs log2 T levels, each at the handover latency of the team's widest span (one L3,
+  several L3s, several packages).
 Assumed, not measured (published figures; named in the table's header):
 - speeds: an E-core does 0.6 of a P-core's compute-bound work and 0.85 of its memory-bound
   work (Intel's Raptor Lake E-cores: 0.5-0.7 on integer/FP code); two workers on one core
@@ -73,7 +76,11 @@ def calibrate(t1, t2):
     passes = t2["summary"]["passes_mean"]
     syncs = passes * 9 + 10
     wait_us = waits / 2 / t2["summary"]["steps"] / syncs  # per worker per sync
+    # What a worker waits per sync, against its resolve work per sync at T = 2.
+    per_sync_us = work["resolve"] * 1e3 * (1 + excess["resolve"]) / 2 / syncs
+    imbalance = wait_us / per_sync_us
     return dict(work=work, excess=excess, passes=passes, syncs=syncs, wait_us=wait_us,
+                imbalance=imbalance,
                 wall1=t1["summary"]["wall_s"], wall2=t2["summary"]["wall_s"])
 
 
@@ -104,21 +111,24 @@ def speeds(workers):
     return out
 
 
-def step_ms(workers, cal, bw_gbs, n, rows, shares):
+def step_ms(workers, cal, bw_gbs, n, shares):
     t = len(workers)
     sp = speeds(workers)
     scale = n / 1e5
     total = 0.0
-    bound = {}
+    bound = {"bandwidth": 0.0}
     for p in PHASES:
         cls = "memory" if p in MEMORY else "compute"
-        c = cal["excess"][p] * 36  # the measured excess at T = 2 on 36 supercell rows
-        work = cal["work"][p] * scale * (1 + max(c, 0.0) * (t - 1) / rows)
+        work = cal["work"][p] * scale * (1 + max(cal["excess"][p], 0.0) * (t > 1))
         s = [x[cls] for x in sp]
         if p in STATIC and shares == "equal":
             ms = max(work / t / v for v in s)
         else:
             ms = work / sum(s)
+        if p == "resolve" and t > 1:
+            # Sub-pass by sub-pass, the team waits for its slowest block: the measured share at
+            # T = 2, growing as the expected largest of T delays (ln T).
+            ms *= 1 + cal["imbalance"] * (1 + math.log(t / 2))
         if p in MEMORY and BYTES[p]:
             nodes = {}
             for w in workers:
@@ -126,7 +136,7 @@ def step_ms(workers, cal, bw_gbs, n, rows, shares):
             bytes_ = BYTES[p] * n
             floor = max(bytes_ * k / t / (bw_gbs * 1e9) for k in nodes.values()) * 1e3
             if floor > ms:
-                bound["bandwidth"] = bound.get("bandwidth", 0) + floor - ms
+                bound["bandwidth"] += floor - ms
                 ms = floor
         total += ms
         bound[p] = ms
@@ -135,7 +145,8 @@ def step_ms(workers, cal, bw_gbs, n, rows, shares):
         l3s = {w["l3"] for w in workers}
         lat = LATENCY_NS["cross_package"] if len(pkgs) > 1 else (
             LATENCY_NS["cross_l3"] if len(l3s) > 1 else LATENCY_NS["l3"])
-        sync_ms = cal["syncs"] * (cal["wait_us"] * (1 + math.log(t / 2)) + (lat - LATENCY_NS["l3"]) / 1e3) / 1e3
+        # A sub-pass hands over to a neighbour; a barrier climbs a tree of log2 T levels.
+        sync_ms = (cal["passes"] * 9 * lat + 10 * lat * math.ceil(math.log2(t))) / 1e6
     else:
         sync_ms = 0.0
     bound["sync"] = sync_ms
@@ -149,37 +160,50 @@ def main():
     ap.add_argument("--bin", default=os.path.join(ROOT, "target", "release", "collide"))
     a = ap.parse_args()
     cal = calibrate(*(json.load(open(p)) for p in a.calib))
+    here = json.loads(subprocess.run([a.bin, "topology", "--json"], check=True, capture_output=True,
+                                     text=True).stdout)
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                            text=True).stdout.strip() or "unknown"
+    import datetime
+    now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    print("# The pinned team on parts this machine is not (a model)")
+    print()
+    print(f"Made by `python3 experiments/parts_model.py --calib {' '.join(a.calib)}` (`make parts-model`) "
+          f"on {here['model']} ({here['shape']}), {now}, commit {commit}; the inputs and assumptions "
+          f"are in the script's header and notes/topology.md.")
+    print()
     n = a.discs
-    rows = 36 * math.sqrt(n / 1e5)
     print(f"Calibration (this machine, {a.calib[0]} and {a.calib[1]}): rush-100k-0.9 {cal['wall1']:.3f} s at "
           f"T = 1, {cal['wall2']:.3f} s at T = 2; per step at T = 1 (ms): "
           + ", ".join(f"{p} {cal['work'][p]:.2f}" for p in PHASES)
           + "; splitting in two costs " + ", ".join(f"{p} {100 * cal['excess'][p]:+.0f}%" for p in PHASES)
-          + f"; {cal['passes']:.1f} passes a step, {cal['syncs']:.0f} syncs, {cal['wait_us']:.2f} us waited a sync at T = 2.")
+          + f"; {cal['passes']:.1f} passes a step, {cal['syncs']:.0f} syncs, {cal['wait_us']:.2f} us waited a sync at T = 2 "
+          f"({100 * cal['imbalance']:.0f}% of a worker's resolve work per sync).")
     print()
-    print(f"Scene: {n:.0e} discs, dense (rush-100k-0.9's work per disc), {rows:.0f} supercell rows. "
-          f"Speed-up over one worker on the part's fastest core; 'bound' is the largest term of the "
-          f"speed-share step beside the phases' compute: sync, bandwidth, or the slowest worker.")
+    print(f"Scene: {n:.0e} discs, dense (rush-100k-0.9's work per disc). Speed-up over one worker on "
+          f"the part's fastest core; the last columns are the shares of the speed-share step spent in "
+          f"handovers and barriers and held up by memory bandwidth.")
     print()
-    print("| part | pin | T | workers (P / E / sharing a core) | nodes used | equal shares | speed shares | gain | sync share of step |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| part | pin | T | workers (P / E / sharing a core) | nodes used | equal shares | speed shares | gain | sync | bandwidth |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as base:
         trees(base)
         for tree, name, bw, ts in PARTS:
             one = plan(a.bin, os.path.join(base, tree), "compact", 1)
-            t1, _ = step_ms(one, cal, bw, n, rows, "equal")
+            t1, _ = step_ms(one, cal, bw, n, "equal")
             for pin in ("compact", "spread"):
                 for t in ts:
                     w = plan(a.bin, os.path.join(base, tree), pin, t)
-                    eq, _ = step_ms(w, cal, bw, n, rows, "equal")
-                    spd, bound = step_ms(w, cal, bw, n, rows, "speed")
+                    eq, _ = step_ms(w, cal, bw, n, "equal")
+                    spd, bound = step_ms(w, cal, bw, n, "speed")
                     p = sum(1 for x in w if x["kind"] != "E")
                     e = t - p
                     cores = [(x["package"], min(x["threads"])) for x in w]
                     shared = sum(1 for c in cores if cores.count(c) > 1)
                     nodes = len({x["node"] for x in w})
                     print(f"| {name} | {pin} | {t} | {p} / {e} / {shared} | {nodes} | {t1 / eq:.1f}x | "
-                          f"{t1 / spd:.1f}x | {eq / spd:.2f} | {100 * bound['sync'] / spd:.0f}% |")
+                          f"{t1 / spd:.1f}x | {eq / spd:.2f} | {100 * bound['sync'] / spd:.0f}% | "
+                          f"{100 * bound['bandwidth'] / spd:.0f}% |")
 
 
 if __name__ == "__main__":
