@@ -1,7 +1,7 @@
 # Targets for a fresh machine; `make test` is what CI runs (via .ci/run).
 CARGO ?= cargo
 
-.PHONY: build build-mpi test bench bench-mpi bench-mpi-memory bench-busy busy-diagnose bench-exact bench-python python eos trade redraw roofline fmt lint ci options-doc experiments-quick lab parts-model clean
+.PHONY: build build-mpi test bench bench-mpi bench-mpi-memory bench-busy busy-diagnose bench-exact bench-python python eos trade redraw roofline fmt lint ci options-doc experiments-quick lab parts-model bench-shares clean
 
 build:
 	$(CARGO) build --release
@@ -102,6 +102,20 @@ parts-model: build
 	./target/release/collide run --preset rush-100k-0.9 -t 2 -q --stats-json notes/results/parts/calib-t2.json
 	python3 experiments/parts_model.py --calib notes/results/parts/calib-t1.json notes/results/parts/calib-t2.json > notes/results/parts/model.md
 	cat notes/results/parts/model.md
+
+# Speed shares against equal ones, with and without a worker slowed to half its speed, and the
+# first step's disc set filled by one thread (--numa off): rush-100k-0.9 at T = 2, medians of 5
+# interleaved runs, final states compared (notes/results/shares/bench.md). AGAINST=BIN adds
+# an older build's default split beside this one's.
+bench-shares: build
+	mkdir -p notes/results/shares
+	{ echo "# Speed shares, handicaps and first touch"; echo; \
+	  echo "$$(./target/release/collide topology --json | python3 -c 'import json,sys; d=json.load(sys.stdin); print(d["model"], "(" + d["shape"] + ")")'), $$(date -u '+%Y-%m-%d %H:%M UTC'), commit $$(git rev-parse --short HEAD)"; echo; \
+	  python3 experiments/ab.py --preset rush-100k-0.9 --reps 5 --same "-t 2" "-t 2 --shares equal" \
+	    "-t 2 --handicap 1:0.5" "-t 2 --handicap 1:0.5 --shares equal" "-t 2 --numa off"; \
+	  if [ -n "$(AGAINST)" ]; then echo; python3 experiments/ab.py --preset rush-100k-0.9 --reps 15 --same \
+	    --bin $(AGAINST) --bin ./target/release/collide "-t 2"; fi; } > notes/results/shares/bench.md
+	cat notes/results/shares/bench.md
 
 options-doc:
 	COLLIDE_BLESS=1 $(CARGO) test --release --test options_doc

@@ -28,7 +28,8 @@ The step, for a scene of N discs (default 10^6, dense as rush-100k-0.9, its work
 - memory-bound phases (move, prefix, scatter, gather, write-back) also take at least their
   bytes (roofline notes: 52, 80 and 68 B a disc for move, sort and write-back) over the
   bandwidth of the nodes their workers are on (each node's share of the bytes over its
-  bandwidth, pages first written by their owners);
+  bandwidth, pages first written by their owners); with every page on one node (`--numa
+  off`), the whole team's bytes over that one node's bandwidth;
 - every sub-pass (9 a pass) hands over to a neighbour and every phase barrier (10 a step)
   climbs log2 T levels, each at the handover latency of the team's widest span (one L3,
   several L3s, several packages).
@@ -111,7 +112,7 @@ def speeds(workers):
     return out
 
 
-def step_ms(workers, cal, bw_gbs, n, shares):
+def step_ms(workers, cal, bw_gbs, n, shares, one_node=False):
     t = len(workers)
     sp = speeds(workers)
     scale = n / 1e5
@@ -134,7 +135,12 @@ def step_ms(workers, cal, bw_gbs, n, shares):
             for w in workers:
                 nodes[w["node"]] = nodes.get(w["node"], 0) + 1
             bytes_ = BYTES[p] * n
-            floor = max(bytes_ * k / t / (bw_gbs * 1e9) for k in nodes.values()) * 1e3
+            if one_node:
+                # `--numa off`: every page on the node of the thread that filled the set, so
+                # one node's controllers serve the whole team.
+                floor = bytes_ / (bw_gbs * 1e9) * 1e3
+            else:
+                floor = max(bytes_ * k / t / (bw_gbs * 1e9) for k in nodes.values()) * 1e3
             if floor > ms:
                 bound["bandwidth"] += floor - ms
                 ms = floor
@@ -181,11 +187,12 @@ def main():
           f"({100 * cal['imbalance']:.0f}% of a worker's resolve work per sync).")
     print()
     print(f"Scene: {n:.0e} discs, dense (rush-100k-0.9's work per disc). Speed-up over one worker on "
-          f"the part's fastest core; the last columns are the shares of the speed-share step spent in "
-          f"handovers and barriers and held up by memory bandwidth.")
+          f"the part's fastest core; then the shares of the speed-share step spent in handovers and "
+          f"barriers and held up by memory bandwidth, and the speed-up with every page on one node "
+          f"(`--numa off`: one thread first wrote the disc set) and what that costs.")
     print()
-    print("| part | pin | T | workers (P / E / sharing a core) | nodes used | equal shares | speed shares | gain | sync | bandwidth |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| part | pin | T | workers (P / E / sharing a core) | nodes used | equal shares | speed shares | gain | sync | bandwidth | pages on one node |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as base:
         trees(base)
         for tree, name, bw, ts in PARTS:
@@ -196,6 +203,7 @@ def main():
                     w = plan(a.bin, os.path.join(base, tree), pin, t)
                     eq, _ = step_ms(w, cal, bw, n, "equal")
                     spd, bound = step_ms(w, cal, bw, n, "speed")
+                    off, _ = step_ms(w, cal, bw, n, "speed", one_node=True)
                     p = sum(1 for x in w if x["kind"] != "E")
                     e = t - p
                     cores = [(x["package"], min(x["threads"])) for x in w]
@@ -203,7 +211,7 @@ def main():
                     nodes = len({x["node"] for x in w})
                     print(f"| {name} | {pin} | {t} | {p} / {e} / {shared} | {nodes} | {t1 / eq:.1f}x | "
                           f"{t1 / spd:.1f}x | {eq / spd:.2f} | {100 * bound['sync'] / spd:.0f}% | "
-                          f"{100 * bound['bandwidth'] / spd:.0f}% |")
+                          f"{100 * bound['bandwidth'] / spd:.0f}% | {t1 / off:.1f}x ({100 * (off / spd - 1):+.0f}%) |")
 
 
 if __name__ == "__main__":

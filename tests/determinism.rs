@@ -372,3 +372,60 @@ fn tiles_follow_the_team_and_the_row() {
     assert_eq!(Tiles::Fixed(99).count(2, 2, 13, R::Rebalance), 6);
     assert_eq!(Tiles::Fixed(5).count(2, 2, 3, R::Dynamic), 1);
 }
+
+/// Splits weighed by learned speeds move every static block between steps, and a handicapped
+/// worker drives them far from equal: the bits stay those of one thread, for every row
+/// schedule, at odd team sizes and past the cores, run after run.
+#[test]
+fn speed_shares_and_handicaps_give_the_same_bits() {
+    use collide::state::config::{SharesMode, TeamPolicy};
+    let s = dense();
+    let base = run(&s, EngineKind::Pinned, &cfg(1));
+    for rows in ROW_SCHEDULES {
+        for (t, handicap) in [
+            (2, vec![(1, 0.3)]),
+            (3, vec![(0, 0.5)]),
+            (5, vec![(1, 0.4), (3, 0.7)]),
+        ] {
+            for shares in [SharesMode::Speed, SharesMode::Equal] {
+                let c = RunConfig {
+                    rows,
+                    shares,
+                    handicap: handicap.clone(),
+                    team: TeamPolicy::Fixed,
+                    ..cfg(t)
+                };
+                for rep in 0..2 {
+                    assert_same(
+                        &base,
+                        &run(&s, EngineKind::Pinned, &c),
+                        &format!("{rows:?}, T = {t}, {shares:?}, handicap {handicap:?}, run {rep}"),
+                    );
+                }
+            }
+        }
+    }
+    // The first step's disc set filled by one thread instead of by each block's mover.
+    for t in [3, 5] {
+        let c = RunConfig {
+            numa: false,
+            ..cfg(t)
+        };
+        assert_same(
+            &base,
+            &run(&s, EngineKind::Pinned, &c),
+            &format!("--numa off, T = {t}"),
+        );
+    }
+    // A team that changes size keeps each worker's speed between its steps.
+    let c = RunConfig {
+        handicap: vec![(2, 0.5)],
+        team: TeamPolicy::Pattern(vec![3, 1, 2, 3]),
+        ..cfg(3)
+    };
+    assert_same(
+        &base,
+        &run(&s, EngineKind::Pinned, &c),
+        "team sizes 3,1,2,3 with a handicap",
+    );
+}

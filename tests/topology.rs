@@ -573,3 +573,70 @@ fn this_machine_reads_as_lstopo_reads_it() {
     assert_eq!(l3, n(&|c| c.l3), "L3s");
     assert_eq!(objects("NUMANode"), n(&|c| c.node).max(1), "NUMA nodes");
 }
+
+/// `--handicap` slows one worker and the speed shares learn it: its compute-bound speed falls
+/// to about its fraction, the others' stays the fastest; `--stats` says so, and bad values are
+/// refused before any output.
+#[test]
+fn a_handicapped_worker_is_learned_and_bad_handicaps_are_refused() {
+    let dir = tmpdir("handicap");
+    let json = dir.join("stats.json");
+    let o = collide(&[
+        "run",
+        "--preset",
+        "rush-10k-0.9",
+        "-t",
+        "2",
+        "--team",
+        "fixed",
+        "--handicap",
+        "1:0.4",
+        "--stats",
+        "--stats-json",
+        json.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("learned speed per worker"), "{out}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let speeds = v["summary"]["speeds"].as_array().unwrap();
+    let compute = |w: usize| speeds[w]["compute"].as_f64().unwrap();
+    assert!(compute(0) > 0.9, "{speeds:?}");
+    assert!(compute(1) < 0.7, "{speeds:?}");
+    assert_eq!(v["summary"]["shares"], "speed");
+    assert_eq!(v["summary"]["handicap"][0][0], 1);
+    let final_ = dir.join("final.txt");
+    for (args, why) in [
+        (
+            vec!["-t", "2", "--handicap", "2:0.5"],
+            "no worker 2 in a team of 2",
+        ),
+        (vec!["-t", "2", "--handicap", "1:0"], "F must be above 0"),
+        (vec!["-t", "2", "--handicap", "1:1.5"], "F must be above 0"),
+        (vec!["-t", "2", "--handicap", "1:-0.5"], "F must be above 0"),
+        (vec!["-t", "2", "--handicap", "x"], "is not W:F"),
+        (
+            vec!["--engine", "rayon", "-t", "2", "--handicap", "1:0.5"],
+            "--engine rayon",
+        ),
+        (
+            vec!["--engine", "rayon", "--shares", "equal"],
+            "--engine rayon",
+        ),
+    ] {
+        let mut all = vec![
+            "run",
+            "--preset",
+            "rush-10k-0.9",
+            "--out",
+            final_.to_str().unwrap(),
+        ];
+        all.extend(&args);
+        let o = collide(&all);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(why), "{args:?}: {}", stderr(&o));
+        assert!(!final_.exists(), "{args:?}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}

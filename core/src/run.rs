@@ -392,6 +392,19 @@ pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
     if kind.caps().threads {
         s.push_str(&quota_line(cfg.threads));
     }
+    if cfg.stats && o.stats.speeds.len() > 1 {
+        let each: Vec<String> = o
+            .stats
+            .speeds
+            .iter()
+            .enumerate()
+            .map(|(w, [m, c])| format!("{w}: {m:.2} / {c:.2}"))
+            .collect();
+        s.push_str(&format!(
+            "learned speed per worker (memory-bound / compute-bound phases, 1 = fastest; the static splits follow it): {}\n",
+            each.join(", ")
+        ));
+    }
     if t.helped > 0 {
         s.push_str(&format!(
             "rows helped: {:.1} per step (gathered or detected by a worker other than the owner)\n",
@@ -577,7 +590,16 @@ pub fn summary_json(
     o: &Outcome,
 ) -> serde_json::Value {
     let t = &o.totals;
-    serde_json::json!({
+    let shares =
+        <crate::state::config::SharesMode as clap::ValueEnum>::to_possible_value(&cfg.shares)
+            .map(|v| v.get_name().to_string());
+    let speeds: Vec<serde_json::Value> = o
+        .stats
+        .speeds
+        .iter()
+        .map(|[m, c]| serde_json::json!({"memory": m, "compute": c}))
+        .collect();
+    let mut doc = serde_json::json!({
         "wall_s": o.wall.as_secs_f64(),
         "n": scene.n,
         "l": scene.l,
@@ -589,7 +611,6 @@ pub fn summary_json(
         "threads": kind.threads(cfg.threads),
         "pin": cfg.pin.to_string(),
         "pinned_to": o.stats.pinned_to,
-        "pinned_places": pinned_places(&o.stats.pinned_to),
         "supercell": cfg.supercell,
         "cell_radii": cfg.cell_radii,
         "skin": o.stats.skin,
@@ -619,5 +640,11 @@ pub fn summary_json(
             "momentum_drift_final": o.accuracy.last().map(|a| a.momentum_drift),
             "per_step": o.accuracy,
         })),
-    })
+    });
+    // The team's placement and its splits (beside the macro's limit of keys).
+    doc["pinned_places"] = pinned_places(&o.stats.pinned_to).into();
+    doc["shares"] = shares.into();
+    doc["handicap"] = serde_json::json!(cfg.handicap);
+    doc["speeds"] = speeds.into();
+    doc
 }

@@ -158,6 +158,9 @@ pub struct RunStats {
     pub events: Option<exact::EventCounts>,
     /// What the exact engine's regions did, when it ran on a team or in several regions.
     pub exact_team: Option<exact::TeamCounts>,
+    /// The pinned team's learned speed of each worker, `[memory, compute]`, relative to the
+    /// fastest (`--shares speed`; empty otherwise).
+    pub speeds: Vec<[f64; 2]>,
 }
 
 /// The engines that can be chosen with `--engine`; defined with the run's settings, which a

@@ -81,6 +81,18 @@ impl<R: Real> Setup<R> {
         )
     }
 
+    /// The world over `scene` with set 0 not yet filled, for a team whose workers each fill
+    /// their own block ([`World::fill_first`]), and the strategy of `cfg`.
+    pub fn world_unfilled<'s>(
+        &'s mut self,
+        scene: &'s mut Scene,
+        cfg: &RunConfig,
+        start: &Start,
+    ) -> (World<'s, R>, Box<dyn Strategy<R>>) {
+        let n = scene.n();
+        self.world_over(scene, n, cfg, start)
+    }
+
     /// The world over `scene` (copied into the first step's set, in `start`'s order) and the
     /// strategy of `cfg`.
     pub fn world<'s>(

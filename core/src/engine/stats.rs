@@ -73,7 +73,15 @@ pub struct TaskRecord {
 /// One worker's stopwatch. Inactive clocks cost one branch per call.
 pub struct Clock {
     on: bool,
+    /// Whether the step's totals go into the histograms and the run's totals (`--stats`);
+    /// a clock may time without recording, for the speed shares.
+    record: bool,
     last: Instant,
+    /// `--handicap`: after each stretch of its own work the worker stays busy for this many
+    /// times the stretch (1 / F - 1; 0: no handicap).
+    handicap: f64,
+    /// Where the work not yet handicapped began.
+    mark: Instant,
     busy: [u64; NPHASES],
     wait: [u64; NPHASES],
     /// Per-phase busy time per step (ns).
@@ -108,24 +116,35 @@ impl Clock {
     /// A clock that records only if `on`, for the calling thread (its run-queue wait is the
     /// thread's own).
     pub fn new(on: bool) -> Self {
+        Self::timing(on, on, 0.0)
+    }
+
+    /// A clock that times if `on` (for the speed shares), records the histograms if `record`
+    /// (`--stats`, which implies `on`), and makes its worker `1 / (1 + handicap)` as fast.
+    pub fn timing(on: bool, record: bool, handicap: f64) -> Self {
+        let on = on || record || handicap > 0.0;
+        let now = Instant::now();
         Clock {
             on,
-            last: Instant::now(),
+            record,
+            last: now,
+            handicap,
+            mark: now,
             busy: [0; NPHASES],
             wait: [0; NPHASES],
-            busy_hist: if on {
+            busy_hist: if record {
                 (0..NPHASES).map(|_| hist()).collect()
             } else {
                 Vec::new()
             },
-            wait_hist: if on {
+            wait_hist: if record {
                 (0..NPHASES).map(|_| hist()).collect()
             } else {
                 Vec::new()
             },
             tasks: Vec::new(),
             totals: WorkerTotals::default(),
-            run_queue: on.then(crate::team::adapt::RunDelay::open),
+            run_queue: record.then(crate::team::adapt::RunDelay::open),
         }
     }
 
@@ -141,6 +160,22 @@ impl Clock {
     pub fn restart(&mut self) {
         if self.on {
             self.last = Instant::now();
+            self.mark = self.last;
+        }
+    }
+
+    /// A task of the worker's own ended: under `--handicap` it keeps its core busy for the
+    /// handicap's multiple of the work since the last task (or wait) ended, as a slower core
+    /// would take longer; the spin counts as its busy time, the waits never do.
+    #[inline]
+    pub fn task_done(&mut self) {
+        if self.handicap > 0.0 {
+            let now = Instant::now();
+            let until = now + (now - self.mark).mul_f64(self.handicap);
+            while Instant::now() < until {
+                std::hint::spin_loop();
+            }
+            self.mark = Instant::now();
         }
     }
 
@@ -148,6 +183,7 @@ impl Clock {
     #[inline]
     pub fn arrive(&mut self, phase: Phase) {
         if self.on {
+            self.task_done();
             let now = Instant::now();
             self.busy[phase as usize] += (now - self.last).as_nanos() as u64;
             self.last = now;
@@ -161,12 +197,20 @@ impl Clock {
             let now = Instant::now();
             self.wait[phase as usize] += (now - self.last).as_nanos() as u64;
             self.last = now;
+            self.mark = now;
         }
+    }
+
+    /// The busy time of `phase` so far this step (ns; 0 on a clock that does not time).
+    pub fn busy_in(&self, phase: Phase) -> u64 {
+        self.busy[phase as usize]
     }
 
     /// Close the step: record its per-phase totals.
     pub fn end_step(&mut self) {
-        if !self.on {
+        if !self.record {
+            self.busy = [0; NPHASES];
+            self.wait = [0; NPHASES];
             return;
         }
         self.totals.steps += 1;
@@ -229,7 +273,7 @@ impl PhaseReport {
     pub fn merge(clocks: &[Clock], steps: Vec<StepRecord>) -> Self {
         let mut busy: Vec<Histogram<u64>> = (0..NPHASES).map(|_| hist()).collect();
         let mut wait: Vec<Histogram<u64>> = (0..NPHASES).map(|_| hist()).collect();
-        for c in clocks.iter().filter(|c| c.on) {
+        for c in clocks.iter().filter(|c| c.record) {
             for p in 0..NPHASES {
                 busy[p]
                     .add(&c.busy_hist[p])
@@ -244,7 +288,11 @@ impl PhaseReport {
             busy,
             wait,
             steps,
-            per_worker: clocks.iter().filter(|c| c.on).map(|c| c.totals).collect(),
+            per_worker: clocks
+                .iter()
+                .filter(|c| c.record)
+                .map(|c| c.totals)
+                .collect(),
         }
     }
 

@@ -254,6 +254,29 @@ pub struct RunArgs {
     /// MPI engine: move the strips when the largest strip load exceeds the mean by this factor.
     #[arg(help_heading = "MPI engine", long, default_value_t = 1.05)]
     pub balance_threshold: f64,
+    /// How the pinned engine weighs its workers' blocks of the static splits: speed (by each
+    /// worker's speed, learned per phase class from its own busy time, starting from its core's
+    /// capacity) or equal (by its share of its core only).
+    ///
+    /// The move, prefix, scatter and write-back follow the memory-bound class; the rows'
+    /// balance and resolution's per-pass blocks the compute-bound one. `--stats` shows the
+    /// speeds learned. Same bits under every split.
+    #[arg(help_heading = "Engine and team", long, value_enum)]
+    pub shares: Option<crate::state::config::SharesMode>,
+    /// Where the pinned team's memory goes: on (each page of the first step's disc set is
+    /// first written, and so placed by Linux, by the worker that moves its discs) or off (one
+    /// thread fills it, as on a one-node machine it makes no difference). Same bits.
+    #[arg(help_heading = "Engine and team", long, value_enum)]
+    pub numa: Option<crate::state::config::NumaMode>,
+    /// Slow worker W down to F of its speed (0 < F <= 1), as an E-core would be: after each
+    /// task of its own it stays busy for (1/F - 1) times the task's busy time (waits do not
+    /// count). Repeat or list (1:0.5,2:0.7). Pinned engine.
+    ///
+    /// A stand-in for a slow core on a machine without one: its spin uses no memory
+    /// bandwidth and slows every phase alike, which a real E-core does not (notes/topology.md).
+    #[arg(help_heading = "Lab only (a machine this one is not)", long, value_name = "W:F",
+          value_parser = handicap, value_delimiter = ',')]
+    pub handicap: Vec<(usize, f64)>,
     /// Team size from step to step (pinned engine): adapt (no more workers than cores, and
     /// fewer while other programs take cores), fixed (every worker in every step: the lockstep
     /// team of any size), or a list of sizes to cycle through, like 2,1,3 (tests).
@@ -322,6 +345,21 @@ pub struct GenArgs {
     /// Output file (default: standard output).
     #[arg(long)]
     pub out: Option<PathBuf>,
+}
+
+/// `--handicap W:F`: a worker and the fraction of its speed it keeps.
+fn handicap(s: &str) -> std::result::Result<(usize, f64), String> {
+    let bad =
+        || format!("'{s}' is not W:F (a worker from 0, and a fraction 0 < F <= 1, like 1:0.5)");
+    let (w, f) = s.split_once(':').ok_or_else(bad)?;
+    let w: usize = w.trim().parse().map_err(|_| bad())?;
+    let f: f64 = f.trim().parse().map_err(|_| bad())?;
+    if !(f > 0.0 && f <= 1.0) {
+        return Err(format!(
+            "--handicap {s}: F must be above 0 and at most 1, not {f}"
+        ));
+    }
+    Ok((w, f))
 }
 
 /// Most worker threads a run takes.
@@ -468,9 +506,27 @@ impl RunArgs {
                 self.task_log.is_some() && !caps.task_log,
                 "--task-log records the pinned engine's tasks; use it with --engine pinned",
             ),
+            (
+                self.shares.is_some() && !caps.speed_shares,
+                "--shares weighs the pinned engine's static splits; use it with --engine pinned",
+            ),
+            (
+                self.numa.is_some() && !caps.speed_shares,
+                "--numa places the pinned team's memory; use it with --engine pinned",
+            ),
+            (
+                !self.handicap.is_empty() && !caps.speed_shares,
+                "--handicap slows the pinned engine's workers; use it with --engine pinned",
+            ),
         ];
         if let Some((_, why)) = refusals.iter().find(|(refused, _)| *refused) {
             return Err(Error::Usage(format!("--engine {}: {why}", engine.name())));
+        }
+        if let Some((w, f)) = self.handicap.iter().find(|(w, _)| *w >= threads) {
+            return Err(Error::Usage(format!(
+                "--handicap {w}:{f}: there is no worker {w} in a team of {threads} (workers 0..{})",
+                threads - 1
+            )));
         }
         Ok(RunConfig {
             threads,
@@ -514,6 +570,9 @@ impl RunArgs {
                     engine: self.engine(),
                 }),
             team: self.team.clone(),
+            shares: self.shares.unwrap_or_default(),
+            handicap: self.handicap.clone(),
+            numa: self.numa != Some(crate::state::config::NumaMode::Off),
             regions: self.regions,
         })
     }
@@ -548,6 +607,9 @@ mod tests {
                 (vec!["--observe", "o.csv"], caps.observe),
                 (vec!["--checkpoint", "c.txt"], caps.checkpoints),
                 (vec!["--task-log", "t.csv"], caps.task_log),
+                (vec!["--shares", "equal"], caps.speed_shares),
+                (vec!["--handicap", "0:0.5"], caps.speed_shares),
+                (vec!["--numa", "off"], caps.speed_shares),
             ] {
                 let mut all = vec!["--engine", name];
                 all.extend(&args);
@@ -567,8 +629,8 @@ mod tests {
             assert_eq!(kind.threads(threads), if caps.threads { 3 } else { 1 });
         }
         // The reference engine's f32, the exact engine's --check, --substeps and f32, and
-        // --task-log for every engine but the pinned one.
-        assert_eq!(refused, 1 + 3 + 4);
+        // --task-log, --shares, --handicap and --numa for every engine but the pinned one.
+        assert_eq!(refused, 1 + 3 + 4 * 4);
     }
 
     /// The names are the command line's, in every direction.

@@ -86,9 +86,39 @@ pub struct RunConfig {
     pub checkpoint: Option<CheckpointPlan>,
     /// How the pinned engine sizes its team from step to step.
     pub team: TeamPolicy,
+    /// How the pinned engine weighs its workers' blocks of the static splits.
+    pub shares: SharesMode,
+    /// `--handicap`: workers made slower on purpose, (worker, fraction of its speed).
+    pub handicap: Vec<(usize, f64)>,
+    /// `--numa on`: each page of the first step's disc set is first written by the worker
+    /// that moves its discs (Linux places a page on the node of its first writer).
+    pub numa: bool,
     /// The exact engine's regions: strips of cell rows whose interior events run in
     /// parallel (0: one a worker).
     pub regions: usize,
+}
+
+/// How the pinned engine weighs its workers' blocks of the statically split phases (move,
+/// prefix, scatter, write-back, the rows' balance and resolution's per-pass blocks). Every
+/// split gives the same bits, so this changes speed only.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum SharesMode {
+    /// By each worker's speed, learned from its own timings per phase class
+    /// ([`crate::team::speed`]), starting from its core's capacity.
+    #[default]
+    Speed,
+    /// By each worker's share of its core only (equal blocks for a core each).
+    Equal,
+}
+
+/// Whether the pinned team places its memory where its owners run (`--numa`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum NumaMode {
+    /// Each worker first writes the pages of its own block of the first step.
+    #[default]
+    On,
+    /// One thread fills the first step's disc set (every page on its node).
+    Off,
 }
 
 /// How the pinned engine sizes its team from step to step. Every step gives the same bits at
@@ -172,6 +202,9 @@ pub struct EngineCaps {
     /// Whether its workers' shares of the work follow their shares of their cores (two
     /// workers on one core get half a block each), which the summary then shows.
     pub core_shares: bool,
+    /// Whether its static splits follow its workers' learned speeds (`--shares`), and so
+    /// whether it takes `--handicap`.
+    pub speed_shares: bool,
 }
 
 impl EngineKind {
@@ -193,6 +226,7 @@ impl EngineKind {
             own_state: false,
             task_log: false,
             core_shares: false,
+            speed_shares: false,
         };
         match self {
             EngineKind::Reference => EngineCaps {
@@ -205,6 +239,7 @@ impl EngineKind {
                 name: "pinned",
                 task_log: true,
                 core_shares: true,
+                speed_shares: true,
                 ..STEPPED
             },
             EngineKind::Rayon => EngineCaps {
@@ -604,6 +639,9 @@ impl Default for RunConfig {
             strips: crate::geometry::decompose::StripPolicy::default(),
             checkpoint: None,
             team: TeamPolicy::Adapt,
+            shares: SharesMode::Speed,
+            handicap: Vec::new(),
+            numa: true,
             regions: 0,
         }
     }

@@ -630,16 +630,37 @@ impl<'a, R: Real> World<'a, R> {
         tol: f64,
     ) -> Self {
         let n = scene.n();
-        let first = &mut buf.sets[0];
-        let order = start.resume().map(|r| &r.order[..]);
-        for k in 0..n {
+        let w = Self::over(scene, n, buf, lay, cfg, start, tol);
+        // SAFETY: one thread, before any step: nobody else holds the world yet.
+        unsafe { w.fill_first(0..n, start.resume().map(|r| &r.order[..])) };
+        w
+    }
+
+    /// Copy the scene (rounded to `R`) into set 0's slots `slots`, in id order or, resuming,
+    /// in the saved `order`: the source set of the first step. [`World::new`] fills every
+    /// slot on its caller's thread; the pinned team fills each worker's own block of the first
+    /// step's move, so that each page of the set is first written, and so placed by Linux, on
+    /// the NUMA node of the worker that moves its discs (`--numa on`).
+    ///
+    /// # Safety
+    /// Before the first step, by one worker per slot (disjoint `slots` across workers), with
+    /// a barrier between the fill and the first move; nobody writes the scene meanwhile.
+    pub unsafe fn fill_first(&self, slots: std::ops::Range<usize>, order: Option<&[u32]>) {
+        let first = &self.sets[0];
+        for k in slots {
             let i = order.map_or(k, |o| o[k] as usize);
-            first.x[k] = R::from_f64(scene.x[i]);
-            first.y[k] = R::from_f64(scene.y[i]);
-            first.v[k] = [R::from_f64(scene.vx[i]), R::from_f64(scene.vy[i])];
-            first.id[k] = i as u32;
+            // SAFETY: the contract: slot k of set 0 is this caller's alone before the first
+            // step, and the scene's columns are only read.
+            unsafe {
+                first.x.set(k, R::from_f64(self.x.get(i)));
+                first.y.set(k, R::from_f64(self.y.get(i)));
+                first.v.set(
+                    k,
+                    [R::from_f64(self.vx.get(i)), R::from_f64(self.vy.get(i))],
+                );
+                first.id.set(k, i as u32);
+            }
         }
-        Self::over(scene, n, buf, lay, cfg, start, tol)
     }
 
     /// Views of `scene` and `buf` for a run of `n` discs whose first disc set the caller

@@ -8,6 +8,7 @@ mod pin;
 mod progress;
 mod shared;
 mod shares;
+pub mod speed;
 pub mod topology;
 mod wait;
 
@@ -18,6 +19,7 @@ pub use pin::{Pinning, check_list, plan, plan_from, plan_on, unpin_current, usab
 pub use progress::Progress;
 pub use shared::SharedSlice;
 pub use shares::{Shares, sharing};
+pub use speed::{Class, Speeds};
 pub use topology::{TeamPlan, Topology};
 
 /// Run a team of one worker per entry of `cores` (the [`plan`] of a pinning: the core each

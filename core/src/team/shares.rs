@@ -32,6 +32,22 @@ impl Shares {
         Self::from_weights(&weights)
     }
 
+    /// Shares from the core each worker runs on and its speed (relative, 1.0 for the fastest):
+    /// a worker's share of every static split is its share of its core times its speed. Equal
+    /// speeds give exactly [`Shares::from_cores`].
+    pub fn weighted(cores: &[Option<usize>], speeds: &[f64]) -> Self {
+        let weights: Vec<u64> = sharing(cores)
+            .into_iter()
+            .zip(speeds)
+            .map(|(k, &s)| {
+                ((WHOLE / k as u64) as f64 * s.clamp(0.0, 1.0))
+                    .round()
+                    .max(1.0) as u64
+            })
+            .collect();
+        Self::from_weights(&weights)
+    }
+
     fn from_weights(w: &[u64]) -> Self {
         let mut cum = Vec::with_capacity(w.len() + 1);
         cum.push(0);

@@ -67,6 +67,11 @@ struct Ctx<'w, 'a, R: Real> {
     strategy: &'w dyn Strategy<R>,
     cfg: &'w RunConfig,
     threads: usize,
+    /// Each worker's learned speed per phase class (`--shares speed`; `team::speed`).
+    speeds: team::Speeds,
+    /// Under `--numa on`, the saved order of a resumed run's first disc set (None: id order),
+    /// for the workers' fill of their blocks (`World::fill_first`).
+    fill: Option<Option<&'w [u32]>>,
     steps: u64,
     need_state: bool,
 }
@@ -97,7 +102,12 @@ impl PinnedEngine {
         let threads = machine_cores.map_or(asked, |c| asked.min(c));
         let mut setup = Setup::<R>::new(scene, &self.cfg, &self.start, threads)?;
         let steps = setup.steps;
-        let (world, strategy) = setup.world(scene, &self.cfg, &self.start);
+        // Under `--numa on` each worker fills its own block of the first step's disc set.
+        let (world, strategy) = if self.cfg.numa {
+            setup.world_unfilled(scene, &self.cfg, &self.start)
+        } else {
+            setup.world(scene, &self.cfg, &self.start)
+        };
         // A checkpoint is written from the state in id order, so it needs the write-back.
         let need_state = obs.needs_state() || self.cfg.checkpoint.is_some();
         let first_team = match (&self.cfg.team, machine_cores) {
@@ -130,6 +140,11 @@ impl PinnedEngine {
             strategy: &*strategy,
             cfg: &self.cfg,
             threads,
+            speeds: team::Speeds::new(&capacities(&pin_plan_all[..threads])),
+            fill: self
+                .cfg
+                .numa
+                .then(|| self.start.resume().map(|r| &r.order[..])),
             steps,
             need_state,
         };
@@ -157,8 +172,14 @@ impl PinnedEngine {
             .cfg
             .stats
             .then(|| PhaseReport::merge(&clocks, std::mem::take(&mut lead.records)));
+        let speeds = if self.cfg.shares == crate::state::config::SharesMode::Speed {
+            ctx.speeds.averages()
+        } else {
+            Vec::new()
+        };
         Ok(RunStats {
             phases,
+            speeds,
             pinned_to: pinned,
             pin_plan,
             tasks,
@@ -174,6 +195,19 @@ impl PinnedEngine {
     }
 }
 
+/// Each planned worker's core capacity (1.0 for the fastest kind; 1.0 where unknown or not
+/// pinned): where the speed shares start.
+fn capacities(plan: &[Option<usize>]) -> Vec<f64> {
+    let topo = team::Topology::live();
+    plan.iter()
+        .map(|c| {
+            c.and_then(|c| topo.get(c))
+                .and_then(|c| c.capacity)
+                .unwrap_or(1.0)
+        })
+        .collect()
+}
+
 /// The team size of step `step` under `--team` with a list of sizes.
 fn pattern_team(sizes: &[usize], step: u64, full: usize) -> usize {
     sizes[((step.max(1) - 1) % sizes.len() as u64) as usize].clamp(1, full)
@@ -181,7 +215,12 @@ fn pattern_team(sizes: &[usize], step: u64, full: usize) -> usize {
 
 /// One worker's share of the static splits in a team of `k`.
 struct Part {
-    shares: Shares,
+    /// The cores of the team's workers (what their shares of a core follow).
+    cores: Vec<Option<usize>>,
+    /// The rows' balance and resolution's per-pass blocks (the compute-bound class).
+    compute: Shares,
+    /// The move, prefix, scatter and write-back (the memory-bound class).
+    memory: Shares,
     /// The team's blocks of discs in the move and the scatter (`Shares::bounds`).
     disc_bounds: Vec<usize>,
     /// The team's blocks of keys in the prefix sum and the write-back.
@@ -195,10 +234,11 @@ impl Part {
         w: &World<R>,
         cfg: &RunConfig,
         by_rows: bool,
-        shares: Shares,
+        cores: Vec<Option<usize>>,
         wid: usize,
         k: usize,
     ) -> Self {
+        let shares = Shares::from_cores(&cores);
         let sd = w.lay.sdy;
         // Under the cyclic row schedules a worker gathers and detects the rows it resolves (as
         // chunks `r0..r1`), so each row's discs and pairs are written where they are used.
@@ -218,7 +258,23 @@ impl Part {
             disc_bounds: shares.bounds(w.n),
             key_bounds: shares.bounds(w.lay.keys()),
             local_rows,
-            shares,
+            cores,
+            compute: shares.clone(),
+            memory: shares,
         }
+    }
+
+    /// Weigh the splits by the workers' speeds in use (`--shares speed`); every worker of
+    /// the team computes the same from the same speeds, read after the same barrier.
+    fn reweigh<R: Real>(&mut self, w: &World<R>, speeds: &team::Speeds) {
+        let k = self.cores.len();
+        let memory = Shares::weighted(&self.cores, &speeds.used(k, team::Class::Memory));
+        let compute = Shares::weighted(&self.cores, &speeds.used(k, team::Class::Compute));
+        if memory != self.memory {
+            self.disc_bounds = memory.bounds(w.n);
+            self.key_bounds = memory.bounds(w.lay.keys());
+            self.memory = memory;
+        }
+        self.compute = compute;
     }
 }

@@ -82,7 +82,7 @@ impl<R: Real> Stepper<'_, '_, '_, '_, R> {
                 .iter()
                 .map(|a| a.load(Relaxed))
                 .collect();
-            self.pass_bounds = self.turn.part.shares.split(&weight);
+            self.pass_bounds = self.turn.part.compute.split(&weight);
         }
         let owners = owners(
             cfg,
@@ -161,15 +161,19 @@ impl<R: Real> Stepper<'_, '_, '_, '_, R> {
         let table = self.deps.as_ref().map(|d| &d[pass % 2][i]);
         let view = self.turn.view;
         let progress = &view.progress;
+        let floor = self.me.row_floor;
         let Worker {
             clock,
             task_log,
             row_work,
             pass_row_work,
+            resolve_units,
             ..
         } = &mut *self.me;
-        let mut run = |task: usize| {
+        let mut run = |task: usize, clock: &mut crate::engine::stats::Clock| {
             let work = run_task(s, task);
+            clock.task_done();
+            *resolve_units += work.examined + floor;
             if cfg.task_log {
                 task_log.push(TaskRecord {
                     step,
@@ -222,7 +226,7 @@ impl<R: Real> Stepper<'_, '_, '_, '_, R> {
                         }
                     });
                 }
-                run(task);
+                run(task, clock);
                 f.publish(progress, wid);
             };
             rows.each(tasks, &mut each);
@@ -234,7 +238,7 @@ impl<R: Real> Stepper<'_, '_, '_, '_, R> {
                     | RowSchedule::Cyclic
                     | RowSchedule::Steal
                     | RowSchedule::Rebalance,
-                ) => rows.each(tasks, &mut run),
+                ) => rows.each(tasks, &mut |task| run(task, clock)),
                 (Distribution::Rows, RowSchedule::Dynamic) | (Distribution::Dynamic, _) => {
                     if wid == 0 {
                         // Slot (seq + 1) % 3 was last used in sub-pass seq - 2, which every
@@ -247,10 +251,12 @@ impl<R: Real> Stepper<'_, '_, '_, '_, R> {
                         if task >= tasks {
                             break;
                         }
-                        run(task);
+                        run(task, clock);
                     }
                 }
-                (Distribution::Cyclic, _) => (wid..tasks).step_by(t).for_each(&mut run),
+                (Distribution::Cyclic, _) => {
+                    (wid..tasks).step_by(t).for_each(|task| run(task, clock))
+                }
             }
         }
     }

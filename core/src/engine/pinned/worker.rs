@@ -10,10 +10,10 @@ use crate::engine::stats::{Clock, Phase, TaskRecord};
 use crate::engine::step::{Executor, StepIn, Subpass, run_step, scan_over_team};
 use crate::kernels::resolve::{Distribution, RowSchedule, SubpassWork};
 use crate::physics::real::Real;
-use crate::state::config::TeamPolicy;
+use crate::state::config::{SharesMode, TeamPolicy};
 use crate::state::world::{DiscSet, Order, RowPhase, World, claim_tag};
 use crate::team::adapt::{Adapt, Rejoin, RunDelay};
-use crate::team::{self, Shares};
+use crate::team::{self, Class};
 use std::ops::Range;
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::Instant;
@@ -41,6 +41,9 @@ pub(super) struct Worker<'c, 'w, 'a, R: Real> {
     /// tile visits its share of the row's supercells (a whole row's floor in every tile made
     /// the split of many small tiles nearly even, whatever their work).
     pub(super) row_floor: u64,
+    /// The resolution's work this step, in candidates examined plus a floor a task: the
+    /// compute-bound class's units (`team::speed`).
+    pub(super) resolve_units: u64,
     /// The run-queue wait of this thread (only where the team adapts).
     pub(super) delay: Option<RunDelay>,
     /// The team size decisions (worker 0, where the team adapts).
@@ -72,22 +75,27 @@ pub(super) fn worker<R: Real>(
     mut lead: Option<&mut Lead>,
 ) -> Clock {
     let (w, full, roster) = (ctx.w, ctx.threads, &ctx.roster);
-    let shares_all = team::shares_after(&ctx.cores, wid, core, &ctx.views[full - 1].barrier);
+    // Every worker's core, once all have published theirs (the barrier inside).
+    team::shares_after(&ctx.cores, wid, core, &ctx.views[full - 1].barrier);
     let got = team::cores_in(&ctx.cores);
     let by_rows = ctx.strategy.distribution() == Distribution::Rows;
     // This worker's part in a team of each size it can be in (`parts[k - 1]`, for k > wid).
-    let parts: Vec<Option<Part>> = (1..=full)
-        .map(|k| {
-            (wid < k).then(|| {
-                let shares = if k == full {
-                    shares_all.clone()
-                } else {
-                    Shares::from_cores(&got[..k])
-                };
-                Part::new(w, ctx.cfg, by_rows, shares, wid, k)
-            })
-        })
+    let mut parts: Vec<Option<Part>> = (1..=full)
+        .map(|k| (wid < k).then(|| Part::new(w, ctx.cfg, by_rows, got[..k].to_vec(), wid, k)))
         .collect();
+    let speed_shares = ctx.cfg.shares == SharesMode::Speed;
+    if let Some(order) = ctx.fill {
+        // The first step's movers first write their blocks of its disc set, so that Linux
+        // puts each page on its mover's node; the barrier orders the fill before every move.
+        let first = roster.next().team;
+        if let Some(p) = parts[first - 1].as_ref().filter(|_| wid < first) {
+            let b = &p.disc_bounds;
+            // SAFETY: before the first step; the blocks of a team's split are disjoint, and
+            // the barrier below ends the fill before any worker's first move.
+            unsafe { w.fill_first(b[wid]..b[wid + 1], order) };
+        }
+        ctx.views[full - 1].barrier.wait();
+    }
     // This worker's side of the neighbour sync, for each team size it can be in.
     let mut flows: Vec<Option<Flow>> = (0..=full)
         .map(|k| (k > wid).then(|| Flow::new(k, ctx.strategy.subpasses(), w.lay.tasks())))
@@ -108,6 +116,12 @@ pub(super) fn worker<R: Real>(
             }
         }
         let t = next.team;
+        if speed_shares {
+            // The speeds the lead learned at the end of the last step, before its barrier.
+            if let Some(p) = parts[t - 1].as_mut() {
+                p.reweigh(w, &ctx.speeds);
+            }
+        }
         let turn = Turn {
             step: next.step,
             t,
@@ -247,8 +261,10 @@ unsafe impl<R: Real> Executor<R> for Stepper<'_, '_, '_, '_, R> {
             // detects and resolves: their discs land in its own cache.
             let per_row = w.lay.group() * w.lay.sdx;
             let tag = claim_tag(self.turn.step, RowPhase::Gather);
+            let clock = &mut self.me.clock;
             own_then_unclaimed(w, self.me.claims, rows, tag, &mut |row| {
-                f(row * per_row..(row + 1) * per_row)
+                f(row * per_row..(row + 1) * per_row);
+                clock.task_done();
             });
         } else {
             f(keys[wid]..keys[wid + 1]);
@@ -260,14 +276,16 @@ unsafe impl<R: Real> Executor<R> for Stepper<'_, '_, '_, '_, R> {
         // SAFETY: detect phase, after the prefix and scatter barriers: `balance` reads the
         // cells' `start`, which the prefix phase wrote and nobody writes again until the
         // next step's prefix, behind the barriers to come.
-        self.bounds = unsafe { w.balance(step, &self.turn.part.shares) };
+        self.bounds = unsafe { w.balance(step, &self.turn.part.compute) };
         let block = [(self.bounds[wid], self.bounds[wid + 1])];
         let rows: &[(usize, usize)] = self.turn.part.local_rows.as_deref().unwrap_or(&block);
         let (tiles, rebalance, row_floor) = (w.lay.tiles, self.me.rebalance, self.me.row_floor);
         let mut cand = 0;
         let tag = claim_tag(step, RowPhase::Detect);
+        let clock = &mut self.me.clock;
         own_then_unclaimed(w, self.me.claims, rows, tag, &mut |row| {
             cand += f(row);
+            clock.task_done();
             if rebalance {
                 // Pass 0 examines every candidate of the row once.
                 for task in row * tiles..(row + 1) * tiles {
@@ -339,8 +357,19 @@ unsafe impl<R: Real> Executor<R> for Stepper<'_, '_, '_, '_, R> {
     }
 
     fn end_step(&mut self) {
-        if let Some(d) = self.me.delay.as_mut() {
-            self.me.ctx.waits[self.me.wid].store(d.take(), Relaxed);
+        let wid = self.me.wid;
+        let me = &mut *self.me;
+        if let Some(d) = me.delay.as_mut() {
+            me.ctx.waits[wid].store(d.take(), Relaxed);
+        }
+        if me.ctx.cfg.shares == SharesMode::Speed {
+            // Before the write-back barrier, after which the lead reads every worker's.
+            let b = &self.turn.part.disc_bounds;
+            let discs = (b[wid + 1] - b[wid]) as u64;
+            let speeds = &me.ctx.speeds;
+            speeds.publish(wid, Class::Memory, discs, me.clock.busy_in(Phase::Move));
+            let units = std::mem::take(&mut me.resolve_units);
+            speeds.publish(wid, Class::Compute, units, me.clock.busy_in(Phase::Resolve));
         }
     }
 }
@@ -357,7 +386,17 @@ impl<'c, 'w, 'a, R: Real> Worker<'c, 'w, 'a, R> {
             ctx,
             w,
             wid,
-            clock: Clock::new(cfg.stats),
+            // The speed shares need each phase's busy time whether or not `--stats` records it.
+            clock: Clock::timing(
+                cfg.shares == SharesMode::Speed,
+                cfg.stats,
+                cfg.handicap
+                    .iter()
+                    .rev()
+                    .find(|(w, _)| *w == wid)
+                    .map_or(0.0, |(_, f)| 1.0 / f - 1.0),
+            ),
+            resolve_units: 0,
             row_work: vec![0; ntasks],
             pass_row_work: vec![0; ntasks],
             task_log: Vec::new(),
@@ -388,6 +427,7 @@ impl<'c, 'w, 'a, R: Real> Worker<'c, 'w, 'a, R> {
 
     /// The start of a step: the clocks.
     fn begin(&mut self) {
+        self.resolve_units = 0;
         if self.wid == 0 {
             self.step_start = Instant::now();
         }
@@ -407,6 +447,11 @@ impl<'c, 'w, 'a, R: Real> Worker<'c, 'w, 'a, R> {
         let set = end.set;
         // SAFETY: observe phase: every other worker waits at the barrier after this call.
         unsafe { lead.finish_step(w, cfg, step, end) };
+        if cfg.shares == SharesMode::Speed {
+            // Every worker of the step published before the write-back barrier; all read the
+            // speeds after the observe barrier, at the next step's start.
+            ctx.speeds.learn(t);
+        }
         lead.team_steps[t - 1] += 1;
         // A run that ends here (an error, the last step) wakes no one: a sleeper woken into a
         // step that never runs would wait at its barrier for ever.
