@@ -429,3 +429,65 @@ fn speed_shares_and_handicaps_give_the_same_bits() {
         "team sizes 3,1,2,3 with a handicap",
     );
 }
+
+/// `--observe` writes a function of the scene and the options alone: each task's impulses are
+/// added exactly, so the file has the same bytes run after run, at every team size and
+/// schedule, under speed shares and handicaps, and in the rayon baseline, as at one thread.
+#[test]
+fn observables_have_the_same_bits_run_after_run_at_every_team() {
+    let dir = tmpdir("observe-bits");
+    let gas = dir.join("gas.in");
+    collide_ok(&[
+        "gen",
+        "--preset",
+        "gas-2000-0.5",
+        "--out",
+        gas.to_str().unwrap(),
+    ]);
+    let rush = dir.join("rush.in");
+    collide_ok(&[
+        "gen",
+        "--preset",
+        "rush-10k-0.9",
+        "--steps",
+        "40",
+        "--out",
+        rush.to_str().unwrap(),
+    ]);
+    for scene in [&gas, &rush] {
+        let obs = dir.join("o.csv");
+        let observe = |args: &[&str]| -> Vec<u8> {
+            let mut all = vec![
+                "run",
+                scene.to_str().unwrap(),
+                "-q",
+                "--observe",
+                obs.to_str().unwrap(),
+            ];
+            all.extend(args);
+            collide_ok(&all);
+            std::fs::read(&obs).unwrap()
+        };
+        let base = observe(&["-t", "1"]);
+        assert!(base.len() > 100);
+        let settings: [&[&str]; 7] = [
+            &["-t", "3", "--team", "fixed"],
+            &["-t", "5", "--team", "fixed"],
+            &["-t", "2"],
+            &["-t", "3", "--team", "2,1,3"],
+            &["-t", "3", "--team", "fixed", "--handicap", "1:0.4"],
+            &["-t", "2", "--shares", "equal", "--rows", "dynamic"],
+            &["--engine", "rayon", "-t", "3"],
+        ];
+        for args in settings {
+            for rep in 0..5 {
+                assert!(
+                    observe(args) == base,
+                    "{}: {args:?}, run {rep}: the observables differ from -t 1",
+                    scene.display()
+                );
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -294,6 +294,70 @@ fn check_and_stats_run_on_rank_0_and_report_every_rank() {
     }
 }
 
+/// `--stats` under MPI counts what the pinned engine counts, step for step, with more than one
+/// thread a rank too: the lead runs the edge rows of every worker's block, and their work
+/// counts (it was lost at `-t 2` and more, and the strips' balance weighed those rows empty).
+#[test]
+fn stats_equal_the_pinned_engines_at_every_thread_count() {
+    let dir = tmpdir("mpi-stats-threads");
+    let s = generate(&GenParams {
+        n: 3000,
+        l: 2600,
+        r: 22,
+        steps: 12,
+        vmin: 2.0,
+        vmax: 5.0,
+        seed: 5,
+    });
+    let input = write_scene(&dir, "rush.in", &s);
+    let steps = |json: &Path| -> Vec<serde_json::Value> {
+        let doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+        doc["steps"].as_array().unwrap().clone()
+    };
+    let pinned_json = dir.join("pinned.json");
+    collide_ok(&[
+        "run",
+        input.to_str().unwrap(),
+        "-t",
+        "1",
+        "-q",
+        "--stats-json",
+        pinned_json.to_str().unwrap(),
+    ]);
+    let theirs = steps(&pinned_json);
+    for ranks in [2, 3] {
+        for threads in ["1", "2", "3"] {
+            let json = dir.join(format!("mpi-{ranks}-{threads}.json"));
+            let o = mpirun(
+                ranks,
+                &[
+                    "run",
+                    input.to_str().unwrap(),
+                    "--engine",
+                    "mpi",
+                    "-t",
+                    threads,
+                    "-q",
+                    "--stats-json",
+                    json.to_str().unwrap(),
+                ],
+            );
+            assert!(o.status.success(), "{}", stderr(&o));
+            let mine = steps(&json);
+            assert_eq!(mine.len(), theirs.len());
+            for (m, p) in mine.iter().zip(&theirs) {
+                for k in ["step", "passes", "pairs", "collisions", "examined"] {
+                    assert_eq!(
+                        m[k], p[k],
+                        "P = {ranks} x T = {threads}, {k}: {m} against {p}"
+                    );
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn every_failure_ends_every_rank_with_the_same_message_and_code() {
     let dir = tmpdir("mpi-faults");

@@ -8,7 +8,7 @@ use super::step::{Executor, StepIn, StepOut, Subpass, run_step};
 use super::{Engine, RunConfig, RunStats, StepObserver};
 use crate::engine::stats::{Phase, PhaseReport};
 use crate::error::{Error, Result};
-use crate::kernels::resolve::SubpassWork;
+use crate::kernels::resolve::{SubpassWork, WorkSum};
 use crate::physics::real::{Precision, Real};
 use crate::physics::scene::Scene;
 use crate::state::world::{DiscSet, Order, World};
@@ -201,18 +201,24 @@ unsafe impl<R: Real> Executor<R> for Pool<'_, R> {
         subs: &[Subpass],
         _dst: &DiscSet<R>,
         run: F,
-        done: &mut SubpassWork,
+        done: &mut WorkSum,
     ) {
         // A group's sub-passes run back to back inside one task, with no join between them.
+        // Each task's work is added exactly (`WorkSum`), so rayon's splitting of the range
+        // and the order of its joins change no bit of the step's impulses.
         let group = (0..subs[0].tasks)
             .into_par_iter()
-            .map(|task| {
-                subs.iter()
-                    .map(|s| run(s, task))
-                    .fold(SubpassWork::default(), |a, b| a + b)
+            .fold(WorkSum::default, |mut acc, task| {
+                for s in subs {
+                    acc += run(s, task);
+                }
+                acc
             })
-            .reduce(SubpassWork::default, |a, b| a + b);
-        *done += group;
+            .reduce(WorkSum::default, |mut a, b| {
+                a += &b;
+                a
+            });
+        *done += &group;
     }
 
     fn end_group(&mut self, _pass: usize, _last: bool, _hits: u64) {}

@@ -21,7 +21,7 @@ use super::{PassGovernor, RunConfig, StopReason};
 use crate::engine::stats::Phase;
 use crate::kernels::binning::{self, Counting};
 use crate::kernels::detect::detect;
-use crate::kernels::resolve::{Strategy, SubpassWork, subpass_stamp};
+use crate::kernels::resolve::{Strategy, SubpassWork, WorkSum, subpass_stamp};
 use crate::physics::real::Real;
 use crate::state::world::{DiscSet, Order, World};
 use std::ops::Range;
@@ -154,7 +154,7 @@ pub unsafe trait Executor<R: Real> {
         subs: &[Subpass],
         dst: &DiscSet<R>,
         run: F,
-        done: &mut SubpassWork,
+        done: &mut WorkSum,
     );
 
     /// After a group: `last` if it ended the pass, `hits` the pass's collisions on this
@@ -349,7 +349,7 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     // A group's sub-passes, kept from group to group (a group holds at most every sub-pass).
     let mut plan: Vec<Subpass> = Vec::with_capacity(subs);
     // This caller's work over the step's passes (collisions, candidates examined, impulses).
-    let mut done = SubpassWork::default();
+    let mut done = WorkSum::default();
     let stop = 'passes: {
         for pass in 0usize.. {
             if ex.lead() {

@@ -259,6 +259,63 @@ pub struct Impulses {
     pub approach: f64,
 }
 
+/// [`Impulses`] summed exactly ([`super::sum::ExactSum`]): what a worker adds its resolve
+/// tasks' impulses into, task by task, so that the step's total has the same bits whatever
+/// tasks each worker ran and in whatever order (a task's own impulses, summed in its fixed
+/// order of collisions, are the same at every split).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ImpulseSum {
+    /// See [`Impulses::measured`].
+    pub measured: bool,
+    /// See [`Impulses::pair_hits`].
+    pub pair_hits: u64,
+    /// See [`Impulses::wall_hits`].
+    pub wall_hits: u64,
+    /// The virial, wall momentum and approach speeds, in that order.
+    pub sums: [super::sum::ExactSum; 3],
+}
+
+impl ImpulseSum {
+    /// Add one task's impulses.
+    #[inline]
+    pub fn add(&mut self, o: &Impulses) {
+        self.measured |= o.measured;
+        self.pair_hits += o.pair_hits;
+        self.wall_hits += o.wall_hits;
+        for (s, v) in self
+            .sums
+            .iter_mut()
+            .zip([o.virial, o.wall_momentum, o.approach])
+        {
+            if v != 0.0 {
+                s.add(v);
+            }
+        }
+    }
+
+    /// Add another worker's (or chunk's) sums.
+    pub fn merge(&mut self, o: &ImpulseSum) {
+        self.measured |= o.measured;
+        self.pair_hits += o.pair_hits;
+        self.wall_hits += o.wall_hits;
+        for (s, t) in self.sums.iter_mut().zip(&o.sums) {
+            s.merge(t);
+        }
+    }
+
+    /// The sums, each rounded once.
+    pub fn value(&self) -> Impulses {
+        Impulses {
+            measured: self.measured,
+            pair_hits: self.pair_hits,
+            wall_hits: self.wall_hits,
+            virial: self.sums[0].value(),
+            wall_momentum: self.sums[1].value(),
+            approach: self.sums[2].value(),
+        }
+    }
+}
+
 impl std::ops::AddAssign for Impulses {
     fn add_assign(&mut self, o: Self) {
         self.measured |= o.measured;

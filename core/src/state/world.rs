@@ -435,8 +435,9 @@ pub struct Control {
     /// Largest speed after the step.
     pub max_speed: AtomicF64,
     /// The step's collision impulses, added by each worker once a step (`RunConfig::observe`):
-    /// virial, wall momentum, approach speeds; then pair hits and wall hits.
-    pub impulse: [AtomicF64; 3],
+    /// virial, wall momentum, approach speeds, kept exactly, so that the order the workers
+    /// add in changes no bit; then pair hits and wall hits.
+    pub impulse: [crate::physics::sum::AtomicSum; 3],
     /// See `impulse`.
     pub impulse_hits: [AtomicU64; 2],
 }
@@ -456,7 +457,7 @@ impl Default for Control {
             abort: AtomicBool::new(false),
             moved: [AtomicBool::new(false), AtomicBool::new(false)],
             energy: AtomicF64::new(0.0),
-            impulse: std::array::from_fn(|_| AtomicF64::new(0.0)),
+            impulse: Default::default(),
             impulse_hits: std::array::from_fn(|_| AtomicU64::new(0)),
             max_speed: AtomicF64::new(0.0),
         }
@@ -586,25 +587,20 @@ unsafe impl Sync for SceneRef {}
 
 impl Control {
     /// Add one worker's impulses of this step.
-    pub fn add_impulses(&self, imp: &crate::physics::model::Impulses) {
+    pub fn add_impulses(&self, imp: &crate::physics::model::ImpulseSum) {
         use std::sync::atomic::Ordering::Relaxed;
-        for (a, v) in self
-            .impulse
-            .iter()
-            .zip([imp.virial, imp.wall_momentum, imp.approach])
-        {
-            if v != 0.0 {
-                a.fetch_add(v, Relaxed);
-            }
+        for (a, s) in self.impulse.iter().zip(&imp.sums) {
+            a.add(s);
         }
         self.impulse_hits[0].fetch_add(imp.pair_hits, Relaxed);
         self.impulse_hits[1].fetch_add(imp.wall_hits, Relaxed);
     }
 
-    /// The step's impulses so far, and reset them for the next step.
+    /// The step's impulses so far, each rounded once, and reset them for the next step. Only
+    /// after the barrier that follows every worker's [`Control::add_impulses`].
     pub fn take_impulses(&self, measured: bool) -> crate::physics::model::Impulses {
         use std::sync::atomic::Ordering::Relaxed;
-        let f = |k: usize| self.impulse[k].swap(0.0, Relaxed);
+        let f = |k: usize| self.impulse[k].take().value();
         let h = |k: usize| self.impulse_hits[k].swap(0, Relaxed);
         crate::physics::model::Impulses {
             measured,

@@ -46,7 +46,7 @@ mod events;
 pub mod predict;
 mod sim;
 mod space;
-pub mod sum;
+pub use crate::physics::sum;
 mod team;
 
 pub use team::TeamCounts;

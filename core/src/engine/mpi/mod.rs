@@ -61,7 +61,7 @@ use super::{Engine, RunConfig, RunStats, StepObserver};
 use crate::engine::stats::{Clock, Phase, PhaseReport};
 use crate::error::{Error, Result};
 use crate::geometry::decompose::{StripPolicy, Strips};
-use crate::kernels::resolve::{Strategy, StrategyKind, SubpassWork};
+use crate::kernels::resolve::{Strategy, StrategyKind, SubpassWork, WorkSum};
 use crate::physics::real::{Precision, Real};
 use crate::physics::scene::Scene;
 use crate::state::world::{DiscSet, Order, World};
@@ -389,6 +389,8 @@ fn run_in<R: Real>(
         skin: 0.0,
         events: None,
         exact_team: None,
+        // The ranks' teams split equally (speed shares are the pinned engine's).
+        speeds: Vec::new(),
     })
 }
 
@@ -626,7 +628,7 @@ unsafe impl<R: Real> Executor<R> for Rank<'_, '_, '_, '_, '_, R> {
         subs: &[Subpass],
         dst: &DiscSet<R>,
         run: F,
-        done: &mut SubpassWork,
+        done: &mut WorkSum,
     ) {
         let first = self.group == 0;
         self.group += 1;
@@ -692,7 +694,15 @@ unsafe impl<R: Real> Executor<R> for Rank<'_, '_, '_, '_, '_, R> {
     }
 
     fn end_resolve(&mut self) {
-        for row in self.my_rows.clone() {
+        // Each row's work is stored by the worker that ran it: the interior rows of a block by
+        // its owner, the edge rows (whoever's block they are in) by the lead, which alone
+        // runs them. Storing a block's edge rows from its owner lost their work, which the
+        // strips' balance then weighed as empty.
+        let (edges, strip) = (self.edges, self.strip.clone());
+        let lead = self.lead.is_some() && (edges.0 || edges.1);
+        let mine = self.my_rows.clone().filter(|&r| !is_edge(edges, &strip, r));
+        let edge_rows = strip.clone().filter(|&r| lead && is_edge(edges, &strip, r));
+        for row in mine.chain(edge_rows) {
             self.ctx.row_work[row].store(std::mem::take(&mut self.my_work[row]), Relaxed);
         }
     }

@@ -9,7 +9,7 @@ use crate::engine::flow::Owners;
 use crate::engine::stats::{Phase, TaskRecord};
 use crate::engine::step::Subpass;
 use crate::kernels::resolve::{
-    Distribution, NEIGHBOURS, RowSchedule, SubpassSync, SubpassWork, neighbour_deps,
+    Distribution, NEIGHBOURS, RowSchedule, SubpassSync, SubpassWork, WorkSum, neighbour_deps,
 };
 use crate::physics::real::Real;
 use std::ops::Range;
@@ -104,7 +104,7 @@ impl<R: Real> Stepper<'_, '_, '_, '_, R> {
         pass: usize,
         subs: &[Subpass],
         run: &(dyn Fn(&Subpass, usize) -> SubpassWork + Sync),
-        done: &mut SubpassWork,
+        done: &mut WorkSum,
     ) {
         let wid = self.me.wid;
         let total = self.me.ctx.strategy.subpasses();
@@ -141,7 +141,7 @@ impl<R: Real> Stepper<'_, '_, '_, '_, R> {
         s: &Subpass,
         rows: &Rows,
         run_task: &(dyn Fn(&Subpass, usize) -> SubpassWork + Sync),
-        done: &mut SubpassWork,
+        done: &mut WorkSum,
     ) {
         let cfg = self.me.ctx.cfg;
         let (wid, t, step) = (self.me.wid, self.turn.t, self.turn.step);

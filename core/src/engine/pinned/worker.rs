@@ -8,7 +8,7 @@ use crate::engine::flow::Flow;
 use crate::engine::schedule::{Lead, StepEnd};
 use crate::engine::stats::{Clock, Phase, TaskRecord};
 use crate::engine::step::{Executor, StepIn, Subpass, run_step, scan_over_team};
-use crate::kernels::resolve::{Distribution, RowSchedule, SubpassWork};
+use crate::kernels::resolve::{Distribution, RowSchedule, SubpassWork, WorkSum};
 use crate::physics::real::Real;
 use crate::state::config::{SharesMode, TeamPolicy};
 use crate::state::world::{DiscSet, Order, RowPhase, World, claim_tag};
@@ -320,7 +320,7 @@ unsafe impl<R: Real> Executor<R> for Stepper<'_, '_, '_, '_, R> {
         subs: &[Subpass],
         _dst: &DiscSet<R>,
         run: F,
-        done: &mut SubpassWork,
+        done: &mut WorkSum,
     ) {
         self.group(pass, subs, &run, done);
     }

@@ -80,6 +80,37 @@ impl std::ops::Add for SubpassWork {
     }
 }
 
+/// What one worker (or one chunk of a pool) did over many tasks: the counts, and the tasks'
+/// impulses summed exactly ([`ImpulseSum`](crate::physics::model::ImpulseSum)), so that the
+/// total does not depend on which tasks it ran or in what order.
+#[derive(Clone, Debug, Default)]
+pub struct WorkSum {
+    /// Collisions resolved.
+    pub hits: u64,
+    /// Candidates examined.
+    pub examined: u64,
+    /// The impulses, when the world observes them.
+    pub imp: crate::physics::model::ImpulseSum,
+}
+
+impl std::ops::AddAssign<SubpassWork> for WorkSum {
+    #[inline]
+    fn add_assign(&mut self, o: SubpassWork) {
+        self.hits += o.hits;
+        self.examined += o.examined;
+        // Zero impulses (a run that does not observe, a task with no collision) add nothing.
+        self.imp.add(&o.imp);
+    }
+}
+
+impl std::ops::AddAssign<&WorkSum> for WorkSum {
+    fn add_assign(&mut self, o: &WorkSum) {
+        self.hits += o.hits;
+        self.examined += o.examined;
+        self.imp.merge(&o.imp);
+    }
+}
+
 /// The stamp of the `i`-th sub-pass of pass `pass` (of `subs` per pass): strictly increasing
 /// within a step, starting at 2 (0 and 1 mean "never clean" and "detected").
 #[inline]

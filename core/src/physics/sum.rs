@@ -1,8 +1,10 @@
-//! Exact sums of f64s: the exact engine's impulses (virial, approach speeds, wall momentum)
+//! Exact sums of f64s. The exact engine's impulses (virial, approach speeds, wall momentum)
 //! are added event by event, and its regions run their events on different threads, so the
-//! order of the additions depends on the team. A sum kept exactly has no order: any team,
-//! and the serial engine, gives the same bits, and a region that rolls an event back
-//! subtracts its terms exactly.
+//! order of the additions depends on the team; the time-stepped engines add each resolve
+//! task's impulses, and which worker ran which tasks depends on the split and the timing. A
+//! sum kept exactly has no order: any team, any split, and the serial engine give the same
+//! bits, and a region that rolls an event back subtracts its terms exactly. [`AtomicSum`]
+//! lets the workers add theirs into one shared sum without a lock, in any order.
 //!
 //! Every finite f64 is an integer multiple of 2^-1074 below 2^1024, so a sum of them is an
 //! integer of about 2100 bits: it is held in 32-bit limbs of i64, which take 2^31 additions
@@ -133,6 +135,55 @@ impl ExactSum {
     }
 }
 
+/// An exact sum the workers of a team add their [`ExactSum`]s into concurrently (one
+/// `fetch_add` a limb, in any order: integer additions commute), and one of them takes out.
+pub struct AtomicSum {
+    limbs: [std::sync::atomic::AtomicI64; LIMBS],
+    /// Infinities and NaNs (as f64 bits): any order of adding them gives the same value.
+    special: std::sync::atomic::AtomicU64,
+}
+
+impl Default for AtomicSum {
+    fn default() -> Self {
+        AtomicSum {
+            limbs: std::array::from_fn(|_| std::sync::atomic::AtomicI64::new(0)),
+            special: std::sync::atomic::AtomicU64::new(0f64.to_bits()),
+        }
+    }
+}
+
+impl AtomicSum {
+    /// Add `s` (its limbs carried first, so each adds less than 2^32 but the top's sign: a
+    /// team of up to 2^30 workers cannot overflow a limb).
+    pub fn add(&self, s: &ExactSum) {
+        use std::sync::atomic::Ordering::Relaxed;
+        let mut s = s.clone();
+        s.carry();
+        for (a, &b) in self.limbs.iter().zip(&s.limbs) {
+            if b != 0 {
+                a.fetch_add(b, Relaxed);
+            }
+        }
+        if s.special != 0.0 || s.special.is_nan() {
+            let _ = self.special.fetch_update(Relaxed, Relaxed, |bits| {
+                Some((f64::from_bits(bits) + s.special).to_bits())
+            });
+        }
+    }
+
+    /// The sum so far, and zero for the next round. Only where nobody adds meanwhile (after
+    /// the barrier that follows the last add).
+    pub fn take(&self) -> ExactSum {
+        use std::sync::atomic::Ordering::Relaxed;
+        let mut s = ExactSum::default();
+        for (l, a) in s.limbs.iter_mut().zip(&self.limbs) {
+            *l = a.swap(0, Relaxed);
+        }
+        s.special = f64::from_bits(self.special.swap(0f64.to_bits(), Relaxed));
+        s
+    }
+}
+
 /// `x 2^e`, exact unless the result is subnormal or overflows.
 fn scale(mut x: f64, mut e: i32) -> f64 {
     let pow = |e: i32| f64::from_bits(((e + 1023) as u64) << 52);
@@ -176,6 +227,27 @@ mod tests {
         assert_eq!(sum(&[1.0, u, u]), 1.0 + 2.0 * u);
         assert!(sum(&[1.0, f64::NAN]).is_nan());
         assert_eq!(sum(&[1.0, f64::INFINITY]), f64::INFINITY);
+    }
+
+    #[test]
+    fn an_atomic_sum_adds_in_any_order_to_the_same_bits() {
+        let vs: Vec<f64> = (1..3000)
+            .map(|k| (k as f64).sin() * 10f64.powi(k % 9 - 4))
+            .collect();
+        let whole = sum(&vs);
+        let shared = AtomicSum::default();
+        std::thread::scope(|sc| {
+            for part in vs.chunks(700) {
+                let shared = &shared;
+                sc.spawn(move || {
+                    let mut s = ExactSum::default();
+                    part.iter().for_each(|&v| s.add(v));
+                    shared.add(&s);
+                });
+            }
+        });
+        assert_eq!(shared.take().value().to_bits(), whole.to_bits());
+        assert_eq!(shared.take().value(), 0.0);
     }
 
     #[test]
