@@ -522,30 +522,17 @@ fn a_run_refuses_a_pin_list_naming_a_cpu_it_may_not_use() {
 
 #[test]
 fn the_summary_and_stats_say_where_each_worker_sits() {
-    let dir = tmpdir("pin-places");
-    let json = dir.join("stats.json");
-    let o = collide(&[
-        "run",
-        "--preset",
-        "rush-10k-0.9",
-        "-t",
-        "2",
-        "--show-pinning",
-        "--stats-json",
-        json.to_str().unwrap(),
-    ]);
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let out = String::from_utf8_lossy(&o.stdout);
+    let (out, v) = run_with_stats(
+        "pin-places",
+        &["--preset", "rush-10k-0.9", "-t", "2", "--show-pinning"],
+    );
     assert!(out.contains("  worker 0: CPU "), "{out}");
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let places = v["summary"]["pinned_places"].as_array().unwrap();
     assert_eq!(
         places.len(),
         v["summary"]["pinned_to"].as_array().unwrap().len()
     );
     assert!(places[0].as_str().unwrap().contains("node"), "{places:?}");
-    let _ = std::fs::remove_dir_all(dir);
 }
 
 /// Our reading of this machine against hwloc's (`lstopo --of xml`), where hwloc is installed:
@@ -574,38 +561,48 @@ fn this_machine_reads_as_lstopo_reads_it() {
     assert_eq!(objects("NUMANode"), n(&|c| c.node).max(1), "NUMA nodes");
 }
 
+/// `collide run ARGS --stats-json` in a fresh folder: the run's standard output and its
+/// statistics document.
+fn run_with_stats(name: &str, args: &[&str]) -> (String, serde_json::Value) {
+    let dir = tmpdir(name);
+    let json = dir.join("stats.json");
+    let mut all = vec!["run"];
+    all.extend(args);
+    all.extend(["--stats-json", json.to_str().unwrap()]);
+    let o = collide(&all);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let _ = std::fs::remove_dir_all(dir);
+    (String::from_utf8_lossy(&o.stdout).into_owned(), v)
+}
+
 /// `--handicap` slows one worker and the speed shares learn it: its compute-bound speed falls
 /// to about its fraction, the others' stays the fastest; `--stats` says so, and bad values are
 /// refused before any output.
 #[test]
 fn a_handicapped_worker_is_learned_and_bad_handicaps_are_refused() {
-    let dir = tmpdir("handicap");
-    let json = dir.join("stats.json");
-    let o = collide(&[
-        "run",
-        "--preset",
-        "rush-10k-0.9",
-        "-t",
-        "2",
-        "--team",
-        "fixed",
-        "--handicap",
-        "1:0.4",
-        "--stats",
-        "--stats-json",
-        json.to_str().unwrap(),
-    ]);
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let out = String::from_utf8_lossy(&o.stdout);
+    let (out, v) = run_with_stats(
+        "handicap",
+        &[
+            "--preset",
+            "rush-10k-0.9",
+            "-t",
+            "2",
+            "--team",
+            "fixed",
+            "--handicap",
+            "1:0.4",
+            "--stats",
+        ],
+    );
     assert!(out.contains("learned speed per worker"), "{out}");
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let speeds = v["summary"]["speeds"].as_array().unwrap();
     let compute = |w: usize| speeds[w]["compute"].as_f64().unwrap();
     assert!(compute(0) > 0.9, "{speeds:?}");
     assert!(compute(1) < 0.7, "{speeds:?}");
     assert_eq!(v["summary"]["shares"], "speed");
     assert_eq!(v["summary"]["handicap"][0][0], 1);
+    let dir = tmpdir("handicap-refused");
     let final_ = dir.join("final.txt");
     for (args, why) in [
         (

@@ -4,7 +4,7 @@
 //! configuration the sweeps share gets one speed-up chart and one time chart with a line per
 //! machine, so an i7's curve and a Xeon's can be read against each other.
 
-use super::plot::{Extras, Row, Series, f, in_time_unit, line_chart, read_csv};
+use super::plot::{Extras, Row, Series, f, line_chart, read_csv};
 use super::{one_thread, runs_ranks};
 use base64::Engine as _;
 use collide::error::{Error, Result};
@@ -168,20 +168,8 @@ fn draw(sides: &[Side], tmp: &Path) -> Result<Vec<(String, Vec<u8>)>> {
         )?;
         charts.push((title, std::fs::read(&p).map_err(|e| Error::io(&p, e))?));
         let p = tmp.join(format!("time-{n}.png"));
-        let mut times = series(&|r| f(r, "wall_median_s"));
-        let unit = in_time_unit(&mut times);
         let title = format!("{input}, {k}: time against threads, by machine");
-        line_chart(
-            &p,
-            &title,
-            "threads",
-            &format!("wall time, {unit} (median)"),
-            &times,
-            false,
-            false,
-            false,
-            &count,
-        )?;
+        super::plot::time_chart(&p, &title, series(&|r| f(r, "wall_median_s")), &count)?;
         charts.push((title, std::fs::read(&p).map_err(|e| Error::io(&p, e))?));
     }
     if charts.is_empty() {

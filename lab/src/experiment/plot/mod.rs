@@ -144,6 +144,27 @@ pub fn time_unit(max_s: f64) -> (f64, &'static str) {
     }
 }
 
+/// Median wall time against threads, one line a series, in the unit that suits the times.
+pub(super) fn time_chart(
+    path: &Path,
+    title: &str,
+    mut times: Vec<Series>,
+    extras: &Extras,
+) -> Result<()> {
+    let unit = in_time_unit(&mut times);
+    line_chart(
+        path,
+        title,
+        "threads",
+        &format!("wall time, {unit} (median)"),
+        &times,
+        false,
+        false,
+        false,
+        extras,
+    )
+}
+
 /// `series` with every y (in seconds) in the unit [`time_unit`] picks for the largest; the
 /// unit's name.
 pub fn in_time_unit(series: &mut [Series]) -> &'static str {

@@ -5,6 +5,7 @@
 use super::axes::XAxis;
 use super::{
     Extras, Row, Series, bars_in_time_unit, f, in_time_unit, line_chart, read_csv, stacked_bars,
+    time_chart,
 };
 use crate::experiment::fit::Fit;
 use crate::experiment::{is_pinned, one_thread, runs_ranks};
@@ -139,17 +140,10 @@ impl Sweep<'_> {
                 .collect()
         };
         let p = self.out.join(format!("time_vs_threads_{input}.png"));
-        let mut times = series(&|r| f(r, "wall_median_s"));
-        let unit = in_time_unit(&mut times);
-        line_chart(
+        time_chart(
             &p,
             &format!("{input}: time against threads"),
-            "threads",
-            &format!("wall time, {unit} (median)"),
-            &times,
-            false,
-            false,
-            false,
+            series(&|r| f(r, "wall_median_s")),
             &count,
         )?;
         self.written.push(p);
