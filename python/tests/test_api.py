@@ -161,7 +161,8 @@ def test_stats_and_summary_are_the_command_line_s(rush, tmp_path):
     r = collide.run(collide.Scene.load(rush), threads=2, stats=True)
     assert sorted(r.stats) == sorted(want)
     assert sorted(r.stats["summary"]) == sorted(want["summary"])
-    timing = ("wall_s", "pinned_to", "team_steps", "helped_rows_mean")  # set by timing
+    # Set by timing: the learned speeds are measured times, the places follow the pins got.
+    timing = ("wall_s", "pinned_to", "pinned_places", "speeds", "team_steps", "helped_rows_mean")
     for k, v in want["summary"].items():
         if k not in timing:
             assert r.stats["summary"][k] == v, k
