@@ -297,7 +297,7 @@ fn rows_cut_into_tiles_give_the_same_bits_at_every_thread_count() {
                 tiles: Tiles::Fixed(tiles),
                 ..cfg(2)
             };
-            collide::state::world::Layout::new(&s, &c).unwrap().tiles
+            collide::state::layout::Layout::new(&s, &c).unwrap().tiles
         };
         assert!(
             lay(2) == 2 && lay(99) >= 3,
@@ -455,21 +455,45 @@ fn observables_have_the_same_bits_run_after_run_at_every_team() {
         rush.to_str().unwrap(),
     ]);
     for scene in [&gas, &rush] {
-        let obs = dir.join("o.csv");
-        let observe = |args: &[&str]| -> Vec<u8> {
+        let (obs, json) = (dir.join("o.csv"), dir.join("s.json"));
+        // The observables file, and the figures of --stats-json that are the scene's and the
+        // options' (every step's record: collisions, candidates, energy, top speed; the
+        // summary's means and observables), leaving out the times, the places and the learned
+        // speeds.
+        let observe = |args: &[&str]| -> (Vec<u8>, serde_json::Value) {
             let mut all = vec![
                 "run",
                 scene.to_str().unwrap(),
                 "-q",
                 "--observe",
                 obs.to_str().unwrap(),
+                "--stats-json",
+                json.to_str().unwrap(),
             ];
             all.extend(args);
             collide_ok(&all);
-            std::fs::read(&obs).unwrap()
+            let doc: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+            let sm = &doc["summary"];
+            let means = [
+                "collisions_mean",
+                "pairs_mean",
+                "passes_mean",
+                "passes_max",
+                "unresolved_steps",
+                "reused_bins_steps",
+            ]
+            .map(|k| sm[k].clone());
+            let figures = serde_json::json!({
+                "steps": doc["steps"],
+                "observables": sm["observables"],
+                "means": means,
+            });
+            (std::fs::read(&obs).unwrap(), figures)
         };
         let base = observe(&["-t", "1"]);
-        assert!(base.len() > 100);
+        assert!(base.0.len() > 100);
+        assert!(base.1["steps"][3]["energy"].as_f64().unwrap() > 0.0);
         let settings: [&[&str]; 7] = [
             &["-t", "3", "--team", "fixed"],
             &["-t", "5", "--team", "fixed"],
@@ -481,9 +505,16 @@ fn observables_have_the_same_bits_run_after_run_at_every_team() {
         ];
         for args in settings {
             for rep in 0..5 {
+                let got = observe(args);
                 assert!(
-                    observe(args) == base,
+                    got.0 == base.0,
                     "{}: {args:?}, run {rep}: the observables differ from -t 1",
+                    scene.display()
+                );
+                assert_eq!(
+                    got.1,
+                    base.1,
+                    "{}: {args:?}, run {rep}: --stats-json's figures differ from -t 1",
                     scene.display()
                 );
             }

@@ -87,7 +87,7 @@ fn huge_sparse_box_stays_small() {
         s.push(1e8 * i as f64 + 0.5, 1e8 * i as f64 + 0.5, 1.0, -1.0);
     }
     s.push(1.5, 1.5, 0.0, 0.0);
-    let lay = collide::engine::world::Layout::new(&s, &cfg(2)).unwrap();
+    let lay = collide::state::layout::Layout::new(&s, &cfg(2)).unwrap();
     assert!(lay.keys() <= 256, "{} keys for 11 discs", lay.keys());
     all_valid(&s);
 }

@@ -347,7 +347,15 @@ fn stats_equal_the_pinned_engines_at_every_thread_count() {
             let mine = steps(&json);
             assert_eq!(mine.len(), theirs.len());
             for (m, p) in mine.iter().zip(&theirs) {
-                for k in ["step", "passes", "pairs", "collisions", "examined"] {
+                for k in [
+                    "step",
+                    "passes",
+                    "pairs",
+                    "collisions",
+                    "examined",
+                    "energy",
+                    "max_speed",
+                ] {
                     assert_eq!(
                         m[k], p[k],
                         "P = {ranks} x T = {threads}, {k}: {m} against {p}"
@@ -1101,4 +1109,78 @@ fn a_one_process_engine_under_mpirun_runs_once_on_rank_0() {
     assert!(o.status.success(), "{}", stderr(&o));
     let lines = String::from_utf8_lossy(&o.stdout).lines().count();
     assert_eq!(lines, 1000, "the course form's state, once");
+}
+
+/// `--observe` under MPI measures every rank's impulses and writes the pinned engine's file
+/// byte for byte (each rank's exact sums added on rank 0), run after run, with and without
+/// sub-steps, at P = 2 x T = 2 and 3 x 1 and others.
+#[test]
+fn observables_are_the_pinned_engines_bytes_at_every_rank_count() {
+    let dir = tmpdir("mpi-observe");
+    for (name, s, extra) in [
+        (
+            "rush",
+            generate(&GenParams {
+                n: 3000,
+                l: 2600,
+                r: 22,
+                steps: 10,
+                vmin: 2.0,
+                vmax: 5.0,
+                seed: 11,
+            }),
+            vec![],
+        ),
+        (
+            "gas",
+            generate(&GenParams {
+                n: 2000,
+                l: 4000,
+                r: 25,
+                steps: 8,
+                vmin: 20.0,
+                vmax: 60.0,
+                seed: 12,
+            }),
+            vec!["--substeps", "3"],
+        ),
+    ] {
+        let input = write_scene(&dir, &format!("{name}.in"), &s);
+        let i = input.to_str().unwrap();
+        let want_path = dir.join(format!("{name}-pinned.csv"));
+        let mut args = vec!["run", i, "-t", "1", "-q", "--observe"];
+        args.push(want_path.to_str().unwrap());
+        args.extend(extra.iter().copied());
+        collide_ok(&args);
+        let want = std::fs::read(&want_path).unwrap();
+        let text = String::from_utf8_lossy(&want).into_owned();
+        let row = text.lines().nth(1).expect("a step's row");
+        assert!(
+            !row.split(',').any(|f| f.is_empty()),
+            "pinned measures every column: {row}"
+        );
+        for (p, t, runs) in [(2, 2, 5), (3, 1, 5), (2, 3, 1), (4, 1, 1)] {
+            for k in 0..runs {
+                let got_path = dir.join(format!("{name}-{p}x{t}-{k}.csv"));
+                let ts = t.to_string();
+                let mut args = vec!["run", i, "--engine", "mpi", "-t", &ts, "-q", "--observe"];
+                args.push(got_path.to_str().unwrap());
+                args.extend(extra.iter().copied());
+                let o = mpirun(p, &args);
+                assert!(o.status.success(), "P = {p}, T = {t}: {}", stderr(&o));
+                assert!(
+                    !stderr(&o).contains("does not measure"),
+                    "P = {p}, T = {t}: {}",
+                    stderr(&o)
+                );
+                let got = std::fs::read(&got_path).unwrap();
+                assert!(
+                    got == want,
+                    "{name}: observables differ at P = {p}, T = {t}, run {k}:\n{}\nagainst\n{}",
+                    String::from_utf8_lossy(&got),
+                    text
+                );
+            }
+        }
+    }
 }

@@ -577,7 +577,7 @@ fn run_with_stats(name: &str, args: &[&str]) -> (String, serde_json::Value) {
 }
 
 /// `--handicap` slows one worker and the speed shares learn it: its compute-bound speed falls
-/// to about its fraction, the others' stays the fastest; `--stats` says so, and bad values are
+/// towards its fraction, the other's stays the fastest; `--stats` says so, and bad values are
 /// refused before any output.
 #[test]
 fn a_handicapped_worker_is_learned_and_bad_handicaps_are_refused() {
@@ -591,15 +591,17 @@ fn a_handicapped_worker_is_learned_and_bad_handicaps_are_refused() {
             "--team",
             "fixed",
             "--handicap",
-            "1:0.4",
+            "1:0.2",
             "--stats",
         ],
     );
     assert!(out.contains("learned speed per worker"), "{out}");
     let speeds = v["summary"]["speeds"].as_array().unwrap();
     let compute = |w: usize| speeds[w]["compute"].as_f64().unwrap();
-    assert!(compute(0) > 0.9, "{speeds:?}");
-    assert!(compute(1) < 0.7, "{speeds:?}");
+    // Worker 1 runs at a fifth of its speed: even if another test's run took half of worker
+    // 0's core, worker 1 stays the slower by far.
+    assert!(compute(1) < 0.6, "{speeds:?}");
+    assert!(compute(0) > 1.5 * compute(1), "{speeds:?}");
     assert_eq!(v["summary"]["shares"], "speed");
     assert_eq!(v["summary"]["handicap"][0][0], 1);
     let dir = tmpdir("handicap-refused");

@@ -156,7 +156,7 @@ pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
     let (cfg, start) = resume_config(cfg.clone(), resume)?;
     let cfg = &cfg;
     if rank == 0 {
-        let lay = collide::state::world::Layout::of_box(frame.l, frame.r, frame.n, 0.0, cfg)?;
+        let lay = collide::state::layout::Layout::of_box(frame.l, frame.r, frame.n, 0.0, cfg)?;
         if ranks > lay.sdy {
             eprintln!(
                 "collide: {ranks} ranks but only {} supercell rows: ranks {}..{} stay idle \
@@ -317,13 +317,6 @@ pub(super) fn write_reports(
         say(ph.table())?;
     }
     if let (Some(path), Some(rec)) = (&a.observe, &out.observed) {
-        if !rec.rows.first().is_none_or(|r| r.imp.measured) {
-            eprintln!(
-                "collide: --observe: the {} engine does not measure collision impulses; the \
-                 pressure and approach-speed columns are empty (every other engine measures them)",
-                a.engine().name()
-            );
-        }
         let mut f = AtomicFile::create(path)?;
         f.write_all(rec.csv().as_bytes())?;
         f.commit()?;

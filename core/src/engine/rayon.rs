@@ -65,7 +65,10 @@ impl RayonEngine {
         let mut order = Order::default();
         for step in self.start.first_step()..=steps {
             // One fork-join region per step; the observer runs outside it, on this thread.
-            let outcome = pool.install(|| {
+            // SAFETY: this thread owns the world between steps and runs one step at a time on
+            // it; the observer reads it only after `install` returns, and `order` is advanced
+            // below by each step's outcome.
+            let outcome = pool.install(|| unsafe {
                 step_on_pool(
                     &w,
                     strategy,
@@ -236,7 +239,13 @@ unsafe impl<R: Real> Executor<R> for Pool<'_, R> {
 /// the set holding the current order being `order`'s, writing the state back when
 /// `write_back` (or the step stopped early). None if the step was too dense; the caller
 /// advances its [`Order`] by the step's `sorted`.
-pub fn step_on_pool<R: Real>(
+///
+/// # Safety
+/// The caller owns `w` for the step: no other thread runs a step on it or reads its sets,
+/// its scene or its buffers until this returns (the step's tasks write them through shared
+/// references, kept apart only by the step's own phases), and `order` is the order the last
+/// step on `w` left.
+unsafe fn step_on_pool<R: Real>(
     w: &World<R>,
     strategy: &dyn crate::kernels::resolve::Strategy<R>,
     cfg: &RunConfig,

@@ -1,14 +1,11 @@
-//! The schedule every parallel driver walks, step by step, and the pieces of it they share.
-//!
-//! A step is: [`World::begin_step`] on one thread; the move; the counting sort (count, prefix,
-//! scatter, gather) unless no disc changed cell; detection; the strategy's `prepare`; then
-//! resolution passes, each a run of sub-pass [`groups`] (a driver syncs its workers after each
-//! group) ended by [`pass_end`]; the write-back; and [`Lead::finish_step`] on one thread (the
-//! observer, a step that did not converge, the checkpoint). The drivers differ only in how
-//! they run a phase's tasks: one thread (`reference`), a pinned team with barriers and
-//! neighbour counters (`pinned`), a rayon pool with a join per phase (`rayon`), or a pinned
-//! team per rank with halo and edge exchanges between ranks (`mpi`), whose lead sums the
-//! counters over the ranks before taking the same decisions.
+//! What the drivers share around the one step (`engine::step::run_step`, which every
+//! parallel driver runs through its `Executor`): the run's [`Setup`], the resolution's sub-pass
+//! [`groups`] and the verdict at a pass's end ([`pass_end`]), and the end of a step on one
+//! thread ([`Lead::finish_step`]: the observer, a step that did not converge, the
+//! checkpoint). The executors are the pinned team's (barriers and neighbour counters), the
+//! rayon pool's (a join per phase) and an MPI rank's (a pinned team whose hooks exchange
+//! migrants, halos and edge rows, and sum the counters over the ranks); the reference
+//! engine keeps its own serial loop as the yardstick, and the exact engine its event loop.
 
 use super::{
     OnCap, PassGovernor, RunConfig, StepInfo, StepObserver, StopReason, Verdict, colliding_discs,
@@ -19,7 +16,8 @@ use crate::kernels::resolve::{Strategy, runs_on};
 use crate::physics::real::Real;
 use crate::physics::scene::Scene;
 use crate::state::config::{Start, Sweep};
-use crate::state::world::{Buffers, Layout, World};
+use crate::state::layout::Layout;
+use crate::state::world::{Buffers, World};
 use std::sync::atomic::Ordering::Relaxed;
 
 /// What every driver builds before its first step: the layout of cells and supercells, the
@@ -308,7 +306,8 @@ impl Lead<'_> {
             impulses: w.ctl.take_impulses(w.observe),
         };
         if cfg.stats {
-            let (energy, top) = (w.ctl.energy.load(Relaxed), w.ctl.max_speed.load(Relaxed));
+            let energy = w.ctl.energy.take().value();
+            let top = w.ctl.max_speed.load(Relaxed);
             self.records.push(step_record(&info, examined, energy, top));
         }
         if let Err(e) = self.obs.after_step(scene, &info) {

@@ -60,7 +60,18 @@ pub struct Subpass {
 /// - [`Self::sync`] (and every hook documented as ending with a barrier) returns only once
 ///   every caller has finished the work before it: a barrier, or, for a single caller that
 ///   ran the phase in a fork-join, nothing;
-/// - [`Self::lead`] is true for exactly one caller, the same one throughout the step.
+/// - [`Self::lead`] is true for exactly one caller, the same one throughout the step;
+/// - [`Self::alone`] is true only where one thread runs the whole step: the kernels then
+///   count with plain loads and stores, which would race with any other thread;
+/// - [`Self::disc_bounds`] and [`Self::key_bounds`] give `pieces() + 1` values, every caller
+///   the same, non-decreasing and in range: the first 0 (or the executor's first key), the
+///   last the moved set's number of discs (the number of keys this step bins), so the pieces
+///   are disjoint and cover the whole range; [`Self::mine`] lies in `0..pieces()`;
+/// - one step runs on a [`World`] at a time: no other step, and no reader of its sets, runs
+///   on it until every caller has returned.
+///
+/// `run_step` asserts the bounds, `mine` and `alone` (against a single caller's `pieces`) in
+/// debug builds, which the suite and Miri run.
 pub unsafe trait Executor<R: Real> {
     /// How many pieces the streaming phases are cut into (over all callers).
     fn pieces(&self) -> usize;
@@ -212,6 +223,22 @@ pub struct StepOut {
     pub sorted: bool,
 }
 
+/// The executor's promise on a piece's bounds (its `# Safety`): `pieces + 1` values, non-
+/// decreasing, the last at most `limit`. Checked in debug builds, where the suite and Miri run.
+#[inline]
+fn debug_bounds(b: &[usize], pieces: usize, limit: usize, what: &str) {
+    debug_assert_eq!(
+        b.len(),
+        pieces + 1,
+        "{what} bounds: {} values for {pieces}",
+        b.len()
+    );
+    debug_assert!(
+        b.windows(2).all(|w| w[0] <= w[1]) && b.last().is_none_or(|&e| e <= limit),
+        "{what} bounds not monotone and in range: {b:?} (limit {limit})"
+    );
+}
+
 /// One step of the schedule on executor `ex`. None if the step found more pairs than its
 /// budget (every caller sees it after the same barrier and leaves). After it the shared
 /// counters hold the step's examined candidates, impulses and (`--stats`) sums, for the lead.
@@ -225,6 +252,15 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     }
     let (pieces, mine, alone) = (ex.pieces(), ex.mine(), ex.alone());
     let keys = ex.key_bounds();
+    debug_assert!(
+        mine.start <= mine.end && mine.end <= pieces,
+        "mine {mine:?} of {pieces}"
+    );
+    debug_assert!(
+        !alone || mine == (0..pieces),
+        "alone, yet running {mine:?} of {pieces}"
+    );
+    debug_bounds(&keys, pieces, usize::MAX, "key");
     // Each binning phase gets its view of the world, and reaches nothing else.
     let (mv, sv, ov) = (&w.move_view(), &w.sort_view(), &w.out_view());
     let key = |j: usize| keys[j]..keys[j + 1];
@@ -232,6 +268,7 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     // Move, and count into keys.
     let src = w.set(s.order.moved());
     let mut discs = ex.disc_bounds();
+    debug_bounds(&discs, pieces, w.n, "disc");
     let counting: Vec<Counting> = if ex.migrates() {
         // SAFETY: move phase: the pieces of discs are disjoint over the callers (the
         // executor's contract), and the barrier below ends the phase.
@@ -240,6 +277,7 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
         // SAFETY: after the move barrier, every caller here (the hook's contract).
         let fresh = unsafe { ex.migrate(src) };
         discs = ex.disc_bounds();
+        debug_bounds(&discs, pieces, usize::MAX, "disc");
         let d = &discs;
         // SAFETY: count phase, after the migration's barrier: disjoint pieces of discs, and
         // `alone` only where one thread runs the step.
@@ -285,8 +323,11 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     // The counting sort's other three phases, or nothing if no disc changed cell.
     if sorted {
         let starts = |j: usize| discs[j];
-        // SAFETY: after the move and count barriers: piece `j` counts the strays into its
-        // own zone alone; nobody writes keys, ranks or strays any more this step.
+        // SAFETY: after the move and count barriers. Under zoned counting piece `j` counts
+        // the strays whose key lies in its zone, and writes their ranks: discs of other
+        // pieces, but each key lies in exactly one zone, so each stray's rank (and each key's
+        // counter) is written by one piece alone; the move's writes of keys, ranks and strays
+        // are done, and nothing else writes them this step.
         let parts =
             ex.each(|j| unsafe { binning::prefix_part(mv, &counting[j], starts, pieces, key(j)) });
         let bases = ex.scan(parts.iter().map(|p| p.1).collect());
@@ -403,7 +444,7 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     if cfg.stats {
         // SAFETY: after the last pass's barrier the velocities are only read.
         for (e, vmax) in ex.each(|j| unsafe { binning::velocity_sums(ov, dst, key(j)) }) {
-            w.ctl.energy.fetch_add(e, Relaxed);
+            w.ctl.energy.add(&e);
             w.ctl.max_speed.fetch_max(vmax, Relaxed);
         }
     }

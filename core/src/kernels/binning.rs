@@ -8,7 +8,8 @@
 //! `fetch_add` (the results must not depend on the number of threads).
 
 use crate::physics::real::Real;
-use crate::state::world::{DiscSet, Layout, World, sorted_range};
+use crate::state::layout::Layout;
+use crate::state::world::{DiscSet, World, sorted_range};
 use crate::team::SharedSlice;
 use crossbeam::utils::CachePadded;
 use std::ops::Range;
@@ -240,8 +241,10 @@ pub unsafe fn zone<R: Real>(
 ///
 /// # Safety
 /// After the move (and count) barrier of a step that sorts: under [`Counting::Zoned`]
-/// `how` is this block's, and no other thread counts into its zone; the strays, keys and
-/// ranks the move wrote are no longer written.
+/// `how` is this block's, and no other thread counts into its zone. Counting the strays
+/// writes the ranks of other blocks' discs, those whose key lies in this zone: since each key
+/// lies in one zone, no two threads write one disc's rank. The strays, keys and ranks the
+/// move wrote are no longer written.
 pub unsafe fn prefix_part<R: Real>(
     w: &MoveView<R>,
     how: &Counting,
@@ -251,7 +254,8 @@ pub unsafe fn prefix_part<R: Real>(
 ) -> (Range<usize>, u64) {
     match how {
         Counting::Zoned { zone, block } => {
-            let strays = count_strays(w, starts, blocks, zone);
+            // SAFETY: the function's contract.
+            let strays = unsafe { count_strays(w, starts, blocks, zone) };
             (zone.clone(), w.zone_count[*block].load(Relaxed) + strays)
         }
         _ => (keys.clone(), count_sum(w, keys)),
@@ -261,7 +265,11 @@ pub unsafe fn prefix_part<R: Real>(
 /// Count the strays of every block (`starts(j)` as in [`zone`]) whose key is in `zone`, this
 /// block's; how many. Each key is in one zone, so each stray is counted once, by the zone's
 /// block alone.
-fn count_strays<R: Real>(
+///
+/// # Safety
+/// As [`prefix_part`]'s: after the move barrier, `zone` is this block's and no other thread
+/// counts into it.
+unsafe fn count_strays<R: Real>(
     w: &MoveView<R>,
     starts: impl Fn(usize) -> usize,
     blocks: usize,
@@ -273,7 +281,8 @@ fn count_strays<R: Real>(
         let strays = w.stray_count[j].load(Relaxed) as usize;
         for q in from..from + strays {
             // SAFETY: count phase: the strays and their keys were written in the move, before
-            // the barrier; only the zone's block counts into its keys now.
+            // the barrier; only the zone's block counts into its keys now, and it alone
+            // writes the rank of a stray whose key is in its zone (one zone per key).
             unsafe {
                 let i = w.strays.get(q) as usize;
                 let k = w.key_of.get(i) as usize;
@@ -457,7 +466,9 @@ unsafe fn count_one<R: Real>(w: &MoveView<R>, i: usize, x: R, y: R, alone: bool)
 /// Count the disc at index `i` into key `k` with a plain load and store, keeping its rank.
 ///
 /// # Safety
-/// No other thread counts into key `k` in this phase, and the caller owns index `i` of `rank`.
+/// No other thread counts into key `k` in this phase, and no other thread writes index `i` of
+/// `rank`: the caller's own disc in the move, or a stray whose key `k` lies in the caller's
+/// zone (each key lies in one zone, so each stray is counted by one block).
 #[inline(always)]
 unsafe fn count_plain<R: Real>(w: &MoveView<R>, i: usize, k: usize) {
     let c = w.counts[k].load(Relaxed);
@@ -530,8 +541,10 @@ pub unsafe fn write_starts<R: Real>(
 pub unsafe fn scatter<R: Real>(w: &SortView<R>, ids: Range<usize>) {
     for i in ids {
         // SAFETY: scatter phase: `key_of`, `rank` and `start` are read-only now; the ranks
-        // of one key are distinct (each came from one `fetch_add`) and below its count, so
-        // every disc gets a distinct slot of `order` and no two workers write the same slot.
+        // of one key are distinct and below its count (each came from one count into the
+        // key: a `fetch_add`, or a plain increment by the one block whose zone holds the
+        // key), so every disc gets a distinct slot of `order` and no two workers write the
+        // same slot.
         unsafe {
             let k = w.key_of.get(i) as usize;
             let slot = w.start.get(k) + w.rank.get(i);
@@ -622,15 +635,17 @@ pub unsafe fn velocity_sums<R: Real>(
     w: &OutView,
     dst: &DiscSet<R>,
     keys: Range<usize>,
-) -> (f64, f64) {
-    let (mut e, mut vmax2) = (0.0f64, 0.0f64);
+) -> (crate::physics::sum::ExactSum, f64) {
+    // Each disc's v^2 added exactly: the pieces of keys follow the team's size and its
+    // learned speeds, so a float sum over a piece would give other last bits at every split.
+    let (mut e, mut vmax2) = (crate::physics::sum::ExactSum::default(), 0.0f64);
     // SAFETY: after resolution velocities are only read until the next step's move.
     unsafe {
         for p in sorted_range(w.start, keys) {
             let [vx, vy] = dst.v.get(p);
             let (vx, vy) = (vx.to_f64(), vy.to_f64());
             let s2 = vx * vx + vy * vy;
-            e += s2;
+            e.add(s2);
             vmax2 = vmax2.max(s2);
         }
     }

@@ -211,12 +211,12 @@ pub struct RunArgs {
     #[arg(help_heading = "Validation and accuracy", long)]
     pub accuracy: bool,
     /// Write the physical observables of every step as CSV here: t, collisions, wall_hits,
-    /// Z_wall, Z_virial, approach_speed, kurtosis, msd, kT (every engine but MPI measures its
+    /// Z_wall, Z_virial, approach_speed, kurtosis, msd, kT (every engine measures its
     /// collisions' impulses), with block averages in the summary.
     ///
     /// The one-step pressures too, every value in the shortest digits that read back to its
-    /// bits. Block averages (last half of the run, 10 blocks) with error bars go in the
-    /// summary (`src/observe.rs`).
+    /// bits, the same at every thread and rank count. Block averages (last half of the run,
+    /// 10 blocks) with error bars go in the summary (`core/src/measure/observe.rs`).
     #[arg(help_heading = "Output", long)]
     pub observe: Option<PathBuf>,
     /// Moves per step, each of v/k, with resolution after each (approaches true hard-disc

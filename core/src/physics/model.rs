@@ -158,6 +158,18 @@ pub fn resolve_pair_as<R: Real, const MASKED: bool>(
     v2: (&mut R, &mut R),
     tol: R,
 ) -> bool {
+    pair_rule::<R, MASKED>(g, v1, v2, tol).0
+}
+
+/// [`resolve_pair_as`], and the pair's approach speed along `d` times `|d|` (`dot`, before
+/// the rule), for the observers.
+#[inline(always)]
+fn pair_rule<R: Real, const MASKED: bool>(
+    g: &PairGeom<R>,
+    v1: (&mut R, &mut R),
+    v2: (&mut R, &mut R),
+    tol: R,
+) -> (bool, R) {
     let dot = approach(g, *v1.0, *v1.1, *v2.0, *v2.1);
     let hit = dot < -tol;
     // s = dot / d2 where it collides (dot < -tol <= 0), else 0; d2 > 0 there because dot != 0
@@ -175,7 +187,7 @@ pub fn resolve_pair_as<R: Real, const MASKED: bool>(
     let hit =
         hit && (!R::NOOP_IS_QUIET || a0 != *v1.0 || a1 != *v1.1 || b0 != *v2.0 || b1 != *v2.1);
     (*v1.0, *v1.1, *v2.0, *v2.1) = (a0, a1, b0, b1);
-    hit
+    (hit, dot)
 }
 
 #[cfg(test)]
@@ -337,13 +349,69 @@ pub fn resolve_pair_observed<R: Real>(
     tol: R,
     imp: &mut Impulses,
 ) -> bool {
-    let dot = approach(g, *v1.0, *v1.1, *v2.0, *v2.1).to_f64();
-    let hit = resolve_pair_as::<R, false>(g, v1, v2, tol);
-    if hit {
-        // r_ij . dp_i = -(d . (dot / d^2) d) = -dot, with r_ij = r_1 - r_2 and d = r_2 - r_1.
-        imp.virial -= dot;
-        imp.approach -= dot * g.inv_d2.to_f64().sqrt();
-        imp.pair_hits += 1;
+    let mut acc = PairAcc::from(&*imp);
+    let hit = resolve_pair_observed_as::<R, false>(g, v1, v2, tol, &mut acc);
+    acc.store(imp, hit as u64);
+    hit
+}
+
+/// A sweep's pair impulses in registers: the running virial and approach sums, taken from an
+/// [`Impulses`] and stored back into it after the sweep, so that a sweep adds exactly what
+/// adding each collision to the [`Impulses`] in turn would. The count of collisions is the
+/// sweep's own (the rule's verdicts it adds up anyway).
+#[derive(Clone, Copy, Debug)]
+pub struct PairAcc {
+    virial: f64,
+    approach: f64,
+}
+
+impl From<&Impulses> for PairAcc {
+    fn from(imp: &Impulses) -> Self {
+        PairAcc {
+            virial: imp.virial,
+            approach: imp.approach,
+        }
+    }
+}
+
+impl PairAcc {
+    /// Write the sums back, with the `hits` pair collisions the sweep counted.
+    pub fn store(self, imp: &mut Impulses, hits: u64) {
+        imp.virial = self.virial;
+        imp.approach = self.approach;
+        imp.pair_hits += hits;
+    }
+}
+
+/// [`resolve_pair_as`] with the collision's impulse added to `acc`, in either coding, with the
+/// same bits in the velocities and in the sums. The `MASKED` coding adds +0.0 for a pair that
+/// does not collide (`x - 0.0` is `x`, sign of a zero included), so that a dense pile pays for
+/// its pressure with no jump to mispredict; the terms are selected by the same SSE
+/// compare-and-mask as the rule's ([`Real::mul_if_below`]: an integer mask or an `if` becomes
+/// a jump again, measured 1.9x the run without `--observe` on rush-10k-0.9), after the square
+/// root, which is off the velocities' dependency chain. In f32 a collision the rule leaves
+/// quiet ([`Real::NOOP_IS_QUIET`]) is not counted, so that coding jumps on the rule's verdict.
+#[inline(always)]
+pub fn resolve_pair_observed_as<R: Real, const MASKED: bool>(
+    g: &PairGeom<R>,
+    v1: (&mut R, &mut R),
+    v2: (&mut R, &mut R),
+    tol: R,
+    acc: &mut PairAcc,
+) -> bool {
+    let (hit, dot) = pair_rule::<R, MASKED>(g, v1, v2, tol);
+    // r_ij . dp_i = -(d . (dot / d^2) d) = -dot, with r_ij = r_1 - r_2 and d = r_2 - r_1;
+    // the normal approach speed is -dot / |d|.
+    let (dot, inv_d) = (dot.to_f64(), g.inv_d2.to_f64().sqrt());
+    if MASKED && !R::NOOP_IS_QUIET {
+        // `dot < -tol` is the rule's own test in f64; the product is selected, not the
+        // factor, so a huge 1 / |d| of a quiet pair never makes 0 x inf.
+        let below = -tol.to_f64();
+        acc.virial -= dot.mul_if_below(1.0, below);
+        acc.approach -= dot.mul_if_below(inv_d, below);
+    } else if hit {
+        acc.virial -= dot;
+        acc.approach -= dot * inv_d;
     }
     hit
 }

@@ -103,6 +103,28 @@ impl ExactSum {
         self.carry();
     }
 
+    /// How many limbs [`ExactSum::to_words`] gives.
+    pub const WORDS: usize = LIMBS;
+
+    /// The sum as words another process can add ([`ExactSum::from_words`]): the limbs,
+    /// carried, and the float of its infinities and NaNs.
+    pub fn to_words(&self) -> ([i64; LIMBS], f64) {
+        let mut s = self.clone();
+        s.carry();
+        (s.limbs, s.special)
+    }
+
+    /// The sum [`ExactSum::to_words`] gave.
+    pub fn from_words(limbs: [i64; LIMBS], special: f64) -> Self {
+        let mut s = ExactSum {
+            limbs,
+            adds: 0,
+            special,
+        };
+        s.carry();
+        s
+    }
+
     /// The sum, rounded to the nearest f64 (ties to even; a subnormal result may round twice).
     pub fn value(&self) -> f64 {
         if self.special != 0.0 || self.special.is_nan() {

@@ -169,8 +169,9 @@ pub enum EngineKind {
     /// Strips of the box over MPI ranks, each run by a pinned team (cargo feature `mpi`, run
     /// under `mpirun`).
     Mpi,
-    /// Event-driven hard-disc dynamics in continuous time, one core: the ground truth for the
-    /// others' accuracy (hard-disc scenes only, such as `gas-N-ETA`).
+    /// Event-driven hard-disc dynamics in continuous time, serial at `-t 1` and on the team
+    /// in strips of the box above, the same bits either way: the ground truth for the others'
+    /// accuracy (hard-disc scenes only, such as `gas-N-ETA`).
     Exact,
 }
 

@@ -1,16 +1,22 @@
-//! The state a parallel run shares between workers: the scene arrays, the binning arrays, the
-//! per-row pair arenas and the flags of the resolve loop. Allocated once per run; every phase
-//! kernel (`binning`, `detect`, `resolve`) works on a [`World`] and a range it owns.
+//! The state a run shares between workers: the two disc sets (this step's order and the
+//! next), the binning arrays, the per-row pair arenas and the change stamps of the resolve
+//! loop, over the run's [`Layout`] and [`Control`] block. Allocated once per run ([`Buffers`])
+//! and lent to a [`World`] for the steps; every driver (reference, pinned, rayon, MPI) walks
+//! the one step of `engine::step` over it through its executor, and each phase's kernels
+//! take the part of the world their phase may touch: binning a range of keys, detection its
+//! view (`kernels::detect::DetectView`: the sorted cells and the arenas), resolution its view
+//! (`kernels::resolve::ResolveView`: velocities, pairs and stamps, never the scene).
 
-use crate::geometry::grid::{FORWARD, Grid};
+use crate::geometry::grid::FORWARD;
 use crate::physics::model::PairGeom;
 use crate::physics::real::Real;
 use crate::physics::scene::Scene;
 use crate::state::config::{RunConfig, Shortcuts, Start};
+use crate::state::control::Control;
+use crate::state::layout::{Layout, list_reach};
 use crate::team::{SharedSlice, Shares};
-use atomic_float::AtomicF64;
 use crossbeam::utils::CachePadded;
-use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64};
+use std::sync::atomic::{AtomicU32, AtomicU64};
 
 /// Sub-passes of the supercell schedule: inside, then the four forward directions in two
 /// parities (`crate::kernels::resolve::supercell`); the arenas keep one flag per sub-pass.
@@ -111,188 +117,6 @@ impl<R: Real> RowArena<R> {
         };
         lo..self.wall_end[c] as usize
     }
-}
-
-/// Cells grouped into rectangular supercells of `kx x ky` cells, `sdx` of them across and `sdy`
-/// down. Cells are numbered supercell by supercell (a cell's *key*), so the discs of one
-/// supercell are contiguous once sorted by key: resolution then reads velocities from a
-/// compact block instead of all over memory. The strategies `cell` (1 x 1), `supercell`
-/// (K x K) and `rows` (the grid's width x K) are this one layout with different shapes.
-#[derive(Clone, Debug)]
-pub struct Layout {
-    /// The detection grid.
-    pub grid: Grid,
-    /// Supercell width in cells.
-    pub kx: usize,
-    /// Supercell height in cells.
-    pub ky: usize,
-    /// Supercells across.
-    pub sdx: usize,
-    /// Supercells down (rows of supercells).
-    pub sdy: usize,
-    /// Resolve tiles per supercell row ([`crate::state::config::Tiles`]); tile `k` holds supercell
-    /// columns `tile_start[k]..tile_start[k + 1]`, and task `row * tiles + k` is its arena.
-    pub tiles: usize,
-    /// See `tiles` (`tiles + 1` entries).
-    pub tile_start: Vec<usize>,
-    /// The Verlet skin `s` the cells were sized for (0: none; [`RunConfig::skin`]).
-    pub skin: f64,
-    /// Streams a unit's pairs are interleaved from ([`RunConfig::pair_streams`]).
-    pub streams: usize,
-    /// Key contribution of a column: `(col / kx) * kx ky + col % kx` (a table, so the hot
-    /// paths need no integer division).
-    col_key: Vec<u32>,
-    /// Key contribution of a row: `(row / ky) * sdx kx ky + (row % ky) * kx`.
-    row_key: Vec<u32>,
-    /// [`crate::geometry::reach::inner_reach`] of the supercell shape.
-    inner: Vec<[u32; 3]>,
-    /// [`crate::geometry::reach::border_reach`] of the supercell shape.
-    border: [Vec<[u32; 5]>; 4],
-}
-
-impl Layout {
-    /// The layout for a scene and settings, for a run from step 1.
-    pub fn new(s: &Scene, cfg: &RunConfig) -> crate::error::Result<Self> {
-        Self::starting(s, cfg, &Start::default())
-    }
-
-    /// The layout for a scene and settings, for a run from `start`.
-    pub fn starting(s: &Scene, cfg: &RunConfig, start: &Start) -> crate::error::Result<Self> {
-        // Under a skin, a listed pair may be 2r + s apart, and must still be in touching cells.
-        Self::of_box(s.l, s.r, s.n(), start.skin(cfg, s), cfg)
-    }
-
-    /// The layout of a box of side `l` holding `n` discs of radius `r`, with skin `skin`,
-    /// under `cfg` (what [`Layout::starting`] takes from a scene).
-    pub fn of_box(
-        l: f64,
-        r: f64,
-        n: usize,
-        skin: f64,
-        cfg: &RunConfig,
-    ) -> crate::error::Result<Self> {
-        let reach = (cfg.cell_radii.max(2.0) * r).max(list_reach(r, l, skin));
-        let grid = if cfg.shortcuts.sized_grid {
-            Grid::new(l, reach, n)
-        } else {
-            Grid::uncapped(l, reach).ok_or_else(|| {
-                crate::error::Error::Usage(format!(
-                    "--no-shortcut sized-grid: a box of side {l} with cells {reach} wide needs more than 2^26 cells"
-                ))
-            })?
-        };
-        let (kx, ky) = cfg.strategy.group(cfg.supercell, cfg.group_width, grid.dim);
-        let mut lay = Self::with_groups(grid, kx, ky);
-        lay.skin = skin;
-        lay.streams = cfg.pair_streams;
-        // Only the supercell schedules resolve by rows, so only they can split them.
-        if cfg.strategy.caps().by_rows {
-            let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
-            lay.set_tiles(
-                cfg.tiles
-                    .count(cfg.threads.max(1), cores, lay.sdx, cfg.rows),
-            );
-        }
-        Ok(lay)
-    }
-
-    /// Cut each supercell row into `tiles` column tiles as even as can be (`tiles` from
-    /// [`crate::state::config::Tiles::count`], which keeps every tile two supercells wide).
-    fn set_tiles(&mut self, tiles: usize) {
-        debug_assert!(tiles >= 1 && (tiles == 1 || 2 * tiles <= self.sdx));
-        self.tiles = tiles;
-        self.tile_start = (0..=tiles).map(|k| k * self.sdx / tiles).collect();
-    }
-
-    /// Resolve tasks (arenas): `sdy * tiles`.
-    pub fn tasks(&self) -> usize {
-        self.sdy * self.tiles
-    }
-
-    /// The supercell columns of tile `k`.
-    pub fn tile_cols(&self, k: usize) -> std::ops::Range<usize> {
-        self.tile_start[k]..self.tile_start[k + 1]
-    }
-
-    /// A layout of `kx x ky` supercells on `grid` (clamped to the grid).
-    pub fn with_groups(grid: Grid, kx: usize, ky: usize) -> Self {
-        let (kx, ky) = (kx.clamp(1, grid.dim), ky.clamp(1, grid.dim));
-        let (sdx, sdy) = (grid.dim.div_ceil(kx), grid.dim.div_ceil(ky));
-        let col_key = (0..grid.dim)
-            .map(|c| ((c / kx) * kx * ky + c % kx) as u32)
-            .collect();
-        let row_key = (0..grid.dim)
-            .map(|r| ((r / ky) * sdx * kx * ky + (r % ky) * kx) as u32)
-            .collect();
-        Layout {
-            grid,
-            kx,
-            ky,
-            sdx,
-            sdy,
-            tiles: 1,
-            tile_start: vec![0, sdx],
-            skin: 0.0,
-            streams: 1,
-            col_key,
-            row_key,
-            inner: crate::geometry::reach::inner_reach(kx, ky),
-            border: crate::geometry::reach::border_reach(kx, ky),
-        }
-    }
-
-    /// The border cells towards forward direction `di` with the runs of cells they touch
-    /// across it ([`crate::geometry::reach::border_reach`]).
-    #[inline(always)]
-    pub fn border(&self, di: usize) -> &[[u32; 5]] {
-        &self.border[di]
-    }
-
-    /// The keys bounding the forward candidates of a disc in local cell `lk` inside its
-    /// supercell ([`crate::geometry::reach::inner_reach`]).
-    #[inline(always)]
-    pub fn inner_reach(&self, lk: usize) -> [u32; 3] {
-        self.inner[lk]
-    }
-
-    /// Cells in one supercell.
-    pub fn group(&self) -> usize {
-        self.kx * self.ky
-    }
-
-    /// Number of keys (cells, padded to whole supercells).
-    pub fn keys(&self) -> usize {
-        self.supercells() * self.group()
-    }
-
-    /// Number of supercells.
-    pub fn supercells(&self) -> usize {
-        self.sdx * self.sdy
-    }
-
-    /// Key of the cell at `(col, row)`.
-    #[inline]
-    pub fn key(&self, col: usize, row: usize) -> usize {
-        (self.row_key[row] + self.col_key[col]) as usize
-    }
-
-    /// Key of the cell holding a position.
-    #[inline]
-    pub fn key_of<R: Real>(&self, x: R, y: R) -> usize {
-        self.key(self.grid.coord(x.to_f64()), self.grid.coord(y.to_f64()))
-    }
-}
-
-/// How far apart two discs may be, where they were binned, to be listed under a skin `s`
-/// (0 without one): `2r + s`, widened by far more than the rounding of the distances and
-/// displacements that are compared with it, so that no pair that overlaps before the next
-/// binning can be missing (a disc that moved at most `s / 2`, two of them at most `s`).
-pub fn list_reach(r: f64, l: f64, skin: f64) -> f64 {
-    if skin == 0.0 {
-        return 0.0;
-    }
-    let d = 2.0 * r + skin;
-    d * (1.0 + 1e-9) + 64.0 * f64::EPSILON * (l.abs() + d)
 }
 
 /// One copy of the discs in the engine's own order (cell order of some step).
@@ -407,79 +231,6 @@ fn zeroed_counters(n: usize) -> Vec<AtomicU32> {
     unsafe { Vec::from_raw_parts(ptr.cast::<AtomicU32>(), len, cap) }
 }
 
-/// Loop-control words shared by the team. Slots rotate (by pass mod 3, by step mod 2) so a
-/// counter is never reset while a slow worker may still read its last value.
-pub struct Control {
-    /// Collisions resolved in pass `p`, in slot `p % 3`.
-    pub pass_hits: [CachePadded<AtomicU64>; 3],
-    /// Candidates (pairs + wall discs) of step `s`, in slot `s % 2`.
-    pub candidates: [CachePadded<AtomicU64>; 2],
-    /// Next row to take in sub-pass `q`, in slot `q % 3` (dynamic row schedule).
-    pub next_row: [CachePadded<std::sync::atomic::AtomicUsize>; 3],
-    /// Overlapping pairs found so far in this step, against the budget.
-    pub pairs_total: CachePadded<AtomicU64>,
-    /// Verlet-list pairs listed so far in this step (a step that binned), against the budget.
-    pub list_total: CachePadded<AtomicU64>,
-    /// Set in detection when the pair budget was exceeded.
-    pub too_dense: AtomicBool,
-    /// Candidates examined in the whole step (statistics).
-    pub examined: CachePadded<AtomicU64>,
-    /// Rows gathered or detected this step by a worker other than their owner (claimed).
-    pub helped: CachePadded<AtomicU64>,
-    /// Set in the move phase of step `s` (slot `s % 2`) when some disc changed cell.
-    pub moved: [AtomicBool; 2],
-    /// Set by worker 0 when the run must stop (error in an observer, non-convergence).
-    pub abort: AtomicBool,
-    /// Sum of `vx^2 + vy^2` after the step (a diagnostic reduction, no lock).
-    pub energy: AtomicF64,
-    /// Largest speed after the step.
-    pub max_speed: AtomicF64,
-    /// The step's collision impulses, added by each worker once a step (`RunConfig::observe`):
-    /// virial, wall momentum, approach speeds, kept exactly, so that the order the workers
-    /// add in changes no bit; then pair hits and wall hits.
-    pub impulse: [crate::physics::sum::AtomicSum; 3],
-    /// See `impulse`.
-    pub impulse_hits: [AtomicU64; 2],
-}
-
-impl Default for Control {
-    fn default() -> Self {
-        let z = || CachePadded::new(AtomicU64::new(0));
-        Control {
-            pass_hits: [z(), z(), z()],
-            candidates: [z(), z()],
-            examined: z(),
-            helped: z(),
-            pairs_total: z(),
-            list_total: z(),
-            too_dense: AtomicBool::new(false),
-            next_row: [0, 1, 2].map(|_| CachePadded::new(std::sync::atomic::AtomicUsize::new(0))),
-            abort: AtomicBool::new(false),
-            moved: [AtomicBool::new(false), AtomicBool::new(false)],
-            energy: AtomicF64::new(0.0),
-            impulse: Default::default(),
-            impulse_hits: std::array::from_fn(|_| AtomicU64::new(0)),
-            max_speed: AtomicF64::new(0.0),
-        }
-    }
-}
-
-/// Where in a step rows are claimed (see [`World::claim_row`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum RowPhase {
-    /// Sorting and gathering a row's discs into the new order.
-    Gather = 0,
-    /// Finding a row's overlapping pairs.
-    Detect = 1,
-}
-
-/// The claim tag of `phase` in step `step` (from 1): distinct for every phase of every step,
-/// and never 0 (the value of a row never claimed).
-#[inline]
-pub fn claim_tag(step: u64, phase: RowPhase) -> u64 {
-    2 * step + phase as u64
-}
-
 /// Shared views of the scene and the buffers for one run.
 pub struct World<'a, R = f64> {
     /// Layout of cells and supercells.
@@ -584,34 +335,6 @@ struct SceneRef(*const Scene);
 // (`team::shared`: each phase's kernels write disjoint parts, their `# Safety` sections say
 // which).
 unsafe impl Sync for SceneRef {}
-
-impl Control {
-    /// Add one worker's impulses of this step.
-    pub fn add_impulses(&self, imp: &crate::physics::model::ImpulseSum) {
-        use std::sync::atomic::Ordering::Relaxed;
-        for (a, s) in self.impulse.iter().zip(&imp.sums) {
-            a.add(s);
-        }
-        self.impulse_hits[0].fetch_add(imp.pair_hits, Relaxed);
-        self.impulse_hits[1].fetch_add(imp.wall_hits, Relaxed);
-    }
-
-    /// The step's impulses so far, each rounded once, and reset them for the next step. Only
-    /// after the barrier that follows every worker's [`Control::add_impulses`].
-    pub fn take_impulses(&self, measured: bool) -> crate::physics::model::Impulses {
-        use std::sync::atomic::Ordering::Relaxed;
-        let f = |k: usize| self.impulse[k].take().value();
-        let h = |k: usize| self.impulse_hits[k].swap(0, Relaxed);
-        crate::physics::model::Impulses {
-            measured,
-            virial: f(0),
-            wall_momentum: f(1),
-            approach: f(2),
-            pair_hits: h(0),
-            wall_hits: h(1),
-        }
-    }
-}
 
 impl<'a, R: Real> World<'a, R> {
     /// Views of `scene` and `buf`, with the scene copied (rounded to `R`) into the source set
@@ -793,11 +516,11 @@ impl<'a, R: Real> World<'a, R> {
         for slot in &self.work[cur * sd..(cur + 1) * sd] {
             slot.store(0, Relaxed);
         }
-        c.energy.store(0.0, Relaxed);
+        let _ = c.energy.take();
         c.max_speed.store(0.0, Relaxed);
     }
 
-    /// Claim supercell row `row` under `tag` (see [`claim_tag`] and [`crate::team::claim`]):
+    /// Claim supercell row `row` under `tag` (see [`crate::state::control::claim_tag`] and [`crate::team::claim`]):
     /// true for exactly one caller per row and tag. A worker takes its own rows first and then
     /// the rows nobody has reached yet, so a worker slowed down (by a busier stretch of the
     /// scene, or by the host taking its CPU) is helped instead of waited for. What a row's
@@ -902,47 +625,5 @@ impl Order {
     /// After a step that sorted (or not).
     pub fn advance(&mut self, sorted: bool) {
         self.cur = self.resolved(sorted);
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn keys_group_supercells() {
-        let s = Scene::new(100.0, 1.0, 0);
-        let cfg = RunConfig {
-            supercell: 3,
-            group_width: Some(3),
-            ..RunConfig::default()
-        };
-        let lay = Layout::new(&s, &cfg).unwrap();
-        let mut seen = vec![false; lay.keys()];
-        for row in 0..lay.grid.dim {
-            for col in 0..lay.grid.dim {
-                let k = lay.key(col, row);
-                assert!(!seen[k]);
-                seen[k] = true;
-                let sc = (row / 3) * lay.sdx + col / 3;
-                assert_eq!(k / 9, sc);
-            }
-        }
-    }
-
-    #[test]
-    fn row_groups_span_the_grid() {
-        let grid = Grid::new(100.0, 2.0, 1000);
-        let lay = Layout::with_groups(grid.clone(), grid.dim, 2);
-        assert_eq!((lay.sdx, lay.sdy), (1, grid.dim.div_ceil(2)));
-        let mut seen = vec![false; lay.keys()];
-        for row in 0..grid.dim {
-            for col in 0..grid.dim {
-                let k = lay.key(col, row);
-                assert!(!seen[k]);
-                seen[k] = true;
-                assert_eq!(k / lay.group(), row / 2);
-            }
-        }
     }
 }

@@ -57,21 +57,23 @@ impl<'a, T> SharedSlice<'a, T> {
     /// Read element `i`.
     ///
     /// # Safety
-    /// No other thread writes `i` in this phase.
+    /// `i < self.len()` (checked in debug builds only: these are the kernels' inner loops),
+    /// and no other thread writes `i` in this phase.
     #[inline(always)]
     pub unsafe fn get(&self, i: usize) -> T
     where
         T: Copy,
     {
         debug_assert!(i < self.len);
-        // SAFETY: in bounds (checked in debug builds); the caller rules out concurrent writes.
+        // SAFETY: in bounds and free of concurrent writes: the caller's contract.
         unsafe { *self.ptr.add(i) }
     }
 
     /// Write element `i`.
     ///
     /// # Safety
-    /// No other thread reads or writes `i` in this phase.
+    /// `i < self.len()` (checked in debug builds only), and no other thread reads or writes
+    /// `i` in this phase.
     #[inline(always)]
     pub unsafe fn set(&self, i: usize, v: T) {
         debug_assert!(i < self.len);
@@ -90,7 +92,8 @@ impl<'a, T> SharedSlice<'a, T> {
     /// A shared reference to element `i`.
     ///
     /// # Safety
-    /// No other thread writes `i` while the reference lives.
+    /// `i < self.len()` (checked in debug builds only), and no other thread writes `i` while
+    /// the reference lives.
     #[inline(always)]
     pub unsafe fn at(&self, i: usize) -> &T {
         debug_assert!(i < self.len);
@@ -101,8 +104,8 @@ impl<'a, T> SharedSlice<'a, T> {
     /// A mutable reference to element `i`.
     ///
     /// # Safety
-    /// No other thread reads or writes `i`, and no other reference to it is used, while the
-    /// reference lives.
+    /// `i < self.len()` (checked in debug builds only), and no other thread reads or writes
+    /// `i`, and no other reference to it is used, while the reference lives.
     #[inline(always)]
     #[allow(clippy::mut_from_ref)]
     pub unsafe fn at_mut(&self, i: usize) -> &mut T {

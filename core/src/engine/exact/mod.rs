@@ -1,7 +1,8 @@
 //! The exact engine (`--engine exact`): event-driven molecular dynamics of hard discs in
-//! continuous time, f64, one core. It is the ground truth the time-stepped engines are
-//! measured against: their model moves every disc a whole step and then resolves what
-//! overlaps, this one finds the instant of every collision.
+//! continuous time, f64: serial at `-t 1`, on the team in strips of the box above it
+//! (`team.rs`), the same events and bits at any team size. It is the ground truth the
+//! time-stepped engines are measured against: their model moves every disc a whole step and
+//! then resolves what overlaps, this one finds the instant of every collision.
 //!
 //! - **Discs keep their own clocks.** A disc's position is stored at the time of its last
 //!   event and advanced only when an event touches it; everything else reads its position at

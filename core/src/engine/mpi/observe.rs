@@ -2,7 +2,7 @@
 //! the observer and the checkpoint there, one verdict for every rank, the strips' balance; and
 //! each rank's report at the end of the run.
 
-use super::wire::{Pack, Unpack, pack_disc};
+use super::wire::{Pack, Unpack, pack_disc, pack_impulses, pack_sum, unpack_impulses, unpack_sum};
 use super::{Comm, RankCtx, RankLead, library_version, output};
 use crate::engine::schedule::{checkpoint_done, step_record, stopped_early};
 use crate::engine::{PassGovernor, StepInfo, StopReason};
@@ -119,9 +119,31 @@ pub(super) unsafe fn observe<R: Real>(
             Err(e) => failed = Some(e),
         }
     }
+    // The step's impulses under --observe, as one process has them: every rank's exact sums,
+    // added on rank 0 (exactly, so in any order) and rounded once.
+    let impulses = if w.observe {
+        let mut mine = Pack::default();
+        pack_impulses(&mut mine, &w.ctl.take_impulse_sums(true));
+        lead.comm
+            .gather(&mine.0)
+            .map(|all| {
+                let mut total = crate::physics::model::ImpulseSum {
+                    measured: true,
+                    ..Default::default()
+                };
+                for b in &all {
+                    total.merge(&unpack_impulses(&mut Unpack::new(b)));
+                }
+                total.value()
+            })
+            .unwrap_or_default()
+    } else {
+        Default::default()
+    };
     // The lead's per-step record under --stats, as one process keeps it: the candidates
-    // examined on every rank, and the energy and top speed of every rank's discs, gathered on
-    // rank 0 and added in rank order. Every rank has the same settings, so all gather or none.
+    // examined on every rank, and the energy (exactly, as one process adds it) and top speed of
+    // every rank's discs, gathered on rank 0. Every rank has the same settings, so all gather
+    // or none.
     let totals = ctx
         .cfg
         .stats
@@ -130,13 +152,19 @@ pub(super) unsafe fn observe<R: Real>(
             let examined: u64 = (lo..hi).map(|r| ctx.row_work[r].load(Relaxed)).sum();
             let mut mine = Pack::default();
             mine.u64(examined);
-            mine.f64(w.ctl.energy.load(Relaxed));
+            pack_sum(&mut mine, &w.ctl.energy.take());
             mine.f64(w.ctl.max_speed.load(Relaxed));
             lead.comm.gather(&mine.0).map(|all| {
-                all.iter().fold((0u64, 0.0f64, 0.0f64), |(x, e, t), b| {
-                    let mut u = Unpack::new(b);
-                    (x + u.u64(), e + u.f64(), t.max(u.f64()))
-                })
+                let (x, e, t) = all.iter().fold(
+                    (0u64, crate::physics::sum::ExactSum::default(), 0.0f64),
+                    |(x, mut e, t), b| {
+                        let mut u = Unpack::new(b);
+                        let examined = u.u64();
+                        e.merge(&unpack_sum(&mut u));
+                        (x + examined, e, t.max(u.f64()))
+                    },
+                );
+                (x, e.value(), t)
             })
         })
         .flatten();
@@ -156,7 +184,7 @@ pub(super) unsafe fn observe<R: Real>(
             largest_group: 0,
             helped: 0,
             rebinned: p.sorted.load(Relaxed),
-            impulses: Default::default(),
+            impulses,
         };
         if let Some((examined, energy, top)) = totals {
             lead.records.push(step_record(&info, examined, energy, top));

@@ -28,6 +28,42 @@ pub(super) struct Unpack<'b> {
     at: usize,
 }
 
+/// An exact sum, to be added on another rank ([`crate::physics::sum::ExactSum::to_words`]).
+pub(super) fn pack_sum(p: &mut Pack, s: &crate::physics::sum::ExactSum) {
+    let (limbs, special) = s.to_words();
+    for l in limbs {
+        p.u64(l as u64);
+    }
+    p.f64(special);
+}
+
+/// What [`pack_sum`] packed.
+pub(super) fn unpack_sum(u: &mut Unpack) -> crate::physics::sum::ExactSum {
+    let limbs = std::array::from_fn(|_| u.u64() as i64);
+    crate::physics::sum::ExactSum::from_words(limbs, u.f64())
+}
+
+/// A rank's impulses of a step, exactly.
+pub(super) fn pack_impulses(p: &mut Pack, imp: &crate::physics::model::ImpulseSum) {
+    p.u64(imp.pair_hits);
+    p.u64(imp.wall_hits);
+    for s in &imp.sums {
+        pack_sum(p, s);
+    }
+}
+
+/// What [`pack_impulses`] packed.
+pub(super) fn unpack_impulses(u: &mut Unpack) -> crate::physics::model::ImpulseSum {
+    let (pair_hits, wall_hits) = (u.u64(), u.u64());
+    let sums = std::array::from_fn(|_| unpack_sum(u));
+    crate::physics::model::ImpulseSum {
+        measured: true,
+        pair_hits,
+        wall_hits,
+        sums,
+    }
+}
+
 impl<'b> Unpack<'b> {
     pub(super) fn new(b: &'b [u8]) -> Self {
         Unpack { b, at: 0 }

@@ -241,17 +241,23 @@ impl<R: Real> Strategy<R> for Components<R> {
                         hits += 1;
                     }
                 }
+                // The pair impulses in registers for the loop (see `model::PairAcc`).
+                let mut acc = model::PairAcc::from(&work.imp);
+                let walls_hit = hits;
                 for p in pairs {
                     let (a, b) = (p.a as usize, p.b as usize);
                     let ([mut ax, mut ay], [mut bx, mut by]) = (set.v.get(a), set.v.get(b));
                     let (va, vb) = ((&mut ax, &mut ay), (&mut bx, &mut by));
                     hits += if w.observe {
-                        model::resolve_pair_observed(&p.g, va, vb, tol, &mut work.imp)
+                        model::resolve_pair_observed_as::<R, true>(&p.g, va, vb, tol, &mut acc)
                     } else {
                         model::resolve_pair(&p.g, va, vb, tol)
                     } as u64;
                     set.v.set(a, [ax, ay]);
                     set.v.set(b, [bx, by]);
+                }
+                if w.observe {
+                    acc.store(&mut work.imp, hits - walls_hit);
                 }
             }
             work.hits += hits;

@@ -8,7 +8,8 @@ pub mod supercell;
 use crate::kernels::detect::RowArena;
 use crate::physics::real::Real;
 pub use crate::state::config::{RowSchedule, Shortcuts, StrategyKind, SubpassSync, Sweep};
-use crate::state::world::{DiscSet, Layout, World};
+use crate::state::layout::Layout;
+use crate::state::world::{DiscSet, World};
 use crate::team::SharedSlice;
 use std::sync::atomic::AtomicU32;
 
@@ -214,7 +215,7 @@ pub trait Strategy<R: Real>: Sync {
     }
 
     /// For strategies whose tasks are supercell rows ([`Distribution::Rows`]), or tiles of
-    /// them ([`crate::state::world::Layout::tiles`]): the direction `(dc, dr)` of the units of
+    /// them ([`crate::state::layout::Layout::tiles`]): the direction `(dc, dr)` of the units of
     /// sub-pass `sub` ((0, 0): inside a supercell). A task then touches its own row and, when
     /// `dr = 1`, the row above, and in them at most one supercell column beyond its tile on
     /// either side, so it conflicts with no task more than one row or one tile away, and a
@@ -255,7 +256,7 @@ pub trait Strategy<R: Real>: Sync {
 }
 
 /// What a task of each sub-pass of a pass must wait for under neighbour sync, when supercell
-/// rows are cut into tiles ([`crate::state::world::Layout::tiles`]; whole rows are one tile each):
+/// rows are cut into tiles ([`crate::state::layout::Layout::tiles`]; whole rows are one tile each):
 /// `table[i][n]` is the latest earlier sub-pass (index in the pass) whose task at neighbour
 /// offset `NEIGHBOURS[n]` (row, tile) shares a supercell with this one's, if any. `dirs[i]`
 /// is the unit direction `(dc, dr)` of the pass's `i`-th sub-pass ((0, 0): inside a

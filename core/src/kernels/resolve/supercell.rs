@@ -303,8 +303,10 @@ unsafe fn flush<R: Real>(
         j.hits += unsafe {
             let imp = &mut pair_imp;
             match (observe, sparse, backward) {
-                (true, _, false) => sweep::<R, false, true>(set, ps.iter(), tol, imp),
-                (true, _, true) => sweep::<R, false, true>(set, ps.iter().rev(), tol, imp),
+                (true, false, false) => sweep::<R, true, true>(set, ps.iter(), tol, imp),
+                (true, false, true) => sweep::<R, true, true>(set, ps.iter().rev(), tol, imp),
+                (true, true, false) => sweep::<R, false, true>(set, ps.iter(), tol, imp),
+                (true, true, true) => sweep::<R, false, true>(set, ps.iter().rev(), tol, imp),
                 (false, false, false) => sweep::<R, true, false>(set, ps.iter(), tol, imp),
                 (false, false, true) => sweep::<R, true, false>(set, ps.iter().rev(), tol, imp),
                 (false, true, false) => sweep::<R, false, false>(set, ps.iter(), tol, imp),
@@ -337,8 +339,8 @@ unsafe fn flush<R: Real>(
 }
 
 /// Resolve `pairs` in order with the chosen coding of the pair rule; the number that collided.
-/// With `OBSERVE` (`--observe`) each collision's impulse is added to `imp`, through the
-/// jumping coding, which gives the same bits; without, `imp` is not touched.
+/// With `OBSERVE` (`--observe`) each collision's impulse is added to `imp`, in the same
+/// coding (both give the same bits); without, `imp` is not touched.
 ///
 /// # Safety
 /// Resolve phase: no other thread touches the velocities of these pairs' discs.
@@ -350,6 +352,9 @@ unsafe fn sweep<'p, R: Real, const MASKED: bool, const OBSERVE: bool>(
     imp: &mut crate::physics::model::Impulses,
 ) -> u64 {
     let mut hits = 0;
+    // In registers for the sweep: `imp` could alias the velocities as far as the compiler
+    // knows, and would be reloaded and stored at every pair.
+    let mut acc = model::PairAcc::from(&*imp);
     for p in pairs {
         let (a, b) = (p.a as usize, p.b as usize);
         // SAFETY: the caller's contract.
@@ -357,7 +362,7 @@ unsafe fn sweep<'p, R: Real, const MASKED: bool, const OBSERVE: bool>(
             let ([mut ax, mut ay], [mut bx, mut by]) = (set.v.get(a), set.v.get(b));
             let (va, vb) = ((&mut ax, &mut ay), (&mut bx, &mut by));
             hits += if OBSERVE {
-                model::resolve_pair_observed(&p.g, va, vb, tol, imp)
+                model::resolve_pair_observed_as::<R, MASKED>(&p.g, va, vb, tol, &mut acc)
             } else {
                 model::resolve_pair_as::<R, MASKED>(&p.g, va, vb, tol)
             } as u64;
@@ -365,6 +370,9 @@ unsafe fn sweep<'p, R: Real, const MASKED: bool, const OBSERVE: bool>(
             set.v.set(a, [ax, ay]);
             set.v.set(b, [bx, by]);
         }
+    }
+    if OBSERVE {
+        acc.store(imp, hits);
     }
     hits
 }
