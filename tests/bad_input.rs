@@ -264,9 +264,57 @@ fn hints_point_the_right_way() {
             "{e}"
         );
     }
-    // An unknown preset names the families too.
-    let e = err(&["run", "--preset", "rush-10"]);
+    // An unknown preset names the families too; a family's name says the rule it broke.
+    let e = err(&["run", "--preset", "rush10k"]);
     assert!(e.contains("rush-N-D") && e.contains("gas-N-ETA"), "{e}");
+    let e = err(&["run", "--preset", "rush-10"]);
+    assert!(e.contains("rush-N-D takes N 10k, 100k, 1m or 10m"), "{e}");
+    let e = err(&["gen", "--preset", "gas-400-0.9"]);
+    assert!(
+        e.contains("takes ETA above 0 and up to 0.85 (asked 0.9)"),
+        "{e}"
+    );
+    let e = err(&["gen", "--preset", "random-100k-1.2"]);
+    assert!(e.contains("takes D above 0 and below 1 (asked 1.2)"), "{e}");
+    // Scenes that cannot exist are refused before any file is written; one past close packing
+    // is made, with a warning.
+    let dir = tmpdir("gen-limits");
+    let out = dir.join("x.in");
+    let o = out.to_str().unwrap();
+    for (args, says) in [
+        (
+            &["--n", "100", "--l", "100", "--r", "20"][..],
+            "more disc than box",
+        ),
+        (&["--n", "10", "--l", "10", "--r", "20"][..], "need 2r < L"),
+        (&["--n", "10", "--l", "10", "--r", "5"][..], "need 2r < L"),
+        (&["--density", "5"][..], "have density 5.0265"),
+    ] {
+        let mut all = vec!["gen", "--out", o];
+        all.extend_from_slice(args);
+        let e = err(&all);
+        assert!(e.contains(says), "{args:?}: {e}");
+        assert!(!out.exists(), "{args:?} left {o}");
+    }
+    let g = collide_ok(&[
+        "gen",
+        "--n",
+        "2000",
+        "--r",
+        "10",
+        "--density",
+        "0.95",
+        "--out",
+        o,
+    ]);
+    assert!(
+        stderr(&g).contains("past close packing (0.9069)"),
+        "{}",
+        stderr(&g)
+    );
+    assert!(out.exists());
+    let g = collide_ok(&["gen", "--preset", "rush-10k-0.9", "--out", o]);
+    assert!(!stderr(&g).contains("warning"), "{}", stderr(&g));
     // A missing file says so in words.
     let o = collide(&["run", "/nonexistent/scene.in"]);
     assert_eq!(o.status.code(), Some(1));

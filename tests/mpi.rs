@@ -691,7 +691,8 @@ fn the_mpi_engine_runs_without_a_skin_and_refuses_to_continue_one() {
     });
     let input = write_scene(&dir, "rush.in", &s);
     let i = input.to_str().unwrap();
-    // `--skin` is ignored by the strips: the bits are the pinned engine's without one.
+    // The strips detect afresh every step: `--skin` is refused, with the engines that take it,
+    // and the run without it is the pinned engine's bits.
     let full = dir.join("full.out");
     collide_ok(&["run", i, "-t", "2", "-q", "--out", full.to_str().unwrap()]);
     let out = dir.join("mpi.out");
@@ -702,11 +703,30 @@ fn the_mpi_engine_runs_without_a_skin_and_refuses_to_continue_one() {
             i,
             "--engine",
             "mpi",
-            "-t",
-            "1",
             "-q",
             "--skin",
             "2",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        error_line(&o).contains("--skin") && error_line(&o).contains("pinned, rayon"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!out.exists());
+    let o = mpirun(
+        2,
+        &[
+            "run",
+            i,
+            "--engine",
+            "mpi",
+            "-t",
+            "1",
+            "-q",
             "--out",
             out.to_str().unwrap(),
         ],

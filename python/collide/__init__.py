@@ -170,8 +170,9 @@ class Scene:
 
 
 def presets() -> Dict[str, str]:
-    """The presets of `collide gen --list`: name -> what it is. The families rush-N-D,
-    random-N-D and gas-N-ETA take any N and density (e.g. "gas-10k-0.5")."""
+    """The presets of `collide gen --list`: name -> what it is, the families last (rush-N-D,
+    random-N-D and gas-N-ETA: a pattern, with the N and densities each takes, such as
+    "gas-10k-0.5")."""
     return dict(_collide.presets())
 
 

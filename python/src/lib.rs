@@ -142,12 +142,14 @@ fn generate(py: Python<'_>, args: Vec<String>) -> PyResult<Parts<'_>> {
     Ok((s.l, s.r, s.steps, state_of(py, &s)))
 }
 
-/// The presets of `collide gen --list`: (name, what it is).
+/// The presets of `collide gen --list`, then its families: (name, what it is).
 #[pyfunction]
 fn presets() -> Vec<(String, String)> {
-    collide::physics::scenegen::PRESETS
+    use collide::physics::scenegen::{FAMILIES, PRESETS};
+    PRESETS
         .iter()
         .map(|p| (p.name.to_string(), p.about.to_string()))
+        .chain(FAMILIES.iter().map(|(n, a)| (n.to_string(), a.to_string())))
         .collect()
 }
 

@@ -91,8 +91,13 @@ def test_gen_is_collide_gen(tmp_path):
         assert mine.read_bytes() == p.read_bytes(), name
     names = collide.presets()
     assert "rush-100k-0.9" in names and all(isinstance(v, str) for v in names.values())
+    assert {"rush-N-D", "random-N-D", "gas-N-ETA"} <= set(names)
+    assert "0.85" in names["gas-N-ETA"]
     with pytest.raises(collide.UsageError, match="unknown preset"):
         collide.gen("nope")
+    # A family's name with a value past its limit names the limit.
+    with pytest.raises(collide.UsageError, match="up to 0.85"):
+        collide.gen("gas-400-0.9")
 
 
 # Engines and settings whose final states and every step must be the command line's bits.

@@ -13,11 +13,9 @@ pub(super) fn cmd_gen(a: &GenArgs) -> Result<()> {
         for p in scenegen::PRESETS {
             say(format!("{:<16} {}\n", p.name, p.about))?;
         }
-        say(
-            "rush-N-D         family: corner rush (velocities in [2, 5]), N 10k, 100k, 1m or 10m, density D (e.g. rush-10m-0.9)\n\
-             random-N-D       family: velocities in [-5, 5], N 10k, 100k, 1m or 10m, density D (e.g. random-100k-0.7)\n\
-             gas-N-ETA        family: a hard-disc gas (no overlaps, Maxwell-Boltzmann at --kt), any N (1k, 2500, 1m), packing fraction ETA up to 0.85 (e.g. gas-10k-0.5)\n",
-        )?;
+        for (name, about) in scenegen::FAMILIES {
+            say(format!("{name:<16} {about}\n"))?;
+        }
         return Ok(());
     }
     if let Some(out) = &a.out {

@@ -81,10 +81,11 @@ pub struct RunArgs {
     /// ...and this many passes without a new fewest collisions per pass (0: never jammed).
     #[arg(help_heading = "When a step ends", long, default_value_t = 1000)]
     pub stall_window: u64,
-    /// Resolution strategy: cell, supercell or rows (parallel engines).
+    /// Resolution strategy of the time-stepped parallel engines (pinned, rayon, MPI).
     ///
     /// All give valid results; `notes/design.md` compares them. The MPI engine runs
-    /// `supercell`, `cell` and `rows`.
+    /// `supercell`, `cell` and `rows`; the reference and exact engines refuse any but the
+    /// default.
     #[arg(help_heading = "Resolution", long, value_enum, default_value_t = StrategyKind::Supercell)]
     pub strategy: StrategyKind,
     /// Supercell side in cells (resolution granularity; for rows, rows per group).
@@ -104,7 +105,8 @@ pub struct RunArgs {
     pub cell_size: f64,
     /// Verlet skin of the detection in radii, or auto (sized from the fastest disc): the pairs
     /// closer than 2r + skin are listed and reused until some disc has moved half the skin.
-    /// 0 (the default): detect afresh every step. Pinned and rayon engines; MPI runs without.
+    /// 0 (the default): detect afresh every step. Pinned and rayon engines; the others refuse
+    /// it.
     ///
     /// Pays on slow scenes (1.6x where discs move 0.05 r a step), not on the course's rushes.
     /// Same bits at every thread count and on rayon, but not those without a skin
@@ -522,6 +524,38 @@ impl RunArgs {
         if let Some((_, why)) = refusals.iter().find(|(refused, _)| *refused) {
             return Err(Error::Usage(format!("--engine {}: {why}", engine.name())));
         }
+        // Options the engine would ignore, refused with the engines that take them.
+        let takers = |takes: fn(&crate::state::config::EngineCaps) -> bool| {
+            let names: Vec<&str> = EngineKind::all()
+                .iter()
+                .map(|e| e.caps())
+                .filter(takes)
+                .map(|c| c.name)
+                .collect();
+            names.join(", ")
+        };
+        let ignored = [
+            (
+                self.strategy != StrategyKind::Supercell && !caps.strategies,
+                format!(
+                    "--strategy {}: this engine resolves in its own order (the reference's \
+                     serial passes, the exact engine's events); the engines that take it: {}",
+                    self.strategy.name(),
+                    takers(|c| c.strategies)
+                ),
+            ),
+            (
+                self.skin != crate::state::config::SkinSize::Radii(0.0) && !caps.skin,
+                format!(
+                    "--skin keeps a detection list between steps, which this engine has none of; \
+                     the engines that take it: {}",
+                    takers(|c| c.skin)
+                ),
+            ),
+        ];
+        if let Some((_, why)) = ignored.iter().find(|(refused, _)| *refused) {
+            return Err(Error::Usage(format!("--engine {}: {why}", engine.name())));
+        }
         if let Some((w, f)) = self.handicap.iter().find(|(w, _)| *w >= threads) {
             return Err(Error::Usage(format!(
                 "--handicap {w}:{f}: there is no worker {w} in a team of {threads} (workers 0..{})",
@@ -610,6 +644,9 @@ mod tests {
                 (vec!["--shares", "equal"], caps.speed_shares),
                 (vec!["--handicap", "0:0.5"], caps.speed_shares),
                 (vec!["--numa", "off"], caps.speed_shares),
+                (vec!["--strategy", "cell"], caps.strategies),
+                (vec!["--skin", "auto"], caps.skin),
+                (vec!["--skin", "0.5"], caps.skin),
             ] {
                 let mut all = vec!["--engine", name];
                 all.extend(&args);
@@ -629,8 +666,27 @@ mod tests {
             assert_eq!(kind.threads(threads), if caps.threads { 3 } else { 1 });
         }
         // The reference engine's f32, the exact engine's --check, --substeps and f32, and
-        // --task-log, --shares, --handicap and --numa for every engine but the pinned one.
-        assert_eq!(refused, 1 + 3 + 4 * 4);
+        // --task-log, --shares, --handicap and --numa for every engine but the pinned one;
+        // --strategy for the reference and exact engines, and the two --skin for those and
+        // MPI.
+        assert_eq!(refused, 1 + 3 + 4 * 4 + 2 + 2 * 3);
+        // The default strategy and no skin are what every engine runs, so never refused; a
+        // refusal names the engines that take the option.
+        for &kind in EngineKind::all() {
+            let ok = parse(&[
+                "--engine",
+                kind.name(),
+                "--strategy",
+                "supercell",
+                "--skin",
+                "0",
+            ]);
+            assert!(ok.config().is_ok(), "{}", kind.name());
+        }
+        let e = parse(&["--engine", "exact", "--strategy", "rows"])
+            .config()
+            .unwrap_err();
+        assert!(e.to_string().contains("take it: pinned, rayon, mpi"), "{e}");
     }
 
     /// The names are the command line's, in every direction.

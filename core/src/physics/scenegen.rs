@@ -73,6 +73,26 @@ const fn p(n: usize, l: u64, r: u64, steps: u64, vmin: f64, vmax: f64) -> GenPar
     }
 }
 
+/// The families of presets, named by a pattern: (pattern, what it makes). `collide gen
+/// --list` and the Python module's `presets()` show them after [`PRESETS`].
+pub const FAMILIES: &[(&str, &str)] = &[
+    (
+        "rush-N-D",
+        "family: corner rush (velocities in [2, 5]), N 10k, 100k, 1m or 10m, density D below 1 \
+         (e.g. rush-10m-0.9)",
+    ),
+    (
+        "random-N-D",
+        "family: velocities in [-5, 5], N 10k, 100k, 1m or 10m, density D below 1 (e.g. \
+         random-100k-0.7)",
+    ),
+    (
+        "gas-N-ETA",
+        "family: a hard-disc gas (no overlaps, Maxwell-Boltzmann at --kt), any N (1k, 2500, \
+         1m), packing fraction ETA up to 0.85 (e.g. gas-10k-0.5)",
+    ),
+];
+
 /// The course's recipes (MODEL.md, "The inputs in data/") and the study families.
 pub const PRESETS: &[Preset] = &[
     Preset {

@@ -206,6 +206,11 @@ pub struct EngineCaps {
     /// Whether its static splits follow its workers' learned speeds (`--shares`), and so
     /// whether it takes `--handicap`.
     pub speed_shares: bool,
+    /// Whether it resolves with a `--strategy` (the reference engine has its own serial
+    /// passes, the exact engine runs events).
+    pub strategies: bool,
+    /// Whether it keeps a detection list under a Verlet skin (`--skin`).
+    pub skin: bool,
 }
 
 impl EngineKind {
@@ -228,12 +233,16 @@ impl EngineKind {
             task_log: false,
             core_shares: false,
             speed_shares: false,
+            strategies: true,
+            skin: true,
         };
         match self {
             EngineKind::Reference => EngineCaps {
                 name: "reference",
                 threads: false,
                 f32: false,
+                strategies: false,
+                skin: false,
                 ..STEPPED
             },
             EngineKind::Pinned => EngineCaps {
@@ -250,6 +259,7 @@ impl EngineKind {
             EngineKind::Mpi => EngineCaps {
                 name: "mpi",
                 ranks: true,
+                skin: false,
                 ..STEPPED
             },
             EngineKind::Exact => EngineCaps {
@@ -257,6 +267,8 @@ impl EngineKind {
                 time_stepped: false,
                 f32: false,
                 own_state: true,
+                strategies: false,
+                skin: false,
                 ..STEPPED
             },
         }
