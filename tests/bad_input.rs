@@ -257,6 +257,18 @@ fn hints_point_the_right_way() {
         e.contains("takes no options") && e.contains(&format!("collide run {p} -t 2 -q")),
         "{e}"
     );
+    // A word past the thread count is not carried into the hint, which would fail too.
+    let e = err(&[p, "2", "3"]);
+    assert!(
+        e.contains("'3' is one too many") && !e.contains("-t 2 3"),
+        "{e}"
+    );
+    // A negative value reaches the option's own rule, not clap's `-- -1`.
+    let e = err(&["run", p, "--tolerance", "-1"]);
+    assert!(
+        e.contains("--tolerance must be a non-negative number, not -1") && !e.contains("-- -1"),
+        "{e}"
+    );
     for t in ["0", "-2", "x"] {
         let e = err(&[p, t]);
         assert!(
@@ -288,7 +300,7 @@ fn hints_point_the_right_way() {
         ),
         (&["--n", "10", "--l", "10", "--r", "20"][..], "need 2r < L"),
         (&["--n", "10", "--l", "10", "--r", "5"][..], "need 2r < L"),
-        (&["--density", "5"][..], "have density 5.0265"),
+        (&["--density", "5"][..], "have density 5.027 "),
     ] {
         let mut all = vec!["gen", "--out", o];
         all.extend_from_slice(args);

@@ -261,17 +261,35 @@ pub fn main() -> i32 {
         3 if is_course_input(&args[1]) => cmd_course(&args[1], &args[2]),
         n if n > 3 && is_course_input(&args[1]) && std::path::Path::new(&args[1]).is_file() => {
             // `collide FILE 2 -q` becomes `collide run FILE -t 2 -q`; `collide FILE -q`,
-            // `collide run FILE -q`.
-            let rest = if args[2].parse::<i64>().is_ok() {
-                format!("-t {}", args[2..].join(" "))
+            // `collide run FILE -q`. A word that is no option (`collide FILE 2 3`) has no
+            // place in either form, so the hint names it instead of carrying it over.
+            let stray = args[2..]
+                .iter()
+                .enumerate()
+                .find(|(k, a)| !a.starts_with('-') && !(*k == 0 && a.parse::<i64>().is_ok()))
+                .filter(|(k, _)| *k == 0 || !args[2 + k - 1].starts_with('-'));
+            if let Some((_, word)) = stray {
+                Err(Error::Usage(format!(
+                    "the course's form is `collide INPUT NUM_THREADS`, two arguments; '{word}' \
+                     is one too many (with options: `collide run {} -t {} ...`, see `collide \
+                     run --help`)",
+                    args[1],
+                    args[2]
+                        .parse::<i64>()
+                        .map_or("N".to_string(), |t| t.to_string())
+                )))
             } else {
-                args[2..].join(" ")
-            };
-            Err(Error::Usage(format!(
-                "the course's form `collide INPUT NUM_THREADS` takes no options; with options, \
-                 run `collide run {} {rest}` (see `collide run --help`)",
-                args[1]
-            )))
+                let rest = if args[2].parse::<i64>().is_ok() {
+                    format!("-t {}", args[2..].join(" "))
+                } else {
+                    args[2..].join(" ")
+                };
+                Err(Error::Usage(format!(
+                    "the course's form `collide INPUT NUM_THREADS` takes no options; with \
+                     options, run `collide run {} {rest}` (see `collide run --help`)",
+                    args[1]
+                )))
+            }
         }
         2 if is_course_input(&args[1]) => Err(Error::Usage(format!(
             "the course's form needs a thread count: `collide {0} NUM_THREADS`; \

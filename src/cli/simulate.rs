@@ -263,9 +263,10 @@ pub(super) fn warn_precision(scene: &Scene, cfg: &RunConfig) -> Result<()> {
         let tol = collide::physics::real::engine_tolerance::<f32>(cfg.tolerance, scene);
         if tol > cfg.tolerance {
             eprintln!(
-                "collide: f32: approach tolerance raised from {:e} to {tol:.2e} (f32 spacing x radius x largest speed), \
-                 below which rounding keeps pairs colliding for ever",
-                cfg.tolerance
+                "collide: f32: approach tolerance raised from {} to {} (f32 spacing x radius x \
+                 largest speed), below which rounding keeps pairs colliding for ever",
+                collide::format::decimal::human(cfg.tolerance),
+                collide::format::decimal::human(tol)
             );
         }
     }

@@ -204,3 +204,48 @@ pub(super) fn exact_quotient(w: u64, k: usize) -> Option<f64> {
     }
     None
 }
+
+/// `v` as a person reads it in a message: four significant digits, plain between 0.001 and a
+/// million (`0.222`, `5.027`, `2000`), else in exponent form (`2.22e-16`); never the 17 digits
+/// that round-trip, which belong in files.
+pub fn human(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let a = v.abs();
+    if !(1e-3..1e6).contains(&a) {
+        let s = format!("{v:.3e}");
+        // 2.000e-16 -> 2e-16, 2.220e-16 -> 2.22e-16.
+        let (m, e) = s.split_once('e').expect("an exponent");
+        let m = if m.contains('.') {
+            m.trim_end_matches('0').trim_end_matches('.')
+        } else {
+            m
+        };
+        return format!("{m}e{e}");
+    }
+    let decimals = (3 - a.log10().floor() as i32).max(0) as usize;
+    let s = format!("{v:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
+#[cfg(test)]
+mod human_tests {
+    use super::human;
+
+    #[test]
+    fn messages_read_short() {
+        assert_eq!(human(2.220446049250313e-1), "0.222");
+        assert_eq!(human(2.220446049250313e-16), "2.22e-16");
+        assert_eq!(human(5.026548245743669), "5.027");
+        assert_eq!(human(2000.0), "2000");
+        assert_eq!(human(0.9069), "0.9069");
+        assert_eq!(human(-1.0), "-1");
+        assert_eq!(human(3.4e38), "3.4e38");
+        assert_eq!(human(0.0), "0");
+    }
+}

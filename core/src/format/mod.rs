@@ -4,7 +4,7 @@ mod atomic;
 mod bulk;
 pub mod checkpoint;
 mod course;
-mod decimal;
+pub mod decimal;
 pub mod destination;
 mod fixed8;
 mod limits;

@@ -98,10 +98,13 @@ pub fn precision_check_of(
     // f32 also overflows to infinity beyond 3.4e38; treat that as no spacing at all.
     let fine = spacing <= 1e-3 * r && (p == Precision::F64 || top <= f32::MAX as f64);
     let coarse = !fine;
+    use crate::format::decimal::human;
     let what = format!(
-        "coordinates reach {top:e}, where {name} values are {spacing:e} apart ({:.1e} of the radius {})",
-        spacing / r,
-        r
+        "coordinates reach {}, where {name} values are {} apart ({} of the radius {})",
+        human(top),
+        human(spacing),
+        human(spacing / r),
+        human(r)
     );
     if coarse && p == Precision::F32 {
         return Err(format!(

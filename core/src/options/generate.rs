@@ -68,12 +68,6 @@ fn family_rule(name: &str) -> Option<String> {
     }
 }
 
-/// `v` to 4 decimals without trailing zeros, as a person reads it.
-fn plain(v: f64) -> String {
-    let s = format!("{v:.4}");
-    s.trim_end_matches('0').trim_end_matches('.').to_string()
-}
-
 /// Hexagonal close packing, `pi / (2 sqrt 3)`: past it the discs cannot all be apart.
 pub const CLOSE_PACKING: f64 = 0.906_899_682_117_108_9;
 
@@ -141,7 +135,7 @@ pub fn gen_scene(a: &GenArgs, tell: bool) -> Result<Scene> {
             p.n,
             p.r,
             p.l,
-            plain(density)
+            crate::format::decimal::human(density)
         )));
     }
     let asked = a.n.is_some() || a.r.is_some() || a.l.is_some() || a.density.is_some();
@@ -150,7 +144,7 @@ pub fn gen_scene(a: &GenArgs, tell: bool) -> Result<Scene> {
             "collide: warning: density {} is past close packing ({CLOSE_PACKING:.4}): the discs \
              overlap from the start, and resolution may not converge (measured: 2000 discs at \
              1.2 jam at step 46; the course's rush scenes at 0.91 run)",
-            plain(density)
+            crate::format::decimal::human(density)
         );
     }
     // The reader's limit, so that a generated scene can always be read back.

@@ -196,7 +196,8 @@ pub struct RunArgs {
     #[arg(help_heading = "Engine and team", long, value_enum, default_value_t = Precision::F64)]
     pub precision: Precision,
     /// Approach tolerance of the pair rule (the model's is 1e-7).
-    #[arg(help_heading = "Validation and accuracy", long, default_value_t = crate::physics::model::APPROACH_TOL)]
+    #[arg(help_heading = "Validation and accuracy", long, allow_negative_numbers = true,
+          default_value_t = crate::physics::model::APPROACH_TOL)]
     pub tolerance: f64,
     /// Print per-phase latency percentiles.
     ///
