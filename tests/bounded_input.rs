@@ -67,7 +67,7 @@ fn endless_and_huge_inputs_end_with_an_error_in_little_memory() {
         (vec!["run", big.to_str().unwrap()], "the file has only 1"),
         (
             vec!["run", ckpt.to_str().unwrap()],
-            "huge.ckpt:0: the checkpoint declares 999999999 discs but ends after 3000 of them",
+            "huge.ckpt: the checkpoint declares 999999999 discs but ends after 3000 of them",
         ),
         (vec!["run", blank.to_str().unwrap()], "blank lines"),
         (

@@ -122,3 +122,99 @@ fn a_failed_run_leaves_no_trajectory() {
             .all(|e| !e.unwrap().file_name().to_string_lossy().contains(".tmp"))
     );
 }
+
+/// `collide check` reads every trace `collide run` writes (text, `.npy`, `.xyz`) and finds the
+/// same verdict in each: valid as written; a changed velocity invalid (exit 4); a cut-off file
+/// or a header that is not this scene's refused with the file and what was wrong (exit 2).
+#[test]
+fn check_reads_every_trace_format_run_writes() {
+    let dir = tmpdir("check-formats");
+    let input = dir.join("s.in");
+    collide_ok(&[
+        "gen",
+        "--preset",
+        "rush-10k-0.7",
+        "--n",
+        "600",
+        "--l",
+        "2000",
+        "--r",
+        "30",
+        "--steps",
+        "6",
+        "--out",
+        input.to_str().unwrap(),
+    ]);
+    let i = input.to_str().unwrap();
+    for ext in ["txt", "npy", "xyz"] {
+        let tr = dir.join(format!("t.{ext}"));
+        let t = tr.to_str().unwrap();
+        collide_ok(&["run", i, "-q", "-t", "2", "--trace", t]);
+        let o = collide_ok(&["check", i, t]);
+        assert!(
+            String::from_utf8_lossy(&o.stdout).contains("valid: 6 steps of 600 discs"),
+            "{ext}: {}",
+            stderr(&o)
+        );
+        let bytes = std::fs::read(&tr).unwrap();
+        // A velocity of the last step changed: the physics no longer follows.
+        let bad = dir.join(format!("bad.{ext}"));
+        let changed = match ext {
+            "npy" => {
+                let mut b = bytes.clone();
+                let at = b.len() - 32 * 300 + 16;
+                b[at..at + 8].copy_from_slice(&77.0f64.to_le_bytes());
+                b
+            }
+            _ => {
+                let text = String::from_utf8(bytes.clone()).unwrap();
+                let mut lines: Vec<String> = text.lines().map(String::from).collect();
+                let k = lines.len() - 300;
+                let mut f: Vec<String> = lines[k].split(' ').map(String::from).collect();
+                let vx = if ext == "txt" { 4 } else { 5 };
+                f[vx] = "77.00000000".into();
+                lines[k] = f.join(" ");
+                (lines.join("\n") + "\n").into_bytes()
+            }
+        };
+        std::fs::write(&bad, changed).unwrap();
+        let o = collide(&["check", i, bad.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(4), "{ext}: {}", stderr(&o));
+        // Cut off in the middle of a step.
+        let cut = dir.join(format!("cut.{ext}"));
+        std::fs::write(&cut, &bytes[..bytes.len() * 3 / 4]).unwrap();
+        let o = collide(&["check", i, cut.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{ext}: {}", stderr(&o));
+        let e = stderr(&o);
+        // The file named, and what was wrong: a short last line, or the end of the records.
+        assert!(e.contains(cut.to_str().unwrap()), "{ext}: {e}");
+        if ext == "npy" {
+            assert!(e.contains("cut off or not this scene's"), "{e}");
+        }
+    }
+    // A .npy of another scene (its N), and a text trace named .npy, are refused by name.
+    let other = dir.join("o.in");
+    collide_ok(&[
+        "gen",
+        "--n",
+        "500",
+        "--steps",
+        "6",
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    let e = stderr(&collide(&[
+        "check",
+        other.to_str().unwrap(),
+        dir.join("t.npy").to_str().unwrap(),
+    ]));
+    assert!(
+        e.contains("holds 600 discs a step; the scene has 500"),
+        "{e}"
+    );
+    let fake = dir.join("fake.npy");
+    std::fs::copy(dir.join("t.txt"), &fake).unwrap();
+    let e = stderr(&collide(&["check", i, fake.to_str().unwrap()]));
+    assert!(e.contains("not a NumPy file"), "{e}");
+    let _ = std::fs::remove_dir_all(dir);
+}

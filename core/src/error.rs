@@ -82,6 +82,8 @@ impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Error::Io { path, source } => write!(f, "{}: {}", path.display(), io_text(source)),
+            // Line 0 is the whole file (a binary file has no lines).
+            Error::Parse { path, line: 0, msg } => write!(f, "{}: {}", path.display(), msg),
             Error::Parse { path, line, msg } => write!(f, "{}:{}: {}", path.display(), line, msg),
             Error::NonConvergence(nc) => write!(f, "{nc}"),
             Error::TooDense(msg) => write!(f, "{msg}"),

@@ -243,8 +243,14 @@ def run(scene: Scene, steps: Optional[int] = None, engine: str = "pinned",
         obs["t"] = obs["t"].astype(np.int64)
         obs = {k: _frozen(v) for k, v in obs.items()}
         if as_frame:
-            import pandas as pd
-
+            try:
+                import pandas as pd
+            except ImportError as e:
+                raise Error(
+                    "as_frame=True needs pandas, the 'frame' extra: "
+                    "pip install './python[frame]' (or pip install pandas); "
+                    "without it the observables are a dict of NumPy arrays"
+                ) from e
             obs = pd.DataFrame(obs)
     final = Scene._of(scene.L, scene.r, scene.steps, state)
     return Result(state=final.state, observables=obs, stats=json.loads(stats),

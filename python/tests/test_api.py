@@ -294,3 +294,13 @@ def test_streaming_stops_when_the_loop_does():
         if t == 3:
             break
     assert threading.active_count() == before
+
+
+def test_as_frame_without_pandas_names_the_extra(monkeypatch):
+    import sys
+    s = collide.gen("gas-1k-0.3", steps=2)
+    monkeypatch.setitem(sys.modules, "pandas", None)
+    with pytest.raises(collide.Error, match=r"pip install './python\[frame\]'"):
+        collide.run(s, observe=True, as_frame=True)
+    # Without as_frame the observables are NumPy arrays, pandas or not.
+    assert collide.run(s, observe=True).observables["Z_virial"].shape == (2,)

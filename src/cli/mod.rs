@@ -90,7 +90,8 @@ enum Command {
     Check {
         /// The input scene.
         input: PathBuf,
-        /// The trace (every step 1..S).
+        /// The trace (every step 1..S), in any format `collide run --trace` writes: the
+        /// course's text, or by the extension `.npy` or `.xyz`.
         trace: PathBuf,
     },
 }
@@ -263,11 +264,11 @@ pub fn main() -> i32 {
             // `collide FILE 2 -q` becomes `collide run FILE -t 2 -q`; `collide FILE -q`,
             // `collide run FILE -q`. A word that is no option (`collide FILE 2 3`) has no
             // place in either form, so the hint names it instead of carrying it over.
-            let stray = args[2..]
-                .iter()
-                .enumerate()
-                .find(|(k, a)| !a.starts_with('-') && !(*k == 0 && a.parse::<i64>().is_ok()))
-                .filter(|(k, _)| *k == 0 || !args[2 + k - 1].starts_with('-'));
+            let stray = args[2..].iter().enumerate().find(|&(k, a)| {
+                let thread_count = k == 0 && a.parse::<i64>().is_ok();
+                let option_value = k > 0 && args[1 + k].starts_with('-');
+                !a.starts_with('-') && !thread_count && !option_value
+            });
             if let Some((_, word)) = stray {
                 Err(Error::Usage(format!(
                     "the course's form is `collide INPUT NUM_THREADS`, two arguments; '{word}' \

@@ -129,21 +129,20 @@ pub fn dense() -> Scene {
 /// Write a scene far beyond the packing limit (300 discs of radius 2 in a 10 x 10 box, every
 /// pair overlapping) with `steps` steps to `dir/jam.in`, through `collide gen`.
 pub fn jammed_input(dir: &Path, steps: u64) -> PathBuf {
+    // 300 discs of radius 2 in a box of side 10 (density 38): no scene `collide gen` makes
+    // (it refuses more disc than box), but a file the model allows, which jams at once.
+    use collide::physics::scenegen::{GenParams, generate, scene_text};
     let input = dir.join("jam.in");
-    let steps = steps.to_string();
-    collide_ok(&[
-        "gen",
-        "--n",
-        "300",
-        "--l",
-        "10",
-        "--r",
-        "2",
-        "--steps",
-        &steps,
-        "--out",
-        input.to_str().unwrap(),
-    ]);
+    let s = generate(&GenParams {
+        n: 300,
+        l: 10,
+        r: 2,
+        steps,
+        vmin: -0.5,
+        vmax: 0.5,
+        seed: 1,
+    });
+    std::fs::write(&input, scene_text(&s)).unwrap();
     input
 }
 

@@ -462,10 +462,9 @@ pub(super) fn disc_line(path: &Path, no: usize, line: &str, n: usize) -> Result<
     })
 }
 
-/// Reads a trace one step at a time, so a long trace of many discs never sits in memory whole.
-/// Missing or repeated ids are not parse errors: they are reported in [`TraceStep::counts`] for
-/// the validator to judge.
-pub struct TraceReader<'a> {
+/// The course's text trace (`step i x y vx vy`), read step by step (through
+/// [`super::TraceReader`]).
+pub(super) struct TextTrace<'a> {
     path: &'a Path,
     input: &'a Scene,
     lines: Lines<'a, std::io::BufReader<std::fs::File>>,
@@ -485,10 +484,10 @@ pub struct TraceStep {
     pub counts: Vec<u32>,
 }
 
-/// Open a trace written for `input` (which gives N, L, r and S).
-pub fn read_trace<'a>(path: &'a Path, input: &'a Scene) -> Result<TraceReader<'a>> {
+/// Open a text trace written for `input` (which gives N, L, r and S).
+pub(super) fn open_text<'a>(path: &'a Path, input: &'a Scene) -> Result<TextTrace<'a>> {
     let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    Ok(TraceReader {
+    Ok(TextTrace {
         path,
         input,
         lines: Lines::new(path, std::io::BufReader::with_capacity(1 << 20, f)),
@@ -498,7 +497,7 @@ pub fn read_trace<'a>(path: &'a Path, input: &'a Scene) -> Result<TraceReader<'a
     })
 }
 
-impl TraceReader<'_> {
+impl TextTrace<'_> {
     fn parse_line(&self, no: usize, line: &str) -> Result<(u64, usize, [f64; 4])> {
         let path = self.path;
         let f: Vec<&str> = line.split_ascii_whitespace().collect();
@@ -543,7 +542,7 @@ impl TraceReader<'_> {
     }
 
     /// The next step, or None after step S. Steps must come in order 1..S with none skipped.
-    pub fn next_step(&mut self) -> Result<Option<TraceStep>> {
+    pub(super) fn next_step(&mut self) -> Result<Option<TraceStep>> {
         let n = self.input.n();
         let step = self.next_step;
         let mut scene = Scene::new(self.input.l, self.input.r, self.input.steps);
