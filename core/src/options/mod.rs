@@ -59,8 +59,8 @@ pub struct RunArgs {
     pub trace: Option<PathBuf>,
     /// Validate every step in memory.
     ///
-    /// MODEL.md's rules and tolerances, after every step; the summary says whether the run was
-    /// valid and the exit code is 4 if not.
+    /// The model's rules and tolerances (notes/model.md), after every step; the summary says
+    /// whether the run was valid and the exit code is 4 if not.
     #[arg(help_heading = "Validation and accuracy", long)]
     pub check: bool,
     /// Most resolution passes in one step.
@@ -487,7 +487,7 @@ impl RunArgs {
         let refusals = [
             (
                 self.check && !caps.time_stepped,
-                "--check validates the time-stepped model (MODEL.md), whose discs move a whole step before they collide; this engine's do not (use --observe or --accuracy)",
+                "--check validates the time-stepped model (notes/model.md), whose discs move a whole step before they collide; this engine's do not (use --observe or --accuracy)",
             ),
             (
                 self.substeps > 1 && !caps.time_stepped,
