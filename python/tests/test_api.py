@@ -231,7 +231,13 @@ def test_errors_carry_the_command_line_s_messages(tmp_path):
         collide.run(collide.Scene(10, 1, [5], [5], [1e300], [0]), engine="exact")
     with pytest.raises(collide.UsageError, match="--out is the command line's"):
         collide.run(s, out="x.txt")
-    jam = collide.gen(n=300, l=10, r=2, steps=2)
+    # More disc than box: gen refuses to make it, but the model takes such a file, which jams.
+    with pytest.raises(collide.UsageError, match="more disc than box"):
+        collide.gen(n=300, l=10, r=2, steps=2)
+    rng = np.random.default_rng(1)
+    x, y = rng.uniform(2, 8, 300), rng.uniform(2, 8, 300)
+    vx, vy = rng.uniform(-0.5, 0.5, 300), rng.uniform(-0.5, 0.5, 300)
+    jam = collide.Scene(10, 2, x, y, vx, vy, steps=2)
     with pytest.raises(collide.JamError):
         collide.run(jam, threads=1)
 

@@ -540,16 +540,26 @@ impl<'a, R: Real> World<'a, R> {
     pub unsafe fn balance(&self, step: u64, shares: &Shares) -> Vec<usize> {
         let lay = self.lay;
         let prev = ((step + 1) % 2) as usize * lay.sdy;
-        let per_row = lay.group() * lay.sdx;
         let weight: Vec<u64> = (0..lay.sdy)
             .map(|row| {
+                let work = self.work[prev + row].load(std::sync::atomic::Ordering::Relaxed);
                 // SAFETY: see the function's contract.
-                let discs =
-                    unsafe { self.sorted_range(row * per_row..(row + 1) * per_row) }.len() as u64;
-                discs + self.work[prev + row].load(std::sync::atomic::Ordering::Relaxed)
+                unsafe { self.row_weight(row, work) }
             })
             .collect();
         shares.split(&weight)
+    }
+
+    /// What supercell row `row` weighs in a split of rows: its discs, plus `work`, what the row
+    /// cost to resolve in the step before. The one weight of every split of rows: the team's
+    /// blocks ([`World::balance`]), an MPI rank's workers and the MPI strips' balance.
+    ///
+    /// # Safety
+    /// Only after the prefix-sum phase of the step (reads `start`).
+    pub unsafe fn row_weight(&self, row: usize, work: u64) -> u64 {
+        let per_row = self.lay.group() * self.lay.sdx;
+        // SAFETY: see the function's contract.
+        unsafe { self.sorted_range(row * per_row..(row + 1) * per_row) }.len() as u64 + work
     }
 }
 

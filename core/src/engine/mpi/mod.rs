@@ -568,16 +568,11 @@ unsafe impl<R: Real> Executor<R> for Rank<'_, '_, '_, '_, '_, R> {
         // Detection and resolution share one split of the strip's rows per step, by the discs
         // of each row and what it cost to resolve in the step before.
         let (w, lo) = (self.ctx.w, self.strip.start);
-        let per_row = w.lay.group() * w.lay.sdx;
         let weight: Vec<u64> = self
             .strip
             .clone()
-            .map(|row| {
-                // SAFETY: after the prefix phase `start` is stable.
-                let discs =
-                    unsafe { w.sorted_range(row * per_row..(row + 1) * per_row) }.len() as u64;
-                discs + self.ctx.row_work[row].load(Relaxed)
-            })
+            // SAFETY: after the prefix phase `start` is stable.
+            .map(|row| unsafe { w.row_weight(row, self.ctx.row_work[row].load(Relaxed)) })
             .collect();
         let bounds = self.shares.split(&weight);
         self.my_rows = lo + bounds[self.wid]..lo + bounds[self.wid + 1];

@@ -382,13 +382,11 @@ unsafe fn write_files<R: Real>(
 pub(super) fn rebalance<R: Real>(ctx: &RankCtx<R>, lead: &mut RankLead) {
     let (w, p) = (ctx.w, &ctx.pub_);
     let lay = w.lay;
-    let per_row = lay.group() * lay.sdx;
     let (lo, hi) = (p.lo.load(Relaxed), p.hi.load(Relaxed));
     let mut load = vec![0u64; lay.sdy];
     for (row, slot) in load.iter_mut().enumerate().take(hi).skip(lo) {
         // SAFETY: observe phase: `start` is stable until the next prefix phase.
-        let discs = unsafe { w.sorted_range(row * per_row..(row + 1) * per_row) }.len() as u64;
-        *slot = discs + ctx.row_work[row].load(Relaxed);
+        *slot = unsafe { w.row_weight(row, ctx.row_work[row].load(Relaxed)) };
     }
     lead.comm.sum(&mut load);
     let now = lead.strips.imbalance(&load);
