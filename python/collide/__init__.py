@@ -71,8 +71,70 @@ class IOError(Error, OSError):  # noqa: A001 - collide's I/O error, an OSError t
     """A file could not be read or written."""
 
 
+def _keyword_message(msg: str) -> str:
+    """The command line's parser speaks of flags ('--strategy <STRATEGY>', "try '--help'"); a
+    Python caller passed keywords, so say it in those."""
+    import re
+    m = re.search(r"unexpected argument '--([\w-]+)'", msg)
+    if m:
+        near = re.search(r"a similar argument exists: '--([\w-]+)'", msg)
+        hint = f"; did you mean {near.group(1).replace('-', '_')}=?" if near else ""
+        return (f"unknown keyword {m.group(1).replace('-', '_')}={hint} (the keywords are "
+                f"`collide run --help`'s long options, with _ for -)")
+    m = re.search(r"invalid value '([^']*)' for '--([\w-]+)(?: <\w+>)?'(?::\s*(.*))?", msg)
+    if m:
+        rest = m.group(3) or ""
+        values = re.search(r"\[possible values: ([^\]]*)\]", msg)
+        if values:
+            rest = (rest + "; " if rest else "") + "one of " + values.group(1)
+        return f"{m.group(2).replace('-', '_')}={m.group(1)!r}: {rest or 'not a value it takes'}"
+    return msg
+
+
+def _py(call, *args):
+    """Call the extension, with the command line's parser errors said as keywords."""
+    try:
+        return call(*args)
+    except UsageError as e:
+        said = _keyword_message(str(e))
+        if said == str(e):
+            raise
+        raise UsageError(said) from None
+
+
+def _steps(v, what: str = "steps") -> int:
+    """A step count as the command line takes it: a whole number, at least 0."""
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+        if isinstance(v, (float, np.floating)) and float(v).is_integer() and v >= 0:
+            return int(v)
+        raise UsageError(f"{what} must be a whole number of steps, at least 0, not {v!r}")
+    if v < 0:
+        raise UsageError(f"{what} must be a whole number of steps, at least 0, not {v}")
+    return int(v)
+
+
+def _threads(v) -> Optional[int]:
+    """A thread count as `-t` takes it: None (every CPU), or a whole number in 1..1024."""
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= 1024:
+        raise UsageError(f"threads must be a whole number between 1 and 1024 (or None: every "
+                         f"CPU), not {v!r}")
+    return int(v)
+
+
+def _column(c, name: str) -> np.ndarray:
+    """A column of positions or velocities as float64; numbers only (a bool or complex array
+    would pass NumPy's cast and mean nothing)."""
+    a = np.asarray(c)
+    if a.dtype.kind not in "fiu":
+        raise UsageError(f"{name} must hold real numbers (a float or integer array), not "
+                         f"{a.dtype} values")
+    return a.astype(np.float64, copy=False)
+
+
 def _state(x, y, vx, vy) -> np.ndarray:
-    cols = [np.asarray(c, dtype=np.float64) for c in (x, y, vx, vy)]
+    cols = [_column(c, n) for c, n in zip((x, y, vx, vy), ("x", "y", "vx", "vy"))]
     shapes = {c.shape for c in cols}
     if len(shapes) != 1 or len(cols[0].shape) != 1:
         raise ValueError(f"x, y, vx and vy must be 1-D arrays of one length, not {sorted(shapes)}")
@@ -98,12 +160,10 @@ class Scene:
     __slots__ = ("L", "r", "steps", "_state")
 
     def __init__(self, L: float, r: float, x, y, vx, vy, steps: int = 1):
-        self._init(float(L), float(r), int(steps), _state(x, y, vx, vy))
+        self._init(float(L), float(r), _steps(steps), _state(x, y, vx, vy))
 
     def _init(self, L: float, r: float, steps: int, state: np.ndarray) -> None:
-        if steps < 0:
-            raise ValueError(f"steps must be at least 0, not {steps}")
-        self.L, self.r, self.steps = L, r, steps
+        self.L, self.r, self.steps = L, r, _steps(steps)
         self._state = _frozen(np.ascontiguousarray(state, dtype=np.float64))
 
     @classmethod
@@ -124,7 +184,7 @@ class Scene:
     def with_steps(self, steps: int) -> "Scene":
         """The same discs with another step count (no copy of the state)."""
         s = Scene.__new__(Scene)
-        s.L, s.r, s.steps, s._state = self.L, self.r, int(steps), self._state
+        s.L, s.r, s.steps, s._state = self.L, self.r, _steps(steps), self._state
         return s
 
     @property
@@ -196,7 +256,7 @@ def gen(name: Optional[str] = None, **options) -> Scene:
     member (rush-N-D, random-N-D, gas-N-ETA), with `collide gen`'s options as keywords
     (`kt`, `seed`, `steps`, `n`, `speeds`, `l`, `r`, `density`, `vmin`, `vmax`)."""
     args = (["--preset", name] if name else []) + _options(options)
-    return Scene._of(*_collide.generate(args))
+    return Scene._of(*_py(_collide.generate, args))
 
 
 @dataclass
@@ -221,6 +281,12 @@ class Result:
 def _run_args(engine: str, threads: Optional[int], options: Dict[str, Any]) -> list:
     opts = dict(options)
     observe = opts.pop("observe", False)
+    if not isinstance(observe, (bool, np.bool_)):
+        raise UsageError(
+            f"observe takes True or False, not {observe!r}: the observables come back in "
+            "Result.observables (the command line's --observe CSV; "
+            "pandas: run(..., as_frame=True).observables.to_csv(path))")
+    threads = _threads(threads)
     args = ["--engine", engine] + (["--threads", str(threads)] if threads is not None else [])
     if observe:
         # The command line's --observe names a file; here the values come back instead.
@@ -236,8 +302,8 @@ def run(scene: Scene, steps: Optional[int] = None, engine: str = "pinned",
     its observables are a pandas DataFrame."""
     if steps is not None:
         scene = scene.with_steps(steps)
-    state, obs, stats, summary = _collide.run(scene.L, scene.r, scene.steps, scene.state,
-                                              _run_args(engine, threads, options))
+    state, obs, stats, summary = _py(_collide.run, scene.L, scene.r, scene.steps, scene.state,
+                                     _run_args(engine, threads, options))
     if obs is not None:
         # t is a whole step number; the counts stay float64, NaN where an engine did not count.
         obs["t"] = obs["t"].astype(np.int64)
@@ -266,8 +332,8 @@ def steps(scene: Scene, steps: Optional[int] = None, engine: str = "pinned",
         scene = scene.with_steps(steps)
     if options.get("observe"):
         raise UsageError("observe=True is for run(); steps() yields the states")
-    stream = _collide.Stream(scene.L, scene.r, scene.steps, scene.state,
-                             _run_args(engine, threads, options))
+    stream = _py(_collide.Stream, scene.L, scene.r, scene.steps, scene.state,
+                 _run_args(engine, threads, options))
     try:
         for t, state in stream:
             yield t, _frozen(state)

@@ -219,12 +219,33 @@ def test_errors_carry_the_command_line_s_messages(tmp_path):
     with pytest.raises(collide.IOError):
         collide.Scene.load(tmp_path / "missing.in")
     s = collide.gen("random-1k", steps=2)
-    with pytest.raises(ValueError, match="invalid value 'nope'"):
+    # The parser's errors in the caller's words: keywords, not flags and --help.
+    with pytest.raises(ValueError, match=r"strategy='nope': one of cell, supercell") as e:
         collide.run(s, strategy="nope")
-    with pytest.raises(collide.UsageError, match="unexpected argument"):
+    assert "--help" not in str(e.value) and "<STRATEGY>" not in str(e.value)
+    with pytest.raises(collide.UsageError, match=r"unknown keyword no_such_option=") as e:
         collide.run(s, no_such_option=3)
-    with pytest.raises(collide.UsageError, match="between 1 and 1024"):
+    assert "-- --" not in str(e.value)
+    with pytest.raises(collide.UsageError, match="unknown keyword frobnicate="):
+        list(collide.steps(s, frobnicate=1))
+    with pytest.raises(collide.UsageError, match=r"threads must be a whole number between 1 and 1024"):
         collide.run(s, threads=0)
+    with pytest.raises(collide.UsageError, match="between 1 and 1024"):
+        collide.run(s, threads=2.5)
+    # Steps: a whole number, at least 0, with the rule said.
+    for bad in (-5, 2.7, "3", True):
+        with pytest.raises(collide.UsageError, match="steps must be a whole number of steps"):
+            collide.run(s, steps=bad)
+    assert collide.run(s, steps=2.0).scene.steps == 2
+    with pytest.raises(collide.UsageError, match="steps must be a whole number"):
+        collide.Scene(10, 1, [5], [5], [0], [0], steps=-1)
+    # observe is a switch: a file name would be ignored, so it is refused.
+    with pytest.raises(collide.UsageError, match="observe takes True or False"):
+        collide.run(s, observe="o.csv")
+    # Positions and velocities are real numbers.
+    for bad in ([True, False], [1 + 2j, 3j]):
+        with pytest.raises(collide.UsageError, match="must hold real numbers"):
+            collide.Scene(100, 1, bad, [5, 50], [0, 0], [0, 0])
     with pytest.raises(collide.UsageError, match=r"discs \d+ and \d+ overlap"):
         collide.run(s, engine="exact")
     with pytest.raises(collide.JamError, match="wall bounces"):
