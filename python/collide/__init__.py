@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import dataclass, field
 from typing import Any, Dict, Iterator, Optional, Tuple
 
@@ -74,7 +75,6 @@ class IOError(Error, OSError):  # noqa: A001 - collide's I/O error, an OSError t
 def _keyword_message(msg: str) -> str:
     """The command line's parser speaks of flags ('--strategy <STRATEGY>', "try '--help'"); a
     Python caller passed keywords, so say it in those."""
-    import re
     m = re.search(r"unexpected argument '--([\w-]+)'", msg)
     if m:
         near = re.search(r"a similar argument exists: '--([\w-]+)'", msg)

@@ -305,8 +305,7 @@ impl XyzTrace<'_> {
         match self.lines.next_line()? {
             Some((no, c)) => {
                 let fields: Vec<&str> = c.split_ascii_whitespace().collect();
-                let has = |f: &str| c.contains(f);
-                if !has(&lattice)
+                if !c.contains(&lattice)
                     || !fields.contains(&PROPERTIES)
                     || !fields.contains(&time.as_str())
                 {

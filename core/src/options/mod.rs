@@ -525,7 +525,8 @@ impl RunArgs {
         if let Some((_, why)) = refusals.iter().find(|(refused, _)| *refused) {
             return Err(Error::Usage(format!("--engine {}: {why}", engine.name())));
         }
-        // Options the engine would ignore, refused with the engines that take them.
+        // Options the engine would ignore, refused with the engines that take them (the
+        // message made only for a refusal).
         let takers = |takes: fn(&crate::state::config::EngineCaps) -> bool| {
             let names: Vec<&str> = EngineKind::all()
                 .iter()
@@ -535,26 +536,23 @@ impl RunArgs {
                 .collect();
             names.join(", ")
         };
-        let ignored = [
-            (
-                self.strategy != StrategyKind::Supercell && !caps.strategies,
-                format!(
-                    "--strategy {}: this engine resolves in its own order (the reference's \
-                     serial passes, the exact engine's events); the engines that take it: {}",
-                    self.strategy.name(),
-                    takers(|c| c.strategies)
-                ),
-            ),
-            (
-                self.skin != crate::state::config::SkinSize::Radii(0.0) && !caps.skin,
-                format!(
-                    "--skin keeps a detection list between steps, which this engine has none of; \
-                     the engines that take it: {}",
-                    takers(|c| c.skin)
-                ),
-            ),
-        ];
-        if let Some((_, why)) = ignored.iter().find(|(refused, _)| *refused) {
+        let ignored = if self.strategy != StrategyKind::Supercell && !caps.strategies {
+            Some(format!(
+                "--strategy {}: this engine resolves in its own order (the reference's serial \
+                 passes, the exact engine's events); the engines that take it: {}",
+                self.strategy.name(),
+                takers(|c| c.strategies)
+            ))
+        } else if self.skin != crate::state::config::SkinSize::Radii(0.0) && !caps.skin {
+            Some(format!(
+                "--skin keeps a detection list between steps, which this engine has none of; \
+                 the engines that take it: {}",
+                takers(|c| c.skin)
+            ))
+        } else {
+            None
+        };
+        if let Some(why) = ignored {
             return Err(Error::Usage(format!("--engine {}: {why}", engine.name())));
         }
         if let Some((w, f)) = self.handicap.iter().find(|(w, _)| *w >= threads) {

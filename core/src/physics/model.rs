@@ -402,16 +402,17 @@ pub fn resolve_pair_observed_as<R: Real, const MASKED: bool>(
     let (hit, dot) = pair_rule::<R, MASKED>(g, v1, v2, tol);
     // r_ij . dp_i = -(d . (dot / d^2) d) = -dot, with r_ij = r_1 - r_2 and d = r_2 - r_1;
     // the normal approach speed is -dot / |d|.
-    let (dot, inv_d) = (dot.to_f64(), g.inv_d2.to_f64().sqrt());
+    let dot = dot.to_f64();
+    let inv_d = || g.inv_d2.to_f64().sqrt();
     if MASKED && !R::NOOP_IS_QUIET {
         // `dot < -tol` is the rule's own test in f64; the product is selected, not the
         // factor, so a huge 1 / |d| of a quiet pair never makes 0 x inf.
         let below = -tol.to_f64();
         acc.virial -= dot.mul_if_below(1.0, below);
-        acc.approach -= dot.mul_if_below(inv_d, below);
+        acc.approach -= dot.mul_if_below(inv_d(), below);
     } else if hit {
         acc.virial -= dot;
-        acc.approach -= dot * inv_d;
+        acc.approach -= dot * inv_d();
     }
     hit
 }

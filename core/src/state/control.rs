@@ -30,7 +30,8 @@ pub struct Control {
     /// Set by worker 0 when the run must stop (error in an observer, non-convergence).
     pub abort: AtomicBool,
     /// Sum of `vx^2 + vy^2` after the step (`--stats`), exactly: the same bits whatever the
-    /// split of the discs between the workers.
+    /// split of the discs between the workers. The lead that reads it takes it, which leaves
+    /// it at zero for the next step.
     pub energy: crate::physics::sum::AtomicSum,
     /// Largest speed after the step.
     pub max_speed: AtomicF64,

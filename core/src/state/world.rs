@@ -516,7 +516,6 @@ impl<'a, R: Real> World<'a, R> {
         for slot in &self.work[cur * sd..(cur + 1) * sd] {
             slot.store(0, Relaxed);
         }
-        let _ = c.energy.take();
         c.max_speed.store(0.0, Relaxed);
     }
 

@@ -4,7 +4,7 @@
 //! configuration the sweeps share gets one speed-up chart and one time chart with a line per
 //! machine, so an i7's curve and a Xeon's can be read against each other.
 
-use super::plot::{Extras, Row, Series, f, line_chart, read_csv};
+use super::plot::{Extras, Row, Series, f, read_csv};
 use super::{one_thread, runs_ranks};
 use base64::Engine as _;
 use collide::error::{Error, Result};
@@ -155,15 +155,11 @@ fn draw(sides: &[Side], tmp: &Path) -> Result<Vec<(String, Vec<u8>)>> {
         let n = charts.len();
         let p = tmp.join(format!("speedup-{n}.png"));
         let title = format!("{input}, {k}: speed-up against threads, by machine");
-        line_chart(
+        super::plot::speedup_chart(
             &p,
             &title,
-            "threads",
             "speed-up over 1 thread (each machine's own)",
             &series(&|r| f(r, "speedup")),
-            true,
-            false,
-            false,
             &count,
         )?;
         charts.push((title, std::fs::read(&p).map_err(|e| Error::io(&p, e))?));

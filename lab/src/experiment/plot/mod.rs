@@ -165,6 +165,20 @@ pub(super) fn time_chart(
     )
 }
 
+/// Speed-up against threads, one line a series, with the ideal line; `over` says what the
+/// speed-up is over (the y axis's label).
+pub(super) fn speedup_chart(
+    path: &Path,
+    title: &str,
+    over: &str,
+    speedups: &[Series],
+    extras: &Extras,
+) -> Result<()> {
+    line_chart(
+        path, title, "threads", over, speedups, true, false, false, extras,
+    )
+}
+
 /// `series` with every y (in seconds) in the unit [`time_unit`] picks for the largest; the
 /// unit's name.
 pub fn in_time_unit(series: &mut [Series]) -> &'static str {

@@ -148,15 +148,11 @@ impl Sweep<'_> {
         )?;
         self.written.push(p);
         let p = self.out.join(format!("speedup_{input}.png"));
-        line_chart(
+        super::speedup_chart(
             &p,
             &format!("{input}: speed-up against threads"),
-            "threads",
             "speed-up over 1 thread",
             &series(&|r| f(r, "speedup")),
-            true,
-            false,
-            false,
             &count,
         )?;
         self.written.push(p);
