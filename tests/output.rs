@@ -457,3 +457,67 @@ fn every_output_path_is_checked_before_the_run() {
     // Nothing was made for the refused ones.
     assert!(!dir.join("nofolder").exists());
 }
+
+/// Outputs that are not regular files are written in place, and links are followed: renaming
+/// a finished file over `/dev/null` (as root) once made the machine's null device a regular
+/// file that later processes read back, and renaming over a link replaced the link.
+#[test]
+fn devices_pipes_and_links_are_written_through() {
+    use std::os::unix::fs::FileTypeExt as _;
+    let dir = tmpdir("through");
+    let input = data("small/random10.in");
+    let run = |out: &Path, more: &[&str]| {
+        let mut args = vec!["run", input.to_str().unwrap(), "-q", "-t", "2"];
+        args.extend_from_slice(more);
+        args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+        collide_ok(&args);
+    };
+    // Every file output at once, into the null device.
+    let null = Path::new("/dev/null");
+    if null
+        .metadata()
+        .is_ok_and(|m| m.file_type().is_char_device())
+    {
+        run(
+            null,
+            &[
+                "--trace",
+                "/dev/null",
+                "--observe",
+                "/dev/null",
+                "--stats-json",
+                "/dev/null",
+            ],
+        );
+        let m = null.metadata().unwrap();
+        assert!(
+            m.file_type().is_char_device(),
+            "/dev/null is still the device"
+        );
+    }
+    // A link to a file: the file it names gets the state and the link stays a link.
+    let plain = dir.join("plain.out");
+    run(&plain, &[]);
+    let real = dir.join("real.out");
+    std::fs::write(&real, "old").unwrap();
+    let link = dir.join("link.out");
+    std::os::unix::fs::symlink(&real, &link).unwrap();
+    run(&link, &[]);
+    assert!(link.symlink_metadata().unwrap().file_type().is_symlink());
+    assert_eq!(
+        std::fs::read(&real).unwrap(),
+        std::fs::read(&plain).unwrap()
+    );
+    // A named pipe: a reader gets the whole state, and the pipe stays a pipe.
+    let fifo = dir.join("state.fifo");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: a system call on a NUL-terminated path this test owns; it keeps no pointer.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read(fifo).unwrap())
+    };
+    run(&fifo, &[]);
+    assert_eq!(reader.join().unwrap(), std::fs::read(&plain).unwrap());
+    assert!(fifo.metadata().unwrap().file_type().is_fifo());
+}

@@ -38,9 +38,49 @@ pub struct AtomicFile {
 /// [`AtomicFile::write_all`]).
 pub(super) const HAND_EVERY: u64 = 1 << 20;
 
+/// Where the bytes for a target go: straight into it, or into a temporary file renamed over
+/// the regular file it names.
+pub(super) enum Place {
+    /// Not a regular file (`/dev/null`, a named pipe, a terminal): written in place. Renaming
+    /// over it would replace the device with a file (as root, `--out /dev/null` once turned
+    /// the machine's null device into a regular file that every later process read back).
+    Direct,
+    /// A regular file, or a name not yet taken: the file to rename over, with symbolic links
+    /// followed, so that a link keeps pointing where it pointed and the file it names is the
+    /// one replaced.
+    Beside(PathBuf),
+}
+
+/// How `target` is written (see [`Place`]).
+pub(super) fn place(target: &Path) -> Place {
+    match std::fs::metadata(target) {
+        Ok(m) if !m.is_file() && !m.is_dir() => Place::Direct,
+        Ok(_) => Place::Beside(std::fs::canonicalize(target).unwrap_or_else(|_| target.into())),
+        Err(_) => Place::Beside(target.into()),
+    }
+}
+
 impl AtomicFile {
-    /// Create the temporary file beside `target`.
+    /// Create the temporary file beside `target` (or open `target` itself, where it is not a
+    /// regular file: see [`Place`]).
     pub fn create(target: &Path) -> Result<Self> {
+        let real = match place(target) {
+            Place::Direct => {
+                let f = std::fs::OpenOptions::new()
+                    .write(true)
+                    .open(target)
+                    .map_err(|e| Error::io(target, e))?;
+                return Ok(AtomicFile {
+                    target: target.to_path_buf(),
+                    tmp: target.to_path_buf(),
+                    out: Some(BufWriter::with_capacity(1 << 16, f)),
+                    written: 0,
+                    handed: 0,
+                });
+            }
+            Place::Beside(real) => real,
+        };
+        let target = real.as_path();
         let name = target
             .file_name()
             .ok_or_else(|| Error::Usage(format!("{}: not a file name", target.display())))?;
@@ -65,11 +105,12 @@ impl AtomicFile {
     /// does not wait for it), so the sync at [`AtomicFile::commit`] waits for the last run
     /// only: on a disk of about 300 MB/s, an fsync after 6 MB took 15 ms.
     pub fn write_all(&mut self, bytes: &[u8]) -> Result<()> {
+        let direct = self.direct();
         let out = self.out.as_mut().expect("not yet committed");
         out.write_all(bytes)
             .map_err(|e| Error::io(&self.target, e))?;
         self.written += bytes.len() as u64;
-        if self.written - self.handed >= HAND_EVERY {
+        if self.written - self.handed >= HAND_EVERY && !direct {
             // What the buffer holds is not in the file yet.
             let held = out.buffer().len() as u64;
             hand_to_disk(out.get_ref(), self.handed, self.written - held);
@@ -78,12 +119,21 @@ impl AtomicFile {
         Ok(())
     }
 
-    /// Flush, sync and rename over the target.
+    /// Whether the bytes go straight into the target ([`Place::Direct`]).
+    fn direct(&self) -> bool {
+        self.tmp == self.target
+    }
+
+    /// Flush, sync and rename over the target (a target written in place is flushed only: a
+    /// device or pipe has nothing to sync or rename).
     pub fn commit(mut self) -> Result<()> {
         let out = self.out.take().expect("committed once");
         let f = out
             .into_inner()
             .map_err(|e| Error::io(&self.target, e.into_error()))?;
+        if self.direct() {
+            return Ok(());
+        }
         f.sync_all().map_err(|e| Error::io(&self.target, e))?;
         drop(f);
         rename_into_place(&self.tmp, &self.target)
@@ -92,7 +142,7 @@ impl AtomicFile {
 
 impl Drop for AtomicFile {
     fn drop(&mut self) {
-        if self.out.take().is_some() {
+        if self.out.take().is_some() && !self.direct() {
             let _ = std::fs::remove_file(&self.tmp);
             pending().retain(|p| p != &self.tmp);
         }
@@ -148,6 +198,19 @@ impl SharedFile {
     /// Create the temporary file beside `target` (on the rank that will rename it).
     pub fn create(target: &Path) -> Result<Self> {
         let tmp = AtomicFile::create(target)?;
+        if tmp.direct() {
+            // Written in place (a device): the ranks open the target itself, and nobody
+            // renames or removes it.
+            let mut tmp = tmp;
+            let f = tmp.out.take().expect("just opened").into_inner();
+            let f = f.map_err(|e| Error::io(target, e.into_error()))?;
+            return Ok(SharedFile {
+                target: tmp.target.clone(),
+                tmp: tmp.tmp.clone(),
+                file: Some(f),
+                owner: false,
+            });
+        }
         let f = std::fs::OpenOptions::new()
             .write(true)
             .open(&tmp.tmp)
@@ -200,6 +263,9 @@ impl SharedFile {
     /// Hand this rank's writes to the disk and wait for them (every rank, before the one that
     /// renames learns that all have written).
     pub fn flush(&self) -> Result<()> {
+        if self.tmp == self.target {
+            return Ok(());
+        }
         let f = self.file.as_ref().expect("open until committed");
         f.sync_data().map_err(|e| Error::io(&self.target, e))
     }

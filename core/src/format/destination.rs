@@ -58,7 +58,8 @@ fn writable_folder(option: &str, path: &Path, dir: &Path) -> Result<()> {
 }
 
 /// The file output of `option` (e.g. `--out`) can be written at `path`: its folder exists
-/// and takes a new file, and `path` is not a folder. `-` (standard output) always can.
+/// and takes a new file, and `path` is not a folder. `-` (standard output) always can, and so
+/// can a device or a named pipe (`/dev/null`), which is written in place.
 pub fn check_file(option: &str, path: &Path) -> Result<()> {
     if path.as_os_str() == "-" {
         return Ok(());
@@ -73,7 +74,11 @@ pub fn check_file(option: &str, path: &Path) -> Result<()> {
     if path.file_name().is_none() {
         return Err(refuse(option, path, "it names no file".into()));
     }
-    writable_folder(option, path, &holder(path))
+    match super::atomic::place(path) {
+        // A device or pipe is written in place: no file is made beside it.
+        super::atomic::Place::Direct => Ok(()),
+        super::atomic::Place::Beside(real) => writable_folder(option, path, &holder(&real)),
+    }
 }
 
 /// The folder output of `option` can be written at `path`: a folder that takes new files,
