@@ -62,7 +62,7 @@ pub(super) fn place(target: &Path) -> Place {
 
 impl AtomicFile {
     /// Create the temporary file beside `target` (or open `target` itself, where it is not a
-    /// regular file: see [`Place`]).
+    /// regular file, such as a device or a named pipe).
     pub fn create(target: &Path) -> Result<Self> {
         let real = match place(target) {
             Place::Direct => {
