@@ -59,6 +59,24 @@ fn a_tiny_sweep_writes_rows_charts_and_a_fit() {
         at("wall_max_s").parse().unwrap(),
     );
     assert!(lo <= med && med <= hi && lo > 0.0);
+    // The reference engine runs no strategy, and no row or label says it does.
+    let engine_at = head.iter().position(|h| *h == "engine").unwrap();
+    let strategy_at = head.iter().position(|h| *h == "strategy").unwrap();
+    for line in summary.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let named = !f[strategy_at].is_empty();
+        assert_eq!(named, f[engine_at] != "reference", "{line}");
+    }
+    let one = dir.join("one.html");
+    collide_ok(&[
+        "report",
+        out.to_str().unwrap(),
+        "--out",
+        one.to_str().unwrap(),
+    ]);
+    let html = std::fs::read_to_string(&one).unwrap();
+    assert!(html.contains("<td>reference</td><td>—</td>"), "{html}");
+    assert!(!html.contains("reference supercell"), "{html}");
     for name in [
         "speedup_random10.png",
         "time_vs_threads_random10.png",
@@ -151,7 +169,9 @@ fn a_tiny_sweep_writes_rows_charts_and_a_fit() {
     assert!(!lines.is_empty(), "{fit}");
     for l in lines {
         assert!(
-            (l.contains("Amdahl serial fraction") && l.contains("PREDICTED"))
+            (l.contains("Amdahl serial fraction")
+                && (l.contains("PREDICTED") && l.contains("x on ")
+                    || l.contains("no prediction: ")))
                 || l.contains("no speed-up on 1.."),
             "{l}"
         );

@@ -607,7 +607,8 @@ pub fn summary_json(
         "density": scene.density(),
         "steps": t.steps,
         "engine": kind.name(),
-        "strategy": cfg.strategy.name(),
+        // An engine without strategies resolved with none: null, not the default's name.
+        "strategy": kind.caps().strategies.then(|| cfg.strategy.name()),
         "threads": kind.threads(cfg.threads),
         "pin": cfg.pin.to_string(),
         "pinned_to": o.stats.pinned_to,

@@ -71,7 +71,11 @@ impl Side {
 
 /// A configuration the charts compare across machines.
 fn key(r: &Row) -> String {
-    let mut k = format!("{} {} pin {}", r["engine"], r["strategy"], r["pin"]);
+    let mut k = format!(
+        "{} pin {}",
+        super::engine_label(&r["engine"], &r["strategy"]),
+        r["pin"]
+    );
     if r.get("ranks").is_some_and(|p| p != "1") || runs_ranks(&r["engine"]) {
         k.push_str(&format!(
             " P={}",

@@ -13,6 +13,10 @@ pub struct Fit {
     pub serial: f64,
     /// Karp-Flatt `e(p)` for each measured `p > 1`.
     pub karp_flatt: Vec<(usize, f64)>,
+    /// The serial fraction's standard error from the residuals of the fit; None with fewer
+    /// than two points above one thread, where a line through the origin meets its one point
+    /// exactly and so says nothing of its own error.
+    pub serial_err: Option<f64>,
 }
 
 impl Fit {
@@ -28,7 +32,15 @@ impl Fit {
         }
         let num: f64 = pts.iter().map(|(x, y)| (y - x) * (1.0 - x)).sum();
         let den: f64 = pts.iter().map(|(x, _)| (1.0 - x) * (1.0 - x)).sum();
-        let serial = (num / den).clamp(0.0, 1.0);
+        let raw = num / den;
+        let serial = raw.clamp(0.0, 1.0);
+        let serial_err = (pts.len() >= 2).then(|| {
+            let ss: f64 = pts
+                .iter()
+                .map(|(x, y)| (y - x - raw * (1.0 - x)).powi(2))
+                .sum();
+            (ss / (pts.len() - 1) as f64 / den).sqrt()
+        });
         let karp_flatt = points
             .iter()
             .filter(|(p, s)| *p > 1 && s.is_finite() && *s > 0.0)
@@ -37,13 +49,28 @@ impl Fit {
                 (p, (1.0 / s - inv) / (1.0 - inv))
             })
             .collect();
-        Some(Fit { serial, karp_flatt })
+        Some(Fit {
+            serial,
+            karp_flatt,
+            serial_err,
+        })
     }
 
     /// Amdahl's predicted speed-up on `p` cores.
     pub fn predict(&self, p: usize) -> f64 {
-        1.0 / (self.serial + (1.0 - self.serial) / p as f64)
+        amdahl(self.serial, p)
     }
+}
+
+/// Amdahl's speed-up on `p` cores of a run whose serial fraction is `serial`.
+pub fn amdahl(serial: f64, p: usize) -> f64 {
+    1.0 / (serial + (1.0 - serial) / p as f64)
+}
+
+/// A prediction with its range: Amdahl's speed-up on `p` cores for every serial fraction in
+/// `lo..=hi` (a larger fraction, a smaller speed-up).
+pub fn predicted_range(lo: f64, hi: f64, p: usize) -> (f64, f64) {
+    (amdahl(hi.clamp(0.0, 1.0), p), amdahl(lo.clamp(0.0, 1.0), p))
 }
 
 #[cfg(test)]
@@ -62,5 +89,23 @@ mod tests {
         assert!(fit.karp_flatt.iter().all(|&(_, e)| (e - f).abs() < 1e-12));
         assert!((fit.predict(16) - 1.0 / (0.1 + 0.9 / 16.0)).abs() < 1e-12);
         assert!(Fit::new(&[(1, 1.0)]).is_none());
+        // Exact points leave no residual; one point above one thread leaves no error at all.
+        assert!(fit.serial_err.unwrap() < 1e-12);
+        assert!(
+            Fit::new(&[(1, 1.0), (2, 1.6)])
+                .unwrap()
+                .serial_err
+                .is_none()
+        );
+    }
+
+    #[test]
+    fn scattered_points_carry_an_error_that_widens_the_prediction() {
+        let pts = [(1, 1.0), (2, 1.7), (3, 2.6), (4, 2.9)];
+        let fit = Fit::new(&pts).unwrap();
+        let err = fit.serial_err.unwrap();
+        assert!(err > 1e-3 && err < 0.1, "{err}");
+        let (lo, hi) = predicted_range(fit.serial - 2.0 * err, fit.serial + 2.0 * err, 16);
+        assert!(lo < fit.predict(16) && fit.predict(16) < hi);
     }
 }

@@ -35,3 +35,19 @@ pub fn time_stepped(engine: &str) -> bool {
 pub fn is_pinned(engine: &str) -> bool {
     engine == EngineKind::Pinned.name()
 }
+
+/// Whether the engine named `engine` resolves with a `--strategy` (the reference and exact
+/// engines do not, whatever a row's `strategy` field says).
+pub fn takes_strategy(engine: &str) -> bool {
+    caps(engine).is_none_or(|c| c.strategies)
+}
+
+/// A configuration's name in labels and tables: its engine, and its strategy where the engine
+/// uses one (older results files name one for the reference engine too).
+pub fn engine_label(engine: &str, strategy: &str) -> String {
+    if takes_strategy(engine) && !strategy.is_empty() {
+        format!("{engine} {strategy}")
+    } else {
+        engine.to_string()
+    }
+}

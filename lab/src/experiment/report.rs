@@ -92,9 +92,8 @@ fn pinning(dir: &Path) -> Vec<(String, String)> {
             continue;
         }
         let key = format!(
-            "{} {} T={} pin {}",
-            get("engine"),
-            get("strategy"),
+            "{} T={} pin {}",
+            super::engine_label(&get("engine"), &get("strategy")),
             get("threads"),
             get("pin")
         );
@@ -160,7 +159,7 @@ fn findings(rows: &[super::plot::Row]) -> String {
         let get = |k: &str| r.get(k).map_or("", |s| s.as_str());
         let mut s = match r.get("config") {
             Some(c) if !c.is_empty() => c.clone(),
-            _ => format!("{} {}", get("engine"), get("strategy")),
+            _ => super::engine_label(get("engine"), get("strategy")),
         };
         if let Some(t) = r.get("threads").filter(|t| !t.is_empty()) {
             s.push_str(&format!(" at T = {t}"));
@@ -206,12 +205,26 @@ fn findings(rows: &[super::plot::Row]) -> String {
                 .filter(|r| num(r, "threads") == tmax && num(r, "speedup").is_finite())
                 .max_by(|a, b| num(a, "speedup").total_cmp(&num(b, "speedup")))
         {
-            line += &format!(
-                "; at T = {tmax} (the most measured) the best speed-up is {}x, {} (efficiency {})",
-                plain(num(top, "speedup"), false),
-                esc(&what(top)),
-                plain(num(top, "efficiency"), false)
-            );
+            let speedup = num(top, "speedup");
+            line += &if speedup < 1.0 {
+                // Every configuration lost time to its threads: say so, not "a speed-up of 0.58".
+                format!(
+                    "; at T = {tmax} (the most measured) every configuration ran slower than \
+                     on one thread: the least slow, {}, took {}x its one-thread time \
+                     (speed-up {}x)",
+                    esc(&what(top)),
+                    plain(1.0 / speedup, false),
+                    plain(speedup, false)
+                )
+            } else {
+                format!(
+                    "; at T = {tmax} (the most measured) the best speed-up is {}x, {} \
+                     (efficiency {})",
+                    plain(speedup, false),
+                    esc(&what(top)),
+                    plain(num(top, "efficiency"), false)
+                )
+            };
         }
         if trade {
             // A trade: the settings on the front, the most accurate time-stepped one, and the
@@ -329,8 +342,13 @@ fn section(out: &mut String, dir: &Path) -> Result<usize> {
     out.push_str("</tr>");
     for r in &rows {
         out.push_str("<tr>");
+        let engine = r.get("engine").map_or("", |s| s.as_str());
         for c in &cols {
-            let v = r.get(*c).map_or("", |s| s.as_str());
+            let v = match r.get(*c) {
+                // An engine without strategies ran none, whatever an older file says.
+                Some(_) if *c == "strategy" && !super::takes_strategy(engine) => "",
+                v => v.map_or("", |s| s.as_str()),
+            };
             let _ = write!(out, "<td>{}</td>", esc(&cell(c, v)));
         }
         out.push_str("</tr>");

@@ -219,10 +219,11 @@ fn configs(study: &Study, inputs: &[(String, PathBuf)], hw: usize) -> Vec<Config
     for (input, path) in inputs {
         for engine in &study.engines {
             let reference = super::one_thread(engine);
-            let strategies = if reference {
-                vec!["supercell".to_string()]
-            } else {
+            // An engine without strategies runs once, with none named.
+            let strategies = if super::takes_strategy(engine) {
                 study.strategies.clone()
+            } else {
+                vec![String::new()]
             };
             let threads = if reference {
                 vec![1]
@@ -298,15 +299,12 @@ fn run_once(exe: &Path, c: &Config, study: &Study, hw: usize, json: &Path) -> Re
     } else {
         Command::new(exe)
     };
-    cmd.arg("run").arg(&c.path).args([
-        "--engine",
-        &c.engine,
-        "--strategy",
-        &c.strategy,
-        "--pin",
-        &c.pin,
-        "-q",
-    ]);
+    cmd.arg("run")
+        .arg(&c.path)
+        .args(["--engine", &c.engine, "--pin", &c.pin, "-q"]);
+    if !c.strategy.is_empty() {
+        cmd.args(["--strategy", &c.strategy]);
+    }
     cmd.args(["--threads", &c.threads.to_string(), "--stats-json"])
         .arg(json);
     if let Some(cell) = c.cell {

@@ -1,7 +1,7 @@
 //! Horizontal bars: stacked segments (the phases of a step), or one value a bar with its label.
 
 use super::axes::Keyed;
-use super::{colour, font, plot_err, tick};
+use super::{colour, font, plot_err, series_colours, tick};
 use collide::error::Result;
 use plotters::prelude::*;
 use std::path::Path;
@@ -59,18 +59,22 @@ pub fn stacked_bars(
         .disable_y_mesh()
         .draw()
         .map_err(plot_err)?;
-    // One bar a segment: bars of one configuration (the label after its "input: ") share a
-    // colour across inputs.
-    let key = |l: &str| l.split_once(": ").map_or(l, |x| x.1).to_string();
-    let mut keys: Vec<String> = bars.iter().map(|b| key(&b.0)).collect();
-    keys.sort();
-    keys.dedup();
-    let bar_colour: Vec<usize> = bars
+    // One bar a segment: a bar takes its engine's colour (as the line charts do), and bars
+    // of one configuration (the label after its "input: ") share a shade across inputs.
+    // A comparison bar names its fastest thread count (`T=3`), which is no part of which
+    // configuration it is.
+    let labels: Vec<String> = bars
         .iter()
-        .map(|b| keys.binary_search(&key(&b.0)).unwrap_or(0))
+        .map(|b| {
+            b.0.split(' ')
+                .filter(|w| !w.starts_with("T="))
+                .collect::<Vec<_>>()
+                .join(" ")
+        })
         .collect();
+    let bar_colour = series_colours(&labels);
     for (k, name) in names.iter().enumerate() {
-        let colour = |i: usize| colour(if single { bar_colour[i] } else { k });
+        let colour = |i: usize| if single { bar_colour[i] } else { colour(k) };
         let rects: Vec<Rectangle<(f64, f64)>> = bars
             .iter()
             .enumerate()

@@ -2,7 +2,7 @@
 //! the Pareto front), an ideal, and plain, count, percentile or log axes.
 
 use super::axes::{Keyed, XAxis, x_keys, x_tick};
-use super::{Series, colour, font, pareto_front, plot_err, tick};
+use super::{Series, font, pareto_front, plot_err, series_colours, tick};
 use collide::error::Result;
 use plotters::coord::ranged1d::{Ranged, ValueFormatter};
 use plotters::coord::types::RangedCoordf64;
@@ -246,8 +246,10 @@ fn draw_on<X: Axis, Y: Axis>(mut chart: Chart<'_, X, Y>, s: &Spec<'_>) -> Result
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.5)));
     }
     let mut labels = Labels::new(&chart, s.series);
+    let names: Vec<String> = s.series.iter().map(|x| x.0.clone()).collect();
+    let colours = series_colours(&names);
     for (i, (name, p)) in s.series.iter().enumerate() {
-        let c = colour(i);
+        let c = colours[i];
         chart
             .draw_series(LineSeries::new(p.iter().copied(), c.stroke_width(2)))
             .map_err(plot_err)?

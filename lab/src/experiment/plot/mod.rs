@@ -129,6 +129,63 @@ pub fn colour(i: usize) -> RGBAColor {
     RGBColor(r, g, b).to_rgba()
 }
 
+/// The colours of series named `labels` (each "input: configuration" or a configuration):
+/// a configuration that names an engine takes that engine's colour in every chart, so a
+/// reader follows one engine from chart to chart; several of one engine in a chart take
+/// shades of it, darkest first. Labels that name no engine keep their place's colour.
+pub fn series_colours(labels: &[String]) -> Vec<RGBAColor> {
+    let engines = collide::engine::EngineKind::all();
+    let engine_of = |label: &str| {
+        let config = label.split_once(": ").map_or(label, |x| x.1);
+        let first = config.split_whitespace().next().unwrap_or("");
+        engines.iter().position(|e| e.name() == first)
+    };
+    let of: Vec<Option<usize>> = labels.iter().map(|l| engine_of(l)).collect();
+    // Each engine's configurations in the chart, in label order, for the shades.
+    let mut configs: Vec<Vec<&str>> = vec![Vec::new(); engines.len()];
+    for (l, e) in labels.iter().zip(&of) {
+        if let Some(e) = *e {
+            let c = l.split_once(": ").map_or(l.as_str(), |x| x.1);
+            if !configs[e].contains(&c) {
+                configs[e].push(c);
+            }
+        }
+    }
+    labels
+        .iter()
+        .zip(&of)
+        .enumerate()
+        .map(|(i, (l, e))| match *e {
+            None => colour(i),
+            Some(e) => {
+                let c = l.split_once(": ").map_or(l.as_str(), |x| x.1);
+                let (j, m) = (
+                    configs[e].iter().position(|x| *x == c).unwrap_or(0),
+                    configs[e].len(),
+                );
+                shade(colour(e), j, m)
+            }
+        })
+        .collect()
+}
+
+/// Shade `j` of `m` of a colour: the colour itself for one, else from a darker to a lighter
+/// version of it.
+fn shade(c: RGBAColor, j: usize, m: usize) -> RGBAColor {
+    if m <= 1 {
+        return c;
+    }
+    // From 0.4 of the colour (darker) to 0.65 of the way to white (lighter).
+    let t = j as f64 / (m - 1) as f64;
+    let mix = |v: u8| {
+        let v = v as f64;
+        let dark = v * 0.4;
+        let light = v + (255.0 - v) * 0.65;
+        (dark + (light - dark) * t).round() as u8
+    };
+    RGBColor(mix(c.0), mix(c.1), mix(c.2)).to_rgba()
+}
+
 /// A series: a label and its points.
 pub type Series = (String, Vec<(f64, f64)>);
 

@@ -7,8 +7,8 @@ use super::{
     Extras, Row, Series, bars_in_time_unit, f, in_time_unit, line_chart, read_csv, stacked_bars,
     time_chart,
 };
-use crate::experiment::fit::Fit;
-use crate::experiment::{is_pinned, one_thread, runs_ranks};
+use crate::experiment::fit::{Fit, predicted_range};
+use crate::experiment::{engine_label, is_pinned, one_thread, runs_ranks};
 use collide::error::{Error, Result};
 use plotters::prelude::SeriesLabelPosition;
 use std::collections::BTreeMap;
@@ -41,7 +41,7 @@ impl Varies {
     }
 
     fn key(&self, r: &Row) -> String {
-        let mut k = format!("{} {}", r["engine"], r["strategy"]);
+        let mut k = engine_label(&r["engine"], &r["strategy"]);
         if r.get("ranks").is_some_and(|p| p != "1") || runs_ranks(&r["engine"]) {
             k.push_str(&format!(
                 " P={}",
@@ -181,11 +181,12 @@ impl Sweep<'_> {
     /// has cores for.
     fn fit(&mut self, input: &str, by: &BTreeMap<String, Vec<&Row>>) {
         let hw = self.hw;
+        let threads = |r: &Row| f(r, "threads") as usize;
         for (k, v) in by {
-            let pts: Vec<(usize, f64)> = v
+            let within: Vec<&Row> = v.iter().copied().filter(|r| threads(r) <= hw).collect();
+            let pts: Vec<(usize, f64)> = within
                 .iter()
-                .filter(|r| f(r, "threads") as usize <= hw)
-                .map(|r| (f(r, "threads") as usize, f(r, "speedup")))
+                .map(|r| (threads(r), f(r, "speedup")))
                 .collect();
             let best = pts.iter().map(|p| p.1).fold(0.0, f64::max);
             if pts.len() > 1 && best <= 1.0 {
@@ -203,13 +204,10 @@ impl Sweep<'_> {
                     .collect();
                 self.fits.push_str(&format!(
                     "{input} / {k}: Amdahl serial fraction {:.3} (fitted on 1..{hw} threads \
-                     measured here); Karp-Flatt e(p): {}; PREDICTED (Amdahl, not measured) \
-                     speed-up on 8 / 16 / 20 cores: {:.2} / {:.2} / {:.2}\n",
+                     measured here); Karp-Flatt e(p): {}; {}\n",
                     fit.serial,
                     kf.join(", "),
-                    fit.predict(8),
-                    fit.predict(16),
-                    fit.predict(20)
+                    prediction(&fit, &within)
                 ));
             }
         }
@@ -226,17 +224,29 @@ impl Sweep<'_> {
             let Ok(doc) = serde_json::from_str::<serde_json::Value>(&text) else {
                 continue;
             };
-            let Some(curve) = doc["phases"]["resolve"]["busy"]["curve"].as_array() else {
+            let busy = &doc["phases"]["resolve"]["busy"];
+            let Some(curve) = busy["curve"].as_array() else {
                 continue;
             };
-            // x: "nines" of the percentile, so the tail is readable.
+            let count = busy["count"].as_f64().unwrap_or(0.0);
+            // x: "nines" of the percentile, so the tail is readable. A percentile p stands on
+            // the sample only while one value at least lies past it, (1 - p/100) count >= 1:
+            // 30 steps reach p96.7, not p99.99, and a curve drawn further would be flat.
             let pts = curve
                 .iter()
                 .filter_map(|q| Some((q[0].as_f64()?, q[1].as_f64()?)))
                 .filter(|(p, us)| *p < 100.0 && *us > 0.0)
+                .filter(|(p, _)| (1.0 - p / 100.0) * count >= 1.0 - 1e-9)
                 .map(|(p, us)| (-(1.0 - p / 100.0).log10(), us / 1e6))
                 .collect();
-            curves.push((format!("{} T={}", self.varies.key(r), r["threads"]), pts));
+            curves.push((
+                format!(
+                    "{} T={} ({count} samples)",
+                    self.varies.key(r),
+                    r["threads"]
+                ),
+                pts,
+            ));
         }
         if curves.is_empty() {
             return Ok(());
@@ -246,7 +256,7 @@ impl Sweep<'_> {
         line_chart(
             &p,
             &format!("{input}: resolve time per step and worker, by percentile"),
-            "percentile (the tail to the right)",
+            "percentile (the tail to the right; a curve ends where its samples do)",
             &format!("resolve time per step, {unit}"),
             &curves,
             false,
@@ -386,5 +396,138 @@ impl Sweep<'_> {
         )?;
         self.written.push(p);
         Ok(())
+    }
+}
+
+/// Amdahl's prediction past the thread counts measured, with its range, or why there is none.
+/// The range takes in two standard errors of the fit and the spread of the repetitions (the
+/// fits of the slowest and the fastest speed-ups the runs allow); it reaches at most four
+/// times the most threads measured.
+fn prediction(fit: &Fit, rows: &[&Row]) -> String {
+    let threads = |r: &Row| f(r, "threads") as usize;
+    let above = rows.iter().filter(|r| threads(r) > 1).count();
+    let Some(err) = fit.serial_err.filter(|_| above >= 2) else {
+        let counts = match above {
+            0 => "no thread count".to_string(),
+            1 => "one thread count".to_string(),
+            n => format!("{n} thread counts"),
+        };
+        return format!(
+            "no prediction: {counts} above one measured here, and a fit needs two to carry \
+             an error"
+        );
+    };
+    let Some(one) = rows.iter().find(|r| threads(r) == 1) else {
+        return "no prediction: no one-thread run of this configuration to bound it".into();
+    };
+    let bound = |t1: &str, tp: &str| {
+        let pts: Vec<(usize, f64)> = rows
+            .iter()
+            .map(|r| (threads(r), f(one, t1) / f(r, tp)))
+            .collect();
+        Fit::new(&pts).map(|x| x.serial)
+    };
+    let (Some(slow), Some(fast)) = (
+        bound("wall_min_s", "wall_max_s"),
+        bound("wall_max_s", "wall_min_s"),
+    ) else {
+        return "no prediction: the repetitions' times do not bound a fit".into();
+    };
+    let lo = (fit.serial - 2.0 * err).min(fast).max(0.0);
+    let hi = (fit.serial + 2.0 * err).max(slow).min(1.0);
+    let most = rows.iter().map(|r| threads(r)).max().unwrap_or(1);
+    let at: Vec<String> = [2, 4]
+        .map(|m| m * most)
+        .iter()
+        .map(|&p| {
+            let (a, b) = predicted_range(lo, hi, p);
+            format!("{a:.2}-{b:.2}x on {p} cores")
+        })
+        .collect();
+    format!(
+        "PREDICTED (Amdahl, not measured; the range is two standard errors of the fit and the \
+         repetitions' spread, serial fraction {lo:.3}-{hi:.3}): {}",
+        at.join(", ")
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A row of a series at `t` threads: its median, fastest and slowest times.
+    fn row(t: usize, med: f64, lo: f64, hi: f64) -> Row {
+        [
+            ("threads", t.to_string()),
+            ("wall_median_s", med.to_string()),
+            ("wall_min_s", lo.to_string()),
+            ("wall_max_s", hi.to_string()),
+            ("speedup", (1.0 / med).to_string()),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect()
+    }
+
+    fn fitted(rows: &[Row]) -> (Fit, String) {
+        let refs: Vec<&Row> = rows.iter().collect();
+        let pts: Vec<(usize, f64)> = rows
+            .iter()
+            .map(|r| (f(r, "threads") as usize, f(r, "speedup")))
+            .collect();
+        let fit = Fit::new(&pts).unwrap();
+        let said = prediction(&fit, &refs);
+        (fit, said)
+    }
+
+    #[test]
+    fn a_prediction_needs_two_thread_counts_and_carries_a_range() {
+        // One count above one thread: a line through the origin meets it exactly.
+        let (_, said) = fitted(&[row(1, 1.0, 0.98, 1.02), row(2, 0.55, 0.54, 0.57)]);
+        assert!(
+            said.starts_with("no prediction: one thread count"),
+            "{said}"
+        );
+        // Four counts: a range at 8 and 16 cores that holds the median fit's prediction and
+        // widens with the repetitions' spread.
+        let tight = [
+            row(1, 1.0, 0.99, 1.01),
+            row(2, 0.55, 0.545, 0.555),
+            row(3, 0.40, 0.395, 0.405),
+            row(4, 0.33, 0.325, 0.335),
+        ];
+        let (fit, said) = fitted(&tight);
+        assert!(
+            said.contains("x on 8 cores") && said.contains("x on 16 cores"),
+            "{said}"
+        );
+        let range = |said: &str| -> (f64, f64) {
+            let at = said.find("x on 16 cores").unwrap();
+            let head = &said[..at];
+            let span = head
+                .rsplit(": ")
+                .next()
+                .unwrap()
+                .rsplit(", ")
+                .next()
+                .unwrap();
+            let (a, b) = span.split_once('-').unwrap();
+            (a.parse().unwrap(), b.parse().unwrap())
+        };
+        let (a, b) = range(&said);
+        assert!(a <= fit.predict(16) && fit.predict(16) <= b, "{said}");
+        let loose: Vec<Row> = tight
+            .iter()
+            .map(|r| {
+                let m = f(r, "wall_median_s");
+                row(f(r, "threads") as usize, m, m * 0.8, m * 1.2)
+            })
+            .collect();
+        let (_, wide) = fitted(&loose);
+        let (c, d) = range(&wide);
+        assert!(d - c > b - a, "{said} / {wide}");
+        // No one-thread run to bound it.
+        let (_, said) = fitted(&tight[1..]);
+        assert!(said.contains("no one-thread run"), "{said}");
     }
 }
