@@ -145,6 +145,33 @@ fn a_run_continued_from_every_k_steps_matches_the_one_never_stopped() {
             );
         }
     }
+    // The binary trace of a continued run: its header counts the steps after the checkpoint
+    // (it once counted the scene's all, and readers found the file cut short), and the
+    // checker reads it against the checkpoint.
+    let ck = dir.join("npy.ck");
+    collide_ok(&[
+        "run",
+        i,
+        "-t",
+        "2",
+        "-q",
+        "--checkpoint",
+        ck.to_str().unwrap(),
+        "--every",
+        "10",
+    ]);
+    let npy = dir.join("cont.npy");
+    collide_ok(&[
+        "run",
+        ck.to_str().unwrap(),
+        "-q",
+        "--trace",
+        npy.to_str().unwrap(),
+    ]);
+    let bytes = std::fs::read(&npy).unwrap();
+    let arr = npyz::NpyFile::new(&bytes[..]).unwrap();
+    assert_eq!(arr.shape(), &[5, 3000, 4], "steps 21..25");
+    assert_eq!(arr.into_vec::<f64>().unwrap().len(), 5 * 3000 * 4);
 }
 
 #[test]

@@ -13,6 +13,9 @@ module calls the same library, with the same option parser.
         ...
 
 Scenes are immutable: `run` and `steps` start from a copy and return new states.
+`run(scene, checkpoint="c.ckpt")` saves where a run stopped (at its end, or at Ctrl-C);
+`collide.resume("c.ckpt")` continues it to the scene's last step, as `collide run c.ckpt`
+does, to the same bits.
 `Scene.x`, `.y`, `.vx`, `.vy` and `.state` are read-only views of one (N, 4) array.
 
 Options of `collide run` are keyword arguments under their long names, dashes as
@@ -42,7 +45,7 @@ from . import _collide
 __version__ = _collide.__version__
 
 __all__ = [
-    "Scene", "Result", "gen", "run", "steps", "presets",
+    "Scene", "Result", "gen", "run", "resume", "steps", "presets",
     "Error", "InputError", "UsageError", "JamError", "ValidationError", "IOError",
 ]
 
@@ -278,7 +281,7 @@ class Result:
     scene: Scene = field(repr=False)
 
 
-def _run_args(engine: str, threads: Optional[int], options: Dict[str, Any]) -> list:
+def _run_args(engine: Optional[str], threads: Optional[int], options: Dict[str, Any]) -> list:
     opts = dict(options)
     observe = opts.pop("observe", False)
     if not isinstance(observe, (bool, np.bool_)):
@@ -287,7 +290,8 @@ def _run_args(engine: str, threads: Optional[int], options: Dict[str, Any]) -> l
             "Result.observables (the command line's --observe CSV; "
             "pandas: run(..., as_frame=True).observables.to_csv(path))")
     threads = _threads(threads)
-    args = ["--engine", engine] + (["--threads", str(threads)] if threads is not None else [])
+    args = (["--engine", engine] if engine is not None else []) + \
+        (["--threads", str(threads)] if threads is not None else [])
     if observe:
         # The command line's --observe names a file; here the values come back instead.
         args += ["--observe", "-"]
@@ -302,8 +306,24 @@ def run(scene: Scene, steps: Optional[int] = None, engine: str = "pinned",
     its observables are a pandas DataFrame."""
     if steps is not None:
         scene = scene.with_steps(steps)
-    state, obs, stats, summary = _py(_collide.run, scene.L, scene.r, scene.steps, scene.state,
-                                     _run_args(engine, threads, options))
+    ran = _py(_collide.run, scene.L, scene.r, scene.steps, scene.state,
+              _run_args(engine, threads, options))
+    return _result(scene.L, scene.r, scene.steps, ran, as_frame)
+
+
+def resume(path, engine: Optional[str] = None, threads: Optional[int] = None,
+           as_frame: bool = False, **options) -> Result:
+    """Continue the checkpoint at `path` (written by `run(..., checkpoint=path)` or by
+    `collide run --checkpoint`) where it stopped, to its scene's last step: what
+    `collide run CHECKPOINT` does, to the same bits. It goes on under the engine that wrote
+    it unless `engine` names another; `threads` and the other keywords are `run`'s. Returns
+    a `Result` as `run` does."""
+    L, r, steps, ran = _py(_collide.resume, os.fspath(path), _run_args(engine, threads, options))
+    return _result(L, r, steps, ran, as_frame)
+
+
+def _result(L: float, r: float, steps: int, ran, as_frame: bool) -> Result:
+    state, obs, stats, summary = ran
     if obs is not None:
         # t is a whole step number; the counts stay float64, NaN where an engine did not count.
         obs["t"] = obs["t"].astype(np.int64)
@@ -318,7 +338,7 @@ def run(scene: Scene, steps: Optional[int] = None, engine: str = "pinned",
                     "without it the observables are a dict of NumPy arrays"
                 ) from e
             obs = pd.DataFrame(obs)
-    final = Scene._of(scene.L, scene.r, scene.steps, state)
+    final = Scene._of(L, r, steps, state)
     return Result(state=final.state, observables=obs, stats=json.loads(stats),
                   summary=summary, scene=final)
 

@@ -32,6 +32,11 @@ def run(
     """The run `collide run ARGS...` makes of the scene: (final state, observables or None,
     statistics as JSON text, the summary's text)."""
 
+def resume(
+    path: str, args: List[str]
+) -> Tuple[float, float, int, Tuple[State, Optional[Dict[str, npt.NDArray[np.float64]]], str, str]]:
+    """The run `collide run CHECKPOINT ARGS...` makes: (L, r, steps, and what `run` returns)."""
+
 class Stream(Iterator[Tuple[int, State]]):
     """Each step's (t, state) of a run on a thread of its own, one step ahead at most."""
 

@@ -107,6 +107,17 @@ type Parts<'py> = (f64, f64, u64, Bound<'py, PyArray2<f64>>);
 /// `collide.Scene.load`: a scene file in the course's format.
 #[pyfunction]
 fn load(py: Python<'_>, path: std::path::PathBuf) -> PyResult<Parts<'_>> {
+    if collide::format::checkpoint::is_checkpoint(&path) {
+        return Err(exception(
+            py,
+            "UsageError",
+            format!(
+                "{}: a checkpoint, not a scene file: collide.resume(path) continues it where \
+                 it stopped",
+                path.display()
+            ),
+        ));
+    }
     let s = py
         .detach(|| collide::format::read_scene(&path))
         .map_err(|e| to_py(py, e))?;
@@ -185,39 +196,36 @@ fn observables<'py>(
     Ok(d)
 }
 
-/// The run `req` asks for, of `scene`, with `watch` after every step.
+/// The run `req` asks for, of `scene` from `start`, with `watch` after every step.
 fn simulate(
     scene: &mut Scene,
     req: &collide::options::embed::RunRequest,
+    start: &Start,
     watch: &mut dyn StepObserver,
 ) -> collide::error::Result<collide::run::Outcome> {
-    let start = Start::default();
     let (kind, cfg, check) = (req.engine, &req.config, req.check);
-    collide::run::simulate_from(scene, kind, cfg, &start, None, check, Some(watch))
+    collide::run::simulate_from(scene, kind, cfg, start, None, check, Some(watch))
 }
 
-/// `collide.run`: the run `collide run ARGS...` makes of the scene; returns (state,
-/// observables or None, statistics as JSON, the summary's text).
-#[pyfunction]
-#[allow(clippy::type_complexity)]
-fn run<'py>(
-    py: Python<'py>,
-    l: f64,
-    r: f64,
-    steps: u64,
-    state: PyReadonlyArray2<'py, f64>,
-    args: Vec<String>,
-) -> PyResult<(
+/// What `run` and `resume` give back: (state, observables or None, statistics as JSON, the
+/// summary's text).
+type Ran<'py> = (
     Bound<'py, PyArray2<f64>>,
     Option<Bound<'py, PyDict>>,
     String,
     String,
-)> {
-    let req = collide::options::embed::run_request(&args).map_err(|e| to_py(py, e))?;
-    let mut scene = scene_of(py, l, r, steps, &state)?;
-    drop(state);
+);
+
+/// Run `req` on `scene` from `start` with the GIL released, Ctrl-C watched, and the results
+/// as `run` returns them.
+fn run_and_report<'py>(
+    py: Python<'py>,
+    mut scene: Scene,
+    req: &collide::options::embed::RunRequest,
+    start: &Start,
+) -> PyResult<Ran<'py>> {
     let mut signals = Signals { raised: None };
-    let out = py.detach(|| simulate(&mut scene, &req, &mut signals));
+    let out = py.detach(|| simulate(&mut scene, req, start, &mut signals));
     let out = match (out, signals.raised.take()) {
         (_, Some(raised)) => return Err(raised),
         (Err(e), None) => return Err(to_py(py, e)),
@@ -240,6 +248,39 @@ fn run<'py>(
         .map(|rec| observables(py, rec))
         .transpose()?;
     Ok((state_of(py, &scene), obs, doc.to_string(), summary))
+}
+
+/// `collide.run`: the run `collide run ARGS...` makes of the scene; returns (state,
+/// observables or None, statistics as JSON, the summary's text).
+#[pyfunction]
+fn run<'py>(
+    py: Python<'py>,
+    l: f64,
+    r: f64,
+    steps: u64,
+    state: PyReadonlyArray2<'py, f64>,
+    args: Vec<String>,
+) -> PyResult<Ran<'py>> {
+    let req = collide::options::embed::run_request(&args).map_err(|e| to_py(py, e))?;
+    let scene = scene_of(py, l, r, steps, &state)?;
+    drop(state);
+    run_and_report(py, scene, &req, &Start::default())
+}
+
+/// `collide.resume`: the run `collide run CHECKPOINT ARGS...` makes, continuing the
+/// checkpoint where it stopped; returns the scene's frame (L, r, steps) and what `run`
+/// returns.
+#[pyfunction]
+fn resume<'py>(
+    py: Python<'py>,
+    path: std::path::PathBuf,
+    args: Vec<String>,
+) -> PyResult<(f64, f64, u64, Ran<'py>)> {
+    let (req, scene, start) = py
+        .detach(|| collide::options::embed::resume_request(&path, &args))
+        .map_err(|e| to_py(py, e))?;
+    let (l, r, steps) = (scene.l, scene.r, scene.steps);
+    Ok((l, r, steps, run_and_report(py, scene, &req, &start)?))
 }
 
 /// Sends each step's state to the stream; a stream that is gone ends the run.
@@ -303,7 +344,7 @@ impl Stream {
         let (tx, rx) = crossbeam::channel::bounded(1);
         let handle = std::thread::spawn(move || {
             let mut send = Sender { tx };
-            simulate(&mut scene, &req, &mut send).map(|_| ())
+            simulate(&mut scene, &req, &Start::default(), &mut send).map(|_| ())
         });
         Ok(Stream {
             rx: Mutex::new(Some(rx)),
@@ -365,6 +406,7 @@ fn _collide(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(generate, m)?)?;
     m.add_function(wrap_pyfunction!(presets, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(resume, m)?)?;
     m.add_class::<Stream>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

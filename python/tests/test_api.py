@@ -331,3 +331,30 @@ def test_as_frame_without_pandas_names_the_extra(monkeypatch):
         collide.run(s, observe=True, as_frame=True)
     # Without as_frame the observables are NumPy arrays, pandas or not.
     assert collide.run(s, observe=True).observables["Z_virial"].shape == (2,)
+
+
+@pytest.mark.parametrize("engine", ["pinned", "exact"])
+def test_a_checkpoint_continues_from_python_as_from_the_command_line(engine, gas, tmp_path):
+    scene = collide.gen("gas-2000-0.5", seed=3, steps=40)
+    whole = collide.run(scene, engine=engine, threads=2)
+    ckpt = tmp_path / "c.ckpt"
+    collide.run(scene, engine=engine, threads=2, checkpoint=str(ckpt), every=15)
+    assert open(ckpt).readlines()[2].strip() == "step 30"
+    # Continued under the engine that wrote it, at another thread count: the whole run's bits.
+    went_on = collide.resume(ckpt, threads=3)
+    assert same_bits(went_on.state, whole.state)
+    assert went_on.stats["summary"]["steps"] == 10
+    assert f"engine {engine}" in went_on.summary
+    assert (went_on.scene.L, went_on.scene.r, went_on.scene.steps) == (scene.L, scene.r, 40)
+    trace, out = tmp_path / "cli.npy", tmp_path / "cli.out"
+    cli("run", ckpt, "-q", "-t", "2", "--trace", trace, "--out", out)
+    assert same_bits(np.load(trace)[-1], went_on.state)
+    # Scene.load names the call that continues a checkpoint; resume names what it is not.
+    with pytest.raises(collide.UsageError, match=r"collide\.resume"):
+        collide.Scene.load(ckpt)
+    with pytest.raises(collide.UsageError, match="not a checkpoint"):
+        collide.resume(out)
+    with pytest.raises(collide.IOError):
+        collide.resume(tmp_path / "missing.ckpt")
+    with pytest.raises(collide.UsageError, match="substeps"):
+        collide.resume(ckpt, substeps=4)

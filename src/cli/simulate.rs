@@ -3,10 +3,11 @@
 //! the files it leaves (final state, statistics, task log); and stdout as the summary and the
 //! course form write it.
 
-use collide::engine::{EngineKind, RunConfig, Start};
+use collide::engine::{EngineKind, RunConfig};
 use collide::error::{Error, Result};
 use collide::format::checkpoint::Resume;
-use collide::format::{AtomicFile, read_scene, write_state};
+use collide::format::{AtomicFile, write_state};
+use collide::options::resume::{check_physics, read_input, resume_config, with_checkpoint_engine};
 use collide::options::{RunArgs, preset_recipe, recipe_scene};
 use collide::physics::real::Precision;
 use collide::physics::scene::{Frame, Scene};
@@ -23,73 +24,8 @@ pub(super) fn load_scene(a: &RunArgs) -> Result<(Scene, Option<Resume>)> {
     }
 }
 
-/// An input file or a checkpoint (told apart by its first line).
-pub(super) fn read_input(p: &std::path::Path) -> Result<(Scene, Option<Resume>)> {
-    if collide::format::checkpoint::is_checkpoint(p) {
-        let (scene, resume) = collide::format::checkpoint::read_checkpoint(p)?;
-        Ok((scene, Some(resume)))
-    } else {
-        Ok((read_scene(p)?, None))
-    }
-}
-
-/// The settings and the start of a run that resumes `resume` (if any): refuses what a
-/// checkpoint cannot carry on, and lets an interrupt wait for the step's end when checkpoints
-/// are written.
-pub(super) fn resume_config(
-    mut cfg: RunConfig,
-    resume: Option<Resume>,
-) -> Result<(RunConfig, Start)> {
-    if resume.is_some() && cfg.substeps > 1 {
-        return Err(Error::Usage(
-            "a checkpoint continues the exact model; not with --substeps".into(),
-        ));
-    }
-    if let Some(r) = &resume {
-        // The checkpoint's type is the run's: the same bits need the same arithmetic.
-        cfg.precision = r.precision;
-    }
-    if cfg.checkpoint.is_some() {
-        collide::interrupt::defer();
-    }
-    Ok((cfg, resume.map_or_else(Start::default, Start::resuming)))
-}
-
-/// `a` with the engine a checkpoint input names, where `--engine` names none: a continued
-/// run keeps its physics.
-fn with_checkpoint_engine(a: &RunArgs) -> Result<std::borrow::Cow<'_, RunArgs>> {
-    if a.engine.is_none()
-        && let Some(p) = &a.input
-        && collide::format::checkpoint::is_checkpoint(p)
-        && let Some(writer) = collide::format::checkpoint::writer_of(p)?
-    {
-        let mut b = a.clone();
-        b.engine = Some(writer);
-        return Ok(std::borrow::Cow::Owned(b));
-    }
-    Ok(std::borrow::Cow::Borrowed(a))
-}
-
-/// Refuse to continue a time-stepped run's checkpoint under the exact engine when its state
-/// is not one of hard discs: the physics would change, and cannot hold.
-fn check_physics(engine: EngineKind, scene: &Scene, resume: Option<&Resume>) -> Result<()> {
-    let Some(r) = resume.filter(|r| engine.caps().own_state && r.exact.is_none()) else {
-        return Ok(());
-    };
-    match collide::engine::exact::refusal(scene) {
-        None => Ok(()),
-        Some(why) => Err(Error::Usage(format!(
-            "this checkpoint was written by the {} engine (the time-stepped model, whose discs \
-             may overlap after a step), and its state after step {} cannot be continued by \
-             the exact engine: {why}",
-            r.engine.map_or("time-stepped", EngineKind::name),
-            r.step
-        ))),
-    }
-}
-
 pub(super) fn cmd_run(a: &RunArgs) -> Result<()> {
-    let a = &*with_checkpoint_engine(a)?;
+    let a = &*with_checkpoint_engine(a, a.input.as_deref())?;
     let cfg = a.config()?;
     a.check_outputs()?;
     #[cfg(feature = "mpi")]
@@ -177,7 +113,9 @@ pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
         if let Some(p) = &a.trace {
             let file = mpi::output::open_shared(c, p)?;
             let format = collide::format::TraceFormat::of(p);
-            let pre = collide::format::trace_preamble(format, holding.steps, holding.n);
+            // A resumed run's trace holds the steps after its checkpoint.
+            let frames = (holding.steps + 1).saturating_sub(start.first_step());
+            let pre = collide::format::trace_preamble(format, frames, holding.n);
             let at = if c.rank == 0 { pre.as_slice() } else { &[] };
             let len = mpi::output::write_pieces(c, &file, 0, at)?;
             io.trace = Some((file, format, len));

@@ -237,11 +237,12 @@ pub struct TraceWriter {
 }
 
 impl TraceWriter {
-    /// Start a trace of `scene` (its N, L, r and S) at `path`.
-    pub fn create(path: &Path, scene: &Scene) -> Result<Self> {
+    /// Start a trace at `path` of `frames` steps of `scene` (all its S, or those a resumed
+    /// run has left: the NPY header counts the frames the file will hold).
+    pub fn create(path: &Path, scene: &Scene, frames: u64) -> Result<Self> {
         let format = TraceFormat::of(path);
         let mut file = AtomicFile::create(path)?;
-        file.write_all(&trace_preamble(format, scene.steps, scene.n()))?;
+        file.write_all(&trace_preamble(format, frames, scene.n()))?;
         Ok(TraceWriter {
             file,
             format,

@@ -35,6 +35,37 @@ fn clap_message(e: &clap::Error) -> String {
 /// (`--out`, `--trace`, `--stats-json`, `--task-log`) are refused: an embedder gets the
 /// state, the observables and the statistics as values.
 pub fn run_request(args: &[String]) -> Result<RunRequest> {
+    request(&embedded_args(args)?)
+}
+
+/// A checkpoint's continuation as `collide run CHECKPOINT ARGS...` would make it: the run
+/// (under the engine that wrote the checkpoint unless `--engine` names another), the scene
+/// as saved, and where it starts. The same refusals as [`run_request`], and those of a
+/// checkpoint (`--substeps`, a time-stepped state the exact engine cannot take).
+pub fn resume_request(
+    path: &std::path::Path,
+    args: &[String],
+) -> Result<(RunRequest, Scene, crate::engine::Start)> {
+    use super::resume::{check_physics, read_input, resume_config, with_checkpoint_engine};
+    let a = embedded_args(args)?;
+    std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    if !crate::format::checkpoint::is_checkpoint(path) {
+        return Err(Error::Usage(format!(
+            "{}: not a checkpoint (collide run --checkpoint writes them); a scene file is \
+             read by Scene.load",
+            path.display()
+        )));
+    }
+    let a = with_checkpoint_engine(&a, Some(path))?;
+    let req = request(&a)?;
+    let (scene, resume) = read_input(path)?;
+    check_physics(req.engine, &scene, resume.as_ref())?;
+    let (config, start) = resume_config(req.config, resume)?;
+    Ok((RunRequest { config, ..req }, scene, start))
+}
+
+/// The run options `args`, with those that name the command line's files refused.
+fn embedded_args(args: &[String]) -> Result<RunArgs> {
     #[derive(Parser)]
     #[command(name = "collide run")]
     struct Only {
@@ -59,6 +90,11 @@ pub fn run_request(args: &[String]) -> Result<RunRequest> {
              returns the state, observables and statistics as values"
         )));
     }
+    Ok(a)
+}
+
+/// The request of parsed, embeddable options: MPI is the command line's.
+fn request(a: &RunArgs) -> Result<RunRequest> {
     if a.engine().caps().ranks {
         return Err(Error::Usage(format!(
             "the {} engine runs under mpirun, from the command line",

@@ -6,6 +6,7 @@
 
 pub mod embed;
 mod generate;
+pub mod resume;
 
 pub use generate::{gen_scene, preset_params, preset_recipe, recipe_scene};
 
@@ -410,7 +411,7 @@ impl RunArgs {
     }
 
     /// The engine to run: the one named, else pinned (a checkpoint's writer is filled in by
-    /// `simulate::with_checkpoint_engine` before this is asked).
+    /// [`resume::with_checkpoint_engine`] before this is asked).
     pub fn engine(&self) -> EngineKind {
         self.engine.unwrap_or(EngineKind::Pinned)
     }
