@@ -179,6 +179,15 @@ impl Clock {
         }
     }
 
+    /// Wait at `barrier` after `phase`: the time before it counted as the phase's work, the
+    /// time in it as its wait (every engine's team waits this way).
+    #[inline]
+    pub fn at_barrier(&mut self, phase: Phase, barrier: &crate::team::Barrier) {
+        self.arrive(phase);
+        barrier.wait();
+        self.depart(phase);
+    }
+
     /// The worker finished its share of `phase` and arrives at the barrier.
     #[inline]
     pub fn arrive(&mut self, phase: Phase) {

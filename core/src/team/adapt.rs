@@ -222,6 +222,17 @@ impl Roster {
         }
     }
 
+    /// The step worker `wid` runs next, given the team `next` read after its last step and
+    /// the epoch `seen` read before that step's last barrier: `next` if its team holds the
+    /// worker, else the one it wakes up for, asleep until then; None once the run is over.
+    pub fn turn(&self, wid: usize, next: Rejoin, seen: u32) -> Option<Rejoin> {
+        match next.team {
+            0 => None,
+            t if wid < t => Some(next),
+            _ => self.sleep(wid, seen),
+        }
+    }
+
     /// Lead only, once the run is over: wake every sleeper for good.
     pub fn finish(&self) {
         self.set(

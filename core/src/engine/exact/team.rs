@@ -165,19 +165,8 @@ impl Control {
         let mut delay = self.adapting.then(RunDelay::open);
         let mut next = self.roster.next();
         let mut seen = self.roster.epoch();
-        loop {
-            if next.team == 0 {
-                return;
-            }
-            if w >= next.team {
-                match self.roster.sleep(w, seen) {
-                    Some(r) => {
-                        next = r;
-                        continue;
-                    }
-                    None => return,
-                }
-            }
+        while let Some(n) = self.roster.turn(w, next, seen) {
+            next = n;
             let (k, step) = (next.team, next.step);
             loop {
                 self.wait(k, w);

@@ -511,9 +511,7 @@ unsafe impl<R: Real> Executor<R> for Rank<'_, '_, '_, '_, '_, R> {
     }
 
     fn sync(&mut self, phase: Phase) {
-        self.clock.arrive(phase);
-        self.ctx.barrier.wait();
-        self.clock.depart(phase);
+        self.clock.at_barrier(phase, &self.ctx.barrier);
     }
 
     fn scan(&mut self, totals: Vec<u64>) -> Vec<u64> {

@@ -105,17 +105,9 @@ pub(super) fn worker<R: Real>(
     let mut next = roster.next();
     // The wake-up epoch as of the barrier that ended this worker's last step.
     let mut seen = roster.epoch();
-    while next.step <= ctx.steps {
-        if wid >= next.team {
-            // Left out: sleep (giving the core up) until a step needs this worker again.
-            match roster.sleep(wid, seen) {
-                Some(r) => {
-                    next = r;
-                    continue;
-                }
-                None => break,
-            }
-        }
+    // Left out of a step's team, a worker sleeps (giving its core up) until one needs it.
+    while let Some(n) = roster.turn(wid, next, seen).filter(|n| n.step <= ctx.steps) {
+        next = n;
         let t = next.team;
         if speed_shares {
             // The speeds the lead learned at the end of the last step, before its barrier.
@@ -421,9 +413,7 @@ impl<'c, 'w, 'a, R: Real> Worker<'c, 'w, 'a, R> {
 
     /// Wait at the barrier of this step's team, the wait counted against `phase`.
     pub(super) fn sync(&mut self, turn: &Turn, phase: Phase) {
-        self.clock.arrive(phase);
-        turn.view.barrier.wait();
-        self.clock.depart(phase);
+        self.clock.at_barrier(phase, &turn.view.barrier);
     }
 
     /// The start of a step: the clocks.
