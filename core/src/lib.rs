@@ -10,13 +10,13 @@
 //! - [`physics`]: the collision rules ([`physics::model`]), the float type, the scene as
 //!   columns, generated scenes;
 //! - [`team`]: the pinned worker team: barrier, pins, shared slices, neighbour progress;
-//! - [`state`]: a step's shared state ([`state::world`]), the settings and what each engine
+//! - [`state`]: a step's shared state (`state::world`), the settings and what each engine
 //!   and strategy can do ([`state::config`]), when a step's passes stop;
-//! - [`kernels`]: the phase kernels, move and counting sort ([`kernels::binning`]),
-//!   overlapping pairs ([`kernels::detect`]), the resolution strategies
+//! - [`kernels`]: the phase kernels, move and counting sort (`kernels::binning`),
+//!   overlapping pairs (`kernels::detect`), the resolution strategies
 //!   ([`kernels::resolve`]);
 //! - [`mod@format`]: readers, writers, checkpoints;
-//! - [`engine`]: the drivers, the step written once ([`engine::step`]) and its executors (the
+//! - [`engine`]: the drivers, the step written once (`engine::step`) and its executors (the
 //!   pinned team, rayon, MPI), the serial reference, the exact event-driven engine, and their
 //!   per-phase statistics ([`engine::stats`]);
 //! - [`measure`]: the validator, the observables, accuracy;

@@ -1,6 +1,6 @@
-//! The drivers: the step written once ([`step`]) over the phase kernels
-//! ([`crate::kernels::binning`], [`crate::kernels::detect`], [`crate::kernels::resolve`]) and
-//! the shared state of a step ([`crate::state::world`]), and the engines that run it: the
+//! The drivers: the step written once (`step`) over the phase kernels
+//! (`crate::kernels::binning`, `crate::kernels::detect`, [`crate::kernels::resolve`]) and
+//! the shared state of a step (`crate::state::world`), and the engines that run it: the
 //! pinned worker team ([`pinned`]), rayon ([`rayon`]) and `mpi` (cargo feature `mpi`: strips
 //! of the box over MPI ranks, each run by a pinned team) are its executors; the reference
 //! engine is the serial yardstick and [`exact`] the event-driven one, each with its own loop.
@@ -14,9 +14,9 @@ pub mod mpi;
 pub mod pinned;
 pub mod rayon;
 pub mod reference;
-pub mod schedule;
+pub(crate) mod schedule;
 pub mod stats;
-pub mod step;
+pub(crate) mod step;
 
 use crate::error::Result;
 pub use crate::physics::model::Impulses;
@@ -26,8 +26,6 @@ pub use crate::state::config::{OnCap, RunConfig, Shortcut, Shortcuts, Start};
 pub use crate::state::governor::{
     NonConvergence, PassGovernor, StopReason, Verdict, colliding_discs, too_dense,
 };
-/// The shared state of a step; it lives beneath the kernels, in [`crate::state::world`].
-pub use crate::state::world;
 
 /// What happened in one step.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

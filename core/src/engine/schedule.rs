@@ -48,6 +48,7 @@ impl<R: Real> Setup<R> {
     /// `r` for `steps` steps, resolved with tolerance `tol` (no skin: the strips detect afresh).
     /// The disc buffers are sized for `n` discs of address space; a rank writes only the slots
     /// of the discs it holds, so only their pages are ever in memory (`notes/mpi.md`).
+    #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
     pub fn of_box(
         (l, r, n, steps): (f64, f64, usize, u64),
         tol: f64,

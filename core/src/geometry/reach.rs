@@ -1,6 +1,6 @@
 //! The reach tables of a supercell shape: for a disc in each cell, which cells' discs its
 //! forward candidates lie in, inside the supercell and across each border. Made once per
-//! layout ([`crate::state::layout::Layout`] keeps them), walked by detection ([`crate::kernels::detect`]); in
+//! layout ([`crate::state::layout::Layout`] keeps them), walked by detection (`crate::kernels::detect`); in
 //! a module of their own beneath both, so that neither imports the other for them.
 
 use crate::geometry::grid::FORWARD;

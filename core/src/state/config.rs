@@ -58,7 +58,7 @@ pub struct RunConfig {
     pub task_log: bool,
     /// Sub-pass order from pass to pass.
     pub sweep: Sweep,
-    /// Streams the pairs of a unit are interleaved from ([`crate::kernels::detect::stream_order`]; 1:
+    /// Streams the pairs of a unit are interleaved from (`crate::kernels::detect::stream_order`; 1:
     /// detection's order). It changes the order of resolution, so the bits, the same way at
     /// every thread count and in every engine but the reference.
     pub pair_streams: usize,

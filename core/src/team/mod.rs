@@ -13,11 +13,11 @@ pub mod topology;
 mod wait;
 
 pub use barrier::Barrier;
-pub use claim::claim;
+pub(crate) use claim::claim;
 use pin::CallerAffinity;
 pub use pin::{Pinning, check_list, plan, plan_from, plan_on, unpin_current, usable_cpus};
-pub use progress::Progress;
-pub use shared::SharedSlice;
+pub(crate) use progress::Progress;
+pub(crate) use shared::SharedSlice;
 pub use shares::{Shares, sharing};
 pub use speed::{Class, Speeds};
 pub use topology::{TeamPlan, Topology};

@@ -1,9 +1,9 @@
 //! Resolution strategies: how the passes of a step are split into sub-passes whose pieces share
 //! no disc, so that workers can resolve them at the same time without locks.
 
-pub mod color;
-pub mod components;
-pub mod supercell;
+pub(crate) mod color;
+pub(crate) mod components;
+pub(crate) mod supercell;
 
 use crate::kernels::detect::RowArena;
 use crate::physics::real::Real;
@@ -61,7 +61,7 @@ pub struct SubpassWork {
     pub hits: u64,
     /// Candidates examined (pairs and wall discs), for load balancing and statistics.
     pub examined: u64,
-    /// The collisions' impulses, when the world observes them ([`World::observe`]).
+    /// The collisions' impulses, when the world observes them (`World::observe`).
     pub imp: crate::physics::model::Impulses,
 }
 
