@@ -86,12 +86,11 @@ fn endless_and_huge_inputs_end_with_an_error_in_little_memory() {
     for (args, msg) in cases {
         let (o, kb) = peak_kb(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
-        // Random bytes start with a newline one time in 256: then the first line is empty,
-        // and saying so is as right as "not text".
+        // Random bytes start with a short line of ASCII now and then (a newline one time in
+        // 256, a control character and a newline): then that line is read as text, and saying
+        // what it holds is as right as "not text".
         let random_blank = args.contains(&"/dev/urandom")
-            && stderr(&o).contains(
-                "/dev/urandom:1: expected N, the number of discs (an integer), found an empty line",
-            );
+            && stderr(&o).contains("/dev/urandom:1: expected N, the number of discs");
         assert!(
             stderr(&o).contains(msg) || random_blank,
             "{args:?}: {}",

@@ -146,8 +146,7 @@ fn a_run_continued_from_every_k_steps_matches_the_one_never_stopped() {
         }
     }
     // The binary trace of a continued run: its header counts the steps after the checkpoint
-    // (it once counted the scene's all, and readers found the file cut short), and the
-    // checker reads it against the checkpoint.
+    // (it once counted the scene's all, and readers found the file cut short).
     let ck = dir.join("npy.ck");
     collide_ok(&[
         "run",

@@ -162,7 +162,11 @@ fn header<B: std::io::BufRead>(
         Error::parse(
             path,
             no,
-            format!("expected {what} (an integer), found '{tok}'"),
+            // Escaped: a control character would otherwise print as nothing ("found ''").
+            format!(
+                "expected {what} (an integer), found '{}'",
+                tok.escape_debug()
+            ),
         )
     })?;
     Ok((no, v))

@@ -1,14 +1,14 @@
-//! One event of the exact engine, on the views of [`Space`]: its prediction, its collision
+//! One event of the exact engine, through a thread's [`Hand`] of the space: its prediction, its collision
 //! or bounce or crossing, and (in a regions' phase) its log entry and roll-back; and the two
 //! loops that run events, a region's and the lead's.
 
-use super::space::{Space, Tally, Undo};
+use super::space::{Hand, Tally, Undo};
 use super::{Disc, Kind, NIL, predict, readable_time, stuck_limit};
 use crate::error::{Error, Result};
 use std::ops::RangeInclusive;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-impl Space<'_> {
+impl Hand<'_, '_> {
     #[inline]
     fn at(&self, i: usize, now: f64) -> (f64, f64) {
         let d = self.d(i);

@@ -381,7 +381,10 @@ impl Engine for ExactEngine {
             team_steps: vec![0; workers],
             ..TeamCounts::default()
         };
-        let mut sim = Sim::new(s, &sp);
+        // SAFETY: the lead's hand: it runs its block of regions in the regions' phases, by
+        // the module's rules, and everything else while the team waits at the barrier (the
+        // protocol of `team.rs`); the other workers make their own.
+        let mut sim = Sim::new(s, unsafe { sp.hand() });
         let lead = |_core| {
             let ran = self.lead(&mut sim, &ctl, adapt, obs, &mut counts);
             // Where no last step ended the team (an error, or nothing left to run), the
@@ -405,7 +408,8 @@ impl Engine for ExactEngine {
             (ran, pinned)
         };
         let ran = ran?;
-        counts.rolled_back = (0..regions).map(|k| sp.tally(k).rolled_back).sum();
+        // The team has ended: the lead reads alone.
+        counts.rolled_back = (0..regions).map(|k| sim.sp.tally(k).rolled_back).sum();
         counts.wait_seconds = ctl.waited();
         Ok(RunStats {
             events: Some(ran),
@@ -422,13 +426,14 @@ impl Engine for ExactEngine {
 mod tests {
     use super::*;
     use crate::physics::scenegen::gas::{GasParams, Speeds, generate};
+    use space::Hand;
 
     /// The move of the time origin rounds no time and changes no observed state: the state
     /// read at the move's instant before it is the state read at time 0 after it, bit for
     /// bit, and every pending event keeps its time less the steps moved, exactly. On a slow
     /// gas, where most discs have had no event since long before the move, and a fast one.
     /// Every pending event of every region's calendar: (id, time less `w`, as bits).
-    fn pending(sp: &Space, w: f64) -> Vec<(u32, u64)> {
+    fn pending(sp: Hand, w: f64) -> Vec<(u32, u64)> {
         let mut all: Vec<(u32, u64)> = (0..sp.regions)
             .flat_map(|r| sp.queue(r).pending())
             .map(|(k, t, _)| (sp.id(k), (t - w).to_bits()))
@@ -454,11 +459,13 @@ mod tests {
             let rows: Vec<_> = (0..regions).map(|p| strips.rows(p)).collect();
             let mut store = Store::new(s.n(), grid.cells(), regions);
             let (r, l) = (s.r, s.l);
-            let sp = Space::new(&mut store, grid, r, l, &rows);
+            let space = Space::new(&mut store, grid, r, l, &rows);
+            // SAFETY: one thread, the lead of a team of one: every phase is its own.
+            let sp = unsafe { space.hand() };
             let (ctl, _) =
                 team::Control::new(1, regions, 1, &crate::state::config::TeamPolicy::Fixed);
             let mut counts = TeamCounts::default();
-            let mut sim = Sim::new(&mut s, &sp);
+            let mut sim = Sim::new(&mut s, sp);
             sim.start(0);
             for step in 1..=EPOCH {
                 sim.step(step, step as f64, &ctl, &mut counts).unwrap();
@@ -466,7 +473,7 @@ mod tests {
             let w = EPOCH as f64;
             sim.read_state(w);
             let before = (sim.s.x.clone(), sim.s.y.clone(), sim.s.vx.clone());
-            let pending_before = pending(&sp, w);
+            let pending_before = pending(sp, w);
             let stale_clocks = (0..sp.n).filter(|&k| sp.d(k).t < w / 2.0).count();
             sim.shift(EPOCH);
             sim.read_state(0.0);
@@ -478,7 +485,7 @@ mod tests {
             );
             assert_eq!(
                 pending_before,
-                pending(&sp, 0.0),
+                pending(sp, 0.0),
                 "kT {kt}, {regions} region(s): the pending events' times"
             );
             // Every clock was at or before the new origin, and is moved to it.

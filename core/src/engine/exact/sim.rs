@@ -2,7 +2,7 @@
 //! start, the moves of the time origin and the new orders of the discs, the queues' rebuilds,
 //! the state read for the observers, and checkpoints.
 
-use super::space::Space;
+use super::space::Hand;
 use super::{Disc, EventCounts, Kind, NIL};
 use crate::error::{Error, Result};
 use crate::geometry::grid::Bins;
@@ -13,7 +13,8 @@ use crate::state::config::{ExactDisc, ExactState};
 /// counts of the state's upkeep.
 pub(super) struct Sim<'s, 'a> {
     pub s: &'s mut Scene,
-    pub sp: &'s Space<'a>,
+    /// The lead's hand of the space: its phases are the lead's (the team waits).
+    pub sp: Hand<'s, 'a>,
     bins: Bins,
     /// The step at time 0.
     pub epoch: u64,
@@ -28,7 +29,7 @@ pub(super) struct Sim<'s, 'a> {
 }
 
 impl<'s, 'a> Sim<'s, 'a> {
-    pub fn new(s: &'s mut Scene, sp: &'s Space<'a>) -> Self {
+    pub fn new(s: &'s mut Scene, sp: Hand<'s, 'a>) -> Self {
         Sim {
             s,
             sp,

@@ -20,8 +20,9 @@
 //!   writes everything (border events, roll-backs, the moves of the time origin, the
 //!   observers' reads).
 //!
-//! Every accessor below is an `unsafe` view of one element, and each use rests on this
-//! argument; the accessors say so once instead of at each of the engine's few hundred reads.
+//! The elements are reached only through a [`Hand`], which [`Space::hand`] gives out under
+//! this contract (`unsafe`, once a thread and phase entry: a region's worker, the lead); the
+//! accessors rest on it, so the engine's few hundred reads need not each repeat it.
 
 use super::calendar::Calendar;
 use super::sum::ExactSum;
@@ -157,7 +158,37 @@ pub(super) struct Space<'a> {
     pub n: usize,
 }
 
+/// The way to a [`Space`]'s elements for one thread in the phases it runs: the accessors of
+/// the discs, lists, records, calendars and tallies, and the event code built on them
+/// (`events.rs`). Made only by [`Space::hand`], whose contract they rest on; everything else
+/// of the space (its geometry, the prefetches) it passes through.
+#[derive(Clone, Copy)]
+pub(super) struct Hand<'s, 'a> {
+    sp: &'s Space<'a>,
+}
+
+impl<'a> std::ops::Deref for Hand<'_, 'a> {
+    type Target = Space<'a>;
+
+    fn deref(&self) -> &Space<'a> {
+        self.sp
+    }
+}
+
 impl<'a> Space<'a> {
+    /// The hand of a thread of the team.
+    ///
+    /// # Safety
+    /// The thread acts by the module documentation's rules in every phase it uses the hand in:
+    /// in a regions' phase it is the one worker running its region, and touches through the
+    /// hand only what that region's interior events may; in the lead's phase it is the lead,
+    /// and every other worker waits at the barrier; a worker that is not the lead uses its
+    /// hand in no lead's phase. It holds no reference an accessor gave (a disc, a calendar, a
+    /// tally) past its next use of the same element.
+    pub unsafe fn hand(&self) -> Hand<'_, 'a> {
+        Hand { sp: self }
+    }
+
     /// Views of `st` for a box of side `l` and discs of radius `r`, on `grid`, cut into the
     /// regions `rows` gives (each region's cell rows).
     pub fn new(
@@ -202,16 +233,17 @@ impl<'a> Space<'a> {
 
     /// Disc `i`.
     #[inline(always)]
-    pub fn d(&self, i: usize) -> &Disc {
-        // SAFETY: the module documentation: in a regions' phase, `i` is a disc of the
-        // caller's region, which no other worker touches; in the lead's, only the lead runs.
+    fn d(&self, i: usize) -> &Disc {
+        // SAFETY: reached only through a `Hand` (`Space::hand`'s contract, the module
+        // documentation): in a regions' phase, `i` is a disc of the caller's region, which no
+        // other worker touches; in the lead's, only the lead runs.
         unsafe { self.d.at(i) }
     }
 
     /// Disc `i`, to change.
     #[inline(always)]
     #[allow(clippy::mut_from_ref)]
-    pub fn dm(&self, i: usize) -> &mut Disc {
+    fn dm(&self, i: usize) -> &mut Disc {
         // SAFETY: as for `d`; in a regions' phase `i` is moreover not in a border row (an
         // interior event's disc), which only its own region reads. The callers hold no other
         // reference to disc `i` while this one is used.
@@ -220,20 +252,20 @@ impl<'a> Space<'a> {
 
     /// Disc `k`'s id (its index in the scene).
     #[inline(always)]
-    pub fn id(&self, k: usize) -> u32 {
+    fn id(&self, k: usize) -> u32 {
         // SAFETY: ids change only in the lead's phase (a new order of the discs).
         unsafe { self.id.get(k) }
     }
 
     /// Set disc `k`'s id (the lead's phase only).
-    pub fn set_id(&self, k: usize, v: u32) {
+    fn set_id(&self, k: usize, v: u32) {
         // SAFETY: called by the lead while the team waits.
         unsafe { self.id.set(k, v) }
     }
 
     /// The head of cell `c`'s list.
     #[inline(always)]
-    pub fn head(&self, c: usize) -> u32 {
+    fn head(&self, c: usize) -> u32 {
         // SAFETY: a regions' phase reads the heads of its own rows only, and writes those of
         // its non-border rows only (crossings between them).
         unsafe { self.head.get(c) }
@@ -241,7 +273,7 @@ impl<'a> Space<'a> {
 
     /// Set the head of cell `c`'s list.
     #[inline(always)]
-    pub fn set_head(&self, c: usize, v: u32) {
+    fn set_head(&self, c: usize, v: u32) {
         // SAFETY: as for `head`.
         unsafe { self.head.set(c, v) }
     }
@@ -261,7 +293,7 @@ impl<'a> Space<'a> {
 
     /// Disc `k`'s region.
     #[inline(always)]
-    pub fn home(&self, k: usize) -> usize {
+    fn home(&self, k: usize) -> usize {
         if self.regions == 1 {
             return 0;
         }
@@ -270,21 +302,21 @@ impl<'a> Space<'a> {
     }
 
     /// Set disc `k`'s region (the lead's phase only).
-    pub fn set_home(&self, k: usize, r: usize) {
+    fn set_home(&self, k: usize, r: usize) {
         // SAFETY: called by the lead while the team waits.
         unsafe { self.home.set(k, r as u16) }
     }
 
     /// Disc `k`'s pending event as last set (time, word), while `live`.
     #[inline]
-    pub fn pending_of(&self, k: usize) -> (f64, u32) {
+    fn pending_of(&self, k: usize) -> (f64, u32) {
         // SAFETY: disc `k`'s records are written with its events, by whoever may run them.
         unsafe { self.pending.get(k) }
     }
 
     /// Record disc `k`'s pending event (time, word).
     #[inline]
-    pub fn record(&self, k: usize, t: f64, w: u32) {
+    fn record(&self, k: usize, t: f64, w: u32) {
         // SAFETY: as for `pending_of`.
         unsafe { self.pending.set(k, (t, w)) }
     }
@@ -302,7 +334,7 @@ impl<'a> Space<'a> {
     /// Region `r`'s calendar.
     #[inline(always)]
     #[allow(clippy::mut_from_ref)]
-    pub fn queue(&self, r: usize) -> &mut Calendar {
+    fn queue(&self, r: usize) -> &mut Calendar {
         // SAFETY: a regions' phase uses its own region's calendar only, the lead's phase any;
         // the callers use one calendar reference at a time.
         unsafe { self.queues.at_mut(r) }
@@ -311,7 +343,7 @@ impl<'a> Space<'a> {
     /// Tally `k` (regions `0..regions`, then the lead's).
     #[inline(always)]
     #[allow(clippy::mut_from_ref)]
-    pub fn tally(&self, k: usize) -> &mut Tally {
+    fn tally(&self, k: usize) -> &mut Tally {
         // SAFETY: a region's tally is used by the worker running the region in a regions'
         // phase, and by the lead in its own phase; the lead's tally by the lead alone.
         unsafe { self.tallies.at_mut(k) }
@@ -320,7 +352,7 @@ impl<'a> Space<'a> {
     /// Give disc `k` the pending event (time `t`, word `w`), in its region's calendar (the
     /// region of its row, which is `home` but in a line the event has just read).
     #[inline]
-    pub fn set(&self, k: usize, t: f64, w: u32) {
+    fn set(&self, k: usize, t: f64, w: u32) {
         let r = if self.regions == 1 {
             0
         } else {
@@ -331,5 +363,87 @@ impl<'a> Space<'a> {
         if self.live {
             self.record(k, t, w);
         }
+    }
+}
+
+/// The accessors: safe, as the hand's making ([`Space::hand`]) took on their contract.
+impl Hand<'_, '_> {
+    /// Disc `i`.
+    #[inline(always)]
+    pub fn d(&self, i: usize) -> &Disc {
+        self.sp.d(i)
+    }
+
+    /// Disc `i`, to change.
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)]
+    pub fn dm(&self, i: usize) -> &mut Disc {
+        self.sp.dm(i)
+    }
+
+    /// Disc `k`'s id (its index in the scene).
+    #[inline(always)]
+    pub fn id(&self, k: usize) -> u32 {
+        self.sp.id(k)
+    }
+
+    /// Set disc `k`'s id (the lead's phase only).
+    pub fn set_id(&self, k: usize, v: u32) {
+        self.sp.set_id(k, v)
+    }
+
+    /// The head of cell `c`'s list.
+    #[inline(always)]
+    pub fn head(&self, c: usize) -> u32 {
+        self.sp.head(c)
+    }
+
+    /// Set the head of cell `c`'s list.
+    #[inline(always)]
+    pub fn set_head(&self, c: usize, v: u32) {
+        self.sp.set_head(c, v)
+    }
+
+    /// Disc `k`'s region.
+    #[inline(always)]
+    pub fn home(&self, k: usize) -> usize {
+        self.sp.home(k)
+    }
+
+    /// Set disc `k`'s region (the lead's phase only).
+    pub fn set_home(&self, k: usize, r: usize) {
+        self.sp.set_home(k, r)
+    }
+
+    /// Disc `k`'s pending event as last set (time, word), while `live`.
+    #[inline]
+    pub fn pending_of(&self, k: usize) -> (f64, u32) {
+        self.sp.pending_of(k)
+    }
+
+    /// Record disc `k`'s pending event (time, word).
+    #[inline]
+    pub fn record(&self, k: usize, t: f64, w: u32) {
+        self.sp.record(k, t, w)
+    }
+
+    /// Region `r`'s calendar.
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)]
+    pub fn queue(&self, r: usize) -> &mut Calendar {
+        self.sp.queue(r)
+    }
+
+    /// Tally `k` (regions `0..regions`, then the lead's).
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)]
+    pub fn tally(&self, k: usize) -> &mut Tally {
+        self.sp.tally(k)
+    }
+
+    /// Give disc `k` the pending event (time `t`, word `w`), in its region's calendar.
+    #[inline]
+    pub fn set(&self, k: usize, t: f64, w: u32) {
+        self.sp.set(k, t, w)
     }
 }

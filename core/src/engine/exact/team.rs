@@ -23,7 +23,7 @@
 //! exactly. The lead's events run in the serial engine's order over all calendars.
 
 use super::sim::Sim;
-use super::space::{Space, Sums};
+use super::space::{Hand, Space, Sums};
 use crate::error::Result;
 use crate::state::config::TeamPolicy;
 use crate::team::Barrier;
@@ -143,7 +143,7 @@ impl Control {
 
     /// Worker `w`'s share of a window in a team of `k`: its regions' events, an error kept
     /// in its first region's tally for the lead.
-    fn regions(&self, sp: &Space, k: usize, w: usize) {
+    fn regions(&self, sp: Hand, k: usize, w: usize) {
         let end = f64::from_bits(self.end.load(Ordering::Relaxed));
         let at = (
             self.step.load(Ordering::Relaxed),
@@ -162,6 +162,11 @@ impl Control {
     /// Worker `w` (not the lead): the windows of every step it is in, asleep in the others,
     /// until the lead says the run is over.
     pub fn worker(&self, sp: &Space, w: usize) {
+        // SAFETY: this worker uses the hand in the regions' phases of the windows it is
+        // opened into (`regions`: the block of regions the lead gave it, by the module's
+        // rules) and in nothing else; between them it waits at the barrier through the
+        // lead's phases, and the hand's references end with each event.
+        let sp = unsafe { sp.hand() };
         let mut delay = self.adapting.then(RunDelay::open);
         let mut next = self.roster.next();
         let mut seen = self.roster.epoch();
