@@ -435,6 +435,13 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     if w.observe {
         // Once a step a caller; the lead reads them after the write-back barrier.
         w.ctl.add_impulses(&done.imp);
+        // The pairs' virials and approach speeds, row by row: each piece its share of the
+        // rows (added exactly, so the split does not show in the sums). Under MPI each rank
+        // sums the rows it resolved; the others' are empty.
+        let rows = w.rows.len();
+        // SAFETY: write-back phase, after the last pass's barrier: the pieces' rows are
+        // disjoint over the callers, and no one detects or resolves until the next step.
+        ex.each(|j| unsafe { w.take_pair_sums(rows * j / pieces..rows * (j + 1) / pieces) });
     }
     if ex.writes_back(stop.is_some()) {
         // SAFETY: write-back phase, after the last pass's barrier: disjoint pieces of keys;

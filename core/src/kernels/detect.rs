@@ -413,6 +413,7 @@ unsafe fn open_task<'w, R: Real>(
     arena.pairs.clear();
     arena.kept.clear();
     arena.walls.clear();
+    arena.vir.clear();
     arena.clean.fill(0);
     arena.row_clean.fill(0);
     arena.sparse.fill(false);

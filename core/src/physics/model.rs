@@ -417,6 +417,33 @@ pub fn resolve_pair_observed_as<R: Real, const MASKED: bool>(
     hit
 }
 
+/// [`resolve_pair_as`] with the collision's virial term `-d . dv` added to the pair's own sum
+/// `vir`, in either coding, with the same bits in the velocities. The approach speed is that
+/// term over `|d|`, and `d` does not change in a step's passes, so the caller takes one square
+/// root a pair a step (`World::take_pair_sums`) instead of one at every examination: the
+/// masked coding examines every pair of a dirty unit at every pass (with a root and a sum in
+/// registers there, resolve took 2.9 ms a step more under `--observe` on rush-100k-0.9 at
+/// T = 1; `notes/design.md`, "Known gaps"). The `MASKED` coding adds +0.0 for a pair that does
+/// not collide, selected by the rule's own compare-and-mask ([`Real::mul_if_below`]); in f32
+/// a collision the rule leaves quiet ([`Real::NOOP_IS_QUIET`]) is not counted.
+#[inline(always)]
+pub fn resolve_pair_into<R: Real, const MASKED: bool>(
+    g: &PairGeom<R>,
+    v1: (&mut R, &mut R),
+    v2: (&mut R, &mut R),
+    tol: R,
+    vir: &mut f64,
+) -> bool {
+    let (hit, dot) = pair_rule::<R, MASKED>(g, v1, v2, tol);
+    let dot = dot.to_f64();
+    if MASKED && !R::NOOP_IS_QUIET {
+        *vir -= dot.mul_if_below(1.0, -tol.to_f64());
+    } else if hit {
+        *vir -= dot;
+    }
+    hit
+}
+
 /// [`resolve_wall`] with the momentum given to the walls added to `imp`.
 #[inline]
 pub fn resolve_wall_observed<R: Real>(

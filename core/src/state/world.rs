@@ -79,6 +79,12 @@ pub struct RowArena<R = f64> {
     pub slots: Vec<[u32; 2]>,
     /// Detection's scratch: the overlapping pairs found, before their geometry is computed.
     pub kept: Vec<[u32; 2]>,
+    /// Under `--observe`: each pair's virial in the step so far (the sum of `-d . dv` over its
+    /// collisions), beside `pairs`; empty until the step's first resolution of the row. A
+    /// pair's geometry is fixed through a step's passes, so its approach speeds sum to this
+    /// over `|d|`: one square root a pair a step ([`World::take_pair_sums`]), not one at every
+    /// examination.
+    pub vir: Vec<f64>,
 }
 
 impl<R: Real> RowArena<R> {
@@ -468,6 +474,37 @@ impl<'a, R: Real> World<'a, R> {
     #[inline]
     pub fn set(&self, i: usize) -> &DiscSet<'a, R> {
         &self.sets[i]
+    }
+
+    /// Fold the pair virials of the step (`RowArena::vir`) of the task rows `rows` into the
+    /// step's impulse sums, and clear them: per row, in pair order, the virial and the
+    /// approach speeds (each pair's virial over its `|d|`); the rows' totals added exactly,
+    /// so any split of the rows between the callers, and a rank that holds some of them, add
+    /// the same terms the whole box would.
+    ///
+    /// # Safety
+    /// After the step's last resolution and before the next step's detection; no other
+    /// thread touches these rows' arenas meanwhile.
+    pub unsafe fn take_pair_sums(&self, rows: std::ops::Range<usize>) {
+        use crate::physics::sum::ExactSum;
+        let (mut virial, mut approach) = (ExactSum::default(), ExactSum::default());
+        // SAFETY: the function's contract: these arenas are this thread's alone.
+        let rows = unsafe { self.rows.slice_mut(rows) };
+        for arena in rows {
+            let (mut v, mut a) = (0.0f64, 0.0f64);
+            for (p, &x) in arena.pairs.iter().zip(&arena.vir) {
+                v += x;
+                // 0 x a finite 1/|d| for a pair that never collided (`inv_d2` is finite: 0
+                // for coincident centres).
+                a += x * p.g.inv_d2.to_f64().sqrt();
+            }
+            virial.add(v);
+            approach.add(a);
+            arena.vir.clear();
+        }
+        // The sums' order: virial, wall momentum, approach (`ImpulseSum::sums`).
+        self.ctl.impulse[0].add(&virial);
+        self.ctl.impulse[2].add(&approach);
     }
 
     /// The scene, in id order.

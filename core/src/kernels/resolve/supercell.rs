@@ -296,28 +296,45 @@ unsafe fn flush<R: Real>(
     if !backward {
         walls(jobs);
     }
-    let mut pair_imp = crate::physics::model::Impulses::default();
+    // Each pair's virial in this step, beside its geometry (`RowArena::vir`): zeros from the
+    // step's first resolution of the row on.
+    let mut vir = std::mem::take(&mut arena.vir);
+    if observe && vir.len() < pairs.len() {
+        vir.resize(pairs.len(), 0.0);
+    }
+    let mut pair_hits = 0;
     for j in jobs.iter_mut() {
         let ps = &pairs[j.pairs.clone()];
         // SAFETY: as for `set` above: these pairs' discs belong to this job alone.
-        j.hits += unsafe {
-            let imp = &mut pair_imp;
-            match (observe, sparse, backward) {
-                (true, false, false) => sweep::<R, true, true>(set, ps.iter(), tol, imp),
-                (true, false, true) => sweep::<R, true, true>(set, ps.iter().rev(), tol, imp),
-                (true, true, false) => sweep::<R, false, true>(set, ps.iter(), tol, imp),
-                (true, true, true) => sweep::<R, false, true>(set, ps.iter().rev(), tol, imp),
-                (false, false, false) => sweep::<R, true, false>(set, ps.iter(), tol, imp),
-                (false, false, true) => sweep::<R, true, false>(set, ps.iter().rev(), tol, imp),
-                (false, true, false) => sweep::<R, false, false>(set, ps.iter(), tol, imp),
-                (false, true, true) => sweep::<R, false, false>(set, ps.iter().rev(), tol, imp),
+        let hits = unsafe {
+            if observe {
+                let vs = &mut vir[j.pairs.clone()];
+                match (sparse, backward) {
+                    (false, false) => sweep_into::<R, true>(set, ps.iter().zip(vs), tol),
+                    (false, true) => sweep_into::<R, true>(set, ps.iter().zip(vs).rev(), tol),
+                    (true, false) => sweep_into::<R, false>(set, ps.iter().zip(vs), tol),
+                    (true, true) => sweep_into::<R, false>(set, ps.iter().zip(vs).rev(), tol),
+                }
+            } else {
+                match (sparse, backward) {
+                    (false, false) => sweep::<R, true>(set, ps.iter(), tol),
+                    (false, true) => sweep::<R, true>(set, ps.iter().rev(), tol),
+                    (true, false) => sweep::<R, false>(set, ps.iter(), tol),
+                    (true, true) => sweep::<R, false>(set, ps.iter().rev(), tol),
+                }
             }
         };
+        j.hits += hits;
+        pair_hits += hits;
     }
+    arena.vir = vir;
     if backward {
         walls(jobs);
     }
-    imp += pair_imp;
+    if observe {
+        imp.measured = true;
+        imp.pair_hits += pair_hits;
+    }
     work.imp += imp;
     for j in jobs.iter() {
         work.examined += (j.pairs.len() + j.walls.len()) as u64;
@@ -339,40 +356,53 @@ unsafe fn flush<R: Real>(
 }
 
 /// Resolve `pairs` in order with the chosen coding of the pair rule; the number that collided.
-/// With `OBSERVE` (`--observe`) each collision's impulse is added to `imp`, in the same
-/// coding (both give the same bits); without, `imp` is not touched.
 ///
 /// # Safety
 /// Resolve phase: no other thread touches the velocities of these pairs' discs.
 #[inline(always)]
-unsafe fn sweep<'p, R: Real, const MASKED: bool, const OBSERVE: bool>(
+unsafe fn sweep<'p, R: Real, const MASKED: bool>(
     set: &DiscSet<R>,
     pairs: impl Iterator<Item = &'p crate::kernels::detect::SPair<R>>,
     tol: R,
-    imp: &mut crate::physics::model::Impulses,
 ) -> u64 {
     let mut hits = 0;
-    // In registers for the sweep: `imp` could alias the velocities as far as the compiler
-    // knows, and would be reloaded and stored at every pair.
-    let mut acc = model::PairAcc::from(&*imp);
     for p in pairs {
         let (a, b) = (p.a as usize, p.b as usize);
         // SAFETY: the caller's contract.
         unsafe {
             let ([mut ax, mut ay], [mut bx, mut by]) = (set.v.get(a), set.v.get(b));
             let (va, vb) = ((&mut ax, &mut ay), (&mut bx, &mut by));
-            hits += if OBSERVE {
-                model::resolve_pair_observed_as::<R, MASKED>(&p.g, va, vb, tol, &mut acc)
-            } else {
-                model::resolve_pair_as::<R, MASKED>(&p.g, va, vb, tol)
-            } as u64;
+            hits += model::resolve_pair_as::<R, MASKED>(&p.g, va, vb, tol) as u64;
             // Stored either way, so that both codings write the same bits.
             set.v.set(a, [ax, ay]);
             set.v.set(b, [bx, by]);
         }
     }
-    if OBSERVE {
-        acc.store(imp, hits);
+    hits
+}
+
+/// [`sweep`] under `--observe`: each collision's virial term added to its pair's own sum
+/// (`RowArena::vir`), in the same coding as the plain sweep (both give the same velocities).
+///
+/// # Safety
+/// As [`sweep`].
+#[inline(always)]
+unsafe fn sweep_into<'p, R: Real, const MASKED: bool>(
+    set: &DiscSet<R>,
+    pairs: impl Iterator<Item = (&'p crate::kernels::detect::SPair<R>, &'p mut f64)>,
+    tol: R,
+) -> u64 {
+    let mut hits = 0;
+    for (p, vir) in pairs {
+        let (a, b) = (p.a as usize, p.b as usize);
+        // SAFETY: the caller's contract.
+        unsafe {
+            let ([mut ax, mut ay], [mut bx, mut by]) = (set.v.get(a), set.v.get(b));
+            let (va, vb) = ((&mut ax, &mut ay), (&mut bx, &mut by));
+            hits += model::resolve_pair_into::<R, MASKED>(&p.g, va, vb, tol, vir) as u64;
+            set.v.set(a, [ax, ay]);
+            set.v.set(b, [bx, by]);
+        }
     }
     hits
 }
