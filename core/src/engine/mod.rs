@@ -22,10 +22,11 @@ use crate::error::Result;
 pub use crate::physics::model::Impulses;
 use crate::physics::scene::Scene;
 
-pub use crate::state::config::{OnCap, RunConfig, Shortcut, Shortcuts, Start};
+pub use crate::state::config::{OnCap, RunConfig, Shortcut, Shortcuts};
 pub use crate::state::governor::{
     NonConvergence, PassGovernor, StopReason, Verdict, colliding_discs, too_dense,
 };
+pub use crate::state::start::Start;
 
 /// What happened in one step.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

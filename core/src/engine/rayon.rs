@@ -20,12 +20,12 @@ use std::sync::atomic::Ordering::Relaxed;
 /// See the module documentation.
 pub struct RayonEngine {
     cfg: RunConfig,
-    start: crate::state::config::Start,
+    start: crate::state::start::Start,
 }
 
 impl RayonEngine {
     /// An engine with these settings (pinning is rayon's business and is ignored).
-    pub fn new(cfg: RunConfig, start: crate::state::config::Start) -> Self {
+    pub fn new(cfg: RunConfig, start: crate::state::start::Start) -> Self {
         RayonEngine { cfg, start }
     }
 }

@@ -17,12 +17,12 @@ use crate::physics::scene::Scene;
 /// See the module documentation.
 pub struct ReferenceEngine {
     cfg: RunConfig,
-    start: crate::state::config::Start,
+    start: crate::state::start::Start,
 }
 
 impl ReferenceEngine {
     /// A reference engine with these settings (threads, supercells and pinning are ignored).
-    pub fn new(cfg: RunConfig, start: crate::state::config::Start) -> Self {
+    pub fn new(cfg: RunConfig, start: crate::state::start::Start) -> Self {
         ReferenceEngine { cfg, start }
     }
 }

@@ -15,8 +15,9 @@ use crate::error::{Error, Result};
 use crate::kernels::resolve::{Strategy, runs_on};
 use crate::physics::real::Real;
 use crate::physics::scene::Scene;
-use crate::state::config::{Start, Sweep};
+use crate::state::config::Sweep;
 use crate::state::layout::Layout;
+use crate::state::start::Start;
 use crate::state::world::{Buffers, World};
 use std::sync::atomic::Ordering::Relaxed;
 

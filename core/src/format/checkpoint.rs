@@ -29,7 +29,8 @@
 use super::read::Lines;
 use crate::error::{Error, Result};
 use crate::physics::scene::Scene;
-use crate::state::config::{EngineKind, ExactDisc, ExactState};
+use crate::state::config::EngineKind;
+use crate::state::start::{ExactDisc, ExactState};
 use std::path::Path;
 
 /// The first line of a checkpoint.
@@ -45,7 +46,7 @@ const MAGIC_V1: &str = "collide-checkpoint 1";
 const MAGIC_STEM: &str = "collide-checkpoint ";
 
 /// Where a run resumes; defined with the run's settings, which carry it.
-pub use crate::state::config::Resume;
+pub use crate::state::start::Resume;
 
 /// What a checkpoint keeps of an engine's binning: its skin and, with one, where each disc
 /// (in the engine's order) was binned.

@@ -4,7 +4,8 @@
 use crate::geometry::grid::Grid;
 use crate::physics::real::Real;
 use crate::physics::scene::Scene;
-use crate::state::config::{RunConfig, Start};
+use crate::state::config::RunConfig;
+use crate::state::start::Start;
 
 /// Cells grouped into rectangular supercells of `kx x ky` cells, `sdx` of them across and `sdy`
 /// down. Cells are numbered supercell by supercell (a cell's *key*), so the discs of one

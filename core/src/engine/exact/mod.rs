@@ -68,12 +68,12 @@ pub const EPOCH: u64 = 16;
 /// See the module documentation.
 pub struct ExactEngine {
     cfg: RunConfig,
-    start: crate::state::config::Start,
+    start: crate::state::start::Start,
 }
 
 impl ExactEngine {
     /// An exact engine; of the settings it uses only the checkpoint plan and the resume step.
-    pub fn new(cfg: RunConfig, start: crate::state::config::Start) -> Self {
+    pub fn new(cfg: RunConfig, start: crate::state::start::Start) -> Self {
         ExactEngine { cfg, start }
     }
 }
@@ -525,7 +525,7 @@ mod tests {
                 team: crate::state::config::TeamPolicy::Fixed,
                 ..RunConfig::default()
             };
-            let stats = ExactEngine::new(cfg, crate::state::config::Start::default())
+            let stats = ExactEngine::new(cfg, crate::state::start::Start::default())
                 .run(&mut s, &mut crate::engine::NoObserver)
                 .unwrap();
             (s, stats.events.unwrap(), stats.exact_team)

@@ -7,7 +7,7 @@ use super::{Disc, EventCounts, Kind, NIL};
 use crate::error::{Error, Result};
 use crate::geometry::grid::Bins;
 use crate::physics::scene::Scene;
-use crate::state::config::{ExactDisc, ExactState};
+use crate::state::start::{ExactDisc, ExactState};
 
 /// The lead's side of the engine: the scene the state is read into, and the clocks and
 /// counts of the state's upkeep.

@@ -14,7 +14,7 @@ use crate::error::{Error, Result};
 use crate::format::split::{self, Disc, Head, Part, Share};
 use crate::physics::real::Precision;
 use crate::physics::scene::Scene;
-use crate::state::config::Resume;
+use crate::state::start::Resume;
 use std::path::Path;
 
 /// What a rank starts with: the box and its share of the discs.

@@ -73,13 +73,13 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize};
 /// See the module documentation.
 pub struct MpiEngine {
     cfg: RunConfig,
-    start: crate::state::config::Start,
+    start: crate::state::start::Start,
 }
 
 impl MpiEngine {
     /// An engine with these settings (the strips' policy is `cfg.strips`); [`init`] must have
     /// run.
-    pub fn new(mut cfg: RunConfig, start: crate::state::config::Start) -> Self {
+    pub fn new(mut cfg: RunConfig, start: crate::state::start::Start) -> Self {
         // The strips detect afresh every step: the Verlet skin would keep discs binned (and
         // owned) where they were, across strip borders the halo exchange does not follow.
         cfg.shortcuts.skin = false;

@@ -31,12 +31,12 @@ const ROW_FLOOR: u64 = 25;
 /// See the module documentation.
 pub struct PinnedEngine {
     cfg: RunConfig,
-    start: crate::state::config::Start,
+    start: crate::state::start::Start,
 }
 
 impl PinnedEngine {
     /// An engine with these settings.
-    pub fn new(cfg: RunConfig, start: crate::state::config::Start) -> Self {
+    pub fn new(cfg: RunConfig, start: crate::state::start::Start) -> Self {
         PinnedEngine { cfg, start }
     }
 }
