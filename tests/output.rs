@@ -495,6 +495,31 @@ fn devices_pipes_and_links_are_written_through() {
             "/dev/null is still the device"
         );
     }
+    // /dev/stdout sent to a file by the shell: the state goes through the descriptor into
+    // that file, beside the summary printed there; a rename over the file (the old way) kept
+    // the state and lost the summary.
+    let sent = dir.join("sent.out");
+    let to_file = std::fs::File::create(&sent).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_collide"))
+        .args([
+            "run",
+            input.to_str().unwrap(),
+            "-t",
+            "2",
+            "--out",
+            "/dev/stdout",
+        ])
+        .stdout(to_file)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let plain_first = dir.join("plain-first.out");
+    run(&plain_first, &[]);
+    let (got, state) = (
+        std::fs::read_to_string(&sent).unwrap(),
+        std::fs::read_to_string(&plain_first).unwrap(),
+    );
+    assert!(got.contains(&state) && got.contains("wall time"), "{got}");
     // A link to a file: the file it names gets the state and the link stays a link.
     let plain = dir.join("plain.out");
     run(&plain, &[]);

@@ -51,13 +51,46 @@ pub(super) enum Place {
     Beside(PathBuf),
 }
 
-/// How `target` is written (see [`Place`]).
+/// How `target` is written (see [`Place`]). A name under `/dev` or `/proc` that exists is
+/// written in place whatever it leads to: `/dev/stdout` of a run whose output the shell sent
+/// to a file is that file's open descriptor, which a rename would leave behind.
 pub(super) fn place(target: &Path) -> Place {
+    let system = target.starts_with("/dev") || target.starts_with("/proc");
     match std::fs::metadata(target) {
-        Ok(m) if !m.is_file() && !m.is_dir() => Place::Direct,
+        Ok(m) if system || (!m.is_file() && !m.is_dir()) => Place::Direct,
         Ok(_) => Place::Beside(std::fs::canonicalize(target).unwrap_or_else(|_| target.into())),
         Err(_) => Place::Beside(target.into()),
     }
+}
+
+/// The descriptor of this process that `target` names (`/dev/stdout`, `/dev/fd/N`,
+/// `/proc/self/fd/N`), if it names one.
+fn own_descriptor(target: &Path) -> Option<i32> {
+    let s = target.to_str()?;
+    match s {
+        "/dev/stdin" => Some(0),
+        "/dev/stdout" => Some(1),
+        "/dev/stderr" => Some(2),
+        _ => s
+            .strip_prefix("/dev/fd/")
+            .or_else(|| s.strip_prefix("/proc/self/fd/"))
+            .and_then(|n| n.parse().ok()),
+    }
+}
+
+/// A new descriptor for the open file behind `fd`, sharing its offset: opening the name
+/// afresh would start at byte 0 of a file the shell sent stdout to, and the run's state and
+/// its summary would overwrite each other.
+fn shared_descriptor(fd: i32) -> std::io::Result<File> {
+    use std::os::fd::FromRawFd as _;
+    // SAFETY: F_DUPFD_CLOEXEC reads no memory of ours; it fails (-1) on a descriptor that is
+    // not open.
+    let dup = unsafe { libc::fcntl(fd, libc::F_DUPFD_CLOEXEC, 0) };
+    if dup < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    // SAFETY: `dup` is a descriptor just made for this file alone, owned by nothing else.
+    Ok(unsafe { File::from_raw_fd(dup) })
 }
 
 impl AtomicFile {
@@ -66,10 +99,11 @@ impl AtomicFile {
     pub fn create(target: &Path) -> Result<Self> {
         let real = match place(target) {
             Place::Direct => {
-                let f = std::fs::OpenOptions::new()
-                    .write(true)
-                    .open(target)
-                    .map_err(|e| Error::io(target, e))?;
+                let f = match own_descriptor(target) {
+                    Some(fd) => shared_descriptor(fd),
+                    None => std::fs::OpenOptions::new().write(true).open(target),
+                }
+                .map_err(|e| Error::io(target, e))?;
                 return Ok(AtomicFile {
                     target: target.to_path_buf(),
                     tmp: target.to_path_buf(),
