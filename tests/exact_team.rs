@@ -112,6 +112,9 @@ fn every_team_size_runs_the_serial_engines_events_bit_for_bit() {
                     let x = got.team.expect("a team's tally");
                     assert_eq!((x.regions, x.workers), (t, t));
                     assert!(x.windows >= s.steps);
+                    // Two team-wide barriers a window today (its opening and its end), and
+                    // none outside them.
+                    assert_eq!(x.global_barriers, 2 * x.windows, "{name}, T = {t}");
                     assert_eq!(x.team_steps.iter().sum::<u64>(), s.steps);
                     rolled += x.rolled_back;
                     if name.starts_with("frozen") {

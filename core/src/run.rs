@@ -341,11 +341,13 @@ pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
         if let Some(x) = &o.stats.exact_team {
             let all = (e.collisions + e.walls + e.cells + e.stale).max(1) as f64;
             s.push_str(&format!(
-                "regions: {} on {} worker(s), {} windows; {:.2}% of events at borders (run by \
-                 the lead alone), {:.2}% rolled back; {:.3} s waiting, {:.3} s in the lead's phase\n",
+                "regions: {} on {} worker(s), {} windows, {} team-wide barriers; {:.2}% of events \
+                 at borders (run by the lead alone), {:.2}% rolled back; {:.3} s waiting, {:.3} s \
+                 in the lead's phase\n",
                 x.regions,
                 x.workers,
                 x.windows,
+                x.global_barriers,
                 100.0 * x.border_events as f64 / all,
                 100.0 * x.rolled_back as f64 / all,
                 x.wait_seconds,

@@ -411,6 +411,7 @@ impl Engine for ExactEngine {
         // The team has ended: the lead reads alone.
         counts.rolled_back = (0..regions).map(|k| sim.sp.tally(k).rolled_back).sum();
         counts.wait_seconds = ctl.waited();
+        counts.global_barriers = ctl.barriers();
         Ok(RunStats {
             events: Some(ran),
             team_steps: counts.team_steps.clone(),

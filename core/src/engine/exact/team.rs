@@ -41,6 +41,9 @@ pub struct TeamCounts {
     pub workers: usize,
     /// Windows: regions' phases, each ended by a border event or the step's end.
     pub windows: u64,
+    /// Team-wide barriers: every worker of the step's team waits at each (two a window
+    /// today: the window's opening and its end).
+    pub global_barriers: u64,
     /// Events the lead ran alone (border events).
     pub border_events: u64,
     /// Events the regions ran and the lead rolled back.
@@ -84,6 +87,9 @@ pub(super) struct Control {
     waits: Vec<CachePadded<AtomicU64>>,
     /// Whether the lead has ended the team (the lead's own flag).
     ended: std::sync::atomic::AtomicBool,
+    /// Team-wide barriers so far, counted by the lead (each one every worker of the step's
+    /// team passes).
+    barriers: AtomicU64,
 }
 
 impl Control {
@@ -124,6 +130,7 @@ impl Control {
                 .map(|_| CachePadded::new(AtomicU64::new(0)))
                 .collect(),
             ended: std::sync::atomic::AtomicBool::new(false),
+            barriers: AtomicU64::new(0),
         };
         (ctl, adapt)
     }
@@ -134,8 +141,16 @@ impl Control {
         Duration::from_nanos(ns).as_secs_f64()
     }
 
+    /// Team-wide barriers the run has passed so far.
+    pub fn barriers(&self) -> u64 {
+        self.barriers.load(Ordering::Relaxed)
+    }
+
     /// Worker `w`'s wait at the barrier of a team of `k`, counted.
     fn wait(&self, k: usize, w: usize) {
+        if w == 0 {
+            self.barriers.fetch_add(1, Ordering::Relaxed);
+        }
         let t = Instant::now();
         self.views[k - 1].0.wait();
         self.waits[w].fetch_add(t.elapsed().as_nanos() as u64, Ordering::Relaxed);
