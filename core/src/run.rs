@@ -210,12 +210,6 @@ pub fn simulate(
     simulate_from(scene, kind, cfg, &Start::default(), trace, check, None)
 }
 
-/// The steps a run from `start` writes to its trace: all of the scene's, or those after the
-/// checkpoint it resumes.
-pub fn frames_left(scene: &Scene, start: &Start) -> u64 {
-    (scene.steps + 1).saturating_sub(start.first_step())
-}
-
 /// [`simulate`] from `start`: the state of a checkpoint (`scene` is its state after its step),
 /// or step 1; with the caller's observer `watch` called after every step, after the run's own
 /// (a trace, the validator, the observables), with the state at the model's step (sub-steps
@@ -240,7 +234,7 @@ pub fn simulate_from(
     let p0 = (scene.vx.iter().sum(), scene.vy.iter().sum());
     let mut obs = RunObserver {
         trace: trace
-            .map(|p| TraceWriter::create(p, scene, frames_left(scene, start)))
+            .map(|p| TraceWriter::create(p, scene, start.steps_left(scene.steps)))
             .transpose()?,
         validator: check.then(|| Validator::new(scene, 20)),
         infos: Vec::with_capacity(scene.steps.min(KEPT_STEPS as u64) as usize),

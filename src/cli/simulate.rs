@@ -114,7 +114,7 @@ pub(super) fn cmd_run_mpi(a: &RunArgs, cfg: &RunConfig) -> Result<()> {
             let file = mpi::output::open_shared(c, p)?;
             let format = collide::format::TraceFormat::of(p);
             // A resumed run's trace holds the steps after its checkpoint.
-            let frames = (holding.steps + 1).saturating_sub(start.first_step());
+            let frames = start.steps_left(holding.steps);
             let pre = collide::format::trace_preamble(format, frames, holding.n);
             let at = if c.rank == 0 { pre.as_slice() } else { &[] };
             let len = mpi::output::write_pieces(c, &file, 0, at)?;

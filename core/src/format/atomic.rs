@@ -298,6 +298,7 @@ impl SharedFile {
     /// renames learns that all have written).
     pub fn flush(&self) -> Result<()> {
         if self.tmp == self.target {
+            // Written in place (a device): nothing to sync.
             return Ok(());
         }
         let f = self.file.as_ref().expect("open until committed");

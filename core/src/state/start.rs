@@ -95,6 +95,12 @@ impl Start {
         self.resume().map_or(1, |r| r.step + 1)
     }
 
+    /// The steps this run runs of a scene of `steps`, and so the frames of its trace: all of
+    /// them, or those after the checkpoint it resumes.
+    pub fn steps_left(&self, steps: u64) -> u64 {
+        (steps + 1).saturating_sub(self.first_step())
+    }
+
     /// The Verlet skin `s` for `scene` at the start of the run under `cfg` (0: detection
     /// afresh every step). A resumed run keeps the skin it was checkpointed with, since its
     /// binning is part of the state.

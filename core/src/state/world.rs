@@ -495,9 +495,13 @@ impl<'a, R: Real> World<'a, R> {
             let (mut v, mut a) = (0.0f64, 0.0f64);
             for (p, &x) in arena.pairs.iter().zip(&arena.vir) {
                 v += x;
-                // 0 x a finite 1/|d| for a pair that never collided (`inv_d2` is finite: 0
-                // for coincident centres).
-                a += x * p.g.inv_d2.to_f64().sqrt();
+                // Selected, not multiplied by 0, for a pair that never collided: centres a
+                // subnormal distance apart have an infinite 1/|d|, and 0 x inf is NaN.
+                a += if x != 0.0 {
+                    x * p.g.inv_d2.to_f64().sqrt()
+                } else {
+                    0.0
+                };
             }
             virial.add(v);
             approach.add(a);

@@ -14,7 +14,7 @@
 
 use super::{Distribution, ResolveView, Strategy, SubpassWork};
 use crate::geometry::grid::FORWARD;
-use crate::kernels::detect::UNITS;
+use crate::kernels::detect::{SPair, UNITS};
 use crate::physics::model;
 use crate::physics::real::Real;
 use crate::state::world::{DiscSet, World};
@@ -298,7 +298,7 @@ unsafe fn flush<R: Real>(
     }
     // Each pair's virial in this step, beside its geometry (`RowArena::vir`): zeros from the
     // step's first resolution of the row on.
-    let mut vir = std::mem::take(&mut arena.vir);
+    let vir = &mut arena.vir;
     if observe && vir.len() < pairs.len() {
         vir.resize(pairs.len(), 0.0);
     }
@@ -327,7 +327,6 @@ unsafe fn flush<R: Real>(
         j.hits += hits;
         pair_hits += hits;
     }
-    arena.vir = vir;
     if backward {
         walls(jobs);
     }
@@ -362,23 +361,15 @@ unsafe fn flush<R: Real>(
 #[inline(always)]
 unsafe fn sweep<'p, R: Real, const MASKED: bool>(
     set: &DiscSet<R>,
-    pairs: impl Iterator<Item = &'p crate::kernels::detect::SPair<R>>,
+    pairs: impl Iterator<Item = &'p SPair<R>>,
     tol: R,
 ) -> u64 {
-    let mut hits = 0;
-    for p in pairs {
-        let (a, b) = (p.a as usize, p.b as usize);
-        // SAFETY: the caller's contract.
-        unsafe {
-            let ([mut ax, mut ay], [mut bx, mut by]) = (set.v.get(a), set.v.get(b));
-            let (va, vb) = ((&mut ax, &mut ay), (&mut bx, &mut by));
-            hits += model::resolve_pair_as::<R, MASKED>(&p.g, va, vb, tol) as u64;
-            // Stored either way, so that both codings write the same bits.
-            set.v.set(a, [ax, ay]);
-            set.v.set(b, [bx, by]);
-        }
+    // SAFETY: the caller's contract.
+    unsafe {
+        sweep_with(set, pairs.map(|p| (p, ())), |g, va, vb, ()| {
+            model::resolve_pair_as::<R, MASKED>(g, va, vb, tol)
+        })
     }
-    hits
 }
 
 /// [`sweep`] under `--observe`: each collision's virial term added to its pair's own sum
@@ -389,17 +380,36 @@ unsafe fn sweep<'p, R: Real, const MASKED: bool>(
 #[inline(always)]
 unsafe fn sweep_into<'p, R: Real, const MASKED: bool>(
     set: &DiscSet<R>,
-    pairs: impl Iterator<Item = (&'p crate::kernels::detect::SPair<R>, &'p mut f64)>,
+    pairs: impl Iterator<Item = (&'p SPair<R>, &'p mut f64)>,
     tol: R,
 ) -> u64 {
+    // SAFETY: the caller's contract.
+    unsafe {
+        sweep_with(set, pairs, |g, va, vb, vir| {
+            model::resolve_pair_into::<R, MASKED>(g, va, vb, tol, vir)
+        })
+    }
+}
+
+/// The loop of both sweeps: each pair's velocities through `rule` (with the pair's own item
+/// `T`), stored back either way, so that both codings write the same bits.
+///
+/// # Safety
+/// As [`sweep`].
+#[inline(always)]
+unsafe fn sweep_with<'p, R: Real, T>(
+    set: &DiscSet<R>,
+    pairs: impl Iterator<Item = (&'p SPair<R>, T)>,
+    mut rule: impl FnMut(&model::PairGeom<R>, (&mut R, &mut R), (&mut R, &mut R), T) -> bool,
+) -> u64 {
     let mut hits = 0;
-    for (p, vir) in pairs {
+    for (p, extra) in pairs {
         let (a, b) = (p.a as usize, p.b as usize);
         // SAFETY: the caller's contract.
         unsafe {
             let ([mut ax, mut ay], [mut bx, mut by]) = (set.v.get(a), set.v.get(b));
             let (va, vb) = ((&mut ax, &mut ay), (&mut bx, &mut by));
-            hits += model::resolve_pair_into::<R, MASKED>(&p.g, va, vb, tol, vir) as u64;
+            hits += rule(&p.g, va, vb, extra) as u64;
             set.v.set(a, [ax, ay]);
             set.v.set(b, [bx, by]);
         }

@@ -135,35 +135,31 @@ pub fn colour(i: usize) -> RGBAColor {
 /// shades of it, darkest first. Labels that name no engine keep their place's colour.
 pub fn series_colours(labels: &[String]) -> Vec<RGBAColor> {
     let engines = collide::engine::EngineKind::all();
-    let engine_of = |label: &str| {
-        let config = label.split_once(": ").map_or(label, |x| x.1);
-        let first = config.split_whitespace().next().unwrap_or("");
-        engines.iter().position(|e| e.name() == first)
-    };
-    let of: Vec<Option<usize>> = labels.iter().map(|l| engine_of(l)).collect();
+    // Each label's configuration (the part after "input: ") and the engine it names.
+    let of: Vec<(&str, Option<usize>)> = labels
+        .iter()
+        .map(|l| {
+            let config = l.split_once(": ").map_or(l.as_str(), |x| x.1);
+            let first = config.split_whitespace().next().unwrap_or("");
+            (config, engines.iter().position(|e| e.name() == first))
+        })
+        .collect();
     // Each engine's configurations in the chart, in label order, for the shades.
     let mut configs: Vec<Vec<&str>> = vec![Vec::new(); engines.len()];
-    for (l, e) in labels.iter().zip(&of) {
-        if let Some(e) = *e {
-            let c = l.split_once(": ").map_or(l.as_str(), |x| x.1);
-            if !configs[e].contains(&c) {
-                configs[e].push(c);
-            }
+    for &(c, e) in &of {
+        if let Some(e) = e
+            && !configs[e].contains(&c)
+        {
+            configs[e].push(c);
         }
     }
-    labels
-        .iter()
-        .zip(&of)
+    of.iter()
         .enumerate()
-        .map(|(i, (l, e))| match *e {
+        .map(|(i, &(c, e))| match e {
             None => colour(i),
             Some(e) => {
-                let c = l.split_once(": ").map_or(l.as_str(), |x| x.1);
-                let (j, m) = (
-                    configs[e].iter().position(|x| *x == c).unwrap_or(0),
-                    configs[e].len(),
-                );
-                shade(colour(e), j, m)
+                let j = configs[e].iter().position(|x| *x == c).unwrap_or(0);
+                shade(colour(e), j, configs[e].len())
             }
         })
         .collect()
