@@ -125,10 +125,13 @@ impl StepObserver for RunObserver<'_> {
     }
 
     fn needs_state(&self) -> bool {
+        self.needs_state_beside_kinetic() || self.observe.is_some()
+    }
+
+    fn needs_state_beside_kinetic(&self) -> bool {
         self.trace.is_some()
             || self.validator.is_some()
             || self.accuracy.is_some()
-            || self.observe.is_some()
             || self.watch.as_ref().is_some_and(|w| w.needs_state())
     }
 }
@@ -152,6 +155,8 @@ impl StepObserver for Substeps<'_> {
         a.largest_group = a.largest_group.max(info.largest_group);
         a.rebinned |= info.rebinned;
         (a.pairs, a.wall_discs) = (info.pairs, info.wall_discs);
+        // Added by the engine at the model's steps alone, in the model's velocities.
+        a.kinetic = info.kinetic;
         // Impulses in the scaled velocities (v / k) are k times smaller.
         let (ai, i, k) = (&mut a.impulses, info.impulses, self.k as f64);
         ai.measured = i.measured;
@@ -165,7 +170,12 @@ impl StepObserver for Substeps<'_> {
         }
         let mut out = std::mem::take(&mut self.acc);
         out.step = info.step / self.k;
-        if self.inner.needs_state() {
+        let needs = if out.kinetic.is_some() {
+            self.inner.needs_state_beside_kinetic()
+        } else {
+            self.inner.needs_state()
+        };
+        if needs {
             self.view.clone_from(scene);
             let k = self.k as f64;
             self.view.map_velocities(|v| v * k);
@@ -176,6 +186,10 @@ impl StepObserver for Substeps<'_> {
 
     fn needs_state(&self) -> bool {
         self.inner.needs_state()
+    }
+
+    fn needs_state_beside_kinetic(&self) -> bool {
+        self.inner.needs_state_beside_kinetic()
     }
 }
 

@@ -55,6 +55,10 @@ pub struct StepInfo {
     /// What the step's collisions did in the terms of physics (`--observe`), where the engine
     /// measures it.
     pub impulses: Impulses,
+    /// Under `--observe`, the kinetic sums after the step where the engine adds them on its
+    /// workers ([`StepObserver::needs_state_beside_kinetic`]); None: the observer adds them
+    /// from the scene, to the same bits.
+    pub kinetic: Option<crate::physics::moments::Kinetic>,
 }
 
 /// Receives the state after every step (in id order), always on the thread that called
@@ -93,6 +97,12 @@ pub trait StepObserver {
     /// between steps (it is complete after the last one) and save a write-back per step.
     fn needs_state(&self) -> bool {
         true
+    }
+
+    /// Whether `after_step` looks at the scene of a step whose kinetic sums the engine gives
+    /// (`StepInfo::kinetic`): the observables need no write-back then.
+    fn needs_state_beside_kinetic(&self) -> bool {
+        self.needs_state()
     }
 }
 

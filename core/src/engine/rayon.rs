@@ -53,8 +53,10 @@ impl RayonEngine {
         let mut setup = Setup::<R>::new(scene, cfg, &self.start, chunks)?;
         let steps = setup.steps;
         let (w, strategy) = setup.world(scene, cfg, &self.start);
-        // A checkpoint is written from the state in id order, so it needs the write-back.
-        let need_state = obs.needs_state() || cfg.checkpoint.is_some();
+        // A checkpoint is written from the state in id order, so it needs the write-back; the
+        // observables do not where the workers add their kinetic sums.
+        let need_state =
+            crate::engine::schedule::needs_state(&*obs, &w) || cfg.checkpoint.is_some();
         let mut lead = Lead {
             obs,
             records: Vec::new(),

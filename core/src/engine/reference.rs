@@ -12,6 +12,7 @@ use super::{
 use crate::error::Result;
 use crate::geometry::grid::{Bins, Grid};
 use crate::physics::model::{self, PairGeom};
+use crate::physics::moments::rv_term;
 use crate::physics::scene::Scene;
 
 /// See the module documentation.
@@ -78,6 +79,15 @@ impl Engine for ReferenceEngine {
                 measured: observe,
                 ..Default::default()
             };
+            // The virial from the discs' velocity changes (`Impulses::virial`): their
+            // `(r - c) . v` before resolution taken from the one after.
+            let c = model::centre(l);
+            let rv_of = |s: &Scene| -> f64 {
+                (0..s.n())
+                    .map(|i| rv_term(s.x[i], s.y[i], s.vx[i], s.vy[i], c))
+                    .sum()
+            };
+            let before = if observe { rv_of(s) } else { 0.0 };
             loop {
                 let mut hits = 0u64;
                 for &i in &walls {
@@ -122,6 +132,9 @@ impl Engine for ReferenceEngine {
                     }
                 }
             }
+            if observe {
+                imp.virial += rv_of(s) - before;
+            }
             let info = StepInfo {
                 step,
                 passes: gov.passes(),
@@ -133,6 +146,7 @@ impl Engine for ReferenceEngine {
                 helped: 0,
                 rebinned: true,
                 impulses: imp,
+                kinetic: None,
             };
             obs.after_step(s, &info)?;
             if let Some(plan) = self.cfg.checkpoint.as_ref().filter(|p| p.due(step)) {

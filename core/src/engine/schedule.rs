@@ -74,6 +74,7 @@ impl<R: Real> Setup<R> {
         cfg: &RunConfig,
         start: &Start,
     ) -> (World<'s, R>, Box<dyn Strategy<R>>) {
+        self.buf.keep_origin(n, cfg);
         let strategy = crate::kernels::resolve::make::<R>(cfg, n);
         (
             World::over(scene, n, &mut self.buf, &self.lay, cfg, start, self.tol),
@@ -102,6 +103,7 @@ impl<R: Real> Setup<R> {
         start: &Start,
     ) -> (World<'s, R>, Box<dyn Strategy<R>>) {
         let strategy = crate::kernels::resolve::make::<R>(cfg, scene.n());
+        self.buf.keep_origin(scene.n(), cfg);
         (
             World::new(scene, &mut self.buf, &self.lay, cfg, start, self.tol),
             strategy,
@@ -240,6 +242,16 @@ pub fn checkpoint(
     Ok(())
 }
 
+/// Whether `obs` needs the state in id order after every step of a run on `w`: not for the
+/// observables' kinetic sums where the workers add them (`World::kinetic_every`).
+pub fn needs_state<R: Real>(obs: &dyn StepObserver, w: &World<R>) -> bool {
+    if w.kinetic_every > 0 {
+        obs.needs_state_beside_kinetic()
+    } else {
+        obs.needs_state()
+    }
+}
+
 /// The error that ends a run interrupted after its checkpoint of `step` was written.
 pub fn checkpoint_done(plan: &crate::state::config::CheckpointPlan, step: u64) -> Error {
     Error::Interrupted(format!(
@@ -306,6 +318,7 @@ impl Lead<'_> {
             helped: w.ctl.helped.load(Relaxed),
             rebinned: sorted,
             impulses: w.ctl.take_impulses(w.observe),
+            kinetic: w.kinetic_due(step).then(|| w.ctl.take_kinetic()),
         };
         if cfg.stats {
             let energy = w.ctl.energy.take().value();

@@ -359,6 +359,18 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     }
     // SAFETY: after the gather barrier, every caller here (the hook's contract).
     unsafe { ex.after_gather(dst) };
+    // The discs' `(r - c) . v` before resolution, for the virial (`Impulses::virial`): on
+    // the run's first step; after it, from the step before (`Control::rv_next`).
+    let c = crate::physics::model::centre(w.l);
+    if w.observe && step == w.first_step {
+        let rows = |j| binning::rows_of(w.lay, key(j));
+        // SAFETY: after the gather and halo barriers: detection reads only positions, and
+        // nobody writes a velocity before the detection barrier.
+        let sums = ex.each(|j| unsafe { binning::rv_rows(ov, w.lay, dst, rows(j), c, true) });
+        for rv in sums {
+            w.ctl.impulse[0].add(&rv);
+        }
+    }
 
     // Detection: the overlapping pairs, once per step.
     let rebinned = binning::relists(mv, step, sorted);
@@ -435,13 +447,22 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     if w.observe {
         // Once a step a caller; the lead reads them after the write-back barrier.
         w.ctl.add_impulses(&done.imp);
-        // The pairs' virials and approach speeds, row by row: each piece its share of the
-        // rows (added exactly, so the split does not show in the sums). Under MPI each rank
-        // sums the rows it resolved; the others' are empty.
-        let rows = w.rows.len();
-        // SAFETY: write-back phase, after the last pass's barrier: the pieces' rows are
-        // disjoint over the callers, and no one detects or resolves until the next step.
-        ex.each(|j| unsafe { w.take_pair_sums(rows * j / pieces..rows * (j + 1) / pieces) });
+        // The virial's other half, and the kinetic sums where the workers add them: each
+        // exact, so that the split shows in no bit.
+        let kinetic = w.kinetic_due(step).then_some(w.kinetic_every as f64);
+        let rows = |j| binning::rows_of(w.lay, key(j));
+        let sums = ex.each(|j| {
+            // SAFETY: write-back phase, after the last pass's barrier: nobody writes `dst`
+            // until the next step's move.
+            unsafe { binning::observe_rows(ov, w.lay, dst, rows(j), c, kinetic) }
+        });
+        for (rv, next, k) in sums {
+            w.ctl.impulse[0].add(&rv);
+            w.ctl.rv_next.add(&next);
+            for (a, e) in w.ctl.kinetic.iter().zip(k.iter().flatten()) {
+                a.add(e);
+            }
+        }
     }
     if ex.writes_back(stop.is_some()) {
         // SAFETY: write-back phase, after the last pass's barrier: disjoint pieces of keys;

@@ -7,7 +7,9 @@
 //! sort each key's few ids so the order no longer depends on which thread won which
 //! `fetch_add` (the results must not depend on the number of threads).
 
+use crate::physics::moments::{displacement2, rv_term, speed2};
 use crate::physics::real::Real;
+use crate::physics::sum::ExactSum;
 use crate::state::layout::Layout;
 use crate::state::world::{DiscSet, World, sorted_range};
 use crate::team::SharedSlice;
@@ -573,6 +575,7 @@ pub unsafe fn sort_and_gather<R: Real>(
     keys: Range<usize>,
 ) {
     let skin = w.skin > 0.0;
+    let carry = !dst.origin.is_empty();
     // SAFETY: gather phase: the worker owning `keys` owns their sorted positions in `order`,
     // `cell_key`, `home` and `dst` (`start` is fixed since the prefix phase); `src` and
     // `key_of` (written in the move or count phase) are only read in this phase.
@@ -598,6 +601,9 @@ pub unsafe fn sort_and_gather<R: Real>(
             dst.y.set(p, y);
             dst.v.set(p, src.v.get(i));
             dst.id.set(p, src.id.get(i));
+            if carry {
+                dst.origin.set(p, src.origin.get(i));
+            }
             if skin {
                 // The home of the new order: the move of this step has read the old
                 // one (by the old order's indices) before the barrier that ended it.
@@ -625,6 +631,100 @@ pub unsafe fn write_back<R: Real>(w: &OutView, dst: &DiscSet<R>, keys: Range<usi
             w.vy.set(i, vy.to_f64());
         }
     }
+}
+
+/// The supercell rows whose first key lies in `keys`: the fixed units of the observables'
+/// per-row sums, the same rows whatever the split of the keys (a row belongs to the piece
+/// that holds its first key; a rank's strip is whole rows).
+pub fn rows_of(lay: &Layout, keys: Range<usize>) -> Range<usize> {
+    let per_row = lay.group() * lay.sdx;
+    keys.start.div_ceil(per_row)..keys.end.div_ceil(per_row)
+}
+
+/// The discs' `(r - c) . v` of the supercell rows `rows`, with `c` the box's centre: each
+/// row's in f64 in the sorted order, the rows' added exactly. Taken before resolution
+/// (`before`: subtracted; the run's first step only, see [`observe_rows`]) and after it,
+/// their difference is the step's collisional virial with the walls' part
+/// (`model::resolve_wall_observed`). Summed by rows, not discs, because
+/// a row's sorted order is the same at every split, team and rank count (the sort is stable
+/// within a key, and MPI rebuilds the one-process order), while an exact sum a disc costs
+/// about 3 ns (`notes/design.md`, "What `--observe` costs").
+///
+/// # Safety
+/// After the gather (and halo) barrier and before resolution, or after the last pass's
+/// barrier: nobody writes the positions or velocities of `dst` meanwhile.
+pub unsafe fn rv_rows<R: Real>(
+    w: &OutView,
+    lay: &Layout,
+    dst: &DiscSet<R>,
+    rows: Range<usize>,
+    c: f64,
+    before: bool,
+) -> ExactSum {
+    let per_row = lay.group() * lay.sdx;
+    let mut sum = ExactSum::default();
+    for row in rows {
+        let mut rv = 0.0;
+        // SAFETY: the function's contract: `dst` is only read meanwhile.
+        unsafe {
+            for p in sorted_range(w.start, row * per_row..(row + 1) * per_row) {
+                let [vx, vy] = dst.v.get(p);
+                let (x, y) = (dst.x.get(p).to_f64(), dst.y.get(p).to_f64());
+                rv += rv_term(x, y, vx.to_f64(), vy.to_f64(), c);
+            }
+        }
+        if before { sum.sub(rv) } else { sum.add(rv) }
+    }
+    sum
+}
+
+/// After resolution, for the supercell rows `rows`: the discs' `(r - c) . v` (as
+/// [`rv_rows`]), minus it and their `sum(v^2)` (the next step's `(r - c) . v` before its
+/// resolution, since its move adds `v` to every `r`: `Control::rv_next`), and for a step whose
+/// kinetic sums are due, `sum(v^2)`, `sum(v^4)` (velocities times `scale`, the model step's)
+/// and the squared displacements from the starts the set carries (`DiscSet::origin`), all by
+/// rows as [`rv_rows`].
+///
+/// # Safety
+/// After the last pass's barrier: nobody writes `dst` until the next step's move.
+pub unsafe fn observe_rows<R: Real>(
+    w: &OutView,
+    lay: &Layout,
+    dst: &DiscSet<R>,
+    rows: Range<usize>,
+    c: f64,
+    kinetic: Option<f64>,
+) -> (ExactSum, ExactSum, Option<[ExactSum; 3]>) {
+    let per_row = lay.group() * lay.sdx;
+    let [mut rv, mut next, mut v2, mut v4, mut msd] = <[ExactSum; 5]>::default();
+    let scale = kinetic.unwrap_or(1.0);
+    for row in rows {
+        let (mut r, mut u, mut a, mut b, mut m) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        // SAFETY: the function's contract: `dst` is only read meanwhile.
+        unsafe {
+            for p in sorted_range(w.start, row * per_row..(row + 1) * per_row) {
+                let [vx, vy] = dst.v.get(p);
+                let (vx, vy) = (vx.to_f64(), vy.to_f64());
+                let (x, y) = (dst.x.get(p).to_f64(), dst.y.get(p).to_f64());
+                r += rv_term(x, y, vx, vy, c);
+                u += speed2(vx, vy);
+                if kinetic.is_some() {
+                    let s = speed2(vx * scale, vy * scale);
+                    a += s;
+                    b += s * s;
+                    let [x0, y0] = dst.origin.get(p);
+                    m += displacement2(x - x0, y - y0);
+                }
+            }
+        }
+        rv.add(r);
+        next.sub(r);
+        next.sub(u);
+        v2.add(a);
+        v4.add(b);
+        msd.add(m);
+    }
+    (rv, next, kinetic.map(|_| [v2, v4, msd]))
 }
 
 /// Energy and largest speed of the discs at sorted positions of `keys` (diagnostics).

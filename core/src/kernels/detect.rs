@@ -51,6 +51,9 @@ pub struct DetectView<'w, R: Real> {
     pub list_total: &'w AtomicU64,
     /// Set when the step found more pairs than its budget.
     pub too_dense: &'w AtomicBool,
+    /// Under `--observe`: each kept pair's `|d|` goes beside its geometry
+    /// (`RowArena::dist`), for the approach speeds.
+    pub observe: bool,
 }
 
 impl<'a, R: Real> World<'a, R> {
@@ -73,6 +76,7 @@ impl<'a, R: Real> World<'a, R> {
             pairs_total: &self.ctl.pairs_total,
             list_total: &self.ctl.list_total,
             too_dense: &self.ctl.too_dense,
+            observe: self.observe,
         }
     }
 }
@@ -413,7 +417,7 @@ unsafe fn open_task<'w, R: Real>(
     arena.pairs.clear();
     arena.kept.clear();
     arena.walls.clear();
-    arena.vir.clear();
+    arena.dist.clear();
     arena.clean.fill(0);
     arena.row_clean.fill(0);
     arena.sparse.fill(false);
@@ -494,7 +498,9 @@ pub fn stream_order(n: usize, streams: usize, mut f: impl FnMut(usize)) {
 
 /// The kept pairs of the arena with their geometry (computed for them alone: detection tests
 /// six candidates for each it keeps), each unit's in [`stream_order`] for `streams`, and the
-/// number of candidates (pairs + wall discs). `width`: the arena's supercell columns.
+/// number of candidates (pairs + wall discs). `width`: the arena's supercell columns. With
+/// `observe`, each pair's `|d|` too (`RowArena::dist`): its root taken once a step here,
+/// where the pass over the pairs is already paid, rather than at every examination.
 ///
 /// # Safety
 /// Detection phase: positions are read-only.
@@ -503,11 +509,17 @@ unsafe fn finish_pairs<R: Real>(
     arena: &mut RowArena<R>,
     width: usize,
     streams: usize,
+    observe: bool,
 ) -> u64 {
     arena.pairs.clear();
     arena.pairs.reserve(arena.kept.len());
+    arena.dist.clear();
+    if observe {
+        arena.dist.reserve(arena.kept.len());
+    }
     // Written through a local length, as in `keep_if`.
     let (out, cap, mut len) = (arena.pairs.as_mut_ptr(), arena.pairs.capacity(), 0);
+    let squares = arena.dist.as_mut_ptr();
     let mut lo = 0;
     for &end in &arena.unit_end[..width * UNITS] {
         let kept = &arena.kept[lo..end as usize];
@@ -531,12 +543,25 @@ unsafe fn finish_pairs<R: Real>(
             assert!(len < cap);
             // SAFETY: `len < cap`, so `out + len` is allocated; `SPair` is `Copy`.
             unsafe { out.add(len).write(pair) };
+            if observe {
+                // SAFETY: `dist` has room for the kept pairs too (reserved above), and
+                // `len` is below their count as for `pairs`.
+                unsafe { squares.add(len).write(model::distance2(&pair.g)) };
+            }
             len += 1;
         });
     }
     // SAFETY: the first `len` pairs are written above.
     unsafe { arena.pairs.set_len(len) };
     debug_assert_eq!(arena.pairs.len(), arena.kept.len());
+    if observe {
+        // SAFETY: the first `len` squares are written above.
+        unsafe { arena.dist.set_len(len) };
+        // The squares were written beside the pairs, the roots come in a loop of their own,
+        // which the compiler turns into packed square roots (two an instruction): the bits of
+        // `model::distance`.
+        arena.dist.iter_mut().for_each(|d| *d = d.sqrt());
+    }
     (arena.pairs.len() + arena.walls.len()) as u64
 }
 
@@ -603,7 +628,7 @@ unsafe fn fill_row<R: Real>(
             }
         }
         // SAFETY: the function's contract.
-        found += unsafe { finish_pairs(set, arena, cols.len(), lay.streams) };
+        found += unsafe { finish_pairs(set, arena, cols.len(), lay.streams, w.observe) };
     }
     found
 }

@@ -11,12 +11,17 @@
 //! - `kurtosis = <v^4> / <v^2>^2` over the discs (2 in a 2-D Maxwell-Boltzmann gas,
 //!   2N/(N+1) at fixed energy); `msd`: mean square displacement since the start.
 //!
+//! Every sum has an order fixed by the scene and the options (the sorted order within a
+//! supercell row, rows and tasks added exactly), so the file has the same bits at every
+//! thread and rank count, split and team schedule, run after run.
+//!
 //! `kT` in the Z columns is the mean over the steps so far (the time-stepped engines need not
 //! conserve energy exactly). The `_step` columns are the same pressures from one step's
 //! collisions alone, for block averages. The impulses come from the engine
 //! ([`crate::engine::Impulses`]); engines that do not measure them leave their columns empty.
 
 use crate::engine::{Impulses, StepInfo};
+use crate::physics::moments::{Kinetic, displacement2, speed2};
 use crate::physics::scene::Scene;
 
 /// One step's row.
@@ -71,17 +76,20 @@ impl Recorder {
         }
     }
 
-    /// Record the state after a step.
+    /// Record the state after a step: the kinetic sums from the engine where it gives them
+    /// (`StepInfo::kinetic`), else from the scene, in id order.
     pub fn record(&mut self, scene: &Scene, info: &StepInfo) {
         let n = scene.n().max(1) as f64;
-        let (mut v2, mut v4, mut msd) = (0.0, 0.0, 0.0);
-        for i in 0..scene.n() {
-            let s = scene.vx[i] * scene.vx[i] + scene.vy[i] * scene.vy[i];
-            v2 += s;
-            v4 += s * s;
-            let (dx, dy) = (scene.x[i] - self.x0[i], scene.y[i] - self.y0[i]);
-            msd += dx * dx + dy * dy;
-        }
+        let Kinetic { v2, v4, msd } = info.kinetic.unwrap_or_else(|| {
+            let mut k = Kinetic::default();
+            for i in 0..scene.n() {
+                let s = speed2(scene.vx[i], scene.vy[i]);
+                k.v2 += s;
+                k.v4 += s * s;
+                k.msd += displacement2(scene.x[i] - self.x0[i], scene.y[i] - self.y0[i]);
+            }
+            k
+        });
         let kt = v2 / (2.0 * n);
         self.kt_sum += kt;
         let imp = info.impulses;

@@ -161,15 +161,16 @@ pub fn resolve_pair_as<R: Real, const MASKED: bool>(
     pair_rule::<R, MASKED>(g, v1, v2, tol).0
 }
 
-/// [`resolve_pair_as`], and the pair's approach speed along `d` times `|d|` (`dot`, before
-/// the rule), for the observers.
+/// [`resolve_pair_as`], and for the observers the pair's approach speed along `d` times `|d|`
+/// (`dot`, before the rule) and the rule's factor `s` (`dot / d^2` where it collides, +0.0
+/// where not).
 #[inline(always)]
 fn pair_rule<R: Real, const MASKED: bool>(
     g: &PairGeom<R>,
     v1: (&mut R, &mut R),
     v2: (&mut R, &mut R),
     tol: R,
-) -> (bool, R) {
+) -> (bool, R, R) {
     let dot = approach(g, *v1.0, *v1.1, *v2.0, *v2.1);
     let hit = dot < -tol;
     // s = dot / d2 where it collides (dot < -tol <= 0), else 0; d2 > 0 there because dot != 0
@@ -187,7 +188,7 @@ fn pair_rule<R: Real, const MASKED: bool>(
     let hit =
         hit && (!R::NOOP_IS_QUIET || a0 != *v1.0 || a1 != *v1.1 || b0 != *v2.0 || b1 != *v2.1);
     (*v1.0, *v1.1, *v2.0, *v2.1) = (a0, a1, b0, b1);
-    (hit, dot)
+    (hit, dot, s)
 }
 
 #[cfg(test)]
@@ -250,9 +251,9 @@ mod tests {
 }
 
 /// The impulses of collisions, summed: what pressure and collision statistics are made of
-/// (`crate::measure::observe`). Every engine but MPI measures them when `RunConfig::observe` asks (the
-/// parallel ones add them per worker, so their last bits may depend on the thread count);
-/// the exact engine always does.
+/// (`crate::measure::observe`). Every engine measures them when `RunConfig::observe` asks,
+/// with the same bits at every thread and rank count (exact sums); the exact engine always
+/// does.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Impulses {
     /// Whether the engine measured the fields below (false: they are zero, not measured).
@@ -263,7 +264,11 @@ pub struct Impulses {
     pub wall_hits: u64,
     /// The collisional virial, the sum over pair collisions of `r_ij . dp_i` with
     /// `r_ij = r_i - r_j` (unit mass): `sigma` times the normal approach speed for the exact
-    /// engine's contacts.
+    /// engine's contacts. The time-stepped engines take it from the discs' own velocity
+    /// changes, `sum_i (r_i - c) . dv_i` over the step less the walls' part
+    /// ([`resolve_wall_observed`] subtracts it; `c` the box's centre): the same sum, since a
+    /// pair's two impulses are opposite, paid once a disc a step instead of at every
+    /// examination of a pair. A resolve kernel's own `virial` holds the walls' part alone.
     pub virial: f64,
     /// Normal momentum given to the walls (`2 |v_n|` a bounce).
     pub wall_momentum: f64,
@@ -339,8 +344,9 @@ impl std::ops::AddAssign for Impulses {
     }
 }
 
-/// [`resolve_pair`] with the collision's impulse added to `imp`: the same bits in the
-/// velocities (the jumping coding, which [`resolve_pair_as`] makes bit-identical).
+/// [`resolve_pair`] with the collision's approach speed and count added to `imp`: the same
+/// bits in the velocities (the jumping coding, which [`resolve_pair_as`] makes
+/// bit-identical). The virial comes from the discs ([`Impulses::virial`]).
 #[inline]
 pub fn resolve_pair_observed<R: Real>(
     g: &PairGeom<R>,
@@ -350,46 +356,45 @@ pub fn resolve_pair_observed<R: Real>(
     imp: &mut Impulses,
 ) -> bool {
     let mut acc = PairAcc::from(&*imp);
-    let hit = resolve_pair_observed_as::<R, false>(g, v1, v2, tol, &mut acc);
+    let hit = resolve_pair_observed_as::<R, false>(g, v1, v2, tol, || distance(g), &mut acc);
     acc.store(imp, hit as u64);
     hit
 }
 
-/// A sweep's pair impulses in registers: the running virial and approach sums, taken from an
-/// [`Impulses`] and stored back into it after the sweep, so that a sweep adds exactly what
-/// adding each collision to the [`Impulses`] in turn would. The count of collisions is the
-/// sweep's own (the rule's verdicts it adds up anyway).
+/// A sweep's approach speeds in a register, taken from an [`Impulses`] and stored back into
+/// it after the sweep, so that a sweep adds exactly what adding each collision to the
+/// [`Impulses`] in turn would. The count of collisions is the sweep's own (the rule's verdicts
+/// it adds up anyway).
 #[derive(Clone, Copy, Debug)]
 pub struct PairAcc {
-    virial: f64,
     approach: f64,
 }
 
 impl From<&Impulses> for PairAcc {
     fn from(imp: &Impulses) -> Self {
         PairAcc {
-            virial: imp.virial,
             approach: imp.approach,
         }
     }
 }
 
 impl PairAcc {
-    /// Write the sums back, with the `hits` pair collisions the sweep counted.
+    /// Write the sum back, with the `hits` pair collisions the sweep counted.
     pub fn store(self, imp: &mut Impulses, hits: u64) {
-        imp.virial = self.virial;
         imp.approach = self.approach;
         imp.pair_hits += hits;
     }
 }
 
-/// [`resolve_pair_as`] with the collision's impulse added to `acc`, in either coding, with the
-/// same bits in the velocities and in the sums. The `MASKED` coding adds +0.0 for a pair that
-/// does not collide (`x - 0.0` is `x`, sign of a zero included), so that a dense pile pays for
-/// its pressure with no jump to mispredict; the terms are selected by the same SSE
-/// compare-and-mask as the rule's ([`Real::mul_if_below`]: an integer mask or an `if` becomes
-/// a jump again, measured 1.9x the run without `--observe` on rush-10k-0.9), after the square
-/// root, which is off the velocities' dependency chain. In f32 a collision the rule leaves
+/// [`resolve_pair_as`] with the collision's approach speed added to `acc`, in either coding,
+/// with the same bits in the velocities and in the sum. The approach speed `-dot / |d|` is
+/// `-s |d|` with the rule's own `s = dot / d^2`, which is +0.0 for a pair that does not
+/// collide in either coding (`x - 0.0` is `x`, sign of a zero included): the `MASKED` coding
+/// pays for it with no jump to mispredict (an `if` there cost 1.9x the run without
+/// `--observe` on rush-10k-0.9) and no select. `dist` is the pair's [`distance`]: its root
+/// taken once a step in detection where the caller has it (a root at every examination cost
+/// 2.9 ms a step on rush-100k-0.9), off the velocities' dependency chain where not. The
+/// virial is not summed here: see [`Impulses::virial`]. In f32 a collision the rule leaves
 /// quiet ([`Real::NOOP_IS_QUIET`]) is not counted, so that coding jumps on the rule's verdict.
 #[inline(always)]
 pub fn resolve_pair_observed_as<R: Real, const MASKED: bool>(
@@ -397,54 +402,40 @@ pub fn resolve_pair_observed_as<R: Real, const MASKED: bool>(
     v1: (&mut R, &mut R),
     v2: (&mut R, &mut R),
     tol: R,
+    dist: impl FnOnce() -> f64,
     acc: &mut PairAcc,
 ) -> bool {
-    let (hit, dot) = pair_rule::<R, MASKED>(g, v1, v2, tol);
-    // r_ij . dp_i = -(d . (dot / d^2) d) = -dot, with r_ij = r_1 - r_2 and d = r_2 - r_1;
-    // the normal approach speed is -dot / |d|.
-    let dot = dot.to_f64();
-    let inv_d = || g.inv_d2.to_f64().sqrt();
-    if MASKED && !R::NOOP_IS_QUIET {
-        // `dot < -tol` is the rule's own test in f64; the product is selected, not the
-        // factor, so a huge 1 / |d| of a quiet pair never makes 0 x inf.
-        let below = -tol.to_f64();
-        acc.virial -= dot.mul_if_below(1.0, below);
-        acc.approach -= dot.mul_if_below(inv_d(), below);
-    } else if hit {
-        acc.virial -= dot;
-        acc.approach -= dot * inv_d();
+    let (hit, _, s) = pair_rule::<R, MASKED>(g, v1, v2, tol);
+    if (MASKED && !R::NOOP_IS_QUIET) || hit {
+        acc.approach -= s.to_f64() * dist();
     }
     hit
 }
 
-/// [`resolve_pair_as`] with the collision's virial term `-d . dv` added to the pair's own sum
-/// `vir`, in either coding, with the same bits in the velocities. The approach speed is that
-/// term over `|d|`, and `d` does not change in a step's passes, so the caller takes one square
-/// root a pair a step (`World::take_pair_sums`) instead of one at every examination: the
-/// masked coding examines every pair of a dirty unit at every pass (with a root and a sum in
-/// registers there, resolve took 2.9 ms a step more under `--observe` on rush-100k-0.9 at
-/// T = 1; `notes/design.md`, "Known gaps"). The `MASKED` coding adds +0.0 for a pair that does
-/// not collide, selected by the rule's own compare-and-mask ([`Real::mul_if_below`]); in f32
-/// a collision the rule leaves quiet ([`Real::NOOP_IS_QUIET`]) is not counted.
-#[inline(always)]
-pub fn resolve_pair_into<R: Real, const MASKED: bool>(
-    g: &PairGeom<R>,
-    v1: (&mut R, &mut R),
-    v2: (&mut R, &mut R),
-    tol: R,
-    vir: &mut f64,
-) -> bool {
-    let (hit, dot) = pair_rule::<R, MASKED>(g, v1, v2, tol);
-    let dot = dot.to_f64();
-    if MASKED && !R::NOOP_IS_QUIET {
-        *vir -= dot.mul_if_below(1.0, -tol.to_f64());
-    } else if hit {
-        *vir -= dot;
-    }
-    hit
+/// The centre of a box of side `l` in f64 (both coordinates): the origin of the discs'
+/// `(r - c) . v`, where those sums are smallest.
+#[inline]
+pub fn centre<R: Real>(l: R) -> f64 {
+    l.to_f64() * 0.5
 }
 
-/// [`resolve_wall`] with the momentum given to the walls added to `imp`.
+/// `|d|` of a pair, in f64: the factor that makes the rule's `s = dot / d^2` the normal
+/// approach speed `dot / |d|`.
+#[inline]
+pub fn distance<R: Real>(g: &PairGeom<R>) -> f64 {
+    distance2(g).sqrt()
+}
+
+/// `|d|^2` of a pair, in f64 ([`distance`] before its root).
+#[inline]
+pub fn distance2<R: Real>(g: &PairGeom<R>) -> f64 {
+    let (dx, dy) = (g.dx.to_f64(), g.dy.to_f64());
+    dx * dx + dy * dy
+}
+
+/// [`resolve_wall`] with the momentum given to the walls added to `imp`, and the walls' part
+/// of the discs' `(r - c) . dv` taken from its virial (see [`Impulses::virial`]; `c` the
+/// centre of the box).
 #[inline]
 pub fn resolve_wall_observed<R: Real>(
     x: R,
@@ -458,10 +449,13 @@ pub fn resolve_wall_observed<R: Real>(
     let (ox, oy) = (*vx, *vy);
     let hit = resolve_wall(x, y, vx, vy, r, l);
     if hit {
-        for (new, old) in [(*vx, ox), (*vy, oy)] {
+        let c = centre(l);
+        for (new, old, at) in [(*vx, ox, x), (*vy, oy, y)] {
             if new != old {
+                let dv = new.to_f64() - old.to_f64();
                 // A flipped component gives the wall twice its normal momentum.
-                imp.wall_momentum += (new.to_f64() - old.to_f64()).abs();
+                imp.wall_momentum += dv.abs();
+                imp.virial -= (at.to_f64() - c) * dv;
                 imp.wall_hits += 1;
             }
         }

@@ -41,6 +41,15 @@ pub struct Control {
     pub impulse: [crate::physics::sum::AtomicSum; 3],
     /// See `impulse`.
     pub impulse_hits: [AtomicU64; 2],
+    /// Under `--observe`, on a step whose kinetic sums the workers add (`World::kinetic_due`):
+    /// `sum(v^2)`, `sum(v^4)` and `sum(|r - r_0|^2)`, exactly, taken by the lead.
+    pub kinetic: [crate::physics::sum::AtomicSum; 3],
+    /// Under `--observe`: minus the discs' `(r - c) . v` and `v^2` after the step, which is
+    /// minus their `(r - c) . v` before the next step's resolution (the move adds `v` to
+    /// every `r`), so the lead moves it into the next step's virial when it takes this one's
+    /// ([`Control::take_impulse_sums`]): the virial without a pass over the discs before
+    /// resolution.
+    pub rv_next: crate::physics::sum::AtomicSum,
 }
 
 impl Default for Control {
@@ -60,6 +69,8 @@ impl Default for Control {
             energy: Default::default(),
             impulse: Default::default(),
             impulse_hits: std::array::from_fn(|_| AtomicU64::new(0)),
+            kinetic: Default::default(),
+            rv_next: Default::default(),
             max_speed: AtomicF64::new(0.0),
         }
     }
@@ -92,6 +103,13 @@ impl Control {
         self.impulse_hits[1].fetch_add(imp.wall_hits, Relaxed);
     }
 
+    /// The step's kinetic sums, each rounded once, and reset them for the next step. Only
+    /// after the barrier that follows every worker's adds.
+    pub fn take_kinetic(&self) -> crate::physics::moments::Kinetic {
+        let [v2, v4, msd] = std::array::from_fn(|k| self.kinetic[k].take().value());
+        crate::physics::moments::Kinetic { v2, v4, msd }
+    }
+
     /// The step's impulses so far, each rounded once, and reset them for the next step. Only
     /// after the barrier that follows every worker's [`Control::add_impulses`].
     pub fn take_impulses(&self, measured: bool) -> crate::physics::model::Impulses {
@@ -102,11 +120,14 @@ impl Control {
     /// MPI engine), exactly.
     pub fn take_impulse_sums(&self, measured: bool) -> crate::physics::model::ImpulseSum {
         use std::sync::atomic::Ordering::Relaxed;
+        let sums = std::array::from_fn(|k| self.impulse[k].take());
+        // The next step's virial starts from this step's discs (`rv_next`).
+        self.impulse[0].add(&self.rv_next.take());
         crate::physics::model::ImpulseSum {
             measured,
             pair_hits: self.impulse_hits[0].swap(0, Relaxed),
             wall_hits: self.impulse_hits[1].swap(0, Relaxed),
-            sums: std::array::from_fn(|k| self.impulse[k].take()),
+            sums,
         }
     }
 }

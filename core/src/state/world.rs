@@ -80,12 +80,12 @@ pub struct RowArena<R = f64> {
     pub slots: Vec<[u32; 2]>,
     /// Detection's scratch: the overlapping pairs found, before their geometry is computed.
     pub kept: Vec<[u32; 2]>,
-    /// Under `--observe`: each pair's virial in the step so far (the sum of `-d . dv` over its
-    /// collisions), beside `pairs`; empty until the step's first resolution of the row. A
-    /// pair's geometry is fixed through a step's passes, so its approach speeds sum to this
-    /// over `|d|`: one square root a pair a step ([`World::take_pair_sums`]), not one at every
-    /// examination.
-    pub vir: Vec<f64>,
+    /// Under `--observe`: each pair's `|d|` ([`crate::physics::model::distance`]),
+    /// beside `pairs`. A pair's geometry is fixed through a step's passes, so detection takes
+    /// the root once and resolution multiplies: a root at every examination cost 2.9 ms a step
+    /// on rush-100k-0.9 at T = 1, and a store of a sum per pair at every examination 1.2 ms
+    /// at T = 2 (`notes/design.md`, "Known gaps").
+    pub dist: Vec<f64>,
 }
 
 impl<R: Real> RowArena<R> {
@@ -132,6 +132,7 @@ pub struct SetBuf<R> {
     y: Vec<R>,
     v: Vec<[R; 2]>,
     id: Vec<u32>,
+    origin: Vec<[f64; 2]>,
 }
 
 impl<R: Real> SetBuf<R> {
@@ -141,6 +142,7 @@ impl<R: Real> SetBuf<R> {
             y: vec![R::ZERO; n],
             v: vec![[R::ZERO; 2]; n],
             id: vec![0; n],
+            origin: Vec::new(),
         }
     }
 }
@@ -156,15 +158,39 @@ pub struct DiscSet<'a, R = f64> {
     pub v: SharedSlice<'a, [R; 2]>,
     /// The id of the disc at each index.
     pub id: SharedSlice<'a, u32>,
+    /// Under `--observe` in one process, where each disc was when the run started (its
+    /// displacement's origin), carried with it by the gather: read in the set's own order,
+    /// it costs no look-up by id. Empty elsewhere ([`Buffers::keep_origin`]).
+    pub origin: SharedSlice<'a, [f64; 2]>,
 }
 
 impl<'a, R: Real> DiscSet<'a, R> {
+    /// Move the discs at indices `from` to start at index `at` (the two may overlap), every
+    /// column: a distributed rank's set closing the gaps its leavers left.
+    ///
+    /// # Safety
+    /// No other thread touches these indices of the set meanwhile.
+    pub unsafe fn copy_within(&self, from: std::ops::Range<usize>, at: usize) {
+        let end = from.end.max(at + from.len());
+        // SAFETY: the function's contract.
+        unsafe {
+            self.x.slice_mut(0..end).copy_within(from.clone(), at);
+            self.y.slice_mut(0..end).copy_within(from.clone(), at);
+            self.v.slice_mut(0..end).copy_within(from.clone(), at);
+            self.id.slice_mut(0..end).copy_within(from.clone(), at);
+            if !self.origin.is_empty() {
+                self.origin.slice_mut(0..end).copy_within(from, at);
+            }
+        }
+    }
+
     fn new(b: &'a mut SetBuf<R>) -> Self {
         DiscSet {
             x: SharedSlice::new(&mut b.x),
             y: SharedSlice::new(&mut b.y),
             v: SharedSlice::new(&mut b.v),
             id: SharedSlice::new(&mut b.id),
+            origin: SharedSlice::new(&mut b.origin),
         }
     }
 }
@@ -222,6 +248,18 @@ impl<R: Real> Buffers<R> {
             zone_count: (0..threads.max(1))
                 .map(|_| CachePadded::new(AtomicU64::new(0)))
                 .collect(),
+        }
+    }
+
+    /// Under `--observe`, room in both sets for each of `n` discs' start, which the sets
+    /// carry with the discs (the gather, and a distributed rank's migrations), so that the
+    /// workers add the displacements of the observables in the set's own order and the state
+    /// needs no write-back for them. Filled with the first step's set ([`World::fill_first`],
+    /// or a rank's first fill).
+    pub fn keep_origin(&mut self, n: usize, cfg: &RunConfig) {
+        let n = if cfg.observe { n } else { 0 };
+        for set in &mut self.sets {
+            set.origin = vec![[0.0; 2]; n];
         }
     }
 }
@@ -326,6 +364,9 @@ pub struct World<'a, R = f64> {
     pub stray_count: &'a [CachePadded<AtomicU64>],
     /// How many discs each counting block counted into its own zone in the move.
     pub zone_count: &'a [CachePadded<AtomicU64>],
+    /// The steps whose kinetic sums the workers add are the multiples of this (the
+    /// sub-steps `k` of a model step, whose velocities are `k` times the engine's); 0: none.
+    pub kinetic_every: u64,
     /// Loop control.
     pub ctl: Control,
 }
@@ -385,6 +426,9 @@ impl<'a, R: Real> World<'a, R> {
                     [R::from_f64(self.vx.get(i)), R::from_f64(self.vy.get(i))],
                 );
                 first.id.set(k, i as u32);
+                if first.origin.len() > k {
+                    first.origin.set(k, [self.x.get(i), self.y.get(i)]);
+                }
             }
         }
     }
@@ -465,6 +509,7 @@ impl<'a, R: Real> World<'a, R> {
             strays: SharedSlice::new(&mut buf.strays),
             stray_count: &buf.stray_count,
             zone_count: &buf.zone_count,
+            kinetic_every: if cfg.observe { cfg.substeps.max(1) } else { 0 },
             ctl: Control::default(),
         }
     }
@@ -477,39 +522,9 @@ impl<'a, R: Real> World<'a, R> {
         &self.sets[i]
     }
 
-    /// Fold the pair virials of the step (`RowArena::vir`) of the task rows `rows` into the
-    /// step's impulse sums, and clear them: per row, in pair order, the virial and the
-    /// approach speeds (each pair's virial over its `|d|`); the rows' totals added exactly,
-    /// so any split of the rows between the callers, and a rank that holds some of them, add
-    /// the same terms the whole box would.
-    ///
-    /// # Safety
-    /// After the step's last resolution and before the next step's detection; no other
-    /// thread touches these rows' arenas meanwhile.
-    pub unsafe fn take_pair_sums(&self, rows: std::ops::Range<usize>) {
-        use crate::physics::sum::ExactSum;
-        let (mut virial, mut approach) = (ExactSum::default(), ExactSum::default());
-        // SAFETY: the function's contract: these arenas are this thread's alone.
-        let rows = unsafe { self.rows.slice_mut(rows) };
-        for arena in rows {
-            let (mut v, mut a) = (0.0f64, 0.0f64);
-            for (p, &x) in arena.pairs.iter().zip(&arena.vir) {
-                v += x;
-                // Selected, not multiplied by 0, for a pair that never collided: centres a
-                // subnormal distance apart have an infinite 1/|d|, and 0 x inf is NaN.
-                a += if x != 0.0 {
-                    x * p.g.inv_d2.to_f64().sqrt()
-                } else {
-                    0.0
-                };
-            }
-            virial.add(v);
-            approach.add(a);
-            arena.vir.clear();
-        }
-        // The sums' order: virial, wall momentum, approach (`ImpulseSum::sums`).
-        self.ctl.impulse[0].add(&virial);
-        self.ctl.impulse[2].add(&approach);
+    /// Whether the workers add the kinetic sums after step `step` (`kinetic_every`).
+    pub fn kinetic_due(&self, step: u64) -> bool {
+        self.kinetic_every > 0 && step.is_multiple_of(self.kinetic_every)
     }
 
     /// The scene, in id order.

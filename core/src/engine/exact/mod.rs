@@ -317,6 +317,7 @@ impl ExactEngine {
                 passes: 0,
                 collisions: imp.pair_hits + imp.wall_hits,
                 impulses: imp,
+                kinetic: None,
                 rebinned: true,
                 ..StepInfo::default()
             };

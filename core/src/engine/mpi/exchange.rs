@@ -3,7 +3,7 @@
 //! halo row, and the changes to the shared edge rows in every group of sub-passes.
 
 use super::wire::{
-    DISC_BYTES, Pack, Unpack, apply_changes, edge_keys, pack_changes, pack_disc, unpack_disc,
+    Pack, Unpack, apply_changes, disc_bytes, edge_keys, pack_changes, pack_disc, unpack_disc,
 };
 use super::{RankCtx, RankLead};
 use crate::physics::real::Real;
@@ -39,10 +39,7 @@ pub(super) unsafe fn migrate<R: Real>(
         let mut run_start = 0;
         let slide = |from: usize, to: usize, at: usize| {
             if from != at && to > from {
-                src.x.slice_mut(0..to).copy_within(from..to, at);
-                src.y.slice_mut(0..to).copy_within(from..to, at);
-                src.v.slice_mut(0..to).copy_within(from..to, at);
-                src.id.slice_mut(0..to).copy_within(from..to, at);
+                src.copy_within(from..to, at);
             }
         };
         for i in 0..own {
@@ -63,17 +60,12 @@ pub(super) unsafe fn migrate<R: Real>(
         kept += own - run_start;
         let parts: Vec<Vec<u8>> = parts.into_iter().map(|p| p.0).collect();
         let got = lead.comm.all_to_all(&parts);
-        let count = |q: usize| got[q].len() / DISC_BYTES;
+        let count = |q: usize| got[q].len() / disc_bytes(src);
         let below: usize = (0..me).map(count).sum();
         let above: usize = (me + 1..lead.comm.size).map(count).sum();
         let fresh = kept != own || below + above > 0;
         if below > 0 {
-            src.x.slice_mut(0..kept + below).copy_within(0..kept, below);
-            src.y.slice_mut(0..kept + below).copy_within(0..kept, below);
-            src.v.slice_mut(0..kept + below).copy_within(0..kept, below);
-            src.id
-                .slice_mut(0..kept + below)
-                .copy_within(0..kept, below);
+            src.copy_within(0..kept, below);
         }
         let mut at = 0;
         for (q, bytes) in got.iter().enumerate() {
@@ -98,11 +90,20 @@ pub(super) unsafe fn migrate<R: Real>(
             let x: Vec<R> = by_id.iter().map(|&(_, _, i)| src.x.get(i)).collect();
             let y: Vec<R> = by_id.iter().map(|&(_, _, i)| src.y.get(i)).collect();
             let v: Vec<[R; 2]> = by_id.iter().map(|&(_, _, i)| src.v.get(i)).collect();
+            let carry = !src.origin.is_empty();
+            let o: Vec<[f64; 2]> = by_id
+                .iter()
+                .filter(|_| carry)
+                .map(|&(_, _, i)| src.origin.get(i))
+                .collect();
             for (k, &(_, id, _)) in by_id.iter().enumerate() {
                 src.x.set(k, x[k]);
                 src.y.set(k, y[k]);
                 src.v.set(k, v[k]);
                 src.id.set(k, id);
+                if carry {
+                    src.origin.set(k, o[k]);
+                }
             }
         }
         p.own.store(at, Relaxed);

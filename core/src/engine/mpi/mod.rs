@@ -305,6 +305,9 @@ fn run_in<R: Real>(
                 set.y.set(i, R::from_f64(y));
                 set.v.set(i, [R::from_f64(vx), R::from_f64(vy)]);
                 set.id.set(i, id);
+                if !set.origin.is_empty() {
+                    set.origin.set(i, [x, y]);
+                }
             }
         }
     }

@@ -2,7 +2,7 @@
 //! the observer and the checkpoint there, one verdict for every rank, the strips' balance; and
 //! each rank's report at the end of the run.
 
-use super::wire::{Pack, Unpack, pack_disc, pack_impulses, pack_sum, unpack_impulses, unpack_sum};
+use super::wire::{Pack, Unpack, pack_impulses, pack_state, pack_sum, unpack_impulses, unpack_sum};
 use super::{Comm, RankCtx, RankLead, library_version, output};
 use crate::engine::schedule::{checkpoint_done, step_record, stopped_early};
 use crate::engine::{PassGovernor, StepInfo, StopReason};
@@ -88,7 +88,7 @@ pub(super) unsafe fn observe<R: Real>(
         if me != 0 {
             for i in 0..own {
                 // SAFETY: the function's contract.
-                unsafe { pack_disc(&mut mine, dst, i) };
+                unsafe { pack_state(&mut mine, dst, i) };
             }
         }
         if let Some(all) = lead.comm.gather(&mine.0) {
@@ -120,10 +120,17 @@ pub(super) unsafe fn observe<R: Real>(
         }
     }
     // The step's impulses under --observe, as one process has them: every rank's exact sums,
-    // added on rank 0 (exactly, so in any order) and rounded once.
-    let impulses = if w.observe {
+    // added on rank 0 (exactly, so in any order) and rounded once; with the kinetic sums the
+    // ranks add by rows where they are due.
+    let kinetic_due = w.kinetic_due(step);
+    let (impulses, kinetic) = if w.observe {
         let mut mine = Pack::default();
         pack_impulses(&mut mine, &w.ctl.take_impulse_sums(true));
+        if kinetic_due {
+            for k in &w.ctl.kinetic {
+                pack_sum(&mut mine, &k.take());
+            }
+        }
         lead.comm
             .gather(&mine.0)
             .map(|all| {
@@ -131,10 +138,20 @@ pub(super) unsafe fn observe<R: Real>(
                     measured: true,
                     ..Default::default()
                 };
+                let mut kin = <[crate::physics::sum::ExactSum; 3]>::default();
                 for b in &all {
-                    total.merge(&unpack_impulses(&mut Unpack::new(b)));
+                    let mut u = Unpack::new(b);
+                    total.merge(&unpack_impulses(&mut u));
+                    if kinetic_due {
+                        kin.iter_mut().for_each(|k| k.merge(&unpack_sum(&mut u)));
+                    }
                 }
-                total.value()
+                let kinetic = kinetic_due.then(|| crate::physics::moments::Kinetic {
+                    v2: kin[0].value(),
+                    v4: kin[1].value(),
+                    msd: kin[2].value(),
+                });
+                (total.value(), kinetic)
             })
             .unwrap_or_default()
     } else {
@@ -185,6 +202,7 @@ pub(super) unsafe fn observe<R: Real>(
             helped: 0,
             rebinned: p.sorted.load(Relaxed),
             impulses,
+            kinetic,
         };
         if let Some((examined, energy, top)) = totals {
             lead.records.push(step_record(&info, examined, energy, top));

@@ -110,13 +110,17 @@ pub(super) fn check_slot<R: Real>(set: &DiscSet<R>, i: usize) {
 }
 
 /// Bytes of one migrating or gathered disc: id, x, y, vx, vy.
-pub(super) const DISC_BYTES: usize = 4 + 4 * 8;
+/// Bytes of a disc packed from or into `set`: its id and four f64s, and its start where the
+/// set carries the starts (`--observe`: every rank's sets do, or none).
+pub(super) fn disc_bytes<R: Real>(set: &DiscSet<R>) -> usize {
+    4 + 4 * 8 + if set.origin.is_empty() { 0 } else { 2 * 8 }
+}
 
-/// One disc of a set, packed.
+/// One disc's state, packed: its id, position and velocity (what rank 0 puts in the scene).
 ///
 /// # Safety
 /// No other thread writes index `i` of `set` now.
-pub(super) unsafe fn pack_disc<R: Real>(p: &mut Pack, set: &DiscSet<R>, i: usize) {
+pub(super) unsafe fn pack_state<R: Real>(p: &mut Pack, set: &DiscSet<R>, i: usize) {
     // SAFETY: the caller's contract.
     unsafe {
         let [vx, vy] = set.v.get(i);
@@ -125,6 +129,22 @@ pub(super) unsafe fn pack_disc<R: Real>(p: &mut Pack, set: &DiscSet<R>, i: usize
         p.f64(set.y.get(i).to_f64());
         p.f64(vx.to_f64());
         p.f64(vy.to_f64());
+    }
+}
+
+/// One disc of a set, packed: its state, and its start where the set carries them.
+///
+/// # Safety
+/// No other thread writes index `i` of `set` now.
+pub(super) unsafe fn pack_disc<R: Real>(p: &mut Pack, set: &DiscSet<R>, i: usize) {
+    // SAFETY: the caller's contract.
+    unsafe {
+        pack_state(p, set, i);
+        if !set.origin.is_empty() {
+            let [x0, y0] = set.origin.get(i);
+            p.f64(x0);
+            p.f64(y0);
+        }
     }
 }
 
@@ -141,6 +161,9 @@ pub(super) unsafe fn unpack_disc<R: Real>(u: &mut Unpack, set: &DiscSet<R>, i: u
         set.x.set(i, R::from_f64(x));
         set.y.set(i, R::from_f64(y));
         set.v.set(i, [R::from_f64(vx), R::from_f64(vy)]);
+        if !set.origin.is_empty() {
+            set.origin.set(i, [u.f64(), u.f64()]);
+        }
     }
 }
 

@@ -108,8 +108,10 @@ impl PinnedEngine {
         } else {
             setup.world(scene, &self.cfg, &self.start)
         };
-        // A checkpoint is written from the state in id order, so it needs the write-back.
-        let need_state = obs.needs_state() || self.cfg.checkpoint.is_some();
+        // A checkpoint is written from the state in id order, so it needs the write-back; the
+        // observables do not where the workers add their kinetic sums.
+        let need_state =
+            crate::engine::schedule::needs_state(&*obs, &world) || self.cfg.checkpoint.is_some();
         let first_team = match (&self.cfg.team, machine_cores) {
             (TeamPolicy::Pattern(sizes), _) => {
                 pattern_team(sizes, self.start.first_step(), threads)

@@ -249,7 +249,14 @@ impl<R: Real> Strategy<R> for Components<R> {
                     let ([mut ax, mut ay], [mut bx, mut by]) = (set.v.get(a), set.v.get(b));
                     let (va, vb) = ((&mut ax, &mut ay), (&mut bx, &mut by));
                     hits += if w.observe {
-                        model::resolve_pair_observed_as::<R, true>(&p.g, va, vb, tol, &mut acc)
+                        model::resolve_pair_observed_as::<R, true>(
+                            &p.g,
+                            va,
+                            vb,
+                            tol,
+                            || model::distance(&p.g),
+                            &mut acc,
+                        )
                     } else {
                         model::resolve_pair(&p.g, va, vb, tol)
                     } as u64;

@@ -296,24 +296,28 @@ unsafe fn flush<R: Real>(
     if !backward {
         walls(jobs);
     }
-    // Each pair's virial in this step, beside its geometry (`RowArena::vir`): zeros from the
-    // step's first resolution of the row on.
-    let vir = &mut arena.vir;
-    if observe && vir.len() < pairs.len() {
-        vir.resize(pairs.len(), 0.0);
-    }
+    // The pair impulses in registers for the batch (`model::PairAcc`), each collision's
+    // approach speed through its pair's `|d|` from detection (`RowArena::dist`). The
+    // walls add only to the wall sums, so the pairs' start from zero.
+    let mut acc = model::PairAcc::from(&model::Impulses::default());
+    let dist = &arena.dist;
     let mut pair_hits = 0;
     for j in jobs.iter_mut() {
         let ps = &pairs[j.pairs.clone()];
         // SAFETY: as for `set` above: these pairs' discs belong to this job alone.
         let hits = unsafe {
             if observe {
-                let vs = &mut vir[j.pairs.clone()];
+                let ds = dist[j.pairs.clone()].iter().copied();
+                let acc = &mut acc;
                 match (sparse, backward) {
-                    (false, false) => sweep_into::<R, true>(set, ps.iter().zip(vs), tol),
-                    (false, true) => sweep_into::<R, true>(set, ps.iter().zip(vs).rev(), tol),
-                    (true, false) => sweep_into::<R, false>(set, ps.iter().zip(vs), tol),
-                    (true, true) => sweep_into::<R, false>(set, ps.iter().zip(vs).rev(), tol),
+                    (false, false) => sweep_observed::<R, true>(set, ps.iter().zip(ds), tol, acc),
+                    (false, true) => {
+                        sweep_observed::<R, true>(set, ps.iter().zip(ds).rev(), tol, acc)
+                    }
+                    (true, false) => sweep_observed::<R, false>(set, ps.iter().zip(ds), tol, acc),
+                    (true, true) => {
+                        sweep_observed::<R, false>(set, ps.iter().zip(ds).rev(), tol, acc)
+                    }
                 }
             } else {
                 match (sparse, backward) {
@@ -331,8 +335,8 @@ unsafe fn flush<R: Real>(
         walls(jobs);
     }
     if observe {
+        acc.store(&mut imp, pair_hits);
         imp.measured = true;
-        imp.pair_hits += pair_hits;
     }
     work.imp += imp;
     for j in jobs.iter() {
@@ -372,21 +376,23 @@ unsafe fn sweep<'p, R: Real, const MASKED: bool>(
     }
 }
 
-/// [`sweep`] under `--observe`: each collision's virial term added to its pair's own sum
-/// (`RowArena::vir`), in the same coding as the plain sweep (both give the same velocities).
+/// [`sweep`] under `--observe`: each collision's virial and approach speed added to `acc`
+/// in the sweep's order, the pairs' `|d|` beside them, in the same coding as the plain
+/// sweep (both give the same velocities).
 ///
 /// # Safety
 /// As [`sweep`].
 #[inline(always)]
-unsafe fn sweep_into<'p, R: Real, const MASKED: bool>(
+unsafe fn sweep_observed<'p, R: Real, const MASKED: bool>(
     set: &DiscSet<R>,
-    pairs: impl Iterator<Item = (&'p SPair<R>, &'p mut f64)>,
+    pairs: impl Iterator<Item = (&'p SPair<R>, f64)>,
     tol: R,
+    acc: &mut model::PairAcc,
 ) -> u64 {
     // SAFETY: the caller's contract.
     unsafe {
-        sweep_with(set, pairs, |g, va, vb, vir| {
-            model::resolve_pair_into::<R, MASKED>(g, va, vb, tol, vir)
+        sweep_with(set, pairs, |g, va, vb, d| {
+            model::resolve_pair_observed_as::<R, MASKED>(g, va, vb, tol, || d, acc)
         })
     }
 }
