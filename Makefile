@@ -1,7 +1,7 @@
 # Targets for a fresh machine; `make test` is what CI runs (via .ci/run).
 CARGO ?= cargo
 
-.PHONY: build build-mpi test bench bench-mpi bench-mpi-memory bench-busy busy-diagnose bench-exact bench-python python eos trade redraw roofline fmt lint ci options-doc experiments-quick lab parts-model bench-shares clean
+.PHONY: build build-mpi test bench bench-mpi bench-mpi-memory bench-busy busy-diagnose bench-exact bench-python python eos trade redraw roofline fmt lint ci options-doc experiments-quick lab parts-model bench-shares budget-fit bench-budget clean
 
 build:
 	$(CARGO) build --release
@@ -56,6 +56,16 @@ eos: build
 trade: build
 	python3 experiments/trade.py --reps 3
 	./target/release/collide report notes/results/trade
+
+# The error budget's model (core/data/error_model.json) refitted on the trade studies; the
+# build embeds it (run `make trade` first for fresh ones).
+budget-fit:
+	python3 experiments/budget_fit.py
+
+# `--max-error` on held-out gases against the exact engine and a brute-force grid of
+# settings (notes/results/budget/; about 15 minutes on 2 cores).
+bench-budget: build
+	python3 experiments/budget.py
 
 # Floors of this machine (copy bandwidth, collision latency) and each phase's distance from them.
 roofline: build

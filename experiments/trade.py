@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The speed/accuracy trade, measured against the exact engine (`make trade`).
 
-For each packing fraction (0.3, 0.5, 0.7; 0.7 is the liquid-hexatic coexistence, Engel et
+For each packing fraction (0.1, 0.3, 0.5, 0.7; 0.7 is the liquid-hexatic coexistence, Engel et
 al., PRE 87 (2013) 042134, so its figures compare engines with each other, not with any
 equation of state) and each regime (a step is a small, a medium or a large fraction of the mean
 free time: 0.02, 0.2 and 2 collisions per disc per step):
@@ -39,6 +39,8 @@ SETTINGS = [
     ("k=4", "substeps", "pinned", ["--substeps", "4"]),
     ("k=8", "substeps", "pinned", ["--substeps", "8"]),
     ("k=16", "substeps", "pinned", ["--substeps", "16"]),
+    ("k=32", "substeps", "pinned", ["--substeps", "32"]),
+    ("k=64", "substeps", "pinned", ["--substeps", "64"]),
     ("f32", "precision", "pinned", ["--precision", "f32"]),
     ("tol 1e-4", "tolerance", "pinned", ["--tolerance", "1e-4"]),
     ("tol 1e-2", "tolerance", "pinned", ["--tolerance", "1e-2"]),
@@ -118,7 +120,8 @@ def draw(out, name, eta, regime, rate, csv):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=5000)
-    ap.add_argument("--etas", type=float, nargs="+", default=[0.3, 0.5, 0.7])
+    # 0.1 for the error budget's fit (`experiments/budget_fit.py`), which spans dilute gases.
+    ap.add_argument("--etas", type=float, nargs="+", default=[0.1, 0.3, 0.5, 0.7])
     ap.add_argument("--collision-times", type=float, default=40)
     ap.add_argument("--reps", type=int, default=3,
                     help="rounds of every setting; wall time = median over the rounds")
@@ -171,11 +174,15 @@ def main():
                 walls = {"exact T=1": [ex["wall_s"]]}
                 done = [("exact T=1", "exact", [])]
                 oz, oa = ex["observables"]["z_virial"], ex["observables"]["approach"]
+                # What the error budget's model is fitted on (`experiments/budget_fit.py`): the
+                # packing fraction, the exact engine's collisions per disc per step, the
+                # sub-steps, and the signed relative errors of Z_virial and the collision rate.
+                cpds = ex["collisions_mean"] * 2 / n
                 rows = [dict(input=f"{name}-{regime}", regime=regime, config="exact T=1", series="exact", engine="exact",
                              strategy="-", threads=1, steps=steps, kt=kt, wall_median_s=ex["wall_s"],
                              z=oz["mean"], z_error=oz["err"] / oz["mean"], z_error_err=0.0,
                              approach_error=oa["err"] / oa["mean"], approach_error_err=0.0,
-                             kurtosis_rms=float("nan"))]
+                             kurtosis_rms=float("nan"), eta=eta, cpds=cpds, k=0, z_rel=0.0, rate_rel=0.0)]
                 for label, series, engine, extra in settings:
                     k = int(extra[1]) if extra[:1] == ["--substeps"] else 1
                     if k * steps > 40000:
@@ -202,7 +209,10 @@ def main():
                         z_error_err=math.hypot(z["err"], oz["err"]) / oz["mean"],
                         approach_error=abs(ap_["mean"] / oa["mean"] - 1),
                         approach_error_err=math.hypot(ap_["err"], oa["err"]) / oa["mean"],
-                        kurtosis_rms=math.sqrt(sum((kts[i] - kex[i]) ** 2 for i in range(m)) / m)))
+                        kurtosis_rms=math.sqrt(sum((kts[i] - kex[i]) ** 2 for i in range(m)) / m),
+                        eta=eta, cpds=cpds, k=k if series in ("substeps",) else -1,
+                        z_rel=z["mean"] / oz["mean"] - 1,
+                        rate_rel=doc["collisions_mean"] / ex["collisions_mean"] - 1))
                     print(f"{name} {regime} {label}: Z {z['mean']:.4f} (exact {oz['mean']:.4f}), "
                           f"{doc['wall_s']:.3f} s", file=sys.stderr)
                 # More rounds for the wall times only, every setting once a round, so that

@@ -19,8 +19,10 @@
 //! - [`engine`]: the drivers, the step written once (`engine::step`) and its executors (the
 //!   pinned team, rayon, MPI), the serial reference, the exact event-driven engine, and their
 //!   per-phase statistics ([`engine::stats`]);
-//! - [`measure`]: the validator, the observables, accuracy;
-//! - [`run`], [`options`]: the run driver with its observers; the run's options as words.
+//! - [`measure`]: the validator, the observables, accuracy, the error budget's model;
+//! - [`run`], [`options`], [`budget`]: the run driver with its observers; the run's options
+//!   as words; the error budget (`--max-error`: a pilot, the fitted error model of
+//!   [`measure::budget`], the cheapest setting within it).
 //!
 //! Two sources are named throughout. "The course" is the parallel-programming course this
 //! problem comes from: its model, validity rules and file formats are `MODEL.md`, and its
@@ -81,6 +83,7 @@
 
 #![warn(missing_docs)]
 
+pub mod budget;
 pub mod engine;
 pub mod error;
 pub mod format;

@@ -210,6 +210,9 @@ pub struct Outcome {
     pub accuracy: Vec<Accuracy>,
     /// Per-step observables (when `RunConfig::observe`).
     pub observed: Option<crate::measure::observe::Recorder>,
+    /// The error budget that chose this run's setting (`--max-error`), set by the caller
+    /// that planned it (`crate::budget::choose`).
+    pub budget: Option<crate::measure::budget::Budget>,
 }
 
 /// Run `scene` in place with `kind`, from step 1. With `trace`, writes every step there
@@ -303,6 +306,7 @@ pub fn simulate_from(
         wall,
         stats,
         validation,
+        budget: None,
     })
 }
 
@@ -331,6 +335,9 @@ pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             f64::INFINITY
         }
     ));
+    if let Some(b) = &o.budget {
+        s.push_str(&b.line());
+    }
     if let Some(e) = &o.stats.events {
         s.push_str(&format!(
             "events: {} pair collisions ({:.3e}/s), {} wall bounces, {} cell crossings, {} stale; \
@@ -643,6 +650,7 @@ pub fn summary_json(
         "team_steps": o.stats.team_steps,
         "unresolved_steps": t.cut,
         "substeps": cfg.substeps.max(1),
+        "budget": o.budget,
         "tolerance": cfg.tolerance,
         "precision": cfg.precision.name(),
         "max_passes": cfg.max_passes,

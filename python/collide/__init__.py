@@ -298,12 +298,15 @@ def _run_args(engine: Optional[str], threads: Optional[int], options: Dict[str, 
     return args + _options(opts)
 
 
-def run(scene: Scene, steps: Optional[int] = None, engine: str = "pinned",
+def run(scene: Scene, steps: Optional[int] = None, engine: Optional[str] = None,
         threads: Optional[int] = None, as_frame: bool = False, **options) -> Result:
-    """Run `scene` for `steps` steps (default: the scene's) with `engine` (pinned, rayon,
-    reference or exact) on `threads` workers (default: every CPU), and `collide run`'s other
-    options as keywords. The scene is not changed. Returns a `Result`; with `as_frame=True`
-    its observables are a pandas DataFrame."""
+    """Run `scene` for `steps` steps (default: the scene's) with `engine` (pinned, the
+    default, rayon, reference or exact) on `threads` workers (default: every CPU), and
+    `collide run`'s other options as keywords. The scene is not changed. Returns a `Result`;
+    with `as_frame=True` its observables are a pandas DataFrame. With `max_error=0.03` (or
+    "3%") the error budget chooses the engine and sub-steps (within `engine` if one is
+    named), as `collide run --max-error` does: `Result.stats["summary"]["budget"]` says what
+    it chose and why."""
     if steps is not None:
         scene = scene.with_steps(steps)
     ran = _py(_collide.run, scene.L, scene.r, scene.steps, scene.state,

@@ -223,14 +223,16 @@ fn run_and_report<'py>(
     mut scene: Scene,
     req: &collide::options::embed::RunRequest,
     start: &Start,
+    budget: Option<collide::measure::budget::Budget>,
 ) -> PyResult<Ran<'py>> {
     let mut signals = Signals { raised: None };
     let out = py.detach(|| simulate(&mut scene, req, start, &mut signals));
-    let out = match (out, signals.raised.take()) {
+    let mut out = match (out, signals.raised.take()) {
         (_, Some(raised)) => return Err(raised),
         (Err(e), None) => return Err(to_py(py, e)),
         (Ok(o), None) => o,
     };
+    out.budget = budget;
     let frame = Frame::of(&scene);
     let mut doc = out
         .stats
@@ -264,7 +266,11 @@ fn run<'py>(
     let req = collide::options::embed::run_request(&args).map_err(|e| to_py(py, e))?;
     let scene = scene_of(py, l, r, steps, &state)?;
     drop(state);
-    run_and_report(py, scene, &req, &Start::default())
+    // Under max_error=, the budget's pilot and choice first (`collide::budget`).
+    let (req, budget) = py
+        .detach(|| collide::budget::planned(req, &scene))
+        .map_err(|e| to_py(py, e))?;
+    run_and_report(py, scene, &req, &Start::default(), budget)
 }
 
 /// `collide.resume`: the run `collide run CHECKPOINT ARGS...` makes, continuing the
@@ -280,7 +286,7 @@ fn resume<'py>(
         .detach(|| collide::options::embed::resume_request(&path, &args))
         .map_err(|e| to_py(py, e))?;
     let (l, r, steps) = (scene.l, scene.r, scene.steps);
-    Ok((l, r, steps, run_and_report(py, scene, &req, &start)?))
+    Ok((l, r, steps, run_and_report(py, scene, &req, &start, None)?))
 }
 
 /// Sends each step's state to the stream; a stream that is gone ends the run.

@@ -358,3 +358,23 @@ def test_a_checkpoint_continues_from_python_as_from_the_command_line(engine, gas
         collide.resume(tmp_path / "missing.ckpt")
     with pytest.raises(collide.UsageError, match="substeps"):
         collide.resume(ckpt, substeps=4)
+
+
+def test_max_error_chooses_as_the_command_line_does(gas, tmp_path):
+    doc = tmp_path / "stats.json"
+    p = cli("run", gas, "-t", 2, "--max-error", "20%", "--stats-json", doc)
+    want = json.loads(doc.read_text())["summary"]["budget"]
+    r = collide.run(collide.Scene.load(gas), threads=2, max_error="20%")
+    got = r.stats["summary"]["budget"]
+    # The pilot's physics and the predicted errors are the scene's; the seconds (and so the
+    # choice between candidates of close cost) are this machine's at this moment.
+    assert got["max_error"] == want["max_error"] == 0.2
+    for k in ("eta", "collisions_per_disc_step"):
+        assert got["pilot"][k] == want["pilot"][k], k
+    errors = lambda b: {(c["engine"], c["substeps"]): c["predicted_error"] for c in b["candidates"]}
+    assert errors(got) == errors(want)
+    assert got["chosen"]["engine"] == r.stats["summary"]["engine"]
+    assert r.stats["summary"]["substeps"] == got["chosen"]["substeps"]
+    assert "budget 20%" in r.summary and "budget 20%" in p.stdout
+    with pytest.raises(collide.UsageError, match="above 0 and below 1"):
+        collide.run(collide.Scene.load(gas), max_error=2)

@@ -89,6 +89,12 @@ pub(super) struct ChartArgs {
     /// Logarithmic y axis.
     #[arg(long)]
     pub(super) logy: bool,
+    /// Points alone, without lines joining a series' points (a scatter of cases).
+    #[arg(long)]
+    pub(super) points: bool,
+    /// Draw the line y = x (predicted against measured, say).
+    #[arg(long)]
+    pub(super) diagonal: bool,
 }
 
 /// Options of `collide topology`.

@@ -211,6 +211,7 @@ fn cmd_chart(a: &ChartArgs) -> Result<()> {
         labels: a.labels.is_some().then_some(labels),
         front: a.front,
         yerr: a.yerr.is_some().then_some(errs),
+        points: a.points,
         ..Extras::default()
     };
     let (xd, yd) = (
@@ -218,7 +219,7 @@ fn cmd_chart(a: &ChartArgs) -> Result<()> {
         a.ydesc.as_deref().unwrap_or(y),
     );
     line_chart(
-        &a.out, &a.title, xd, yd, &series, false, a.logx, a.logy, &extras,
+        &a.out, &a.title, xd, yd, &series, a.diagonal, a.logx, a.logy, &extras,
     )?;
     say(format!("wrote {}\n", a.out.display()))
 }

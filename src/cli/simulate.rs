@@ -28,6 +28,9 @@ pub(super) fn cmd_run(a: &RunArgs) -> Result<()> {
     let a = &*with_checkpoint_engine(a, a.input.as_deref())?;
     let cfg = a.config()?;
     a.check_outputs()?;
+    if let Some(e) = a.max_error {
+        return cmd_run_budget(a, e);
+    }
     #[cfg(feature = "mpi")]
     if a.engine().caps().ranks {
         return cmd_run_mpi(a, &cfg);
@@ -48,6 +51,38 @@ pub(super) fn cmd_run(a: &RunArgs) -> Result<()> {
     warn_precision(&scene, &cfg)?;
     let (trace, check) = (a.trace.as_deref(), a.check);
     let out = run::simulate_from(&mut scene, a.engine(), &cfg, &start, trace, check, None)?;
+    write_run_files(a, &cfg, &scene, &out, read)
+}
+
+/// `collide run --max-error E`: the pilot and the choice (`collide::budget`), then the chosen
+/// setting's run of the whole scene, with every output as that setting alone would write it
+/// and the budget's record in the summary and `--stats-json`. Refusals come before any
+/// output file exists.
+fn cmd_run_budget(a: &RunArgs, e: f64) -> Result<()> {
+    if !one_rank_runs(a.engine()) {
+        return Ok(());
+    }
+    let t0 = std::time::Instant::now();
+    let (mut scene, resume) = load_scene(a)?;
+    let read = if a.input.is_some() {
+        t0.elapsed()
+    } else {
+        std::time::Duration::ZERO
+    };
+    if resume.is_some() {
+        return Err(Error::Usage(
+            "a checkpoint continues the setting that wrote it; --max-error chooses one for a              run from its start"
+                .into(),
+        ));
+    }
+    let budget = collide::budget::choose(&scene, a, e)?;
+    let a = &collide::budget::apply(a, &budget);
+    let cfg = a.config()?;
+    let (cfg, start) = resume_config(cfg, None)?;
+    warn_precision(&scene, &cfg)?;
+    let (trace, check) = (a.trace.as_deref(), a.check);
+    let mut out = run::simulate_from(&mut scene, a.engine(), &cfg, &start, trace, check, None)?;
+    out.budget = Some(budget);
     write_run_files(a, &cfg, &scene, &out, read)
 }
 

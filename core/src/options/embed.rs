@@ -17,6 +17,8 @@ pub struct RunRequest {
     pub config: RunConfig,
     /// Validate every step (`--check`).
     pub check: bool,
+    /// The options as parsed, for `--max-error`'s choice (`crate::budget::planned`).
+    pub args: RunArgs,
 }
 
 /// The message of a clap error, as the command line prints it (without its usage lines).
@@ -94,6 +96,10 @@ fn embedded_args(args: &[String]) -> Result<RunArgs> {
 }
 
 /// The request of parsed, embeddable options: MPI is the command line's.
+pub fn request_of(a: &RunArgs) -> Result<RunRequest> {
+    request(a)
+}
+
 fn request(a: &RunArgs) -> Result<RunRequest> {
     if a.engine().caps().ranks {
         return Err(Error::Usage(format!(
@@ -105,6 +111,7 @@ fn request(a: &RunArgs) -> Result<RunRequest> {
         engine: a.engine(),
         config: a.config()?,
         check: a.check,
+        args: a.clone(),
     })
 }
 

@@ -227,6 +227,20 @@ pub struct RunArgs {
     /// dynamics; 1 is the exact model).
     #[arg(help_heading = "Validation and accuracy", long, default_value_t = 1)]
     pub substeps: u64,
+    /// Run the cheapest setting whose pressure and collision rate are predicted within this
+    /// relative error of hard-disc dynamics: a fraction (0.03) or a percentage (3%).
+    ///
+    /// A short pilot on a copy of the scene measures its collisions per disc per step (exact
+    /// engine) and what each setting costs here at this -t; the error model fitted on the
+    /// trade studies (core/data/error_model.json, `make trade` then
+    /// experiments/budget_fit.py) predicts each setting's error with a 95% margin. Candidates:
+    /// the exact engine and the time-stepped engine at any whole number of sub-steps (within
+    /// the named --engine only, if one is named; 1 sub-step only with --check). The summary
+    /// and --stats-json (summary.budget) say what was chosen and why. Hard-disc scenes only:
+    /// a scene whose discs overlap is refused.
+    #[arg(help_heading = "Validation and accuracy", long, allow_hyphen_values = true,
+          value_parser = parse_max_error)]
+    pub max_error: Option<f64>,
     /// Write the statistics as JSON here (implies --stats).
     #[arg(help_heading = "Statistics", long)]
     pub stats_json: Option<PathBuf>,
@@ -612,8 +626,41 @@ impl RunArgs {
     }
 }
 
+/// `--max-error`'s value: a fraction (`0.03`) or a percentage (`3%`), above 0 and below 1.
+pub fn parse_max_error(s: &str) -> std::result::Result<f64, String> {
+    let t = s.trim();
+    let (num, scale) = match t.strip_suffix('%') {
+        Some(p) => (p.trim(), 0.01),
+        None => (t, 1.0),
+    };
+    let v: f64 = num
+        .parse()
+        .map_err(|_| format!("'{s}' is not a number (give a fraction like 0.03 or 3%)"))?;
+    let e = v * scale;
+    if !e.is_finite() || e <= 0.0 || e >= 1.0 {
+        return Err(format!(
+            "'{s}' is not an error the budget can meet: give a fraction above 0 and below 1 \
+             (0.03, or 3%)"
+        ));
+    }
+    Ok(e)
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn budgets_parse_as_fractions_or_percentages() {
+        use super::parse_max_error;
+        assert_eq!(parse_max_error("0.03"), Ok(0.03));
+        assert_eq!(parse_max_error("3%"), Ok(0.03));
+        assert_eq!(parse_max_error(" 20 % "), Ok(0.2));
+        for bad in [
+            "0", "-0.1", "1", "100%", "1.5", "nan", "inf", "abc", "", "%",
+        ] {
+            assert!(parse_max_error(bad).is_err(), "{bad} was taken");
+        }
+    }
+
     use super::*;
 
     /// The options of `collide run ARGS...`.

@@ -26,6 +26,8 @@ pub struct Extras {
     pub level: Option<f64>,
     /// Where the legend goes (None: upper left, or upper right for a trade-off chart).
     pub legend: Option<SeriesLabelPosition>,
+    /// Points alone, no line joining a series' points (a scatter of cases, not a curve).
+    pub points: bool,
 }
 
 /// The extent of the data (error bars included, so that every bar lies inside the axes) and
@@ -250,14 +252,24 @@ fn draw_on<X: Axis, Y: Axis>(mut chart: Chart<'_, X, Y>, s: &Spec<'_>) -> Result
     let colours = series_colours(&names);
     for (i, (name, p)) in s.series.iter().enumerate() {
         let c = colours[i];
-        chart
-            .draw_series(LineSeries::new(p.iter().copied(), c.stroke_width(2)))
-            .map_err(plot_err)?
-            .label(name.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-        chart
-            .draw_series(p.iter().map(|&q| Circle::new(q, 3, c.filled())))
-            .map_err(plot_err)?;
+        if s.extras.points {
+            chart
+                .draw_series(p.iter().map(|&q| Circle::new(q, 4, c.filled())))
+                .map_err(plot_err)?
+                .label(name.as_str())
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
+        } else {
+            chart
+                .draw_series(LineSeries::new(p.iter().copied(), c.stroke_width(2)))
+                .map_err(plot_err)?
+                .label(name.as_str())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
+            chart
+                .draw_series(p.iter().map(|&q| Circle::new(q, 3, c.filled())))
+                .map_err(plot_err)?;
+        }
         if let Some(errs) = s.extras.yerr.as_ref().and_then(|e| e.get(i)) {
             // Clipped at the axis' floor, so a bar longer than its value still shows on a
             // log axis.
