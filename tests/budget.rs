@@ -91,6 +91,26 @@ fn bad_budgets_and_overlapping_scenes_are_refused_before_any_output() {
         "2",
     ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    // A checkpoint continues the setting that wrote it.
+    let ck = dir.join("run.ckpt");
+    collide_ok(&[
+        "run",
+        g.to_str().unwrap(),
+        "--engine",
+        "exact",
+        "--checkpoint",
+        ck.to_str().unwrap(),
+        "--every",
+        "2",
+        "-q",
+    ]);
+    let o = collide(&["run", ck.to_str().unwrap(), "--max-error", "3%"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("checkpoint continues"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]

@@ -24,6 +24,18 @@ pub(super) fn load_scene(a: &RunArgs) -> Result<(Scene, Option<Resume>)> {
     }
 }
 
+/// [`load_scene`], and how long reading it took (zero for a preset, which is generated).
+fn load_timed(a: &RunArgs) -> Result<(Scene, Option<Resume>, std::time::Duration)> {
+    let t0 = std::time::Instant::now();
+    let (scene, resume) = load_scene(a)?;
+    let read = if a.input.is_some() {
+        t0.elapsed()
+    } else {
+        std::time::Duration::ZERO
+    };
+    Ok((scene, resume, read))
+}
+
 pub(super) fn cmd_run(a: &RunArgs) -> Result<()> {
     let a = &*with_checkpoint_engine(a, a.input.as_deref())?;
     let cfg = a.config()?;
@@ -38,14 +50,7 @@ pub(super) fn cmd_run(a: &RunArgs) -> Result<()> {
     if !a.engine().caps().ranks && !one_rank_runs(a.engine()) {
         return Ok(());
     }
-    let t0 = std::time::Instant::now();
-    let (mut scene, resume) = load_scene(a)?;
-    // Only a file is read; a preset is generated.
-    let read = if a.input.is_some() {
-        t0.elapsed()
-    } else {
-        std::time::Duration::ZERO
-    };
+    let (mut scene, resume, read) = load_timed(a)?;
     check_physics(a.engine(), &scene, resume.as_ref())?;
     let (cfg, start) = resume_config(cfg, resume)?;
     warn_precision(&scene, &cfg)?;
@@ -62,16 +67,11 @@ fn cmd_run_budget(a: &RunArgs, e: f64) -> Result<()> {
     if !one_rank_runs(a.engine()) {
         return Ok(());
     }
-    let t0 = std::time::Instant::now();
-    let (mut scene, resume) = load_scene(a)?;
-    let read = if a.input.is_some() {
-        t0.elapsed()
-    } else {
-        std::time::Duration::ZERO
-    };
+    let (mut scene, resume, read) = load_timed(a)?;
     if resume.is_some() {
         return Err(Error::Usage(
-            "a checkpoint continues the setting that wrote it; --max-error chooses one for a              run from its start"
+            "a checkpoint continues the setting that wrote it; --max-error chooses one for a \
+             run from its start"
                 .into(),
         ));
     }
