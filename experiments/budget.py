@@ -15,8 +15,9 @@ collision rate set through kT. For each gas:
 
 A case counts as within the budget when |Z / Z_exact - 1| <= E + 3 sigma, sigma the two
 runs' block standard errors combined (relative). Writes notes/results/budget/: cases.csv,
-budget.md (the table and the two targets' tallies), predicted-vs-measured.png and one map of
-the choice over packing fraction and collisions per disc per step per budget.
+budget.md (the table and the two targets' tallies), summary.csv (a row a case) and
+machine.txt, predicted-vs-measured.png and one map of the choice over packing fraction and
+collisions per disc per step per budget, and the lab report of them all (report.html).
 
 Usage: experiments/budget.py [--quick] [--threads 2]
 """
@@ -139,7 +140,7 @@ def main():
                 print(f"{name} c={c:.3f} E={E}: {chosen}, measured {measured:+.3%} (sigma {sigma:.2%}), "
                       f"{seconds:.2f} s vs best {best} {best_s:.2f} s", file=sys.stderr)
     keys = list(cases[0].keys())
-    with open(os.path.join(out, "cases.csv"), "w") as f:
+    with open(os.path.join(out, "summary.csv"), "w") as f:
         f.write(",".join(keys) + "\n")
         for w in cases:
             f.write(",".join(str(w[k]) for k in keys) + "\n")
@@ -165,7 +166,10 @@ def main():
                      + (f" {w['note']}" if w['note'] else ""))
     open(os.path.join(out, "budget.md"), "w").write("\n".join(lines) + "\n")
     open(os.path.join(out, "command.txt"), "w").write(cmd + "\n")
+    open(os.path.join(out, "machine.txt"), "w").write(
+        f"{cpu}; commit {commit}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}\n")
     draw(out, cases)
+    sh([BIN, "report", out])
     print("\n".join(lines))
 
 
