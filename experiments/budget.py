@@ -14,7 +14,9 @@ collision rate set through kT. For each gas:
    setting whose measured error met E, the two run in turn, medians of --reps rounds.
 
 A case counts as within the budget when |Z / Z_exact - 1| <= E + 3 sigma, sigma the two
-runs' block standard errors combined (relative). Writes notes/results/budget/: cases.csv,
+runs' block standard errors combined (relative), and the collision rate's error is within E
+plus three times its counting noise: the budget holds the larger of the two errors. A grid
+setting met the budget when both its errors were within E. Writes notes/results/budget/: cases.csv,
 budget.md (the table and the two targets' tallies), summary.csv (a row a case) and
 machine.txt, predicted-vs-measured.png and one map of the choice over packing fraction and
 collisions per disc per step per budget, and the lab report of them all (report.html).
@@ -88,13 +90,20 @@ def main():
                 str(steps), "--speeds", "maxwell", "--out", scene])
             ex, z0, e0, t_ex = run(scene, tmp, ["--engine", "exact", *t])
             c = ex["collisions_mean"] * 2 / ex["n"]
-            grid = {"exact": (0.0, e0 / z0, t_ex)}
+            # The collision rate's error, and its counting noise (both runs' c N S / 2 pair
+            # collisions each): the budget holds the larger of it and the pressure's.
+            c0 = ex["collisions_mean"]
+            rate_noise = math.sqrt(2 * 2 / (c * ex["n"] * steps))
+            rate = lambda doc: doc["collisions_mean"] / c0 - 1
+            # Engine wall times (the summary's) throughout, as the budget's own record.
+            t_ex = ex["wall_s"]
+            grid = {"exact": (0.0, e0 / z0, t_ex, 0.0)}
             for k in KS:
                 # Past the exact engine's time by far, a finer grid only costs more.
                 if k * steps > 50000 or (k > 1 and grid[f"k={k // 2}"][2] > 8 * t_ex):
                     break
-                _, z, e, tk = run(scene, tmp, ["--substeps", str(k), *t])
-                grid[f"k={k}"] = (z / z0 - 1, math.hypot(e / z0, e0 / z0), tk)
+                dk, z, e, tk = run(scene, tmp, ["--substeps", str(k), *t])
+                grid[f"k={k}"] = (z / z0 - 1, math.hypot(e / z0, e0 / z0), dk["wall_s"], rate(dk))
             for E in BUDGETS:
                 p = subprocess.run([BIN, "run", scene, "--max-error", repr(E), *t, "--observe",
                                     os.path.join(tmp, "o.csv"), "--stats-json",
@@ -102,6 +111,7 @@ def main():
                 if p.returncode != 0:
                     cases.append(dict(gas=name, n=n, eta=eta, c=c, budget=E, chosen="refused",
                                       predicted=float("nan"), measured=float("nan"), sigma=float("nan"),
+                                      rate=float("nan"),
                                       within=False, seconds=float("nan"), best="-", best_seconds=float("nan"),
                                       ratio=float("nan"), note=p.stderr.strip().splitlines()[-1][:120]))
                     continue
@@ -110,8 +120,9 @@ def main():
                 z = doc["observables"]["z_virial"]
                 measured = z["mean"] / z0 - 1
                 sigma = math.hypot(z["err"] / z0, e0 / z0)
+                measured_rate = rate(doc) if doc["engine"] != "exact" else 0.0
                 chosen = "exact" if b["chosen"]["engine"] == "exact" else f"k={b['chosen']['substeps']}"
-                met = {s: v for s, v in grid.items() if abs(v[0]) <= E}
+                met = {s: v for s, v in grid.items() if abs(v[0]) <= E and abs(v[3]) <= E}
                 best = min(met, key=lambda s: met[s][2]) if met else "-"
                 # The two times side by side: the budget's run (pilot included) and the
                 # cheapest setting that met the budget, in turn, medians of a.reps rounds
@@ -134,7 +145,10 @@ def main():
                 best_s = med(theirs) if met else float("nan")
                 cases.append(dict(gas=name, n=n, eta=eta, c=c, budget=E, chosen=chosen,
                                   predicted=b["predicted_error"], measured=measured, sigma=sigma,
-                                  within=abs(measured) <= E + 3 * sigma, seconds=seconds, best=best,
+                                  rate=measured_rate,
+                                  within=abs(measured) <= E + 3 * sigma
+                                  and abs(measured_rate) <= E + 3 * rate_noise,
+                                  seconds=seconds, best=best,
                                   best_seconds=best_s, ratio=seconds / best_s if met else float("nan"),
                                   note=""))
                 print(f"{name} c={c:.3f} E={E}: {chosen}, measured {measured:+.3%} (sigma {sigma:.2%}), "
@@ -152,16 +166,16 @@ def main():
     cmd = "python3 experiments/budget.py " + " ".join(sys.argv[1:])
     lines = [f"# The error budget on held-out gases\n\nCommand: `{cmd}`; commit {commit}; "
              f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {cpu}; -t {a.threads}.\n",
-             f"Within the budget (|error| <= E + 3 sigma): {inside} of {len(ran)} runs "
+             f"Within the budget (pressure and collision rate, |error| <= E + 3 sigma): {inside} of {len(ran)} runs "
              f"({inside / max(1, len(ran)):.0%}; target 95%). Time, pilot included, at most 1.5x the "
              f"cheapest grid setting that met the budget: {fast} of {len(ratios)} "
              f"(median ratio {ratios[len(ratios) // 2] if ratios else float('nan'):.2f}). "
              f"Refused: {len(cases) - len(ran)}.\n",
-             "| gas | c | E | chosen | predicted | measured | 3 sigma | within | s (pilot incl.) | cheapest that met E | its s | ratio |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| gas | c | E | chosen | predicted | pressure error | 3 sigma | rate error | within | s (pilot incl.) | cheapest that met E | its s | ratio |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for w in cases:
         lines.append(f"| {w['gas']} | {w['c']:.3f} | {w['budget']:.0%} | {w['chosen']} | {w['predicted']:.2%} | "
-                     f"{w['measured']:+.2%} | {3 * w['sigma']:.2%} | {'yes' if w['within'] else 'NO'} | "
+                     f"{w['measured']:+.2%} | {3 * w['sigma']:.2%} | {w['rate']:+.2%} | {'yes' if w['within'] else 'NO'} | "
                      f"{w['seconds']:.2f} | {w['best']} | {w['best_seconds']:.2f} | {w['ratio']:.2f} |"
                      + (f" {w['note']}" if w['note'] else ""))
     open(os.path.join(out, "budget.md"), "w").write("\n".join(lines) + "\n")
