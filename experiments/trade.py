@@ -210,7 +210,7 @@ def main():
                         approach_error=abs(ap_["mean"] / oa["mean"] - 1),
                         approach_error_err=math.hypot(ap_["err"], oa["err"]) / oa["mean"],
                         kurtosis_rms=math.sqrt(sum((kts[i] - kex[i]) ** 2 for i in range(m)) / m),
-                        eta=eta, cpds=cpds, k=k if series in ("substeps",) else -1,
+                        eta=eta, cpds=cpds, k=k if series == "substeps" else -1,
                         z_rel=z["mean"] / oz["mean"] - 1,
                         rate_rel=doc["collisions_mean"] / ex["collisions_mean"] - 1))
                     print(f"{name} {regime} {label}: Z {z['mean']:.4f} (exact {oz['mean']:.4f}), "

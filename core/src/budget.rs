@@ -149,7 +149,7 @@ pub fn choose(scene: &Scene, a: &RunArgs, e: f64) -> Result<Budget> {
         named.map(|k| format!("only the {} engine was weighed (--engine)", k.name()))
     };
     let n = scene.n().max(1) as f64;
-    let eta = n * std::f64::consts::PI * scene.r * scene.r / (scene.l * scene.l);
+    let eta = scene.density();
     let (mut v2, mut v1) = (0.0, 0.0);
     for i in 0..scene.n() {
         let s2 = scene.vx[i] * scene.vx[i] + scene.vy[i] * scene.vy[i];
@@ -173,7 +173,7 @@ pub fn choose(scene: &Scene, a: &RunArgs, e: f64) -> Result<Budget> {
     // equal speeds) collides less in its first steps than later, and a pilot that believed
     // them would under-sub-step the run. Enskog's rate bounds it from below.
     let c_pilot = 2.0 * exact.collisions / n;
-    let c_enskog = enskog_rate(scene, eta);
+    let c_enskog = enskog_rate(scene, v2 / (2.0 * n));
     let c = c_pilot.max(c_enskog);
     let s_total = scene.steps as f64;
     let mut candidates = Vec::new();

@@ -366,9 +366,9 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
         let rows = |j| binning::rows_of(w.lay, key(j));
         // SAFETY: after the gather and halo barriers: detection reads only positions, and
         // nobody writes a velocity before the detection barrier.
-        let sums = ex.each(|j| unsafe { binning::rv_rows(ov, w.lay, dst, rows(j), c, true) });
-        for rv in sums {
-            w.ctl.impulse[0].add(&rv);
+        let sums = ex.each(|j| unsafe { binning::observe_rows(ov, w.lay, dst, rows(j), c, None) });
+        for (rv, _, _) in sums {
+            w.ctl.impulse[0].add(&rv.negated());
         }
     }
 

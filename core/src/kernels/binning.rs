@@ -641,52 +641,21 @@ pub fn rows_of(lay: &Layout, keys: Range<usize>) -> Range<usize> {
     keys.start.div_ceil(per_row)..keys.end.div_ceil(per_row)
 }
 
-/// The discs' `(r - c) . v` of the supercell rows `rows`, with `c` the box's centre: each
-/// row's in f64 in the sorted order, the rows' added exactly. Taken before resolution
-/// (`before`: subtracted; the run's first step only, see [`observe_rows`]) and after it,
-/// their difference is the step's collisional virial with the walls' part
-/// (`model::resolve_wall_observed`). Summed by rows, not discs, because
-/// a row's sorted order is the same at every split, team and rank count (the sort is stable
-/// within a key, and MPI rebuilds the one-process order), while an exact sum a disc costs
-/// about 3 ns (`notes/design.md`, "What `--observe` costs").
+/// For the supercell rows `rows`: the discs' `(r - c) . v`, with `c` the box's centre;
+/// minus it and their `sum(v^2)` (the next step's `(r - c) . v` before its resolution, since
+/// its move adds `v` to every `r`: `Control::rv_next`); and for a step whose kinetic sums
+/// are due, `sum(v^2)`, `sum(v^4)` (velocities times `scale`, the model step's) and the
+/// squared displacements from the starts the set carries (`DiscSet::origin`). Each row's in
+/// f64 in the sorted order, the rows' added exactly: a row's sorted order is the same at
+/// every split, team and rank count (the sort is stable within a key, and MPI rebuilds the
+/// one-process order), while an exact sum a disc costs about 3 ns (`notes/design.md`, "What
+/// `--observe` costs"). After resolution, the first sum and the walls' part
+/// (`model::resolve_wall_observed`) make the step's collisional virial with the one before
+/// it; a run's first step takes that one here too, before resolving.
 ///
 /// # Safety
 /// After the gather (and halo) barrier and before resolution, or after the last pass's
 /// barrier: nobody writes the positions or velocities of `dst` meanwhile.
-pub unsafe fn rv_rows<R: Real>(
-    w: &OutView,
-    lay: &Layout,
-    dst: &DiscSet<R>,
-    rows: Range<usize>,
-    c: f64,
-    before: bool,
-) -> ExactSum {
-    let per_row = lay.group() * lay.sdx;
-    let mut sum = ExactSum::default();
-    for row in rows {
-        let mut rv = 0.0;
-        // SAFETY: the function's contract: `dst` is only read meanwhile.
-        unsafe {
-            for p in sorted_range(w.start, row * per_row..(row + 1) * per_row) {
-                let [vx, vy] = dst.v.get(p);
-                let (x, y) = (dst.x.get(p).to_f64(), dst.y.get(p).to_f64());
-                rv += rv_term(x, y, vx.to_f64(), vy.to_f64(), c);
-            }
-        }
-        if before { sum.sub(rv) } else { sum.add(rv) }
-    }
-    sum
-}
-
-/// After resolution, for the supercell rows `rows`: the discs' `(r - c) . v` (as
-/// [`rv_rows`]), minus it and their `sum(v^2)` (the next step's `(r - c) . v` before its
-/// resolution, since its move adds `v` to every `r`: `Control::rv_next`), and for a step whose
-/// kinetic sums are due, `sum(v^2)`, `sum(v^4)` (velocities times `scale`, the model step's)
-/// and the squared displacements from the starts the set carries (`DiscSet::origin`), all by
-/// rows as [`rv_rows`].
-///
-/// # Safety
-/// After the last pass's barrier: nobody writes `dst` until the next step's move.
 pub unsafe fn observe_rows<R: Real>(
     w: &OutView,
     lay: &Layout,

@@ -216,19 +216,15 @@ pub fn fmt_fraction(e: f64) -> String {
 }
 
 /// Enskog's collision rate of a 2-D hard-disc gas, per disc per step: `2 n sigma g(sigma)
-/// sqrt(pi kT)` (unit mass, `sigma = 2r`, `n = N / L^2`, `kT = sum(v^2) / 2N`), with
+/// sqrt(pi kT)` (unit mass, `sigma = 2r`, `n = N / L^2`, `kT` the scene's `sum(v^2) / 2N`), with
 /// Henderson's contact value `g = (1 - 7 eta / 16) / (1 - eta)^2`. On the trade study's
 /// equilibrated gases it is within a few percent of the exact engine's count; a lattice start
 /// collides far less in its first steps.
-pub fn enskog_rate(scene: &Scene, eta: f64) -> f64 {
-    let n = scene.n() as f64;
+pub fn enskog_rate(scene: &Scene, kt: f64) -> f64 {
+    let (n, eta) = (scene.n() as f64, scene.density());
     if n == 0.0 || scene.l <= 0.0 || eta >= 1.0 {
         return 0.0;
     }
-    let v2: f64 = (0..scene.n())
-        .map(|i| scene.vx[i] * scene.vx[i] + scene.vy[i] * scene.vy[i])
-        .sum();
-    let kt = v2 / (2.0 * n);
     let g = (1.0 - 7.0 * eta / 16.0) / ((1.0 - eta) * (1.0 - eta));
     2.0 * (n / (scene.l * scene.l)) * 2.0 * scene.r * g * (std::f64::consts::PI * kt).sqrt()
 }

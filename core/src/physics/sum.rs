@@ -91,6 +91,14 @@ impl ExactSum {
         self.adds = 0;
     }
 
+    /// Minus this sum, exactly.
+    pub fn negated(&self) -> ExactSum {
+        let mut s = self.clone();
+        s.limbs.iter_mut().for_each(|l| *l = -*l);
+        s.special = -s.special;
+        s
+    }
+
     /// Add another sum into this one.
     pub fn merge(&mut self, other: &ExactSum) {
         self.carry();
