@@ -112,9 +112,11 @@ fn every_team_size_runs_the_serial_engines_events_bit_for_bit() {
                     let x = got.team.expect("a team's tally");
                     assert_eq!((x.regions, x.workers), (t, t));
                     assert!(x.windows >= s.steps);
-                    // Two team-wide barriers a window today (its opening and its end), and
-                    // none outside them.
-                    assert_eq!(x.global_barriers, 2 * x.windows, "{name}, T = {t}");
+                    // One window a step and three team-wide barriers (its opening, its end,
+                    // the lead's word on the next team), whatever T: border events are
+                    // agreed between the blocks they touch.
+                    assert_eq!(x.windows, s.steps, "{name}, T = {t}");
+                    assert_eq!(x.global_barriers, 3 * s.steps, "{name}, T = {t}");
                     assert_eq!(x.team_steps.iter().sum::<u64>(), s.steps);
                     rolled += x.rolled_back;
                     if name.starts_with("frozen") {
@@ -133,6 +135,26 @@ fn every_team_size_runs_the_serial_engines_events_bit_for_bit() {
             assert!(rolled > 0, "{name}: no event was ever rolled back");
         }
     }
+}
+
+/// Every team size from 1 to 16 (up to 8 times this machine's cores), fixed, on the gases
+/// whose discs cross borders most: the serial engine's bits, and border events taken back
+/// whole (a roll-back reaching past one block) somewhere among them.
+#[test]
+fn teams_of_one_to_sixteen_keep_the_bits() {
+    let mut undone = 0;
+    for (name, s) in scenes().into_iter().take(3) {
+        let serial = exact(&s, 1, 1, TeamPolicy::Fixed);
+        for t in [4, 6, 7, 9, 12, 16] {
+            let got = exact(&s, t, 0, TeamPolicy::Fixed);
+            same(&serial, &got, &format!("{name}, T = {t}"));
+            let x = got.team.unwrap();
+            assert_eq!(x.global_barriers, 3 * s.steps, "{name}, T = {t}");
+            assert_eq!(x.neighbour_waits.len(), t);
+            undone += x.undone_borders;
+        }
+    }
+    assert!(undone > 0, "no border event was ever taken back");
 }
 
 /// Regions of one, two and three cell rows (every row a border row, or all but one in

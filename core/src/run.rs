@@ -357,8 +357,8 @@ pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
             let all = (e.collisions + e.walls + e.cells + e.stale).max(1) as f64;
             s.push_str(&format!(
                 "regions: {} on {} worker(s), {} windows, {} team-wide barriers; {:.2}% of events \
-                 at borders (run by the lead alone), {:.2}% rolled back; {:.3} s waiting, {:.3} s \
-                 in the lead's phase\n",
+                 at borders (each agreed by the blocks it touches), {:.2}% rolled back; {:.3} s \
+                 at barriers, {:.3} s waiting for neighbours\n",
                 x.regions,
                 x.workers,
                 x.windows,
@@ -366,7 +366,7 @@ pub fn summary(scene: &Frame, kind: EngineKind, cfg: &RunConfig, o: &Outcome) ->
                 100.0 * x.border_events as f64 / all,
                 100.0 * x.rolled_back as f64 / all,
                 x.wait_seconds,
-                x.lead_seconds
+                x.neighbour_wait_seconds
             ));
         }
     } else {

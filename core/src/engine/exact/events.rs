@@ -1,12 +1,11 @@
-//! One event of the exact engine, through a thread's [`Hand`] of the space: its prediction, its collision
-//! or bounce or crossing, and (in a regions' phase) its log entry and roll-back; and the two
-//! loops that run events, a region's and the lead's.
+//! One event of the exact engine, through a thread's [`Hand`] of the space: its prediction,
+//! its collision or bounce or crossing, and (on a team) what it changed and its roll-back.
+//! The loops that run events are the blocks' (`neighbours.rs`).
 
 use super::space::{Hand, Tally, Undo};
 use super::{Disc, Kind, NIL, predict, readable_time, stuck_limit};
 use crate::error::{Error, Result};
 use std::ops::RangeInclusive;
-use std::sync::atomic::{AtomicU64, Ordering};
 
 impl Hand<'_, '_> {
     #[inline]
@@ -66,7 +65,7 @@ impl Hand<'_, '_> {
     /// Ask for the lines of the list heads of the cells around disc `i`: each row's three
     /// heads are side by side, in one line or two.
     #[inline]
-    fn warm_heads(&self, i: usize) {
+    pub fn warm_heads(&self, i: usize) {
         let (rows, cols) = self.around(i);
         let m = self.grid.dim;
         for ny in rows {
@@ -178,37 +177,15 @@ impl Hand<'_, '_> {
         self.set(i, t, self.partner_of(i));
     }
 
-    /// Whether the event of disc `i` (taken from region `r`'s calendar) is a border event:
-    /// one that a regions' phase may not run, because it touches a disc of a border row or
-    /// of another region, or moves a disc into a border row.
-    #[inline]
-    pub fn border_event(&self, r: usize, i: usize) -> bool {
-        let d = self.d(i);
-        let row = d.cy as usize;
-        if self.row_border[row] {
-            return true;
-        }
-        match d.kind {
-            Kind::Pair => {
-                let j = d.partner as usize;
-                // A partner that has left the region since the prediction may be another
-                // worker's now: its record is not read, the lead runs the event.
-                if self.home(j) != r {
-                    return true;
-                }
-                let dj = self.d(j);
-                dj.count == d.pcount && self.row_border[dj.cy as usize]
-            }
-            Kind::CellY => {
-                let next = if d.vy > 0.0 { row + 1 } else { row - 1 };
-                self.row_border[next] || self.row_region[next] as usize != r
-            }
-            Kind::WallX | Kind::WallY | Kind::CellX | Kind::None => false,
-        }
-    }
-
     /// The jam guard: too many events at one time.
-    fn watch(&self, tally: &mut Tally, step: u64, epoch: u64, now: f64, i: usize) -> Result<()> {
+    pub fn watch(
+        &self,
+        tally: &mut Tally,
+        step: u64,
+        epoch: u64,
+        now: f64,
+        i: usize,
+    ) -> Result<()> {
         if now > tally.still.1 {
             tally.still = (0, now);
             return Ok(());
@@ -229,7 +206,7 @@ impl Hand<'_, '_> {
     /// The earliest event before `end` of the calendars of `regions`, left in place: its
     /// region, disc, time and word.
     #[inline]
-    fn next_event(
+    pub fn next_event(
         &self,
         regions: std::ops::Range<usize>,
         end: f64,
@@ -247,92 +224,17 @@ impl Hand<'_, '_> {
         next
     }
 
-    /// Run the events of the regions `block` before `end`, in their (time, id) order, into
-    /// each region's tally. With one region (`!live`) that is every event; otherwise the loop
-    /// stops before the block's first border event (recording it in its region's `stop` and
-    /// lowering `stop`, the earliest stop time of any region, as f64 bits) or before an
-    /// event later than `stop`, and logs every event it runs. A block of several regions
-    /// (fewer workers than regions) runs them merged, so none runs ahead of the others; a
-    /// block of every region (a team of one) runs every event itself, border events too, and
-    /// logs none: no one else can touch its discs.
-    pub fn run_regions(
-        &self,
-        block: std::ops::Range<usize>,
-        end: f64,
-        stop: &AtomicU64,
-        (step, epoch): (u64, u64),
-    ) -> Result<()> {
-        let live = self.live && block.len() < self.regions;
-        loop {
-            let Some((r, i, now, partner)) = self.next_event(block.clone(), end) else {
-                return Ok(());
-            };
-            let tally = self.tally(r);
-            if live {
-                if now > f64::from_bits(stop.load(Ordering::Relaxed)) {
-                    return Ok(());
-                }
-                if self.border_event(r, i) {
-                    tally.stop = Some((now, self.id(i)));
-                    // Times are at least 0, where the bits of an f64 order as its values.
-                    stop.fetch_min((now + 0.0).to_bits(), Ordering::Relaxed);
-                    return Ok(());
-                }
-            }
-            let q = self.queue(r);
-            q.take();
-            // Both discs of a collision are at random places in memory: ask for the partner's
-            // line before the disc's own is read, so the two waits overlap.
-            if partner != NIL {
-                self.warm_disc(partner as usize);
-                q.warm(partner as usize);
-            }
-            // The events to come are fetched in a pipeline, a stage an event: the discs of
-            // the one after next, and the cell heads of the next (its discs came during the
-            // last event). What an event's own handling then waits for is mostly in the
-            // cache already.
-            if let Some((a, with)) = q.ahead(1) {
-                self.warm_disc(a);
-                self.warm_records(a);
-                if with != NIL {
-                    self.warm_disc(with as usize);
-                    self.warm_records(with as usize);
-                }
-            }
-            if let Some((a, with)) = q.ahead(0) {
-                self.warm_heads(a);
-                if with != NIL {
-                    self.warm_heads(with as usize);
-                }
-            }
-            self.watch(tally, step, epoch, now, i)?;
-            self.run_event(i, now, partner, tally, live);
-        }
-    }
-
-    /// The lead's phase: run the border events before `end`, in the order of all regions'
-    /// calendars, until the next event is one a region may run (or none is left). Returns
-    /// how many it ran.
-    pub fn run_borders(&self, end: f64, tally: &mut Tally, at: (u64, u64)) -> Result<u64> {
-        let mut ran = 0;
-        loop {
-            let Some((r, i, now, partner)) = self.next_event(0..self.regions, end) else {
-                return Ok(ran);
-            };
-            if ran > 0 && !self.border_event(r, i) {
-                return Ok(ran);
-            }
-            self.queue(r).take();
-            self.watch(tally, at.0, at.1, now, i)?;
-            self.run_event(i, now, partner, tally, false);
-            ran += 1;
-        }
-    }
-
-    /// Run disc `i`'s event at `now` (taken from its calendar, with its word `partner`),
-    /// logging what it changes if `log`.
+    /// Run disc `i`'s event at `now` (taken from its calendar, with its word `partner`);
+    /// what it changed, for a roll-back, if `log`.
     #[inline]
-    fn run_event(&self, i: usize, now: f64, partner: u32, tally: &mut Tally, log: bool) {
+    pub fn run_event(
+        &self,
+        i: usize,
+        now: f64,
+        partner: u32,
+        tally: &mut Tally,
+        log: bool,
+    ) -> Option<Undo> {
         let mut undo = log.then(|| Undo {
             i: i as u32,
             time: now,
@@ -347,6 +249,9 @@ impl Hand<'_, '_> {
             pair_hit: false,
             wall_hit: false,
             crossed: false,
+            seq: 0,
+            with: [0; super::space::TOUCH],
+            n: 0,
         });
         let kind = self.d(i).kind;
         match kind {
@@ -400,8 +305,8 @@ impl Hand<'_, '_> {
                 }
                 let to = self.row_region[d.cy as usize];
                 self.link(i);
-                // Into another region (only in the lead's phase): its calendar from now on.
-                // The rows say so; `home` is written, never read, on this path.
+                // Into another region: its calendar from now on. The rows say so; `home` is
+                // written, never read, on this path.
                 if to != from {
                     self.set_home(i, to as usize);
                 }
@@ -413,9 +318,7 @@ impl Hand<'_, '_> {
             Kind::None => unreachable!("a disc with no event has an infinite time"),
         }
         self.repredict(i, now, tally);
-        if let Some(u) = undo {
-            tally.log.push(u);
-        }
+        undo
     }
 
     /// The elastic collision of discs `i` and `j` at `now`.
@@ -451,14 +354,25 @@ impl Hand<'_, '_> {
         c.count = c.count.wrapping_add(1);
     }
 
-    /// Take back the logged event `u` of `tally`'s region (the lead's phase, newest first):
-    /// its discs, cells, pending events, counts and impulses as they were before it.
-    pub fn roll_back(&self, u: &Undo, tally: &mut Tally) {
+    /// Take back the logged event `u` (newest first, by the holder of the locks of the
+    /// blocks it touched): its discs, cells, pending events, counts and impulses as they
+    /// were before it, the counts and impulses in the tally of its region.
+    pub fn roll_back(&self, u: &Undo) {
         let i = u.i as usize;
+        let tally = self.tally(self.row_region[u.di.cy as usize] as usize);
         if u.crossed {
             // Out of the list it was put at the head of, and back into its old cell's (at
             // the head: the order of a list changes no result).
             self.unlink(i);
+            let (now, was) = (
+                self.row_region[self.d(i).cy as usize] as usize,
+                self.row_region[u.di.cy as usize] as usize,
+            );
+            if now != was {
+                // Its event in the calendar of the region it had entered is no more.
+                self.queue(now).set(i, f64::INFINITY, NIL);
+                self.set_home(i, was);
+            }
             *self.dm(i) = u.di;
             self.link(i);
         } else {

@@ -44,6 +44,7 @@
 
 pub mod calendar;
 mod events;
+mod neighbours;
 pub mod predict;
 mod sim;
 mod space;
@@ -372,10 +373,11 @@ impl Engine for ExactEngine {
         let (regions, workers) = self.split(grid.dim);
         let strips = crate::geometry::decompose::Strips::equal(grid.dim, regions);
         let rows: Vec<_> = (0..regions).map(|p| strips.rows(p)).collect();
-        let mut store = Store::new(s.n(), grid.cells(), regions);
+        let mut store = Store::new(s.n(), grid.cells(), regions, workers);
         let (r, l) = (s.r, s.l);
         let sp = Space::new(&mut store, grid, r, l, &rows);
-        let (ctl, adapt) = team::Control::new(workers, regions, first, &self.cfg.team);
+        let (ctl, adapt) =
+            team::Control::new(workers, regions, &sp.row_region, first, &self.cfg.team);
         let mut counts = TeamCounts {
             regions,
             workers,
@@ -411,6 +413,14 @@ impl Engine for ExactEngine {
         let ran = ran?;
         // The team has ended: the lead reads alone.
         counts.rolled_back = (0..regions).map(|k| sim.sp.tally(k).rolled_back).sum();
+        (
+            counts.border_events,
+            counts.retries,
+            counts.stops,
+            counts.undone_borders,
+            counts.neighbour_waits,
+        ) = ctl.nb.counted();
+        counts.neighbour_wait_seconds = counts.neighbour_waits.iter().sum();
         counts.wait_seconds = ctl.waited();
         counts.global_barriers = ctl.barriers();
         Ok(RunStats {
@@ -459,13 +469,18 @@ mod tests {
             let grid = Grid::new(s.l, 2.0 * s.r, s.n());
             let strips = crate::geometry::decompose::Strips::equal(grid.dim, regions);
             let rows: Vec<_> = (0..regions).map(|p| strips.rows(p)).collect();
-            let mut store = Store::new(s.n(), grid.cells(), regions);
+            let mut store = Store::new(s.n(), grid.cells(), regions, 1);
             let (r, l) = (s.r, s.l);
             let space = Space::new(&mut store, grid, r, l, &rows);
             // SAFETY: one thread, the lead of a team of one: every phase is its own.
             let sp = unsafe { space.hand() };
-            let (ctl, _) =
-                team::Control::new(1, regions, 1, &crate::state::config::TeamPolicy::Fixed);
+            let (ctl, _) = team::Control::new(
+                1,
+                regions,
+                &space.row_region,
+                1,
+                &crate::state::config::TeamPolicy::Fixed,
+            );
             let mut counts = TeamCounts::default();
             let mut sim = Sim::new(&mut s, sp);
             sim.start(0);

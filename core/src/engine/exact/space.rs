@@ -1,28 +1,25 @@
 //! The exact engine's state as its team shares it: the discs, the cells' lists, each disc's
-//! region and pending event, one calendar a region, and each region's tally, all in vectors
-//! the team reaches through views ([`Space`]).
+//! region and pending event, one calendar a region, each region's tally and each block's log,
+//! all in vectors the team reaches through views ([`Space`]).
 //!
 //! **Who touches what.** The box is cut into regions of whole cell rows
-//! ([`crate::geometry::decompose::Strips`]). A row is a *border* row if the 3 x 3 cells around one of
-//! its cells reach a row of another region. A disc belongs to the region of its cell's row
-//! (`home`), and its pending event lies in that region's calendar. Work alternates between
-//! two kinds of phase, separated by the team's barrier:
-//!
-//! - **regions' phase:** each region is run by one worker, and runs only *interior* events:
-//!   events whose discs are in its own rows but not in a border row, and stay so
-//!   ([`Space::border_event`] says which are not). Such an event writes only its region's
-//!   non-border discs, the heads of its non-border rows, its calendar and tally, and the
-//!   pending records of its discs; it reads only its region's discs (those of its border rows
-//!   included, which no event of this phase writes) and `home`, `id`, which no one writes in
-//!   this phase. So no two workers ever touch the same element, and no worker reads an
-//!   element another writes.
-//! - **the lead's phase:** the other workers wait at the barrier; the lead alone reads and
-//!   writes everything (border events, roll-backs, the moves of the time origin, the
-//!   observers' reads).
+//! ([`crate::geometry::decompose::Strips`]), and each worker of a team runs a *block* of
+//! neighbouring regions (`neighbours.rs`). A disc belongs to the region of its cell's row
+//! (`home`), and its pending event lies in that region's calendar. A block's elements are its
+//! rows' discs and cell heads, its regions' calendars and tallies, those discs' pending records
+//! and the block's log. Every block has a lock (`neighbours.rs`), held by its own worker while
+//! it runs its events, and taken by a neighbour that runs an event across their border or
+//! takes back what the block ran ahead: **a thread touches a block's elements only while it
+//! holds the block's lock**, whose acquisition (Acquire) sees every write of the holder
+//! before (Release). Outside the steps, the lead alone touches everything while the team
+//! waits at the barrier (the start, the moves of the time origin, the observers' reads,
+//! checkpoints). Two elements are read without a lock: `id`, written by the lead alone
+//! between steps, and `home`, atomic, which a worker reads of another block's disc only to
+//! learn whose lock to take (and reads again once it holds it).
 //!
 //! The elements are reached only through a [`Hand`], which [`Space::hand`] gives out under
-//! this contract (`unsafe`, once a thread and phase entry: a region's worker, the lead); the
-//! accessors rest on it, so the engine's few hundred reads need not each repeat it.
+//! this contract (`unsafe`, once a thread: each worker, the lead); the accessors rest on it,
+//! so the engine's few hundred reads need not each repeat it.
 
 use super::calendar::Calendar;
 use super::sum::ExactSum;
@@ -31,6 +28,7 @@ use crate::error::Error;
 use crate::geometry::grid::Grid;
 use crate::team::SharedSlice;
 use crossbeam::utils::CachePadded;
+use std::sync::atomic::{AtomicU16, Ordering};
 
 /// The impulses of a region's events since the step began, summed exactly
 /// ([`ExactSum`]), so that any split of the events between regions gives the same bits.
@@ -66,8 +64,13 @@ impl Sums {
     }
 }
 
-/// What an event of a regions' phase changed, for its roll-back: the discs as they were,
-/// the pending events they had, the counts before, and the impulses it added.
+/// The most blocks one event touches (`neighbours.rs`): the rows of its disc, of a crossing's
+/// new row and of a partner's, one either side (at most five rows with blocks of one row), and
+/// the partner's block.
+pub(super) const TOUCH: usize = 8;
+
+/// What an event changed, for its roll-back: the discs as they were, the pending events they
+/// had, the counts before, and the impulses it added.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Undo {
     /// The disc whose event it was, and the event (its time and word).
@@ -87,19 +90,20 @@ pub(super) struct Undo {
     pub wall_hit: bool,
     /// Whether the event moved disc `i` to another cell.
     pub crossed: bool,
+    /// On a team (`neighbours.rs`): a border event's number over the step (0 for an interior
+    /// event), and the blocks whose logs hold it (`n` of them: its own block first).
+    pub seq: u64,
+    pub with: [u16; TOUCH],
+    pub n: u8,
 }
 
-/// A region's counts and sums, the log of its events in the current regions' phase, and
-/// where it stopped; one more tally holds the lead's border events.
+/// A region's counts and sums; one more tally holds the lead's (the predictions of a start).
 #[derive(Debug, Default)]
 pub(super) struct Tally {
     pub events: EventCounts,
     pub sums: Sums,
     /// Events in a row at one time, and that time: a jam guard.
     pub still: (u64, f64),
-    pub log: Vec<Undo>,
-    /// The (time, id) of the border event the region stopped at in this phase.
-    pub stop: Option<(f64, u32)>,
     pub error: Option<Error>,
     /// Events rolled back, over the run.
     pub rolled_back: u64,
@@ -110,7 +114,7 @@ pub(super) struct Store {
     pub d: Vec<Disc>,
     pub id: Vec<u32>,
     pub head: Vec<u32>,
-    pub home: Vec<u16>,
+    pub home: Vec<AtomicU16>,
     /// Each disc's pending event as last set (time, word), side by side: a set writes one
     /// line, not two.
     pub pending: Vec<(f64, u32)>,
@@ -118,19 +122,24 @@ pub(super) struct Store {
     /// event, and two of them in one cache line would make the workers take turns at it.
     pub queues: Vec<CachePadded<Calendar>>,
     pub tallies: Vec<CachePadded<Tally>>,
+    /// Each worker's block's log of the events it may still take back.
+    pub logs: Vec<CachePadded<std::collections::VecDeque<Undo>>>,
 }
 
 impl Store {
-    /// Room for `n` discs on `cells` cells in `regions` regions.
-    pub fn new(n: usize, cells: usize, regions: usize) -> Self {
+    /// Room for `n` discs on `cells` cells in `regions` regions run by `workers` workers.
+    pub fn new(n: usize, cells: usize, regions: usize, workers: usize) -> Self {
         Store {
             d: super::huge(n),
             id: vec![0; n],
             head: vec![NIL; cells],
-            home: vec![0; n],
+            home: (0..n).map(|_| AtomicU16::new(0)).collect(),
             pending: vec![(f64::INFINITY, NIL); n],
             queues: (0..regions).map(|_| CachePadded::default()).collect(),
             tallies: (0..=regions).map(|_| CachePadded::default()).collect(),
+            logs: (0..workers.max(1))
+                .map(|_| CachePadded::default())
+                .collect(),
         }
     }
 }
@@ -140,20 +149,20 @@ pub(super) struct Space<'a> {
     d: SharedSlice<'a, Disc>,
     id: SharedSlice<'a, u32>,
     head: SharedSlice<'a, u32>,
-    home: SharedSlice<'a, u16>,
+    home: &'a [AtomicU16],
     pending: SharedSlice<'a, (f64, u32)>,
     queues: SharedSlice<'a, CachePadded<Calendar>>,
     tallies: SharedSlice<'a, CachePadded<Tally>>,
+    logs: SharedSlice<'a, CachePadded<std::collections::VecDeque<Undo>>>,
     pub grid: Grid,
     pub r: f64,
     pub l: f64,
     pub sigma2: f64,
-    /// Each cell row's region, and whether it is a border row.
+    /// Each cell row's region.
     pub row_region: Vec<u16>,
-    pub row_border: Vec<bool>,
     pub regions: usize,
-    /// Whether regions' phases may roll back: then each disc's pending event is kept in
-    /// `pending` as it changes, and events are logged. Off with one region.
+    /// Whether events may be taken back: then each disc's pending event is kept in
+    /// `pending` as it changes. Off with one region.
     pub live: bool,
     pub n: usize,
 }
@@ -179,12 +188,12 @@ impl<'a> Space<'a> {
     /// The hand of a thread of the team.
     ///
     /// # Safety
-    /// The thread acts by the module documentation's rules in every phase it uses the hand in:
-    /// in a regions' phase it is the one worker running its region, and touches through the
-    /// hand only what that region's interior events may; in the lead's phase it is the lead,
-    /// and every other worker waits at the barrier; a worker that is not the lead uses its
-    /// hand in no lead's phase. It holds no reference an accessor gave (a disc, a calendar, a
-    /// tally) past its next use of the same element.
+    /// The thread acts by the module documentation's rules: during a step it touches through
+    /// the hand only the elements of blocks whose locks it holds (`neighbours.rs`), and
+    /// `home` and `id` as said there; between steps only the lead uses its hand, while every
+    /// other worker waits at the barrier. It holds no reference an accessor gave (a disc, a
+    /// calendar, a tally, a log) past its next use of the same element, nor past the release
+    /// of the lock under which it took it.
     pub unsafe fn hand(&self) -> Hand<'_, 'a> {
         Hand { sp: self }
     }
@@ -205,27 +214,21 @@ impl<'a> Space<'a> {
                 row_region[row] = k as u16;
             }
         }
-        let row_border = (0..grid.dim)
-            .map(|y| {
-                let other = |z: usize| row_region[z] != row_region[y];
-                (y > 0 && other(y - 1)) || (y + 1 < grid.dim && other(y + 1))
-            })
-            .collect();
         Space {
             n: st.d.len(),
             d: SharedSlice::from_vec(&mut st.d),
             id: SharedSlice::from_vec(&mut st.id),
             head: SharedSlice::from_vec(&mut st.head),
-            home: SharedSlice::from_vec(&mut st.home),
+            home: &st.home,
             pending: SharedSlice::from_vec(&mut st.pending),
             queues: SharedSlice::from_vec(&mut st.queues),
             tallies: SharedSlice::from_vec(&mut st.tallies),
+            logs: SharedSlice::from_vec(&mut st.logs),
             grid,
             r,
             l,
             sigma2: 4.0 * r * r,
             row_region,
-            row_border,
             live: regions > 1,
             regions,
         }
@@ -235,8 +238,8 @@ impl<'a> Space<'a> {
     #[inline(always)]
     fn d(&self, i: usize) -> &Disc {
         // SAFETY: reached only through a `Hand` (`Space::hand`'s contract, the module
-        // documentation): in a regions' phase, `i` is a disc of the caller's region, which no
-        // other worker touches; in the lead's, only the lead runs.
+        // documentation): during a step the caller holds the lock of disc `i`'s block, which
+        // no other thread then touches; between steps only the lead runs.
         unsafe { self.d.at(i) }
     }
 
@@ -244,16 +247,17 @@ impl<'a> Space<'a> {
     #[inline(always)]
     #[allow(clippy::mut_from_ref)]
     fn dm(&self, i: usize) -> &mut Disc {
-        // SAFETY: as for `d`; in a regions' phase `i` is moreover not in a border row (an
-        // interior event's disc), which only its own region reads. The callers hold no other
-        // reference to disc `i` while this one is used.
+        // SAFETY: as for `d`: the holder of the block's lock is the only thread reading or
+        // writing disc `i`. The callers hold no other reference to disc `i` while this one is
+        // used.
         unsafe { self.d.at_mut(i) }
     }
 
     /// Disc `k`'s id (its index in the scene).
     #[inline(always)]
     fn id(&self, k: usize) -> u32 {
-        // SAFETY: ids change only in the lead's phase (a new order of the discs).
+        // SAFETY: ids change only between steps, by the lead while the team waits (a new
+        // order of the discs).
         unsafe { self.id.get(k) }
     }
 
@@ -266,8 +270,8 @@ impl<'a> Space<'a> {
     /// The head of cell `c`'s list.
     #[inline(always)]
     fn head(&self, c: usize) -> u32 {
-        // SAFETY: a regions' phase reads the heads of its own rows only, and writes those of
-        // its non-border rows only (crossings between them).
+        // SAFETY: a cell's head belongs to the block of its row, whose lock the caller holds
+        // during a step (`Space::hand`'s contract).
         unsafe { self.head.get(c) }
     }
 
@@ -284,33 +288,32 @@ impl<'a> Space<'a> {
         super::prefetch_at(self.head.place(c));
     }
 
-    /// Ask for the line of disc `k`: by address, for it may be another worker's (the partner
-    /// of a collision the next border event will stop at).
+    /// Ask for the line of disc `k`: by address, for it may be another block's (the partner
+    /// of a collision across a border).
     #[inline(always)]
     pub fn warm_disc(&self, k: usize) {
         super::prefetch_at(self.d.place(k));
     }
 
-    /// Disc `k`'s region.
+    /// Disc `k`'s region: atomic, as a worker reads it of another block's disc to learn
+    /// whose lock to take; a value it then relies on it reads again under that lock.
     #[inline(always)]
     fn home(&self, k: usize) -> usize {
         if self.regions == 1 {
             return 0;
         }
-        // SAFETY: `home` is written in the lead's phase only.
-        unsafe { self.home.get(k) as usize }
+        self.home[k].load(Ordering::Relaxed) as usize
     }
 
-    /// Set disc `k`'s region (the lead's phase only).
+    /// Set disc `k`'s region (by the holder of the locks of the blocks it leaves and enters).
     fn set_home(&self, k: usize, r: usize) {
-        // SAFETY: called by the lead while the team waits.
-        unsafe { self.home.set(k, r as u16) }
+        self.home[k].store(r as u16, Ordering::Relaxed)
     }
 
     /// Disc `k`'s pending event as last set (time, word), while `live`.
     #[inline]
     fn pending_of(&self, k: usize) -> (f64, u32) {
-        // SAFETY: disc `k`'s records are written with its events, by whoever may run them.
+        // SAFETY: disc `k`'s record belongs to its block, whose lock the caller holds.
         unsafe { self.pending.get(k) }
     }
 
@@ -326,7 +329,7 @@ impl<'a> Space<'a> {
     #[inline(always)]
     pub fn warm_records(&self, k: usize) {
         if self.live {
-            super::prefetch_at(self.home.place(k));
+            super::prefetch_at(&self.home[k]);
             super::prefetch_at(self.pending.place(k));
         }
     }
@@ -335,8 +338,8 @@ impl<'a> Space<'a> {
     #[inline(always)]
     #[allow(clippy::mut_from_ref)]
     fn queue(&self, r: usize) -> &mut Calendar {
-        // SAFETY: a regions' phase uses its own region's calendar only, the lead's phase any;
-        // the callers use one calendar reference at a time.
+        // SAFETY: region `r`'s calendar belongs to its block, whose lock the caller holds
+        // (between steps, the lead); the callers use one calendar reference at a time.
         unsafe { self.queues.at_mut(r) }
     }
 
@@ -344,9 +347,18 @@ impl<'a> Space<'a> {
     #[inline(always)]
     #[allow(clippy::mut_from_ref)]
     fn tally(&self, k: usize) -> &mut Tally {
-        // SAFETY: a region's tally is used by the worker running the region in a regions'
-        // phase, and by the lead in its own phase; the lead's tally by the lead alone.
+        // SAFETY: a region's tally belongs to its block, whose lock the caller holds (between
+        // steps, the lead); the lead's tally is the lead's alone.
         unsafe { self.tallies.at_mut(k) }
+    }
+
+    /// Block `b`'s log (of the team's current size).
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)]
+    fn log(&self, b: usize) -> &mut std::collections::VecDeque<Undo> {
+        // SAFETY: the log belongs to block `b`, whose lock the caller holds (between steps,
+        // the lead); the callers use one log reference at a time.
+        unsafe { self.logs.at_mut(b) }
     }
 
     /// Give disc `k` the pending event (time `t`, word `w`), in its region's calendar (the
@@ -439,6 +451,13 @@ impl Hand<'_, '_> {
     #[allow(clippy::mut_from_ref)]
     pub fn tally(&self, k: usize) -> &mut Tally {
         self.sp.tally(k)
+    }
+
+    /// Block `b`'s log.
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)]
+    pub fn log(&self, b: usize) -> &mut std::collections::VecDeque<Undo> {
+        self.sp.log(b)
     }
 
     /// Give disc `k` the pending event (time `t`, word `w`), in its region's calendar.

@@ -1,27 +1,12 @@
-//! The exact engine's step on the pinned team: the regions run their interior events in
-//! parallel, optimistically, up to the first border event; the lead takes back what ran past
-//! it and runs the border events alone; and again, until the step's end.
+//! The exact engine's step on the pinned team: the step's opening barrier, each worker's
+//! block of regions run by the protocol of `neighbours.rs` (border events agreed between the
+//! blocks they touch, no barrier between), the step's end when no block has an event left,
+//! and the lead's decision of the next step's team.
 //!
-//! **The window.** Every region runs its calendar in (time, id) order, in parallel, and
-//! stops before its first *border* event ([`Space::border_event`]): it records the event's
-//! key and lowers the team's stop time `S` to it. A region also stops before any event later
-//! than `S` as it reads it, for that event may be undone by the border event. At the
-//! barrier, the earliest recorded key `K` is the first border event of all; every region has
-//! run all its events before `K`, and perhaps some after it (it had not yet seen `S` fall).
-//! The lead rolls those back, newest first, from the regions' logs; runs `K`'s event and
-//! then every next event while the next (over all calendars) is a border event; and opens
-//! the next window. A window with no border event before the step's end ends the step.
-//!
-//! **Why that is the serial engine's run, bit for bit.** Before `K` every event is an
-//! interior one; an interior event reads and writes only its own region's discs, and the
-//! border rows' discs it reads change only at border events. So each region's events before
-//! `K` are those the serial engine runs, on the same values, in the same order among
-//! themselves, and the order between regions changes nothing (they share no disc). Every
-//! value an event computes is a function of its discs' records and of the neighbours'
-//! (ties by id, never by memory order), a roll-back restores exactly the records an event
-//! changed (a list's order aside, which no result depends on), and the impulses are summed
-//! exactly. The lead's events run in the serial engine's order over all calendars.
+//! Three team-wide barriers a step, whatever the team's size: the step's opening, its end,
+//! and the lead's word on who runs the next step.
 
+use super::neighbours::Neighbours;
 use super::sim::Sim;
 use super::space::{Hand, Space, Sums};
 use crate::error::Result;
@@ -39,26 +24,35 @@ pub struct TeamCounts {
     pub regions: usize,
     /// Workers that ran them.
     pub workers: usize,
-    /// Windows: regions' phases, each ended by a border event or the step's end.
+    /// Windows: the team's phases between barriers (one a step).
     pub windows: u64,
-    /// Team-wide barriers: every worker of the step's team waits at each (two a window
-    /// today: the window's opening and its end).
+    /// Team-wide barriers: every worker of the step's team waits at each (three a step: its
+    /// opening, its end, and the lead's word on the next step's team).
     pub global_barriers: u64,
-    /// Events the lead ran alone (border events).
+    /// Border events: run by one worker with the blocks they touch stopped.
     pub border_events: u64,
-    /// Events the regions ran and the lead rolled back.
+    /// Events run ahead and taken back.
     pub rolled_back: u64,
-    /// Seconds the workers spent waiting at the window's barrier, summed over the workers
-    /// (the lead's phase included, for the others).
+    /// Border events put off because an earlier one needed a block they held.
+    pub retries: u64,
+    /// Seconds the workers spent at the team-wide barriers, summed over the workers.
     pub wait_seconds: f64,
-    /// Seconds of the lead's phase: roll-backs and border events.
-    pub lead_seconds: f64,
+    /// Stops: a worker let its block go for a neighbour's border event.
+    pub stops: u64,
+    /// Border events run ahead and taken back (each with what every block it touched ran
+    /// after it): the roll-backs that reach past one block.
+    pub undone_borders: u64,
+    /// Seconds the workers spent waiting for neighbours, summed over the workers: stopped
+    /// for a neighbour's border event, or gathering the blocks of their own.
+    pub neighbour_wait_seconds: f64,
+    /// The same, each worker's.
+    pub neighbour_waits: Vec<f64>,
     /// Steps run at each team size, `team_steps[k - 1]` for k workers (fewer than all only
     /// under `--team adapt`, beside other programs or with more workers than cores).
     pub team_steps: Vec<u64>,
 }
 
-/// What the lead tells the workers at the window's first barrier, in the low bits of
+/// What the lead tells the workers at the step's first barrier, in the low bits of
 /// `Control::cmd` (the step in the others: a worker that reads the command late, once the
 /// lead has gone on to the next step's first window, sees that its step has ended).
 const WINDOW: u64 = 0;
@@ -76,8 +70,8 @@ pub(super) struct Control {
     end: AtomicU64,
     step: AtomicU64,
     epoch: AtomicU64,
-    /// The earliest stop of the current window (f64 bits).
-    stop: CachePadded<AtomicU64>,
+    /// The blocks' protocol.
+    pub nb: Neighbours,
     /// Who runs the next step (`--team adapt`: no more workers than cores, fewer while other
     /// programs take them; the rest sleep), and each worker's run-queue wait in its last step.
     pub roster: Roster,
@@ -99,6 +93,7 @@ impl Control {
     pub fn new(
         workers: usize,
         regions: usize,
+        row_region: &[u16],
         first: u64,
         team: &TeamPolicy,
     ) -> (Self, Option<Adapt>) {
@@ -120,7 +115,7 @@ impl Control {
             end: AtomicU64::new(0),
             step: AtomicU64::new(0),
             epoch: AtomicU64::new(0),
-            stop: CachePadded::new(AtomicU64::new(f64::INFINITY.to_bits())),
+            nb: Neighbours::new(workers, regions, row_region),
             roster: Roster::new(first, 0, first_team),
             adapting: adapt.is_some(),
             delays: (0..workers)
@@ -156,8 +151,8 @@ impl Control {
         self.waits[w].fetch_add(t.elapsed().as_nanos() as u64, Ordering::Relaxed);
     }
 
-    /// Worker `w`'s share of a window in a team of `k`: its regions' events, an error kept
-    /// in its first region's tally for the lead.
+    /// Worker `w`'s share of a step in a team of `k`: its block's events, an error kept in
+    /// its first region's tally for the lead.
     fn regions(&self, sp: Hand, k: usize, w: usize) {
         let end = f64::from_bits(self.end.load(Ordering::Relaxed));
         let at = (
@@ -165,22 +160,20 @@ impl Control {
             self.epoch.load(Ordering::Relaxed),
         );
         let block = self.views[k - 1].1[w].clone();
-        if block.is_empty() {
-            return;
-        }
-        let first = block.start;
-        if let Err(e) = sp.run_regions(block, end, &self.stop, at) {
-            sp.tally(first).error = Some(e);
+        if let Err(e) = sp.run_block(&self.nb, k, w, end, at) {
+            // The worker holds no lock now: the tally is written before the barrier the
+            // lead reads it after.
+            sp.tally(block.start).error = Some(e);
         }
     }
 
     /// Worker `w` (not the lead): the windows of every step it is in, asleep in the others,
     /// until the lead says the run is over.
     pub fn worker(&self, sp: &Space, w: usize) {
-        // SAFETY: this worker uses the hand in the regions' phases of the windows it is
-        // opened into (`regions`: the block of regions the lead gave it, by the module's
-        // rules) and in nothing else; between them it waits at the barrier through the
-        // lead's phases, and the hand's references end with each event.
+        // SAFETY: this worker uses the hand only in the steps it is opened into (`regions`:
+        // its block by the rules of `neighbours.rs`, touching a block's elements only under
+        // its lock); between steps it waits at the barrier while the lead works alone, and
+        // the hand's references end with each event.
         let sp = unsafe { sp.hand() };
         let mut delay = self.adapting.then(RunDelay::open);
         let mut next = self.roster.next();
@@ -254,6 +247,7 @@ impl Control {
         self.cmd.store(step << 2 | STEP_END, Ordering::Relaxed);
         // The barrier orders the stores above before the workers' loads; no worker reads
         // `cmd` again before the next window's first barrier.
+        self.barriers.fetch_add(1, Ordering::Relaxed);
         self.views[k - 1].0.wait();
     }
 
@@ -271,6 +265,7 @@ impl Control {
             return;
         }
         self.cmd.store(FINISH, Ordering::Relaxed);
+        self.barriers.fetch_add(1, Ordering::Relaxed);
         self.views[k - 1].0.wait();
         self.roster.finish();
     }
@@ -293,53 +288,25 @@ impl Sim<'_, '_> {
             t.sums = Sums::default();
             t.still = (0, f64::NEG_INFINITY);
         }
-        let at = (step, self.epoch);
         ctl.end.store(end.to_bits(), Ordering::Relaxed);
         ctl.step.store(step, Ordering::Relaxed);
         ctl.epoch.store(self.epoch, Ordering::Relaxed);
         let k = ctl.roster.next().team;
-        loop {
-            counts.windows += 1;
-            // The barrier publishes the stores above, and the last window's writes, to the
-            // workers; the second publishes theirs to the lead.
-            ctl.open_window(step, k);
-            ctl.regions(sp, k, 0);
-            ctl.wait(k, 0);
-            let mut first: Option<(f64, u32)> = None;
-            for r in 0..sp.regions {
-                let t = sp.tally(r);
-                if let Some(e) = t.error.take() {
-                    return Err(e);
-                }
-                if let Some(at) = t.stop.take() {
-                    first = Some(first.map_or(at, |f| if before(at, f) { at } else { f }));
-                }
+        ctl.nb.begin_step(k);
+        counts.windows += 1;
+        // The barrier publishes the stores above, and the lead's writes between steps, to
+        // the workers; the second publishes theirs to the lead.
+        ctl.open_window(step, k);
+        ctl.regions(sp, k, 0);
+        ctl.wait(k, 0);
+        for r in 0..sp.regions {
+            if let Some(e) = sp.tally(r).error.take() {
+                return Err(e);
             }
-            let lead_phase = Instant::now();
-            let Some(key) = first else {
-                for r in 0..sp.regions {
-                    sp.tally(r).log.clear();
-                }
-                break;
-            };
-            for r in 0..sp.regions {
-                let t = sp.tally(r);
-                let mut log = std::mem::take(&mut t.log);
-                // The log runs in the region's (time, id) order: what ran after `key` is
-                // at its end.
-                while let Some(u) = log.last() {
-                    if before((u.time, sp.id(u.i as usize)), key) {
-                        break;
-                    }
-                    sp.roll_back(u, t);
-                    log.pop();
-                }
-                log.clear();
-                t.log = log;
-            }
-            ctl.stop.store(f64::INFINITY.to_bits(), Ordering::Relaxed);
-            counts.border_events += sp.run_borders(end, sp.tally(sp.regions), at)?;
-            counts.lead_seconds += lead_phase.elapsed().as_secs_f64();
+        }
+        // Every event of the step stands: nothing is taken back past its end.
+        for b in 0..k {
+            sp.log(b).clear();
         }
         let mut sums = Sums::default();
         for k in 0..=sp.regions {
@@ -347,10 +314,4 @@ impl Sim<'_, '_> {
         }
         Ok(sums)
     }
-}
-
-/// Whether the (time, id) key `a` comes before `b`.
-#[inline]
-fn before(a: (f64, u32), b: (f64, u32)) -> bool {
-    a.0 < b.0 || (a.0 == b.0 && a.1 < b.1)
 }
