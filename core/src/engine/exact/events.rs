@@ -2,7 +2,7 @@
 //! its collision or bounce or crossing, and (on a team) what it changed and its roll-back.
 //! The loops that run events are the blocks' (`neighbours.rs`).
 
-use super::space::{Hand, Tally, Undo};
+use super::space::{Found, Hand, Tally, Undo};
 use super::{Disc, Kind, NIL, predict, readable_time, stuck_limit};
 use crate::error::{Error, Result};
 use std::ops::RangeInclusive;
@@ -99,6 +99,23 @@ impl Hand<'_, '_> {
 
     /// Disc `i`'s earliest event from `now` on: records its kind and partner, returns its time.
     pub fn predict(&self, i: usize, now: f64, tally: &mut Tally) -> f64 {
+        let f = self.find(i, now, tally);
+        self.apply(i, f)
+    }
+
+    /// Give disc `i` the event `f` found for it: its kind and partner; returns its time.
+    pub fn apply(&self, i: usize, f: Found) -> f64 {
+        let d = self.dm(i);
+        if f.kind == Kind::Pair {
+            (d.pcount, d.partner) = (f.pcount, f.partner);
+        }
+        d.kind = f.kind;
+        f.t
+    }
+
+    /// Disc `i`'s earliest event from `now` on, changing no disc: what the neighbours'
+    /// records say (the start runs these on the team while every disc is only read).
+    pub fn find(&self, i: usize, now: f64, tally: &mut Tally) -> Found {
         let (x, y) = self.at(i, now);
         let Disc { vx, vy, cx, cy, .. } = *self.d(i);
         let (r, l) = (self.r, self.l);
@@ -163,13 +180,17 @@ impl Hand<'_, '_> {
             }
         }
         tally.events.pair_tests += tests;
-        if kind == Kind::Pair {
-            let pcount = self.d(partner as usize).count;
-            let d = self.dm(i);
-            (d.pcount, d.partner) = (pcount, partner);
+        let pcount = if kind == Kind::Pair {
+            self.d(partner as usize).count
+        } else {
+            0
+        };
+        Found {
+            t: best,
+            partner,
+            pcount,
+            kind,
         }
-        self.dm(i).kind = kind;
-        best
     }
 
     fn repredict(&self, i: usize, now: f64, tally: &mut Tally) {

@@ -297,7 +297,7 @@ impl ExactEngine {
         let first = self.start.first_step();
         match self.start.resume().and_then(|r| r.exact.as_ref()) {
             Some(st) => sim.restore(st, first - 1)?,
-            None => sim.start(first - 1),
+            None => sim.start_on(first - 1, ctl),
         }
         // The state counts every event since step 1; the run reports its own.
         let before = sim.total().to_array();
@@ -422,7 +422,7 @@ impl Engine for ExactEngine {
         ) = ctl.nb.counted();
         counts.neighbour_wait_seconds = counts.neighbour_waits.iter().sum();
         counts.wait_seconds = ctl.waited();
-        counts.global_barriers = ctl.barriers();
+        (counts.global_barriers, counts.start_barriers) = ctl.barriers();
         Ok(RunStats {
             events: Some(ran),
             team_steps: counts.team_steps.clone(),

@@ -272,6 +272,11 @@ impl Neighbours {
         self.abort.store(false, Ordering::Relaxed);
     }
 
+    /// The regions of worker `w`'s block in a team of `k`.
+    pub fn regions_of(&self, k: usize, w: usize) -> Range<usize> {
+        self.layouts[k - 1].blocks[w].clone()
+    }
+
     /// What the workers counted: border events, retries, stops for a neighbour, border
     /// events taken back, and each worker's seconds waiting for neighbours.
     pub fn counted(&self) -> (u64, u64, u64, u64, Vec<f64>) {

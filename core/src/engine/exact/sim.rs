@@ -62,6 +62,18 @@ impl<'s, 'a> Sim<'s, 'a> {
     /// (the grid's counting sort, stable in id; cells clamp a disc that rounding left a hair
     /// outside the box), every clock at 0, every event predicted.
     pub fn start(&mut self, epoch: u64) {
+        self.lay_out(epoch);
+        let sp = self.sp;
+        for k in 0..sp.n {
+            let t = sp.predict(k, 0.0, self.lead_tally());
+            sp.record(k, t, sp.partner_of(k));
+        }
+        self.rebuild_queues();
+    }
+
+    /// The first part of a start: the discs sorted by cell, in their cells' lists, every
+    /// clock at 0; no event predicted yet.
+    pub fn lay_out(&mut self, epoch: u64) {
         let (sp, n) = (self.sp, self.sp.n);
         (self.epoch, self.rebuilt) = (epoch, epoch);
         self.bins.rebuild(&sp.grid, &self.s.x, &self.s.y);
@@ -84,11 +96,12 @@ impl<'s, 'a> Sim<'s, 'a> {
             sp.set_home(k, sp.row_region[cy] as usize);
         }
         self.relink();
-        for k in 0..n {
-            let t = sp.predict(k, 0.0, self.lead_tally());
-            sp.record(k, t, sp.partner_of(k));
-        }
-        self.rebuild_queues();
+    }
+
+    /// The start's upkeep once the team has predicted every event and filled the queues
+    /// (`team.rs`).
+    pub fn started(&mut self) {
+        (self.rebuilt, self.inserted_at) = (self.epoch, self.insertions());
     }
 
     /// Every cell's list made afresh from the discs' cells; linked at the head in falling
@@ -122,15 +135,20 @@ impl<'s, 'a> Sim<'s, 'a> {
         self.fill_queues();
     }
 
+    /// The insertions a region's queue is sized for, per unit of time.
+    pub fn queue_rate(&self) -> f64 {
+        if self.rate > 0.0 {
+            self.rate / self.sp.regions as f64
+        } else {
+            4.0 * self.sp.n as f64 / self.sp.regions as f64
+        }
+    }
+
     /// Each region's queue made afresh from its discs' recorded pending events.
     fn fill_queues(&self) {
         let sp = self.sp;
         let ids: Vec<u32> = (0..sp.n).map(|k| sp.id(k)).collect();
-        let rate = if self.rate > 0.0 {
-            self.rate / sp.regions as f64
-        } else {
-            4.0 * sp.n as f64 / sp.regions as f64
-        };
+        let rate = self.queue_rate();
         let mut times = vec![f64::INFINITY; sp.n];
         let mut words = vec![NIL; sp.n];
         for r in 0..sp.regions {

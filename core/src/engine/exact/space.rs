@@ -64,6 +64,15 @@ impl Sums {
     }
 }
 
+/// A disc's next event as found, before it is given to the disc (`Hand::find`).
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Found {
+    pub t: f64,
+    pub partner: u32,
+    pub pcount: u32,
+    pub kind: super::Kind,
+}
+
 /// The most blocks one event touches (`neighbours.rs`): the rows of its disc, of a crossing's
 /// new row and of a partner's, one either side (at most five rows with blocks of one row), and
 /// the partner's block.
@@ -122,6 +131,8 @@ pub(super) struct Store {
     /// event, and two of them in one cache line would make the workers take turns at it.
     pub queues: Vec<CachePadded<Calendar>>,
     pub tallies: Vec<CachePadded<Tally>>,
+    /// Each disc's event found at a start on the team, before it is given to the disc.
+    pub found: Vec<Found>,
     /// Each worker's block's log of the events it may still take back.
     pub logs: Vec<CachePadded<std::collections::VecDeque<Undo>>>,
 }
@@ -137,6 +148,11 @@ impl Store {
             pending: vec![(f64::INFINITY, NIL); n],
             queues: (0..regions).map(|_| CachePadded::default()).collect(),
             tallies: (0..=regions).map(|_| CachePadded::default()).collect(),
+            found: if workers > 1 && regions > 1 {
+                vec![Found::default(); n]
+            } else {
+                Vec::new()
+            },
             logs: (0..workers.max(1))
                 .map(|_| CachePadded::default())
                 .collect(),
@@ -154,6 +170,7 @@ pub(super) struct Space<'a> {
     queues: SharedSlice<'a, CachePadded<Calendar>>,
     tallies: SharedSlice<'a, CachePadded<Tally>>,
     logs: SharedSlice<'a, CachePadded<std::collections::VecDeque<Undo>>>,
+    found: SharedSlice<'a, Found>,
     pub grid: Grid,
     pub r: f64,
     pub l: f64,
@@ -224,6 +241,7 @@ impl<'a> Space<'a> {
             queues: SharedSlice::from_vec(&mut st.queues),
             tallies: SharedSlice::from_vec(&mut st.tallies),
             logs: SharedSlice::from_vec(&mut st.logs),
+            found: SharedSlice::from_vec(&mut st.found),
             grid,
             r,
             l,
@@ -352,6 +370,20 @@ impl<'a> Space<'a> {
         unsafe { self.tallies.at_mut(k) }
     }
 
+    /// Disc `k`'s event as found at a start on the team.
+    #[inline]
+    fn found(&self, k: usize) -> Found {
+        // SAFETY: disc `k`'s entry is written and read by the worker whose block holds the
+        // disc, in the phases of a start on the team (`team.rs`), and by no one else.
+        unsafe { self.found.get(k) }
+    }
+
+    #[inline]
+    fn set_found(&self, k: usize, f: Found) {
+        // SAFETY: as for `found`.
+        unsafe { self.found.set(k, f) }
+    }
+
     /// Block `b`'s log (of the team's current size).
     #[inline(always)]
     #[allow(clippy::mut_from_ref)]
@@ -451,6 +483,18 @@ impl Hand<'_, '_> {
     #[allow(clippy::mut_from_ref)]
     pub fn tally(&self, k: usize) -> &mut Tally {
         self.sp.tally(k)
+    }
+
+    /// Disc `k`'s event as found at a start on the team.
+    #[inline]
+    pub fn found(&self, k: usize) -> Found {
+        self.sp.found(k)
+    }
+
+    /// Keep disc `k`'s event as found.
+    #[inline]
+    pub fn set_found(&self, k: usize, f: Found) {
+        self.sp.set_found(k, f)
     }
 
     /// Block `b`'s log.

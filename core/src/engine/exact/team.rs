@@ -6,6 +6,7 @@
 //! Three team-wide barriers a step, whatever the team's size: the step's opening, its end,
 //! and the lead's word on who runs the next step.
 
+use super::NIL;
 use super::neighbours::Neighbours;
 use super::sim::Sim;
 use super::space::{Hand, Space, Sums};
@@ -29,6 +30,9 @@ pub struct TeamCounts {
     /// Team-wide barriers: every worker of the step's team waits at each (three a step: its
     /// opening, its end, and the lead's word on the next step's team).
     pub global_barriers: u64,
+    /// Team-wide barriers of a start on the team (three: its opening, between the events'
+    /// finding and their queueing, its end), outside the steps.
+    pub start_barriers: u64,
     /// Border events: run by one worker with the blocks they touch stopped.
     pub border_events: u64,
     /// Events run ahead and taken back.
@@ -58,6 +62,7 @@ pub struct TeamCounts {
 const WINDOW: u64 = 0;
 const STEP_END: u64 = 1;
 const FINISH: u64 = 2;
+const START: u64 = 3;
 
 /// What the lead tells the workers, and what they tell it back.
 pub(super) struct Control {
@@ -72,6 +77,8 @@ pub(super) struct Control {
     epoch: AtomicU64,
     /// The blocks' protocol.
     pub nb: Neighbours,
+    /// The insertions a queue is sized for at a start on the team (f64 bits).
+    rate: AtomicU64,
     /// Who runs the next step (`--team adapt`: no more workers than cores, fewer while other
     /// programs take them; the rest sleep), and each worker's run-queue wait in its last step.
     pub roster: Roster,
@@ -81,9 +88,10 @@ pub(super) struct Control {
     waits: Vec<CachePadded<AtomicU64>>,
     /// Whether the lead has ended the team (the lead's own flag).
     ended: std::sync::atomic::AtomicBool,
-    /// Team-wide barriers so far, counted by the lead (each one every worker of the step's
-    /// team passes).
+    /// Team-wide barriers of the steps so far, counted by the lead (each one every worker of
+    /// the step's team passes), and those of a start on the team.
     barriers: AtomicU64,
+    start_barriers: AtomicU64,
 }
 
 impl Control {
@@ -116,6 +124,7 @@ impl Control {
             step: AtomicU64::new(0),
             epoch: AtomicU64::new(0),
             nb: Neighbours::new(workers, regions, row_region),
+            rate: AtomicU64::new(0),
             roster: Roster::new(first, 0, first_team),
             adapting: adapt.is_some(),
             delays: (0..workers)
@@ -126,6 +135,7 @@ impl Control {
                 .collect(),
             ended: std::sync::atomic::AtomicBool::new(false),
             barriers: AtomicU64::new(0),
+            start_barriers: AtomicU64::new(0),
         };
         (ctl, adapt)
     }
@@ -136,9 +146,12 @@ impl Control {
         Duration::from_nanos(ns).as_secs_f64()
     }
 
-    /// Team-wide barriers the run has passed so far.
-    pub fn barriers(&self) -> u64 {
-        self.barriers.load(Ordering::Relaxed)
+    /// Team-wide barriers the run's steps have passed so far, and its start.
+    pub fn barriers(&self) -> (u64, u64) {
+        (
+            self.barriers.load(Ordering::Relaxed),
+            self.start_barriers.load(Ordering::Relaxed),
+        )
     }
 
     /// Worker `w`'s wait at the barrier of a team of `k`, counted.
@@ -190,6 +203,7 @@ impl Control {
                         self.regions(sp, k, w);
                         self.wait(k, w);
                     }
+                    START => self.start_block(sp, k, w),
                     _ => break,
                 }
             }
@@ -251,6 +265,53 @@ impl Control {
         self.views[k - 1].0.wait();
     }
 
+    /// Worker `w`'s part of a start on a team of `k` (the lead laid the discs out): the
+    /// events of its block's discs found while every disc is only read, then, past a barrier,
+    /// given to the discs and put in its regions' queues (each region's its own: no one else
+    /// touches them), and a barrier. The discs of a block are a run of indices: they are in
+    /// the order of their cells, and a block is whole rows.
+    fn start_block(&self, sp: Hand, k: usize, w: usize) {
+        let regions = self.nb.regions_of(k, w);
+        let region = |i: usize| sp.row_region[sp.d(i).cy as usize] as usize;
+        let first = |r: usize| {
+            let (mut lo, mut hi) = (0, sp.n);
+            while lo < hi {
+                let mid = (lo + hi) / 2;
+                if region(mid) < r {
+                    lo = mid + 1
+                } else {
+                    hi = mid
+                }
+            }
+            lo
+        };
+        let discs = first(regions.start)..first(regions.end);
+        for i in discs.clone() {
+            let f = sp.find(i, 0.0, sp.tally(region(i)));
+            sp.set_found(i, f);
+        }
+        self.wait(k, w);
+        for i in discs.clone() {
+            let t = sp.apply(i, sp.found(i));
+            sp.record(i, t, sp.partner_of(i));
+        }
+        let rate = f64::from_bits(self.rate.load(Ordering::Relaxed));
+        let ids: Vec<u32> = (0..sp.n).map(|i| sp.id(i)).collect();
+        let mut times = vec![f64::INFINITY; sp.n];
+        let mut words = vec![NIL; sp.n];
+        for r in regions {
+            for i in discs.clone() {
+                (times[i], words[i]) = if region(i) == r {
+                    sp.pending_of(i)
+                } else {
+                    (f64::INFINITY, NIL)
+                };
+            }
+            sp.queue(r).rebuild(&times, &words, &ids, rate);
+        }
+        self.wait(k, w);
+    }
+
     /// The lead opens a window of step `step` in a team of `k`: the first barrier, after
     /// which the workers run their regions.
     fn open_window(&self, step: u64, k: usize) {
@@ -272,6 +333,28 @@ impl Control {
 }
 
 impl Sim<'_, '_> {
+    /// The start of a run at step `epoch` from the scene's state, on the team `ctl` where
+    /// its first step has more than one worker: the lead lays the discs out, and every worker
+    /// predicts its block's events and fills its regions' queues ([`Control::start_block`]).
+    pub fn start_on(&mut self, epoch: u64, ctl: &Control) {
+        let k = ctl.roster.next().team;
+        if k == 1 || self.sp.regions == 1 {
+            self.start(epoch);
+            return;
+        }
+        self.lay_out(epoch);
+        ctl.rate
+            .store(self.queue_rate().to_bits(), Ordering::Relaxed);
+        ctl.cmd.store(START, Ordering::Relaxed);
+        // The barrier publishes the laid-out discs and the stores above to the workers.
+        ctl.wait(k, 0);
+        ctl.start_block(self.sp, k, 0);
+        self.started();
+        // The start's three barriers are the run's, not a step's.
+        ctl.barriers.fetch_sub(3, Ordering::Relaxed);
+        ctl.start_barriers.fetch_add(3, Ordering::Relaxed);
+    }
+
     /// Run the events of step `step`, those before `end` (the step's end from the epoch),
     /// on the team `ctl` (the lead is worker 0); the step's impulses summed over the regions
     /// and the lead.
