@@ -294,55 +294,68 @@ def regimes(a):
 
 def team(a):
     """Collisions/s of the exact engine on the team against its serial run, interleaved:
-    `-t 1` (one region: the serial engine), `-t 1 --regions 2` (the regions' bookkeeping on
-    one worker: two calendars merged, border events inline) and `-t 2 --team fixed` (two
-    regions on two workers). Each run's share of events at borders (run by the lead alone),
-    rolled back, and seconds waiting at the window's barrier (summed over workers) and in the
-    lead's phase come from its --stats-json; the CSV beside the table feeds schedsim.py."""
+    `-t 1` (one region: the serial engine), `-t 1 --regions 2` (the blocks' bookkeeping on
+    one worker: two calendars merged, border events inline), `-t 2 --team fixed` (two blocks
+    on two workers, border events agreed between them) and, with --against, the same T = 2
+    run of another binary (an older commit: the global windows). Each run's share of events
+    at borders and taken back, the border events taken back whole, the stops for a
+    neighbour, the retries, each worker's seconds waiting for its neighbour and the
+    team-wide barriers a step come from its --stats-json; the CSV beside the table feeds
+    schedsim.py."""
     os.makedirs(OUT, exist_ok=True)
-    configs = [("T=1", 1, ()), ("T=1, 2 regions", 1, ("--regions", "2")),
-               ("T=2", 2, ("--team", "fixed"))]
-    scenes = [("gas-100k-0.5", 100000, 1.0, a.steps), ("gas-1m-0.5", 1000000, 1.0, max(2, a.steps // 3)),
+    configs = [("T=1", 1, (), BIN), ("T=1, 2 regions", 1, ("--regions", "2"), BIN),
+               ("T=2", 2, ("--team", "fixed"), BIN)]
+    if a.against:
+        configs.append((f"T=2, {a.against_label}", 2, ("--team", "fixed"), a.against))
+    scenes = [("gas-100k-0.5", 100000, 1.0, a.steps), ("gas-1m-0.5", 1000000, 1.0, a.big_steps),
               ("gas-100k-0.5 small steps", 100000, 4e-5, 1000)]
     lines = ["# The exact engine on the team: collisions/s at T = 1 and 2", "",
-             f"Command: `python3 experiments/exact.py team --reps {a.reps} --steps {a.steps}`; "
-             f"commit {commit()}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {machine()}. "
-             f"{a.reps} runs of each configuration, interleaved (T=1, T=1 with 2 regions, T=2, "
-             "again); the wall time is the summary's (the simulation); no observer. Borders: "
-             "events the lead ran alone, as a share of all events; rolled back: events the "
-             "regions ran past the window's first border event and the lead undid; waiting: "
-             "seconds at the window's barriers summed over the workers, and of them the lead's "
-             "phase (the other worker waits through it).", "",
-             "| scene | collisions per disc per step | run | collisions/s (median) | runs | against T=1 | windows | at borders | rolled back | waiting (s) | lead's phase (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-    table = [["scene", "n", "per_disc_step", "config", "threads", "median_rate", "windows", "events",
-            "border_events", "rolled_back", "wait_s", "lead_s", "wall_s"]]
+             f"Command: `python3 experiments/exact.py team --reps {a.reps} --steps {a.steps} "
+             f"--big-steps {a.big_steps}" + (f" --against {a.against} --against-label '{a.against_label}'" if a.against else "")
+             + f"`; commit {commit()}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {machine()}. "
+             f"{a.reps} runs of each configuration, interleaved; the wall time is the summary's "
+             "(the simulation, the start included); no observer. At borders: border events, as a "
+             "share of all events; taken back: events run ahead and undone; whole: border events "
+             "among them (each with what its blocks ran after it); stops: a worker let its block "
+             "go for its neighbour's border event; waiting: each worker's seconds waiting for its "
+             "neighbour (stopped, or gathering the blocks of its own border event); barriers: "
+             "team-wide, a step.", "",
+             "| scene | collisions per disc per step | run | collisions/s (median) | runs | against T=1 | at borders | taken back | whole | stops | retries | waiting (s, each worker) | barriers a step |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    table = [["scene", "n", "per_disc_step", "config", "threads", "median_rate", "steps", "events",
+              "border_events", "rolled_back", "undone_borders", "stops", "retries", "wait_s",
+              "barriers", "wall_s"]]
     with tempfile.TemporaryDirectory() as tmp:
         for name, n, kt, steps in scenes:
             path = gen(tmp, f"t{n}-{kt}", n, 0.5, kt, steps)
-            rates = {c: [] for c, _, _ in configs}
+            rates = {c: [] for c, *_ in configs}
             docs = {}
             for _ in range(a.reps):
-                for c, t, extra in configs:
-                    doc, _ = run(path, tmp, "t", observe=False, threads=t, extra=extra)
+                for c, t, extra, binary in configs:
+                    doc, _ = run(path, tmp, "t", binary=binary, observe=False, threads=t, extra=extra)
                     docs[c] = doc
                     rates[c].append(doc["events"]["collisions"] / doc["wall_s"])
             base = statistics.median(rates["T=1"])
-            for c, t, _ in configs:
+            for c, t, *_ in configs:
                 doc, e = docs[c], docs[c]["events"]
                 x = doc.get("exact_team") or {}
                 events = e["collisions"] + e["walls"] + e["cells"] + e["stale"]
                 per = 2 * e["collisions"] / steps / n
                 med = statistics.median(rates[c])
-                pct = lambda k: f"{100 * x[k] / events:.2f}%" if x else "—"
+                pct = lambda k: f"{100 * x[k] / events:.2f}%" if x and k in x else "—"
+                waits = x.get("neighbour_waits")
+                wait = " / ".join(f"{w:.3f}" for w in waits) if waits else "—"
+                bars = f"{x['global_barriers'] / steps:.1f}" if x else "—"
                 lines.append(
                     f"| {name} | {per:.3f} | {c} | {med:.3e} | "
                     f"{', '.join(f'{r:.2e}' for r in rates[c])} | {med / base:.2f}x | "
-                    f"{x.get('windows', '—')} | {pct('border_events')} | {pct('rolled_back')} | "
-                    + (f"{x['wait_seconds']:.3f} | {x['lead_seconds']:.3f} |" if x else "— | — |"))
-                table.append([name, n, f"{per:.4f}", c, t, f"{med:.4e}", x.get("windows", 0), events,
-                            x.get("border_events", 0), x.get("rolled_back", 0),
-                            x.get("wait_seconds", 0), x.get("lead_seconds", 0), doc["wall_s"]])
+                    f"{pct('border_events')} | {pct('rolled_back')} | {x.get('undone_borders', '—')} | "
+                    f"{x.get('stops', '—')} | {x.get('retries', '—')} | {wait} | {bars} |")
+                table.append([name, n, f"{per:.4f}", c, t, f"{med:.4e}", steps, events,
+                              x.get("border_events", 0), x.get("rolled_back", 0),
+                              x.get("undone_borders", 0), x.get("stops", 0), x.get("retries", 0),
+                              sum(waits) if waits else x.get("wait_seconds", 0),
+                              x.get("global_barriers", 0), doc["wall_s"]])
     text = "\n".join(lines) + "\n"
     open(os.path.join(OUT, "team.md"), "w").write(text)
     with open(os.path.join(OUT, "team.csv"), "w", newline="") as f:
@@ -371,6 +384,9 @@ def main():
     t = sub.add_parser("team")
     t.add_argument("--reps", type=int, default=5)
     t.add_argument("--steps", type=int, default=10)
+    t.add_argument("--big-steps", type=int, default=20, help="steps of the 10^6-disc gas")
+    t.add_argument("--against", help="another collide binary to run interleaved at T = 2")
+    t.add_argument("--against-label", default="against")
     b = sub.add_parser("bench")
     b.add_argument("--reps", type=int, default=5)
     b.add_argument("--against", help="another collide binary (say, an older commit's) to run "

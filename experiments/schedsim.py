@@ -23,7 +23,7 @@ costs `--visit-share` of a row's TASK_NS in full plus its share of the rest: 0 (
 is the old assumption that a tile costs its share of the row; 0.85 is what a tile visit was
 measured to cost (notes/design.md, "One progress counter per worker").
 
-The exact engine's window protocol has its own model (`--exact TEAM.csv`, from
+The exact engine's protocol on the team has its own model (`--exact TEAM.csv`, from
 `experiments/exact.py team`): see `exact_model`.
 
 Usage: experiments/schedsim.py --exact notes/results/exact/team.csv [--workers 4 16 64]
@@ -263,86 +263,73 @@ def expected_max(p):
 
 
 def exact_model(a):
-    """The exact engine's window protocol (`engine/exact/team.rs`) as a cost model, calibrated
-    on `experiments/exact.py team`'s measured runs (its CSV) at T = 1 and 2, and its speed-up
+    """The exact engine's protocol on the team (`engine/exact/neighbours.rs`: border events
+    agreed between the blocks they touch) as a cost model, calibrated on
+    `experiments/exact.py team`'s measured runs (its CSV) at T = 1 and 2, and its speed-up
     predicted at more workers and more discs.
 
-    A window ends at the first border event of any region; the regions run in parallel up to
-    it, the lead runs the border events alone, the others wait. Per run of E events:
-      - serial cost of an event e1 (T=1), and the regions' cost of one f e1 (logging, records,
-        roll-backs' redo), f from the T=2 run's working time;
-      - border events: a share b of E, run by the lead alone (e1 each); in strips b grows as
-        (P - 1) border lines over the box's sqrt(N)-many rows: b = b2 (P - 1) sqrt(N2 / N);
-      - windows: one per `border events per window` (measured) border events;
-      - per window: a barrier pair (c0 + c1 P: arrivals on one counter) and the skew of the
-        slowest region, E[max of P normals] x kappa sqrt(m) f e1 for m events a region
-        (kappa from the T=2 run's wait after the barrier and the lead's phase);
-      - roll-backs: rho of E, growing with the skew (rho2 g(P) / g(2)).
+    Per run of E events on P workers, each worker's time is its share of:
+      - the events, at the team's cost of one f e1 (logging, requests, trimming: f from the
+        T=2 run's working time, all it did but wait), e1 the serial event's (T=1);
+      - the events taken back and run again: rho of E, rho = rho2 sqrt(b / b2) (each border
+        event takes back what the neighbour ran ahead of it, about its lead over the other
+        in events, which grows as the square root of the events between two border events,
+        1 / (2 b));
+      - the border events: a share b of E, b = b2 (P - 1) sqrt(N2 / N) (strips: P - 1 border
+        lines of sqrt(N)-many cells), each costing W of waiting in all (the initiator for its
+        neighbour, the neighbour stopped): W = h + kappa sqrt(1 / (2 b)) f e1, a handshake h
+        (--handshake-ns, assumed: the T=2 run cannot tell it from the lag) and the lag's
+        part, kappa from the T=2 run's waits. A border event involves two workers whatever P,
+        so the wait a worker bears is W b E / P;
+      - three team-wide barriers a step (c0 + c1 P each), whatever P.
+    Not in the model: border events touching three blocks (strips of one or two rows), the
+    cascades of taken-back border events (measured rare: `undone_borders`), memory bandwidth
+    (two serial runs side by side kept their speed here, notes/exact.md).
     """
     rows = list(csv.DictReader(open(a.exact)))
     by = collections.defaultdict(dict)
     for r in rows:
         by[r["scene"]][r["config"]] = r
-    out = ["| calibrated on | discs | workers | border share | events a region a window | windows | predicted speed-up (global windows, built) | time lost to: border events alone / barriers / skew / roll-backs | neighbour windows (not built) |",
-           "|---|---|---|---|---|---|---|---|---|"]
+    out = ["| calibrated on | discs | workers | border share | events between a block's border events | predicted speed-up | time lost to: waits / taken back / team's bookkeeping / barriers | bound by |",
+           "|---|---|---|---|---|---|---|---|"]
+    h = a.handshake_ns * 1e-9
     for scene, cfgs in by.items():
         if "T=1" not in cfgs or "T=2" not in cfgs or "small" in scene:
             continue
         one, two = cfgs["T=1"], cfgs["T=2"]
-        n2 = float(two["n"])
+        n2, steps = float(two["n"]), float(two["steps"])
         events = float(two["events"])
         rate1, rate2 = float(one["median_rate"]), float(two["median_rate"])
         speed2 = rate2 / rate1
         wall2 = float(two["wall_s"])
-        # e1, the serial time of an event: the T=2 run's wall at the T=1 rate (the rates count
-        # collisions, the events are all kinds).
-        e_per = wall2 * speed2 / events
-        windows = float(two["windows"])
-        border = float(two["border_events"])
-        rolled = float(two["rolled_back"])
-        wait, lead = float(two["wait_s"]), float(two["lead_s"])
+        e1 = wall2 * speed2 / events
+        border, rolled = float(two["border_events"]), float(two["rolled_back"])
+        wait = float(two["wait_s"])
         b2, rho2 = border / events, rolled / events
-        per_window = border / windows
-        # Working time of the two workers: all they did but wait (the lead's phase is the
-        # lead's work and the other's wait).
         work = 2 * wall2 - wait
-        f = (work - border * e_per) / ((events - border + rolled) * e_per)
-        c_bar = 2 * (a.barrier_c0 + a.barrier_c1 * 2) * 1e-9
-        m2 = (events - border) / windows / 2
-        skew2 = (wait - lead) / windows / 2 - c_bar
-        kappa = max(skew2, 0.0) / (expected_max(2) * math.sqrt(m2) * f * e_per)
-        out.append(f"| {scene}: T=2 measured {speed2:.2f}x | {int(n2):.0e} | 2 | {b2:.2%} | {m2:.0f} | {int(windows)} | (calibration: f = {f:.2f}, kappa = {kappa:.2f}, rho = {rho2:.2%}) | | |")
+        f = work / ((events + rolled) * e1)
+        w2 = wait / border
+        m2 = 1 / (2 * b2)
+        kappa = max(w2 - h, 0.0) / (math.sqrt(m2) * f * e1)
+        out.append(f"| {scene}: T=2 measured {speed2:.2f}x | {int(n2):.0e} | 2 | {b2:.2%} | {m2:.0f} | (calibration: f = {f:.2f}, W = {w2 * 1e6:.1f} us a border event, kappa = {kappa:.2f}, rho = {rho2:.2%}) | | |")
         for n in a.discs:
             for p in a.workers:
                 b = min(1.0, b2 * (p - 1) * math.sqrt(n2 / n))
                 ev = events * n / n2
-                win = ev * b / per_window
-                m = ev * (1 - b) / max(win, 1.0) / p
-                rho = rho2 * expected_max(p) / expected_max(2)
-                t_par = ev * (1 - b) * (1 + rho) * f * e_per / p
-                t_border = ev * b * e_per
-                t_bar = win * 2 * (a.barrier_c0 + a.barrier_c1 * p) * 1e-9
-                t_skew = win * expected_max(p) * kappa * math.sqrt(max(m, 0.0)) * f * e_per
-                total = t_par + t_border + t_bar + t_skew
-                serial = ev * e_per
-                lost = [t_border, t_bar, t_skew, ev * (1 - b) * rho * f * e_per / p]
+                m = 1 / (2 * b)
+                rho = rho2 * math.sqrt(b / b2)
+                w = h + kappa * math.sqrt(m) * f * e1
+                t_work = ev * f * e1 / p
+                t_back = ev * rho * f * e1 / p
+                t_wait = w * b * ev / p
+                t_bar = steps * 3 * (a.barrier_c0 + a.barrier_c1 * p) * 1e-9
+                total = t_work + t_back + t_wait + t_bar
+                serial = ev * e1
+                lost = [t_wait, t_back, t_work - serial / p, t_bar]
                 share = " / ".join(f"{x / total:.0%}" for x in lost)
-                # Not built: windows between neighbours only. A border event stops the two
-                # regions beside its border (three with theirs), which run it; the others go
-                # on. A region then sees the windows of its own two borders, a number that
-                # does not grow with P, and waits on two neighbours, not on P - 1.
-                if p > 1:
-                    wl = ev * b / per_window * 2 / p
-                    ml = ev * (1 - b) / p / max(wl, 1.0)
-                    rho_l = rho2 * expected_max(3) / expected_max(2)
-                    local = (ev * (1 - b) * (1 + rho_l) * f * e_per / p
-                             + ev * b * f * e_per * 2 / p
-                             + wl * 2 * (a.barrier_c0 + a.barrier_c1 * 3) * 1e-9
-                             + wl * expected_max(3) * kappa * math.sqrt(max(ml, 0.0)) * f * e_per)
-                    neighbour = f"{serial / local:.1f}x"
-                else:
-                    neighbour = "—"
-                out.append(f"| {scene} | {n:.0e} | {p} | {b:.2%} | {m:.0f} | {win:.2e} | {serial / total:.1f}x | {share} | {neighbour} |")
+                names = ["waits at border events", "events taken back", "the team's bookkeeping", "barriers"]
+                bound = names[max(range(4), key=lambda k: lost[k])]
+                out.append(f"| {scene} | {n:.0e} | {p} | {b:.2%} | {m:.0f} | {serial / total:.1f}x | {share} | {bound} |")
     text = "\n".join(out)
     print(text)
     return text
@@ -356,6 +343,8 @@ def main():
         ap.add_argument("--discs", type=float, nargs="+", default=[1e6, 1e7])
         ap.add_argument("--barrier-c0", type=float, default=500, help="ns of a barrier, fixed")
         ap.add_argument("--barrier-c1", type=float, default=100, help="ns a worker arriving")
+        ap.add_argument("--handshake-ns", type=float, default=2000,
+                        help="ns of a border event's handshake (request, stop, locks), assumed")
         exact_model(ap.parse_args())
         return
     ap = argparse.ArgumentParser()

@@ -279,7 +279,7 @@ impl<'a> Space<'a> {
         unsafe { self.id.get(k) }
     }
 
-    /// Set disc `k`'s id (the lead's phase only).
+    /// Set disc `k`'s id (between steps, by the lead).
     fn set_id(&self, k: usize, v: u32) {
         // SAFETY: called by the lead while the team waits.
         unsafe { self.id.set(k, v) }
@@ -431,7 +431,7 @@ impl Hand<'_, '_> {
         self.sp.id(k)
     }
 
-    /// Set disc `k`'s id (the lead's phase only).
+    /// Set disc `k`'s id (between steps, by the lead).
     pub fn set_id(&self, k: usize, v: u32) {
         self.sp.set_id(k, v)
     }
@@ -454,7 +454,7 @@ impl Hand<'_, '_> {
         self.sp.home(k)
     }
 
-    /// Set disc `k`'s region (the lead's phase only).
+    /// Set disc `k`'s region (by the holder of the locks of the blocks it leaves and enters).
     pub fn set_home(&self, k: usize, r: usize) {
         self.sp.set_home(k, r)
     }
