@@ -224,6 +224,15 @@ impl Pause {
 /// the worker waited for runs on a core of its own.
 const SPINS: u32 = 2000;
 
+/// A border event's worker and what it asks for: its event's key, before the step's `end`.
+struct Ask<'n> {
+    nb: &'n Neighbours,
+    lay: &'n Layout,
+    w: usize,
+    key: Key,
+    end: f64,
+}
+
 /// What a worker running a border event holds and has asked for.
 #[derive(Default)]
 struct Hold {
@@ -673,7 +682,14 @@ impl Hand<'_, '_> {
         let key = (now + 0.0, self.id(i));
         let mut hold = Hold::default();
         let began = Instant::now();
-        let gathered = self.gather(nb, lay, w, i, key, end, &mut hold);
+        let ask = Ask {
+            nb,
+            lay,
+            w,
+            key,
+            end,
+        };
+        let gathered = self.gather(&ask, i, &mut hold);
         nb.counted[w]
             .waited_ns
             .fetch_add(began.elapsed().as_nanos() as u64, Ordering::Relaxed);
@@ -756,17 +772,8 @@ impl Hand<'_, '_> {
 
     /// Take the locks of every block disc `i`'s event (key `key`) touches, each standing
     /// before `key`, into `hold` (its `touched`).
-    #[allow(clippy::too_many_arguments)]
-    fn gather(
-        &self,
-        nb: &Neighbours,
-        lay: &Layout,
-        w: usize,
-        i: usize,
-        key: Key,
-        end: f64,
-        hold: &mut Hold,
-    ) -> std::result::Result<(), Retry> {
+    fn gather(&self, a: &Ask, i: usize, hold: &mut Hold) -> std::result::Result<(), Retry> {
+        let (nb, lay, w, key) = (a.nb, a.lay, a.w, a.key);
         loop {
             let want = self.touched(lay, w, i, &hold.held);
             debug_assert!(want.len() < TOUCH);
@@ -778,16 +785,16 @@ impl Hand<'_, '_> {
             }
             let mut pause = Pause::new(nb);
             while want.iter().any(|x| !hold.held.contains(x)) {
-                self.keep(nb, w, key, hold)?;
+                self.keep(a, hold)?;
                 for &x in &want {
-                    if !hold.held.contains(&x) && self.try_hold(nb, lay, x, w, key, end, true) {
+                    if !hold.held.contains(&x) && self.try_hold(a, x, true) {
                         hold.held.push(x);
                     }
                 }
                 pause.wait();
             }
             for &x in &want {
-                self.roll_back_to(nb, lay, w, x, key, end, hold)?;
+                self.roll_back_to(a, x, hold)?;
             }
             let again = self.touched(lay, w, i, &hold.held);
             if again.iter().all(|x| hold.held.contains(x)) {
@@ -799,13 +806,8 @@ impl Hand<'_, '_> {
 
     /// Whether worker `w` (running the event `key`) may keep waiting: not if the step is
     /// ending on an error, nor if an earlier request waits on a block it holds.
-    fn keep(
-        &self,
-        nb: &Neighbours,
-        w: usize,
-        key: Key,
-        hold: &Hold,
-    ) -> std::result::Result<(), Retry> {
+    fn keep(&self, a: &Ask, hold: &Hold) -> std::result::Result<(), Retry> {
+        let (nb, w, key) = (a.nb, a.w, a.key);
         if nb.abort.load(Ordering::Relaxed)
             || nb.earlier_request(w, w, key)
             || hold.held.iter().any(|&x| nb.earlier_request(x, w, key))
@@ -817,17 +819,8 @@ impl Hand<'_, '_> {
 
     /// Take block `x`'s lock for worker `w`'s event `key`, if its worker let it go, no earlier
     /// request waits on it, and (if `at_key`) it has no event left before `key`.
-    #[allow(clippy::too_many_arguments)]
-    fn try_hold(
-        &self,
-        nb: &Neighbours,
-        lay: &Layout,
-        x: usize,
-        w: usize,
-        key: Key,
-        end: f64,
-        at_key: bool,
-    ) -> bool {
+    fn try_hold(&self, a: &Ask, x: usize, at_key: bool) -> bool {
+        let (nb, w, key) = (a.nb, a.w, a.key);
         if nb.gates[x].lock.load(Ordering::Relaxed) != 0
             || (at_key && before(nb.published(x), key))
             || nb.earlier_request(x, w, key)
@@ -836,7 +829,7 @@ impl Hand<'_, '_> {
             return false;
         }
         if at_key {
-            let next = self.next_key(lay.blocks[x].clone(), end);
+            let next = self.next_key(a.lay.blocks[x].clone(), a.end);
             if next.is_some_and(|n| before(n, key)) {
                 nb.publish(x, next);
                 nb.release(x);
@@ -850,17 +843,8 @@ impl Hand<'_, '_> {
     /// Take back what block `x` ran after `key` in the serial order: from the first logged
     /// event with a later key up (the log runs in time order; among events of one instant, an
     /// event made by a later one runs after it, whatever its id).
-    #[allow(clippy::too_many_arguments)]
-    fn roll_back_to(
-        &self,
-        nb: &Neighbours,
-        lay: &Layout,
-        w: usize,
-        x: usize,
-        key: Key,
-        end: f64,
-        hold: &mut Hold,
-    ) -> std::result::Result<(), Retry> {
+    fn roll_back_to(&self, a: &Ask, x: usize, hold: &mut Hold) -> std::result::Result<(), Retry> {
+        let key = a.key;
         let log = self.log(x);
         let (mut first, mut k) = (log.len(), log.len());
         while k > 0 && log[k - 1].time >= key.0 {
@@ -870,24 +854,15 @@ impl Hand<'_, '_> {
             }
         }
         while self.log(x).len() > first {
-            self.undo_top(nb, lay, w, x, key, end, hold)?;
+            self.undo_top(a, x, hold)?;
         }
         Ok(())
     }
 
     /// Undo the newest event of block `x`'s log; a border event once every block it touched
     /// has taken back what it ran after it.
-    #[allow(clippy::too_many_arguments)]
-    fn undo_top(
-        &self,
-        nb: &Neighbours,
-        lay: &Layout,
-        w: usize,
-        x: usize,
-        key: Key,
-        end: f64,
-        hold: &mut Hold,
-    ) -> std::result::Result<(), Retry> {
+    fn undo_top(&self, a: &Ask, x: usize, hold: &mut Hold) -> std::result::Result<(), Retry> {
+        let (nb, w, key) = (a.nb, a.w, a.key);
         let top = *self.log(x).back().expect("an entry to undo");
         if top.n == 0 {
             self.roll_back(&top);
@@ -905,14 +880,14 @@ impl Hand<'_, '_> {
                     hold.posted.push(b);
                 }
                 let mut pause = Pause::new(nb);
-                while !self.try_hold(nb, lay, b, w, key, end, false) {
-                    self.keep(nb, w, key, hold)?;
+                while !self.try_hold(a, b, false) {
+                    self.keep(a, hold)?;
                     pause.wait();
                 }
                 hold.held.push(b);
             }
             while self.log(b).back().map(|e| e.seq) != Some(top.seq) {
-                self.undo_top(nb, lay, w, b, key, end, hold)?;
+                self.undo_top(a, b, hold)?;
             }
         }
         self.roll_back(&top);
