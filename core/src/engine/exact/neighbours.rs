@@ -512,7 +512,12 @@ impl Hand<'_, '_> {
                     && let Some((asked, _)) = nb.min_request(w)
                     && key().is_none_or(|key| !before(key, asked))
                 {
-                    if !self.park(nb, regions.clone(), w, key(), end) {
+                    // What this block ran after the asked event it takes back itself, where
+                    // its lines are in its own cache, as far as its own events go (a border
+                    // event it shares is the asker's to take back).
+                    self.take_back_own(nb, w, asked);
+                    let next = self.next_key(regions.clone(), end);
+                    if !self.park(nb, regions.clone(), w, next, end) {
                         return Ok(());
                     }
                     continue;
@@ -626,6 +631,25 @@ impl Hand<'_, '_> {
             .fetch_add(began.elapsed().as_nanos() as u64, Ordering::Relaxed);
         nb.counted[w].parks.fetch_add(1, Ordering::Relaxed);
         back
+    }
+
+    /// Take back block `w`'s newest events, its own (interior) ones, while they come after
+    /// `key` in time: the asker would take them back (`roll_back_to`), and only their own
+    /// block's state depends on them. The block's mark is lowered first, as a holder's is.
+    fn take_back_own(&self, nb: &Neighbours, w: usize, key: Key) {
+        let log = self.log(w);
+        if log.back().is_none_or(|u| u.n != 0 || u.time <= key.0) {
+            return;
+        }
+        nb.lower(w, key);
+        while let Some(u) = self.log(w).back()
+            && u.n == 0
+            && u.time > key.0
+        {
+            let u = *u;
+            self.roll_back(&u);
+            self.log(w).pop_back();
+        }
     }
 
     /// Block `w` has no event left before the step's end: it lets its lock go, counted idle,
