@@ -137,6 +137,21 @@ fn every_team_size_runs_the_serial_engines_events_bit_for_bit() {
     }
 }
 
+/// Run to run: five runs each at T = 3 and 5 on the fast dilute gas (border events all the
+/// time, timing different every run) give the serial engine's bits, impulses and counts every
+/// time.
+#[test]
+fn repeated_runs_give_the_same_bits() {
+    let (name, s) = scenes().swap_remove(2);
+    let serial = exact(&s, 1, 1, TeamPolicy::Fixed);
+    for t in [3, 5] {
+        for run in 0..5 {
+            let got = exact(&s, t, 0, TeamPolicy::Fixed);
+            same(&serial, &got, &format!("{name}, T = {t}, run {run}"));
+        }
+    }
+}
+
 /// Every team size from 1 to 16 (up to 8 times this machine's cores), fixed, on the gases
 /// whose discs cross borders most: the serial engine's bits, and border events taken back
 /// whole (a roll-back reaching past one block) somewhere among them.
