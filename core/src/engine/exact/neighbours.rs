@@ -25,7 +25,9 @@
 //!    it holds or on its own makes it let everything go and try again later, so the earliest
 //!    border event of all is never kept waiting by a later one;
 //! 2. it takes back, newest first, every logged event of each touched block that comes after
-//!    `K` in the serial order (from the first logged event with a key after `K` up). A taken
+//!    `K` in the serial order (from the first logged event with a key after `K` up; a block
+//!    that stops for `K` has already taken back its own such events, in its own cache, as far
+//!    as its log holds no border event: [`Hand::take_back_own`]). A taken
 //!    back event that was itself a border event touched other blocks too: each of those takes
 //!    back, under its lock, what it ran after that event first, and the event is then undone
 //!    once, for all of them (a *cascade*, [`Hand::undo_top`]);
