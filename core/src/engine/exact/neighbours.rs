@@ -82,8 +82,8 @@ const PUBLISH: u32 = 32;
 const TRIM_AT: usize = 256;
 
 impl Undo {
-    /// The blocks whose logs hold the event, besides its own block's (none: an interior
-    /// event).
+    /// The blocks whose logs hold a border event, its own block first (none for an interior
+    /// event, which only its own block's log holds).
     fn with(&self) -> &[u16] {
         &self.with[..self.n as usize]
     }
@@ -288,8 +288,8 @@ impl Neighbours {
         self.layouts[k - 1].blocks[w].clone()
     }
 
-    /// What the workers counted: border events, retries, stops for a neighbour, border
-    /// events taken back, and each worker's seconds waiting for neighbours.
+    /// What the workers counted: border events (those that stand), retries, stops for a
+    /// neighbour, border events taken back, and each worker's seconds waiting for neighbours.
     pub fn counted(&self) -> (u64, u64, u64, u64, Vec<f64>) {
         let sum = |f: fn(&Counted) -> &AtomicU64| {
             self.counted
@@ -302,8 +302,10 @@ impl Neighbours {
             .iter()
             .map(|c| c.waited_ns.load(Ordering::Relaxed) as f64 * 1e-9)
             .collect();
+        // The border events that stand: those run, less those taken back (each taken back is
+        // run again), so the count is the run's, not the timing's.
         (
-            sum(|c| &c.border_events),
+            sum(|c| &c.border_events) - sum(|c| &c.undone_borders),
             sum(|c| &c.retries),
             sum(|c| &c.parks),
             sum(|c| &c.undone_borders),
@@ -738,9 +740,11 @@ impl Hand<'_, '_> {
         // border event touching held blocks only: they stand exactly where the serial run
         // would be, so these run at once, without a stop and a roll-back each (a disc at a
         // border often has several events there in a row).
+        let mut all = hold.held.clone();
+        all.push(w);
         while ran.is_ok() {
             let mut next: Option<(usize, (usize, usize, f64, u32))> = None;
-            for &x in std::iter::once(&w).chain(&hold.held) {
+            for &x in &all {
                 if let Some(e) = self.next_event(lay.blocks[x].clone(), end)
                     && next.is_none_or(|(_, n)| before((e.2, self.id(e.1)), (n.2, self.id(n.1))))
                 {
@@ -751,8 +755,6 @@ impl Hand<'_, '_> {
             if !self.crosses(lay, x, e.1) {
                 break;
             }
-            let mut all = hold.held.clone();
-            all.push(w);
             let t = self.touched(lay, x, e.1, &all);
             if !t.iter().all(|b| all.contains(b)) {
                 break;

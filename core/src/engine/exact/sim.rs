@@ -146,21 +146,8 @@ impl<'s, 'a> Sim<'s, 'a> {
 
     /// Each region's queue made afresh from its discs' recorded pending events.
     fn fill_queues(&self) {
-        let sp = self.sp;
-        let ids: Vec<u32> = (0..sp.n).map(|k| sp.id(k)).collect();
-        let rate = self.queue_rate();
-        let mut times = vec![f64::INFINITY; sp.n];
-        let mut words = vec![NIL; sp.n];
-        for r in 0..sp.regions {
-            for k in 0..sp.n {
-                (times[k], words[k]) = if sp.home(k) == r {
-                    sp.pending_of(k)
-                } else {
-                    (f64::INFINITY, NIL)
-                };
-            }
-            sp.queue(r).rebuild(&times, &words, &ids, rate);
-        }
+        self.sp
+            .fill_queues(0..self.sp.regions, 0..self.sp.n, self.queue_rate());
     }
 
     /// The discs put in the order of their cells (ids breaking ties), with every index that
@@ -380,5 +367,31 @@ impl<'s, 'a> Sim<'s, 'a> {
         self.inserted_at = self.insertions();
         self.fill_queues();
         Ok(())
+    }
+}
+
+impl Hand<'_, '_> {
+    /// The queues of `regions` made afresh, sized for `rate`, from the recorded pending events
+    /// of their discs among `discs` (all of each region's: every disc, or a block's run of
+    /// them at a start on the team).
+    pub fn fill_queues(
+        &self,
+        regions: std::ops::Range<usize>,
+        discs: std::ops::Range<usize>,
+        rate: f64,
+    ) {
+        let ids: Vec<u32> = (0..self.n).map(|k| self.id(k)).collect();
+        let mut times = vec![f64::INFINITY; self.n];
+        let mut words = vec![NIL; self.n];
+        for r in regions {
+            for k in discs.clone() {
+                (times[k], words[k]) = if self.home(k) == r {
+                    self.pending_of(k)
+                } else {
+                    (f64::INFINITY, NIL)
+                };
+            }
+            self.queue(r).rebuild(&times, &words, &ids, rate);
+        }
     }
 }

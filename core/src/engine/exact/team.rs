@@ -6,7 +6,6 @@
 //! Three team-wide barriers a step, whatever the team's size: the step's opening, its end,
 //! and the lead's word on who runs the next step.
 
-use super::NIL;
 use super::neighbours::Neighbours;
 use super::sim::Sim;
 use super::space::{Hand, Space, Sums};
@@ -33,7 +32,10 @@ pub struct TeamCounts {
     /// Team-wide barriers of a start on the team (three: its opening, between the events'
     /// finding and their queueing, its end), outside the steps.
     pub start_barriers: u64,
-    /// Border events: run by one worker with the blocks they touch stopped.
+    /// Border events: run by one worker with the blocks they touch stopped; those that stand
+    /// at the steps' ends (a function of the scene and the blocks, as the events are). The
+    /// counts below it, like the seconds, are the protocol's and vary run to run with the
+    /// workers' timing: what ran ahead and was taken back, the stops, the retries.
     pub border_events: u64,
     /// Events run ahead and taken back.
     pub rolled_back: u64,
@@ -66,8 +68,9 @@ const START: u64 = 3;
 
 /// What the lead tells the workers, and what they tell it back.
 pub(super) struct Control {
-    /// For a team of `k` workers, `views[k - 1]`: its barrier, and each worker's regions.
-    views: Vec<(Barrier, Vec<std::ops::Range<usize>>)>,
+    /// For a team of `k` workers, `views[k - 1]`: its barrier (each worker's regions are the
+    /// blocks' protocol's: `nb`).
+    views: Vec<Barrier>,
     /// `step << 2` and [`WINDOW`], [`STEP_END`] or [`FINISH`], read after the window's first
     /// barrier.
     cmd: AtomicU64,
@@ -113,12 +116,7 @@ impl Control {
             workers
         };
         let ctl = Control {
-            views: (1..=workers)
-                .map(|k| {
-                    let blocks = (0..k).map(|w| crate::team::block(regions, k, w)).collect();
-                    (Barrier::new(k), blocks)
-                })
-                .collect(),
+            views: (1..=workers).map(Barrier::new).collect(),
             cmd: AtomicU64::new(WINDOW),
             end: AtomicU64::new(0),
             step: AtomicU64::new(0),
@@ -160,7 +158,7 @@ impl Control {
             self.barriers.fetch_add(1, Ordering::Relaxed);
         }
         let t = Instant::now();
-        self.views[k - 1].0.wait();
+        self.views[k - 1].wait();
         self.waits[w].fetch_add(t.elapsed().as_nanos() as u64, Ordering::Relaxed);
     }
 
@@ -172,7 +170,7 @@ impl Control {
             self.step.load(Ordering::Relaxed),
             self.epoch.load(Ordering::Relaxed),
         );
-        let block = self.views[k - 1].1[w].clone();
+        let block = self.nb.regions_of(k, w);
         if let Err(e) = sp.run_block(&self.nb, k, w, end, at) {
             // The worker holds no lock now: the tally is written before the barrier the
             // lead reads it after.
@@ -262,7 +260,7 @@ impl Control {
         // The barrier orders the stores above before the workers' loads; no worker reads
         // `cmd` again before the next window's first barrier.
         self.barriers.fetch_add(1, Ordering::Relaxed);
-        self.views[k - 1].0.wait();
+        self.views[k - 1].wait();
     }
 
     /// Worker `w`'s part of a start on a team of `k` (the lead laid the discs out): the
@@ -295,20 +293,11 @@ impl Control {
             let t = sp.apply(i, sp.found(i));
             sp.record(i, t, sp.partner_of(i));
         }
-        let rate = f64::from_bits(self.rate.load(Ordering::Relaxed));
-        let ids: Vec<u32> = (0..sp.n).map(|i| sp.id(i)).collect();
-        let mut times = vec![f64::INFINITY; sp.n];
-        let mut words = vec![NIL; sp.n];
-        for r in regions {
-            for i in discs.clone() {
-                (times[i], words[i]) = if region(i) == r {
-                    sp.pending_of(i)
-                } else {
-                    (f64::INFINITY, NIL)
-                };
-            }
-            sp.queue(r).rebuild(&times, &words, &ids, rate);
-        }
+        sp.fill_queues(
+            regions,
+            discs,
+            f64::from_bits(self.rate.load(Ordering::Relaxed)),
+        );
         self.wait(k, w);
     }
 
@@ -327,7 +316,7 @@ impl Control {
         }
         self.cmd.store(FINISH, Ordering::Relaxed);
         self.barriers.fetch_add(1, Ordering::Relaxed);
-        self.views[k - 1].0.wait();
+        self.views[k - 1].wait();
         self.roster.finish();
     }
 }
