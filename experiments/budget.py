@@ -38,6 +38,7 @@ GASES = [
     (12000, 0.4, 0.01, 105), (12000, 0.4, 0.3, 106), (12000, 0.4, 3.0, 107),
     (20000, 0.6, 0.1, 108), (20000, 0.6, 1.5, 109),
     (30000, 0.7, 0.05, 110), (30000, 0.7, 0.8, 111),
+    (100000, 0.3, 0.2, 112), (200000, 0.5, 0.6, 113),
 ]
 QUICK = [(6000, 0.2, 0.2, 201), (6000, 0.5, 1.0, 202)]
 BUDGETS = [0.01, 0.03, 0.1, 0.2]
@@ -67,7 +68,8 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--reps", type=int, default=3, help="rounds of the two times compared")
     ap.add_argument("--collisions", type=float, default=100,
-                    help="collisions per disc of each run (enough for a 1%% pressure: 3 sigma below it)")
+                    help="collisions per disc of each run up to 30 000 discs, fewer for bigger gases "
+                         "(enough for a 1%% pressure: 3 sigma below it)")
     a = ap.parse_args()
     if not os.path.exists(BIN):
         sys.exit("build first: cargo build --release")
@@ -84,7 +86,10 @@ def main():
             probe = run(g, tmp, ["--engine", "exact", *t])[0]
             rate1 = probe["collisions_mean"] * 2 / probe["n"]
             kt = (rate / rate1) ** 2
-            steps = max(20, math.ceil(a.collisions / rate))
+            # A big gas needs fewer collisions a disc for the same statistical error (it goes
+            # as 1 / sqrt(N x collisions)): at least 30 a disc, or what 30 000 discs need.
+            per_disc = max(30.0, a.collisions * min(1.0, 30000 / n))
+            steps = max(20, math.ceil(per_disc / rate))
             scene = os.path.join(tmp, f"{name}-{rate}.in")
             sh([BIN, "gen", "--preset", name, "--seed", str(seed), "--kt", repr(kt), "--steps",
                 str(steps), "--speeds", "maxwell", "--out", scene])

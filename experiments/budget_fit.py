@@ -5,17 +5,29 @@ Reads notes/results/trade/summary.csv (`make trade`: the time-stepped engine at 
 against the exact engine on equilibrated gases) and fits, for the pressure (Z_virial) and
 for the collision rate, the size of the relative error of k sub-steps as
 
-    ln |err| = a + b ln x + d eta,     x = c / k,
+    |err| = exp(a + b ln x + sum_i d_i f_i(eta)) + C (x / (eta g))^2,     x = c / k,
 
 with c the exact engine's collisions per disc per step, so x the collisions per disc per
-sub-step, and eta the packing fraction. Points whose error is under twice its statistical
-error (noise, not bias) and saturated ones (above 35%, or past half a collision per disc per
-sub-step) are left out. The residuals' standard
+sub-step, eta the packing fraction, g Henderson's contact value, and the f_i one of the
+families below (`Term` in core/src/measure/budget.rs). The second term is the collisions a
+sub-step misses because the pair passed through each other between two sampling instants: a
+disc moves x / (eta g) of a mean-free-path-scaled diameter a sub-step, and a pair whose
+relative path within a sub-step is d diameters misses the grazing collisions, a fraction
+d^2 / 24 of them for an impact parameter spread evenly (so it rules the collision rate of a
+dilute gas: at packing fraction 0.05 the rate's error grows as x^1.5, not x). Each family is
+fitted with and without it (C = 0), and the one whose predictions of a packing fraction left
+out of the fit, each in turn, are closest (root mean square in ln) is kept, so that the choice
+rewards what carries to gases the fit never saw rather than what bends to the points it saw;
+without the second term the fit is linear least squares, with it Gauss-Newton from the
+linear fit (Levenberg's damping, pure Python: CI refits it). Points whose
+error is under twice its statistical error (noise, not bias) and saturated ones (above 35%,
+or past half a collision per disc per sub-step) are left out. The residuals' standard
 deviation in ln is the model's own uncertainty, which `--max-error` adds as a margin. The
 sign is the mean sign of the kept errors (the time-stepped pressure falls short).
 
 Writes core/data/error_model.json, which the binary embeds (`core/src/budget.rs`), and prints
-the table of fitted against measured errors. Usage: experiments/budget_fit.py [--trade CSV]
+the families' cross-validated spreads and the table of fitted against measured errors.
+Usage: experiments/budget_fit.py [--trade CSV] [--out JSON]
 """
 import argparse, csv, json, math, os, subprocess, sys, time
 
@@ -24,27 +36,131 @@ TRADE = os.path.join(ROOT, "notes", "results", "trade", "summary.csv")
 OUT = os.path.join(ROOT, "core", "data", "error_model.json")
 
 
+def contact(eta):
+    """Henderson's contact value g(sigma) of a hard-disc fluid."""
+    return (1 - 7 * eta / 16) / (1 - eta) ** 2
+
+
+def zc(eta):
+    """(Z - 1) / Z with Henderson's Z: the collisional share of the pressure."""
+    z = (1 + eta * eta / 8) / (1 - eta) ** 2
+    return (z - 1) / z
+
+
+# The functions of the packing fraction (core/src/measure/budget.rs, `Term`), and the families
+# of them weighed: the mean free path in diameters goes as 1 / (eta g), which ln_eta + ln_g
+# span; the others are the plain polynomial alternatives.
+TERMS = {"eta": lambda e: e, "eta2": lambda e: e * e, "ln_eta": math.log,
+         "ln_g": lambda e: math.log(contact(e)), "ln_zc": lambda e: math.log(zc(e))}
+FAMILIES = [["eta"], ["ln_eta"], ["eta", "ln_eta"], ["ln_eta", "ln_g"], ["ln_eta", "ln_zc"],
+            ["eta", "eta2"], ["ln_g"]]
+
+
 def lstsq(rows):
-    """Least squares for y = a + b u + d v over (u, v, y): the normal equations, solved."""
-    n = len(rows)
-    s = [[0.0] * 4 for _ in range(3)]
-    for u, v, y in rows:
-        f = (1.0, u, v)
-        for i in range(3):
-            for j in range(3):
+    """Least squares for y = sum_j c_j f_j over (f, y): the normal equations, solved by
+    elimination with partial pivoting. Returns the coefficients, the residuals' standard
+    deviation (with the parameters' degrees of freedom taken off) and the residuals."""
+    n, m = len(rows), len(rows[0][0])
+    s = [[0.0] * (m + 1) for _ in range(m)]
+    for f, y in rows:
+        for i in range(m):
+            for j in range(m):
                 s[i][j] += f[i] * f[j]
-            s[i][3] += f[i] * y
-    for c in range(3):
-        p = max(range(c, 3), key=lambda r: abs(s[r][c]))
+            s[i][m] += f[i] * y
+    for c in range(m):
+        p = max(range(c, m), key=lambda r: abs(s[r][c]))
         s[c], s[p] = s[p], s[c]
-        for r in range(3):
+        for r in range(m):
             if r != c:
-                m = s[r][c] / s[c][c]
-                s[r] = [a - m * b for a, b in zip(s[r], s[c])]
-    coef = [s[i][3] / s[i][i] for i in range(3)]
-    res = [y - (coef[0] + coef[1] * u + coef[2] * v) for u, v, y in rows]
-    sigma = math.sqrt(sum(e * e for e in res) / max(1, n - 3))
+                k = s[r][c] / s[c][c]
+                s[r] = [a - k * b for a, b in zip(s[r], s[c])]
+    coef = [s[i][m] / s[i][i] for i in range(m)]
+    res = [y - sum(c * v for c, v in zip(coef, f)) for f, y in rows]
+    sigma = math.sqrt(sum(e * e for e in res) / max(1, n - m))
     return coef, sigma, res
+
+
+def features(u, eta, terms):
+    return [1.0, u] + [TERMS[t](eta) for t in terms]
+
+
+def through(x, eta):
+    """The squared relative path of a sub-step, (x / (eta g))^2: the pass-through term."""
+    return (x / (eta * contact(eta))) ** 2
+
+
+def fit(pts, terms, passes):
+    """Fit ln |err| over pts (ln x, eta, ln |err|): the coefficients [a, b, d_i...], C (0
+    without the pass-through term), the residuals' spread (degrees of freedom taken off), and
+    the prediction in ln."""
+    coef, sigma, _ = lstsq([(features(u, v, terms), y) for u, v, y in pts])
+    if not passes:
+        return coef, 0.0, sigma, lambda u, v: sum(c * f for c, f in zip(coef, features(u, v, terms)))
+
+    def pred(p, u, v):
+        lin = sum(c * f for c, f in zip(p[:-1], features(u, v, terms)))
+        return math.log(math.exp(lin) + math.exp(p[-1]) * through(math.exp(u), v))
+
+    def cost(p):
+        return sum((y - pred(p, u, v)) ** 2 for u, v, y in pts)
+
+    p, lam = coef + [math.log(0.01)], 1e-3
+    c0 = cost(p)
+    for _ in range(300):
+        jac, res = [], []
+        for u, v, y in pts:
+            base = pred(p, u, v)
+            row = []
+            for j in range(len(p)):
+                q = list(p)
+                q[j] += 1e-6 * max(1.0, abs(p[j]))
+                row.append((pred(q, u, v) - base) / (q[j] - p[j]))
+            jac.append(row)
+            res.append(y - base)
+        m = len(p)
+        normal = [([sum(r[a] * r[b] for r in jac) + (lam if a == b else 0.0) for b in range(m)],
+                   sum(r[a] * e for r, e in zip(jac, res))) for a in range(m)]
+        step, _, _ = solve(normal)
+        q = [a + b for a, b in zip(p, step)]
+        c1 = cost(q)
+        if c1 < c0:
+            done = c0 - c1 < 1e-13
+            p, c0, lam = q, c1, lam / 3
+            if done:
+                break
+        else:
+            lam *= 10
+            if lam > 1e10:
+                break
+    sigma = math.sqrt(c0 / max(1, len(pts) - len(p)))
+    return p[:-1], math.exp(p[-1]), sigma, lambda u, v: pred(p, u, v)
+
+
+def solve(normal):
+    """The normal equations [(row, rhs)] solved by elimination with partial pivoting."""
+    m = len(normal)
+    s = [list(r) + [b] for r, b in normal]
+    for c in range(m):
+        p = max(range(c, m), key=lambda r: abs(s[r][c]))
+        s[c], s[p] = s[p], s[c]
+        for r in range(m):
+            if r != c:
+                k = s[r][c] / s[c][c]
+                s[r] = [a - k * b for a, b in zip(s[r], s[c])]
+    return [s[i][m] / s[i][i] for i in range(m)], None, None
+
+
+def held_out(pts, terms, passes):
+    """Root mean square in ln of each packing fraction's points predicted by the fit on the
+    others (None where a fit would have fewer points than parameters)."""
+    errs = []
+    for eta in sorted({p[1] for p in pts}):
+        train = [p for p in pts if p[1] != eta]
+        if len(train) <= len(terms) + 3 + passes:
+            return None
+        _, _, _, pred = fit(train, terms, passes)
+        errs += [y - pred(u, v) for u, v, y in pts if v == eta]
+    return math.sqrt(sum(e * e for e in errs) / len(errs))
 
 
 def main():
@@ -75,9 +191,21 @@ def main():
                 continue
             pts.append((math.log(c / k), eta, math.log(abs(y))))
             signs.append(1 if y > 0 else -1)
-        (a0, b, d), sigma, res = lstsq(pts)
+        scored = []
+        for terms in FAMILIES:
+            for passes in (False, True):
+                cv = held_out(pts, terms, passes)
+                if cv is not None:
+                    scored.append((cv, len(terms) + passes, terms, passes))
+                    print(f"{name}: terms {'+'.join(terms)}{' + pass-through' if passes else ''}: "
+                          f"held-out rms {cv:.3f} in ln", file=sys.stderr)
+        cv, _, terms, passes = min(scored, key=lambda t: (round(t[0], 6), t[1]))
+        coef, c_pass, sigma, pred = fit(pts, terms, passes)
+        res = [y - pred(u, v) for u, v, y in pts]
+        a0, b = coef[0], coef[1]
         xs = [math.exp(p[0]) for p in pts]
-        model[name] = dict(a=a0, b=b, d=d, sigma=sigma, sign=1 if sum(signs) > 0 else -1,
+        model[name] = dict(a=a0, b=b, terms=[dict(term=t, coef=c) for t, c in zip(terms, coef[2:])],
+                           pass_through=c_pass, sigma=sigma, held_out_rms=cv, sign=1 if sum(signs) > 0 else -1,
                            points=len(pts), x_range=[min(xs), max(xs)],
                            eta_range=[min(p[1] for p in pts), max(p[1] for p in pts)])
         for (u, v, y), e in zip(pts, res):
@@ -92,12 +220,14 @@ def main():
         json.dump(model, f, indent=2)
         f.write("\n")
     print("| quantity | eta | collisions/disc/sub-step | measured | fitted |\n|---|---|---|---|---|")
-    for name, eta, x, y, fit in sorted(table):
-        print(f"| {name} | {eta} | {x:.4g} | {y:.3%} | {fit:.3%} |")
+    for name, eta, x, y, fitted in sorted(table):
+        print(f"| {name} | {eta} | {x:.4g} | {y:.3%} | {fitted:.3%} |")
     for name in ("pressure", "rate"):
         m = model[name]
-        print(f"{name}: |err| = exp({m['a']:.3f}) x^{m['b']:.3f} exp({m['d']:.3f} eta), "
-              f"sigma {m['sigma']:.3f} in ln, {m['points']} points", file=sys.stderr)
+        dens = " + ".join(f"{w['coef']:.3f} {w['term']}" for w in m["terms"])
+        print(f"{name}: |err| = exp({m['a']:.3f} + {m['b']:.3f} ln x + {dens}) + {m['pass_through']:.4f} "
+              f"(x / (eta g))^2, sigma {m['sigma']:.3f} "
+              f"in ln (held out {m['held_out_rms']:.3f}), {m['points']} points", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -127,6 +127,8 @@ def main():
                     help="rounds of every setting; wall time = median over the rounds")
     ap.add_argument("--charts", action="store_true", help="only redraw the charts from the CSVs")
     ap.add_argument("--quick", action="store_true", help="one regime, three settings, one run each (CI)")
+    ap.add_argument("--merge", action="store_true",
+                    help="keep summary.csv's rows of the other packing fractions (a study of --etas added to it)")
     a = ap.parse_args()
     if not os.path.exists(BIN):
         sys.exit("build first: cargo build --release")
@@ -232,23 +234,41 @@ def main():
                     for w in rows:
                         f.write(",".join(str(w[k]) for k in keys) + "\n")
                 draw(out, name, eta, regime, rate, csv)
-                md.append(f"\n### {name}, {regime} steps: {rate} collisions per disc per step "
-                          f"(kT {kt:.3g}, {steps} steps)\n\n| setting | wall s | Z_virial | Z error | approach error | kurtosis RMS |\n|---|---|---|---|---|---|")
-                for w in rows:
-                    md.append(f"| {w['config']} | {w['wall_median_s']:.3f} | {w['z']:.4f} | "
-                              f"{w['z_error']:.2e} +- {w['z_error_err']:.1e} | {w['approach_error']:.2e} | "
-                              f"{w['kurtosis_rms']:.3f} |")
     keys = list(summary[0].keys())
-    with open(os.path.join(out, "summary.csv"), "w") as f:
+    path = os.path.join(out, "summary.csv")
+    commit, cpu = exact.commit(), exact.machine()
+    cmd = "python3 experiments/trade.py " + " ".join(sys.argv[1:])
+    when = time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
+    runs = [f"`{cmd}`; commit {commit}; {when}; {cpu}"]
+    if a.merge and os.path.exists(path):
+        import csv as csvmod
+        ours = {w["input"] for w in summary}
+        kept = [r for r in csvmod.DictReader(open(path)) if r["input"] not in ours]
+        summary = sorted(kept + [{k: str(v) for k, v in w.items()} for w in summary],
+                         key=lambda w: (float(w["eta"]), [r for r, _ in REGIMES].index(w["regime"])))
+        before = os.path.join(out, "command.txt")
+        if os.path.exists(before):
+            runs = [l.strip() for l in open(before) if l.strip()] + runs
+    with open(path, "w") as f:
         f.write(",".join(keys) + "\n")
         for w in summary:
             f.write(",".join(str(w[k]) for k in keys) + "\n")
-    commit, cpu = exact.commit(), exact.machine()
-    cmd = "python3 experiments/trade.py " + " ".join(sys.argv[1:])
-    open(os.path.join(out, "command.txt"), "w").write(cmd + "\n")
-    open(os.path.join(out, "machine.txt"), "w").write(f"{cpu}; commit {commit}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}\n")
-    text = (f"# The speed/accuracy trade against the exact engine\n\nCommand: `{cmd}`; commit {commit}; "
-            f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {cpu}. "
+    open(os.path.join(out, "command.txt"), "w").write("\n".join(runs) + "\n")
+    open(os.path.join(out, "machine.txt"), "w").write(f"{cpu}; commit {commit}; {when}\n")
+    # The tables, a scene a table, from the summary (merged studies included).
+    rate_of = dict(REGIMES)
+    for inp in dict.fromkeys(w["input"] for w in summary):
+        rows = [w for w in summary if w["input"] == inp]
+        w0 = rows[0]
+        md.append(f"\n### {inp.rsplit('-', 1)[0]}, {w0['regime']} steps: {rate_of[w0['regime']]} collisions per disc "
+                  f"per step (kT {float(w0['kt']):.3g}, {w0['steps']} steps)\n\n| setting | wall s | Z_virial | "
+                  "Z error | approach error | kurtosis RMS |\n|---|---|---|---|---|---|")
+        for w in rows:
+            md.append(f"| {w['config']} | {float(w['wall_median_s']):.3f} | {float(w['z']):.4f} | "
+                      f"{float(w['z_error']):.2e} +- {float(w['z_error_err']):.1e} | "
+                      f"{float(w['approach_error']):.2e} | {float(w['kurtosis_rms']):.3f} |")
+    text = ("# The speed/accuracy trade against the exact engine\n\nCommands (each packing fraction's rows are "
+            "its latest): " + "; then ".join(runs) + ". "
             "Errors against the exact engine's run of the same start; the exact row's errors are its "
             "own statistical errors (block standard error, relative).\n" + "\n".join(md) + "\n")
     open(os.path.join(out, "trade.md"), "w").write(text)

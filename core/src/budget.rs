@@ -8,7 +8,7 @@
 //!    start (team, grid, calendars) is counted once, not per step.
 //! 2. The error of k sub-steps comes from the model fitted on the trade studies
 //!    (`core/data/error_model.json`, refitted by `experiments/budget_fit.py` from
-//!    `make trade`): `|err| = exp(a + b ln(c / k) + d eta)` for the pressure and for the
+//!    `make trade`): `|err| = exp(a + b ln(c / k) + sum_i d_i f_i(eta))` for the pressure and the
 //!    collision rate, with its residual spread `sigma` (in ln) as the model's own
 //!    uncertainty. A setting is within the budget when the larger predicted error times
 //!    `exp(1.645 sigma)` (one-sided 95%) is at most `E`. The exact engine is hard-disc
@@ -158,8 +158,18 @@ pub fn choose(scene: &Scene, a: &RunArgs, e: f64) -> Result<Budget> {
     }
     let v_rms = (v2 / n).sqrt();
     let spread = if v1 > 0.0 { v_rms / (v1 / n) } else { 1.0 };
-    // Pilot runs of a few steps: enough to time steps after the start.
-    let steps = scene.steps.clamp(1, 4);
+    // Pilot runs of a few steps: enough to time steps after the start. A small scene's step
+    // takes tens of microseconds, where one host hiccup would decide the choice, so it runs
+    // more of them (about as many disc moves as 4 steps of 50 000 discs), never more than the
+    // scene has.
+    let n_discs = scene.n().max(1) as u64;
+    let steps_for = |discs: u64, lo: u64, hi: u64| {
+        discs
+            .div_ceil(n_discs)
+            .clamp(lo, hi)
+            .min(scene.steps.max(1))
+    };
+    let steps = steps_for(200_000, 4, 64);
     let t0 = Instant::now();
     // The exact engine measures c (and its own cost); where the options keep it from the
     // run, it runs the pilot with its own defaults at the run's threads.
@@ -168,7 +178,10 @@ pub fn choose(scene: &Scene, a: &RunArgs, e: f64) -> Result<Budget> {
     } else {
         exact_defaults(a)?
     };
-    let exact = pilot_run(scene, &exact_pilot, steps)?;
+    // Three steps (two timed after its start) on a big scene, where the pinned pilot takes
+    // four: its start (the calendars) is the pilot's largest part there, and a step holds
+    // enough events to time (Enskog's rate bounds its count of collisions from below anyway).
+    let exact = pilot_run(scene, &exact_pilot, steps_for(60_000, 3, 32))?;
     // The collision rate of the gas once it has relaxed: a start far from it (a lattice,
     // equal speeds) collides less in its first steps than later, and a pilot that believed
     // them would under-sub-step the run. Enskog's rate bounds it from below.
@@ -215,7 +228,11 @@ pub fn choose(scene: &Scene, a: &RunArgs, e: f64) -> Result<Budget> {
         let hopeless =
             exact_allowed && 0.25 * one.step * k_hi as f64 > exact_step(&exact, c_pilot, c);
         let at = if k_hi > 1 && !hopeless {
-            Some(pilot_run(scene, &with(kind, k_hi), steps.min(2))?)
+            Some(pilot_run(
+                scene,
+                &with(kind, k_hi),
+                steps_for(100_000 / k_hi.max(1), 2, 16),
+            )?)
         } else {
             None
         };

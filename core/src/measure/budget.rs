@@ -1,16 +1,61 @@
 //! The error budget's model and record (`collide run --max-error E`; the pilot and the
 //! choice are `crate::budget`): the error of k sub-steps fitted on the trade studies
 //! (`core/data/error_model.json`, refitted by `experiments/budget_fit.py` from `make trade`),
-//! `|err| = exp(a + b ln(c / k) + d eta)` for the pressure and for the collision rate (`c`
-//! collisions per disc per step, `eta` the packing fraction), with its residual spread
-//! `sigma` in ln as the model's own uncertainty; the cap of a pressure's error; Enskog's
-//! collision rate; and what a budget chose and why.
+//! `|err| = exp(a + b ln x + sum_i d_i f_i(eta)) + C (x / (eta g))^2` for the pressure and for
+//! the collision rate (`x = c / k`, `c` collisions per disc per step, `eta` the packing
+//! fraction, `g` Henderson's contact value, `f_i` the terms the fit chose among [`Term`]'s by
+//! leaving each packing fraction out in turn, `C` the collisions missed by pairs that pass
+//! through each other within a sub-step, or 0), with its residual spread `sigma` in ln as the
+//! model's own uncertainty; the cap of a pressure's error; Enskog's collision rate; and what a
+//! budget chose and why.
 
 use crate::engine::EngineKind;
 use crate::physics::scene::Scene;
 
 /// The model's one-sided 95% factor on its ln spread.
 pub const Z95: f64 = 1.645;
+
+/// A function of the packing fraction the error model may weigh (`experiments/budget_fit.py`
+/// chooses which).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Term {
+    /// `eta`.
+    Eta,
+    /// `eta^2`.
+    Eta2,
+    /// `ln eta`: at a given number of collisions a sub-step, a disc of a dilute gas moves
+    /// farther in diameters (its mean free path is `~ 1 / (eta g)` diameters).
+    LnEta,
+    /// `ln g`, Henderson's contact value `(1 - 7 eta / 16) / (1 - eta)^2`: the other half of
+    /// the mean free path.
+    LnG,
+    /// `ln((Z - 1) / Z)`, Henderson's `Z`: the collisional share of the pressure.
+    LnZc,
+}
+
+impl Term {
+    /// Its value at packing fraction `eta` (in `(0, 1)`).
+    pub fn at(self, eta: f64) -> f64 {
+        let eta = eta.clamp(1e-6, 0.95);
+        match self {
+            Term::Eta => eta,
+            Term::Eta2 => eta * eta,
+            Term::LnEta => eta.ln(),
+            Term::LnG => contact_value(eta).ln(),
+            Term::LnZc => pressure_cap(eta).ln(),
+        }
+    }
+}
+
+/// A term of the fit and its coefficient.
+#[derive(Clone, Debug, serde::Deserialize, serde::Serialize)]
+pub struct Weighed {
+    /// The function of the packing fraction.
+    pub term: Term,
+    /// Its coefficient in `ln |err|`.
+    pub coef: f64,
+}
 
 /// One quantity's fitted error model (see the module documentation).
 #[derive(Clone, Debug, serde::Deserialize, serde::Serialize)]
@@ -19,8 +64,11 @@ pub struct Fit {
     pub a: f64,
     /// Slope in `ln(c / k)`.
     pub b: f64,
-    /// Slope in the packing fraction.
-    pub d: f64,
+    /// The packing fraction's terms.
+    pub terms: Vec<Weighed>,
+    /// `C` of the pass-through term `C (x / (eta g))^2` (0: the fit left it out).
+    #[serde(default)]
+    pub pass_through: f64,
     /// Standard deviation of the residuals, in ln.
     pub sigma: f64,
     /// The sign of the errors (the time-stepped pressure falls short: -1).
@@ -40,15 +88,45 @@ impl Fit {
         if x <= 0.0 {
             return 0.0;
         }
-        // The power law is fitted below half a collision per disc per sub-step; past it the
-        // errors saturate.
-        self.sign * (self.a + self.b * x.ln() + self.d * eta).exp().min(cap)
+        self.sign * self.size(x, eta).min(cap)
+    }
+
+    /// `|err|` at `x` and `eta`, uncapped.
+    fn size(&self, x: f64, eta: f64) -> f64 {
+        let path = x / (eta.clamp(1e-6, 0.95) * contact_value(eta.clamp(1e-6, 0.95)));
+        (self.a + self.b * x.ln() + self.density(eta)).exp() + self.pass_through * path * path
     }
 
     /// The largest `x` whose predicted error with its margin is within `e`.
     pub fn x_within(&self, e: f64, eta: f64) -> f64 {
-        ((e.ln() - Z95 * self.sigma - self.a - self.d * eta) / self.b).exp()
+        // The power law's own inverse; the pass-through term only lowers it, and the size
+        // grows with x, so a bisection in ln x below it finds the rest.
+        let target = e * (-Z95 * self.sigma).exp();
+        let hi = ((target.ln() - self.a - self.density(eta)) / self.b).exp();
+        if self.pass_through <= 0.0 || !hi.is_finite() {
+            return hi;
+        }
+        let (mut lo, mut hi) = ((hi * 1e-9).ln(), hi.ln());
+        for _ in 0..100 {
+            let mid = 0.5 * (lo + hi);
+            if self.size(mid.exp(), eta) <= target {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        lo.exp()
     }
+
+    /// The packing fraction's part of `ln |err|`.
+    fn density(&self, eta: f64) -> f64 {
+        self.terms.iter().map(|w| w.coef * w.term.at(eta)).sum()
+    }
+}
+
+/// Henderson's contact value of the pair distribution, `(1 - 7 eta / 16) / (1 - eta)^2`.
+pub fn contact_value(eta: f64) -> f64 {
+    (1.0 - 7.0 * eta / 16.0) / ((1.0 - eta) * (1.0 - eta))
 }
 
 /// The largest relative error of a pressure that lost its whole collisional part: a step so
@@ -125,7 +203,9 @@ pub struct Pilot {
     pub v_rms: f64,
     /// See `v_rms`.
     pub v_rms_over_mean: f64,
-    /// Steps each pilot run took.
+    /// Steps of the pinned pilot at 1 sub-step: 4 on a scene of 50 000 discs or more, up to
+    /// 64 on a small one (the exact engine's takes 3 to 32, the one at `k_hi` sub-steps 2 to
+    /// 16), never more than the scene's.
     pub steps: u64,
     /// Wall time of the pilot, every run of it.
     pub seconds: f64,
@@ -225,7 +305,7 @@ pub fn enskog_rate(scene: &Scene, kt: f64) -> f64 {
     if n == 0.0 || scene.l <= 0.0 || eta >= 1.0 {
         return 0.0;
     }
-    let g = (1.0 - 7.0 * eta / 16.0) / ((1.0 - eta) * (1.0 - eta));
+    let g = contact_value(eta);
     2.0 * (n / (scene.l * scene.l)) * 2.0 * scene.r * g * (std::f64::consts::PI * kt).sqrt()
 }
 
@@ -248,6 +328,15 @@ mod tests {
             let e = fit.error(x, 0.5, 1.0).abs() * (Z95 * fit.sigma).exp();
             assert!((e - 0.03).abs() < 1e-9, "{e}");
         }
+        // A dilute gas's collision rate: pairs pass through each other between sampling
+        // instants, so its error grows faster than x (the trade study: x^1.5 at 0.05).
+        let r = &m.rate;
+        let steep = (r.error(0.08, 0.05, 1.0) / r.error(0.04, 0.05, 1.0)).log2();
+        let dense = (r.error(0.08, 0.5, 1.0) / r.error(0.04, 0.5, 1.0)).log2();
+        assert!(
+            steep > dense + 0.2 && steep > 1.1,
+            "slope {steep} at 0.05, {dense} at 0.5"
+        );
         assert!(
             m.pressure.sign < 0.0,
             "the time-stepped pressure falls short"
