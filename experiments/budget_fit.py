@@ -210,6 +210,17 @@ def main():
                            eta_range=[min(p[1] for p in pts), max(p[1] for p in pts)])
         for (u, v, y), e in zip(pts, res):
             table.append((name, v, math.exp(u), math.exp(y), math.exp(y - e)))
+    # The contact value the exact runs measured, over Henderson's (Z = 1 + 2 eta g in 2-D):
+    # Enskog's collision rate with it bounds a pilot's count from below (`enskog_rate`). It
+    # is Henderson's within 1% up to 0.6, and 0.78 of it at 0.7, where the fluid's equation
+    # of state no longer holds (liquid-hexatic coexistence) and a gas from a lattice stays
+    # ordered: Henderson's rate there is 1.27x the exact engine's.
+    exact_rows = [r for r in csv.DictReader(open(a.trade)) if r["config"] == "exact T=1"]
+    by_eta = {}
+    for r in exact_rows:
+        eta = float(r["eta"])
+        by_eta.setdefault(eta, []).append((float(r["z"]) - 1) / (2 * eta) / contact(eta))
+    model["contact"] = [[eta, sum(v) / len(v)] for eta, v in sorted(by_eta.items())]
     commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"],
                             capture_output=True, text=True).stdout.strip()
     model["source"] = os.path.relpath(a.trade, ROOT)

@@ -4,8 +4,9 @@
 //! 1. A pilot measures the scene on this machine at the run's thread count: the exact engine
 //!    for a few steps (its collisions per disc per step `c`, its cost a step), the pinned
 //!    engine at one sub-step and at the sub-steps the budget is predicted to need (their
-//!    costs a step). Steps are timed from the second on, by an observer, so that a run's
-//!    start (team, grid, calendars) is counted once, not per step.
+//!    costs a step). The second half of each pilot's steps is timed, by an observer, so that
+//!    a run's start (team, grid, calendars) and its first, dearer steps are counted once,
+//!    not per step.
 //! 2. The error of k sub-steps comes from the model fitted on the trade studies
 //!    (`core/data/error_model.json`, refitted by `experiments/budget_fit.py` from
 //!    `make trade`): `|err| = exp(a + b ln(c / k) + sum_i d_i f_i(eta))` for the pressure and the
@@ -55,15 +56,29 @@ struct Timed {
 }
 
 /// The exact engine's seconds a step at `c` collisions per disc per step, from its pilot at
-/// `c_pilot`: its events a step at the pilot's cost an event, the collisions (and the stale
-/// predictions they bring) scaled to `c`.
-fn exact_step(p: &Timed, c_pilot: f64, c: f64) -> f64 {
+/// `c_pilot` on `n` discs: the pilot's step plus the collisions it did not see (and the
+/// stale predictions that come with them), each at the pilot's cost an event. That cost is
+/// the pilot's step over its events, but at most its start over its discs (the start
+/// predicts every disc's first events, about an event's work a disc): a step of few events
+/// is mostly the team's fixed cost a step, and charged to its events it had made a slow
+/// lattice start, whose first steps collide 300x less than Enskog's rate, cost 3x what its
+/// run took.
+fn exact_step(p: &Timed, n: f64, c_pilot: f64, c: f64) -> f64 {
     let [coll, other] = p.events;
     let all = coll + other;
-    if all <= 0.0 || c_pilot <= 0.0 {
-        return p.step;
-    }
-    p.step * (other + coll * (c / c_pilot)) / all
+    let per_event = if all > 0.0 {
+        (p.step / all).min(p.start / n.max(1.0))
+    } else {
+        p.start / n.max(1.0)
+    };
+    // Collisions (pairs and walls) a step at the rate `c`, with the pilot's share of stale
+    // predictions a collision.
+    let extra = if c_pilot > 0.0 && coll > 0.0 {
+        coll * (c / c_pilot - 1.0)
+    } else {
+        c * n / 2.0
+    };
+    p.step + extra.max(0.0) * per_event
 }
 
 /// Run `a`'s settings on a copy of `scene` for `steps` steps.
@@ -79,9 +94,12 @@ fn pilot_run(scene: &Scene, a: &RunArgs, steps: u64) -> Result<Timed> {
     })?;
     let wall = t0.elapsed().as_secs_f64();
     let t = &clock.0;
-    // From the first step's end to the last's: the steps alone.
+    // The second half of the steps alone: a run's first steps cost more than its later ones
+    // (the exact engine's first 20 steps of a slow lattice start took 125 us a step where
+    // its steps after them took 60), and the run pays that once, as the pilot's start does.
     let step = if t.len() >= 2 {
-        (t[t.len() - 1] - t[0]).as_secs_f64() / (t.len() - 1) as f64
+        let m = (t.len() - 1) / 2;
+        (t[t.len() - 1] - t[m]).as_secs_f64() / (t.len() - 1 - m) as f64
     } else {
         wall / steps.max(1) as f64
     };
@@ -178,15 +196,23 @@ pub fn choose(scene: &Scene, a: &RunArgs, e: f64) -> Result<Budget> {
     } else {
         exact_defaults(a)?
     };
-    // Three steps (two timed after its start) on a big scene, where the pinned pilot takes
-    // four: its start (the calendars) is the pilot's largest part there, and a step holds
-    // enough events to time (Enskog's rate bounds its count of collisions from below anyway).
-    let exact = pilot_run(scene, &exact_pilot, steps_for(60_000, 3, 32))?;
+    // Enskog's rate, known before any pilot: it sizes the exact engine's pilot too.
+    let c_enskog = enskog_rate(scene, v2 / (2.0 * n), model.contact_ratio(eta));
+    // About as many collisions as 3 steps of 40 000 discs at one per disc a step (3 to 64
+    // steps, a slow gas counted at 0.1): its start (the calendars) is the pilot's largest part on a big scene, a
+    // small slow one's steps cost microseconds, and a fast one's a pilot longer than the run
+    // if sized by discs alone (33 steps of 12 000 discs at 3.3 collisions per disc a step
+    // took twice the run it chose).
+    let events = (n_discs as f64 * c_enskog.max(0.1)).ceil() as u64;
+    let exact_steps = 120_000u64
+        .div_ceil(events.max(1))
+        .clamp(3, 64)
+        .min(scene.steps.max(1));
+    let exact = pilot_run(scene, &exact_pilot, exact_steps)?;
     // The collision rate of the gas once it has relaxed: a start far from it (a lattice,
     // equal speeds) collides less in its first steps than later, and a pilot that believed
     // them would under-sub-step the run. Enskog's rate bounds it from below.
     let c_pilot = 2.0 * exact.collisions / n;
-    let c_enskog = enskog_rate(scene, v2 / (2.0 * n));
     let c = c_pilot.max(c_enskog);
     let s_total = scene.steps as f64;
     let mut candidates = Vec::new();
@@ -201,7 +227,7 @@ pub fn choose(scene: &Scene, a: &RunArgs, e: f64) -> Result<Budget> {
             uncertainty: 0.0,
             // Its events a step as the pilot's, the collisions (and the stale predictions
             // that come with them) at the rate the run will see.
-            predicted_seconds: exact.start + exact_step(&exact, c_pilot, c) * s_total,
+            predicted_seconds: exact.start + exact_step(&exact, n, c_pilot, c) * s_total,
             within: true,
         });
     }
@@ -226,7 +252,7 @@ pub fn choose(scene: &Scene, a: &RunArgs, e: f64) -> Result<Budget> {
         // cost is past the exact engine's (the stepped engine cannot win there: it is
         // costed at k_hi times one sub-step).
         let hopeless =
-            exact_allowed && 0.25 * one.step * k_hi as f64 > exact_step(&exact, c_pilot, c);
+            exact_allowed && 0.25 * one.step * k_hi as f64 > exact_step(&exact, n, c_pilot, c);
         let at = if k_hi > 1 && !hopeless {
             Some(pilot_run(
                 scene,

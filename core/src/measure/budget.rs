@@ -149,6 +149,10 @@ pub struct ErrorModel {
     pub rate: Fit,
     /// The trade study it was fitted on.
     pub source: String,
+    /// The contact value of the pair distribution the trade study's exact runs measured
+    /// (from their `Z = 1 + 2 eta g`), over Henderson's: `[eta, ratio]`, by packing fraction.
+    #[serde(default)]
+    pub contact: Vec<[f64; 2]>,
     /// The command that refits it.
     pub command: String,
     /// When and at which commit.
@@ -156,6 +160,31 @@ pub struct ErrorModel {
 }
 
 impl ErrorModel {
+    /// The measured contact value over Henderson's at `eta`: linear between the trade
+    /// study's packing fractions, 1 below them, and back to 1 over the 0.05 above them
+    /// (past 0.72 the discs of a hard-disc solid collide more often than a fluid's, not
+    /// less, so Henderson's is the safer bound there).
+    pub fn contact_ratio(&self, eta: f64) -> f64 {
+        let t = &self.contact;
+        let (Some(first), Some(last)) = (t.first(), t.last()) else {
+            return 1.0;
+        };
+        if eta <= first[0] {
+            return 1.0;
+        }
+        if eta >= last[0] {
+            let f = ((eta - last[0]) / 0.05).min(1.0);
+            return last[1] + (1.0 - last[1]) * f;
+        }
+        let i = t
+            .iter()
+            .position(|p| p[0] >= eta)
+            .unwrap_or(t.len() - 1)
+            .max(1);
+        let ([e0, r0], [e1, r1]) = (t[i - 1], t[i]);
+        r0 + (r1 - r0) * (eta - e0) / (e1 - e0)
+    }
+
     /// The model the binary ships with.
     pub fn shipped() -> ErrorModel {
         serde_json::from_str(include_str!("../../data/error_model.json"))
@@ -196,7 +225,8 @@ pub struct Pilot {
     pub collisions_per_disc_step: f64,
     /// The exact engine's over the pilot's steps.
     pub measured_collisions_per_disc_step: f64,
-    /// Enskog's for the scene's density and temperature ([`enskog_rate`]).
+    /// Enskog's for the scene's density and temperature, with the measured contact value
+    /// ([`enskog_rate`], [`ErrorModel::contact_ratio`]).
     pub enskog_collisions_per_disc_step: f64,
     /// Root mean square speed and its ratio to the mean speed (the spread of speeds; a
     /// Maxwell-Boltzmann gas in 2-D has 1.128).
@@ -297,15 +327,16 @@ pub fn fmt_fraction(e: f64) -> String {
 
 /// Enskog's collision rate of a 2-D hard-disc gas, per disc per step: `2 n sigma g(sigma)
 /// sqrt(pi kT)` (unit mass, `sigma = 2r`, `n = N / L^2`, `kT` the scene's `sum(v^2) / 2N`), with
-/// Henderson's contact value `g = (1 - 7 eta / 16) / (1 - eta)^2`. On the trade study's
-/// equilibrated gases it is within a few percent of the exact engine's count; a lattice start
-/// collides far less in its first steps.
-pub fn enskog_rate(scene: &Scene, kt: f64) -> f64 {
+/// Henderson's contact value `g = (1 - 7 eta / 16) / (1 - eta)^2` times `g_scale` (the
+/// measured one's ratio to it, [`ErrorModel::contact_ratio`]). On the trade study's gases it
+/// is then within 2-5% of the exact engine's count (below it: the walls' bounces are not
+/// in it); a lattice start collides far less in its first steps.
+pub fn enskog_rate(scene: &Scene, kt: f64, g_scale: f64) -> f64 {
     let (n, eta) = (scene.n() as f64, scene.density());
     if n == 0.0 || scene.l <= 0.0 || eta >= 1.0 {
         return 0.0;
     }
-    let g = contact_value(eta);
+    let g = contact_value(eta) * g_scale;
     2.0 * (n / (scene.l * scene.l)) * 2.0 * scene.r * g * (std::f64::consts::PI * kt).sqrt()
 }
 
@@ -337,6 +368,12 @@ mod tests {
             steep > dense + 0.2 && steep > 1.1,
             "slope {steep} at 0.05, {dense} at 0.5"
         );
+        // The measured contact value: Henderson's up to 0.6, below it at 0.7 (coexistence),
+        // and Henderson's again past the trade study's densities.
+        let near = |a: f64, b: f64| (a - b).abs() < 0.03;
+        assert!(near(m.contact_ratio(0.3), 1.0) && near(m.contact_ratio(0.02), 1.0));
+        assert!(m.contact_ratio(0.7) < 0.85 && m.contact_ratio(0.65) > m.contact_ratio(0.7));
+        assert!(m.contact_ratio(0.9) == 1.0 && m.contact_ratio(0.72) < 1.0);
         assert!(
             m.pressure.sign < 0.0,
             "the time-stepped pressure falls short"
