@@ -57,24 +57,13 @@ FAMILIES = [["eta"], ["ln_eta"], ["eta", "ln_eta"], ["ln_eta", "ln_g"], ["ln_eta
 
 
 def lstsq(rows):
-    """Least squares for y = sum_j c_j f_j over (f, y): the normal equations, solved by
-    elimination with partial pivoting. Returns the coefficients, the residuals' standard
-    deviation (with the parameters' degrees of freedom taken off) and the residuals."""
+    """Least squares for y = sum_j c_j f_j over (f, y): the normal equations, solved. Returns
+    the coefficients, the residuals' standard deviation (with the parameters' degrees of
+    freedom taken off) and the residuals."""
     n, m = len(rows), len(rows[0][0])
-    s = [[0.0] * (m + 1) for _ in range(m)]
-    for f, y in rows:
-        for i in range(m):
-            for j in range(m):
-                s[i][j] += f[i] * f[j]
-            s[i][m] += f[i] * y
-    for c in range(m):
-        p = max(range(c, m), key=lambda r: abs(s[r][c]))
-        s[c], s[p] = s[p], s[c]
-        for r in range(m):
-            if r != c:
-                k = s[r][c] / s[c][c]
-                s[r] = [a - k * b for a, b in zip(s[r], s[c])]
-    coef = [s[i][m] / s[i][i] for i in range(m)]
+    normal = [([sum(f[i] * f[j] for f, _ in rows) for j in range(m)],
+               sum(f[i] * y for f, y in rows)) for i in range(m)]
+    coef = solve(normal)
     res = [y - sum(c * v for c, v in zip(coef, f)) for f, y in rows]
     sigma = math.sqrt(sum(e * e for e in res) / max(1, n - m))
     return coef, sigma, res
@@ -120,7 +109,7 @@ def fit(pts, terms, passes):
         m = len(p)
         normal = [([sum(r[a] * r[b] for r in jac) + (lam if a == b else 0.0) for b in range(m)],
                    sum(r[a] * e for r, e in zip(jac, res))) for a in range(m)]
-        step, _, _ = solve(normal)
+        step = solve(normal)
         q = [a + b for a, b in zip(p, step)]
         c1 = cost(q)
         if c1 < c0:
@@ -147,7 +136,7 @@ def solve(normal):
             if r != c:
                 k = s[r][c] / s[c][c]
                 s[r] = [a - k * b for a, b in zip(s[r], s[c])]
-    return [s[i][m] / s[i][i] for i in range(m)], None, None
+    return [s[i][m] / s[i][i] for i in range(m)]
 
 
 def held_out(pts, terms, passes):
