@@ -646,7 +646,7 @@ pub fn rows_of(lay: &Layout, keys: Range<usize>) -> Range<usize> {
 /// its move adds `v` to every `r`: `Control::rv_next`); and for a step whose kinetic sums
 /// are due, `sum(v^2)`, `sum(v^4)` (velocities times `scale`, the model step's) and the
 /// squared displacements from the starts the set carries (`DiscSet::origin`). Each row's in
-/// f64 in the sorted order, the rows' added exactly: a row's sorted order is the same at
+/// f64 in the sorted order ([`row_sums`]), the rows' added exactly: a row's sorted order is the same at
 /// every split, team and rank count (the sort is stable within a key, and MPI rebuilds the
 /// one-process order), while an exact sum a disc costs about 3 ns (`notes/design.md`, "What
 /// `--observe` costs"). After resolution, the first sum and the walls' part
@@ -666,34 +666,71 @@ pub unsafe fn observe_rows<R: Real>(
 ) -> (ExactSum, ExactSum, Option<[ExactSum; 3]>) {
     let per_row = lay.group() * lay.sdx;
     let [mut rv, mut next, mut v2, mut v4, mut msd] = <[ExactSum; 5]>::default();
-    let scale = kinetic.unwrap_or(1.0);
     for row in rows {
-        let (mut r, mut u, mut a, mut b, mut m) = (0.0, 0.0, 0.0, 0.0, 0.0);
         // SAFETY: the function's contract: `dst` is only read meanwhile.
-        unsafe {
-            for p in sorted_range(w.start, row * per_row..(row + 1) * per_row) {
-                let [vx, vy] = dst.v.get(p);
-                let (vx, vy) = (vx.to_f64(), vy.to_f64());
-                let (x, y) = (dst.x.get(p).to_f64(), dst.y.get(p).to_f64());
-                r += rv_term(x, y, vx, vy, c);
-                u += speed2(vx, vy);
-                if kinetic.is_some() {
-                    let s = speed2(vx * scale, vy * scale);
-                    a += s;
-                    b += s * s;
-                    let [x0, y0] = dst.origin.get(p);
-                    m += displacement2(x - x0, y - y0);
-                }
+        let discs = unsafe { sorted_range(w.start, row * per_row..(row + 1) * per_row) };
+        // SAFETY: as above.
+        let [r, u, q, m] = unsafe {
+            if kinetic.is_some() {
+                row_sums::<R, true>(dst, discs, c)
+            } else {
+                row_sums::<R, false>(dst, discs, c)
             }
-        }
+        };
         rv.add(r);
         next.sub(r);
         next.sub(u);
-        v2.add(a);
-        v4.add(b);
-        msd.add(m);
+        if let Some(scale) = kinetic {
+            // The model step's velocities are `scale` times the sub-step's: `v^2` and `v^4`
+            // scale as its square and fourth power, once a row rather than once a disc.
+            let s2 = scale * scale;
+            v2.add(s2 * u);
+            v4.add(s2 * s2 * q);
+            msd.add(m);
+        }
     }
     (rv, next, kinetic.map(|_| [v2, v4, msd]))
+}
+
+/// One row's `[sum (r - c) . v, sum v^2, sum v^4, sum |r - r_0|^2]` over the sorted positions
+/// `discs` (the last two only where `KINETIC`), in f64, in two lanes of alternate discs added
+/// at the end: the row's order fixes the bits, and the lanes let two discs' terms be
+/// computed side by side (packed instructions), where one chain of dependent adds a disc
+/// bound the pass.
+///
+/// # Safety
+/// As [`observe_rows`]: nobody writes the positions or velocities of `dst` meanwhile.
+#[inline(always)]
+unsafe fn row_sums<R: Real, const KINETIC: bool>(
+    dst: &DiscSet<R>,
+    discs: Range<usize>,
+    c: f64,
+) -> [f64; 4] {
+    let mut acc = [[0.0f64; 2]; 4];
+    let mut add = |lane: usize, p: usize| {
+        // SAFETY: the function's contract: `dst` is only read meanwhile.
+        let ([vx, vy], x, y) = unsafe { (dst.v.get(p), dst.x.get(p), dst.y.get(p)) };
+        let (vx, vy, x, y) = (vx.to_f64(), vy.to_f64(), x.to_f64(), y.to_f64());
+        let u = speed2(vx, vy);
+        acc[0][lane] += rv_term(x, y, vx, vy, c);
+        acc[1][lane] += u;
+        if KINETIC {
+            acc[2][lane] += u * u;
+            // SAFETY: as above.
+            let [x0, y0] = unsafe { dst.origin.get(p) };
+            acc[3][lane] += displacement2(x - x0, y - y0);
+        }
+    };
+    let mut p = discs.start;
+    while p + 2 <= discs.end {
+        add(0, p);
+        add(1, p + 1);
+        p += 2;
+    }
+    if p < discs.end {
+        add(0, p);
+    }
+    acc.map(|[a, b]| a + b)
 }
 
 /// Energy and largest speed of the discs at sorted positions of `keys` (diagnostics).
