@@ -262,6 +262,20 @@ fn findings(rows: &[super::plot::Row]) -> String {
         }
         items.push(format!("<li>{line}.</li>"));
     }
+    // A study of many scenes keeps its first findings in view and folds the rest, so that
+    // its first chart still shows on the first screen (a reader sees the charts, not a page
+    // of text, when the report opens).
+    const SHOWN: usize = 4;
+    if items.len() > SHOWN + 1 {
+        let (shown, rest) = items.split_at(SHOWN);
+        return format!(
+            "<h3>Findings</h3><ul class=\"findings\">{}</ul><details><summary>{} more \
+             findings</summary><ul class=\"findings\">{}</ul></details>\n",
+            shown.join(""),
+            rest.len(),
+            rest.join("")
+        );
+    }
     format!(
         "<h3>Findings</h3><ul class=\"findings\">{}</ul>\n",
         items.join("")
