@@ -73,6 +73,11 @@ def features(u, eta, terms):
     return [1.0, u] + [TERMS[t](eta) for t in terms]
 
 
+def linear(coef, u, eta, terms):
+    """The log-linear part a + b u + sum_i d_i f_i(eta) of a fit's prediction."""
+    return sum(c * f for c, f in zip(coef, features(u, eta, terms)))
+
+
 def through(x, eta):
     """The squared relative path of a sub-step, (x / (eta g))^2: the pass-through term."""
     return (x / (eta * contact(eta))) ** 2
@@ -84,10 +89,10 @@ def fit(pts, terms, passes):
     the prediction in ln."""
     coef, sigma, _ = lstsq([(features(u, v, terms), y) for u, v, y in pts])
     if not passes:
-        return coef, 0.0, sigma, lambda u, v: sum(c * f for c, f in zip(coef, features(u, v, terms)))
+        return coef, 0.0, sigma, lambda u, v: linear(coef, u, v, terms)
 
     def pred(p, u, v):
-        lin = sum(c * f for c, f in zip(p[:-1], features(u, v, terms)))
+        lin = linear(p[:-1], u, v, terms)
         return math.log(math.exp(lin) + math.exp(p[-1]) * through(math.exp(u), v))
 
     def cost(p):
@@ -157,7 +162,8 @@ def main():
     ap.add_argument("--trade", default=TRADE)
     ap.add_argument("--out", default=OUT)
     a = ap.parse_args()
-    rows = [r for r in csv.DictReader(open(a.trade)) if r.get("k") not in (None, "", "0", "-1")
+    every = list(csv.DictReader(open(a.trade)))
+    rows = [r for r in every if r.get("k") not in (None, "", "0", "-1")
             and r["engine"] == "pinned"]
     if not rows or "rate_rel" not in rows[0]:
         sys.exit(f"{a.trade} has no sub-step rows with k, cpds and rate_rel: rerun `make trade`")
@@ -204,7 +210,7 @@ def main():
     # is Henderson's within 1% up to 0.6, and 0.78 of it at 0.7, where the fluid's equation
     # of state no longer holds (liquid-hexatic coexistence) and a gas from a lattice stays
     # ordered: Henderson's rate there is 1.27x the exact engine's.
-    exact_rows = [r for r in csv.DictReader(open(a.trade)) if r["config"] == "exact T=1"]
+    exact_rows = [r for r in every if r["config"] == "exact T=1"]
     by_eta = {}
     for r in exact_rows:
         eta = float(r["eta"])

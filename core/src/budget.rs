@@ -66,11 +66,12 @@ struct Timed {
 fn exact_step(p: &Timed, n: f64, c_pilot: f64, c: f64) -> f64 {
     let [coll, other] = p.events;
     let all = coll + other;
-    let per_event = if all > 0.0 {
-        (p.step / all).min(p.start / n.max(1.0))
+    let per_step_event = if all > 0.0 {
+        p.step / all
     } else {
-        p.start / n.max(1.0)
+        f64::INFINITY
     };
+    let per_event = per_step_event.min(p.start / n.max(1.0));
     // Collisions (pairs and walls) a step at the rate `c`, with the pilot's share of stale
     // predictions a collision.
     let extra = if c_pilot > 0.0 && coll > 0.0 {
@@ -199,10 +200,10 @@ pub fn choose(scene: &Scene, a: &RunArgs, e: f64) -> Result<Budget> {
     // Enskog's rate, known before any pilot: it sizes the exact engine's pilot too.
     let c_enskog = enskog_rate(scene, v2 / (2.0 * n), model.contact_ratio(eta));
     // About as many collisions as 3 steps of 40 000 discs at one per disc a step (3 to 64
-    // steps, a slow gas counted at 0.1): its start (the calendars) is the pilot's largest part on a big scene, a
-    // small slow one's steps cost microseconds, and a fast one's a pilot longer than the run
-    // if sized by discs alone (33 steps of 12 000 discs at 3.3 collisions per disc a step
-    // took twice the run it chose).
+    // steps, a slow gas counted at 0.1): its start (the calendars) is the pilot's largest
+    // part on a big scene, a small slow one's steps cost microseconds, and a fast one's
+    // pilot, sized by discs alone, was longer than the run (33 steps of 12 000 discs at 3.3
+    // collisions per disc a step took twice the run it chose).
     let events = (n_discs as f64 * c_enskog.max(0.1)).ceil() as u64;
     let exact_steps = 120_000u64
         .div_ceil(events.max(1))

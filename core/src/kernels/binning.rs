@@ -646,10 +646,10 @@ pub fn rows_of(lay: &Layout, keys: Range<usize>) -> Range<usize> {
 /// its move adds `v` to every `r`: `Control::rv_next`); and for a step whose kinetic sums
 /// are due, `sum(v^2)`, `sum(v^4)` (velocities times `scale`, the model step's) and the
 /// squared displacements from the starts the set carries (`DiscSet::origin`). Each row's in
-/// f64 in the sorted order ([`row_sums`]), the rows' added exactly: a row's sorted order is the same at
-/// every split, team and rank count (the sort is stable within a key, and MPI rebuilds the
-/// one-process order), while an exact sum a disc costs about 3 ns (`notes/design.md`, "What
-/// `--observe` costs"). After resolution, the first sum and the walls' part
+/// f64 in the sorted order ([`row_sums`]), the rows' added exactly: a row's sorted order is
+/// the same at every split, team and rank count (the sort is stable within a key, and MPI
+/// rebuilds the one-process order), while an exact sum a disc costs about 3 ns
+/// (`notes/design.md`, "What `--observe` costs"). After resolution, the first sum and the walls' part
 /// (`model::resolve_wall_observed`) make the step's collisional virial with the one before
 /// it; a run's first step takes that one here too, before resolving.
 ///

@@ -93,7 +93,8 @@ impl Fit {
 
     /// `|err|` at `x` and `eta`, uncapped.
     fn size(&self, x: f64, eta: f64) -> f64 {
-        let path = x / (eta.clamp(1e-6, 0.95) * contact_value(eta.clamp(1e-6, 0.95)));
+        let eta = eta.clamp(1e-6, 0.95);
+        let path = x / (eta * contact_value(eta));
         (self.a + self.b * x.ln() + self.density(eta)).exp() + self.pass_through * path * path
     }
 
@@ -234,8 +235,8 @@ pub struct Pilot {
     /// See `v_rms`.
     pub v_rms_over_mean: f64,
     /// Steps of the pinned pilot at 1 sub-step: 4 on a scene of 50 000 discs or more, up to
-    /// 64 on a small one (the exact engine's takes 3 to 32, the one at `k_hi` sub-steps 2 to
-    /// 16), never more than the scene's.
+    /// 64 on a small one (the exact engine's takes 3 to 64 by Enskog's collisions, the one at
+    /// `k_hi` sub-steps 2 to 16), never more than the scene's.
     pub steps: u64,
     /// Wall time of the pilot, every run of it.
     pub seconds: f64,
