@@ -29,6 +29,7 @@ bench-exact: build
 	python3 experiments/exact.py bench --reps 5
 	python3 experiments/exact.py regimes --reps 5
 	python3 experiments/exact.py team --reps 5
+	python3 experiments/exact.py start --reps 7
 
 # The Python module (python/), installed into this Python from the checkout's target folder.
 python: build

@@ -14,6 +14,9 @@
   experiments/exact.py team     `make bench-exact` too: the engine on the team, T = 1 and 2,
                                 on gas-100k-0.5, gas-1m-0.5 and a small-step regime, with the
                                 share of border events, roll-backs and waits of each run.
+  experiments/exact.py start    `make bench-exact` too: the whole process of a 3-step run of
+                                gas-1m-0.5 at T = 1 and 2 (reading, the check, the start, the
+                                output), where the start is half the run.
 
 Each writes a Markdown table (and CSV / PNG beside it) under notes/results/exact/ and prints it.
 Every run is `collide run SCENE --engine exact --observe O.csv --stats-json S.json`; the Z and
@@ -363,6 +366,58 @@ def team(a):
     print(text)
 
 
+def start(a):
+    """The whole process, as a user times it, of a short run whose start is a large part:
+    `collide run` on a gas of 10^6 discs for 3 steps (kT 0.01, the generator's default) at
+    T = 1 and T = 2 (fixed), interleaved, each run writing its final state; with --against,
+    another binary's runs beside them. Wall seconds of the process (reading the scene,
+    checking it, the start, the steps and the output), medians and minima, and the summary's
+    own parts of it."""
+    os.makedirs(OUT, exist_ok=True)
+    configs = [("T=1", 1, BIN, "this"), ("T=2", 2, BIN, "this")]
+    if a.against:
+        configs += [("T=1", 1, a.against, a.against_label), ("T=2", 2, a.against, a.against_label)]
+    walls = {(c, b): [] for c, _, _, b in configs}
+    engine = {(c, b): [] for c, _, _, b in configs}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "g.in")
+        p = subprocess.run([BIN, "gen", "--preset", f"gas-{a.n}-0.5", "--steps", str(a.steps),
+                            "--out", path], capture_output=True, text=True)
+        if p.returncode != 0:
+            sys.exit(p.stderr)
+        for _ in range(a.reps):
+            for c, t, binary, label in configs:
+                js, out = os.path.join(tmp, "s.json"), os.path.join(tmp, "o.out")
+                t0 = time.perf_counter()
+                p = subprocess.run([binary, "run", path, "--engine", "exact", "-t", str(t),
+                                    "--team", "fixed", "--out", out, "--stats-json", js],
+                                   capture_output=True, text=True)
+                wall = time.perf_counter() - t0
+                if p.returncode != 0:
+                    sys.exit(p.stderr)
+                walls[(c, label)].append(wall)
+                engine[(c, label)].append(json.load(open(js))["summary"]["wall_s"])
+    lines = [f"# The exact engine's whole process on gas-{a.n}-0.5, {a.steps} steps", "",
+             f"Command: `python3 experiments/exact.py start --reps {a.reps} --n {a.n} --steps {a.steps}"
+             + (f" --against {a.against} --against-label '{a.against_label}'" if a.against else "")
+             + f"`; commit {commit()}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
+             f"{machine()}. {a.reps} runs of each, interleaved; the process's wall seconds (read, "
+             "check, start, steps, output written) and the engine's (the summary's `wall time`: "
+             "the check, the start and the steps), median (minimum).", "",
+             "| binary | run | process (s) | engine (s) | process, T=1 / this |",
+             "|---|---|---|---|---|"]
+    for label in dict.fromkeys(b for *_, b in configs):
+        base = statistics.median(walls[("T=1", label)])
+        for c in ("T=1", "T=2"):
+            w, e = walls[(c, label)], engine[(c, label)]
+            lines.append(f"| {label} | {c} | {statistics.median(w):.3f} ({min(w):.3f}) | "
+                         f"{statistics.median(e):.3f} ({min(e):.3f}) | "
+                         f"{base / statistics.median(w):.2f}x |")
+    text = "\n".join(lines) + "\n"
+    open(os.path.join(OUT, "start.md"), "w").write(text)
+    print(text)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -387,6 +442,12 @@ def main():
     t.add_argument("--big-steps", type=int, default=20, help="steps of the 10^6-disc gas")
     t.add_argument("--against", help="another collide binary to run interleaved at T = 2")
     t.add_argument("--against-label", default="against")
+    st = sub.add_parser("start")
+    st.add_argument("--reps", type=int, default=7)
+    st.add_argument("--n", type=int, default=1000000)
+    st.add_argument("--steps", type=int, default=3)
+    st.add_argument("--against", help="another collide binary to run interleaved")
+    st.add_argument("--against-label", default="against")
     b = sub.add_parser("bench")
     b.add_argument("--reps", type=int, default=5)
     b.add_argument("--against", help="another collide binary (say, an older commit's) to run "
@@ -397,7 +458,8 @@ def main():
     a = ap.parse_args()
     if not os.path.exists(BIN):
         sys.exit("build first: cargo build --release")
-    {"eos": eos, "kurtosis": kurtosis, "bench": bench, "regimes": regimes, "team": team}[a.cmd](a)
+    {"eos": eos, "kurtosis": kurtosis, "bench": bench, "regimes": regimes, "team": team,
+     "start": start}[a.cmd](a)
 
 
 if __name__ == "__main__":

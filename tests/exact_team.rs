@@ -166,7 +166,7 @@ fn teams_of_one_to_sixteen_keep_the_bits() {
             let x = got.team.unwrap();
             assert_eq!(x.global_barriers, 3 * s.steps, "{name}, T = {t}");
             // The start ran on the team: its events found and queued by every worker.
-            assert_eq!(x.start_barriers, 3, "{name}, T = {t}");
+            assert_eq!(x.start_barriers, 4, "{name}, T = {t}");
             assert_eq!(x.neighbour_waits.len(), t);
             undone += x.undone_borders;
         }

@@ -55,7 +55,7 @@ pub use team::TeamCounts;
 
 use super::{Engine, RunConfig, RunStats, StepInfo, StepObserver};
 use crate::error::{Error, Result};
-use crate::geometry::grid::Grid;
+use crate::geometry::grid::{Bins, Grid};
 use crate::physics::scene::Scene;
 use sim::Sim;
 use space::{Space, Store};
@@ -192,10 +192,13 @@ pub(super) fn prefetch_at<T>(p: *const T) {
     let _ = p;
 }
 
-/// `n` default discs in memory the kernel is asked to back with huge pages: the engine reads
-/// discs at random, and with 4 KB pages a scene past a few MB misses the TLB on most of them.
+/// `n` discs in memory the kernel is asked to back with huge pages: the engine reads discs
+/// at random, and with 4 KB pages a scene past a few MB misses the TLB on most of them. Their
+/// bytes are zero (each disc a `Kind::None` at the origin) until a start or a restore lays
+/// them out.
 pub(super) fn huge(n: usize) -> Vec<Disc> {
-    let mut v: Vec<Disc> = Vec::with_capacity(n);
+    // SAFETY: every field of a disc is a number or `Kind`, whose `None` is 0 (`repr(u8)`).
+    let mut v: Vec<Disc> = unsafe { zeroed(n) };
     #[cfg(all(target_os = "linux", not(miri)))]
     if n > 0 {
         let bytes = n * std::mem::size_of::<Disc>();
@@ -215,19 +218,54 @@ pub(super) fn huge(n: usize) -> Vec<Disc> {
             }
         }
     }
-    v.resize(n, Disc::default());
     v
+}
+
+/// `n` values of `T` whose bytes are all zero, in memory the allocator takes from the
+/// kernel already zeroed: no page is touched until it is first written, so the start's
+/// workers, each writing its own block's part, fault the pages in side by side. A
+/// 10^6-disc gas's discs, pending records, start records and cell heads (110 MB) cost the
+/// lead 60-250 ms filled with their defaults before the team started (2026-12-25, the
+/// 2-vCPU KVM guest, whose every first touch of a page is slow), and every value was
+/// written again by the start.
+///
+/// # Safety
+///
+/// All-zero bytes must be a valid `T`.
+pub(super) unsafe fn zeroed<T>(n: usize) -> Vec<T> {
+    let layout = std::alloc::Layout::array::<T>(n).expect("a buffer the address space holds");
+    if layout.size() == 0 {
+        return Vec::new();
+    }
+    // SAFETY: the layout's size is not zero; the buffer's `n` elements are valid `T`s by the
+    // caller's promise, and it was allocated by the global allocator with the layout of
+    // `n` of them, as `Vec` allocates its buffer, so the vector may own it and free it.
+    unsafe {
+        let p = std::alloc::alloc_zeroed(layout).cast::<T>();
+        if p.is_null() {
+            std::alloc::handle_alloc_error(layout);
+        }
+        Vec::from_raw_parts(p, n, n)
+    }
 }
 
 /// Why `s` cannot be run by the exact engine, if it cannot.
 pub fn refusal(s: &Scene) -> Option<String> {
-    crate::physics::scenegen::gas::first_violation(s).map(|why| {
-        format!(
-            "the exact engine runs hard discs, and this scene is not a state of them: {why}. \
-             Hard-disc scenes come from `collide gen --preset gas-N-ETA` (e.g. gas-10k-0.5; \
-             `collide gen --list`)"
-        )
-    })
+    crate::physics::scenegen::gas::first_violation(s).map(refusal_text)
+}
+
+/// [`refusal`], with the discs binned in `bins` on `grid` (cells at least a diameter wide).
+fn refusal_binned(s: &Scene, grid: &Grid, bins: &Bins) -> Option<String> {
+    crate::physics::scenegen::gas::first_violation_binned(s, grid, bins).map(refusal_text)
+}
+
+/// What [`refusal`] says of a scene that is no hard-disc state, `why` naming the culprit.
+fn refusal_text(why: String) -> String {
+    format!(
+        "the exact engine runs hard discs, and this scene is not a state of them: {why}. \
+         Hard-disc scenes come from `collide gen --preset gas-N-ETA` (e.g. gas-10k-0.5; \
+         `collide gen --list`)"
+    )
 }
 
 /// Events beyond which the exact engine refuses a run up front: at its 10^6 events a second,
@@ -358,8 +396,13 @@ impl Engine for ExactEngine {
     fn run(&mut self, s: &mut Scene, obs: &mut dyn StepObserver) -> Result<RunStats> {
         let first = self.start.first_step();
         let saved = self.start.resume().and_then(|r| r.exact.as_ref());
-        if saved.is_none()
-            && let Some(why) = refusal(s)
+        // A disc whose tracked cell lags its position by a rounding still meets every partner
+        // in the 3 x 3 around it (the grid's margin); cell coordinates fit 16 bits.
+        let grid = Grid::new(s.l, (2.0 * s.r).max(s.l / u16::MAX as f64), s.n());
+        // A start from the scene bins it once, for the check and the start's sort by cell.
+        let bins = saved.is_none().then(|| Bins::build(&grid, &s.x, &s.y));
+        if let Some(b) = &bins
+            && let Some(why) = refusal_binned(s, &grid, b)
         {
             return Err(Error::Usage(why));
         }
@@ -367,9 +410,6 @@ impl Engine for ExactEngine {
         if let Some(why) = too_fast(s, (steps + 1).saturating_sub(first)) {
             return Err(Error::TooDense(why));
         }
-        // A disc whose tracked cell lags its position by a rounding still meets every partner
-        // in the 3 x 3 around it (the grid's margin); cell coordinates fit 16 bits.
-        let grid = Grid::new(s.l, (2.0 * s.r).max(s.l / u16::MAX as f64), s.n());
         let (regions, workers) = self.split(grid.dim);
         let strips = crate::geometry::decompose::Strips::equal(grid.dim, regions);
         let rows: Vec<_> = (0..regions).map(|p| strips.rows(p)).collect();
@@ -387,7 +427,7 @@ impl Engine for ExactEngine {
         // SAFETY: the lead's hand: it runs its block of regions in the regions' phases, by
         // the module's rules, and everything else while the team waits at the barrier (the
         // protocol of `team.rs`); the other workers make their own.
-        let mut sim = Sim::new(s, unsafe { sp.hand() });
+        let mut sim = Sim::new(s, unsafe { sp.hand() }, bins);
         let lead = |_core| {
             let ran = self.lead(&mut sim, &ctl, adapt, obs, &mut counts);
             // Where no last step ended the team (an error, or nothing left to run), the
@@ -482,7 +522,7 @@ mod tests {
                 &crate::state::config::TeamPolicy::Fixed,
             );
             let mut counts = TeamCounts::default();
-            let mut sim = Sim::new(&mut s, sp);
+            let mut sim = Sim::new(&mut s, sp, None);
             sim.start(0);
             for step in 1..=EPOCH {
                 sim.step(step, step as f64, &ctl, &mut counts).unwrap();

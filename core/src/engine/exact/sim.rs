@@ -16,6 +16,9 @@ pub(super) struct Sim<'s, 'a> {
     /// The lead's hand of the space: its phases are the lead's (the team waits).
     pub sp: Hand<'s, 'a>,
     bins: Bins,
+    /// Whether `bins` holds the scene's discs as they are now (binned on the engine's grid
+    /// for the check of the scene, which the start then need not repeat).
+    binned: bool,
     /// The step at time 0.
     pub epoch: u64,
     /// The step at which the queues were last rebuilt, and the insertions per unit of time
@@ -28,12 +31,68 @@ pub(super) struct Sim<'s, 'a> {
     sorted_at: u64,
 }
 
+/// The scene by id and its discs by cell (the grid's counting sort, stable in id), read by
+/// every worker at a start on the team while no one writes them.
+pub(super) struct Layout<'a> {
+    pub x: &'a [f64],
+    pub y: &'a [f64],
+    pub vx: &'a [f64],
+    pub vy: &'a [f64],
+    /// `cells + 1` offsets into `order`.
+    pub start: &'a [u32],
+    /// Disc ids, by cell.
+    pub order: &'a [u32],
+}
+
+impl Layout<'_> {
+    /// The discs of cell rows `rows`, as indices of the engine's order.
+    pub fn discs_of(&self, dim: usize, rows: &std::ops::Range<usize>) -> std::ops::Range<usize> {
+        self.start[rows.start * dim] as usize..self.start[rows.end * dim] as usize
+    }
+}
+
+/// The discs of cell rows `rows` laid out (the sorted order's, each clock at 0) and those
+/// rows' cell lists linked, in rising order: everything of a start that a row's discs and
+/// cells hold before any event is predicted, and nothing of any other row. Cells clamp a
+/// disc that rounding left a hair outside the box, as the binning did.
+pub(super) fn lay_out_rows(sp: Hand, lay: &Layout, rows: std::ops::Range<usize>) {
+    let dim = sp.grid.dim;
+    let discs = lay.discs_of(dim, &rows);
+    for k in discs.clone() {
+        let i = lay.order[k] as usize;
+        sp.set_id(k, i as u32);
+        let (cx, cy) = (sp.grid.coord(lay.x[i]), sp.grid.coord(lay.y[i]));
+        *sp.dm(k) = Disc {
+            x: lay.x[i],
+            y: lay.y[i],
+            vx: lay.vx[i],
+            vy: lay.vy[i],
+            t: 0.0,
+            count: 0,
+            next: NIL,
+            cx: cx as u16,
+            cy: cy as u16,
+            ..Disc::default()
+        };
+        sp.set_home(k, sp.row_region[cy] as usize);
+    }
+    for c in rows.start * dim..rows.end * dim {
+        sp.set_head(c, NIL);
+    }
+    for k in discs.rev() {
+        sp.link(k);
+    }
+}
+
 impl<'s, 'a> Sim<'s, 'a> {
-    pub fn new(s: &'s mut Scene, sp: Hand<'s, 'a>) -> Self {
+    /// The lead's side over `s`, with `bins` the scene's discs binned on the space's grid
+    /// if they were (empty otherwise).
+    pub fn new(s: &'s mut Scene, sp: Hand<'s, 'a>, bins: Option<Bins>) -> Self {
         Sim {
             s,
             sp,
-            bins: Bins::default(),
+            binned: bins.is_some(),
+            bins: bins.unwrap_or_default(),
             epoch: 0,
             rebuilt: 0,
             rate: 0.0,
@@ -74,28 +133,29 @@ impl<'s, 'a> Sim<'s, 'a> {
     /// The first part of a start: the discs sorted by cell, in their cells' lists, every
     /// clock at 0; no event predicted yet.
     pub fn lay_out(&mut self, epoch: u64) {
-        let (sp, n) = (self.sp, self.sp.n);
+        self.bin(epoch);
+        lay_out_rows(self.sp, &self.layout(), 0..self.sp.grid.dim);
+    }
+
+    /// The start's sort by cell, at step `epoch`: the scene binned on the space's grid
+    /// (unless it was, for the check of the scene).
+    pub fn bin(&mut self, epoch: u64) {
         (self.epoch, self.rebuilt) = (epoch, epoch);
-        self.bins.rebuild(&sp.grid, &self.s.x, &self.s.y);
-        for k in 0..n {
-            let i = self.bins.order[k] as usize;
-            sp.set_id(k, i as u32);
-            let (cx, cy) = (sp.grid.coord(self.s.x[i]), sp.grid.coord(self.s.y[i]));
-            *sp.dm(k) = Disc {
-                x: self.s.x[i],
-                y: self.s.y[i],
-                vx: self.s.vx[i],
-                vy: self.s.vy[i],
-                t: 0.0,
-                count: 0,
-                next: NIL,
-                cx: cx as u16,
-                cy: cy as u16,
-                ..Disc::default()
-            };
-            sp.set_home(k, sp.row_region[cy] as usize);
+        if !std::mem::take(&mut self.binned) {
+            self.bins.rebuild(&self.sp.grid, &self.s.x, &self.s.y);
         }
-        self.relink();
+    }
+
+    /// What a start lays out: the scene and its discs by cell ([`Sim::bin`] first).
+    pub fn layout(&self) -> Layout<'_> {
+        Layout {
+            x: &self.s.x,
+            y: &self.s.y,
+            vx: &self.s.vx,
+            vy: &self.s.vy,
+            start: &self.bins.start,
+            order: &self.bins.order,
+        }
     }
 
     /// The start's upkeep once the team has predicted every event and filled the queues

@@ -23,7 +23,7 @@
 
 use super::calendar::Calendar;
 use super::sum::ExactSum;
-use super::{Disc, EventCounts, NIL};
+use super::{Disc, EventCounts};
 use crate::error::Error;
 use crate::geometry::grid::Grid;
 use crate::team::SharedSlice;
@@ -140,19 +140,33 @@ pub(super) struct Store {
 impl Store {
     /// Room for `n` discs on `cells` cells in `regions` regions run by `workers` workers.
     pub fn new(n: usize, cells: usize, regions: usize, workers: usize) -> Self {
+        // Every disc's id, cell, home and pending record, every cell's head and every start
+        // record is written by a start (the lay-out, its predictions) or a restore before
+        // anything reads it: zero bytes until then, touched first by the worker that
+        // writes them.
+        use super::zeroed;
+        // SAFETY: all-zero bytes are a valid u32.
+        let head = unsafe { zeroed(cells) };
+        // SAFETY: an `AtomicU16` has the bytes of a u16.
+        let home = unsafe { zeroed(n) };
+        // SAFETY: all-zero bytes are a valid f64 and u32.
+        let pending = unsafe { zeroed(n) };
+        let found = if workers > 1 && regions > 1 {
+            // SAFETY: a `Found`'s fields are numbers and a `Kind`, whose `None` is 0
+            // (`repr(u8)`).
+            unsafe { zeroed(n) }
+        } else {
+            Vec::new()
+        };
         Store {
             d: super::huge(n),
             id: vec![0; n],
-            head: vec![NIL; cells],
-            home: (0..n).map(|_| AtomicU16::new(0)).collect(),
-            pending: vec![(f64::INFINITY, NIL); n],
+            head,
+            home,
+            pending,
             queues: (0..regions).map(|_| CachePadded::default()).collect(),
             tallies: (0..=regions).map(|_| CachePadded::default()).collect(),
-            found: if workers > 1 && regions > 1 {
-                vec![Found::default(); n]
-            } else {
-                Vec::new()
-            },
+            found,
             logs: (0..workers.max(1))
                 .map(|_| CachePadded::default())
                 .collect(),

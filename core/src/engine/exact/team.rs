@@ -7,14 +7,14 @@
 //! and the lead's word on who runs the next step.
 
 use super::neighbours::Neighbours;
-use super::sim::Sim;
+use super::sim::{Layout, Sim, lay_out_rows};
 use super::space::{Hand, Space, Sums};
 use crate::error::Result;
 use crate::state::config::TeamPolicy;
 use crate::team::Barrier;
 use crate::team::adapt::{Adapt, Rejoin, Roster, RunDelay};
 use crossbeam::utils::CachePadded;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicPtr, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 /// What the team's regions did over a run, for the summary and `--stats-json`.
@@ -29,8 +29,9 @@ pub struct TeamCounts {
     /// Team-wide barriers: every worker of the step's team waits at each (three a step: its
     /// opening, its end, and the lead's word on the next step's team).
     pub global_barriers: u64,
-    /// Team-wide barriers of a start on the team (three: its opening, between the events'
-    /// finding and their queueing, its end), outside the steps.
+    /// Team-wide barriers of a start on the team ([`START_BARRIERS`]: its opening, past the
+    /// discs' laying out, between the events' finding and their queueing, its end), outside
+    /// the steps.
     pub start_barriers: u64,
     /// Border events: run by one worker with the blocks they touch stopped; those that stand
     /// at the steps' ends (a function of the scene and the blocks, as the events are). The
@@ -66,6 +67,10 @@ const STEP_END: u64 = 1;
 const FINISH: u64 = 2;
 const START: u64 = 3;
 
+/// Team-wide barriers of a start on the team: its opening, past the discs' laying out, past
+/// the first events' finding, and its end.
+pub(super) const START_BARRIERS: u64 = 4;
+
 /// What the lead tells the workers, and what they tell it back.
 pub(super) struct Control {
     /// For a team of `k` workers, `views[k - 1]`: its barrier (each worker's regions are the
@@ -82,6 +87,9 @@ pub(super) struct Control {
     pub nb: Neighbours,
     /// The insertions a queue is sized for at a start on the team (f64 bits).
     rate: AtomicU64,
+    /// At a start on the team, the lead's [`Layout`] (null otherwise): set before the
+    /// start's first barrier, read by the workers until its last, while the lead keeps it.
+    lay: AtomicPtr<()>,
     /// Who runs the next step (`--team adapt`: no more workers than cores, fewer while other
     /// programs take them; the rest sleep), and each worker's run-queue wait in its last step.
     pub roster: Roster,
@@ -123,6 +131,7 @@ impl Control {
             epoch: AtomicU64::new(0),
             nb: Neighbours::new(workers, regions, row_region),
             rate: AtomicU64::new(0),
+            lay: AtomicPtr::new(std::ptr::null_mut()),
             roster: Roster::new(first, 0, first_team),
             adapting: adapt.is_some(),
             delays: (0..workers)
@@ -263,27 +272,26 @@ impl Control {
         self.views[k - 1].wait();
     }
 
-    /// Worker `w`'s part of a start on a team of `k` (the lead laid the discs out): the
-    /// events of its block's discs found while every disc is only read, then, past a barrier,
-    /// given to the discs and put in its regions' queues (each region's its own: no one else
-    /// touches them), and a barrier. The discs of a block are a run of indices: they are in
-    /// the order of their cells, and a block is whole rows.
+    /// Worker `w`'s part of a start on a team of `k` (the lead binned the discs by cell, in
+    /// [`Control::lay`]): its block's discs laid out and its rows' cells linked, then, past
+    /// a barrier, the events of its block's discs found while every disc is only read, then,
+    /// past another, given to the discs and put in its regions' queues (each region's its
+    /// own: no one else touches them), and a barrier. The discs of a block are a run of
+    /// indices: they are in the order of their cells, and a block is whole rows.
     fn start_block(&self, sp: Hand, k: usize, w: usize) {
+        // SAFETY: the lead stored a pointer to its `Layout` before the start's first
+        // barrier and keeps the layout alive and unchanged until after the start's last,
+        // which this worker passes before it returns; nobody writes the scene or the bins
+        // in between.
+        let lay = unsafe { &*(self.lay.load(Ordering::Relaxed) as *const Layout) };
         let regions = self.nb.regions_of(k, w);
         let region = |i: usize| sp.row_region[sp.d(i).cy as usize] as usize;
-        let first = |r: usize| {
-            let (mut lo, mut hi) = (0, sp.n);
-            while lo < hi {
-                let mid = (lo + hi) / 2;
-                if region(mid) < r {
-                    lo = mid + 1
-                } else {
-                    hi = mid
-                }
-            }
-            lo
-        };
-        let discs = first(regions.start)..first(regions.end);
+        let first_row = |r: usize| sp.row_region.partition_point(|&g| (g as usize) < r);
+        let rows = first_row(regions.start)..first_row(regions.end);
+        let discs = lay.discs_of(sp.grid.dim, &rows);
+        lay_out_rows(sp, lay, rows);
+        // Past it every disc is laid out: a block's events read its neighbours' discs.
+        self.wait(k, w);
         for i in discs.clone() {
             let f = sp.find(i, 0.0, sp.tally(region(i)));
             sp.set_found(i, f);
@@ -331,17 +339,26 @@ impl Sim<'_, '_> {
             self.start(epoch);
             return;
         }
-        self.lay_out(epoch);
+        self.bin(epoch);
         ctl.rate
             .store(self.queue_rate().to_bits(), Ordering::Relaxed);
-        ctl.cmd.store(START, Ordering::Relaxed);
-        // The barrier publishes the laid-out discs and the stores above to the workers.
-        ctl.wait(k, 0);
-        ctl.start_block(self.sp, k, 0);
+        {
+            let lay = self.layout();
+            ctl.lay
+                .store(&lay as *const Layout as *mut (), Ordering::Relaxed);
+            ctl.cmd.store(START, Ordering::Relaxed);
+            // The barrier publishes the bins and the stores above to the workers.
+            ctl.wait(k, 0);
+            ctl.start_block(self.sp, k, 0);
+            // Every worker has passed the start's last barrier: none reads the layout
+            // again, and it ends here.
+            ctl.lay.store(std::ptr::null_mut(), Ordering::Relaxed);
+        }
         self.started();
-        // The start's three barriers are the run's, not a step's.
-        ctl.barriers.fetch_sub(3, Ordering::Relaxed);
-        ctl.start_barriers.fetch_add(3, Ordering::Relaxed);
+        // The start's four barriers are the run's, not a step's.
+        ctl.barriers.fetch_sub(START_BARRIERS, Ordering::Relaxed);
+        ctl.start_barriers
+            .fetch_add(START_BARRIERS, Ordering::Relaxed);
     }
 
     /// Run the events of step `step`, those before `end` (the step's end from the epoch),

@@ -295,9 +295,34 @@ fn equal(s: &mut Scene, kt: f64, rng: &mut SplitMix) {
 /// else the first disc that crosses a wall: what makes a scene no hard-disc state. None: the scene
 /// is one. O(N) with a grid of cells at least a diameter wide.
 pub fn first_violation(s: &Scene) -> Option<String> {
-    let (r, l) = (s.r, s.l);
-    let grid = crate::geometry::grid::Grid::new(l, 2.0 * r, s.n());
+    let grid = crate::geometry::grid::Grid::new(s.l, 2.0 * s.r, s.n());
     let bins = crate::geometry::grid::Bins::build(&grid, &s.x, &s.y);
+    first_violation_binned(s, &grid, &bins)
+}
+
+/// [`first_violation`] with the discs already binned in `bins` on `grid`, whose cells are at
+/// least a diameter wide.
+pub fn first_violation_binned(
+    s: &Scene,
+    grid: &crate::geometry::grid::Grid,
+    bins: &crate::geometry::grid::Bins,
+) -> Option<String> {
+    debug_assert!(grid.cell >= 2.0 * s.r || s.r.is_nan());
+    // A hard-disc state, the case of every run, is proved one in cell order on all cores;
+    // only a scene that fails is searched again in id order, for the first culprit.
+    if !may_violate(s, grid, bins) {
+        return None;
+    }
+    ordered_violation(s, grid, bins)
+}
+
+/// [`first_violation`] by the search in id order over `bins`.
+fn ordered_violation(
+    s: &Scene,
+    grid: &crate::geometry::grid::Grid,
+    bins: &crate::geometry::grid::Bins,
+) -> Option<String> {
+    let (r, l) = (s.r, s.l);
     let m = grid.dim;
     let mut first: Option<(usize, usize)> = None;
     let d2min = 4.0 * r * r;
@@ -340,6 +365,84 @@ pub fn first_violation(s: &Scene) -> Option<String> {
         }
     }
     None
+}
+
+/// Cell rows a task of [`may_violate`] checks: enough to share out, and each task's gather
+/// of its rows' coordinates large beside the one row past them it also reads.
+const ROWS_A_TASK: usize = 16;
+
+/// Whether `s` may hold two discs closer than `2r` or a disc across a wall: false only when
+/// it holds none (true for any overlap or crossing, and where a cell holds more discs than
+/// can fit in it apart). Cell row by cell row, each task first gathering its rows'
+/// coordinates (and the row above's) in cell order: 2 scattered reads a disc where the
+/// search by id makes about 20 (a 10^6-disc gas: 0.44 s by id on one core, most of it
+/// waiting on memory).
+fn may_violate(
+    s: &Scene,
+    grid: &crate::geometry::grid::Grid,
+    bins: &crate::geometry::grid::Bins,
+) -> bool {
+    use crate::geometry::grid::FORWARD;
+    let (r, l, m) = (s.r, s.l, grid.dim);
+    let d2min = 4.0 * r * r;
+    // Discs of radius r with centres in a cell, none closer than 2r, are disjoint and lie in
+    // a square of side cell + 2r: no more than its area over a disc's. One more than that is
+    // an overlap, so a pile on one spot costs its count here, not its pairs (a bound from
+    // above, rounded up and widened by one: a full cell goes on to the search, which is
+    // exact).
+    let fits = ((grid.cell + 2.0 * r).powi(2) / (std::f64::consts::PI * r * r)).ceil();
+    let fits = if fits.is_finite() && fits < 1e6 {
+        fits as usize + 1
+    } else {
+        usize::MAX
+    };
+    let tasks = m.div_ceil(ROWS_A_TASK);
+    let found = crate::format::par::map_with(
+        tasks,
+        || (Vec::<f64>::new(), Vec::<f64>::new()),
+        |(xs, ys), t| {
+            let rows = t * ROWS_A_TASK..((t + 1) * ROWS_A_TASK).min(m);
+            // This task's rows and the one above them, which their forward cells reach.
+            let (first, last) = (rows.start * m, (rows.end + 1).min(m) * m);
+            let base = bins.start[first] as usize;
+            let ids = &bins.order[base..bins.start[last] as usize];
+            xs.clear();
+            ys.clear();
+            xs.extend(ids.iter().map(|&i| s.x[i as usize]));
+            ys.extend(ids.iter().map(|&i| s.y[i as usize]));
+            let span = |c: usize| bins.start[c] as usize - base..bins.start[c + 1] as usize - base;
+            for row in rows {
+                for col in 0..m {
+                    let here = span(row * m + col);
+                    if here.len() > fits {
+                        return true;
+                    }
+                    for a in here.clone() {
+                        let (x, y) = (xs[a], ys[a]);
+                        if !(x - r >= 0.0 && x + r <= l && y - r >= 0.0 && y + r <= l) {
+                            return true;
+                        }
+                        let near = |b: usize| {
+                            let (dx, dy) = (xs[b] - x, ys[b] - y);
+                            dx * dx + dy * dy < d2min
+                        };
+                        if (a + 1..here.end).any(near) {
+                            return true;
+                        }
+                        for &(dc, dr) in &FORWARD {
+                            if let Some(c) = grid.offset(col, row, dc, dr)
+                                && span(c).any(near)
+                            {
+                                return true;
+                            }
+                        }
+                    }
+                }
+            }
+            false
+        },
+    );
+    found.into_iter().any(|f| f)
 }
 
 #[cfg(test)]
@@ -432,6 +535,67 @@ mod tests {
         s.x[0] = 1.0;
         assert!(first_violation(&s).unwrap().starts_with("disc 0 "));
         s.x[0] = 2.0; // and touching a wall
+        assert_eq!(first_violation(&s), None);
+    }
+
+    /// The filter in cell order never passes a scene the search in id order faults: random
+    /// scenes with a few discs nudged onto a neighbour (across cell borders and band borders
+    /// of the tasks too), piles on one spot, discs past a wall, NaN, lattices with touching
+    /// discs; and it passes the gases.
+    #[test]
+    fn the_filter_never_passes_a_violation() {
+        use crate::geometry::grid::{Bins, Grid};
+        let mut rng = SplitMix(17);
+        let mut faulted = 0;
+        for case in 0..400 {
+            // A jittered square lattice, no two discs closer than 2.02 r: a hard-disc state.
+            let side = 1 + (rng.unit() * 60.0) as usize;
+            let l = 2.5 * side as f64 + 1.0;
+            let mut s = Scene::new(l, 1.0, 1);
+            for i in 0..side * side {
+                let (cx, cy) = ((i % side) as f64, (i / side) as f64);
+                let x = 1.5 + 2.5 * cx + 0.48 * (rng.unit() - 0.5);
+                let y = 1.5 + 2.5 * cy + 0.48 * (rng.unit() - 0.5);
+                s.push(x, y, 0.0, 0.0);
+            }
+            let n = s.n();
+            let pick = |rng: &mut SplitMix| (rng.unit() * n as f64) as usize;
+            match case % 5 {
+                0 | 1 => {
+                    // One disc moved to just under a diameter from another, in any direction:
+                    // across every kind of cell border and the tasks' bands.
+                    let (i, j) = (pick(&mut rng), pick(&mut rng));
+                    let a = rng.unit() * std::f64::consts::TAU;
+                    s.x[j] = (s.x[i] + 1.999 * a.cos()).clamp(1.0, l - 1.0);
+                    s.y[j] = (s.y[i] + 1.999 * a.sin()).clamp(1.0, l - 1.0);
+                }
+                2 => {
+                    let k = pick(&mut rng).min(40);
+                    for i in 0..k {
+                        s.x[i] = l / 2.0;
+                        s.y[i] = l / 2.0;
+                    }
+                }
+                3 => s.x[pick(&mut rng)] = if case % 2 == 0 { 0.5 } else { f64::NAN },
+                _ => {}
+            }
+            let grid = Grid::new(s.l, 2.0 * s.r, s.n());
+            let bins = Bins::build(&grid, &s.x, &s.y);
+            if ordered_violation(&s, &grid, &bins).is_some() {
+                faulted += 1;
+                assert!(may_violate(&s, &grid, &bins), "case {case}: n {n}, L {l}");
+            } else {
+                assert!(!may_violate(&s, &grid, &bins), "case {case}: n {n}, L {l}");
+            }
+        }
+        assert!((200..320).contains(&faulted), "{faulted}");
+        // Touching is allowed: a square lattice of spacing 2r exactly passes.
+        let mut s = Scene::new(64.0, 1.0, 1);
+        for i in 0..32 {
+            for j in 0..32 {
+                s.push(1.0 + 2.0 * i as f64, 1.0 + 2.0 * j as f64, 0.0, 0.0);
+            }
+        }
         assert_eq!(first_violation(&s), None);
     }
 }
