@@ -44,6 +44,20 @@ impl<'a, T> SharedSlice<'a, T> {
         }
     }
 
+    /// View the `len` elements at `ptr` for `'a`, as [`SharedSlice::from_vec`] views a
+    /// vector's, for a buffer of another owner.
+    ///
+    /// # Safety
+    /// `ptr` is valid for reads and writes of `len` elements for `'a`, and nothing reaches
+    /// them but through this view (and its copies) while it lives.
+    pub unsafe fn from_raw_parts(ptr: *mut T, len: usize) -> Self {
+        SharedSlice {
+            ptr,
+            len,
+            _life: PhantomData,
+        }
+    }
+
     /// Length.
     pub fn len(&self) -> usize {
         self.len

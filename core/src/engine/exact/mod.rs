@@ -45,6 +45,7 @@
 pub mod calendar;
 mod events;
 mod neighbours;
+mod pages;
 pub mod predict;
 mod sim;
 mod space;
@@ -192,42 +193,14 @@ pub(super) fn prefetch_at<T>(p: *const T) {
     let _ = p;
 }
 
-/// `n` discs in memory the kernel is asked to back with huge pages: the engine reads discs
-/// at random, and with 4 KB pages a scene past a few MB misses the TLB on most of them. Their
-/// bytes are zero (each disc a `Kind::None` at the origin) until a start or a restore lays
-/// them out.
-pub(super) fn huge(n: usize) -> Vec<Disc> {
-    // SAFETY: every field of a disc is a number or `Kind`, whose `None` is 0 (`repr(u8)`).
-    let mut v: Vec<Disc> = unsafe { zeroed(n) };
-    #[cfg(all(target_os = "linux", not(miri)))]
-    if n > 0 {
-        let bytes = n * std::mem::size_of::<Disc>();
-        let start = v.as_mut_ptr() as usize;
-        // The 2 MB pages wholly inside the buffer.
-        let (lo, hi) = (
-            start.next_multiple_of(1 << 21),
-            (start + bytes) & !((1 << 21) - 1),
-        );
-        if hi > lo {
-            // SAFETY: the range lies inside the buffer this function owns and no one has
-            // touched yet; MADV_HUGEPAGE only changes how the kernel backs the pages, never
-            // their contents or who may use them. A refusal (an old kernel, THP off) is
-            // harmless and ignored.
-            unsafe {
-                libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE);
-            }
-        }
-    }
-    v
-}
-
 /// `n` values of `T` whose bytes are all zero, in memory the allocator takes from the
-/// kernel already zeroed: no page is touched until it is first written, so the start's
-/// workers, each writing its own block's part, fault the pages in side by side. A
-/// 10^6-disc gas's discs, pending records, start records and cell heads (110 MB) cost the
-/// lead 60-250 ms filled with their defaults before the team started (2026-12-25, the
-/// 2-vCPU KVM guest, whose every first touch of a page is slow), and every value was
-/// written again by the start.
+/// kernel already zeroed (blocks below glibc's mmap threshold, 32 MB at most: the discs'
+/// buffer is mapped apart, `pages.rs`): no page is touched until it is first written, so
+/// the start's workers, each writing its own block's part, fault the pages in side by side.
+/// A 10^6-disc gas's pending records, start records and cell heads (46 MB) cost the lead
+/// 55-90 ms filled with their defaults before the team started (2026-12-25, the 2-vCPU KVM
+/// guest, whose every first touch of a page is slow), and every value was written again by
+/// the start.
 ///
 /// # Safety
 ///

@@ -120,7 +120,7 @@ pub(super) struct Tally {
 
 /// The vectors behind a [`Space`].
 pub(super) struct Store {
-    pub d: Vec<Disc>,
+    pub d: super::pages::Pages<Disc>,
     pub id: Vec<u32>,
     pub head: Vec<u32>,
     pub home: Vec<AtomicU16>,
@@ -159,7 +159,9 @@ impl Store {
             Vec::new()
         };
         Store {
-            d: super::huge(n),
+            // SAFETY: every field of a disc is a number or a `Kind`, whose `None` is 0
+            // (`repr(u8)`); a start or a restore lays every disc out before it is read.
+            d: unsafe { super::pages::Pages::zeroed(n) },
             id: vec![0; n],
             head,
             home,
@@ -247,7 +249,9 @@ impl<'a> Space<'a> {
         }
         Space {
             n: st.d.len(),
-            d: SharedSlice::from_vec(&mut st.d),
+            // SAFETY: the discs are the store's, borrowed mutably for `'a`: no one else
+            // reaches them while the view lives.
+            d: unsafe { SharedSlice::from_raw_parts(st.d.as_mut_ptr(), st.d.len()) },
             id: SharedSlice::from_vec(&mut st.id),
             head: SharedSlice::from_vec(&mut st.head),
             home: &st.home,
