@@ -76,11 +76,8 @@ pub fn measure(s: &Scene, e0: f64, p0: (f64, f64), tol: f64) -> Accuracy {
 ///
 /// Returns the warnings, or the refusal.
 pub fn precision_check(s: &Scene, p: Precision) -> std::result::Result<Vec<String>, String> {
-    let top =
-        s.x.iter()
-            .chain(&s.y)
-            .map(|v| v.abs())
-            .fold(s.l.abs(), f64::max);
+    use crate::physics::scene::max_abs;
+    let top = max_abs(&s.y, max_abs(&s.x, s.l.abs()));
     precision_check_of(s.r, top, s.max_speed(), p)
 }
 

@@ -109,11 +109,105 @@ impl Scene {
     }
 
     /// The largest speed `|v|` of any disc (0 for no discs).
+    ///
+    /// The same bits as the largest `hypot` over the discs, at a fraction of its cost (a
+    /// call to libm's `hypot` a disc was 15 ms of a 10^6-disc run's serial start): the
+    /// largest `vx^2 + vy^2` in four lanes, then `hypot` only for the discs whose square is
+    /// within rounding of it; `hypot` over every disc where a square is NaN, overflows or
+    /// underflows.
     pub fn max_speed(&self) -> f64 {
-        self.vx
-            .iter()
-            .zip(&self.vy)
-            .map(|(a, b)| a.hypot(*b))
-            .fold(0.0, f64::max)
+        let exact = |ids: &mut dyn Iterator<Item = usize>| {
+            ids.map(|i| self.vx[i].hypot(self.vy[i]))
+                .fold(0.0, f64::max)
+        };
+        let (top, nan) = max_square(&self.vx, &self.vy);
+        // Squares in the normal range: sqrt(vx^2 + vy^2) is within 2 ulps of hypot, so the
+        // disc of the largest hypot has a square within 1e-12 of `top`.
+        if nan || !(top > 1e-290 && top < 1e290) {
+            return exact(&mut (0..self.n()));
+        }
+        let near = top * (1.0 - 1e-12);
+        exact(&mut (0..self.n()).filter(|&i| {
+            let (a, b) = (self.vx[i], self.vy[i]);
+            a * a + b * b >= near
+        }))
+    }
+}
+
+/// The largest `a^2 + b^2` over pairs of `a` and `b` (0 for none), and whether any is NaN:
+/// four lanes, which the compiler turns into packed maxima.
+fn max_square(a: &[f64], b: &[f64]) -> (f64, bool) {
+    let (mut m, mut nan) = ([0.0f64; 4], false);
+    let sq = |x: f64, y: f64| x * x + y * y;
+    for (x, y) in a.chunks_exact(4).zip(b.chunks_exact(4)) {
+        for k in 0..4 {
+            let q = sq(x[k], y[k]);
+            nan |= q.is_nan();
+            m[k] = if q > m[k] { q } else { m[k] };
+        }
+    }
+    let tail = a.len() - a.len() % 4;
+    for (&x, &y) in a[tail..].iter().zip(&b[tail..]) {
+        let q = sq(x, y);
+        nan |= q.is_nan();
+        m[0] = if q > m[0] { q } else { m[0] };
+    }
+    (m.into_iter().fold(0.0, f64::max), nan)
+}
+
+/// The largest `|x|` of `v` and `floor`, NaN ignored as `f64::max` ignores it: four lanes,
+/// which the compiler turns into packed maxima where a fold over `f64::max` goes one value
+/// at a time.
+pub fn max_abs(v: &[f64], floor: f64) -> f64 {
+    let mut m = [0.0f64; 4];
+    for c in v.chunks_exact(4) {
+        for k in 0..4 {
+            let x = c[k].abs();
+            m[k] = if x > m[k] { x } else { m[k] };
+        }
+    }
+    for &x in &v[v.len() - v.len() % 4..] {
+        m[0] = if x.abs() > m[0] { x.abs() } else { m[0] };
+    }
+    m.into_iter().fold(floor, f64::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `max_speed` and `max_abs` give the bits of the plain folds over `hypot` and `abs`:
+    /// random speeds over many scales, near-ties, speeds whose squares overflow or
+    /// underflow, NaN and infinities, and every length modulo the four lanes.
+    #[test]
+    fn the_maxima_are_the_folds_bits() {
+        let mut rng = crate::physics::scenegen::SplitMix(9);
+        for case in 0..300usize {
+            let n = case % 37;
+            let mut s = Scene::new(10.0, 1.0, 1);
+            let scale = 10f64.powi((case % 13) as i32 * 50 - 300);
+            for _ in 0..n {
+                let (a, b) = (rng.unit() - 0.5, rng.unit() - 0.5);
+                s.push(1.0, 1.0, a * scale, b * scale);
+            }
+            if n > 2 {
+                match case % 7 {
+                    0 => (s.vx[1], s.vy[1]) = (s.vy[0], s.vx[0]),
+                    1 => s.vy[n - 1] = f64::NAN,
+                    2 => (s.vx[0], s.vy[0]) = (f64::NAN, f64::INFINITY),
+                    3 => s.vx[1] = f64::NEG_INFINITY,
+                    4 => (s.vx[0], s.vy[0]) = (1e300, 1e-300),
+                    _ => {}
+                }
+            }
+            let fold =
+                s.vx.iter()
+                    .zip(&s.vy)
+                    .map(|(a, b)| a.hypot(*b))
+                    .fold(0.0, f64::max);
+            assert_eq!(s.max_speed().to_bits(), fold.to_bits(), "case {case}");
+            let abs = s.vx.iter().map(|v| v.abs()).fold(3.0, f64::max);
+            assert_eq!(max_abs(&s.vx, 3.0).to_bits(), abs.to_bits(), "case {case}");
+        }
     }
 }
