@@ -29,7 +29,7 @@ pub struct TeamCounts {
     /// Team-wide barriers: every worker of the step's team waits at each (three a step: its
     /// opening, its end, and the lead's word on the next step's team).
     pub global_barriers: u64,
-    /// Team-wide barriers of a start on the team ([`START_BARRIERS`]: its opening, past the
+    /// Team-wide barriers of a start on the team (four: its opening, past the
     /// discs' laying out, between the events' finding and their queueing, its end), outside
     /// the steps.
     pub start_barriers: u64,
