@@ -8,7 +8,7 @@ pub mod decimal;
 pub mod destination;
 mod fixed8;
 mod limits;
-pub(crate) mod par;
+mod par;
 mod read;
 pub mod split;
 mod trace_read;

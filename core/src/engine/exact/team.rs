@@ -289,6 +289,8 @@ impl Control {
         let first_row = |r: usize| sp.row_region.partition_point(|&g| (g as usize) < r);
         let rows = first_row(regions.start)..first_row(regions.end);
         let discs = lay.discs_of(sp.grid.dim, &rows);
+        // This block's discs and its rows' cells, which no other worker writes or reads
+        // before the barrier below.
         lay_out_rows(sp, lay, rows);
         // Past it every disc is laid out: a block's events read its neighbours' discs.
         self.wait(k, w);

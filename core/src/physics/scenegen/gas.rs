@@ -308,8 +308,8 @@ pub fn first_violation_binned(
     bins: &crate::geometry::grid::Bins,
 ) -> Option<String> {
     debug_assert!(grid.cell >= 2.0 * s.r || s.r.is_nan());
-    // A hard-disc state, the case of every run, is proved one in cell order on all cores;
-    // only a scene that fails is searched again in id order, for the first culprit.
+    // A hard-disc state, the case of every run, is proved one in cell order; only a scene
+    // that fails is searched again in id order, for the first culprit.
     if !may_violate(s, grid, bins) {
         return None;
     }
@@ -367,16 +367,17 @@ fn ordered_violation(
     None
 }
 
-/// Cell rows a task of [`may_violate`] checks: enough to share out, and each task's gather
-/// of its rows' coordinates large beside the one row past them it also reads.
-const ROWS_A_TASK: usize = 16;
+/// Cell rows [`may_violate`] checks at a time: their coordinates gathered stay in the cache,
+/// and are many beside the one row past them it also reads.
+const ROWS_A_BAND: usize = 16;
 
 /// Whether `s` may hold two discs closer than `2r` or a disc across a wall: false only when
 /// it holds none (true for any overlap or crossing, and where a cell holds more discs than
-/// can fit in it apart). Cell row by cell row, each task first gathering its rows'
-/// coordinates (and the row above's) in cell order: 2 scattered reads a disc where the
-/// search by id makes about 20 (a 10^6-disc gas: 0.44 s by id on one core, most of it
-/// waiting on memory).
+/// can fit in it apart). A band of cell rows at a time, each band's coordinates (and the
+/// row above's) first gathered in cell order: 2 scattered reads a disc where the search by
+/// id makes about 20 (a 10^6-disc gas, 2026-12-25, the 2-vCPU KVM guest: 0.44-0.81 s by id,
+/// most of it waiting on memory; 26-44 ms in bands, and 19-21 ms with the bands on both
+/// cores, which was not worth a parallel helper in this layer).
 fn may_violate(
     s: &Scene,
     grid: &crate::geometry::grid::Grid,
@@ -396,53 +397,46 @@ fn may_violate(
     } else {
         usize::MAX
     };
-    let tasks = m.div_ceil(ROWS_A_TASK);
-    let found = crate::format::par::map_with(
-        tasks,
-        || (Vec::<f64>::new(), Vec::<f64>::new()),
-        |(xs, ys), t| {
-            let rows = t * ROWS_A_TASK..((t + 1) * ROWS_A_TASK).min(m);
-            // This task's rows and the one above them, which their forward cells reach.
-            let (first, last) = (rows.start * m, (rows.end + 1).min(m) * m);
-            let base = bins.start[first] as usize;
-            let ids = &bins.order[base..bins.start[last] as usize];
-            xs.clear();
-            ys.clear();
-            xs.extend(ids.iter().map(|&i| s.x[i as usize]));
-            ys.extend(ids.iter().map(|&i| s.y[i as usize]));
-            let span = |c: usize| bins.start[c] as usize - base..bins.start[c + 1] as usize - base;
-            for row in rows {
-                for col in 0..m {
-                    let here = span(row * m + col);
-                    if here.len() > fits {
+    let band = |t: usize| {
+        let rows = t * ROWS_A_BAND..((t + 1) * ROWS_A_BAND).min(m);
+        // This band's rows and the one above them, which their forward cells reach.
+        let (first, last) = (rows.start * m, (rows.end + 1).min(m) * m);
+        let base = bins.start[first] as usize;
+        let ids = &bins.order[base..bins.start[last] as usize];
+        let xs: Vec<f64> = ids.iter().map(|&i| s.x[i as usize]).collect();
+        let ys: Vec<f64> = ids.iter().map(|&i| s.y[i as usize]).collect();
+        let span = |c: usize| bins.start[c] as usize - base..bins.start[c + 1] as usize - base;
+        for row in rows {
+            for col in 0..m {
+                let here = span(row * m + col);
+                if here.len() > fits {
+                    return true;
+                }
+                for a in here.clone() {
+                    let (x, y) = (xs[a], ys[a]);
+                    if !(x - r >= 0.0 && x + r <= l && y - r >= 0.0 && y + r <= l) {
                         return true;
                     }
-                    for a in here.clone() {
-                        let (x, y) = (xs[a], ys[a]);
-                        if !(x - r >= 0.0 && x + r <= l && y - r >= 0.0 && y + r <= l) {
+                    let near = |b: usize| {
+                        let (dx, dy) = (xs[b] - x, ys[b] - y);
+                        dx * dx + dy * dy < d2min
+                    };
+                    if (a + 1..here.end).any(near) {
+                        return true;
+                    }
+                    for &(dc, dr) in &FORWARD {
+                        if let Some(c) = grid.offset(col, row, dc, dr)
+                            && span(c).any(near)
+                        {
                             return true;
-                        }
-                        let near = |b: usize| {
-                            let (dx, dy) = (xs[b] - x, ys[b] - y);
-                            dx * dx + dy * dy < d2min
-                        };
-                        if (a + 1..here.end).any(near) {
-                            return true;
-                        }
-                        for &(dc, dr) in &FORWARD {
-                            if let Some(c) = grid.offset(col, row, dc, dr)
-                                && span(c).any(near)
-                            {
-                                return true;
-                            }
                         }
                     }
                 }
             }
-            false
-        },
-    );
-    found.into_iter().any(|f| f)
+        }
+        false
+    };
+    (0..m.div_ceil(ROWS_A_BAND)).any(band)
 }
 
 #[cfg(test)]
@@ -539,9 +533,9 @@ mod tests {
     }
 
     /// The filter in cell order never passes a scene the search in id order faults: random
-    /// scenes with a few discs nudged onto a neighbour (across cell borders and band borders
-    /// of the tasks too), piles on one spot, discs past a wall, NaN, lattices with touching
-    /// discs; and it passes the gases.
+    /// scenes with a few discs nudged onto a neighbour (across cell borders and the bands'
+    /// borders), piles on one spot, discs past a wall, NaN, lattices with touching discs; and
+    /// it passes the gases.
     #[test]
     fn the_filter_never_passes_a_violation() {
         use crate::geometry::grid::{Bins, Grid};
@@ -563,7 +557,7 @@ mod tests {
             match case % 5 {
                 0 | 1 => {
                     // One disc moved to just under a diameter from another, in any direction:
-                    // across every kind of cell border and the tasks' bands.
+                    // across every kind of cell border and the bands.
                     let (i, j) = (pick(&mut rng), pick(&mut rng));
                     let a = rng.unit() * std::f64::consts::TAU;
                     s.x[j] = (s.x[i] + 1.999 * a.cos()).clamp(1.0, l - 1.0);
