@@ -134,42 +134,37 @@ impl Scene {
     }
 }
 
-/// The largest `a^2 + b^2` over pairs of `a` and `b` (0 for none), and whether any is NaN:
-/// four lanes, which the compiler turns into packed maxima.
+/// The largest `a^2 + b^2` over pairs of `a` and `b` (0 for none), and whether any is NaN.
 fn max_square(a: &[f64], b: &[f64]) -> (f64, bool) {
-    let (mut m, mut nan) = ([0.0f64; 4], false);
-    let sq = |x: f64, y: f64| x * x + y * y;
-    for (x, y) in a.chunks_exact(4).zip(b.chunks_exact(4)) {
-        for k in 0..4 {
-            let q = sq(x[k], y[k]);
-            nan |= q.is_nan();
-            m[k] = if q > m[k] { q } else { m[k] };
-        }
-    }
-    let tail = a.len() - a.len() % 4;
-    for (&x, &y) in a[tail..].iter().zip(&b[tail..]) {
-        let q = sq(x, y);
-        nan |= q.is_nan();
-        m[0] = if q > m[0] { q } else { m[0] };
-    }
-    (m.into_iter().fold(0.0, f64::max), nan)
+    max_lanes(a.len().min(b.len()), |i| a[i] * a[i] + b[i] * b[i])
 }
 
-/// The largest `|x|` of `v` and `floor`, NaN ignored as `f64::max` ignores it: four lanes,
-/// which the compiler turns into packed maxima where a fold over `f64::max` goes one value
-/// at a time.
+/// The largest `|x|` of `v` and `floor`, NaN ignored as `f64::max` ignores it.
 pub fn max_abs(v: &[f64], floor: f64) -> f64 {
-    let mut m = [0.0f64; 4];
-    for c in v.chunks_exact(4) {
-        for k in 0..4 {
-            let x = c[k].abs();
-            m[k] = if x > m[k] { x } else { m[k] };
+    max_lanes(v.len(), |i| v[i].abs()).0.max(floor)
+}
+
+/// The largest `f(i)` for `i` in `0..n`, NaN ignored (0 for none, or none but NaN), and
+/// whether any is NaN: in four lanes, which the compiler turns into packed maxima where a
+/// fold over `f64::max` goes one value at a time.
+#[inline(always)]
+fn max_lanes(n: usize, f: impl Fn(usize) -> f64) -> (f64, bool) {
+    let (mut m, mut nan) = ([0.0f64; 4], false);
+    let mut take = |lane: usize, i: usize| {
+        let q = f(i);
+        nan |= q.is_nan();
+        m[lane] = if q > m[lane] { q } else { m[lane] };
+    };
+    let whole = n - n % 4;
+    for i in (0..whole).step_by(4) {
+        for lane in 0..4 {
+            take(lane, i + lane);
         }
     }
-    for &x in &v[v.len() - v.len() % 4..] {
-        m[0] = if x.abs() > m[0] { x.abs() } else { m[0] };
+    for i in whole..n {
+        take(0, i);
     }
-    m.into_iter().fold(floor, f64::max)
+    (m.into_iter().fold(0.0, f64::max), nan)
 }
 
 #[cfg(test)]

@@ -81,22 +81,9 @@ impl<T: Copy> Pages<T> {
         }
         #[cfg(not(all(target_os = "linux", not(miri))))]
         {
-            let layout = std::alloc::Layout::array::<T>(len).expect("a buffer that fits");
-            if layout.size() == 0 {
-                return Pages { v: Vec::new() };
-            }
-            // SAFETY: the size is not zero; the `len` elements are valid `T`s by the
-            // caller's promise, and the buffer was allocated by the global allocator with the
-            // layout of `len` of them, as a vector's is, so the vector may own and free it.
-            unsafe {
-                let p = std::alloc::alloc_zeroed(layout).cast::<T>();
-                if p.is_null() {
-                    std::alloc::handle_alloc_error(layout);
-                }
-                Pages {
-                    v: Vec::from_raw_parts(p, len, len),
-                }
-            }
+            // SAFETY: the caller's promise.
+            let v = unsafe { super::zeroed(len) };
+            Pages { v }
         }
     }
 

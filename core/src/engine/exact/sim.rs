@@ -76,7 +76,13 @@ pub(super) fn lay_out_rows(sp: Hand, lay: &Layout, rows: std::ops::Range<usize>)
         };
         sp.set_home(k, sp.row_region[cy] as usize);
     }
-    for c in rows.start * dim..rows.end * dim {
+    link_cells(sp, rows.start * dim..rows.end * dim, discs);
+}
+
+/// The lists of cells `cells` made afresh from the cells of discs `discs` (all the discs in
+/// those cells); linked at the head in falling order, so every list runs in rising order.
+fn link_cells(sp: Hand, cells: std::ops::Range<usize>, discs: std::ops::Range<usize>) {
+    for c in cells {
         sp.set_head(c, NIL);
     }
     for k in discs.rev() {
@@ -164,15 +170,9 @@ impl<'s, 'a> Sim<'s, 'a> {
         (self.rebuilt, self.inserted_at) = (self.epoch, self.insertions());
     }
 
-    /// Every cell's list made afresh from the discs' cells; linked at the head in falling
-    /// order, so every list runs in rising order.
+    /// Every cell's list made afresh from the discs' cells ([`link_cells`]).
     fn relink(&mut self) {
-        for c in 0..self.sp.grid.cells() {
-            self.sp.set_head(c, NIL);
-        }
-        for k in (0..self.sp.n).rev() {
-            self.sp.link(k);
-        }
+        link_cells(self.sp, 0..self.sp.grid.cells(), 0..self.sp.n);
     }
 
     /// The predictions put in the queues so far, as the counts tell them (every event

@@ -356,7 +356,7 @@ fn ordered_violation(
     }
     for i in 0..s.n() {
         let (x, y) = (s.x[i], s.y[i]);
-        if !(x - r >= 0.0 && x + r <= l && y - r >= 0.0 && y + r <= l) {
+        if crosses_wall(x, y, r, l) {
             return Some(format!(
                 "disc {i} at ({x}, {y}) crosses a wall (a disc of radius {r} needs its centre in \
                  [{r}, {}] on both axes)",
@@ -365,6 +365,12 @@ fn ordered_violation(
         }
     }
     None
+}
+
+/// Whether a disc of radius `r` at `(x, y)` is not wholly inside the box `[0, l]^2`
+/// (touching a wall is inside; NaN is not).
+fn crosses_wall(x: f64, y: f64, r: f64, l: f64) -> bool {
+    !(x - r >= 0.0 && x + r <= l && y - r >= 0.0 && y + r <= l)
 }
 
 /// Cell rows [`may_violate`] checks at a time: their coordinates gathered stay in the cache,
@@ -414,7 +420,7 @@ fn may_violate(
                 }
                 for a in here.clone() {
                     let (x, y) = (xs[a], ys[a]);
-                    if !(x - r >= 0.0 && x + r <= l && y - r >= 0.0 && y + r <= l) {
+                    if crosses_wall(x, y, r, l) {
                         return true;
                     }
                     let near = |b: usize| {
