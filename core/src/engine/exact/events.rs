@@ -19,8 +19,7 @@ impl Hand<'_, '_> {
     #[inline]
     pub fn advance(&self, i: usize, now: f64) {
         let (x, y) = self.at(i, now);
-        let d = self.dm(i);
-        (d.x, d.y, d.t) = (x, y, now);
+        self.edit(i, |d| (d.x, d.y, d.t) = (x, y, now));
     }
 
     #[inline]
@@ -31,7 +30,8 @@ impl Hand<'_, '_> {
 
     pub fn link(&self, i: usize) {
         let c = self.cell_index(i);
-        self.dm(i).next = self.head(c);
+        let head = self.head(c);
+        self.edit(i, |d| d.next = head);
         self.set_head(c, i as u32);
     }
 
@@ -48,7 +48,7 @@ impl Hand<'_, '_> {
         while self.d(k).next != i as u32 {
             k = self.d(k).next as usize;
         }
-        self.dm(k).next = nx;
+        self.edit(k, |d| d.next = nx);
     }
 
     /// The cells of the 3 x 3 around disc `i`: its rows and its columns.
@@ -105,11 +105,12 @@ impl Hand<'_, '_> {
 
     /// Give disc `i` the event `f` found for it: its kind and partner; returns its time.
     pub fn apply(&self, i: usize, f: Found) -> f64 {
-        let d = self.dm(i);
-        if f.kind == Kind::Pair {
-            (d.pcount, d.partner) = (f.pcount, f.partner);
-        }
-        d.kind = f.kind;
+        self.edit(i, |d| {
+            if f.kind == Kind::Pair {
+                (d.pcount, d.partner) = (f.pcount, f.partner);
+            }
+            d.kind = f.kind;
+        });
         f.t
     }
 
@@ -117,7 +118,7 @@ impl Hand<'_, '_> {
     /// records say (the start runs these on the team while every disc is only read).
     pub fn find(&self, i: usize, now: f64, tally: &mut Tally) -> Found {
         let (x, y) = self.at(i, now);
-        let Disc { vx, vy, cx, cy, .. } = *self.d(i);
+        let Disc { vx, vy, cx, cy, .. } = self.d(i);
         let (r, l) = (self.r, self.l);
         let mut best = f64::INFINITY;
         let mut kind = Kind::None;
@@ -234,7 +235,8 @@ impl Hand<'_, '_> {
     ) -> Option<(usize, usize, f64, u32)> {
         let mut next: Option<(usize, usize, f64, u32)> = None;
         for r in regions {
-            if let Some((i, t, w)) = self.queue(r).peek_before(end) {
+            // SAFETY: the calendar is used for this call only.
+            if let Some((i, t, w)) = unsafe { self.queue(r) }.peek_before(end) {
                 let earlier =
                     next.is_none_or(|(_, k, tk, _)| t < tk || (t == tk && self.id(i) < self.id(k)));
                 if earlier {
@@ -260,7 +262,7 @@ impl Hand<'_, '_> {
             i: i as u32,
             time: now,
             word: partner,
-            di: *self.d(i),
+            di: self.d(i),
             j: NIL,
             dj: Disc::default(),
             jtime: f64::INFINITY,
@@ -289,7 +291,7 @@ impl Hand<'_, '_> {
                     self.warm_discs(i, |_| ());
                     self.warm_discs(j, |_| ());
                     if let Some(u) = &mut undo {
-                        (u.j, u.dj) = (j as u32, *self.d(j));
+                        (u.j, u.dj) = (j as u32, self.d(j));
                         (u.jtime, u.jword) = self.pending_of(j);
                     }
                     self.collide(i, j, now, tally, undo.as_mut());
@@ -299,15 +301,17 @@ impl Hand<'_, '_> {
             Kind::WallX | Kind::WallY => {
                 self.advance(i, now);
                 let half = 0.5 * self.l;
-                let d = self.dm(i);
-                let (p, v) = if kind == Kind::WallX {
-                    (d.x, &mut d.vx)
-                } else {
-                    (d.y, &mut d.vy)
-                };
-                let term = 2.0 * v.abs();
-                *v = if p < half { v.abs() } else { -v.abs() };
-                d.count = d.count.wrapping_add(1);
+                let term = self.edit(i, |d| {
+                    let (p, v) = if kind == Kind::WallX {
+                        (d.x, &mut d.vx)
+                    } else {
+                        (d.y, &mut d.vy)
+                    };
+                    let term = 2.0 * v.abs();
+                    *v = if p < half { v.abs() } else { -v.abs() };
+                    d.count = d.count.wrapping_add(1);
+                    term
+                });
                 tally.sums.wall.add(term);
                 tally.sums.wall_hits += 1;
                 tally.events.walls += 1;
@@ -317,14 +321,15 @@ impl Hand<'_, '_> {
             }
             Kind::CellX | Kind::CellY => {
                 self.unlink(i);
-                let d = self.dm(i);
-                let from = self.row_region[d.cy as usize];
-                if kind == Kind::CellX {
-                    d.cx = if d.vx > 0.0 { d.cx + 1 } else { d.cx - 1 };
-                } else {
-                    d.cy = if d.vy > 0.0 { d.cy + 1 } else { d.cy - 1 };
-                }
-                let to = self.row_region[d.cy as usize];
+                let (from, to) = self.edit(i, |d| {
+                    let from = self.row_region[d.cy as usize];
+                    if kind == Kind::CellX {
+                        d.cx = if d.vx > 0.0 { d.cx + 1 } else { d.cx - 1 };
+                    } else {
+                        d.cy = if d.vy > 0.0 { d.cy + 1 } else { d.cy - 1 };
+                    }
+                    (from, self.row_region[d.cy as usize])
+                });
                 self.link(i);
                 // Into another region: its calendar from now on. The rows say so; `home` is
                 // written, never read, on this path.
@@ -344,21 +349,23 @@ impl Hand<'_, '_> {
 
     /// The elastic collision of discs `i` and `j` at `now`.
     fn collide(&self, i: usize, j: usize, now: f64, tally: &mut Tally, undo: Option<&mut Undo>) {
-        self.advance(i, now);
-        self.advance(j, now);
-        let (a, b) = (*self.d(i), *self.d(j));
+        debug_assert_ne!(i, j);
+        // Both moved to `now` as `advance` moves them, each written back once at the end.
+        let (mut a, mut b) = (self.d(i), self.d(j));
+        for d in [&mut a, &mut b] {
+            let dt = now - d.t;
+            (d.x, d.y, d.t) = (d.x + d.vx * dt, d.y + d.vy * dt, now);
+        }
         let (dx, dy) = (b.x - a.x, b.y - a.y);
         let dot = dx * (b.vx - a.vx) + dy * (b.vy - a.vy);
         // Approaching when predicted; rounding may have made a grazing pair part already.
         if dot < 0.0 {
             let d2 = dx * dx + dy * dy;
             let k = dot / d2;
-            let a = self.dm(i);
             a.vx += k * dx;
             a.vy += k * dy;
-            let c = self.dm(j);
-            c.vx -= k * dx;
-            c.vy -= k * dy;
+            b.vx -= k * dx;
+            b.vy -= k * dy;
             // r_ij . dp_i with r_ij = r_i - r_j: -(d . k d) = -dot.
             let approach = -dot / d2.sqrt();
             tally.sums.virial.add(-dot);
@@ -369,10 +376,10 @@ impl Hand<'_, '_> {
                 (u.terms[0], u.terms[1], u.pair_hit) = (-dot, approach, true);
             }
         }
-        let a = self.dm(i);
         a.count = a.count.wrapping_add(1);
-        let c = self.dm(j);
-        c.count = c.count.wrapping_add(1);
+        b.count = b.count.wrapping_add(1);
+        self.put(i, a);
+        self.put(j, b);
     }
 
     /// Take back the logged event `u` (newest first, by the holder of the locks of the
@@ -380,7 +387,9 @@ impl Hand<'_, '_> {
     /// were before it, the counts and impulses in the tally of its region.
     pub fn roll_back(&self, u: &Undo) {
         let i = u.i as usize;
-        let tally = self.tally(self.row_region[u.di.cy as usize] as usize);
+        // SAFETY: the only reference to this tally while it lives: what follows changes
+        // discs, lists and calendars, never a tally.
+        let tally = unsafe { self.tally(self.row_region[u.di.cy as usize] as usize) };
         if u.crossed {
             // Out of the list it was put at the head of, and back into its old cell's (at
             // the head: the order of a list changes no result).
@@ -391,10 +400,11 @@ impl Hand<'_, '_> {
             );
             if now != was {
                 // Its event in the calendar of the region it had entered is no more.
-                self.queue(now).set(i, f64::INFINITY, NIL);
+                // SAFETY: the calendar is used for this call only.
+                unsafe { self.queue(now) }.set(i, f64::INFINITY, NIL);
                 self.set_home(i, was);
             }
-            *self.dm(i) = u.di;
+            self.put(i, u.di);
             self.link(i);
         } else {
             // The disc as it was, but in its list as it is now: the roll-back of a later
@@ -420,6 +430,6 @@ impl Hand<'_, '_> {
     /// Disc `k` set to `was`, keeping its link in its cell's list.
     fn restore_in_place(&self, k: usize, was: Disc) {
         let next = self.d(k).next;
-        *self.dm(k) = Disc { next, ..was };
+        self.put(k, Disc { next, ..was });
     }
 }

@@ -425,7 +425,10 @@ impl Engine for ExactEngine {
         };
         let ran = ran?;
         // The team has ended: the lead reads alone.
-        counts.rolled_back = (0..regions).map(|k| sim.sp.tally(k).rolled_back).sum();
+        // SAFETY: the team has ended; each reference lives for its read.
+        counts.rolled_back = (0..regions)
+            .map(|k| unsafe { sim.sp.tally(k) }.rolled_back)
+            .sum();
         (
             counts.border_events,
             counts.retries,
@@ -460,7 +463,8 @@ mod tests {
     /// Every pending event of every region's calendar: (id, time less `w`, as bits).
     fn pending(sp: Hand, w: f64) -> Vec<(u32, u64)> {
         let mut all: Vec<(u32, u64)> = (0..sp.regions)
-            .flat_map(|r| sp.queue(r).pending())
+            // SAFETY: the test's one thread; each calendar is read alone.
+            .flat_map(|r| unsafe { sp.queue(r) }.pending())
             .map(|(k, t, _)| (sp.id(k), (t - w).to_bits()))
             .collect();
         all.sort_unstable();

@@ -446,7 +446,7 @@ impl Hand<'_, '_> {
     /// disc and around a crossing's new row, the partner's block and (once that block is
     /// held, or `w`'s) the rows around the partner.
     fn touched(&self, lay: &Layout, w: usize, i: usize, held: &[usize]) -> Vec<usize> {
-        let d = *self.d(i);
+        let d = self.d(i);
         let m = self.grid.dim;
         let ri = d.cy as usize;
         let (mut lo, mut hi) = (ri.saturating_sub(1), (ri + 1).min(m - 1));
@@ -556,8 +556,11 @@ impl Hand<'_, '_> {
                 }
                 continue;
             }
-            let tally = self.tally(r);
-            let q = self.queue(r);
+            // SAFETY: block `w` holds region `r`: this loop's tally and calendar references
+            // are the only ones to them; the calendar's is last used before the event (which
+            // sets events through calendars of its own), and the event uses the tally it is
+            // given, never another reference to it.
+            let (tally, q) = unsafe { (self.tally(r), self.queue(r)) };
             q.take();
             // Both discs of a collision are at random places in memory: ask for the partner's
             // line before the disc's own is read, so the two waits overlap.
@@ -591,7 +594,7 @@ impl Hand<'_, '_> {
                 return Err(e);
             }
             if let Some(undo) = self.run_event(i, now, partner, tally, team) {
-                self.log(w).push_back(undo);
+                self.log_push(w, undo);
             }
         }
     }
@@ -641,18 +644,16 @@ impl Hand<'_, '_> {
     /// `key` in time: the asker would take them back (`roll_back_to`), and only their own
     /// block's state depends on them. The block's mark is lowered first, as a holder's is.
     fn take_back_own(&self, nb: &Neighbours, w: usize, key: Key) {
-        let log = self.log(w);
-        if log.back().is_none_or(|u| u.n != 0 || u.time <= key.0) {
+        if self.log_back(w).is_none_or(|u| u.n != 0 || u.time <= key.0) {
             return;
         }
         nb.lower(w, key);
-        while let Some(u) = self.log(w).back()
+        while let Some(u) = self.log_back(w)
             && u.n == 0
             && u.time > key.0
         {
-            let u = *u;
             self.roll_back(&u);
-            self.log(w).pop_back();
+            self.log_pop(w);
         }
     }
 
@@ -682,7 +683,8 @@ impl Hand<'_, '_> {
 
     /// Drop the entries of block `w`'s log that no roll-back can reach any more.
     fn trim(&self, nb: &Neighbours, k: usize, w: usize) {
-        let log = self.log(w);
+        // SAFETY: the only reference to the log while the function runs.
+        let log = unsafe { self.log(w) };
         if log.len() < TRIM_AT {
             return;
         }
@@ -780,8 +782,11 @@ impl Hand<'_, '_> {
         at: (u64, u64),
     ) -> Result<()> {
         let (r, i, now, partner) = ev;
-        let tally = self.tally(r);
-        self.queue(r).take();
+        // SAFETY: `x` holds region `r`'s block; the tally's reference is the only one to it
+        // while the event runs.
+        let tally = unsafe { self.tally(r) };
+        // SAFETY: as above; the calendar's reference is used for this call only.
+        unsafe { self.queue(r) }.take();
         self.watch(tally, at.0, at.1, now, i)?;
         let mut undo = self
             .run_event(i, now, partner, tally, true)
@@ -793,7 +798,7 @@ impl Hand<'_, '_> {
         }
         undo.n = (touched.len() + 1) as u8;
         for &b in undo.with() {
-            self.log(b as usize).push_back(undo);
+            self.log_push(b as usize, undo);
         }
         Ok(())
     }
@@ -873,15 +878,21 @@ impl Hand<'_, '_> {
     /// event made by a later one runs after it, whatever its id).
     fn roll_back_to(&self, a: &Ask, x: usize, hold: &mut Hold) -> std::result::Result<(), Retry> {
         let key = a.key;
-        let log = self.log(x);
-        let (mut first, mut k) = (log.len(), log.len());
-        while k > 0 && log[k - 1].time >= key.0 {
-            k -= 1;
-            if before(key, (log[k].time + 0.0, self.id(log[k].i as usize))) {
-                first = k;
+        let first = {
+            // SAFETY: the only reference to the log while this block reads it; `id` reads
+            // no log.
+            let log = unsafe { self.log(x) };
+            let (mut first, mut k) = (log.len(), log.len());
+            while k > 0 && log[k - 1].time >= key.0 {
+                k -= 1;
+                if before(key, (log[k].time + 0.0, self.id(log[k].i as usize))) {
+                    first = k;
+                }
             }
-        }
-        while self.log(x).len() > first {
+            first
+        };
+        // SAFETY: the reference lives in the condition only.
+        while unsafe { self.log(x) }.len() > first {
             self.undo_top(a, x, hold)?;
         }
         Ok(())
@@ -891,10 +902,10 @@ impl Hand<'_, '_> {
     /// has taken back what it ran after it.
     fn undo_top(&self, a: &Ask, x: usize, hold: &mut Hold) -> std::result::Result<(), Retry> {
         let (nb, w, key) = (a.nb, a.w, a.key);
-        let top = *self.log(x).back().expect("an entry to undo");
+        let top = self.log_back(x).expect("an entry to undo");
         if top.n == 0 {
             self.roll_back(&top);
-            self.log(x).pop_back();
+            self.log_pop(x);
             return Ok(());
         }
         for &b in top.with() {
@@ -914,14 +925,14 @@ impl Hand<'_, '_> {
                 }
                 hold.held.push(b);
             }
-            while self.log(b).back().map(|e| e.seq) != Some(top.seq) {
+            while self.log_back(b).map(|e| e.seq) != Some(top.seq) {
                 self.undo_top(a, b, hold)?;
             }
         }
         self.roll_back(&top);
         nb.counted[w].undone_borders.fetch_add(1, Ordering::Relaxed);
         for &b in top.with() {
-            let popped = self.log(b as usize).pop_back();
+            let popped = self.log_pop(b as usize);
             debug_assert_eq!(popped.map(|e| e.seq), Some(top.seq));
         }
         Ok(())

@@ -62,18 +62,21 @@ pub(super) fn lay_out_rows(sp: Hand, lay: &Layout, rows: std::ops::Range<usize>)
         let i = lay.order[k] as usize;
         sp.set_id(k, i as u32);
         let (cx, cy) = (sp.grid.coord(lay.x[i]), sp.grid.coord(lay.y[i]));
-        *sp.dm(k) = Disc {
-            x: lay.x[i],
-            y: lay.y[i],
-            vx: lay.vx[i],
-            vy: lay.vy[i],
-            t: 0.0,
-            count: 0,
-            next: NIL,
-            cx: cx as u16,
-            cy: cy as u16,
-            ..Disc::default()
-        };
+        sp.put(
+            k,
+            Disc {
+                x: lay.x[i],
+                y: lay.y[i],
+                vx: lay.vx[i],
+                vy: lay.vy[i],
+                t: 0.0,
+                count: 0,
+                next: NIL,
+                cx: cx as u16,
+                cy: cy as u16,
+                ..Disc::default()
+            },
+        );
         sp.set_home(k, sp.row_region[cy] as usize);
     }
     link_cells(sp, rows.start * dim..rows.end * dim, discs);
@@ -108,15 +111,22 @@ impl<'s, 'a> Sim<'s, 'a> {
     }
 
     /// The lead's tally (the border events, and the predictions of the start).
-    fn lead_tally(&self) -> &mut super::space::Tally {
-        self.sp.tally(self.sp.regions)
+    ///
+    /// # Safety
+    /// Between steps (the lead's alone), with no other reference to it in use.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn lead_tally(&self) -> &mut super::space::Tally {
+        // SAFETY: the function's contract.
+        unsafe { self.sp.tally(self.sp.regions) }
     }
 
     /// Every event so far, summed over the regions and the lead.
     pub fn total(&self) -> EventCounts {
         let mut sum = [0u64; 5];
         for k in 0..=self.sp.regions {
-            for (a, b) in sum.iter_mut().zip(self.sp.tally(k).events.to_array()) {
+            // SAFETY: between steps, the lead's; the reference lives for the read only.
+            let counts = unsafe { self.sp.tally(k) }.events.to_array();
+            for (a, b) in sum.iter_mut().zip(counts) {
                 *a += b;
             }
         }
@@ -130,7 +140,9 @@ impl<'s, 'a> Sim<'s, 'a> {
         self.lay_out(epoch);
         let sp = self.sp;
         for k in 0..sp.n {
-            let t = sp.predict(k, 0.0, self.lead_tally());
+            // SAFETY: the start, the lead's alone; predictions touch no tally but the one
+            // they are given.
+            let t = sp.predict(k, 0.0, unsafe { self.lead_tally() });
             sp.record(k, t, sp.partner_of(k));
         }
         self.rebuild_queues();
@@ -230,14 +242,14 @@ impl<'s, 'a> Sim<'s, 'a> {
             to[at[i as usize] as usize] = m as u32;
         }
         let old: Vec<(Disc, usize, (f64, u32))> = (0..n)
-            .map(|k| (*sp.d(k), sp.home(k), sp.pending_of(k)))
+            .map(|k| (sp.d(k), sp.home(k), sp.pending_of(k)))
             .collect();
         for (k, &(mut d, home, (t, w))) in old.iter().enumerate() {
             let m = to[k] as usize;
             if d.kind == Kind::Pair {
                 d.partner = to[d.partner as usize];
             }
-            *sp.dm(m) = d;
+            sp.put(m, d);
             sp.set_home(m, home);
             sp.record(m, t, if w == NIL { NIL } else { to[w as usize] });
             sp.set_id(m, self.bins.order[m]);
@@ -245,7 +257,8 @@ impl<'s, 'a> Sim<'s, 'a> {
         self.relink();
         let ids: Vec<u32> = (0..n).map(|k| sp.id(k)).collect();
         for r in 0..sp.regions {
-            sp.queue(r).renumber(&to, &ids);
+            // SAFETY: between steps, the lead's; used for this call only.
+            unsafe { sp.queue(r) }.renumber(&to, &ids);
         }
     }
 
@@ -260,7 +273,9 @@ impl<'s, 'a> Sim<'s, 'a> {
             sp.record(k, f64::INFINITY, NIL);
         }
         for r in 0..sp.regions {
-            for (k, t, w) in sp.queue(r).pending() {
+            // SAFETY: between steps, the lead's; the calendar is only read in this loop, which
+            // writes records alone.
+            for (k, t, w) in unsafe { sp.queue(r) }.pending() {
                 sp.record(k, t, w);
             }
         }
@@ -277,10 +292,11 @@ impl<'s, 'a> Sim<'s, 'a> {
         // Every clock is at or before `w`: each disc is advanced there, its clock then 0.
         for k in 0..sp.n {
             sp.advance(k, w);
-            sp.dm(k).t = 0.0;
+            sp.edit(k, |d| d.t = 0.0);
         }
         for r in 0..sp.regions {
-            sp.queue(r).shift(w);
+            // SAFETY: between steps, the lead's; used for this call only.
+            unsafe { sp.queue(r) }.shift(w);
         }
         if sp.live {
             // The records follow the queues' entries: their times less `w`, exactly.
@@ -297,7 +313,9 @@ impl<'s, 'a> Sim<'s, 'a> {
         }
         let steps = (epoch - self.rebuilt).max(1) as f64;
         let rate = (self.insertions() - self.inserted_at) as f64 / steps;
-        let wants = (0..sp.regions).any(|r| sp.queue(r).wants_rebuild(rate / sp.regions as f64));
+        // SAFETY: between steps, the lead's; each reference lives for its call.
+        let wants =
+            (0..sp.regions).any(|r| unsafe { sp.queue(r) }.wants_rebuild(rate / sp.regions as f64));
         if wants {
             self.collect_pending();
             self.rebuild_queues();
@@ -322,7 +340,7 @@ impl<'s, 'a> Sim<'s, 'a> {
         self.collect_pending();
         let mut discs = vec![ExactDisc::default(); sp.n];
         for k in 0..sp.n {
-            let d = *sp.d(k);
+            let d = sp.d(k);
             let partner = if d.kind == Kind::Pair {
                 sp.id(d.partner as usize)
             } else {
@@ -399,29 +417,34 @@ impl<'s, 'a> Sim<'s, 'a> {
                 NIL
             };
             sp.set_id(k, i as u32);
-            *sp.dm(k) = Disc {
-                x: e.x,
-                y: e.y,
-                vx: e.vx,
-                vy: e.vy,
-                t: e.t,
-                count: e.count,
-                next: NIL,
-                partner,
-                pcount: e.pcount,
-                cx: e.cx,
-                cy: e.cy,
-                kind,
-            };
+            sp.put(
+                k,
+                Disc {
+                    x: e.x,
+                    y: e.y,
+                    vx: e.vx,
+                    vy: e.vy,
+                    t: e.t,
+                    count: e.count,
+                    next: NIL,
+                    partner,
+                    pcount: e.pcount,
+                    cx: e.cx,
+                    cy: e.cy,
+                    kind,
+                },
+            );
             sp.set_home(k, sp.row_region[e.cy as usize] as usize);
             sp.record(k, e.time, partner);
         }
         self.relink();
         // The counts so far are the lead's: any split of them sums to the same.
         for k in 0..=sp.regions {
-            sp.tally(k).events = EventCounts::default();
+            // SAFETY: between steps, the lead's; used for this write only.
+            unsafe { sp.tally(k) }.events = EventCounts::default();
         }
-        self.lead_tally().events = EventCounts::from_array(st.counts);
+        // SAFETY: as above.
+        unsafe { self.lead_tally() }.events = EventCounts::from_array(st.counts);
         self.sorted_at = st.counts[2];
         (self.epoch, self.rebuilt, self.rate) = (st.epoch, step, st.rate);
         self.inserted_at = self.insertions();
@@ -451,7 +474,9 @@ impl Hand<'_, '_> {
                     (f64::INFINITY, NIL)
                 };
             }
-            self.queue(r).rebuild(&times, &words, &ids, rate);
+            // SAFETY: the caller's regions (the lead's between steps, or a worker's own at a
+            // start); used for this call only.
+            unsafe { self.queue(r) }.rebuild(&times, &words, &ids, rate);
         }
     }
 }

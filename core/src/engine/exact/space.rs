@@ -19,7 +19,10 @@
 //!
 //! The elements are reached only through a [`Hand`], which [`Space::hand`] gives out under
 //! this contract (`unsafe`, once a thread: each worker, the lead); the accessors rest on it,
-//! so the engine's few hundred reads need not each repeat it.
+//! so the engine's few hundred reads need not each repeat it. Discs, ids, heads and records
+//! are read and written by value, so no two references to one of them can exist; the
+//! calendars, tallies and logs are reached by `&mut`, through `unsafe` accessors whose
+//! callers say why no other reference to the same element is in use.
 
 use super::calendar::Calendar;
 use super::sum::ExactSum;
@@ -224,9 +227,10 @@ impl<'a> Space<'a> {
     /// The thread acts by the module documentation's rules: during a step it touches through
     /// the hand only the elements of blocks whose locks it holds (`neighbours.rs`), and
     /// `home` and `id` as said there; between steps only the lead uses its hand, while every
-    /// other worker waits at the barrier. It holds no reference an accessor gave (a disc, a
-    /// calendar, a tally, a log) past its next use of the same element, nor past the release
-    /// of the lock under which it took it.
+    /// other worker waits at the barrier. It holds no reference an accessor gave (a
+    /// calendar, a tally, a log) past the release of the lock under which it took it. Every
+    /// index it passes is in range (checked in debug builds only: the accessors are the
+    /// engine's inner loops).
     pub unsafe fn hand(&self) -> Hand<'_, 'a> {
         Hand { sp: self }
     }
@@ -270,54 +274,6 @@ impl<'a> Space<'a> {
         }
     }
 
-    /// Disc `i`.
-    #[inline(always)]
-    fn d(&self, i: usize) -> &Disc {
-        // SAFETY: reached only through a `Hand` (`Space::hand`'s contract, the module
-        // documentation): during a step the caller holds the lock of disc `i`'s block, which
-        // no other thread then touches; between steps only the lead runs.
-        unsafe { self.d.at(i) }
-    }
-
-    /// Disc `i`, to change.
-    #[inline(always)]
-    #[allow(clippy::mut_from_ref)]
-    fn dm(&self, i: usize) -> &mut Disc {
-        // SAFETY: as for `d`: the holder of the block's lock is the only thread reading or
-        // writing disc `i`. The callers hold no other reference to disc `i` while this one is
-        // used.
-        unsafe { self.d.at_mut(i) }
-    }
-
-    /// Disc `k`'s id (its index in the scene).
-    #[inline(always)]
-    fn id(&self, k: usize) -> u32 {
-        // SAFETY: ids change only between steps, by the lead while the team waits (a new
-        // order of the discs).
-        unsafe { self.id.get(k) }
-    }
-
-    /// Set disc `k`'s id (between steps, by the lead).
-    fn set_id(&self, k: usize, v: u32) {
-        // SAFETY: called by the lead while the team waits.
-        unsafe { self.id.set(k, v) }
-    }
-
-    /// The head of cell `c`'s list.
-    #[inline(always)]
-    fn head(&self, c: usize) -> u32 {
-        // SAFETY: a cell's head belongs to the block of its row, whose lock the caller holds
-        // during a step (`Space::hand`'s contract).
-        unsafe { self.head.get(c) }
-    }
-
-    /// Set the head of cell `c`'s list.
-    #[inline(always)]
-    fn set_head(&self, c: usize, v: u32) {
-        // SAFETY: as for `head`.
-        unsafe { self.head.set(c, v) }
-    }
-
     /// Ask for the line of cell `c`'s head.
     #[inline(always)]
     pub fn warm_head(&self, c: usize) {
@@ -331,35 +287,6 @@ impl<'a> Space<'a> {
         super::prefetch_at(self.d.place(k));
     }
 
-    /// Disc `k`'s region: atomic, as a worker reads it of another block's disc to learn
-    /// whose lock to take; a value it then relies on it reads again under that lock.
-    #[inline(always)]
-    fn home(&self, k: usize) -> usize {
-        if self.regions == 1 {
-            return 0;
-        }
-        self.home[k].load(Ordering::Relaxed) as usize
-    }
-
-    /// Set disc `k`'s region (by the holder of the locks of the blocks it leaves and enters).
-    fn set_home(&self, k: usize, r: usize) {
-        self.home[k].store(r as u16, Ordering::Relaxed)
-    }
-
-    /// Disc `k`'s pending event as last set (time, word), while `live`.
-    #[inline]
-    fn pending_of(&self, k: usize) -> (f64, u32) {
-        // SAFETY: disc `k`'s record belongs to its block, whose lock the caller holds.
-        unsafe { self.pending.get(k) }
-    }
-
-    /// Record disc `k`'s pending event (time, word).
-    #[inline]
-    fn record(&self, k: usize, t: f64, w: u32) {
-        // SAFETY: as for `pending_of`.
-        unsafe { self.pending.set(k, (t, w)) }
-    }
-
     /// Ask for the lines of disc `k`'s region and pending record, which the regions' loop
     /// reads and writes at its events (none with one region).
     #[inline(always)]
@@ -369,162 +296,191 @@ impl<'a> Space<'a> {
             super::prefetch_at(self.pending.place(k));
         }
     }
+}
+
+/// The accessors. Those that read or write a value are safe, as the hand's making
+/// ([`Space::hand`]) took on their contract of who may touch which element. A disc is read
+/// and written by value, never through a reference, so no two views of one disc can
+/// overlap in time. The calendars, tallies and logs are larger than a value a read should
+/// copy: their accessors return `&mut`, and are `unsafe`, for no two of those to one element
+/// may be used at once.
+impl Hand<'_, '_> {
+    /// Disc `i`, a copy.
+    #[inline(always)]
+    pub fn d(&self, i: usize) -> Disc {
+        // SAFETY: `Space::hand`'s contract: during a step the caller holds the lock of disc
+        // `i`'s block, so no other thread writes it; between steps only the lead runs. A
+        // read by value makes no reference.
+        unsafe { self.sp.d.get(i) }
+    }
+
+    /// Make disc `i` `d`.
+    #[inline(always)]
+    pub fn put(&self, i: usize, d: Disc) {
+        // SAFETY: as for `d`: the holder of disc `i`'s block's lock is the only thread that
+        // reads or writes it; a write by value makes no reference.
+        unsafe { self.sp.d.set(i, d) }
+    }
+
+    /// Change disc `i` by `f`, which works on a copy written back after it; returns what
+    /// `f` returns.
+    #[inline(always)]
+    pub fn edit<T>(&self, i: usize, f: impl FnOnce(&mut Disc) -> T) -> T {
+        let mut d = self.d(i);
+        let out = f(&mut d);
+        self.put(i, d);
+        out
+    }
+
+    /// Disc `k`'s id (its index in the scene).
+    #[inline(always)]
+    pub fn id(&self, k: usize) -> u32 {
+        // SAFETY: ids change only between steps, by the lead while the team waits (a new
+        // order of the discs).
+        unsafe { self.sp.id.get(k) }
+    }
+
+    /// Set disc `k`'s id (between steps, by the lead).
+    pub fn set_id(&self, k: usize, v: u32) {
+        // SAFETY: called by the lead while the team waits (`Space::hand`'s contract).
+        unsafe { self.sp.id.set(k, v) }
+    }
+
+    /// The head of cell `c`'s list.
+    #[inline(always)]
+    pub fn head(&self, c: usize) -> u32 {
+        // SAFETY: a cell's head belongs to the block of its row, whose lock the caller holds
+        // during a step (`Space::hand`'s contract).
+        unsafe { self.sp.head.get(c) }
+    }
+
+    /// Set the head of cell `c`'s list.
+    #[inline(always)]
+    pub fn set_head(&self, c: usize, v: u32) {
+        // SAFETY: as for `head`.
+        unsafe { self.sp.head.set(c, v) }
+    }
+
+    /// Disc `k`'s region: atomic, as a worker reads it of another block's disc to learn
+    /// whose lock to take; a value it then relies on it reads again under that lock.
+    #[inline(always)]
+    pub fn home(&self, k: usize) -> usize {
+        if self.regions == 1 {
+            return 0;
+        }
+        self.sp.home[k].load(Ordering::Relaxed) as usize
+    }
+
+    /// Set disc `k`'s region (by the holder of the locks of the blocks it leaves and enters).
+    pub fn set_home(&self, k: usize, r: usize) {
+        self.sp.home[k].store(r as u16, Ordering::Relaxed)
+    }
+
+    /// Disc `k`'s pending event as last set (time, word), while `live`.
+    #[inline]
+    pub fn pending_of(&self, k: usize) -> (f64, u32) {
+        // SAFETY: disc `k`'s record belongs to its block, whose lock the caller holds.
+        unsafe { self.sp.pending.get(k) }
+    }
+
+    /// Record disc `k`'s pending event (time, word).
+    #[inline]
+    pub fn record(&self, k: usize, t: f64, w: u32) {
+        // SAFETY: as for `pending_of`.
+        unsafe { self.sp.pending.set(k, (t, w)) }
+    }
 
     /// Region `r`'s calendar.
+    ///
+    /// # Safety
+    /// No other reference to region `r`'s calendar is used while this one lives (who may
+    /// touch it at all is the hand's contract).
     #[inline(always)]
     #[allow(clippy::mut_from_ref)]
-    fn queue(&self, r: usize) -> &mut Calendar {
+    pub unsafe fn queue(&self, r: usize) -> &mut Calendar {
         // SAFETY: region `r`'s calendar belongs to its block, whose lock the caller holds
-        // (between steps, the lead); the callers use one calendar reference at a time.
-        unsafe { self.queues.at_mut(r) }
+        // (between steps, the lead), and the caller uses no other reference to it meanwhile.
+        unsafe { self.sp.queues.at_mut(r) }
     }
 
     /// Tally `k` (regions `0..regions`, then the lead's).
+    ///
+    /// # Safety
+    /// No other reference to tally `k` is used while this one lives.
     #[inline(always)]
     #[allow(clippy::mut_from_ref)]
-    fn tally(&self, k: usize) -> &mut Tally {
+    pub unsafe fn tally(&self, k: usize) -> &mut Tally {
         // SAFETY: a region's tally belongs to its block, whose lock the caller holds (between
-        // steps, the lead); the lead's tally is the lead's alone.
-        unsafe { self.tallies.at_mut(k) }
+        // steps, the lead); the lead's tally is the lead's alone; the caller uses no other
+        // reference to it meanwhile.
+        unsafe { self.sp.tallies.at_mut(k) }
     }
 
     /// Disc `k`'s event as found at a start on the team.
     #[inline]
-    fn found(&self, k: usize) -> Found {
+    pub fn found(&self, k: usize) -> Found {
         // SAFETY: disc `k`'s entry is written and read by the worker whose block holds the
         // disc, in the phases of a start on the team (`team.rs`), and by no one else.
-        unsafe { self.found.get(k) }
+        unsafe { self.sp.found.get(k) }
     }
 
+    /// Keep disc `k`'s event as found.
     #[inline]
-    fn set_found(&self, k: usize, f: Found) {
+    pub fn set_found(&self, k: usize, f: Found) {
         // SAFETY: as for `found`.
-        unsafe { self.found.set(k, f) }
+        unsafe { self.sp.found.set(k, f) }
     }
 
     /// Block `b`'s log (of the team's current size).
+    ///
+    /// # Safety
+    /// No other reference to block `b`'s log is used while this one lives (the safe
+    /// `log_back`, `log_push` and `log_pop` make one each).
     #[inline(always)]
     #[allow(clippy::mut_from_ref)]
-    fn log(&self, b: usize) -> &mut std::collections::VecDeque<Undo> {
+    pub unsafe fn log(&self, b: usize) -> &mut std::collections::VecDeque<Undo> {
         // SAFETY: the log belongs to block `b`, whose lock the caller holds (between steps,
-        // the lead); the callers use one log reference at a time.
-        unsafe { self.logs.at_mut(b) }
+        // the lead), and the caller uses no other reference to it meanwhile.
+        unsafe { self.sp.logs.at_mut(b) }
+    }
+
+    /// The newest entry of block `b`'s log, a copy.
+    #[inline]
+    pub fn log_back(&self, b: usize) -> Option<Undo> {
+        // SAFETY: the reference lives in this call only, and a caller of `log` keeps none
+        // across a call to another accessor of the logs (`log`'s contract).
+        unsafe { self.log(b) }.back().copied()
+    }
+
+    /// Add `u` to block `b`'s log.
+    #[inline]
+    pub fn log_push(&self, b: usize, u: Undo) {
+        // SAFETY: as for `log_back`.
+        unsafe { self.log(b) }.push_back(u)
+    }
+
+    /// Take the newest entry of block `b`'s log.
+    #[inline]
+    pub fn log_pop(&self, b: usize) -> Option<Undo> {
+        // SAFETY: as for `log_back`.
+        unsafe { self.log(b) }.pop_back()
     }
 
     /// Give disc `k` the pending event (time `t`, word `w`), in its region's calendar (the
     /// region of its row, which is `home` but in a line the event has just read).
     #[inline]
-    fn set(&self, k: usize, t: f64, w: u32) {
+    pub fn set(&self, k: usize, t: f64, w: u32) {
         let r = if self.regions == 1 {
             0
         } else {
             self.row_region[self.d(k).cy as usize] as usize
         };
         debug_assert_eq!(r, self.home(k));
-        self.queue(r).set(k, t, w);
+        // SAFETY: the calendar is used for this call only, and nothing else of it is live:
+        // every caller holds calendar references only across calls that do not set events.
+        unsafe { self.queue(r) }.set(k, t, w);
         if self.live {
             self.record(k, t, w);
         }
-    }
-}
-
-/// The accessors: safe, as the hand's making ([`Space::hand`]) took on their contract.
-impl Hand<'_, '_> {
-    /// Disc `i`.
-    #[inline(always)]
-    pub fn d(&self, i: usize) -> &Disc {
-        self.sp.d(i)
-    }
-
-    /// Disc `i`, to change.
-    #[inline(always)]
-    #[allow(clippy::mut_from_ref)]
-    pub fn dm(&self, i: usize) -> &mut Disc {
-        self.sp.dm(i)
-    }
-
-    /// Disc `k`'s id (its index in the scene).
-    #[inline(always)]
-    pub fn id(&self, k: usize) -> u32 {
-        self.sp.id(k)
-    }
-
-    /// Set disc `k`'s id (between steps, by the lead).
-    pub fn set_id(&self, k: usize, v: u32) {
-        self.sp.set_id(k, v)
-    }
-
-    /// The head of cell `c`'s list.
-    #[inline(always)]
-    pub fn head(&self, c: usize) -> u32 {
-        self.sp.head(c)
-    }
-
-    /// Set the head of cell `c`'s list.
-    #[inline(always)]
-    pub fn set_head(&self, c: usize, v: u32) {
-        self.sp.set_head(c, v)
-    }
-
-    /// Disc `k`'s region.
-    #[inline(always)]
-    pub fn home(&self, k: usize) -> usize {
-        self.sp.home(k)
-    }
-
-    /// Set disc `k`'s region (by the holder of the locks of the blocks it leaves and enters).
-    pub fn set_home(&self, k: usize, r: usize) {
-        self.sp.set_home(k, r)
-    }
-
-    /// Disc `k`'s pending event as last set (time, word), while `live`.
-    #[inline]
-    pub fn pending_of(&self, k: usize) -> (f64, u32) {
-        self.sp.pending_of(k)
-    }
-
-    /// Record disc `k`'s pending event (time, word).
-    #[inline]
-    pub fn record(&self, k: usize, t: f64, w: u32) {
-        self.sp.record(k, t, w)
-    }
-
-    /// Region `r`'s calendar.
-    #[inline(always)]
-    #[allow(clippy::mut_from_ref)]
-    pub fn queue(&self, r: usize) -> &mut Calendar {
-        self.sp.queue(r)
-    }
-
-    /// Tally `k` (regions `0..regions`, then the lead's).
-    #[inline(always)]
-    #[allow(clippy::mut_from_ref)]
-    pub fn tally(&self, k: usize) -> &mut Tally {
-        self.sp.tally(k)
-    }
-
-    /// Disc `k`'s event as found at a start on the team.
-    #[inline]
-    pub fn found(&self, k: usize) -> Found {
-        self.sp.found(k)
-    }
-
-    /// Keep disc `k`'s event as found.
-    #[inline]
-    pub fn set_found(&self, k: usize, f: Found) {
-        self.sp.set_found(k, f)
-    }
-
-    /// Block `b`'s log.
-    #[inline(always)]
-    #[allow(clippy::mut_from_ref)]
-    pub fn log(&self, b: usize) -> &mut std::collections::VecDeque<Undo> {
-        self.sp.log(b)
-    }
-
-    /// Give disc `k` the pending event (time `t`, word `w`), in its region's calendar.
-    #[inline]
-    pub fn set(&self, k: usize, t: f64, w: u32) {
-        self.sp.set(k, t, w)
     }
 }

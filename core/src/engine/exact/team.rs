@@ -183,7 +183,8 @@ impl Control {
         if let Err(e) = sp.run_block(&self.nb, k, w, end, at) {
             // The worker holds no lock now: the tally is written before the barrier the
             // lead reads it after.
-            sp.tally(block.start).error = Some(e);
+            // SAFETY: the block's tally, and no other reference to it is in use.
+            unsafe { sp.tally(block.start) }.error = Some(e);
         }
     }
 
@@ -295,7 +296,9 @@ impl Control {
         // Past it every disc is laid out: a block's events read its neighbours' discs.
         self.wait(k, w);
         for i in discs.clone() {
-            let f = sp.find(i, 0.0, sp.tally(region(i)));
+            // SAFETY: a region of this block, which no other worker touches in this phase;
+            // `find` uses no tally but the one it is given.
+            let f = sp.find(i, 0.0, unsafe { sp.tally(region(i)) });
             sp.set_found(i, f);
         }
         self.wait(k, w);
@@ -375,7 +378,8 @@ impl Sim<'_, '_> {
     ) -> Result<Sums> {
         let sp = self.sp;
         for k in 0..=sp.regions {
-            let t = sp.tally(k);
+            // SAFETY: between steps, the lead's; the only reference in use.
+            let t = unsafe { sp.tally(k) };
             t.sums = Sums::default();
             t.still = (0, f64::NEG_INFINITY);
         }
@@ -391,17 +395,20 @@ impl Sim<'_, '_> {
         ctl.regions(sp, k, 0);
         ctl.wait(k, 0);
         for r in 0..sp.regions {
-            if let Some(e) = sp.tally(r).error.take() {
+            // SAFETY: the team waits at the barrier: the lead's; used for this read only.
+            if let Some(e) = unsafe { sp.tally(r) }.error.take() {
                 return Err(e);
             }
         }
         // Every event of the step stands: nothing is taken back past its end.
         for b in 0..k {
-            sp.log(b).clear();
+            // SAFETY: as above.
+            unsafe { sp.log(b) }.clear();
         }
         let mut sums = Sums::default();
         for k in 0..=sp.regions {
-            sums.merge(&sp.tally(k).sums);
+            // SAFETY: as above.
+            sums.merge(&unsafe { sp.tally(k) }.sums);
         }
         Ok(sums)
     }
