@@ -4,11 +4,11 @@
 //! the benchmark compares executors alone.
 
 use super::schedule::{Lead, Setup, StepEnd};
-use super::step::{Executor, StepIn, StepOut, Subpass, run_step};
+use super::step::{Driver, Executor, StepIn, StepOut, Subpass, drive, run_step};
 use super::{Engine, RunConfig, RunStats, StepObserver};
 use crate::engine::stats::{Phase, PhaseReport};
 use crate::error::{Error, Result};
-use crate::kernels::resolve::{SubpassWork, WorkSum};
+use crate::kernels::resolve::{Strategy, SubpassWork, WorkSum};
 use crate::physics::real::{Precision, Real};
 use crate::physics::scene::Scene;
 use crate::state::world::{DiscSet, Order, World};
@@ -57,54 +57,26 @@ impl RayonEngine {
         // observables do not where the workers add their kinetic sums.
         let need_state =
             crate::engine::schedule::needs_state(&*obs, &w) || cfg.checkpoint.is_some();
-        let mut lead = Lead {
+        let lead = Lead {
             obs,
             records: Vec::new(),
             error: None,
             team_steps: Vec::new(),
         };
-        let strategy = &*strategy;
-        let mut order = Order::default();
-        for step in self.start.first_step()..=steps {
-            // One fork-join region per step; the observer runs outside it, on this thread.
-            // SAFETY: this thread owns the world between steps and runs one step at a time on
-            // it; the observer reads it only after `install` returns, and `order` is advanced
-            // below by each step's outcome.
-            let outcome = pool.install(|| unsafe {
-                step_on_pool(
-                    &w,
-                    strategy,
-                    cfg,
-                    (step, order),
-                    chunks,
-                    need_state || step == steps,
-                )
-            });
-            let Some(StepOut { gov, stop, sorted }) = outcome else {
-                lead.error = Some(super::too_dense(step, w.max_pairs));
-                break;
-            };
-            order.advance(sorted);
-            // SAFETY: no task is running; this thread is the only one touching the world.
-            unsafe {
-                lead.finish_step(
-                    &w,
-                    cfg,
-                    step,
-                    StepEnd {
-                        gov: &gov,
-                        stop,
-                        examined: w.ctl.examined.load(Relaxed),
-                        note: strategy.note(),
-                        set: order.moved(),
-                        sorted,
-                    },
-                )
-            };
-            if w.ctl.abort.load(Relaxed) {
-                break;
-            }
-        }
+        let mut steps = PoolSteps {
+            pool: &pool,
+            w: &w,
+            strategy: &*strategy,
+            cfg,
+            chunks,
+            need_state,
+            lead,
+            next: self.start.first_step(),
+            last: steps,
+            order: Order::default(),
+        };
+        drive(&mut steps);
+        let mut lead = steps.lead;
         lead.result()?;
         let phases = cfg
             .stats
@@ -120,7 +92,65 @@ impl RayonEngine {
     }
 }
 
-/// The rayon executor of one step ([`run_step`]): one caller, the thread that installed the
+/// The rayon engine's steps ([`super::step::Driver`]): `next..=last` in turn, each one
+/// fork-join region on the pool; the observer runs outside it, on this thread.
+struct PoolSteps<'x, 'o, R: Real> {
+    pool: &'x rayon::ThreadPool,
+    w: &'x World<'x, R>,
+    strategy: &'x dyn Strategy<R>,
+    cfg: &'x RunConfig,
+    chunks: usize,
+    need_state: bool,
+    lead: Lead<'o>,
+    next: u64,
+    last: u64,
+    order: Order,
+}
+
+impl<R: Real> Driver for PoolSteps<'_, '_, R> {
+    fn next(&mut self) -> Option<(u64, Order)> {
+        (self.next <= self.last).then_some((self.next, self.order))
+    }
+
+    fn run(&mut self, step: u64, order: Order) -> Option<StepOut> {
+        let (w, strategy, cfg, chunks) = (self.w, self.strategy, self.cfg, self.chunks);
+        let write_back = self.need_state || step == self.last;
+        // SAFETY: this thread owns the world between steps and runs one step at a time on
+        // it; the observer reads it only after `install` returns, and the order is advanced
+        // by each step's outcome (`drive`).
+        self.pool.install(|| unsafe {
+            step_on_pool(w, strategy, cfg, (step, order), chunks, write_back)
+        })
+    }
+
+    fn end(&mut self, step: u64, out: StepOut, order: Order) -> bool {
+        let w = self.w;
+        // SAFETY: no task is running; this thread is the only one touching the world.
+        unsafe {
+            self.lead.finish_step(
+                w,
+                self.cfg,
+                step,
+                StepEnd {
+                    gov: &out.gov,
+                    stop: out.stop,
+                    examined: w.ctl.examined.load(Relaxed),
+                    note: self.strategy.note(),
+                    set: order.moved(),
+                    sorted: out.sorted,
+                },
+            )
+        };
+        (self.next, self.order) = (step + 1, order);
+        !w.ctl.abort.load(Relaxed)
+    }
+
+    fn too_dense(&mut self, step: u64) {
+        self.lead.error = Some(super::too_dense(step, self.w.max_pairs));
+    }
+}
+
+/// The rayon executor of one step ([`run_step`])/// The rayon executor of one step ([`run_step`]): one caller, the thread that installed the
 /// pool, which runs each phase's pieces as parallel iterators; every phase has joined by the
 /// time `each` returns, so there is nothing to wait for at a sync.
 struct Pool<'s, R: Real> {

@@ -201,18 +201,29 @@ pub fn stopped_early(
     }
 }
 
-/// The `--stats` record of a finished step, as every lead keeps it: `examined` candidates over
-/// the whole step, and the energy and largest speed after it.
-pub fn step_record(info: &StepInfo, examined: u64, energy: f64, max_speed: f64) -> StepRecord {
-    StepRecord {
-        step: info.step,
-        passes: info.passes,
-        pairs: info.pairs,
-        collisions: info.collisions,
-        examined,
-        energy,
-        max_speed,
+/// What every lead (the pinned team's, rayon's, rank 0's) does with a finished step once it
+/// has the step's figures: under `--stats` (`stats` given: candidates examined over the whole
+/// step, the energy and largest speed after it) the step's record into `records`, then the
+/// observer's call on `scene`.
+pub fn record_step(
+    records: &mut Vec<StepRecord>,
+    obs: &mut dyn StepObserver,
+    scene: &Scene,
+    info: &StepInfo,
+    stats: Option<(u64, f64, f64)>,
+) -> Result<()> {
+    if let Some((examined, energy, max_speed)) = stats {
+        records.push(StepRecord {
+            step: info.step,
+            passes: info.passes,
+            pairs: info.pairs,
+            collisions: info.collisions,
+            examined,
+            energy,
+            max_speed,
+        });
     }
+    obs.after_step(scene, info)
 }
 
 /// Write the checkpoint of `plan` after `step`; an interrupt that asked for it then ends the
@@ -320,12 +331,11 @@ impl Lead<'_> {
             impulses: w.ctl.take_impulses(w.observe),
             kinetic: w.kinetic_due(step).then(|| w.ctl.take_kinetic()),
         };
-        if cfg.stats {
+        let stats = cfg.stats.then(|| {
             let energy = w.ctl.energy.take().value();
-            let top = w.ctl.max_speed.load(Relaxed);
-            self.records.push(step_record(&info, examined, energy, top));
-        }
-        if let Err(e) = self.obs.after_step(scene, &info) {
+            (examined, energy, w.ctl.max_speed.load(Relaxed))
+        });
+        if let Err(e) = record_step(&mut self.records, self.obs, scene, &info, stats) {
             self.fail(w, e);
             return;
         }

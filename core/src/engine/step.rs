@@ -223,6 +223,38 @@ pub struct StepOut {
     pub sorted: bool,
 }
 
+/// One engine's way through a run's steps, which [`drive`] walks: where each step comes
+/// from (a range of steps, or the roster of an adaptive team), how the step is run (by
+/// [`run_step`] on the engine's executor), and how it is closed (the observe phase). The
+/// loop itself, with the order it carries from step to step and its end on a step too dense
+/// to run, is written once, in [`drive`].
+pub trait Driver {
+    /// The next step to run and the order its discs start in; `None` once the run is over.
+    fn next(&mut self) -> Option<(u64, Order)>;
+    /// Run `step` from `order`; `None` if it could not (too dense: more pairs than the
+    /// arenas hold, which `run_step` reports to every worker alike).
+    fn run(&mut self, step: u64, order: Order) -> Option<StepOut>;
+    /// Close `step`, whose discs are now in `order`: false ends the run (an error, an abort).
+    fn end(&mut self, step: u64, out: StepOut, order: Order) -> bool;
+    /// `step` could not run: what the run says (the lead's error), before the loop ends.
+    fn too_dense(&mut self, step: u64);
+}
+
+/// The run's steps as `d` gives them: each run, its order advanced by its sort, and closed;
+/// until `d` has no step left, a step is too dense, or closing one says stop.
+pub fn drive(d: &mut impl Driver) {
+    while let Some((step, mut order)) = d.next() {
+        let Some(out) = d.run(step, order) else {
+            d.too_dense(step);
+            return;
+        };
+        order.advance(out.sorted);
+        if !d.end(step, out, order) {
+            return;
+        }
+    }
+}
+
 /// The executor's promise on a piece's bounds (its `# Safety`): `pieces + 1` values, non-
 /// decreasing, the last at most `limit`. Checked in debug builds, where the suite and Miri run.
 #[inline]

@@ -56,7 +56,7 @@ pub use comm::{Comm, CommStats};
 
 use super::Start;
 use super::schedule::Setup;
-use super::step::{Executor, StepIn, Subpass, run_step, scan_over_team};
+use super::step::{Driver, Executor, StepIn, StepOut, Subpass, drive, run_step, scan_over_team};
 use super::{Engine, RunConfig, RunStats, StepObserver};
 use crate::engine::stats::{Clock, Phase, PhaseReport};
 use crate::error::{Error, Result};
@@ -210,7 +210,7 @@ struct RankLead<'o, 'c> {
     rebalanced: u64,
     /// Sum of the strips' imbalance at every check, and checks made.
     imbalance: (f64, u64),
-    /// Rank 0, with `--stats`: the record of every step (`schedule::step_record`).
+    /// Rank 0, with `--stats`: the record of every step (`schedule::record_step`).
     records: Vec<crate::engine::stats::StepRecord>,
     /// The files every rank writes its part of.
     io: &'c mut Io,
@@ -418,30 +418,10 @@ fn worker<R: Real>(
         my_rows: 0..0,
         edges: (false, false),
         group: 0,
+        next: ctx.first_step,
+        order: Order::default(),
     };
-    let mut order = Order::default();
-    for step in ctx.first_step..=ctx.steps {
-        let input = StepIn {
-            w,
-            strategy: ctx.strategy,
-            cfg,
-            step,
-            order,
-        };
-        let Some(out) = run_step(&mut ex, &input) else {
-            break;
-        };
-        order.advance(out.sorted);
-        if let Some(lead) = ex.lead.as_deref_mut() {
-            // SAFETY: observe phase: every other worker waits at the barrier below.
-            unsafe { observe::observe(ctx, lead, w.set(order.moved()), step, &out.gov, out.stop) };
-        }
-        ex.sync(Phase::Observe);
-        ex.clock.end_step();
-        if ctx.pub_.abort.load(Relaxed) {
-            break;
-        }
-    }
+    drive(&mut ex);
     ex.clock.end_run();
     ex.clock
 }
@@ -469,6 +449,55 @@ struct Rank<'x, 'w, 'a, 'o, 'c, R: Real> {
     edges: (bool, bool),
     /// The group of the pass being run.
     group: usize,
+    /// The next step to run, and the order its discs start in.
+    next: u64,
+    order: Order,
+}
+
+/// A rank's worker walks `first_step..=steps`; worker 0 closes each step across the ranks
+/// (`observe`) while the others wait at the observe barrier.
+impl<R: Real> Driver for Rank<'_, '_, '_, '_, '_, R> {
+    fn next(&mut self) -> Option<(u64, Order)> {
+        (self.next <= self.ctx.steps).then_some((self.next, self.order))
+    }
+
+    fn run(&mut self, step: u64, order: Order) -> Option<StepOut> {
+        let ctx = self.ctx;
+        let input = StepIn {
+            w: ctx.w,
+            strategy: ctx.strategy,
+            cfg: ctx.cfg,
+            step,
+            order,
+        };
+        run_step(self, &input)
+    }
+
+    fn end(&mut self, step: u64, out: StepOut, order: Order) -> bool {
+        let ctx = self.ctx;
+        if let Some(lead) = self.lead.as_deref_mut() {
+            // SAFETY: observe phase: every other worker waits at the barrier below.
+            unsafe {
+                observe::observe(
+                    ctx,
+                    lead,
+                    ctx.w.set(order.moved()),
+                    step,
+                    &out.gov,
+                    out.stop,
+                )
+            };
+        }
+        self.sync(Phase::Observe);
+        self.clock.end_step();
+        (self.next, self.order) = (step + 1, order);
+        !ctx.pub_.abort.load(Relaxed)
+    }
+
+    fn too_dense(&mut self, _step: u64) {
+        // The executor's candidate count said so, and its lead recorded the error, before
+        // every worker saw it.
+    }
 }
 
 /// Whether `row` is an edge row of `strip`, with a rank above and below as `edges` says: the

@@ -4,7 +4,7 @@
 
 use super::wire::{Pack, Unpack, pack_impulses, pack_state, pack_sum, unpack_impulses, unpack_sum};
 use super::{Comm, RankCtx, RankLead, library_version, output};
-use crate::engine::schedule::{checkpoint_done, step_record, stopped_early};
+use crate::engine::schedule::{checkpoint_done, record_step, stopped_early};
 use crate::engine::{PassGovernor, StepInfo, StopReason};
 use crate::error::Error;
 use crate::format::TraceFormat;
@@ -204,12 +204,9 @@ pub(super) unsafe fn observe<R: Real>(
             impulses,
             kinetic,
         };
-        if let Some((examined, energy, top)) = totals {
-            lead.records.push(step_record(&info, examined, energy, top));
-        }
         // SAFETY: observe phase: the scene is complete (when needed) and nobody writes it.
         let scene = unsafe { w.scene() };
-        if let Err(e) = obs.after_step(scene, &info) {
+        if let Err(e) = record_step(&mut lead.records, obs, scene, &info, totals) {
             lead.error = Some(e);
             verdict[0] = 2;
         }

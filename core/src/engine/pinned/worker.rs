@@ -7,7 +7,7 @@ use super::{Ctx, Part, ROW_FLOOR, View, pattern_team};
 use crate::engine::flow::Flow;
 use crate::engine::schedule::{Lead, StepEnd};
 use crate::engine::stats::{Clock, Phase, TaskRecord};
-use crate::engine::step::{Executor, StepIn, Subpass, run_step, scan_over_team};
+use crate::engine::step::{Executor, StepIn, StepOut, Subpass, run_step, scan_over_team};
 use crate::kernels::resolve::{Distribution, RowSchedule, SubpassWork, WorkSum};
 use crate::physics::real::Real;
 use crate::state::config::{SharesMode, TeamPolicy};
@@ -73,7 +73,7 @@ pub(super) fn worker<R: Real>(
     ctx: &Ctx<R>,
     wid: usize,
     core: Option<usize>,
-    mut lead: Option<&mut Lead>,
+    lead: Option<&mut Lead>,
 ) -> Clock {
     let (w, full, roster) = (ctx.w, ctx.threads, &ctx.roster);
     // Every worker's core, once all have published theirs (the barrier inside).
@@ -81,7 +81,7 @@ pub(super) fn worker<R: Real>(
     let got = team::cores_in(&ctx.cores);
     let by_rows = ctx.strategy.distribution() == Distribution::Rows;
     // This worker's part in a team of each size it can be in (`parts[k - 1]`, for k > wid).
-    let mut parts: Vec<Option<Part>> = (1..=full)
+    let parts: Vec<Option<Part>> = (1..=full)
         .map(|k| (wid < k).then(|| Part::new(w, ctx.cfg, by_rows, got[..k].to_vec(), wid, k)))
         .collect();
     let speed_shares = ctx.cfg.shares == SharesMode::Speed;
@@ -98,70 +98,22 @@ pub(super) fn worker<R: Real>(
         ctx.views[full - 1].barrier.wait();
     }
     // This worker's side of the neighbour sync, for each team size it can be in.
-    let mut flows: Vec<Option<Flow>> = (0..=full)
+    let flows: Vec<Option<Flow>> = (0..=full)
         .map(|k| (k > wid).then(|| Flow::new(k, ctx.strategy.subpasses(), w.lay.tasks())))
         .collect();
-    let mut me = Worker::new(ctx, wid, by_rows);
-    let mut next = roster.next();
-    // The wake-up epoch as of the barrier that ended this worker's last step.
-    let mut seen = roster.epoch();
-    // Left out of a step's team, a worker sleeps (giving its core up) until one needs it.
-    while let Some(n) = roster.turn(wid, next, seen).filter(|n| n.step <= ctx.steps) {
-        next = n;
-        let t = next.team;
-        if speed_shares {
-            // The speeds the lead learned at the end of the last step, before its barrier.
-            if let Some(p) = parts[t - 1].as_mut() {
-                p.reweigh(w, &ctx.speeds);
-            }
-        }
-        let turn = Turn {
-            step: next.step,
-            t,
-            cur: (next.step % 2) as usize,
-            part: parts[t - 1]
-                .as_ref()
-                .expect("a worker has a part in every team it is in"),
-            view: &ctx.views[t - 1],
-        };
-        let mut order = Order::at(next.set);
-        let input = StepIn {
-            w,
-            strategy: ctx.strategy,
-            cfg: ctx.cfg,
-            step: turn.step,
-            order,
-        };
-        let out = run_step(&mut Stepper::new(&mut me, turn, flows[t].as_mut()), &input);
-        let Some(out) = out else {
-            // Every worker sees the flag after the same barrier and leaves; no one waits again.
-            if let Some(lead) = lead.as_deref_mut() {
-                lead.error = Some(crate::engine::too_dense(turn.step, w.max_pairs));
-            }
-            break;
-        };
-        order.advance(out.sorted);
-        match lead.as_deref_mut() {
-            Some(lead) => {
-                let end = StepEnd {
-                    gov: &out.gov,
-                    stop: out.stop,
-                    examined: w.ctl.examined.load(Relaxed),
-                    note: ctx.strategy.note(),
-                    set: order.moved(),
-                    sorted: out.sorted,
-                };
-                me.lead(lead, &turn, end);
-            }
-            None => seen = roster.epoch(),
-        }
-        me.sync(&turn, Phase::Observe);
-        me.clock.end_step();
-        if w.ctl.abort.load(Relaxed) {
-            break;
-        }
-        next = roster.next();
-    }
+    let mut steps = TeamSteps {
+        ctx,
+        me: Worker::new(ctx, wid, by_rows),
+        lead,
+        parts,
+        flows,
+        speed_shares,
+        next: roster.next(),
+        // The wake-up epoch as of the barrier that ended this worker's last step.
+        seen: roster.epoch(),
+    };
+    crate::engine::step::drive(&mut steps);
+    let mut me = steps.me;
     if wid == 0 {
         // Whatever ended the run, no sleeper may wait for a step that will not come.
         roster.finish();
@@ -171,7 +123,105 @@ pub(super) fn worker<R: Real>(
     me.clock
 }
 
-/// One worker's executor of one step ([`run_step`]): the worker, the step's team, and what
+/// One worker's way through the run's steps ([`crate::engine::step::Driver`]): the steps the
+/// roster puts it in, each with the team the lead chose for it; left out of a step's team, a
+/// worker sleeps (giving its core up) until one needs it.
+struct TeamSteps<'c, 'w, 'a, 'l, 'o, R: Real> {
+    ctx: &'c Ctx<'w, 'a, R>,
+    me: Worker<'c, 'w, 'a, R>,
+    lead: Option<&'l mut Lead<'o>>,
+    /// This worker's part in a team of each size it can be in (`parts[k - 1]`, for k > wid).
+    parts: Vec<Option<Part>>,
+    /// This worker's side of the neighbour sync, for each team size it can be in.
+    flows: Vec<Option<Flow>>,
+    speed_shares: bool,
+    /// The roster's word on the next step (its number, team and disc set).
+    next: Rejoin,
+    /// The wake-up epoch as of the barrier that ended this worker's last step.
+    seen: u32,
+}
+
+/// The turn of `step` in a team of `t`, from this worker's parts and the teams' views.
+fn turn_of<'v>(parts: &'v [Option<Part>], views: &'v [View], step: u64, t: usize) -> Turn<'v> {
+    Turn {
+        step,
+        t,
+        cur: (step % 2) as usize,
+        part: parts[t - 1]
+            .as_ref()
+            .expect("a worker has a part in every team it is in"),
+        view: &views[t - 1],
+    }
+}
+
+impl<R: Real> crate::engine::step::Driver for TeamSteps<'_, '_, '_, '_, '_, R> {
+    fn next(&mut self) -> Option<(u64, Order)> {
+        let ctx = self.ctx;
+        let n = ctx
+            .roster
+            .turn(self.me.wid, self.next, self.seen)
+            .filter(|n| n.step <= ctx.steps)?;
+        self.next = n;
+        Some((n.step, Order::at(n.set)))
+    }
+
+    fn run(&mut self, step: u64, order: Order) -> Option<StepOut> {
+        let (ctx, t) = (self.ctx, self.next.team);
+        if self.speed_shares {
+            // The speeds the lead learned at the end of the last step, before its barrier.
+            if let Some(p) = self.parts[t - 1].as_mut() {
+                p.reweigh(ctx.w, &ctx.speeds);
+            }
+        }
+        let turn = turn_of(&self.parts, &ctx.views, step, t);
+        let input = StepIn {
+            w: ctx.w,
+            strategy: ctx.strategy,
+            cfg: ctx.cfg,
+            step,
+            order,
+        };
+        run_step(
+            &mut Stepper::new(&mut self.me, turn, self.flows[t].as_mut()),
+            &input,
+        )
+    }
+
+    fn end(&mut self, step: u64, out: StepOut, order: Order) -> bool {
+        let (ctx, w) = (self.ctx, self.ctx.w);
+        let turn = turn_of(&self.parts, &ctx.views, step, self.next.team);
+        match self.lead.as_deref_mut() {
+            Some(lead) => {
+                let end = StepEnd {
+                    gov: &out.gov,
+                    stop: out.stop,
+                    examined: w.ctl.examined.load(Relaxed),
+                    note: ctx.strategy.note(),
+                    set: order.moved(),
+                    sorted: out.sorted,
+                };
+                self.me.lead(lead, &turn, end);
+            }
+            None => self.seen = ctx.roster.epoch(),
+        }
+        self.me.sync(&turn, Phase::Observe);
+        self.me.clock.end_step();
+        if w.ctl.abort.load(Relaxed) {
+            return false;
+        }
+        self.next = ctx.roster.next();
+        true
+    }
+
+    fn too_dense(&mut self, step: u64) {
+        // Every worker sees the flag after the same barrier and leaves; no one waits again.
+        if let Some(lead) = self.lead.as_deref_mut() {
+            lead.error = Some(crate::engine::too_dense(step, self.ctx.w.max_pairs));
+        }
+    }
+}
+
+/// One worker's executor of one step ([`run_step`])/// One worker's executor of one step ([`run_step`]): the worker, the step's team, and what
 /// the step decides as it goes (the blocks of rows, the neighbour sync of its passes).
 pub(super) struct Stepper<'x, 'c, 'w, 'a, R: Real> {
     pub(super) me: &'x mut Worker<'c, 'w, 'a, R>,
