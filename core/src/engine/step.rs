@@ -22,6 +22,7 @@ use crate::engine::stats::Phase;
 use crate::kernels::binning::{self, Counting};
 use crate::kernels::detect::detect;
 use crate::kernels::resolve::{Strategy, SubpassWork, WorkSum, subpass_stamp};
+use crate::kernels::sums;
 use crate::physics::real::Real;
 use crate::state::world::{DiscSet, Order, World};
 use std::ops::Range;
@@ -395,10 +396,10 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     // the run's first step; after it, from the step before (`Control::rv_next`).
     let c = crate::physics::model::centre(w.l);
     if w.observe && step == w.first_step {
-        let rows = |j| binning::rows_of(w.lay, key(j));
+        let rows = |j| sums::rows_of(w.lay, key(j));
         // SAFETY: after the gather and halo barriers: detection reads only positions, and
         // nobody writes a velocity before the detection barrier.
-        let sums = ex.each(|j| unsafe { binning::observe_rows(ov, w.lay, dst, rows(j), c, None) });
+        let sums = ex.each(|j| unsafe { sums::observe_rows(ov, w.lay, dst, rows(j), c, None) });
         for (rv, _, _) in sums {
             w.ctl.impulse[0].add(&rv.negated());
         }
@@ -482,11 +483,11 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
         // The virial's other half, and the kinetic sums where the workers add them: each
         // exact, so that the split shows in no bit.
         let kinetic = w.kinetic_due(step).then_some(w.kinetic_every as f64);
-        let rows = |j| binning::rows_of(w.lay, key(j));
+        let rows = |j| sums::rows_of(w.lay, key(j));
         let sums = ex.each(|j| {
             // SAFETY: write-back phase, after the last pass's barrier: nobody writes `dst`
             // until the next step's move.
-            unsafe { binning::observe_rows(ov, w.lay, dst, rows(j), c, kinetic) }
+            unsafe { sums::observe_rows(ov, w.lay, dst, rows(j), c, kinetic) }
         });
         for (rv, next, k) in sums {
             w.ctl.impulse[0].add(&rv);
@@ -503,7 +504,7 @@ pub fn run_step<R: Real, E: Executor<R>>(ex: &mut E, s: &StepIn<R>) -> Option<St
     }
     if cfg.stats {
         // SAFETY: after the last pass's barrier the velocities are only read.
-        for (e, vmax) in ex.each(|j| unsafe { binning::velocity_sums(ov, dst, key(j)) }) {
+        for (e, vmax) in ex.each(|j| unsafe { sums::velocity_sums(ov, dst, key(j)) }) {
             w.ctl.energy.add(&e);
             w.ctl.max_speed.fetch_max(vmax, Relaxed);
         }

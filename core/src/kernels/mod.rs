@@ -6,3 +6,4 @@
 pub(crate) mod binning;
 pub(crate) mod detect;
 pub mod resolve;
+pub(crate) mod sums;

@@ -3,7 +3,7 @@
 //! collisional virial ([`crate::physics::model::Impulses::virial`]). Every engine computes
 //! them with these functions alone. The time-stepped engines add them per supercell row in
 //! the row's sorted order, which is the same at every split, team and rank count, and the
-//! rows exactly (`kernels::binning::observe_rows`).
+//! rows exactly (`kernels::sums::observe_rows`).
 
 /// A disc's term of the discs' `(r - c) . v` (`c` the box's centre, both coordinates).
 #[inline(always)]
