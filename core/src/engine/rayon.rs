@@ -150,7 +150,7 @@ impl<R: Real> Driver for PoolSteps<'_, '_, R> {
     }
 }
 
-/// The rayon executor of one step ([`run_step`])/// The rayon executor of one step ([`run_step`]): one caller, the thread that installed the
+/// The rayon executor of one step ([`run_step`]): one caller, the thread that installed the
 /// pool, which runs each phase's pieces as parallel iterators; every phase has joined by the
 /// time `each` returns, so there is nothing to wait for at a sync.
 struct Pool<'s, R: Real> {

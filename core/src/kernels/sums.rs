@@ -123,16 +123,9 @@ fn row_sums_lanes<R: Real, const KINETIC: bool>(
     c: f64,
 ) -> [f64; 4] {
     let mut acc = [[0.0f64; 2]; 4];
-    // One disc's terms into `lane`: the same expressions, in the same order, for every disc.
-    let mut add = |lane: usize, x: R, y: R, [vx, vy]: [R; 2], [x0, y0]: [f64; 2]| {
+    let mut add = |lane: usize, x: R, y: R, [vx, vy]: [R; 2], o: [f64; 2]| {
         let (vx, vy, x, y) = (vx.to_f64(), vy.to_f64(), x.to_f64(), y.to_f64());
-        let u = speed2(vx, vy);
-        acc[0][lane] += rv_term(x, y, vx, vy, c);
-        acc[1][lane] += u;
-        if KINETIC {
-            acc[2][lane] += u * u;
-            acc[3][lane] += displacement2(x - x0, y - y0);
-        }
+        add_terms::<KINETIC>(&mut acc, lane, [x, y, vx, vy], o, c);
     };
     let at = |i: usize| if KINETIC { o[i] } else { [0.0; 2] };
     let n = x.len();
@@ -146,6 +139,25 @@ fn row_sums_lanes<R: Real, const KINETIC: bool>(
         add(0, x[i], y[i], v[i], at(i));
     }
     acc.map(|[a, b]| a + b)
+}
+
+/// One disc's terms (`[x, y, vx, vy]` in f64, its start `[x0, y0]`) into `lane` of `acc`:
+/// the same expressions, in the same order, for every disc and both kernels.
+#[inline(always)]
+fn add_terms<const KINETIC: bool>(
+    acc: &mut [[f64; 2]; 4],
+    lane: usize,
+    [x, y, vx, vy]: [f64; 4],
+    [x0, y0]: [f64; 2],
+    c: f64,
+) {
+    let u = speed2(vx, vy);
+    acc[0][lane] += rv_term(x, y, vx, vy, c);
+    acc[1][lane] += u;
+    if KINETIC {
+        acc[2][lane] += u * u;
+        acc[3][lane] += displacement2(x - x0, y - y0);
+    }
 }
 
 /// [`row_sums`] of f64 discs in SSE2's two-lane registers, lane 0 the even discs and lane
@@ -203,15 +215,9 @@ fn row_sums_sse2<const KINETIC: bool>(
         }
         if i < n {
             // The odd disc out, in lane 0 as the scalar lanes take it.
-            let ([vx, vy], x, y) = (v[i], x[i], y[i]);
-            let u = speed2(vx, vy);
-            acc[0][0] += rv_term(x, y, vx, vy, c);
-            acc[1][0] += u;
-            if KINETIC {
-                let [x0, y0] = o[i];
-                acc[2][0] += u * u;
-                acc[3][0] += displacement2(x - x0, y - y0);
-            }
+            let [vx, vy] = v[i];
+            let o = if KINETIC { o[i] } else { [0.0; 2] };
+            add_terms::<KINETIC>(&mut acc, 0, [x[i], y[i], vx, vy], o, c);
         }
         acc.map(|[a, b]| a + b)
     }

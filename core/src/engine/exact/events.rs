@@ -8,18 +8,10 @@ use crate::error::{Error, Result};
 use std::ops::RangeInclusive;
 
 impl Hand<'_, '_> {
-    #[inline]
-    fn at(&self, i: usize, now: f64) -> (f64, f64) {
-        let d = self.d(i);
-        let dt = now - d.t;
-        (d.x + d.vx * dt, d.y + d.vy * dt)
-    }
-
     /// Move disc `i`'s stored position and clock to `now`.
     #[inline]
     pub fn advance(&self, i: usize, now: f64) {
-        let (x, y) = self.at(i, now);
-        self.edit(i, |d| (d.x, d.y, d.t) = (x, y, now));
+        self.edit(i, |d| ((d.x, d.y), d.t) = (d.at(now), now));
     }
 
     #[inline]
@@ -117,8 +109,9 @@ impl Hand<'_, '_> {
     /// Disc `i`'s earliest event from `now` on, changing no disc: what the neighbours'
     /// records say (the start runs these on the team while every disc is only read).
     pub fn find(&self, i: usize, now: f64, tally: &mut Tally) -> Found {
-        let (x, y) = self.at(i, now);
-        let Disc { vx, vy, cx, cy, .. } = self.d(i);
+        let d = self.d(i);
+        let (x, y) = d.at(now);
+        let Disc { vx, vy, cx, cy, .. } = d;
         let (r, l) = (self.r, self.l);
         let mut best = f64::INFINITY;
         let mut kind = Kind::None;
@@ -156,15 +149,10 @@ impl Hand<'_, '_> {
                 let dj = self.d(ju);
                 if ju != i {
                     tests += 1;
-                    let dt = now - dj.t;
-                    if let Some(dt) = predict::pair(
-                        dj.x + dj.vx * dt - x,
-                        dj.y + dj.vy * dt - y,
-                        dj.vx - vx,
-                        dj.vy - vy,
-                        self.sigma2,
-                        horizon,
-                    ) {
+                    let (xj, yj) = dj.at(now);
+                    if let Some(dt) =
+                        predict::pair(xj - x, yj - y, dj.vx - vx, dj.vy - vy, self.sigma2, horizon)
+                    {
                         let te = now + dt;
                         // Ties to the lower id, whatever the order of the lists.
                         if te < best
@@ -353,8 +341,7 @@ impl Hand<'_, '_> {
         // Both moved to `now` as `advance` moves them, each written back once at the end.
         let (mut a, mut b) = (self.d(i), self.d(j));
         for d in [&mut a, &mut b] {
-            let dt = now - d.t;
-            (d.x, d.y, d.t) = (d.x + d.vx * dt, d.y + d.vy * dt, now);
+            ((d.x, d.y), d.t) = (d.at(now), now);
         }
         let (dx, dy) = (b.x - a.x, b.y - a.y);
         let dot = dx * (b.vx - a.vx) + dy * (b.vy - a.vy);

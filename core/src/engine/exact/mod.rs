@@ -169,6 +169,15 @@ pub(super) struct Disc {
     pub kind: Kind,
 }
 
+impl Disc {
+    /// Where the disc is at time `now` on its straight line from its clock.
+    #[inline]
+    pub fn at(&self, now: f64) -> (f64, f64) {
+        let dt = now - self.t;
+        (self.x + self.vx * dt, self.y + self.vy * dt)
+    }
+}
+
 pub(super) const NIL: u32 = u32::MAX;
 
 /// Ask the memory system for the cache line of `x` ahead of its use: a hint, no effect on

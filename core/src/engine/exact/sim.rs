@@ -291,8 +291,7 @@ impl<'s, 'a> Sim<'s, 'a> {
         let w = (epoch - self.epoch) as f64;
         // Every clock is at or before `w`: each disc is advanced there, its clock then 0.
         for k in 0..sp.n {
-            sp.advance(k, w);
-            sp.edit(k, |d| d.t = 0.0);
+            sp.edit(k, |d| ((d.x, d.y), d.t) = (d.at(w), 0.0));
         }
         for r in 0..sp.regions {
             // SAFETY: between steps, the lead's; used for this call only.
@@ -327,10 +326,8 @@ impl<'s, 'a> Sim<'s, 'a> {
         let sp = self.sp;
         for k in 0..sp.n {
             let d = sp.d(k);
-            let dt = now - d.t;
             let i = sp.id(k) as usize;
-            (self.s.x[i], self.s.y[i], self.s.vx[i], self.s.vy[i]) =
-                (d.x + d.vx * dt, d.y + d.vy * dt, d.vx, d.vy);
+            ((self.s.x[i], self.s.y[i]), self.s.vx[i], self.s.vy[i]) = (d.at(now), d.vx, d.vy);
         }
     }
 

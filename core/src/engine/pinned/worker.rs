@@ -221,7 +221,7 @@ impl<R: Real> crate::engine::step::Driver for TeamSteps<'_, '_, '_, '_, '_, R> {
     }
 }
 
-/// One worker's executor of one step ([`run_step`])/// One worker's executor of one step ([`run_step`]): the worker, the step's team, and what
+/// One worker's executor of one step ([`run_step`]): the worker, the step's team, and what
 /// the step decides as it goes (the blocks of rows, the neighbour sync of its passes).
 pub(super) struct Stepper<'x, 'c, 'w, 'a, R: Real> {
     pub(super) me: &'x mut Worker<'c, 'w, 'a, R>,
